@@ -1,1 +1,13 @@
-//! rt-runner library
+//! rt-runner: the command line, run files, threads, logger, log files and reports of the
+//! EMBOCON real-time executive. The RT path itself is in `rt_core::cycle`.
+#![deny(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod engine;
+pub mod exit;
+pub mod gems;
+#[allow(unsafe_code)] // temporary: snprintf fallback moves to rt_core::os
+pub mod gfmt;
+pub mod logger;
+pub mod report;
+pub mod trace;

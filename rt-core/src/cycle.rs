@@ -1,0 +1,602 @@
+//! The real-time path, top to bottom: [`run`] waits for each absolute deadline, runs one
+//! cycle in the chosen [`Order`], times every call, accounts the deadline, and sends the
+//! cycle's record through the ring. Nothing here allocates, locks, prints or touches a file;
+//! every function on this path has a `# Real-time` section saying what it does instead.
+
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, AtomicU8, Ordering::Relaxed};
+
+use crate::os;
+use crate::ring::{flags, Call, CycleRecord, RtEnd, SlotLayout};
+use crate::supervisor::Supervisor;
+
+/// The order of the three calls in a cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    /// The specification's order: obs → opt → sim.
+    Spec,
+    /// GEMS 0.32's order: opt → sim → obs.
+    Gems,
+    /// Fixed I/O instant: sim (with the previous cycle's controls) → obs → opt. The plant
+    /// sees a constant one-period delay instead of one that drifts with the solve time.
+    IoFirst,
+}
+
+impl Order {
+    /// The config name: `spec`, `gems`, `io-first`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Order::Spec => "spec",
+            Order::Gems => "gems",
+            Order::IoFirst => "io-first",
+        }
+    }
+
+    /// The calls in execution order.
+    pub fn calls(self) -> [Call; 3] {
+        match self {
+            Order::Spec => [Call::Obs, Call::Opt, Call::Sim],
+            Order::Gems => [Call::Opt, Call::Sim, Call::Obs],
+            Order::IoFirst => [Call::Sim, Call::Obs, Call::Opt],
+        }
+    }
+}
+
+/// What happens after a missed deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Overrun {
+    /// Late cycles run at once until the schedule is caught up; each late one is a miss.
+    CatchUp,
+    /// Jump to the next future slot and count every skipped period.
+    Skip,
+    /// Like `Skip`, but stop after this many misses in a row.
+    StopAfter(u32),
+}
+
+/// What to do when a call writes NaN or Inf.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NanPolicy {
+    /// Stop at that step, naming the function and the element index.
+    Stop,
+    /// Go on and count the events.
+    Continue,
+}
+
+/// What the RT thread does when no ring slot is free.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backpressure {
+    /// Count the record as dropped and go on (periodic mode: never block).
+    Drop,
+    /// Wait for the logger (free-run mode: lose nothing).
+    Wait,
+}
+
+/// The settings of the cycle loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// The call order.
+    pub order: Order,
+    /// The sample period; 0 = free-run.
+    pub period_ns: u64,
+    /// Stop after this many executed cycles.
+    pub steps: Option<u64>,
+    /// Stop when the next release would be this long after the first.
+    pub duration_ns: Option<u64>,
+    /// The overrun policy.
+    pub overrun: Overrun,
+    /// The NaN/Inf policy.
+    pub nan: NanPolicy,
+    /// Ring backpressure.
+    pub backpressure: Backpressure,
+    /// Also measure each call's thread CPU time (a system call per read).
+    pub cpu_time: bool,
+    /// Rows of `getOptStepDetails` copied into each slot (0 = off).
+    pub details_horizon: usize,
+    /// Delay from the loop's start to the first release.
+    pub start_delay_ns: u64,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            order: Order::Spec,
+            period_ns: 0,
+            steps: Some(10),
+            duration_ns: None,
+            overrun: Overrun::Skip,
+            nan: NanPolicy::Stop,
+            backpressure: Backpressure::Drop,
+            cpu_time: false,
+            details_horizon: 0,
+            start_delay_ns: 0,
+        }
+    }
+}
+
+/// Why the loop stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// The step count was reached.
+    Steps,
+    /// The duration was reached.
+    Duration,
+    /// The stop flag was raised (SIGINT, SIGTERM).
+    Signal,
+    /// A step function returned non-zero.
+    Error {
+        /// The call.
+        call: Call,
+        /// The step.
+        step: u64,
+        /// The return code.
+        code: i32,
+    },
+    /// A call wrote NaN or Inf.
+    Nan {
+        /// The call.
+        call: Call,
+        /// The step.
+        step: u64,
+        /// The element of the call's output vector.
+        index: usize,
+    },
+    /// `stop-after` misses in a row.
+    Overrun {
+        /// The step of the last miss.
+        step: u64,
+        /// The longest call of that cycle.
+        call: Call,
+        /// Misses in a row.
+        misses: u32,
+    },
+}
+
+impl StopReason {
+    /// The `report.json` name: `steps`, `duration`, `signal`, `error`, `nan`, `overrun`.
+    pub fn key(self) -> &'static str {
+        match self {
+            StopReason::Steps => "steps",
+            StopReason::Duration => "duration",
+            StopReason::Signal => "signal",
+            StopReason::Error { .. } => "error",
+            StopReason::Nan { .. } => "nan",
+            StopReason::Overrun { .. } => "overrun",
+        }
+    }
+
+    /// Whether this is a normal end (exit status 0).
+    pub fn is_normal(self) -> bool {
+        matches!(
+            self,
+            StopReason::Steps | StopReason::Duration | StopReason::Signal
+        )
+    }
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            StopReason::Steps => write!(f, "completed the requested steps"),
+            StopReason::Duration => write!(f, "completed the requested duration"),
+            StopReason::Signal => write!(f, "stopped by signal at a cycle boundary"),
+            StopReason::Error { call, step, code } => write!(
+                f,
+                "{} {} returned {code} at step {step}",
+                call.role(),
+                call.function()
+            ),
+            StopReason::Nan { call, step, index } => write!(
+                f,
+                "{} {} wrote a non-finite value at step {step}, element {index}",
+                call.role(),
+                call.function()
+            ),
+            StopReason::Overrun { step, call, misses } => write!(
+                f,
+                "{misses} deadline misses in a row, the last at step {step} (longest call {} {})",
+                call.role(),
+                call.function()
+            ),
+        }
+    }
+}
+
+/// Values the RT thread publishes with relaxed atomic stores, for the logger's live status,
+/// the watchdog and the crash handler. Async-signal-safe to read.
+#[derive(Debug)]
+pub struct Status {
+    /// Raised by a signal-handling thread to stop at the next cycle boundary.
+    pub stop: AtomicBool,
+    /// Executed cycles so far.
+    pub cycles: AtomicU64,
+    /// Deadline misses so far.
+    pub misses: AtomicU64,
+    /// Skipped periods so far.
+    pub skipped: AtomicU64,
+    /// Records dropped because no slot was free.
+    pub dropped: AtomicU64,
+    /// NaN/Inf events seen (policy "continue").
+    pub nan_events: AtomicU64,
+    /// Largest wake-up latency so far.
+    pub max_latency_ns: AtomicU64,
+    /// The call in flight: 0 none, 1 + [`Call`] index while a plugin runs.
+    pub in_flight: AtomicU8,
+    /// The step of the call in flight.
+    pub in_flight_step: AtomicU64,
+    /// CLOCK_MONOTONIC time at which the call in flight started.
+    pub in_flight_since_ns: AtomicU64,
+    /// The RT thread's kernel thread id (0 until the loop starts).
+    pub rt_tid: AtomicI64,
+}
+
+impl Default for Status {
+    fn default() -> Self {
+        Status {
+            stop: AtomicBool::new(false),
+            cycles: AtomicU64::new(0),
+            misses: AtomicU64::new(0),
+            skipped: AtomicU64::new(0),
+            dropped: AtomicU64::new(0),
+            nan_events: AtomicU64::new(0),
+            max_latency_ns: AtomicU64::new(0),
+            in_flight: AtomicU8::new(0),
+            in_flight_step: AtomicU64::new(0),
+            in_flight_since_ns: AtomicU64::new(0),
+            rt_tid: AtomicI64::new(0),
+        }
+    }
+}
+
+impl Status {
+    /// The call in flight and its step, if a plugin is running now.
+    pub fn in_flight(&self) -> Option<(Call, u64)> {
+        let c = self.in_flight.load(Relaxed);
+        if c == 0 {
+            return None;
+        }
+        Call::from_index(c - 1).map(|call| (call, self.in_flight_step.load(Relaxed)))
+    }
+}
+
+/// The loop's totals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunSummary {
+    /// Executed cycles.
+    pub cycles: u64,
+    /// Deadline misses.
+    pub misses: u64,
+    /// Skipped periods.
+    pub skipped: u64,
+    /// Records dropped at the ring.
+    pub dropped: u64,
+    /// NaN/Inf events (policy "continue").
+    pub nan_events: u64,
+    /// Why the loop stopped.
+    pub stop: StopReason,
+    /// The first release time `t0`.
+    pub t0_ns: u64,
+    /// When the last cycle ended.
+    pub end_ns: u64,
+}
+
+/// The preallocated extra buffers the cycle needs beyond [`crate::supervisor::Buffers`].
+#[derive(Debug)]
+pub struct CycleScratch {
+    /// The controls last applied to the plant by a successful `makeSimStep`.
+    pub u_applied: Vec<f64>,
+    details_u: Vec<f64>,
+    details_y: Vec<f64>,
+    details_x: Vec<f64>,
+}
+
+impl CycleScratch {
+    /// Allocates from the counts and the details horizon.
+    pub fn new(sup: &Supervisor, details_horizon: usize) -> Self {
+        let c = sup.counts;
+        CycleScratch {
+            u_applied: sup.buffers.u.clone(),
+            details_u: vec![0.0; details_horizon * c.inputs],
+            details_y: vec![0.0; details_horizon * c.outputs],
+            details_x: vec![0.0; details_horizon * c.states],
+        }
+    }
+}
+
+/// Runs the cycle loop until a stop condition, on the calling thread.
+///
+/// Deadlines are absolute: `t_k = t0 + k*T` on CLOCK_MONOTONIC, waited for with
+/// `clock_nanosleep(TIMER_ABSTIME)`. `k` counts periods, the step counts executed cycles.
+/// A cycle misses its deadline when it ends after `t_k + T`.
+///
+/// # Real-time
+/// Allocates nothing, takes no lock, does no I/O. System calls: `clock_nanosleep` once per
+/// period (none in free-run), `clock_gettime` through the vDSO four times per cycle (plus six
+/// `CLOCK_THREAD_CPUTIME_ID` reads when CPU timing is on), and `sched_yield` only while
+/// waiting for a ring slot in free-run mode.
+pub fn run(
+    sup: &mut Supervisor,
+    scratch: &mut CycleScratch,
+    cfg: &LoopConfig,
+    ring: &mut RtEnd<'_>,
+    status: &Status,
+) -> RunSummary {
+    let layout = ring.layout();
+    let period = cfg.period_ns;
+    let t0 = os::monotonic_ns() + cfg.start_delay_ns;
+    let mut k: u64 = 0; // periods since t0
+    let mut step: u64 = 0; // executed cycles
+    let mut misses_in_row: u32 = 0;
+    let mut skipped_before: u32 = 0;
+    let mut totals = RunSummary {
+        cycles: 0,
+        misses: 0,
+        skipped: 0,
+        dropped: 0,
+        nan_events: 0,
+        stop: StopReason::Steps,
+        t0_ns: t0,
+        end_ns: t0,
+    };
+    status.rt_tid.store(os::gettid() as i64, Relaxed);
+
+    let stop = loop {
+        if status.stop.load(Relaxed) {
+            break StopReason::Signal;
+        }
+        if cfg.steps.is_some_and(|n| step >= n) {
+            break StopReason::Steps;
+        }
+        let release = if period == 0 {
+            os::monotonic_ns()
+        } else {
+            t0 + k * period
+        };
+        if cfg
+            .duration_ns
+            .is_some_and(|d| release - t0 >= d && step > 0)
+        {
+            break StopReason::Duration;
+        }
+        if period > 0 {
+            os::sleep_until_ns(release);
+        }
+        let wake = os::monotonic_ns();
+        let mut rec = CycleRecord {
+            step,
+            release_ns: release,
+            wake_ns: wake,
+            skipped_before,
+            ..CycleRecord::default()
+        };
+        skipped_before = 0;
+
+        if let Err(reason) = cycle(sup, scratch, cfg, &mut rec, status) {
+            // The failing cycle is not logged: its outputs are invalid. Steps before it are.
+            break reason;
+        }
+        if cfg.details_horizon > 0 {
+            copy_details(sup, scratch, cfg.details_horizon, &mut rec);
+        }
+
+        // Deadline accounting.
+        if period > 0 && rec.end_ns > release + period {
+            rec.flags |= flags::MISSED;
+            totals.misses += 1;
+            misses_in_row += 1;
+            status.misses.store(totals.misses, Relaxed);
+        } else {
+            misses_in_row = 0;
+        }
+        let latency = rec.wake_latency_ns();
+        if latency > status.max_latency_ns.load(Relaxed) {
+            status.max_latency_ns.store(latency, Relaxed);
+        }
+
+        publish(
+            sup,
+            scratch,
+            layout,
+            rec,
+            cfg.backpressure,
+            ring,
+            status,
+            &mut totals,
+        );
+        step += 1;
+        k += 1;
+        totals.cycles = step;
+        totals.end_ns = rec.end_ns;
+        status.cycles.store(step, Relaxed);
+
+        if let Overrun::StopAfter(n) = cfg.overrun {
+            if misses_in_row >= n.max(1) {
+                break StopReason::Overrun {
+                    step: rec.step,
+                    call: longest_call(&rec),
+                    misses: misses_in_row,
+                };
+            }
+        }
+        if period > 0 && !matches!(cfg.overrun, Overrun::CatchUp) {
+            let now = os::monotonic_ns();
+            let next = t0 + k * period;
+            if now > next {
+                let behind = (now - next) / period + 1;
+                k += behind;
+                totals.skipped += behind;
+                skipped_before = behind.min(u32::MAX as u64) as u32;
+                status.skipped.store(totals.skipped, Relaxed);
+            }
+        }
+    };
+    totals.stop = stop;
+    totals
+}
+
+/// Runs the three calls once in `cfg.order`, timing each, checking codes and NaN/Inf.
+///
+/// # Real-time
+/// Three plugin calls, four vDSO clock reads (more with CPU timing), a few slice copies of
+/// the preallocated buffers; no allocation, lock or I/O.
+#[inline]
+fn cycle(
+    sup: &mut Supervisor,
+    scratch: &mut CycleScratch,
+    cfg: &LoopConfig,
+    rec: &mut CycleRecord,
+    status: &Status,
+) -> Result<(), StopReason> {
+    let mut t = rec.wake_ns;
+    for call in cfg.order.calls() {
+        let b = &mut sup.buffers;
+        match call {
+            Call::Obs => b.x_prev.copy_from_slice(&b.x),
+            Call::Opt => b.u_prev.copy_from_slice(&b.u),
+            Call::Sim => {}
+        }
+        status.in_flight_step.store(rec.step, Relaxed);
+        status.in_flight_since_ns.store(t, Relaxed);
+        status.in_flight.store(call as u8 + 1, Relaxed);
+        let cpu0 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
+        let code = match call {
+            Call::Obs => sup.observer.step(&b.u, &b.y, &b.x_prev, &mut b.x),
+            Call::Opt => sup.optimizer.step(&b.x, &b.u_prev, &mut b.u),
+            Call::Sim => sup.simulation.step(&b.u, &mut b.y, &mut b.p),
+        };
+        let cpu1 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
+        let end = os::monotonic_ns();
+        status.in_flight.store(0, Relaxed);
+        let i = call as usize;
+        rec.call_start_ns[i] = t;
+        rec.call_ns[i] = end - t;
+        rec.call_cpu_ns[i] = cpu1 - cpu0;
+        t = end;
+        if code != 0 {
+            return Err(StopReason::Error {
+                call,
+                step: rec.step,
+                code,
+            });
+        }
+        let out: &[f64] = match call {
+            Call::Obs => &b.x,
+            Call::Opt => &b.u,
+            Call::Sim => &b.y,
+        };
+        if let Some(index) = first_non_finite(out) {
+            match cfg.nan {
+                NanPolicy::Stop => {
+                    return Err(StopReason::Nan {
+                        call,
+                        step: rec.step,
+                        index,
+                    })
+                }
+                NanPolicy::Continue => {
+                    rec.flags |= flags::NAN;
+                    status.nan_events.fetch_add(1, Relaxed);
+                }
+            }
+        }
+        if call == Call::Sim {
+            scratch.u_applied.copy_from_slice(&b.u);
+            if sup.simulation.true_states(&mut b.x_true) == Ok(0) {
+                rec.flags |= flags::TRUE_STATES;
+            }
+            if sup.simulation.true_parameters(&mut b.p_true) == Ok(0) {
+                rec.flags |= flags::TRUE_PARAMETERS;
+            }
+        }
+    }
+    rec.end_ns = t;
+    Ok(())
+}
+
+/// The first element that is NaN or infinite.
+///
+/// # Real-time
+/// A scan of the slice.
+#[inline]
+fn first_non_finite(v: &[f64]) -> Option<usize> {
+    v.iter().position(|x| !x.is_finite())
+}
+
+/// The call that took longest in `rec`.
+///
+/// # Real-time
+/// Arithmetic only.
+fn longest_call(rec: &CycleRecord) -> Call {
+    let mut best = Call::Obs;
+    for c in Call::ALL {
+        if rec.call_ns[c as usize] > rec.call_ns[best as usize] {
+            best = c;
+        }
+    }
+    best
+}
+
+/// Copies `getOptStepDetails` for `horizon` rows into the scratch buffers.
+///
+/// # Real-time
+/// One plugin call and a flag; no allocation, lock or I/O.
+fn copy_details(sup: &mut Supervisor, s: &mut CycleScratch, horizon: usize, rec: &mut CycleRecord) {
+    if let Ok((0, _)) = sup.optimizer.step_details(
+        horizon,
+        &mut s.details_u,
+        &mut s.details_y,
+        &mut s.details_x,
+    ) {
+        rec.flags |= flags::OPT_DETAILS;
+    }
+}
+
+/// Copies the cycle's vectors into a free slot and sends it with the record; without a free
+/// slot, drops the record (and counts it) or waits, as `backpressure` says.
+///
+/// # Real-time
+/// Wait-free queue operations and slice copies; in `Wait` mode, `sched_yield` while the
+/// logger catches up. No allocation, lock or I/O.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn publish(
+    sup: &Supervisor,
+    scratch: &CycleScratch,
+    layout: SlotLayout,
+    rec: CycleRecord,
+    backpressure: Backpressure,
+    ring: &mut RtEnd<'_>,
+    status: &Status,
+    totals: &mut RunSummary,
+) {
+    let slot = loop {
+        match ring.take_slot() {
+            Some(slot) => break Some(slot),
+            None if backpressure == Backpressure::Wait && !status.stop.load(Relaxed) => {
+                std::thread::yield_now()
+            }
+            None => break None,
+        }
+    };
+    let Some(mut slot) = slot else {
+        totals.dropped += 1;
+        status.dropped.store(totals.dropped, Relaxed);
+        return;
+    };
+    let b = &sup.buffers;
+    let v = layout.split_mut(&mut slot);
+    v.x.copy_from_slice(&b.x);
+    v.y.copy_from_slice(&b.y);
+    v.u.copy_from_slice(&b.u);
+    v.p.copy_from_slice(&b.p);
+    if rec.flags & flags::TRUE_STATES != 0 {
+        v.x_true.copy_from_slice(&b.x_true);
+    }
+    if rec.flags & flags::TRUE_PARAMETERS != 0 {
+        v.p_true.copy_from_slice(&b.p_true);
+    }
+    if rec.flags & flags::OPT_DETAILS != 0 {
+        v.details_u.copy_from_slice(&scratch.details_u);
+        v.details_y.copy_from_slice(&scratch.details_y);
+        v.details_x.copy_from_slice(&scratch.details_x);
+    }
+    ring.send(rec, slot);
+}

@@ -1,0 +1,1044 @@
+//! The EMBOCON C ABI and the plugin loader: the only module of this crate that talks to C.
+//!
+//! Each library is opened once with `RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE` and every function
+//! of its interface is resolved from that library's own handle into a typed table
+//! ([`ModelApi`], [`OptimizerApi`], [`ObserverApi`], [`SimulationApi`]). A missing function
+//! that the cycle needs fails the load with a [`LoadError::MissingSymbol`] naming the library
+//! path and the symbol; a missing optional function is recorded in the table's `missing` list
+//! and every call through it is skipped or reported as [`CallError::Unsupported`]. No code
+//! path calls through a null function pointer.
+//!
+//! `RTLD_LOCAL` matters: GEMS-era optimizer and observer libraries carry their own copy of the
+//! model functions, so the same symbol names exist in several loaded libraries. `RTLD_NODELETE`
+//! keeps a library mapped after it is closed, so a plugin's thread-local destructors or atexit
+//! handlers never jump into unmapped code.
+//!
+//! Handles are opaque: NULL is a valid handle (the public crane example's `createModel`
+//! returns 0), so nothing here treats a NULL handle as a failure.
+
+use std::ffi::{c_char, c_int, c_uint, c_void};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use libloading::os::unix::{Library, RTLD_LOCAL, RTLD_NOW};
+
+/// `emb_size_type` of the C interfaces.
+pub type EmbSize = c_uint;
+/// `emb_handle` of the C interfaces: opaque, and NULL is a valid value.
+pub type Handle = *mut c_void;
+
+/// `RTLD_NODELETE` from `<dlfcn.h>` (glibc and musl agree on the value).
+const RTLD_NODELETE: c_int = 0x01000;
+
+/// The role a library plays in a run; it names the library in every message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Role {
+    /// The model shared by the optimizer and the observer.
+    Model,
+    /// The optimizer's model in two-model mode.
+    OptimizerModel,
+    /// The observer's model in two-model mode.
+    ObserverModel,
+    /// The optimizer.
+    Optimizer,
+    /// The observer.
+    Observer,
+    /// The simulation or application (the plant).
+    Simulation,
+}
+
+impl Role {
+    /// The role's name as used in messages, config keys and `report.json`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Role::Model => "model",
+            Role::OptimizerModel => "optimizer_model",
+            Role::ObserverModel => "observer_model",
+            Role::Optimizer => "optimizer",
+            Role::Observer => "observer",
+            Role::Simulation => "simulation",
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Role::Model => "model",
+            Role::OptimizerModel => "optimizer model",
+            Role::ObserverModel => "observer model",
+            Role::Optimizer => "optimizer",
+            Role::Observer => "observer",
+            Role::Simulation => "simulation",
+        })
+    }
+}
+
+/// Why a library could not be loaded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LoadError {
+    /// `dlopen` failed (missing file, directory, not an ELF library, unresolved dependency...).
+    Open {
+        /// The library's role.
+        role: Role,
+        /// The path as given.
+        path: PathBuf,
+        /// The dynamic loader's reason.
+        reason: String,
+    },
+    /// A function the cycle needs is not exported by the library.
+    MissingSymbol {
+        /// The library's role.
+        role: Role,
+        /// The path as given.
+        path: PathBuf,
+        /// The C symbol.
+        symbol: &'static str,
+    },
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LoadError::Open { role, path, reason } => {
+                write!(f, "cannot load {role} library {}: {reason}", path.display())
+            }
+            LoadError::MissingSymbol { role, path, symbol } => write!(
+                f,
+                "cannot load {role} library {}: required function {symbol} is missing",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for LoadError {}
+
+/// A call to an optional function the library does not export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CallError {
+    /// The function is absent from the library; nothing was called.
+    Unsupported(&'static str),
+}
+
+/// A loaded shared library, kept alive as long as any table or instance made from it.
+#[derive(Debug)]
+pub struct LoadedLibrary {
+    role: Role,
+    path: PathBuf,
+    _lib: Library,
+}
+
+impl LoadedLibrary {
+    /// Opens `path` with `RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE`, running its constructors.
+    ///
+    /// A path without a slash that names an existing file is opened as `./path`, so that it
+    /// is never looked up on the system library path by accident.
+    pub fn open(role: Role, path: &Path) -> Result<Self, LoadError> {
+        let open_err = |reason: String| LoadError::Open {
+            role,
+            path: path.to_path_buf(),
+            reason,
+        };
+        if path.is_dir() {
+            return Err(open_err("is a directory".into()));
+        }
+        let lookup = if !path.as_os_str().as_encoded_bytes().contains(&b'/') && path.exists() {
+            Path::new(".").join(path)
+        } else {
+            path.to_path_buf()
+        };
+        // SAFETY: dlopen runs the library's constructors; loading third-party plugin code is
+        // the purpose of this executive and happens during setup, before any RT priority.
+        let lib = unsafe { Library::open(Some(&lookup), RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE) }
+            .map_err(|e| open_err(loader_reason(&e, &lookup)))?;
+        Ok(LoadedLibrary {
+            role,
+            path: path.to_path_buf(),
+            _lib: lib,
+        })
+    }
+
+    /// The path as given by the user.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The role the library was loaded for.
+    pub fn role(&self) -> Role {
+        self.role
+    }
+
+    /// Resolves `name` from this library's own handle.
+    fn symbol<T: Copy>(&self, name: &'static str) -> Option<T> {
+        debug_assert_eq!(std::mem::size_of::<T>(), std::mem::size_of::<*mut c_void>());
+        // SAFETY: every caller instantiates T with the `unsafe extern "C" fn` type that the
+        // EMBOCON specification gives for `name`; the pointer is only called through that type.
+        // The Library outlives the pointer: tables hold an Arc to this LoadedLibrary, and
+        // RTLD_NODELETE keeps the code mapped even after dlclose.
+        unsafe { self._lib.get::<T>(name.as_bytes()).ok().map(|s| *s) }
+    }
+}
+
+/// The dynamic loader's message without the repeated path prefix.
+fn loader_reason(e: &libloading::Error, path: &Path) -> String {
+    let text = match e {
+        libloading::Error::DlOpen { source } => source.to_string(),
+        other => other.to_string(),
+    };
+    let prefix = format!("{}: ", path.display());
+    text.strip_prefix(&prefix).unwrap_or(&text).to_string()
+}
+
+/// Declares a function-pointer table: required entries fail the load, optional entries are
+/// `Option`s whose absence is recorded in `missing`.
+macro_rules! api_table {
+    (
+        $(#[$meta:meta])*
+        $name:ident {
+            required { $($rf:ident : $rsym:literal => $rty:ty,)* }
+            optional { $($of:ident : $osym:literal => $oty:ty,)* }
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(Debug)]
+        pub struct $name {
+            lib: Arc<LoadedLibrary>,
+            $(pub(crate) $rf: $rty,)*
+            $(pub(crate) $of: Option<$oty>,)*
+            missing: Vec<&'static str>,
+        }
+
+        impl $name {
+            /// Every C symbol of this interface, required ones first.
+            pub const SYMBOLS: &'static [&'static str] = &[$($rsym,)* $($osym,)*];
+            /// The symbols the cycle needs; a library without one of them fails to load.
+            pub const REQUIRED: &'static [&'static str] = &[$($rsym,)*];
+
+            /// Resolves the interface from `lib`'s own handle.
+            pub fn resolve(lib: Arc<LoadedLibrary>) -> Result<Self, LoadError> {
+                let mut missing = Vec::new();
+                $(
+                    let $rf = lib.symbol::<$rty>($rsym).ok_or_else(|| LoadError::MissingSymbol {
+                        role: lib.role(),
+                        path: lib.path().to_path_buf(),
+                        symbol: $rsym,
+                    })?;
+                )*
+                $(
+                    let $of = lib.symbol::<$oty>($osym);
+                    if $of.is_none() {
+                        missing.push($osym);
+                    }
+                )*
+                Ok($name { lib, $($rf,)* $($of,)* missing })
+            }
+
+            /// Opens `path` and resolves the interface.
+            pub fn load(role: Role, path: &Path) -> Result<Arc<Self>, LoadError> {
+                Ok(Arc::new(Self::resolve(Arc::new(LoadedLibrary::open(role, path)?))?))
+            }
+
+            /// The optional functions the library does not export.
+            pub fn missing(&self) -> &[&'static str] {
+                &self.missing
+            }
+
+            /// Whether `symbol` is exported by the library.
+            pub fn has(&self, symbol: &str) -> bool {
+                Self::SYMBOLS.contains(&symbol) && !self.missing.contains(&symbol)
+            }
+
+            /// The library.
+            pub fn library(&self) -> &LoadedLibrary {
+                &self.lib
+            }
+        }
+    };
+}
+
+type CreateFn = unsafe extern "C" fn() -> Handle;
+type CreateFromModelFn = unsafe extern "C" fn(Handle) -> Handle;
+type FreeFn = unsafe extern "C" fn(Handle);
+type CountFn = unsafe extern "C" fn(Handle) -> EmbSize;
+type StateTypeFn = unsafe extern "C" fn(Handle, *mut c_int) -> c_int;
+type SetVecFn = unsafe extern "C" fn(Handle, *const f64) -> c_int;
+type GetVecFn = unsafe extern "C" fn(Handle, *mut f64) -> c_int;
+type InitialStateFn = unsafe extern "C" fn(Handle, *const f64, *const f64, *mut f64) -> c_int;
+type DerivativesFn =
+    unsafe extern "C" fn(Handle, *const f64, *const f64, *mut f64, *mut f64) -> c_int;
+type NameFn = unsafe extern "C" fn(Handle, c_int, *mut c_char, usize, *mut usize) -> c_int;
+type InitContextFn = unsafe extern "C" fn(Handle) -> Handle;
+type CloneContextFn = unsafe extern "C" fn(Handle, Handle) -> Handle;
+type FreeContextFn = unsafe extern "C" fn(Handle, Handle);
+type SetModelParamFn = unsafe extern "C" fn(Handle, Handle, *const f64, *const c_int) -> c_int;
+type SetUncertaintyFn =
+    unsafe extern "C" fn(Handle, *const c_int, *const f64, *const f64, *const f64) -> c_int;
+type SetCtxVecFn = unsafe extern "C" fn(Handle, Handle, *const f64) -> c_int;
+type OptStepFn = unsafe extern "C" fn(Handle, Handle, *const f64, *const f64, *mut f64) -> c_int;
+type ObsStepFn =
+    unsafe extern "C" fn(Handle, Handle, *const f64, *const f64, *const f64, *mut f64) -> c_int;
+type DetailsFn = unsafe extern "C" fn(
+    Handle,
+    Handle,
+    EmbSize,
+    *mut EmbSize,
+    *mut f64,
+    *mut f64,
+    *mut f64,
+) -> c_int;
+type InitSimFn = unsafe extern "C" fn(Handle);
+type SimStepFn = unsafe extern "C" fn(Handle, *const f64, *mut f64, *mut f64) -> c_int;
+
+api_table! {
+    /// The Model interface (specification 5.2), 15 functions.
+    ModelApi {
+        required {
+            create: "createModel" => CreateFn,
+            free: "freeModel" => FreeFn,
+            parameter_count: "getParameterCount" => CountFn,
+            state_count: "getStateCount" => CountFn,
+            input_count: "getInputCount" => CountFn,
+            output_count: "getOutputCount" => CountFn,
+            initial_inputs: "getInitialInputs" => GetVecFn,
+            initial_state: "getInitialState" => InitialStateFn,
+        }
+        optional {
+            state_type: "getStateType" => StateTypeFn,
+            set_parameter: "setParameter" => SetVecFn,
+            derivatives: "getDerivatives" => DerivativesFn,
+            parameter_name: "getParameterName" => NameFn,
+            state_name: "getStateName" => NameFn,
+            input_name: "getInputName" => NameFn,
+            output_name: "getOutputName" => NameFn,
+        }
+    }
+}
+
+api_table! {
+    /// The Optimizer interface (specification 5.3), 21 functions.
+    OptimizerApi {
+        required {
+            create: "createOptimizer" => CreateFromModelFn,
+            free: "freeOptimizer" => FreeFn,
+            init_context: "initOptContext" => InitContextFn,
+            free_context: "freeOptContext" => FreeContextFn,
+            model_parameter_count: "getOptModelParameterCount" => CountFn,
+            model_state_count: "getOptModelStateCount" => CountFn,
+            model_input_count: "getOptModelInputCount" => CountFn,
+            model_output_count: "getOptModelOutputCount" => CountFn,
+            parameter_count: "getOptParameterCount" => CountFn,
+            step: "makeOptStep" => OptStepFn,
+        }
+        optional {
+            clone_context: "cloneOptContext" => CloneContextFn,
+            model_state_type: "getOptModelStateType" => StateTypeFn,
+            set_model_parameter: "setOptModelParameter" => SetModelParamFn,
+            set_model_parameter_uncertainty: "setOptModelParameterUncertainty" => SetUncertaintyFn,
+            set_parameter: "setOptParameter" => SetCtxVecFn,
+            step_details: "getOptStepDetails" => DetailsFn,
+            model_parameter_name: "getOptModelParameterName" => NameFn,
+            model_state_name: "getOptModelStateName" => NameFn,
+            model_input_name: "getOptModelInputName" => NameFn,
+            model_output_name: "getOptModelOutputName" => NameFn,
+            parameter_name: "getOptParameterName" => NameFn,
+        }
+    }
+}
+
+api_table! {
+    /// The Observer interface (specification 5.4), 21 functions.
+    ObserverApi {
+        required {
+            create: "createObserver" => CreateFromModelFn,
+            free: "freeObserver" => FreeFn,
+            init_context: "initObsContext" => InitContextFn,
+            free_context: "freeObsContext" => FreeContextFn,
+            model_parameter_count: "getObsModelParameterCount" => CountFn,
+            model_state_count: "getObsModelStateCount" => CountFn,
+            model_input_count: "getObsModelInputCount" => CountFn,
+            model_output_count: "getObsModelOutputCount" => CountFn,
+            parameter_count: "getObsParameterCount" => CountFn,
+            step: "makeObsStep" => ObsStepFn,
+        }
+        optional {
+            clone_context: "cloneObsContext" => CloneContextFn,
+            model_state_type: "getObsModelStateType" => StateTypeFn,
+            set_model_parameter: "setObsModelParameter" => SetModelParamFn,
+            set_model_parameter_uncertainty: "setObsModelParameterUncertainty" => SetUncertaintyFn,
+            set_parameter: "setObsParameter" => SetCtxVecFn,
+            step_details: "getObsStepDetails" => DetailsFn,
+            model_parameter_name: "getObsModelParameterName" => NameFn,
+            model_state_name: "getObsModelStateName" => NameFn,
+            model_input_name: "getObsModelInputName" => NameFn,
+            model_output_name: "getObsModelOutputName" => NameFn,
+            parameter_name: "getObsParameterName" => NameFn,
+        }
+    }
+}
+
+api_table! {
+    /// The SimulationApplication interface (specification 5.5), 8 functions.
+    SimulationApi {
+        required {
+            create: "createSimApp" => CreateFn,
+            free: "freeSimApp" => FreeFn,
+            init: "initSimApp" => InitSimFn,
+            step: "makeSimStep" => SimStepFn,
+            parameter_count: "getSimParameterCount" => CountFn,
+            state_count: "getSimStateCount" => CountFn,
+        }
+        optional {
+            true_states: "getTrueStates" => GetVecFn,
+            true_parameters: "getTrueParameters" => GetVecFn,
+        }
+    }
+}
+
+/// Which name function to call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NameKind {
+    /// Model parameters, default `p_<i>`.
+    Parameter,
+    /// States, default `x_<i>`.
+    State,
+    /// Inputs, default `u_<i>`.
+    Input,
+    /// Outputs, default `y_<i>`.
+    Output,
+    /// Intrinsic optimizer parameters, default `opt_p_<i>`.
+    OptimizerParameter,
+    /// Intrinsic observer parameters, default `obs_p_<i>`.
+    ObserverParameter,
+}
+
+impl NameKind {
+    /// GEMS's default name for element `idx`.
+    pub fn default_name(self, idx: usize) -> String {
+        let prefix = match self {
+            NameKind::Parameter => "p",
+            NameKind::State => "x",
+            NameKind::Input => "u",
+            NameKind::Output => "y",
+            NameKind::OptimizerParameter => "opt_p",
+            NameKind::ObserverParameter => "obs_p",
+        };
+        format!("{prefix}_{idx}")
+    }
+}
+
+/// The result of one raw name call, for the connection test's name-semantics checks.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RawName {
+    /// The return code.
+    pub rc: c_int,
+    /// The bytes written before the first NUL (all `maxlen` bytes if none was written).
+    pub text: Vec<u8>,
+    /// Whether a NUL was found within `maxlen` bytes.
+    pub terminated: bool,
+    /// The value written to `*reqlen`, or `None` if it was left untouched.
+    pub reqlen: Option<usize>,
+    /// Whether bytes past `maxlen` in the caller's buffer were changed (a buffer overrun).
+    pub overran: bool,
+}
+
+const REQLEN_SENTINEL: usize = usize::MAX - 7;
+const GUARD: usize = 64;
+const GUARD_BYTE: u8 = 0xA5;
+
+/// Calls a name function with a `maxlen`-byte buffer followed by a guard zone.
+fn raw_name(f: NameFn, handle: Handle, idx: usize, maxlen: usize) -> RawName {
+    let mut buf = vec![GUARD_BYTE; maxlen + GUARD];
+    let mut reqlen = REQLEN_SENTINEL;
+    let idx = c_int::try_from(idx).unwrap_or(c_int::MAX);
+    // SAFETY: `buf` holds maxlen + GUARD writable bytes and `reqlen` is a valid usize; the
+    // plugin is told maxlen, so a conforming plugin writes at most maxlen bytes.
+    let rc = unsafe { f(handle, idx, buf.as_mut_ptr().cast(), maxlen, &mut reqlen) };
+    let overran = buf[maxlen..].iter().any(|&b| b != GUARD_BYTE);
+    let body = &buf[..maxlen];
+    let (text, terminated) = match body.iter().position(|&b| b == 0) {
+        Some(n) => (body[..n].to_vec(), true),
+        None => (body.to_vec(), false),
+    };
+    RawName {
+        rc,
+        text,
+        terminated,
+        reqlen: (reqlen != REQLEN_SENTINEL).then_some(reqlen),
+        overran,
+    }
+}
+
+/// Reads one name, falling back to GEMS's default when the call is missing, fails or gives an
+/// empty string. Retries once with a larger buffer when `reqlen` says the name was truncated.
+fn read_name(f: Option<NameFn>, handle: Handle, kind: NameKind, idx: usize) -> String {
+    let Some(f) = f else {
+        return kind.default_name(idx);
+    };
+    let mut maxlen = 256;
+    for _ in 0..2 {
+        let r = raw_name(f, handle, idx, maxlen);
+        if r.rc != 0 || r.overran {
+            break;
+        }
+        match r.reqlen {
+            Some(n) if n > maxlen && n <= 1 << 16 => maxlen = n,
+            _ => {
+                let s = String::from_utf8_lossy(&r.text).trim().to_string();
+                if s.is_empty() {
+                    break;
+                }
+                return s;
+            }
+        }
+    }
+    kind.default_name(idx)
+}
+
+/// An optimizer or observer context that is not current, made by
+/// [`Optimizer::clone_context`] or [`Observer::clone_context`] or returned by `swap_context`.
+#[derive(Debug)]
+pub struct Context {
+    handle: Handle,
+    owner: Handle,
+}
+
+/// An opaque reference to a resolved name function, handed out for the connection test.
+#[derive(Debug, Clone, Copy)]
+pub struct NameFnRef(NameFn);
+
+/// A model instance created by `createModel`.
+///
+/// Dropping it calls `freeModel`, unless ownership was passed to an optimizer or observer
+/// with [`Optimizer::create`] or [`Observer::create`]: the specification makes them free their model, so
+/// the executive never frees a model it handed over (GEMS does, which double-frees).
+#[derive(Debug)]
+pub struct Model {
+    api: Arc<ModelApi>,
+    handle: Handle,
+    freed: bool,
+}
+
+/// The four counts of a model, as reported by a plugin.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ModelCounts {
+    /// Parameters, np.
+    pub parameters: usize,
+    /// States (differential and algebraic), nx.
+    pub states: usize,
+    /// Inputs, nu.
+    pub inputs: usize,
+    /// Outputs, ny.
+    pub outputs: usize,
+}
+
+fn count(f: CountFn, handle: Handle) -> usize {
+    // SAFETY: `f` is a count function of the specification, called with the handle its own
+    // library created.
+    unsafe { f(handle) as usize }
+}
+
+impl Model {
+    /// Calls `createModel`.
+    pub fn create(api: &Arc<ModelApi>) -> Self {
+        // SAFETY: createModel takes no arguments; any returned value, NULL included, is a
+        // valid handle.
+        let handle = unsafe { (api.create)() };
+        Model {
+            api: api.clone(),
+            handle,
+            freed: false,
+        }
+    }
+
+    /// The raw handle.
+    pub fn handle(&self) -> Handle {
+        self.handle
+    }
+
+    /// The interface table.
+    pub fn api(&self) -> &Arc<ModelApi> {
+        &self.api
+    }
+
+    /// `getParameterCount`, `getStateCount`, `getInputCount`, `getOutputCount`.
+    pub fn counts(&self) -> ModelCounts {
+        ModelCounts {
+            parameters: count(self.api.parameter_count, self.handle),
+            states: count(self.api.state_count, self.handle),
+            inputs: count(self.api.input_count, self.handle),
+            outputs: count(self.api.output_count, self.handle),
+        }
+    }
+
+    /// One name, with GEMS's default on failure (`OptimizerParameter`/`ObserverParameter`
+    /// kinds do not exist on a model and give the default).
+    pub fn name(&self, kind: NameKind, idx: usize) -> String {
+        let f = match kind {
+            NameKind::Parameter => self.api.parameter_name,
+            NameKind::State => self.api.state_name,
+            NameKind::Input => self.api.input_name,
+            NameKind::Output => self.api.output_name,
+            _ => None,
+        };
+        read_name(f, self.handle, kind, idx)
+    }
+
+    /// The raw name function of `kind`, for the connection test.
+    pub fn name_fn(&self, kind: NameKind) -> Option<NameFnRef> {
+        match kind {
+            NameKind::Parameter => self.api.parameter_name,
+            NameKind::State => self.api.state_name,
+            NameKind::Input => self.api.input_name,
+            NameKind::Output => self.api.output_name,
+            _ => None,
+        }
+        .map(NameFnRef)
+    }
+
+    /// `getInitialInputs`; `u0` must hold nu values.
+    pub fn initial_inputs(&self, u0: &mut [f64]) -> c_int {
+        // SAFETY: u0 is sized by the model's input count (checked by the caller's setup).
+        unsafe { (self.api.initial_inputs)(self.handle, u0.as_mut_ptr()) }
+    }
+
+    /// `getInitialState`; `u` holds nu, `y` ny and `x0` nx values.
+    pub fn initial_state(&self, u: &[f64], y: &[f64], x0: &mut [f64]) -> c_int {
+        // SAFETY: the slices are sized from the model's counts by the caller.
+        unsafe { (self.api.initial_state)(self.handle, u.as_ptr(), y.as_ptr(), x0.as_mut_ptr()) }
+    }
+
+    /// `getStateType`; `is_algebraic` holds nx values.
+    pub fn state_type(&self, is_algebraic: &mut [c_int]) -> Result<c_int, CallError> {
+        let f = self
+            .api
+            .state_type
+            .ok_or(CallError::Unsupported("getStateType"))?;
+        // SAFETY: the slice is sized by the state count.
+        Ok(unsafe { f(self.handle, is_algebraic.as_mut_ptr()) })
+    }
+
+    /// `setParameter`; `p` holds np values.
+    pub fn set_parameter(&self, p: &[f64]) -> Result<c_int, CallError> {
+        let f = self
+            .api
+            .set_parameter
+            .ok_or(CallError::Unsupported("setParameter"))?;
+        // SAFETY: the slice is sized by the parameter count.
+        Ok(unsafe { f(self.handle, p.as_ptr()) })
+    }
+
+    /// `getDerivatives`; `x`, `deriv` hold nx values, `u` nu values.
+    pub fn derivatives(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        deriv: &mut [f64],
+        objective: &mut f64,
+    ) -> Result<c_int, CallError> {
+        let f = self
+            .api
+            .derivatives
+            .ok_or(CallError::Unsupported("getDerivatives"))?;
+        // SAFETY: the slices are sized from the model's counts by the caller.
+        Ok(unsafe {
+            f(
+                self.handle,
+                x.as_ptr(),
+                u.as_ptr(),
+                deriv.as_mut_ptr(),
+                objective,
+            )
+        })
+    }
+
+    /// Whether the model was handed to an optimizer or observer, which frees it
+    /// (specification 5.3, 5.4); the executive then never calls `freeModel` on it.
+    pub fn owned_by_plugin(&self) -> bool {
+        self.freed
+    }
+}
+
+impl Drop for Model {
+    fn drop(&mut self) {
+        if !self.freed {
+            // SAFETY: the handle came from this library's createModel and is freed once.
+            unsafe { (self.api.free)(self.handle) };
+        }
+    }
+}
+
+/// The names of all columns, read once at setup.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Names {
+    /// State names.
+    pub states: Vec<String>,
+    /// Output names.
+    pub outputs: Vec<String>,
+    /// Input names.
+    pub inputs: Vec<String>,
+    /// Model parameter names.
+    pub parameters: Vec<String>,
+    /// Optimizer parameter names.
+    pub optimizer_parameters: Vec<String>,
+    /// Observer parameter names.
+    pub observer_parameters: Vec<String>,
+}
+
+/// Generates the safe wrapper of an optimizer or an observer: the two interfaces have the
+/// same shape apart from the step functions.
+macro_rules! estimator {
+    ($(#[$meta:meta])* $name:ident, $api:ident, $param_kind:expr) => {
+        $(#[$meta])*
+        #[derive(Debug)]
+        pub struct $name {
+            api: Arc<$api>,
+            handle: Handle,
+            context: Handle,
+        }
+
+        impl $name {
+            /// Calls the create function with `model` (ownership of the model passes to the
+            /// plugin: `model` stays usable while this instance lives, and is never freed by
+            /// the executive), then initialises one context.
+            pub fn create(api: &Arc<$api>, model: &mut Model) -> Self {
+                model.freed = true;
+                // SAFETY: the model handle was created by createModel and is handed over.
+                let handle = unsafe { (api.create)(model.handle) };
+                // SAFETY: init*Context takes the handle its own library created.
+                let context = unsafe { (api.init_context)(handle) };
+                $name { api: api.clone(), handle, context }
+            }
+
+            /// The interface table.
+            pub fn api(&self) -> &Arc<$api> {
+                &self.api
+            }
+
+            /// The raw handle.
+            pub fn handle(&self) -> Handle {
+                self.handle
+            }
+
+            /// The current context.
+            pub fn context(&self) -> Handle {
+                self.context
+            }
+
+            /// The model counts the plugin reports.
+            pub fn model_counts(&self) -> ModelCounts {
+                ModelCounts {
+                    parameters: count(self.api.model_parameter_count, self.handle),
+                    states: count(self.api.model_state_count, self.handle),
+                    inputs: count(self.api.model_input_count, self.handle),
+                    outputs: count(self.api.model_output_count, self.handle),
+                }
+            }
+
+            /// The count of intrinsic parameters.
+            pub fn parameter_count(&self) -> usize {
+                count(self.api.parameter_count, self.handle)
+            }
+
+            /// The raw name function of `kind`, for the connection test.
+            pub fn name_fn(&self, kind: NameKind) -> Option<NameFnRef> {
+                match kind {
+                    NameKind::Parameter => self.api.model_parameter_name,
+                    NameKind::State => self.api.model_state_name,
+                    NameKind::Input => self.api.model_input_name,
+                    NameKind::Output => self.api.model_output_name,
+                    k if k == $param_kind => self.api.parameter_name,
+                    _ => None,
+                }
+                .map(NameFnRef)
+            }
+
+            /// One name with GEMS's default on failure.
+            pub fn name(&self, kind: NameKind, idx: usize) -> String {
+                read_name(self.name_fn(kind).map(|f| f.0), self.handle, kind, idx)
+            }
+
+            /// The model state types; `is_algebraic` holds nx values.
+            pub fn model_state_type(&self, is_algebraic: &mut [c_int]) -> Result<c_int, CallError> {
+                let f = self.api.model_state_type.ok_or(CallError::Unsupported(
+                    <$api>::SYMBOLS[11],
+                ))?;
+                // SAFETY: the slice is sized by the state count.
+                Ok(unsafe { f(self.handle, is_algebraic.as_mut_ptr()) })
+            }
+
+            /// Sets the model parameters with their flags (0 fixed, 1 free) in the current
+            /// context.
+            pub fn set_model_parameter(&self, p: &[f64], flags: &[c_int]) -> Result<c_int, CallError> {
+                let f = self.api.set_model_parameter.ok_or(CallError::Unsupported(
+                    <$api>::SYMBOLS[12],
+                ))?;
+                // SAFETY: both slices are sized by the model's parameter count.
+                Ok(unsafe { f(self.handle, self.context, p.as_ptr(), flags.as_ptr()) })
+            }
+
+            /// Sets the parameter uncertainty: `unc_type` per parameter (0 certain,
+            /// 1 bounded, 2 statistical), `lower`/`upper` bounds and an np×np row-major `cov`;
+            /// empty slices are passed as NULL, as the specification allows.
+            pub fn set_model_parameter_uncertainty(
+                &self,
+                unc_type: &[c_int],
+                lower: &[f64],
+                upper: &[f64],
+                cov: &[f64],
+            ) -> Result<c_int, CallError> {
+                let f = self.api.set_model_parameter_uncertainty.ok_or(
+                    CallError::Unsupported(<$api>::SYMBOLS[13]),
+                )?;
+                let ptr = |s: &[f64]| if s.is_empty() { std::ptr::null() } else { s.as_ptr() };
+                // SAFETY: slices are sized by the parameter count (cov np*np) or NULL.
+                Ok(unsafe { f(self.handle, unc_type.as_ptr(), ptr(lower), ptr(upper), ptr(cov)) })
+            }
+
+            /// Sets the intrinsic parameters in the current context.
+            pub fn set_parameter(&self, values: &[f64]) -> Result<c_int, CallError> {
+                let f = self.api.set_parameter.ok_or(CallError::Unsupported(
+                    <$api>::SYMBOLS[14],
+                ))?;
+                // SAFETY: the slice is sized by the intrinsic parameter count.
+                Ok(unsafe { f(self.handle, self.context, values.as_ptr()) })
+            }
+
+            /// Queries step details of the current context for `horizon` rows. `u`, `y`, `x`
+            /// are either empty (passed as NULL) or hold horizon*nu, horizon*ny, horizon*nx
+            /// values. Returns the code and the plugin's actual horizon.
+            ///
+            /// # Real-time
+            /// Calls the plugin's details function; no allocation, lock or I/O of its own.
+            pub fn step_details(
+                &self,
+                horizon: usize,
+                u: &mut [f64],
+                y: &mut [f64],
+                x: &mut [f64],
+            ) -> Result<(c_int, usize), CallError> {
+                let f = self.api.step_details.ok_or(CallError::Unsupported(
+                    <$api>::SYMBOLS[15],
+                ))?;
+                let ptr = |s: &mut [f64]| if s.is_empty() { std::ptr::null_mut() } else { s.as_mut_ptr() };
+                let mut actual: EmbSize = 0;
+                // SAFETY: non-empty slices hold `horizon` rows of the model's counts; `actual`
+                // is a valid EmbSize.
+                let rc = unsafe {
+                    f(self.handle, self.context, horizon as EmbSize, &mut actual, ptr(u), ptr(y), ptr(x))
+                };
+                Ok((rc, actual as usize))
+            }
+
+            /// Clones the current context (the specification's clone rule, 5.3 and 5.4).
+            pub fn clone_context(&self) -> Result<Context, CallError> {
+                let f = self.api.clone_context.ok_or(CallError::Unsupported(
+                    <$api>::SYMBOLS[10],
+                ))?;
+                // SAFETY: the current context belongs to this handle.
+                let handle = unsafe { f(self.handle, self.context) };
+                Ok(Context { handle, owner: self.handle })
+            }
+
+            /// Makes `context` current and returns the previous one. A context of another
+            /// instance is refused and handed back.
+            pub fn swap_context(&mut self, context: Context) -> Context {
+                if context.owner != self.handle {
+                    return context;
+                }
+                let old = std::mem::replace(&mut self.context, context.handle);
+                Context { handle: old, owner: self.handle }
+            }
+
+            /// Frees a context that is not current. A context of another instance is leaked
+            /// rather than passed to the wrong instance.
+            pub fn free_context(&self, context: Context) {
+                if context.owner == self.handle {
+                    // SAFETY: the context was made by this instance and is not current (the
+                    // current one is never wrapped in a Context), so it is freed once.
+                    unsafe { (self.api.free_context)(self.handle, context.handle) };
+                }
+            }
+        }
+
+        impl Drop for $name {
+            fn drop(&mut self) {
+                // SAFETY: the context and the handle come from this library and are freed once,
+                // context first. The plugin frees the model it was given.
+                unsafe {
+                    (self.api.free_context)(self.handle, self.context);
+                    (self.api.free)(self.handle);
+                }
+            }
+        }
+
+        // SAFETY: the specification ties a handle to no thread; the executive moves the whole
+        // plugin set to the RT thread and calls each handle from one thread at a time.
+        unsafe impl Send for $name {}
+    };
+}
+
+estimator!(
+    /// An optimizer instance with its current context.
+    Optimizer,
+    OptimizerApi,
+    NameKind::OptimizerParameter
+);
+estimator!(
+    /// An observer instance with its current context.
+    Observer,
+    ObserverApi,
+    NameKind::ObserverParameter
+);
+
+impl Optimizer {
+    /// `makeOptStep(xcur, uprev) -> ucur`.
+    ///
+    /// # Real-time
+    /// One indirect call into the plugin; no allocation, lock or I/O of its own.
+    #[inline]
+    pub fn step(&mut self, xcur: &[f64], uprev: &[f64], ucur: &mut [f64]) -> c_int {
+        // SAFETY: the slices are preallocated from the agreed counts (nx, nu, nu).
+        unsafe {
+            (self.api.step)(
+                self.handle,
+                self.context,
+                xcur.as_ptr(),
+                uprev.as_ptr(),
+                ucur.as_mut_ptr(),
+            )
+        }
+    }
+}
+
+impl Observer {
+    /// `makeObsStep(ucur, ycur, xprev) -> xcur`.
+    ///
+    /// # Real-time
+    /// One indirect call into the plugin; no allocation, lock or I/O of its own.
+    #[inline]
+    pub fn step(&mut self, ucur: &[f64], ycur: &[f64], xprev: &[f64], xcur: &mut [f64]) -> c_int {
+        // SAFETY: the slices are preallocated from the agreed counts (nu, ny, nx, nx).
+        unsafe {
+            (self.api.step)(
+                self.handle,
+                self.context,
+                ucur.as_ptr(),
+                ycur.as_ptr(),
+                xprev.as_ptr(),
+                xcur.as_mut_ptr(),
+            )
+        }
+    }
+}
+
+/// A simulation or application instance.
+#[derive(Debug)]
+pub struct Simulation {
+    api: Arc<SimulationApi>,
+    handle: Handle,
+}
+
+impl Simulation {
+    /// Calls `createSimApp` (no `initSimApp` yet).
+    pub fn create(api: &Arc<SimulationApi>) -> Self {
+        // SAFETY: createSimApp takes no arguments; NULL is a valid handle.
+        let handle = unsafe { (api.create)() };
+        Simulation {
+            api: api.clone(),
+            handle,
+        }
+    }
+
+    /// The interface table.
+    pub fn api(&self) -> &Arc<SimulationApi> {
+        &self.api
+    }
+
+    /// The raw handle.
+    pub fn handle(&self) -> Handle {
+        self.handle
+    }
+
+    /// `initSimApp`.
+    pub fn init(&mut self) {
+        // SAFETY: the handle came from this library's createSimApp.
+        unsafe { (self.api.init)(self.handle) }
+    }
+
+    /// `getSimStateCount`.
+    pub fn state_count(&self) -> usize {
+        count(self.api.state_count, self.handle)
+    }
+
+    /// `getSimParameterCount`.
+    pub fn parameter_count(&self) -> usize {
+        count(self.api.parameter_count, self.handle)
+    }
+
+    /// `makeSimStep(ucur) -> meascur, pcur`.
+    ///
+    /// # Real-time
+    /// One indirect call into the plugin; no allocation, lock or I/O of its own.
+    #[inline]
+    pub fn step(&mut self, ucur: &[f64], meas: &mut [f64], params: &mut [f64]) -> c_int {
+        // SAFETY: the slices are preallocated from the agreed counts (nu, ny, np).
+        unsafe {
+            (self.api.step)(
+                self.handle,
+                ucur.as_ptr(),
+                meas.as_mut_ptr(),
+                params.as_mut_ptr(),
+            )
+        }
+    }
+
+    /// `getTrueStates`; `Err` when the function is absent. A code of 1 means "not available".
+    ///
+    /// # Real-time
+    /// One indirect call into the plugin; no allocation, lock or I/O of its own.
+    #[inline]
+    pub fn true_states(&mut self, x: &mut [f64]) -> Result<c_int, CallError> {
+        let f = self
+            .api
+            .true_states
+            .ok_or(CallError::Unsupported("getTrueStates"))?;
+        // SAFETY: the slice holds getSimStateCount values.
+        Ok(unsafe { f(self.handle, x.as_mut_ptr()) })
+    }
+
+    /// `getTrueParameters`; `Err` when absent. A code of 1 means "not available".
+    ///
+    /// # Real-time
+    /// One indirect call into the plugin; no allocation, lock or I/O of its own.
+    #[inline]
+    pub fn true_parameters(&mut self, p: &mut [f64]) -> Result<c_int, CallError> {
+        let f = self
+            .api
+            .true_parameters
+            .ok_or(CallError::Unsupported("getTrueParameters"))?;
+        // SAFETY: the slice holds getSimParameterCount values.
+        Ok(unsafe { f(self.handle, p.as_mut_ptr()) })
+    }
+}
+
+impl Drop for Simulation {
+    fn drop(&mut self) {
+        // SAFETY: the handle came from this library's createSimApp and is freed once.
+        unsafe { (self.api.free)(self.handle) }
+    }
+}
+
+// SAFETY: see the Send impl of Optimizer: handles are used from one thread at a time.
+unsafe impl Send for Simulation {}
+// SAFETY: as above.
+unsafe impl Send for Model {}
+
+/// Calls a raw name function pointer, for the connection test.
+impl NameFnRef {
+    /// Calls the function with `maxlen` and a guard zone behind the buffer.
+    pub fn call(self, handle: Handle, idx: usize, maxlen: usize) -> RawName {
+        raw_name(self.0, handle, idx, maxlen)
+    }
+}

@@ -1,0 +1,503 @@
+//! The lock-free path from the RT thread to the logger thread.
+//!
+//! Two heapless single-producer single-consumer queues form a loop:
+//! - `filled` carries each cycle's [`CycleRecord`] (fixed size, `Copy`) together with the
+//!   slot that holds the cycle's variable-length data (x, y, u, p and the true values),
+//!   from the RT thread to the logger;
+//! - `free` hands the emptied slots back.
+//!
+//! Slots are boxed slices allocated once, at setup, from the model counts, so moving a slot
+//! through a queue moves ownership without copying and without `unsafe`. The RT thread never
+//! allocates: when no free slot is left it either drops the record and counts it (periodic
+//! mode) or waits for the logger (free-run mode, where nothing may be lost).
+//!
+//! Capacity: [`RING_CAPACITY`] = 4096 entries per queue (heapless holds N-1 = 4095). At 10 kHz
+//! this absorbs 0.4 s of logger stall (a slow disk, page-cache writeback) before anything is
+//! dropped; the records take 4095 × 128 bytes, the slots 4095 × their stride in doubles,
+//! capped by [`SLAB_BYTES_MAX`] (fewer slots for very large models).
+//!
+//! Both queues are wait-free per operation.
+
+use heapless::spsc::{Consumer, Producer, Queue};
+
+/// heapless's const capacity of each queue (holds `RING_CAPACITY - 1` entries).
+pub const RING_CAPACITY: usize = 4096;
+
+/// Upper bound for the memory of all slots together.
+pub const SLAB_BYTES_MAX: usize = 256 << 20;
+
+/// The four calls of the cycle that are timed, as indices into the record's arrays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum Call {
+    /// `makeObsStep`.
+    Obs = 0,
+    /// `makeOptStep`.
+    Opt = 1,
+    /// `makeSimStep`.
+    Sim = 2,
+}
+
+impl Call {
+    /// All calls, in index order.
+    pub const ALL: [Call; 3] = [Call::Obs, Call::Opt, Call::Sim];
+
+    /// The C function name.
+    pub fn function(self) -> &'static str {
+        match self {
+            Call::Obs => "makeObsStep",
+            Call::Opt => "makeOptStep",
+            Call::Sim => "makeSimStep",
+        }
+    }
+
+    /// The plugin role that implements the call.
+    pub fn role(self) -> &'static str {
+        match self {
+            Call::Obs => "observer",
+            Call::Opt => "optimizer",
+            Call::Sim => "simulation",
+        }
+    }
+
+    /// The inverse of `as u8`.
+    pub fn from_index(i: u8) -> Option<Call> {
+        match i {
+            0 => Some(Call::Obs),
+            1 => Some(Call::Opt),
+            2 => Some(Call::Sim),
+            _ => None,
+        }
+    }
+}
+
+/// Flags of a [`CycleRecord`].
+pub mod flags {
+    /// The cycle ended after its deadline `t_k + T`.
+    pub const MISSED: u8 = 1;
+    /// The slot's true-state section holds `getTrueStates` values.
+    pub const TRUE_STATES: u8 = 2;
+    /// The slot's true-parameter section holds `getTrueParameters` values.
+    pub const TRUE_PARAMETERS: u8 = 4;
+    /// The slot's step-details section holds `getOptStepDetails` values.
+    pub const OPT_DETAILS: u8 = 8;
+    /// A NaN or Inf was seen in this cycle and the run continued (nan policy "continue").
+    pub const NAN: u8 = 16;
+}
+
+/// The timing of one executed cycle. Every `*_ns` is CLOCK_MONOTONIC nanoseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct CycleRecord {
+    /// The step: 0, 1, 2, ... counting executed cycles.
+    pub step: u64,
+    /// The release time `t_k = t0 + k*T` (equal to `wake_ns` in free-run).
+    pub release_ns: u64,
+    /// When the thread woke up for this cycle.
+    pub wake_ns: u64,
+    /// When the cycle's last call returned.
+    pub end_ns: u64,
+    /// The start of each call, indexed by [`Call`].
+    pub call_start_ns: [u64; 3],
+    /// The duration of each call, indexed by [`Call`].
+    pub call_ns: [u64; 3],
+    /// The thread CPU time of each call (0 unless CPU timing is on).
+    pub call_cpu_ns: [u64; 3],
+    /// Periods skipped before this cycle (overrun policy "skip").
+    pub skipped_before: u32,
+    /// [`flags`] bits.
+    pub flags: u8,
+}
+
+impl CycleRecord {
+    /// `wake_ns - release_ns`.
+    pub fn wake_latency_ns(&self) -> u64 {
+        self.wake_ns.saturating_sub(self.release_ns)
+    }
+
+    /// `end_ns - wake_ns`: the cycle's execution time.
+    pub fn cycle_exec_ns(&self) -> u64 {
+        self.end_ns.saturating_sub(self.wake_ns)
+    }
+
+    /// The cycle's time outside the plugin calls: the executive's own overhead.
+    pub fn overhead_ns(&self) -> u64 {
+        self.cycle_exec_ns()
+            .saturating_sub(self.call_ns.iter().sum::<u64>())
+    }
+
+    /// Whether the deadline was missed.
+    pub fn missed(&self) -> bool {
+        self.flags & flags::MISSED != 0
+    }
+}
+
+/// Where each vector lives inside a slot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SlotLayout {
+    /// States.
+    pub nx: usize,
+    /// Outputs.
+    pub ny: usize,
+    /// Inputs.
+    pub nu: usize,
+    /// Model parameters (also the simulation's parameter count).
+    pub np: usize,
+    /// Rows of optimizer step details kept per cycle (0 = none).
+    pub details_horizon: usize,
+}
+
+impl SlotLayout {
+    /// Doubles per slot: x, y, u, p, true x, true p, then details (u, y, x rows).
+    pub fn stride(&self) -> usize {
+        2 * self.nx + self.ny + self.nu + 2 * self.np + self.details_len()
+    }
+
+    /// Doubles of the details section.
+    pub fn details_len(&self) -> usize {
+        self.details_horizon * (self.nu + self.ny + self.nx)
+    }
+
+    /// Splits a slot into its sections.
+    pub fn split<'a>(&self, slot: &'a [f64]) -> SlotView<'a> {
+        let (x, r) = slot.split_at(self.nx);
+        let (y, r) = r.split_at(self.ny);
+        let (u, r) = r.split_at(self.nu);
+        let (p, r) = r.split_at(self.np);
+        let (x_true, r) = r.split_at(self.nx);
+        let (p_true, r) = r.split_at(self.np);
+        let h = self.details_horizon;
+        let (du, r) = r.split_at(h * self.nu);
+        let (dy, dx) = r.split_at(h * self.ny);
+        SlotView {
+            x,
+            y,
+            u,
+            p,
+            x_true,
+            p_true,
+            details_u: du,
+            details_y: dy,
+            details_x: dx,
+        }
+    }
+
+    /// Splits a slot mutably into its sections.
+    ///
+    /// # Real-time
+    /// Slice arithmetic only.
+    pub fn split_mut<'a>(&self, slot: &'a mut [f64]) -> SlotViewMut<'a> {
+        let (x, r) = slot.split_at_mut(self.nx);
+        let (y, r) = r.split_at_mut(self.ny);
+        let (u, r) = r.split_at_mut(self.nu);
+        let (p, r) = r.split_at_mut(self.np);
+        let (x_true, r) = r.split_at_mut(self.nx);
+        let (p_true, r) = r.split_at_mut(self.np);
+        let h = self.details_horizon;
+        let (du, r) = r.split_at_mut(h * self.nu);
+        let (dy, dx) = r.split_at_mut(h * self.ny);
+        SlotViewMut {
+            x,
+            y,
+            u,
+            p,
+            x_true,
+            p_true,
+            details_u: du,
+            details_y: dy,
+            details_x: dx,
+        }
+    }
+}
+
+/// The sections of a slot.
+#[derive(Debug)]
+#[allow(missing_docs)]
+pub struct SlotView<'a> {
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub u: &'a [f64],
+    pub p: &'a [f64],
+    pub x_true: &'a [f64],
+    pub p_true: &'a [f64],
+    pub details_u: &'a [f64],
+    pub details_y: &'a [f64],
+    pub details_x: &'a [f64],
+}
+
+/// The sections of a slot, writable.
+#[derive(Debug)]
+#[allow(missing_docs)]
+pub struct SlotViewMut<'a> {
+    pub x: &'a mut [f64],
+    pub y: &'a mut [f64],
+    pub u: &'a mut [f64],
+    pub p: &'a mut [f64],
+    pub x_true: &'a mut [f64],
+    pub p_true: &'a mut [f64],
+    pub details_u: &'a mut [f64],
+    pub details_y: &'a mut [f64],
+    pub details_x: &'a mut [f64],
+}
+
+/// One filled entry: the timing record and the slot with the cycle's data.
+#[derive(Debug)]
+pub struct Entry {
+    /// The timing record.
+    pub record: CycleRecord,
+    /// The slot ([`SlotLayout`] gives its sections).
+    pub data: Box<[f64]>,
+}
+
+/// The two queues and their slots. Build it once at setup with [`Ring::new`], then
+/// [`Ring::split`] it into the RT end and the logger end.
+pub struct Ring {
+    filled: Queue<Entry, RING_CAPACITY>,
+    free: Queue<Box<[f64]>, RING_CAPACITY>,
+    layout: SlotLayout,
+    slots: usize,
+}
+
+impl std::fmt::Debug for Ring {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ring")
+            .field("layout", &self.layout)
+            .field("slots", &self.slots)
+            .finish()
+    }
+}
+
+impl Ring {
+    /// Allocates the queues on the heap and `slots` slots (at most `RING_CAPACITY - 1`, fewer
+    /// when the slots would exceed [`SLAB_BYTES_MAX`]; at least 2).
+    pub fn new(layout: SlotLayout, slots: usize) -> Box<Ring> {
+        let stride_bytes = (layout.stride() * 8).max(1);
+        let slots = slots
+            .min(RING_CAPACITY - 1)
+            .min(SLAB_BYTES_MAX / stride_bytes)
+            .max(2);
+        let mut ring = Box::new(Ring {
+            filled: Queue::new(),
+            free: Queue::new(),
+            layout,
+            slots,
+        });
+        for _ in 0..slots {
+            let slot = vec![0.0; layout.stride()].into_boxed_slice();
+            if ring.free.enqueue(slot).is_err() {
+                unreachable!("free queue holds RING_CAPACITY - 1 slots");
+            }
+        }
+        ring
+    }
+
+    /// The slot layout.
+    pub fn layout(&self) -> SlotLayout {
+        self.layout
+    }
+
+    /// The number of slots.
+    pub fn slots(&self) -> usize {
+        self.slots
+    }
+
+    /// Splits into the RT end and the logger end.
+    pub fn split(&mut self) -> (RtEnd<'_>, LogEnd<'_>) {
+        let (fp, fc) = self.filled.split();
+        let (rp, rc) = self.free.split();
+        (
+            RtEnd {
+                filled: fp,
+                free: rc,
+                layout: self.layout,
+            },
+            LogEnd {
+                filled: fc,
+                free: rp,
+                layout: self.layout,
+                slots: self.slots,
+            },
+        )
+    }
+}
+
+/// The RT thread's end of the ring.
+pub struct RtEnd<'a> {
+    filled: Producer<'a, Entry>,
+    free: Consumer<'a, Box<[f64]>>,
+    layout: SlotLayout,
+}
+
+impl std::fmt::Debug for RtEnd<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RtEnd")
+            .field("layout", &self.layout)
+            .finish()
+    }
+}
+
+impl RtEnd<'_> {
+    /// Takes a free slot, if the logger has returned one.
+    ///
+    /// # Real-time
+    /// One wait-free dequeue; no allocation, lock or system call.
+    #[inline]
+    pub fn take_slot(&mut self) -> Option<Box<[f64]>> {
+        self.free.dequeue()
+    }
+
+    /// Sends a filled slot. Cannot fail: there are fewer slots than queue places.
+    ///
+    /// # Real-time
+    /// One wait-free enqueue; no allocation, lock or system call.
+    #[inline]
+    pub fn send(&mut self, record: CycleRecord, data: Box<[f64]>) {
+        if let Err(entry) = self.filled.enqueue(Entry { record, data }) {
+            // Excluded by Ring::new (fewer slots than queue places). Never free on the RT
+            // thread: leak the slot instead.
+            debug_assert!(false, "filled queue overflow");
+            std::mem::forget(entry);
+        }
+    }
+
+    /// The slot layout.
+    pub fn layout(&self) -> SlotLayout {
+        self.layout
+    }
+}
+
+/// The logger thread's end of the ring.
+pub struct LogEnd<'a> {
+    filled: Consumer<'a, Entry>,
+    free: Producer<'a, Box<[f64]>>,
+    layout: SlotLayout,
+    slots: usize,
+}
+
+impl std::fmt::Debug for LogEnd<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LogEnd")
+            .field("layout", &self.layout)
+            .finish()
+    }
+}
+
+impl LogEnd<'_> {
+    /// Takes the next filled entry.
+    pub fn receive(&mut self) -> Option<Entry> {
+        self.filled.dequeue()
+    }
+
+    /// Returns an emptied slot to the RT thread.
+    pub fn recycle(&mut self, data: Box<[f64]>) {
+        if self.free.enqueue(data).is_err() {
+            unreachable!("free queue has room for every slot");
+        }
+    }
+
+    /// Entries waiting for the logger.
+    pub fn pending(&self) -> usize {
+        self.filled.len()
+    }
+
+    /// The number of slots.
+    pub fn slots(&self) -> usize {
+        self.slots
+    }
+
+    /// The slot layout.
+    pub fn layout(&self) -> SlotLayout {
+        self.layout
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn layout() -> SlotLayout {
+        SlotLayout {
+            nx: 2,
+            ny: 2,
+            nu: 1,
+            np: 1,
+            details_horizon: 0,
+        }
+    }
+
+    #[test]
+    fn sections_cover_the_slot() {
+        let l = SlotLayout {
+            details_horizon: 3,
+            ..layout()
+        };
+        let slot = vec![0.0; l.stride()];
+        let v = l.split(&slot);
+        let total = v.x.len()
+            + v.y.len()
+            + v.u.len()
+            + v.p.len()
+            + v.x_true.len()
+            + v.p_true.len()
+            + v.details_u.len()
+            + v.details_y.len()
+            + v.details_x.len();
+        assert_eq!(total, l.stride());
+        assert_eq!(v.details_u.len(), 3);
+        assert_eq!(v.details_x.len(), 6);
+    }
+
+    #[test]
+    fn slots_are_capped() {
+        let huge = SlotLayout {
+            nx: 1 << 22,
+            ..layout()
+        };
+        let ring = Ring::new(huge, 4095);
+        assert!(ring.slots() * huge.stride() * 8 <= SLAB_BYTES_MAX.max(2 * huge.stride() * 8));
+    }
+
+    proptest! {
+        /// Random fill and drain patterns: every record that got a slot arrives once, in order,
+        /// with its data; records without a slot are the only ones missing.
+        #[test]
+        fn round_trip_under_random_fill_and_drain(ops in proptest::collection::vec((0usize..50, 0usize..50), 1..60), slots in 2usize..64) {
+            let mut ring = Ring::new(layout(), slots);
+            let (mut rt, mut log) = ring.split();
+            let mut next = 0u64;
+            let mut sent = Vec::new();
+            let mut got = Vec::new();
+            for (pushes, pops) in ops {
+                for _ in 0..pushes {
+                    if let Some(mut slot) = rt.take_slot() {
+                        slot[0] = next as f64;
+                        rt.send(CycleRecord { step: next, ..Default::default() }, slot);
+                        sent.push(next);
+                    }
+                    next += 1;
+                }
+                for _ in 0..pops {
+                    if let Some(e) = log.receive() {
+                        prop_assert_eq!(e.data[0], e.record.step as f64);
+                        got.push(e.record.step);
+                        log.recycle(e.data);
+                    }
+                }
+            }
+            while let Some(e) = log.receive() {
+                got.push(e.record.step);
+                log.recycle(e.data);
+            }
+            prop_assert_eq!(&got, &sent);
+            // All slots are back.
+            let mut n = 0;
+            while rt.take_slot().is_some() { n += 1; }
+            prop_assert_eq!(n, ring_slots(slots));
+        }
+    }
+
+    fn ring_slots(requested: usize) -> usize {
+        requested.clamp(2, RING_CAPACITY - 1)
+    }
+}

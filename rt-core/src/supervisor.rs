@@ -1,0 +1,505 @@
+//! Setup (specification chapter 6): load the libraries, create the instances, check that the
+//! counts agree, read the names, allocate every buffer once from the counts, and compute the
+//! initial inputs and state. The cycle itself is in [`crate::cycle`].
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crate::plugin::{
+    LoadError, Model, ModelApi, ModelCounts, NameKind, Names, Observer, ObserverApi, Optimizer,
+    OptimizerApi, Role, Simulation, SimulationApi,
+};
+
+/// Counts above this are refused as absurd (a plugin returning garbage or -1 as unsigned).
+pub const MAX_COUNT: usize = 1_000_000;
+
+/// The library paths of a run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PluginPaths {
+    /// The optimizer's model.
+    pub optimizer_model: PathBuf,
+    /// The observer's model (the same path as `optimizer_model` in single-model mode).
+    pub observer_model: PathBuf,
+    /// The optimizer.
+    pub optimizer: PathBuf,
+    /// The observer.
+    pub observer: PathBuf,
+    /// The simulation or application.
+    pub simulation: PathBuf,
+}
+
+impl PluginPaths {
+    /// Single-model mode: one model library for both.
+    pub fn single(model: &Path, optimizer: &Path, observer: &Path, simulation: &Path) -> Self {
+        PluginPaths {
+            optimizer_model: model.into(),
+            observer_model: model.into(),
+            optimizer: optimizer.into(),
+            observer: observer.into(),
+            simulation: simulation.into(),
+        }
+    }
+
+    /// Whether both models come from one library.
+    pub fn single_model(&self) -> bool {
+        self.optimizer_model == self.observer_model
+    }
+}
+
+/// The loaded libraries, each resolved into its function table.
+#[derive(Debug, Clone)]
+pub struct Libraries {
+    /// The paths as given.
+    pub paths: PluginPaths,
+    /// The optimizer's model library.
+    pub optimizer_model: Arc<ModelApi>,
+    /// The observer's model library (the same `Arc` in single-model mode).
+    pub observer_model: Arc<ModelApi>,
+    /// The optimizer library.
+    pub optimizer: Arc<OptimizerApi>,
+    /// The observer library.
+    pub observer: Arc<ObserverApi>,
+    /// The simulation library.
+    pub simulation: Arc<SimulationApi>,
+}
+
+impl Libraries {
+    /// Loads all libraries (running their constructors) and resolves their symbols. The same
+    /// model path for both models loads one library, from which two instances are created.
+    pub fn load(paths: &PluginPaths) -> Result<Self, LoadError> {
+        let (optimizer_model, observer_model) = if paths.single_model() {
+            let m = ModelApi::load(Role::Model, &paths.optimizer_model)?;
+            (m.clone(), m)
+        } else {
+            (
+                ModelApi::load(Role::OptimizerModel, &paths.optimizer_model)?,
+                ModelApi::load(Role::ObserverModel, &paths.observer_model)?,
+            )
+        };
+        Ok(Libraries {
+            paths: paths.clone(),
+            optimizer_model,
+            observer_model,
+            optimizer: OptimizerApi::load(Role::Optimizer, &paths.optimizer)?,
+            observer: ObserverApi::load(Role::Observer, &paths.observer)?,
+            simulation: SimulationApi::load(Role::Simulation, &paths.simulation)?,
+        })
+    }
+
+    /// The missing optional functions of each library, by role.
+    pub fn missing(&self) -> Vec<(Role, &[&'static str])> {
+        let mut v = Vec::new();
+        if self.paths.single_model() {
+            v.push((Role::Model, self.optimizer_model.missing()));
+        } else {
+            v.push((Role::OptimizerModel, self.optimizer_model.missing()));
+            v.push((Role::ObserverModel, self.observer_model.missing()));
+        }
+        v.push((Role::Optimizer, self.optimizer.missing()));
+        v.push((Role::Observer, self.observer.missing()));
+        v.push((Role::Simulation, self.simulation.missing()));
+        v
+    }
+}
+
+/// Why setup failed before the first step.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SetupError {
+    /// Two plugins disagree on a count.
+    CountMismatch {
+        /// `states`, `inputs`, `outputs` or `parameters`.
+        what: &'static str,
+        /// The first plugin: role, path, its number.
+        a: (Role, PathBuf, usize),
+        /// The second plugin: role, path, its number.
+        b: (Role, PathBuf, usize),
+    },
+    /// A count above [`MAX_COUNT`].
+    AbsurdCount {
+        /// The plugin.
+        role: Role,
+        /// Its path.
+        path: PathBuf,
+        /// The C function that returned it.
+        function: &'static str,
+        /// The number.
+        count: usize,
+    },
+    /// A setup function returned non-zero.
+    Call {
+        /// The plugin.
+        role: Role,
+        /// The C function.
+        function: &'static str,
+        /// The return code.
+        code: i32,
+    },
+    /// The run needs a model with at least one input: the optimizer has nothing to compute
+    /// otherwise.
+    NoInputs {
+        /// The model's path.
+        path: PathBuf,
+    },
+}
+
+impl fmt::Display for SetupError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SetupError::CountMismatch { what, a, b } => write!(
+                f,
+                "{what} count mismatch: {} {} reports {}, {} {} reports {}",
+                a.0,
+                a.1.display(),
+                a.2,
+                b.0,
+                b.1.display(),
+                b.2
+            ),
+            SetupError::AbsurdCount {
+                role,
+                path,
+                function,
+                count,
+            } => write!(
+                f,
+                "{role} {}: {function} returned {count}, more than the limit of {MAX_COUNT}",
+                path.display()
+            ),
+            SetupError::Call {
+                role,
+                function,
+                code,
+            } => write!(f, "setup: {role} {function} returned {code}"),
+            SetupError::NoInputs { path } => write!(
+                f,
+                "model {}: getInputCount returned 0; a run needs at least one input",
+                path.display()
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SetupError {}
+
+/// How the initial state is computed before the first cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InitialMeasurement {
+    /// The plant's first sample: `y0, p0 = makeSimStep(u0)`, then `getInitialState(u0, y0)`.
+    SimStep,
+    /// GEMS's setup: no simulation step, `getInitialState(u0, zeros)`.
+    Zeros,
+}
+
+/// The working vectors of the cycle, allocated once from the counts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Buffers {
+    /// The current state estimate.
+    pub x: Vec<f64>,
+    /// The previous state estimate.
+    pub x_prev: Vec<f64>,
+    /// The current controls.
+    pub u: Vec<f64>,
+    /// The previous controls.
+    pub u_prev: Vec<f64>,
+    /// The latest measurement.
+    pub y: Vec<f64>,
+    /// The latest parameters from the plant.
+    pub p: Vec<f64>,
+    /// The simulation's true states.
+    pub x_true: Vec<f64>,
+    /// The simulation's true parameters.
+    pub p_true: Vec<f64>,
+}
+
+impl Buffers {
+    fn new(c: ModelCounts) -> Self {
+        Buffers {
+            x: vec![0.0; c.states],
+            x_prev: vec![0.0; c.states],
+            u: vec![0.0; c.inputs],
+            u_prev: vec![0.0; c.inputs],
+            y: vec![0.0; c.outputs],
+            p: vec![0.0; c.parameters],
+            x_true: vec![0.0; c.states],
+            p_true: vec![0.0; c.parameters],
+        }
+    }
+}
+
+/// Every plugin instance of a run, its counts and names, and the cycle's buffers.
+///
+/// Dropping it frees in order: optimizer (context first; it frees its model), observer, then
+/// the simulation.
+#[derive(Debug)]
+pub struct Supervisor {
+    /// The optimizer (declared first: dropped first).
+    pub optimizer: Optimizer,
+    /// The observer.
+    pub observer: Observer,
+    /// The simulation or application.
+    pub simulation: Simulation,
+    /// The optimizer's model; owned by the optimizer, never freed here.
+    pub optimizer_model: Model,
+    /// The observer's model; owned by the observer, never freed here.
+    pub observer_model: Model,
+    /// The agreed counts.
+    pub counts: ModelCounts,
+    /// Intrinsic optimizer parameter count.
+    pub optimizer_parameters: usize,
+    /// Intrinsic observer parameter count.
+    pub observer_parameters: usize,
+    /// Column names (plugin names, or GEMS's defaults).
+    pub names: Names,
+    /// The cycle's vectors.
+    pub buffers: Buffers,
+    /// The libraries, kept alive as long as the instances.
+    pub libraries: Libraries,
+}
+
+fn check_absurd(
+    role: Role,
+    path: &Path,
+    function: &'static str,
+    n: usize,
+) -> Result<(), SetupError> {
+    if n > MAX_COUNT {
+        Err(SetupError::AbsurdCount {
+            role,
+            path: path.into(),
+            function,
+            count: n,
+        })
+    } else {
+        Ok(())
+    }
+}
+
+fn check_counts(
+    a: (Role, &Path, ModelCounts),
+    b: (Role, &Path, ModelCounts),
+) -> Result<(), SetupError> {
+    let pairs = [
+        ("states", a.2.states, b.2.states),
+        ("inputs", a.2.inputs, b.2.inputs),
+        ("outputs", a.2.outputs, b.2.outputs),
+        ("parameters", a.2.parameters, b.2.parameters),
+    ];
+    for (what, na, nb) in pairs {
+        if na != nb {
+            return Err(SetupError::CountMismatch {
+                what,
+                a: (a.0, a.1.into(), na),
+                b: (b.0, b.1.into(), nb),
+            });
+        }
+    }
+    Ok(())
+}
+
+fn check_model_absurd(
+    role: Role,
+    path: &Path,
+    c: ModelCounts,
+    fns: [&'static str; 4],
+) -> Result<(), SetupError> {
+    check_absurd(role, path, fns[0], c.parameters)?;
+    check_absurd(role, path, fns[1], c.states)?;
+    check_absurd(role, path, fns[2], c.inputs)?;
+    check_absurd(role, path, fns[3], c.outputs)
+}
+
+impl Supervisor {
+    /// Creates every instance from `libraries`, checks the counts, reads names and allocates
+    /// the buffers. Nothing is stepped yet; call [`Supervisor::initialize`] after setting
+    /// parameters.
+    pub fn new(libraries: Libraries) -> Result<Self, SetupError> {
+        let p = libraries.paths.clone();
+        let model_role = |opt: bool| match (p.single_model(), opt) {
+            (true, _) => Role::Model,
+            (false, true) => Role::OptimizerModel,
+            (false, false) => Role::ObserverModel,
+        };
+        const MODEL_FNS: [&str; 4] = [
+            "getParameterCount",
+            "getStateCount",
+            "getInputCount",
+            "getOutputCount",
+        ];
+        let mut optimizer_model = Model::create(&libraries.optimizer_model);
+        let om_counts = optimizer_model.counts();
+        check_model_absurd(model_role(true), &p.optimizer_model, om_counts, MODEL_FNS)?;
+        let mut observer_model = Model::create(&libraries.observer_model);
+        let bm_counts = observer_model.counts();
+        check_model_absurd(model_role(false), &p.observer_model, bm_counts, MODEL_FNS)?;
+
+        let names = Names {
+            states: (0..om_counts.states)
+                .map(|i| optimizer_model.name(NameKind::State, i))
+                .collect(),
+            outputs: (0..om_counts.outputs)
+                .map(|i| optimizer_model.name(NameKind::Output, i))
+                .collect(),
+            inputs: (0..om_counts.inputs)
+                .map(|i| optimizer_model.name(NameKind::Input, i))
+                .collect(),
+            parameters: (0..om_counts.parameters)
+                .map(|i| optimizer_model.name(NameKind::Parameter, i))
+                .collect(),
+            optimizer_parameters: Vec::new(),
+            observer_parameters: Vec::new(),
+        };
+
+        let optimizer = Optimizer::create(&libraries.optimizer, &mut optimizer_model);
+        let observer = Observer::create(&libraries.observer, &mut observer_model);
+        let mut simulation = Simulation::create(&libraries.simulation);
+        simulation.init();
+
+        let oc = optimizer.model_counts();
+        check_model_absurd(
+            Role::Optimizer,
+            &p.optimizer,
+            oc,
+            [
+                "getOptModelParameterCount",
+                "getOptModelStateCount",
+                "getOptModelInputCount",
+                "getOptModelOutputCount",
+            ],
+        )?;
+        let bc = observer.model_counts();
+        check_model_absurd(
+            Role::Observer,
+            &p.observer,
+            bc,
+            [
+                "getObsModelParameterCount",
+                "getObsModelStateCount",
+                "getObsModelInputCount",
+                "getObsModelOutputCount",
+            ],
+        )?;
+        check_counts(
+            (model_role(true), &p.optimizer_model, om_counts),
+            (model_role(false), &p.observer_model, bm_counts),
+        )?;
+        check_counts(
+            (model_role(true), &p.optimizer_model, om_counts),
+            (Role::Optimizer, &p.optimizer, oc),
+        )?;
+        check_counts(
+            (Role::Optimizer, &p.optimizer, oc),
+            (Role::Observer, &p.observer, bc),
+        )?;
+        let ns = simulation.state_count();
+        let np = simulation.parameter_count();
+        check_absurd(Role::Simulation, &p.simulation, "getSimStateCount", ns)?;
+        check_absurd(Role::Simulation, &p.simulation, "getSimParameterCount", np)?;
+        if ns != oc.states {
+            return Err(SetupError::CountMismatch {
+                what: "states",
+                a: (Role::Optimizer, p.optimizer.clone(), oc.states),
+                b: (Role::Simulation, p.simulation.clone(), ns),
+            });
+        }
+        if np != oc.parameters {
+            return Err(SetupError::CountMismatch {
+                what: "parameters",
+                a: (Role::Optimizer, p.optimizer.clone(), oc.parameters),
+                b: (Role::Simulation, p.simulation.clone(), np),
+            });
+        }
+        if oc.inputs == 0 {
+            return Err(SetupError::NoInputs {
+                path: p.optimizer_model.clone(),
+            });
+        }
+        let optimizer_parameters = optimizer.parameter_count();
+        check_absurd(
+            Role::Optimizer,
+            &p.optimizer,
+            "getOptParameterCount",
+            optimizer_parameters,
+        )?;
+        let observer_parameters = observer.parameter_count();
+        check_absurd(
+            Role::Observer,
+            &p.observer,
+            "getObsParameterCount",
+            observer_parameters,
+        )?;
+        let mut names = names;
+        names.optimizer_parameters = (0..optimizer_parameters)
+            .map(|i| optimizer.name(NameKind::OptimizerParameter, i))
+            .collect();
+        names.observer_parameters = (0..observer_parameters)
+            .map(|i| observer.name(NameKind::ObserverParameter, i))
+            .collect();
+
+        Ok(Supervisor {
+            optimizer,
+            observer,
+            simulation,
+            optimizer_model,
+            observer_model,
+            counts: oc,
+            optimizer_parameters,
+            observer_parameters,
+            names,
+            buffers: Buffers::new(oc),
+            libraries,
+        })
+    }
+
+    /// Computes the initial inputs and state: `u0 = getInitialInputs`, then either the
+    /// plant's first sample `y0, p0 = makeSimStep(u0)` or GEMS's zero measurement, then
+    /// `x0 = getInitialState(u0, y0)`. Leaves `u = u_prev = u0`, `x = x_prev = x0`.
+    pub fn initialize(&mut self, how: InitialMeasurement) -> Result<(), SetupError> {
+        let b = &mut self.buffers;
+        let rc = self.optimizer_model.initial_inputs(&mut b.u);
+        if rc != 0 {
+            return Err(SetupError::Call {
+                role: Role::Model,
+                function: "getInitialInputs",
+                code: rc,
+            });
+        }
+        b.u_prev.copy_from_slice(&b.u);
+        match how {
+            InitialMeasurement::SimStep => {
+                let rc = self.simulation.step(&b.u, &mut b.y, &mut b.p);
+                if rc != 0 {
+                    return Err(SetupError::Call {
+                        role: Role::Simulation,
+                        function: "makeSimStep",
+                        code: rc,
+                    });
+                }
+            }
+            InitialMeasurement::Zeros => b.y.fill(0.0),
+        }
+        let rc = self.optimizer_model.initial_state(&b.u, &b.y, &mut b.x);
+        if rc != 0 {
+            return Err(SetupError::Call {
+                role: Role::Model,
+                function: "getInitialState",
+                code: rc,
+            });
+        }
+        b.x_prev.copy_from_slice(&b.x);
+        Ok(())
+    }
+
+    /// Applies `u` (or, when `None`, the last valid controls) to the plant through one final
+    /// `makeSimStep`, for a safe stop after an abnormal end. Returns the code and the input.
+    pub fn apply_safe_input(&mut self, u: Option<&[f64]>) -> (i32, Vec<f64>) {
+        let b = &mut self.buffers;
+        let input: Vec<f64> = match u {
+            Some(u) => u.to_vec(),
+            None if b.u.iter().all(|v| v.is_finite()) => b.u.clone(),
+            None => b.u_prev.clone(),
+        };
+        let rc = self.simulation.step(&input, &mut b.y, &mut b.p);
+        (rc, input)
+    }
+}

@@ -1,0 +1,326 @@
+//! Runs a prepared [`Supervisor`]: memory locking, the RT thread (pinned, SCHED_FIFO, async
+//! signals blocked, stack prefaulted), the logger thread on another CPU, and the main thread
+//! waiting for SIGINT/SIGTERM to stop the run at a cycle boundary.
+
+use std::fs::File;
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use nix::sys::signal::Signal;
+use rt_core::cycle::{self, CycleScratch, LoopConfig, RunSummary, Status};
+use rt_core::os::{self, Policy};
+use rt_core::ring::{Ring, SlotLayout, RING_CAPACITY};
+use rt_core::supervisor::Supervisor;
+
+use crate::logger::{self, Logger};
+
+/// The real-time settings of a run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RtSettings {
+    /// Scheduling policy of the RT thread.
+    pub policy: Policy,
+    /// Its priority (1-99 for fifo and rr).
+    pub priority: i32,
+    /// The CPU to pin it to; `None` leaves it unpinned.
+    pub cpu: Option<usize>,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)` before the cycle starts.
+    pub lock_memory: bool,
+    /// Make a failure to get the policy or the memory lock an error instead of a warning.
+    pub require_rt: bool,
+    /// Hold `/dev/cpu_dma_latency` at 0 during the run.
+    pub hold_dma_latency: bool,
+}
+
+impl RtSettings {
+    /// No RT at all: GEMS's free-running mode.
+    pub fn none() -> Self {
+        RtSettings {
+            policy: Policy::Other,
+            priority: 0,
+            cpu: None,
+            lock_memory: false,
+            require_rt: false,
+            hold_dma_latency: false,
+        }
+    }
+}
+
+/// What the run actually got, for the report.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RtReport {
+    /// The policy the RT thread ran under (`fifo`, `rr`, `other`).
+    pub policy: String,
+    /// Its priority.
+    pub priority: i32,
+    /// The CPU it was pinned to.
+    pub cpu: Option<usize>,
+    /// Whether `mlockall` succeeded.
+    pub memory_locked: bool,
+    /// Whether the requested RT policy is in effect.
+    pub active: bool,
+    /// Whether `/dev/cpu_dma_latency` was held at 0.
+    pub dma_latency_held: bool,
+    /// The CPU of the logger thread.
+    pub logger_cpu: Option<usize>,
+    /// Warnings, each printed once.
+    pub warnings: Vec<String>,
+    /// The RT thread's kernel thread id.
+    pub rt_tid: i64,
+    /// Voluntary context switches of the RT thread during the run.
+    pub voluntary_switches: Option<u64>,
+    /// Involuntary context switches of the RT thread during the run.
+    pub involuntary_switches: Option<u64>,
+}
+
+/// Why the run could not start.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EngineError(pub String);
+
+impl std::fmt::Display for EngineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// The result of a run.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The loop's totals.
+    pub summary: RunSummary,
+    /// What RT settings were in effect.
+    pub rt: RtReport,
+    /// The signal that stopped the run, if any.
+    pub signal: Option<Signal>,
+}
+
+/// The signals that stop a run at a cycle boundary.
+pub const STOP_SIGNALS: [Signal; 2] = [Signal::SIGINT, Signal::SIGTERM];
+
+/// Runs the loop on an RT thread and the logger on another, until a stop condition.
+pub fn execute(
+    sup: &mut Supervisor,
+    cfg: &LoopConfig,
+    rt: &RtSettings,
+    logger: &mut Logger,
+    status: &Status,
+    live: bool,
+) -> Result<Outcome, EngineError> {
+    let mut report = RtReport {
+        policy: Policy::Other.name().into(),
+        priority: 0,
+        ..RtReport::default()
+    };
+    // Asynchronous signals go to the main thread only: block them before spawning, so that
+    // both threads inherit the mask, and wait for them below.
+    os::block_signals(&os::ASYNC_SIGNALS)
+        .map_err(|e| EngineError(format!("cannot block signals: {e}")))?;
+
+    let c = sup.counts;
+    let layout = SlotLayout {
+        nx: c.states,
+        ny: c.outputs,
+        nu: c.inputs,
+        np: c.parameters,
+        details_horizon: cfg.details_horizon,
+    };
+    let mut ring = Ring::new(layout, RING_CAPACITY - 1);
+    let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
+
+    if rt.lock_memory {
+        os::raise_memlock_limit();
+        match os::lock_memory() {
+            Ok(()) => report.memory_locked = true,
+            Err(e) => warn_or_fail(
+                rt,
+                &mut report,
+                format!("mlockall failed ({e}); running with unlocked memory"),
+            )?,
+        }
+    }
+    let _dma = if rt.hold_dma_latency {
+        match hold_dma_latency() {
+            Ok(f) => {
+                report.dma_latency_held = true;
+                Some(f)
+            }
+            Err(e) => {
+                report
+                    .warnings
+                    .push(format!("cannot hold /dev/cpu_dma_latency at 0: {e}"));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    if let Some(cpu) = rt.cpu {
+        if !os::allowed_cpus().contains(&cpu) {
+            warn_or_fail(
+                rt,
+                &mut report,
+                format!("CPU {cpu} is outside this process's affinity mask"),
+            )?;
+        }
+    }
+    if rt.policy != Policy::Other {
+        if let Some(w) = throttling_warning() {
+            report.warnings.push(w);
+        }
+    }
+    let logger_cpu = rt
+        .cpu
+        .and_then(|rtc| os::allowed_cpus().into_iter().find(|&c| c != rtc));
+    report.logger_cpu = logger_cpu;
+
+    let rt_done = AtomicBool::new(false);
+    let (mut rt_end, mut log_end) = ring.split();
+    let mut signal = None;
+
+    let rt_result = std::thread::scope(|s| {
+        let logger_thread = std::thread::Builder::new()
+            .name("logger".into())
+            .spawn_scoped(s, || {
+                if let Some(cpu) = logger_cpu {
+                    let _ = os::pin_current_thread(cpu);
+                }
+                logger::drain(logger, &mut log_end, status, &rt_done, live);
+            })
+            .expect("spawn logger thread");
+        let rt_thread = std::thread::Builder::new()
+            .name("rt-cycle".into())
+            .stack_size(16 << 20)
+            .spawn_scoped(s, || {
+                let prep = prepare_rt_thread(rt);
+                let result = match prep {
+                    Ok(mut rep) => {
+                        let start = thread_switches();
+                        let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
+                        let end = thread_switches();
+                        if let (Some(a), Some(b)) = (start, end) {
+                            rep.voluntary_switches = Some(b.0.saturating_sub(a.0));
+                            rep.involuntary_switches = Some(b.1.saturating_sub(a.1));
+                        }
+                        Ok((summary, rep))
+                    }
+                    Err(e) => Err(e),
+                };
+                rt_done.store(true, Ordering::Release);
+                result
+            })
+            .expect("spawn RT thread");
+        while !rt_thread.is_finished() {
+            if let Some(sig) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
+                signal.get_or_insert(sig);
+                status.stop.store(true, Ordering::Relaxed);
+            }
+        }
+        let r = rt_thread.join().expect("RT thread panicked");
+        logger_thread.join().expect("logger thread panicked");
+        r
+    });
+    let (summary, rt_rep) = rt_result?;
+    report.policy = rt_rep.policy;
+    report.priority = rt_rep.priority;
+    report.cpu = rt_rep.cpu;
+    report.active = rt_rep.active;
+    report.warnings.extend(rt_rep.warnings);
+    report.rt_tid = status.rt_tid.load(Ordering::Relaxed);
+    report.voluntary_switches = rt_rep.voluntary_switches;
+    report.involuntary_switches = rt_rep.involuntary_switches;
+    Ok(Outcome {
+        summary,
+        rt: report,
+        signal,
+    })
+}
+
+fn warn_or_fail(rt: &RtSettings, report: &mut RtReport, msg: String) -> Result<(), EngineError> {
+    if rt.require_rt {
+        Err(EngineError(format!("{msg} (--require-rt)")))
+    } else {
+        report.warnings.push(msg);
+        Ok(())
+    }
+}
+
+/// Pins, sets the policy and prefaults the stack on the RT thread itself.
+fn prepare_rt_thread(rt: &RtSettings) -> Result<RtReport, EngineError> {
+    let mut rep = RtReport {
+        policy: Policy::Other.name().into(),
+        ..RtReport::default()
+    };
+    if let Some(cpu) = rt.cpu {
+        match os::pin_current_thread(cpu) {
+            Ok(()) => rep.cpu = Some(cpu),
+            Err(e) => warn_or_fail(
+                rt,
+                &mut rep,
+                format!("cannot pin the RT thread to CPU {cpu}: {e}"),
+            )?,
+        }
+    }
+    if rt.policy != Policy::Other {
+        match os::set_current_thread_policy(rt.policy, rt.priority) {
+            Ok(()) => {
+                rep.policy = rt.policy.name().into();
+                rep.priority = rt.priority;
+                rep.active = true;
+            }
+            Err(e) => warn_or_fail(
+                rt,
+                &mut rep,
+                format!(
+                    "cannot set SCHED_{} priority {} ({e}); running under SCHED_OTHER",
+                    rt.policy.name().to_uppercase(),
+                    rt.priority
+                ),
+            )?,
+        }
+    } else {
+        rep.active = true;
+    }
+    os::prefault_stack(512 << 10);
+    Ok(rep)
+}
+
+/// Opens `/dev/cpu_dma_latency` and writes 0, as cyclictest does; the kernel keeps the
+/// request while the file stays open.
+fn hold_dma_latency() -> std::io::Result<File> {
+    let mut f = File::options().write(true).open("/dev/cpu_dma_latency")?;
+    f.write_all(&0i32.to_ne_bytes())?;
+    Ok(f)
+}
+
+/// A warning when RT throttling limits SCHED_FIFO threads.
+pub fn throttling_warning() -> Option<String> {
+    let runtime: i64 = std::fs::read_to_string("/proc/sys/kernel/sched_rt_runtime_us")
+        .ok()?
+        .trim()
+        .parse()
+        .ok()?;
+    let period: i64 = std::fs::read_to_string("/proc/sys/kernel/sched_rt_period_us")
+        .ok()?
+        .trim()
+        .parse()
+        .ok()?;
+    (runtime >= 0 && runtime < period).then(|| {
+        format!(
+            "RT throttling is on: RT threads get {runtime} of every {period} us (/proc/sys/kernel/sched_rt_runtime_us); a cycle that runs past that is preempted"
+        )
+    })
+}
+
+/// Voluntary and involuntary context switches of the calling thread.
+fn thread_switches() -> Option<(u64, u64)> {
+    let text = std::fs::read_to_string("/proc/thread-self/status").ok()?;
+    let get = |key: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.trim().parse().ok())
+    };
+    Some((
+        get("voluntary_ctxt_switches:")?,
+        get("nonvoluntary_ctxt_switches:")?,
+    ))
+}

@@ -1,0 +1,58 @@
+//! Exit statuses, documented in the README:
+//! 0 a completed run (also one stopped by SIGINT or SIGTERM as asked), 1 a run stopped by a
+//! plugin error, a non-finite value, the overrun policy or the watchdog, 2 usage, config and
+//! load errors, 128+signal for a crash.
+
+use std::fmt;
+
+/// The exit status classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExitCode {
+    /// 0.
+    Ok,
+    /// 1: the run was stopped by a plugin error, NaN, overrun policy or watchdog.
+    Failed,
+    /// 2: bad command line.
+    Usage,
+    /// 2: bad config, file or library.
+    Config,
+    /// 128 + the signal.
+    Crash(i32),
+}
+
+impl ExitCode {
+    /// The process exit status.
+    pub fn status(self) -> i32 {
+        match self {
+            ExitCode::Ok => 0,
+            ExitCode::Failed => 1,
+            ExitCode::Usage | ExitCode::Config => 2,
+            ExitCode::Crash(sig) => 128 + sig,
+        }
+    }
+}
+
+/// An exit with a message for stderr.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Exit {
+    /// The status class.
+    pub code: ExitCode,
+    /// The message (one line for errors; usage text may follow).
+    pub message: String,
+}
+
+impl Exit {
+    /// A new exit.
+    pub fn new(code: ExitCode, message: impl Into<String>) -> Self {
+        Exit {
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+impl fmt::Display for Exit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}

@@ -1,0 +1,568 @@
+//! The logger thread: drains the ring, writes the log files, builds the histograms, shows the
+//! live status line. It runs at normal priority, on another CPU than the RT thread, and may
+//! allocate and block; the RT thread never waits for it in periodic mode.
+//!
+//! Files are written so that a failure never leaves half a line: complete lines are collected
+//! in memory and written in large chunks; if a write fails (a full disk), the file is cut back
+//! to the end of the last complete chunk, the error is kept for the report, the run is asked
+//! to stop, and every record that could not be written is counted as lost.
+
+use std::fs::File;
+use std::io::{self, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use rt_core::cycle::Status;
+use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
+
+use crate::trace;
+
+/// Chunk size of the file writes.
+const CHUNK: usize = 1 << 20;
+
+/// An output file that is only ever cut at line boundaries.
+#[derive(Debug)]
+pub struct LogFile {
+    path: PathBuf,
+    file: File,
+    buf: Vec<u8>,
+    good_len: u64,
+    records_in_buf: u64,
+    records_written: u64,
+    records_lost: u64,
+    error: Option<String>,
+}
+
+impl LogFile {
+    /// Creates (truncates) `path`.
+    pub fn create(path: &Path) -> io::Result<Self> {
+        Ok(LogFile {
+            path: path.to_path_buf(),
+            file: File::create(path)?,
+            buf: Vec::with_capacity(CHUNK + 4096),
+            good_len: 0,
+            records_in_buf: 0,
+            records_written: 0,
+            records_lost: 0,
+            error: None,
+        })
+    }
+
+    /// The buffer to append complete lines to; call [`LogFile::commit`] after each record.
+    pub fn buf(&mut self) -> &mut Vec<u8> {
+        &mut self.buf
+    }
+
+    /// Marks the lines appended since the last commit as one record, and writes a chunk when
+    /// the buffer is full.
+    pub fn commit(&mut self, records: u64) {
+        if self.error.is_some() {
+            self.buf.clear();
+            self.records_lost += records;
+            return;
+        }
+        self.records_in_buf += records;
+        if self.buf.len() >= CHUNK {
+            self.flush();
+        }
+    }
+
+    /// Writes what is buffered. On failure the file is cut back to its last good length.
+    pub fn flush(&mut self) {
+        if self.error.is_some() || self.buf.is_empty() {
+            self.buf.clear();
+            return;
+        }
+        match self.file.write_all(&self.buf) {
+            Ok(()) => {
+                self.good_len += self.buf.len() as u64;
+                self.records_written += self.records_in_buf;
+            }
+            Err(e) => {
+                let _ = self.file.set_len(self.good_len);
+                self.records_lost += self.records_in_buf;
+                self.error = Some(format!("{}: {e}", self.path.display()));
+            }
+        }
+        self.records_in_buf = 0;
+        self.buf.clear();
+    }
+
+    /// The first write error, if any.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// Records on disk.
+    pub fn records_written(&self) -> u64 {
+        self.records_written
+    }
+
+    /// Records that could not be written.
+    pub fn records_lost(&self) -> u64 {
+        self.records_lost
+    }
+
+    /// Flushes and syncs to disk.
+    pub fn finish(&mut self) {
+        self.flush();
+        if self.error.is_none() {
+            if let Err(e) = self.file.sync_all() {
+                self.error = Some(format!("{}: {e}", self.path.display()));
+            }
+        }
+    }
+}
+
+/// The header line of `timing.csv`; one line per executed cycle follows. All times are
+/// CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations relative.
+pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
+
+/// Appends one `timing.csv` line.
+pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
+    let mut it = itoa::Buffer::new();
+    let fields = [
+        r.step,
+        r.release_ns,
+        r.wake_ns,
+        r.end_ns,
+        r.call_start_ns[0],
+        r.call_ns[0],
+        r.call_start_ns[1],
+        r.call_ns[1],
+        r.call_start_ns[2],
+        r.call_ns[2],
+        r.call_cpu_ns[0],
+        r.call_cpu_ns[1],
+        r.call_cpu_ns[2],
+        u64::from(r.skipped_before),
+        u64::from(r.flags),
+    ];
+    for (i, f) in fields.iter().enumerate() {
+        if i > 0 {
+            buf.push(b',');
+        }
+        buf.extend_from_slice(it.format(*f).as_bytes());
+    }
+    buf.push(b'\n');
+}
+
+/// Parses one `timing.csv` line back into a record.
+pub fn parse_timing(line: &str) -> Option<CycleRecord> {
+    let v: Vec<u64> = line
+        .split(',')
+        .map(|f| f.trim().parse().ok())
+        .collect::<Option<_>>()?;
+    if v.len() != 15 {
+        return None;
+    }
+    Some(CycleRecord {
+        step: v[0],
+        release_ns: v[1],
+        wake_ns: v[2],
+        end_ns: v[3],
+        call_start_ns: [v[4], v[6], v[8]],
+        call_ns: [v[5], v[7], v[9]],
+        call_cpu_ns: [v[10], v[11], v[12]],
+        skipped_before: v[13] as u32,
+        flags: v[14] as u8,
+    })
+}
+
+/// Latency and duration histograms, built on the logger thread from the records.
+#[derive(Debug, Clone)]
+pub struct Stats {
+    /// Wake-up latency.
+    pub wake_latency: Histogram<u64>,
+    /// Cycle execution time.
+    pub cycle_exec: Histogram<u64>,
+    /// Per call duration, indexed by [`Call`].
+    pub calls: [Histogram<u64>; 3],
+    /// The executive's own time per cycle: cycle minus calls.
+    pub overhead: Histogram<u64>,
+    /// Start of the first call after the release (the I/O instant in `io-first` order).
+    pub first_call_offset: Histogram<u64>,
+    /// Records seen.
+    pub records: u64,
+    /// Records flagged as missed.
+    pub misses: u64,
+    /// Skipped periods seen in records.
+    pub skipped: u64,
+    /// Wake latencies in 1 µs buckets below `hist_buckets`, for cyclictest-style output.
+    pub us_buckets: Vec<u64>,
+    /// Latencies at or above the last bucket.
+    pub us_overflows: u64,
+    /// Cycle numbers of the first overflows.
+    pub overflow_cycles: Vec<u64>,
+    /// Minimum wake latency (ns).
+    pub min_latency_ns: u64,
+    /// Sum of wake latencies (ns), for the average.
+    pub sum_latency_ns: u128,
+    /// Maximum wake latency (ns).
+    pub max_latency_ns: u64,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 3_600_000_000_000, 3).expect("valid histogram bounds")
+}
+
+impl Stats {
+    /// Empty statistics with `buckets` 1-µs latency buckets.
+    pub fn new(buckets: usize) -> Self {
+        Stats {
+            wake_latency: histogram(),
+            cycle_exec: histogram(),
+            calls: [histogram(), histogram(), histogram()],
+            overhead: histogram(),
+            first_call_offset: histogram(),
+            records: 0,
+            misses: 0,
+            skipped: 0,
+            us_buckets: vec![0; buckets],
+            us_overflows: 0,
+            overflow_cycles: Vec::new(),
+            min_latency_ns: u64::MAX,
+            sum_latency_ns: 0,
+            max_latency_ns: 0,
+        }
+    }
+
+    /// Adds one record.
+    pub fn add(&mut self, r: &CycleRecord, first_call: Call) {
+        let lat = r.wake_latency_ns();
+        self.wake_latency.saturating_record(lat.max(1));
+        self.cycle_exec.saturating_record(r.cycle_exec_ns().max(1));
+        for c in Call::ALL {
+            self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
+        }
+        self.overhead.saturating_record(r.overhead_ns().max(1));
+        self.first_call_offset.saturating_record(
+            r.call_start_ns[first_call as usize]
+                .saturating_sub(r.release_ns)
+                .max(1),
+        );
+        self.records += 1;
+        self.misses += u64::from(r.missed());
+        self.skipped += u64::from(r.skipped_before);
+        self.min_latency_ns = self.min_latency_ns.min(lat);
+        self.max_latency_ns = self.max_latency_ns.max(lat);
+        self.sum_latency_ns += u128::from(lat);
+        let us = (lat / 1000) as usize;
+        if us < self.us_buckets.len() {
+            self.us_buckets[us] += 1;
+        } else {
+            self.us_overflows += 1;
+            if self.overflow_cycles.len() < 1024 {
+                self.overflow_cycles.push(r.step);
+            }
+        }
+    }
+}
+
+/// The output files of a run; each is optional.
+#[derive(Debug, Default)]
+pub struct Outputs {
+    /// `GEMSTrace.log`.
+    pub trace: Option<LogFile>,
+    /// `MEAS.log`.
+    pub meas: Option<LogFile>,
+    /// `timing.csv`.
+    pub timing: Option<LogFile>,
+    /// `opt_details.csv`: `getOptStepDetails` each step.
+    pub details: Option<LogFile>,
+    /// `truth.csv`: the simulation's true states and parameters each step.
+    pub truth: Option<LogFile>,
+}
+
+impl Outputs {
+    fn each(&mut self) -> impl Iterator<Item = &mut LogFile> {
+        [
+            self.trace.as_mut(),
+            self.meas.as_mut(),
+            self.timing.as_mut(),
+            self.details.as_mut(),
+            self.truth.as_mut(),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
+    /// The first write error of any file.
+    pub fn first_error(&self) -> Option<String> {
+        [
+            self.trace.as_ref(),
+            self.meas.as_ref(),
+            self.timing.as_ref(),
+            self.details.as_ref(),
+            self.truth.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        .find_map(|f| f.error().map(str::to_string))
+    }
+
+    /// The largest number of records any file lost.
+    pub fn records_lost(&self) -> u64 {
+        [
+            self.trace.as_ref(),
+            self.meas.as_ref(),
+            self.timing.as_ref(),
+            self.details.as_ref(),
+            self.truth.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        .map(LogFile::records_lost)
+        .max()
+        .unwrap_or(0)
+    }
+
+    /// Flushes and syncs every file.
+    pub fn finish(&mut self) {
+        for f in self.each() {
+            f.finish();
+        }
+    }
+}
+
+/// The logger's state.
+#[derive(Debug)]
+pub struct Logger {
+    /// The files.
+    pub outputs: Outputs,
+    /// The statistics.
+    pub stats: Stats,
+    /// The call order (for MEAS.log and the first-call offset).
+    pub order: [Call; 3],
+    /// The slot layout.
+    pub layout: SlotLayout,
+    /// The last step written, for the report.
+    pub last_step: Option<u64>,
+}
+
+impl Logger {
+    /// Handles one entry.
+    pub fn handle(&mut self, e: &Entry) {
+        let r = &e.record;
+        let v = self.layout.split(&e.data);
+        self.stats.add(r, self.order[0]);
+        if let Some(f) = self.outputs.trace.as_mut() {
+            trace::format_row(f.buf(), r.step, &v);
+            f.commit(1);
+        }
+        if let Some(f) = self.outputs.meas.as_mut() {
+            trace::format_meas(f.buf(), self.order, r);
+            f.commit(1);
+        }
+        if let Some(f) = self.outputs.timing.as_mut() {
+            format_timing(f.buf(), r);
+            f.commit(1);
+        }
+        if let Some(f) = self.outputs.details.as_mut() {
+            if r.flags & rt_core::ring::flags::OPT_DETAILS != 0 {
+                format_details(f.buf(), r.step, &v, &self.layout);
+            }
+            f.commit(1);
+        }
+        if let Some(f) = self.outputs.truth.as_mut() {
+            format_truth(f.buf(), r, &v);
+            f.commit(1);
+        }
+        self.last_step = Some(r.step);
+    }
+}
+
+fn push_values(buf: &mut Vec<u8>, vals: &[f64]) {
+    for &x in vals {
+        buf.push(b',');
+        if x.is_finite() {
+            let mut r = ryu::Buffer::new();
+            buf.extend_from_slice(r.format_finite(x).as_bytes());
+        } else {
+            buf.extend_from_slice(format!("{x}").as_bytes());
+        }
+    }
+}
+
+/// Appends the `opt_details.csv` lines of one step: one line per horizon row,
+/// `step,row,u...,y...,x...`.
+fn format_details(buf: &mut Vec<u8>, step: u64, v: &SlotView<'_>, l: &SlotLayout) {
+    for row in 0..l.details_horizon {
+        buf.extend_from_slice(format!("{step},{row}").as_bytes());
+        push_values(buf, &v.details_u[row * l.nu..(row + 1) * l.nu]);
+        push_values(buf, &v.details_y[row * l.ny..(row + 1) * l.ny]);
+        push_values(buf, &v.details_x[row * l.nx..(row + 1) * l.nx]);
+        buf.push(b'\n');
+    }
+}
+
+/// Appends one `truth.csv` line: `step,x_true...,p_true...` (empty fields when the simulation
+/// did not provide them).
+fn format_truth(buf: &mut Vec<u8>, r: &CycleRecord, v: &SlotView<'_>) {
+    use rt_core::ring::flags;
+    buf.extend_from_slice(r.step.to_string().as_bytes());
+    if r.flags & flags::TRUE_STATES != 0 {
+        push_values(buf, v.x_true);
+    } else {
+        buf.extend(std::iter::repeat_n(b',', v.x_true.len()));
+    }
+    if r.flags & flags::TRUE_PARAMETERS != 0 {
+        push_values(buf, v.p_true);
+    } else {
+        buf.extend(std::iter::repeat_n(b',', v.p_true.len()));
+    }
+    buf.push(b'\n');
+}
+
+/// Drains the ring until the RT thread is done and the ring is empty (the files are flushed
+/// by the caller, after any trailer, with [`Outputs::finish`]). Shows a live status
+/// line every 250 ms when `live` (stdout is a terminal). Stops the run through `status.stop`
+/// when a file cannot be written.
+pub fn drain(
+    logger: &mut Logger,
+    ring: &mut LogEnd<'_>,
+    status: &Status,
+    rt_done: &AtomicBool,
+    live: bool,
+) {
+    let mut last_status = Instant::now();
+    let mut shown = false;
+    loop {
+        let done = rt_done.load(std::sync::atomic::Ordering::Acquire);
+        let mut n = 0;
+        while let Some(e) = ring.receive() {
+            logger.handle(&e);
+            ring.recycle(e.data);
+            n += 1;
+            if n % 4096 == 0 && live && last_status.elapsed() >= Duration::from_millis(250) {
+                break;
+            }
+        }
+        if logger.outputs.first_error().is_some() {
+            status.stop.store(true, Relaxed);
+        }
+        if live && last_status.elapsed() >= Duration::from_millis(250) {
+            show_status(status, ring);
+            shown = true;
+            last_status = Instant::now();
+        }
+        if done && ring.pending() == 0 {
+            break;
+        }
+        if n == 0 {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    if shown {
+        let mut out = io::stdout();
+        let _ = write!(out, "\r\x1b[2K");
+        let _ = out.flush();
+    }
+}
+
+fn show_status(status: &Status, ring: &LogEnd<'_>) {
+    let mut out = io::stdout();
+    let _ = write!(
+        out,
+        "\r\x1b[2Kcycles {}  misses {}  skipped {}  dropped {}  max latency {:.1} us  ring {}/{}",
+        status.cycles.load(Relaxed),
+        status.misses.load(Relaxed),
+        status.skipped.load(Relaxed),
+        status.dropped.load(Relaxed),
+        status.max_latency_ns.load(Relaxed) as f64 / 1000.0,
+        ring.pending(),
+        ring.slots()
+    );
+    let _ = out.flush();
+}
+
+/// Whether the live status line should be shown.
+pub fn live_status_wanted() -> bool {
+    io::stdout().is_terminal()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timing_lines_round_trip() {
+        let r = CycleRecord {
+            step: 7,
+            release_ns: 100,
+            wake_ns: 120,
+            end_ns: 900,
+            call_start_ns: [120, 300, 500],
+            call_ns: [180, 200, 400],
+            call_cpu_ns: [1, 2, 3],
+            skipped_before: 2,
+            flags: 1,
+        };
+        let mut buf = Vec::new();
+        format_timing(&mut buf, &r);
+        let line = String::from_utf8(buf).unwrap();
+        assert_eq!(parse_timing(line.trim_end()), Some(r));
+        assert_eq!(
+            TIMING_HEADER.trim_end().split(',').count(),
+            line.trim_end().split(',').count()
+        );
+    }
+
+    #[test]
+    fn stats_buckets_and_overflows() {
+        let mut s = Stats::new(10);
+        for (i, lat) in [500u64, 1500, 9_999, 10_000, 50_000].iter().enumerate() {
+            s.add(
+                &CycleRecord {
+                    step: i as u64,
+                    release_ns: 1000,
+                    wake_ns: 1000 + lat,
+                    end_ns: 2000 + lat,
+                    ..Default::default()
+                },
+                Call::Obs,
+            );
+        }
+        assert_eq!(s.us_buckets[0], 1);
+        assert_eq!(s.us_buckets[1], 1);
+        assert_eq!(s.us_buckets[9], 1);
+        assert_eq!(s.us_overflows, 2);
+        assert_eq!(s.overflow_cycles, vec![3, 4]);
+        assert_eq!(s.min_latency_ns, 500);
+        assert_eq!(s.max_latency_ns, 50_000);
+    }
+
+    #[test]
+    fn failed_write_cuts_back_to_last_good_chunk() {
+        // /dev/full accepts open and fails every write with ENOSPC.
+        let Ok(file) = File::options().write(true).open("/dev/full") else {
+            eprintln!("skipped: /dev/full not available");
+            return;
+        };
+        let mut f = LogFile {
+            path: "/dev/full".into(),
+            file,
+            buf: Vec::new(),
+            good_len: 0,
+            records_in_buf: 0,
+            records_written: 0,
+            records_lost: 0,
+            error: None,
+        };
+        f.buf().extend_from_slice(b"line\n");
+        f.commit(1);
+        f.flush();
+        assert!(
+            f.error().unwrap().contains("No space left"),
+            "{:?}",
+            f.error()
+        );
+        assert_eq!(f.records_lost(), 1);
+        f.buf().extend_from_slice(b"line\n");
+        f.commit(1);
+        assert_eq!(f.records_lost(), 2);
+        assert_eq!(f.records_written(), 0);
+    }
+}
