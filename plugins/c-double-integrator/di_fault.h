@@ -1,0 +1,328 @@
+/*
+ * di_fault.h - fault injection for the double-integrator step functions.
+ *
+ * Test support, documented in README.md ("Fault injection (for tests)"). The
+ * executive's fault tests use it to make the example plugins return error
+ * codes, produce NaN/Inf, crash, hang or run late at a chosen call.
+ *
+ * Include this file from exactly one translation unit per library, after
+ * defining _POSIX_C_SOURCE (for nanosleep and pause). Everything here is
+ * static, so it adds no exported symbol. With EMB_FAULT unset or empty the
+ * step functions behave exactly as without this file.
+ *
+ * Grammar of the environment variable EMB_FAULT (read once, at the first
+ * call of a step function of the library, then cached):
+ *
+ *   EMB_FAULT := ENTRY { "," ENTRY }        (spaces around an ENTRY allowed)
+ *   ENTRY     := FUNC "@" WHEN "=" KIND
+ *   FUNC      := "makeOptStep" | "makeObsStep" | "makeSimStep"
+ *   WHEN      := N                 the call with 0-based index N
+ *              | "%" M             every call i with i % M == M - 1 (M >= 1)
+ *   KIND      := "rc:" CODE        return CODE (a decimal int, may be negative)
+ *              | "nan:" IDX        write NaN into output element IDX, return 0
+ *              | "inf:" IDX        write +Inf into output element IDX, return 0
+ *              | "segv"            store through a NULL pointer
+ *              | "bus"             raise(SIGBUS)
+ *              | "fpe"             raise(SIGFPE)
+ *              | "abort"           abort()
+ *              | "hang"            for (;;) pause();
+ *              | "sleep:" US       sleep US microseconds, then run normally
+ *
+ * At most DI_FAULT_MAX_ENTRIES entries. A value that does not follow the
+ * grammar (also an IDX outside the function's output) is ignored as a whole
+ * and the library prints one line to stderr:
+ *     EMB_FAULT: cannot parse '<value>'
+ *
+ * SPDX-License-Identifier: MIT
+ */
+#ifndef DI_FAULT_H
+#define DI_FAULT_H
+
+#include <errno.h>
+#include <limits.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#define DI_FAULT_MAX_ENTRIES 32
+
+/* The instrumented functions; the value indexes the tables below. */
+enum di_fault_func { DI_FAULT_OPT = 0, DI_FAULT_OBS = 1, DI_FAULT_SIM = 2, DI_FAULT_NFUNC = 3 };
+
+enum di_fault_kind {
+    DI_FK_RC,
+    DI_FK_NAN,
+    DI_FK_INF,
+    DI_FK_SEGV,
+    DI_FK_BUS,
+    DI_FK_FPE,
+    DI_FK_ABORT,
+    DI_FK_HANG,
+    DI_FK_SLEEP
+};
+
+struct di_fault_entry {
+    int func;        /* enum di_fault_func */
+    int every;       /* 0: fire at call index n; 1: fire when i % n == n - 1 */
+    unsigned long n; /* call index, or the period M */
+    int kind;        /* enum di_fault_kind */
+    long arg;        /* CODE, IDX or US */
+};
+
+/* What the caller must do for the current call. */
+struct di_fault_hit {
+    int rc;             /* code to return if di_fault_enter returned 1 */
+    unsigned n_poison;  /* number of output elements to overwrite */
+    unsigned long idx[DI_FAULT_MAX_ENTRIES];
+    double value[DI_FAULT_MAX_ENTRIES];
+};
+
+static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {"makeOptStep", "makeObsStep",
+                                                                "makeSimStep"};
+/* Length of the output array that nan:/inf: may write: ucur, xcur, meascur. */
+static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2};
+
+static struct di_fault_entry di_fault_entries[DI_FAULT_MAX_ENTRIES];
+static unsigned di_fault_nentries;
+static int di_fault_loaded;
+static unsigned long di_fault_calls[DI_FAULT_NFUNC];
+
+static const char *di_fault_skip_blanks(const char *s)
+{
+    while (*s == ' ' || *s == '\t')
+        s++;
+    return s;
+}
+
+/* Parses a decimal number without sign; returns NULL if there is none or it overflows. */
+static const char *di_fault_parse_ulong(const char *s, unsigned long max, unsigned long *out)
+{
+    unsigned long v = 0;
+    if (*s < '0' || *s > '9')
+        return NULL;
+    while (*s >= '0' && *s <= '9') {
+        unsigned long d = (unsigned long)(*s - '0');
+        if (v > (max - d) / 10)
+            return NULL;
+        v = v * 10 + d;
+        s++;
+    }
+    *out = v;
+    return s;
+}
+
+/* 1 if s starts with word; then *rest points after it. */
+static int di_fault_word(const char *s, const char *word, const char **rest)
+{
+    size_t n = strlen(word);
+    if (strncmp(s, word, n) != 0)
+        return 0;
+    *rest = s + n;
+    return 1;
+}
+
+/* Parses one ENTRY at s; returns the position after it, or NULL on error. */
+static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
+{
+    unsigned long v;
+    const char *r;
+    int f;
+
+    e->func = -1;
+    for (f = 0; f < DI_FAULT_NFUNC; f++) {
+        if (di_fault_word(s, di_fault_func_names[f], &r) && *r == '@') {
+            e->func = f;
+            s = r + 1;
+            break;
+        }
+    }
+    if (e->func < 0)
+        return NULL;
+
+    e->every = 0;
+    if (*s == '%') {
+        e->every = 1;
+        s++;
+    }
+    s = di_fault_parse_ulong(s, ULONG_MAX, &e->n);
+    if (s == NULL || (e->every && e->n == 0) || *s != '=')
+        return NULL;
+    s++;
+
+    e->arg = 0;
+    if (di_fault_word(s, "rc:", &r)) {
+        int negative = 0;
+        e->kind = DI_FK_RC;
+        if (*r == '-' || *r == '+') {
+            negative = *r == '-';
+            r++;
+        }
+        r = di_fault_parse_ulong(r, (unsigned long)INT_MAX + (negative ? 1UL : 0UL), &v);
+        if (r == NULL)
+            return NULL;
+        e->arg = negative ? -(long)v : (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "nan:", &r) || di_fault_word(s, "inf:", &r)) {
+        e->kind = s[0] == 'n' ? DI_FK_NAN : DI_FK_INF;
+        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
+        if (r == NULL || v >= di_fault_out_len[e->func])
+            return NULL;
+        e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "sleep:", &r)) {
+        e->kind = DI_FK_SLEEP;
+        r = di_fault_parse_ulong(r, (unsigned long)LONG_MAX, &v);
+        if (r == NULL)
+            return NULL;
+        e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "segv", &r)) {
+        e->kind = DI_FK_SEGV;
+        return r;
+    }
+    if (di_fault_word(s, "bus", &r)) {
+        e->kind = DI_FK_BUS;
+        return r;
+    }
+    if (di_fault_word(s, "fpe", &r)) {
+        e->kind = DI_FK_FPE;
+        return r;
+    }
+    if (di_fault_word(s, "abort", &r)) {
+        e->kind = DI_FK_ABORT;
+        return r;
+    }
+    if (di_fault_word(s, "hang", &r)) {
+        e->kind = DI_FK_HANG;
+        return r;
+    }
+    return NULL;
+}
+
+/* Reads and parses EMB_FAULT into the entry table (empty on error). */
+static void di_fault_load(void)
+{
+    const char *value = getenv("EMB_FAULT");
+    const char *s;
+    unsigned n = 0;
+
+    di_fault_nentries = 0;
+    if (value == NULL)
+        return;
+    s = di_fault_skip_blanks(value);
+    if (*s == '\0')
+        return; /* set but empty: no faults */
+    for (;;) {
+        if (n == DI_FAULT_MAX_ENTRIES)
+            goto bad;
+        s = di_fault_parse_entry(s, &di_fault_entries[n]);
+        if (s == NULL)
+            goto bad;
+        n++;
+        s = di_fault_skip_blanks(s);
+        if (*s == '\0')
+            break;
+        if (*s != ',')
+            goto bad;
+        s = di_fault_skip_blanks(s + 1);
+    }
+    di_fault_nentries = n;
+    return;
+bad:
+    fprintf(stderr, "EMB_FAULT: cannot parse '%s'\n", value);
+    di_fault_nentries = 0;
+}
+
+static void di_fault_sleep_us(long us)
+{
+    struct timespec req;
+    struct timespec rem;
+    req.tv_sec = (time_t)(us / 1000000L);
+    req.tv_nsec = (us % 1000000L) * 1000L;
+    while (nanosleep(&req, &rem) != 0 && errno == EINTR)
+        req = rem;
+}
+
+static void di_fault_segv(void)
+{
+    volatile int *volatile target = NULL;
+    *target = 1;
+    raise(SIGSEGV); /* only reached if the store did not fault */
+}
+
+/*
+ * Called first thing by a step function. Counts the call, then applies the
+ * entries that match it, in the order written: sleep waits and goes on;
+ * segv/bus/fpe/abort/hang do not come back (unless a signal handler
+ * returns); rc fills hit->rc and returns 1, and the caller must return that
+ * code at once without changing any state; nan/inf are recorded in hit for
+ * di_fault_poison. Returns 0 if the step must run normally.
+ */
+static int di_fault_enter(int func, struct di_fault_hit *hit)
+{
+    unsigned long call;
+    unsigned k;
+
+    hit->rc = 0;
+    hit->n_poison = 0;
+    if (!di_fault_loaded) {
+        di_fault_load();
+        di_fault_loaded = 1;
+    }
+    call = di_fault_calls[func]++;
+    for (k = 0; k < di_fault_nentries; k++) {
+        const struct di_fault_entry *e = &di_fault_entries[k];
+        if (e->func != func)
+            continue;
+        if (e->every ? call % e->n != e->n - 1 : call != e->n)
+            continue;
+        switch (e->kind) {
+        case DI_FK_RC:
+            hit->rc = (int)e->arg;
+            return 1;
+        case DI_FK_NAN:
+        case DI_FK_INF:
+            hit->idx[hit->n_poison] = (unsigned long)e->arg;
+            hit->value[hit->n_poison] = e->kind == DI_FK_NAN ? NAN : INFINITY;
+            hit->n_poison++;
+            break;
+        case DI_FK_SEGV:
+            di_fault_segv();
+            break;
+        case DI_FK_BUS:
+            raise(SIGBUS);
+            break;
+        case DI_FK_FPE:
+            raise(SIGFPE);
+            break;
+        case DI_FK_ABORT:
+            abort();
+        case DI_FK_HANG:
+            for (;;)
+                pause();
+        case DI_FK_SLEEP:
+            di_fault_sleep_us(e->arg);
+            break;
+        default:
+            break;
+        }
+    }
+    return 0;
+}
+
+/* Overwrites the output elements recorded by di_fault_enter with NaN/+Inf. */
+static void di_fault_poison(const struct di_fault_hit *hit, double out[])
+{
+    unsigned k;
+    for (k = 0; k < hit->n_poison; k++)
+        out[hit->idx[k]] = hit->value[k];
+}
+
+#endif /* DI_FAULT_H */

@@ -1,0 +1,583 @@
+/*
+ * zero_io.c - TEST PLUGIN, not for users.
+ *
+ * libzero_io.so: a double integrator whose model has ZERO OUTPUTS
+ * (nx = 2 "pos","vel"; nu = 1 "force"; ny = 0; np = 1 "mass" = 1.0).
+ *
+ * The one library implements all four interfaces, so it can be given for
+ * every role (model, optimizer, observer, simulation) and a whole run has no
+ * measurements at all:
+ *   model      getInitialInputs u0 = [0], getInitialState x0 = [1, 0],
+ *              d pos = vel, d vel = force / mass, objective pos^2;
+ *   optimizer  force = -(kp * pos + kd * vel), kp = 2, kd = 3;
+ *   observer   open-loop prediction, no measurement to use:
+ *              xcur = one exact step of dt = 0.01 from xprev with ucur;
+ *   simulation the same plant from (1, 0); meascur is never written (it has
+ *              0 elements), pcur = [mass].
+ * Each library handle is resolved on its own (RTLD_LOCAL), so the shared
+ * symbol names do not clash.
+ */
+#include "EMBOCON_DataTypes.h"
+#include "EMBOCON_ModelInterface.h"
+#include "EMBOCON_ObserverInterface.h"
+#include "EMBOCON_OptimizerInterface.h"
+#include "EMBOCON_SimulationApplicationInterface.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+#define Z_NX 2
+#define Z_NU 1
+#define Z_NY 0
+#define Z_NP 1
+#define Z_DT 0.01
+
+static const char *const z_state_names[Z_NX] = {"pos", "vel"};
+
+static int z_name(const char *const names[], int count, int idx, char buf[], size_t maxlen,
+                  size_t *reqlen)
+{
+    size_t len;
+    size_t n;
+    if (idx < 0 || idx >= count)
+        return 3;
+    len = strlen(names[idx]);
+    if (reqlen != NULL)
+        *reqlen = len + 1;
+    if (maxlen == 0)
+        return 0;
+    n = len < maxlen ? len : maxlen - 1;
+    memcpy(buf, names[idx], n);
+    buf[n] = '\0';
+    return 0;
+}
+
+static void z_step(double *pos, double *vel, double u, double mass)
+{
+    double a = u / mass;
+    *pos += *vel * Z_DT + 0.5 * a * Z_DT * Z_DT;
+    *vel += a * Z_DT;
+}
+
+/* ---- Model ------------------------------------------------------------ */
+
+static double z_mass = 1.0;
+
+emb_model createModel(void)
+{
+    return NULL;
+}
+
+void freeModel(emb_model model)
+{
+    (void)model;
+}
+
+emb_size_type getParameterCount(emb_model model)
+{
+    (void)model;
+    return Z_NP;
+}
+
+emb_size_type getStateCount(emb_model model)
+{
+    (void)model;
+    return Z_NX;
+}
+
+emb_size_type getInputCount(emb_model model)
+{
+    (void)model;
+    return Z_NU;
+}
+
+emb_size_type getOutputCount(emb_model model)
+{
+    (void)model;
+    return Z_NY;
+}
+
+int getStateType(emb_model model, int is_algebraic[])
+{
+    (void)model;
+    is_algebraic[0] = 0;
+    is_algebraic[1] = 0;
+    return 0;
+}
+
+int setParameter(emb_model model, const double p[])
+{
+    (void)model;
+    if (!(p[0] > 0.0))
+        return 4;
+    z_mass = p[0];
+    return 0;
+}
+
+int getInitialInputs(emb_model model, double u0[])
+{
+    (void)model;
+    u0[0] = 0.0;
+    return 0;
+}
+
+int getInitialState(emb_model model, const double u[], const double y[], double x0[])
+{
+    (void)model;
+    (void)u;
+    (void)y;
+    x0[0] = 1.0;
+    x0[1] = 0.0;
+    return 0;
+}
+
+int getDerivatives(emb_model model, const double x[], const double u[], double deriv_resid[],
+                   double *objective)
+{
+    (void)model;
+    deriv_resid[0] = x[1];
+    deriv_resid[1] = u[0] / z_mass;
+    *objective = x[0] * x[0];
+    return 0;
+}
+
+int getParameterName(emb_model model, int name_idx, char par_name[], size_t maxlen,
+                     size_t *reqlen)
+{
+    static const char *const names[Z_NP] = {"mass"};
+    (void)model;
+    return z_name(names, Z_NP, name_idx, par_name, maxlen, reqlen);
+}
+
+int getStateName(emb_model model, int name_idx, char x_name[], size_t maxlen, size_t *reqlen)
+{
+    (void)model;
+    return z_name(z_state_names, Z_NX, name_idx, x_name, maxlen, reqlen);
+}
+
+int getInputName(emb_model model, int name_idx, char u_name[], size_t maxlen, size_t *reqlen)
+{
+    static const char *const names[Z_NU] = {"force"};
+    (void)model;
+    return z_name(names, Z_NU, name_idx, u_name, maxlen, reqlen);
+}
+
+int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, size_t *reqlen)
+{
+    (void)model;
+    (void)name_idx;
+    (void)y_name;
+    (void)maxlen;
+    (void)reqlen;
+    return 3; /* there are no outputs: every index is out of range */
+}
+
+/* ---- Optimizer -------------------------------------------------------- */
+
+struct z_opt {
+    double kp;
+    double kd;
+};
+
+emb_optimizer createOptimizer(emb_model model)
+{
+    struct z_opt *o = malloc(sizeof *o);
+    freeModel(model); /* owned; the model keeps no per-instance data */
+    if (o != NULL) {
+        o->kp = 2.0;
+        o->kd = 3.0;
+    }
+    return o;
+}
+
+void freeOptimizer(emb_optimizer optim)
+{
+    free(optim);
+}
+
+emb_opt_context initOptContext(emb_optimizer optim)
+{
+    (void)optim;
+    return NULL;
+}
+
+emb_opt_context cloneOptContext(emb_optimizer optim, emb_opt_context sourceContext)
+{
+    (void)optim;
+    return sourceContext;
+}
+
+void freeOptContext(emb_optimizer optim, emb_opt_context optContext)
+{
+    (void)optim;
+    (void)optContext;
+}
+
+emb_size_type getOptModelParameterCount(emb_optimizer optim)
+{
+    (void)optim;
+    return Z_NP;
+}
+
+emb_size_type getOptModelStateCount(emb_optimizer optim)
+{
+    (void)optim;
+    return Z_NX;
+}
+
+emb_size_type getOptModelInputCount(emb_optimizer optim)
+{
+    (void)optim;
+    return Z_NU;
+}
+
+emb_size_type getOptModelOutputCount(emb_optimizer optim)
+{
+    (void)optim;
+    return Z_NY;
+}
+
+int getOptModelStateType(emb_optimizer optim, int is_algebraic[])
+{
+    (void)optim;
+    return getStateType(NULL, is_algebraic);
+}
+
+int setOptModelParameter(emb_optimizer optim, emb_opt_context opt_context, const double p[],
+                         const int p_flag[])
+{
+    (void)optim;
+    (void)opt_context;
+    (void)p_flag;
+    return setParameter(NULL, p);
+}
+
+int setOptModelParameterUncertainty(emb_optimizer optim, const int uncType[],
+                                    const double lower[], const double upper[],
+                                    const double cov[])
+{
+    (void)optim;
+    (void)uncType;
+    (void)lower;
+    (void)upper;
+    (void)cov;
+    return 0;
+}
+
+emb_size_type getOptParameterCount(emb_optimizer optim)
+{
+    (void)optim;
+    return 2;
+}
+
+int setOptParameter(emb_optimizer optim, emb_opt_context opt_context, const double optp[])
+{
+    struct z_opt *o = optim;
+    (void)opt_context;
+    if (o == NULL)
+        return 5;
+    o->kp = optp[0];
+    o->kd = optp[1];
+    return 0;
+}
+
+int makeOptStep(emb_optimizer optim, emb_opt_context opt_context, const double xcur[],
+                const double uprev[], double ucur[])
+{
+    const struct z_opt *o = optim;
+    (void)opt_context;
+    (void)uprev;
+    if (o == NULL)
+        return 5;
+    ucur[0] = -(o->kp * xcur[0] + o->kd * xcur[1]);
+    return 0;
+}
+
+int getOptStepDetails(emb_optimizer optim, emb_opt_context opt_context, emb_size_type predHor,
+                      emb_size_type *actHor, double uPredict[], double yPredict[],
+                      double xPredict[])
+{
+    (void)optim;
+    (void)opt_context;
+    (void)predHor;
+    (void)uPredict;
+    (void)yPredict;
+    (void)xPredict;
+    *actHor = 0;
+    return 1; /* not available */
+}
+
+int getOptModelParameterName(emb_optimizer optim, int name_idx, char par_name[], size_t maxlen,
+                             size_t *reqlen)
+{
+    (void)optim;
+    return getParameterName(NULL, name_idx, par_name, maxlen, reqlen);
+}
+
+int getOptModelStateName(emb_optimizer optim, int name_idx, char x_name[], size_t maxlen,
+                         size_t *reqlen)
+{
+    (void)optim;
+    return getStateName(NULL, name_idx, x_name, maxlen, reqlen);
+}
+
+int getOptModelInputName(emb_optimizer optim, int name_idx, char u_name[], size_t maxlen,
+                         size_t *reqlen)
+{
+    (void)optim;
+    return getInputName(NULL, name_idx, u_name, maxlen, reqlen);
+}
+
+int getOptModelOutputName(emb_optimizer optim, int name_idx, char y_name[], size_t maxlen,
+                          size_t *reqlen)
+{
+    (void)optim;
+    return getOutputName(NULL, name_idx, y_name, maxlen, reqlen);
+}
+
+int getOptParameterName(emb_optimizer optim, int name_idx, char par_name[], size_t maxlen,
+                        size_t *reqlen)
+{
+    static const char *const names[2] = {"kp", "kd"};
+    (void)optim;
+    return z_name(names, 2, name_idx, par_name, maxlen, reqlen);
+}
+
+/* ---- Observer --------------------------------------------------------- */
+
+emb_observer createObserver(emb_model model)
+{
+    freeModel(model); /* owned; the observer keeps nothing of it */
+    return NULL;      /* stateless: a NULL handle is valid */
+}
+
+void freeObserver(emb_observer obs)
+{
+    (void)obs;
+}
+
+emb_obs_context initObsContext(emb_observer obs)
+{
+    (void)obs;
+    return NULL;
+}
+
+emb_obs_context cloneObsContext(emb_observer obs, emb_obs_context sourceContext)
+{
+    (void)obs;
+    return sourceContext;
+}
+
+void freeObsContext(emb_observer obs, emb_obs_context obsContext)
+{
+    (void)obs;
+    (void)obsContext;
+}
+
+emb_size_type getObsModelParameterCount(emb_observer obs)
+{
+    (void)obs;
+    return Z_NP;
+}
+
+emb_size_type getObsModelStateCount(emb_observer obs)
+{
+    (void)obs;
+    return Z_NX;
+}
+
+emb_size_type getObsModelInputCount(emb_observer obs)
+{
+    (void)obs;
+    return Z_NU;
+}
+
+emb_size_type getObsModelOutputCount(emb_observer obs)
+{
+    (void)obs;
+    return Z_NY;
+}
+
+int getObsModelStateType(emb_observer obs, int is_algebraic[])
+{
+    (void)obs;
+    return getStateType(NULL, is_algebraic);
+}
+
+int setObsModelParameter(emb_observer obs, emb_obs_context obs_context, const double p[],
+                         const int p_flag[])
+{
+    (void)obs;
+    (void)obs_context;
+    (void)p_flag;
+    return setParameter(NULL, p);
+}
+
+int setObsModelParameterUncertainty(emb_observer obs, const int uncType[],
+                                    const double lower[], const double upper[],
+                                    const double cov[])
+{
+    (void)obs;
+    (void)uncType;
+    (void)lower;
+    (void)upper;
+    (void)cov;
+    return 0;
+}
+
+emb_size_type getObsParameterCount(emb_observer obs)
+{
+    (void)obs;
+    return 0;
+}
+
+int setObsParameter(emb_observer obs, emb_obs_context obs_context, const double obsp[])
+{
+    (void)obs;
+    (void)obs_context;
+    (void)obsp;
+    return 0;
+}
+
+int makeObsStep(emb_observer obs, emb_obs_context obs_context, const double ucur[],
+                const double ycur[], const double xprev[], double xcur[])
+{
+    double pos = xprev[0];
+    double vel = xprev[1];
+    (void)obs;
+    (void)obs_context;
+    (void)ycur; /* zero outputs: nothing to read */
+    z_step(&pos, &vel, ucur[0], z_mass);
+    xcur[0] = pos;
+    xcur[1] = vel;
+    return 0;
+}
+
+int getObsStepDetails(emb_observer obs, emb_obs_context obs_context, emb_size_type pastHor,
+                      emb_size_type *actHor, double uPast[], double yPast[], double xPast[])
+{
+    (void)obs;
+    (void)obs_context;
+    (void)pastHor;
+    (void)uPast;
+    (void)yPast;
+    (void)xPast;
+    *actHor = 0;
+    return 1; /* not available */
+}
+
+int getObsModelParameterName(emb_observer obs, int name_idx, char par_name[], size_t maxlen,
+                             size_t *reqlen)
+{
+    (void)obs;
+    return getParameterName(NULL, name_idx, par_name, maxlen, reqlen);
+}
+
+int getObsModelStateName(emb_observer obs, int name_idx, char x_name[], size_t maxlen,
+                         size_t *reqlen)
+{
+    (void)obs;
+    return getStateName(NULL, name_idx, x_name, maxlen, reqlen);
+}
+
+int getObsModelInputName(emb_observer obs, int name_idx, char u_name[], size_t maxlen,
+                         size_t *reqlen)
+{
+    (void)obs;
+    return getInputName(NULL, name_idx, u_name, maxlen, reqlen);
+}
+
+int getObsModelOutputName(emb_observer obs, int name_idx, char y_name[], size_t maxlen,
+                          size_t *reqlen)
+{
+    (void)obs;
+    return getOutputName(NULL, name_idx, y_name, maxlen, reqlen);
+}
+
+int getObsParameterName(emb_observer obs, int name_idx, char par_name[], size_t maxlen,
+                        size_t *reqlen)
+{
+    (void)obs;
+    (void)name_idx;
+    (void)par_name;
+    (void)maxlen;
+    (void)reqlen;
+    return 3; /* no observer parameters */
+}
+
+/* ---- SimulationApplication -------------------------------------------- */
+
+struct z_sim {
+    double pos;
+    double vel;
+    double mass;
+};
+
+emb_simapp createSimApp(void)
+{
+    struct z_sim *s = malloc(sizeof *s);
+    if (s != NULL) {
+        s->pos = 1.0;
+        s->vel = 0.0;
+        s->mass = 1.0;
+    }
+    return s;
+}
+
+void freeSimApp(emb_simapp simapp)
+{
+    free(simapp);
+}
+
+void initSimApp(emb_simapp simapp)
+{
+    struct z_sim *s = simapp;
+    if (s != NULL) {
+        s->pos = 1.0;
+        s->vel = 0.0;
+        s->mass = 1.0;
+    }
+}
+
+int makeSimStep(emb_simapp simapp, const double ucur[], double meascur[], double pcur[])
+{
+    struct z_sim *s = simapp;
+    (void)meascur; /* zero outputs: nothing is measured */
+    if (s == NULL)
+        return 5;
+    z_step(&s->pos, &s->vel, ucur[0], s->mass);
+    if (pcur != NULL)
+        pcur[0] = s->mass;
+    return 0;
+}
+
+emb_size_type getSimParameterCount(emb_simapp simapp)
+{
+    (void)simapp;
+    return Z_NP;
+}
+
+emb_size_type getSimStateCount(emb_simapp simapp)
+{
+    (void)simapp;
+    return Z_NX;
+}
+
+int getTrueStates(emb_simapp simapp, double xtrue[])
+{
+    const struct z_sim *s = simapp;
+    if (s == NULL)
+        return 5;
+    xtrue[0] = s->pos;
+    xtrue[1] = s->vel;
+    return 0;
+}
+
+int getTrueParameters(emb_simapp simapp, double ptrue[])
+{
+    const struct z_sim *s = simapp;
+    if (s == NULL)
+        return 5;
+    ptrue[0] = s->mass;
+    return 0;
+}
