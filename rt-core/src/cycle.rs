@@ -373,13 +373,21 @@ pub fn run(
             // The failing cycle is not logged: its outputs are invalid. Steps before it are.
             break reason;
         }
-        if cfg.details_horizon > 0 {
-            copy_details(sup, scratch, cfg.details_horizon, &mut rec);
-        }
+        let deadline = (period > 0).then(|| release + period);
+        publish(
+            sup,
+            scratch,
+            layout,
+            &mut rec,
+            deadline,
+            cfg.backpressure,
+            ring,
+            status,
+            &mut totals,
+        );
 
-        // Deadline accounting.
-        if period > 0 && rec.end_ns > release + period {
-            rec.flags |= flags::MISSED;
+        // Deadline accounting: a cycle misses when it ends after t_k + T.
+        if rec.missed() {
             totals.misses += 1;
             misses_in_row += 1;
             status.misses.store(totals.misses, Relaxed);
@@ -391,20 +399,10 @@ pub fn run(
             status.max_latency_ns.store(latency, Relaxed);
         }
 
-        publish(
-            sup,
-            scratch,
-            layout,
-            rec,
-            cfg.backpressure,
-            ring,
-            status,
-            &mut totals,
-        );
         step += 1;
         k += 1;
         totals.cycles = step;
-        totals.end_ns = rec.end_ns;
+        totals.end_ns = rec.done_ns;
         status.cycles.store(step, Relaxed);
 
         if let Overrun::StopAfter(n) = cfg.overrun {
@@ -448,11 +446,6 @@ fn cycle(
     let mut t = rec.wake_ns;
     for call in cfg.order.calls() {
         let b = &mut sup.buffers;
-        match call {
-            Call::Obs => b.x_prev.copy_from_slice(&b.x),
-            Call::Opt => b.u_prev.copy_from_slice(&b.u),
-            Call::Sim => {}
-        }
         status.in_flight_step.store(rec.step, Relaxed);
         status.in_flight_since_ns.store(t, Relaxed);
         status.in_flight.store(call as u8 + 1, Relaxed);
@@ -497,17 +490,28 @@ fn cycle(
                 }
             }
         }
-        if call == Call::Sim {
-            scratch.u_applied.copy_from_slice(&b.u);
-            if sup.simulation.true_states(&mut b.x_true) == Ok(0) {
-                rec.flags |= flags::TRUE_STATES;
-            }
-            if sup.simulation.true_parameters(&mut b.p_true) == Ok(0) {
-                rec.flags |= flags::TRUE_PARAMETERS;
-            }
-        }
     }
     rec.end_ns = t;
+
+    // Optional plugin queries, timed apart from the executive's own work.
+    let b = &mut sup.buffers;
+    if sup.simulation.true_states(&mut b.x_true) == Ok(0) {
+        rec.flags |= flags::TRUE_STATES;
+    }
+    if sup.simulation.true_parameters(&mut b.p_true) == Ok(0) {
+        rec.flags |= flags::TRUE_PARAMETERS;
+    }
+    if cfg.details_horizon > 0 {
+        copy_details(sup, scratch, cfg.details_horizon, rec);
+    }
+    let queries_end = os::monotonic_ns();
+    rec.query_ns = queries_end - t;
+
+    // The executive's bookkeeping: the vectors the next cycle reads as "previous".
+    let b = &mut sup.buffers;
+    b.x_prev.copy_from_slice(&b.x);
+    b.u_prev.copy_from_slice(&b.u);
+    scratch.u_applied.copy_from_slice(&b.u);
     Ok(())
 }
 
@@ -550,7 +554,8 @@ fn copy_details(sup: &mut Supervisor, s: &mut CycleScratch, horizon: usize, rec:
 }
 
 /// Copies the cycle's vectors into a free slot and sends it with the record; without a free
-/// slot, drops the record (and counts it) or waits, as `backpressure` says.
+/// slot, drops the record (and counts it) or waits, as `backpressure` says. Stamps the
+/// cycle's completion time (`done_ns`) and its deadline flag last, just before sending.
 ///
 /// # Real-time
 /// Wait-free queue operations and slice copies; in `Wait` mode, `sched_yield` while the
@@ -561,12 +566,19 @@ fn publish(
     sup: &Supervisor,
     scratch: &CycleScratch,
     layout: SlotLayout,
-    rec: CycleRecord,
+    rec: &mut CycleRecord,
+    deadline_ns: Option<u64>,
     backpressure: Backpressure,
     ring: &mut RtEnd<'_>,
     status: &Status,
     totals: &mut RunSummary,
 ) {
+    let finish = |rec: &mut CycleRecord| {
+        rec.done_ns = os::monotonic_ns();
+        if deadline_ns.is_some_and(|d| rec.done_ns > d) {
+            rec.flags |= flags::MISSED;
+        }
+    };
     let slot = loop {
         match ring.take_slot() {
             Some(slot) => break Some(slot),
@@ -577,6 +589,7 @@ fn publish(
         }
     };
     let Some(mut slot) = slot else {
+        finish(rec);
         totals.dropped += 1;
         status.dropped.store(totals.dropped, Relaxed);
         return;
@@ -598,5 +611,6 @@ fn publish(
         v.details_y.copy_from_slice(&scratch.details_y);
         v.details_x.copy_from_slice(&scratch.details_x);
     }
-    ring.send(rec, slot);
+    finish(rec);
+    ring.send(*rec, slot);
 }

@@ -95,8 +95,14 @@ pub struct CycleRecord {
     pub release_ns: u64,
     /// When the thread woke up for this cycle.
     pub wake_ns: u64,
-    /// When the cycle's last call returned.
+    /// When the cycle's last step call returned.
     pub end_ns: u64,
+    /// When the cycle was complete: queries, bookkeeping and the hand-off to the ring done.
+    /// The deadline is checked against this.
+    pub done_ns: u64,
+    /// Time spent in the optional plugin queries after the step calls (`getTrueStates`,
+    /// `getTrueParameters`, `getOptStepDetails`).
+    pub query_ns: u64,
     /// The start of each call, indexed by [`Call`].
     pub call_start_ns: [u64; 3],
     /// The duration of each call, indexed by [`Call`].
@@ -115,15 +121,15 @@ impl CycleRecord {
         self.wake_ns.saturating_sub(self.release_ns)
     }
 
-    /// `end_ns - wake_ns`: the cycle's execution time.
+    /// `done_ns - wake_ns`: the cycle's execution time, plugin calls included.
     pub fn cycle_exec_ns(&self) -> u64 {
-        self.end_ns.saturating_sub(self.wake_ns)
+        self.done_ns.saturating_sub(self.wake_ns)
     }
 
-    /// The cycle's time outside the plugin calls: the executive's own overhead.
+    /// The cycle's time outside every plugin call: the executive's own overhead.
     pub fn overhead_ns(&self) -> u64 {
         self.cycle_exec_ns()
-            .saturating_sub(self.call_ns.iter().sum::<u64>())
+            .saturating_sub(self.call_ns.iter().sum::<u64>() + self.query_ns)
     }
 
     /// Whether the deadline was missed.

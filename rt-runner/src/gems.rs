@@ -304,25 +304,22 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         elapsed as f64 / 1e3 / outcome.summary.cycles.max(1) as f64
     );
     text.push_str(&report::human(&rep));
-    let code = if let Some(err) = &rep.records_lost_reason {
+    print!("{text}");
+    if let Some(err) = &rep.records_lost_reason {
         return Err(Exit::new(
             ExitCode::Failed,
             format!(
-                "{text}cannot write the logs: {err}; {} records lost",
+                "cannot write the logs: {err}; {} records lost",
                 rep.records_lost
             ),
         ));
-    } else if outcome.summary.stop.is_normal() {
-        ExitCode::Ok
-    } else {
-        ExitCode::Failed
-    };
-    if code == ExitCode::Ok {
-        Ok(text)
+    }
+    if outcome.summary.stop.is_normal() {
+        Ok(String::new())
     } else {
         Err(Exit::new(
-            code,
-            format!("{text}stopped: {}", outcome.summary.stop),
+            ExitCode::Failed,
+            format!("stopped: {}", outcome.summary.stop),
         ))
     }
 }

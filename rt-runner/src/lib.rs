@@ -3,6 +3,7 @@
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod config;
 pub mod engine;
 pub mod exit;
 pub mod gems;
@@ -10,4 +11,5 @@ pub mod gems;
 pub mod gfmt;
 pub mod logger;
 pub mod report;
+pub mod run;
 pub mod trace;

@@ -118,7 +118,7 @@ impl LogFile {
 
 /// The header line of `timing.csv`; one line per executed cycle follows. All times are
 /// CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations relative.
-pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
+pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
 
 /// Appends one `timing.csv` line.
 pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
@@ -128,6 +128,8 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
         r.release_ns,
         r.wake_ns,
         r.end_ns,
+        r.done_ns,
+        r.query_ns,
         r.call_start_ns[0],
         r.call_ns[0],
         r.call_start_ns[1],
@@ -155,7 +157,7 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         .split(',')
         .map(|f| f.trim().parse().ok())
         .collect::<Option<_>>()?;
-    if v.len() != 15 {
+    if v.len() != 17 {
         return None;
     }
     Some(CycleRecord {
@@ -163,11 +165,13 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         release_ns: v[1],
         wake_ns: v[2],
         end_ns: v[3],
-        call_start_ns: [v[4], v[6], v[8]],
-        call_ns: [v[5], v[7], v[9]],
-        call_cpu_ns: [v[10], v[11], v[12]],
-        skipped_before: v[13] as u32,
-        flags: v[14] as u8,
+        done_ns: v[4],
+        query_ns: v[5],
+        call_start_ns: [v[6], v[8], v[10]],
+        call_ns: [v[7], v[9], v[11]],
+        call_cpu_ns: [v[12], v[13], v[14]],
+        skipped_before: v[15] as u32,
+        flags: v[16] as u8,
     })
 }
 
@@ -494,6 +498,8 @@ mod tests {
             release_ns: 100,
             wake_ns: 120,
             end_ns: 900,
+            done_ns: 950,
+            query_ns: 20,
             call_start_ns: [120, 300, 500],
             call_ns: [180, 200, 400],
             call_cpu_ns: [1, 2, 3],

@@ -1,16 +1,58 @@
-//! The `rt-runner` binary.
+//! The `rt-runner` binary: GEMS's command line (`-h`, `-?`, `-r`, `-t`) and the subcommands
+//! `run` and `check`.
 #![forbid(unsafe_code)]
 
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+use rt_runner::config::Overrides;
 use rt_runner::exit::{Exit, ExitCode};
 use rt_runner::gems::{self, GemsCommand};
 
+/// Real-time executive for EMBOCON plugins (Model, Optimizer, Observer, SimulationApplication).
+///
+/// GEMS 0.32's command line also works: rt-runner -h | -r ... | -t ... (see rt-runner -h).
+#[derive(Debug, Parser)]
+#[command(name = "rt-runner", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a periodic, real-time run from a TOML run file (see config/*.toml).
+    Run(RunArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct RunArgs {
+    /// The run file.
+    config: PathBuf,
+    /// Override cycle.steps.
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Override cycle.period_us (0 = free-run).
+    #[arg(long)]
+    period_us: Option<u64>,
+    /// Override output.dir.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override realtime.cpu.
+    #[arg(long)]
+    cpu: Option<usize>,
+    /// Override realtime.priority.
+    #[arg(long)]
+    priority: Option<i32>,
+    /// Fail instead of warning when SCHED_FIFO, pinning or mlockall are not available.
+    #[arg(long)]
+    require_rt: bool,
+}
+
 fn main() {
     let argv: Vec<String> = std::env::args().collect();
-    let result = dispatch(&argv);
-    match result {
-        Ok(text) => {
-            print!("{text}");
-        }
+    match dispatch(&argv) {
+        Ok(text) => print!("{text}"),
         Err(e) => {
             if e.code == ExitCode::Ok {
                 print!("{}", e.message);
@@ -35,6 +77,33 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 "the connection test is not built yet",
             )),
         },
-        _ => Err(Exit::new(ExitCode::Usage, gems::USAGE)),
+        None => Err(Exit::new(ExitCode::Usage, gems::USAGE)),
+        _ => {
+            let cli = match Cli::try_parse_from(argv) {
+                Ok(c) => c,
+                Err(e) => {
+                    let code = if e.use_stderr() {
+                        ExitCode::Usage
+                    } else {
+                        ExitCode::Ok
+                    };
+                    return Err(Exit::new(code, e.to_string()));
+                }
+            };
+            match cli.command {
+                Command::Run(a) => rt_runner::run::run(
+                    &a.config,
+                    &Overrides {
+                        steps: a.steps,
+                        period_us: a.period_us,
+                        out: a.out,
+                        cpu: a.cpu,
+                        priority: a.priority,
+                        require_rt: a.require_rt,
+                    },
+                    argv,
+                ),
+            }
+        }
     }
 }

@@ -1,0 +1,854 @@
+//! Run files (TOML). Every error names the file, the line and the key. Plugin paths resolve
+//! relative to the run file; the output folder relative to the current directory.
+//!
+//! See `config/*.toml` for commented examples of every key.
+
+use std::collections::BTreeMap;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use rt_core::cycle::{NanPolicy, Order, Overrun};
+use rt_core::os::Policy;
+use serde::Deserialize;
+use toml::Spanned;
+
+/// A config error: one line naming the file, the line and the key.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigError(pub String);
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    #[serde(default)]
+    env: BTreeMap<String, Spanned<String>>,
+    plugins: Spanned<RawPlugins>,
+    #[serde(default)]
+    cycle: RawCycle,
+    #[serde(default)]
+    realtime: RawRealtime,
+    #[serde(default)]
+    output: RawOutput,
+    #[serde(default)]
+    optimizer: RawEstimator,
+    #[serde(default)]
+    observer: RawEstimator,
+    #[serde(default)]
+    scenario: RawScenario,
+    #[serde(default)]
+    safety: RawSafety,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlugins {
+    model: Option<Spanned<String>>,
+    optimizer_model: Option<Spanned<String>>,
+    observer_model: Option<Spanned<String>>,
+    optimizer: Spanned<String>,
+    observer: Spanned<String>,
+    simulation: Spanned<String>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCycle {
+    period_us: Option<Spanned<i64>>,
+    steps: Option<Spanned<i64>>,
+    duration_s: Option<Spanned<f64>>,
+    order: Option<Spanned<String>>,
+    overrun: Option<Spanned<String>>,
+    stop_after: Option<Spanned<i64>>,
+    nan: Option<Spanned<String>>,
+    cpu_time: Option<bool>,
+    watchdog_periods: Option<Spanned<i64>>,
+    details_horizon: Option<Spanned<i64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRealtime {
+    policy: Option<Spanned<String>>,
+    priority: Option<Spanned<i64>>,
+    cpu: Option<Spanned<i64>>,
+    lock_memory: Option<bool>,
+    require_rt: Option<bool>,
+    cpu_dma_latency: Option<bool>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutput {
+    dir: Option<Spanned<String>>,
+    trace: Option<bool>,
+    meas: Option<bool>,
+    timing: Option<bool>,
+    truth: Option<bool>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEstimator {
+    #[serde(default)]
+    parameters: BTreeMap<String, Spanned<f64>>,
+    #[serde(default)]
+    model: RawModelParams,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawModelParams {
+    #[serde(default)]
+    parameters: BTreeMap<String, Spanned<f64>>,
+    #[serde(default)]
+    free: Vec<Spanned<String>>,
+    #[serde(default)]
+    lower: BTreeMap<String, Spanned<f64>>,
+    #[serde(default)]
+    upper: BTreeMap<String, Spanned<f64>>,
+    #[serde(default)]
+    variance: BTreeMap<String, Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: Option<String>,
+    seed: Option<Spanned<i64>>,
+    #[serde(default)]
+    noise_std: BTreeMap<String, Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSafety {
+    safe_input: Option<Spanned<Vec<f64>>>,
+}
+
+/// A value set by name (or by index) with where it was written, resolved against the
+/// plugin's names at setup.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedValue {
+    /// The name or index as written.
+    pub key: String,
+    /// The value.
+    pub value: f64,
+    /// The line in the run file.
+    pub line: usize,
+}
+
+/// Model parameter settings for an optimizer or observer.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModelParams {
+    /// `set*ModelParameter` values.
+    pub values: Vec<NamedValue>,
+    /// Parameters flagged free (`p_flag` 1); the others are fixed (0).
+    pub free: Vec<NamedValue>,
+    /// Lower bounds (uncertainty type 1).
+    pub lower: Vec<NamedValue>,
+    /// Upper bounds (uncertainty type 1).
+    pub upper: Vec<NamedValue>,
+    /// Variances (uncertainty type 2, a diagonal covariance).
+    pub variance: Vec<NamedValue>,
+}
+
+/// Settings for an optimizer or an observer.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EstimatorParams {
+    /// Intrinsic parameters (`setOptParameter`/`setObsParameter`).
+    pub parameters: Vec<NamedValue>,
+    /// Model parameters.
+    pub model: ModelParams,
+}
+
+/// Measurement noise added between the simulation and the observer.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Scenario {
+    /// A name for the report.
+    pub name: Option<String>,
+    /// The noise seed.
+    pub seed: u64,
+    /// Per-output standard deviation, by output name or index.
+    pub noise_std: Vec<NamedValue>,
+}
+
+/// A validated run file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    /// The run file.
+    pub path: PathBuf,
+    /// Environment variables set before any plugin is loaded.
+    pub env: Vec<(String, String)>,
+    /// Plugin paths, resolved relative to the run file.
+    pub plugins: rt_core::supervisor::PluginPaths,
+    /// The period in ns (0 = free-run).
+    pub period_ns: u64,
+    /// Steps to run.
+    pub steps: Option<u64>,
+    /// Duration to run.
+    pub duration_ns: Option<u64>,
+    /// Call order.
+    pub order: Order,
+    /// Overrun policy.
+    pub overrun: Overrun,
+    /// NaN policy.
+    pub nan: NanPolicy,
+    /// Measure thread CPU time per call.
+    pub cpu_time: bool,
+    /// Periods without progress before the watchdog stops the run (0 = off).
+    pub watchdog_periods: u64,
+    /// Rows of `getOptStepDetails` logged per step (0 = off).
+    pub details_horizon: usize,
+    /// RT policy.
+    pub policy: Policy,
+    /// RT priority.
+    pub priority: i32,
+    /// RT CPU.
+    pub cpu: Option<usize>,
+    /// Lock memory.
+    pub lock_memory: bool,
+    /// Fail instead of warn without RT.
+    pub require_rt: bool,
+    /// Hold `/dev/cpu_dma_latency` at 0.
+    pub cpu_dma_latency: bool,
+    /// Output folder (relative to the current directory).
+    pub out_dir: PathBuf,
+    /// Write `GEMSTrace.log`.
+    pub trace: bool,
+    /// Write `MEAS.log`.
+    pub meas: bool,
+    /// Write `timing.csv`.
+    pub timing: bool,
+    /// Write `truth.csv`.
+    pub truth: bool,
+    /// Optimizer settings.
+    pub optimizer: EstimatorParams,
+    /// Observer settings.
+    pub observer: EstimatorParams,
+    /// Noise scenario.
+    pub scenario: Scenario,
+    /// The safe input applied after an abnormal stop (default: the last valid controls).
+    pub safe_input: Option<Vec<f64>>,
+}
+
+/// Command-line overrides of a run file.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Overrides {
+    /// `--steps`.
+    pub steps: Option<u64>,
+    /// `--period-us`.
+    pub period_us: Option<u64>,
+    /// `--out`.
+    pub out: Option<PathBuf>,
+    /// `--cpu`.
+    pub cpu: Option<usize>,
+    /// `--priority`.
+    pub priority: Option<i32>,
+    /// `--require-rt`.
+    pub require_rt: bool,
+}
+
+struct Ctx<'a> {
+    path: &'a Path,
+    text: &'a str,
+}
+
+impl Ctx<'_> {
+    fn line(&self, span: Range<usize>) -> usize {
+        self.text[..span.start.min(self.text.len())]
+            .bytes()
+            .filter(|&b| b == b'\n')
+            .count()
+            + 1
+    }
+
+    fn err<T>(
+        &self,
+        span: Range<usize>,
+        key: &str,
+        msg: impl std::fmt::Display,
+    ) -> Result<T, ConfigError> {
+        Err(ConfigError(format!(
+            "{}:{}: {key}: {msg}",
+            self.path.display(),
+            self.line(span)
+        )))
+    }
+
+    fn enum_value<T: Copy>(
+        &self,
+        v: &Option<Spanned<String>>,
+        key: &str,
+        choices: &[(&str, T)],
+        default: T,
+    ) -> Result<T, ConfigError> {
+        let Some(v) = v else { return Ok(default) };
+        match choices.iter().find(|(n, _)| *n == v.get_ref().as_str()) {
+            Some((_, t)) => Ok(*t),
+            None => self.err(
+                v.span(),
+                key,
+                format!(
+                    "'{}' is not one of {}",
+                    v.get_ref(),
+                    choices
+                        .iter()
+                        .map(|(n, _)| format!("\"{n}\""))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ),
+        }
+    }
+
+    fn non_negative(&self, v: &Spanned<i64>, key: &str) -> Result<u64, ConfigError> {
+        if *v.get_ref() < 0 {
+            self.err(
+                v.span(),
+                key,
+                format!("must not be negative, got {}", v.get_ref()),
+            )
+        } else {
+            Ok(*v.get_ref() as u64)
+        }
+    }
+
+    fn named(&self, m: &BTreeMap<String, Spanned<f64>>) -> Vec<NamedValue> {
+        m.iter()
+            .map(|(k, v)| NamedValue {
+                key: k.clone(),
+                value: *v.get_ref(),
+                line: self.line(v.span()),
+            })
+            .collect()
+    }
+}
+
+/// One line for a TOML parse error: `file:line: key 'k': message`.
+fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> ConfigError {
+    let msg = e.message().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let line_no = text[..span.start.min(text.len())]
+                .bytes()
+                .filter(|&b| b == b'\n')
+                .count()
+                + 1;
+            let line = text.lines().nth(line_no - 1).unwrap_or("");
+            let key = line
+                .split('=')
+                .next()
+                .map(|k| k.trim().trim_matches(|c| c == '[' || c == ']'))
+                .filter(|k| !k.is_empty());
+            match key {
+                Some(k) if msg.contains("unknown field") => ConfigError(format!(
+                    "{}:{line_no}: unknown key '{k}': {msg}",
+                    path.display()
+                )),
+                Some(k) => ConfigError(format!("{}:{line_no}: key '{k}': {msg}", path.display())),
+                None => ConfigError(format!("{}:{line_no}: {msg}", path.display())),
+            }
+        }
+        None => ConfigError(format!("{}: {msg}", path.display())),
+    }
+}
+
+/// Reads and validates a run file, then applies the command-line overrides.
+pub fn load(path: &Path, ov: &Overrides) -> Result<RunConfig, ConfigError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError(format!("cannot read run file {}: {e}", path.display())))?;
+    parse(path, &text, ov)
+}
+
+/// Validates run-file text (see [`load`]).
+pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, ConfigError> {
+    let raw: RawFile = toml::from_str(text).map_err(|e| parse_error(path, text, &e))?;
+    let cx = Ctx { path, text };
+    let base = path.parent().unwrap_or(Path::new("."));
+    let resolve = |s: &Spanned<String>| -> PathBuf {
+        let p = PathBuf::from(s.get_ref());
+        if p.is_absolute() {
+            p
+        } else {
+            base.join(p)
+        }
+    };
+
+    let pl = raw.plugins.get_ref();
+    let (om, bm) = match (&pl.model, &pl.optimizer_model, &pl.observer_model) {
+        (Some(m), None, None) => (resolve(m), resolve(m)),
+        (None, Some(a), Some(b)) => (resolve(a), resolve(b)),
+        (Some(m), _, _) => {
+            return cx.err(
+                m.span(),
+                "plugins.model",
+                "give either model or both optimizer_model and observer_model",
+            )
+        }
+        _ => {
+            return cx.err(
+                raw.plugins.span(),
+                "plugins",
+                "give either model or both optimizer_model and observer_model",
+            )
+        }
+    };
+    let plugins = rt_core::supervisor::PluginPaths {
+        optimizer_model: om,
+        observer_model: bm,
+        optimizer: resolve(&pl.optimizer),
+        observer: resolve(&pl.observer),
+        simulation: resolve(&pl.simulation),
+    };
+
+    let c = &raw.cycle;
+    let period_ns = match (&ov.period_us, &c.period_us) {
+        (Some(p), _) => p * 1000,
+        (None, Some(p)) => cx.non_negative(p, "cycle.period_us")? * 1000,
+        (None, None) => 1_000_000,
+    };
+    let steps = match (&ov.steps, &c.steps) {
+        (Some(0), _) => return Err(ConfigError("--steps: must be at least 1".into())),
+        (Some(n), _) => Some(*n),
+        (None, Some(s)) => {
+            let n = cx.non_negative(s, "cycle.steps")?;
+            if n == 0 {
+                return cx.err(s.span(), "cycle.steps", "must be at least 1");
+            }
+            Some(n)
+        }
+        (None, None) => None,
+    };
+    let duration_ns = match &c.duration_s {
+        Some(d) if !(*d.get_ref() > 0.0 && d.get_ref().is_finite()) => {
+            return cx.err(
+                d.span(),
+                "cycle.duration_s",
+                format!("must be positive, got {}", d.get_ref()),
+            )
+        }
+        Some(d) => Some((d.get_ref() * 1e9) as u64),
+        None => None,
+    };
+    let (steps, duration_ns) = match (steps, duration_ns) {
+        (None, None) => (Some(1000), None),
+        other => other,
+    };
+    let order = cx.enum_value(
+        &c.order,
+        "cycle.order",
+        &[
+            ("spec", Order::Spec),
+            ("gems", Order::Gems),
+            ("io-first", Order::IoFirst),
+        ],
+        Order::Spec,
+    )?;
+    #[derive(Clone, Copy)]
+    enum O {
+        C,
+        S,
+        A,
+    }
+    let o = cx.enum_value(
+        &c.overrun,
+        "cycle.overrun",
+        &[("catch-up", O::C), ("skip", O::S), ("stop-after", O::A)],
+        O::S,
+    )?;
+    let overrun = match (o, &c.stop_after) {
+        (O::C, _) => Overrun::CatchUp,
+        (O::S, _) => Overrun::Skip,
+        (O::A, Some(n)) => {
+            let v = cx.non_negative(n, "cycle.stop_after")?;
+            if v == 0 || v > u32::MAX as u64 {
+                return cx.err(n.span(), "cycle.stop_after", "must be at least 1");
+            }
+            Overrun::StopAfter(v as u32)
+        }
+        (O::A, None) => Overrun::StopAfter(1),
+    };
+    let nan = cx.enum_value(
+        &c.nan,
+        "cycle.nan",
+        &[("stop", NanPolicy::Stop), ("continue", NanPolicy::Continue)],
+        NanPolicy::Stop,
+    )?;
+    let watchdog_periods = match &c.watchdog_periods {
+        Some(w) => cx.non_negative(w, "cycle.watchdog_periods")?,
+        None => 1000,
+    };
+    let details_horizon = match &c.details_horizon {
+        Some(h) => {
+            let v = cx.non_negative(h, "cycle.details_horizon")?;
+            if v > 100_000 {
+                return cx.err(h.span(), "cycle.details_horizon", "must be at most 100000");
+            }
+            v as usize
+        }
+        None => 0,
+    };
+
+    let r = &raw.realtime;
+    let policy = cx.enum_value(
+        &r.policy,
+        "realtime.policy",
+        &[
+            ("fifo", Policy::Fifo),
+            ("rr", Policy::RoundRobin),
+            ("other", Policy::Other),
+        ],
+        Policy::Fifo,
+    )?;
+    let priority = match (ov.priority, &r.priority) {
+        (Some(p), _) => {
+            if policy != Policy::Other && !(1..=99).contains(&p) {
+                return Err(ConfigError(format!(
+                    "--priority: must be 1..99 for policy {}, got {p}",
+                    policy.name()
+                )));
+            }
+            p
+        }
+        (None, Some(p)) => {
+            let v = *p.get_ref();
+            if policy != Policy::Other && !(1..=99).contains(&v) {
+                return cx.err(
+                    p.span(),
+                    "realtime.priority",
+                    format!("must be 1..99 for policy {}, got {v}", policy.name()),
+                );
+            }
+            if policy == Policy::Other && v != 0 {
+                return cx.err(p.span(), "realtime.priority", "must be 0 for policy other");
+            }
+            v as i32
+        }
+        (None, None) => {
+            if policy == Policy::Other {
+                0
+            } else {
+                80
+            }
+        }
+    };
+    let ncpu = rt_core::os::configured_cpus();
+    let cpu = match (ov.cpu, &r.cpu) {
+        (Some(c), _) => {
+            if c >= ncpu {
+                return Err(ConfigError(format!(
+                    "--cpu: CPU {c} does not exist (this machine has CPUs 0..{})",
+                    ncpu - 1
+                )));
+            }
+            Some(c)
+        }
+        (None, Some(c)) => {
+            let v = *c.get_ref();
+            if v < 0 || v as usize >= ncpu {
+                return cx.err(
+                    c.span(),
+                    "realtime.cpu",
+                    format!(
+                        "CPU {v} does not exist (this machine has CPUs 0..{})",
+                        ncpu - 1
+                    ),
+                );
+            }
+            Some(v as usize)
+        }
+        (None, None) => Some(ncpu - 1),
+    };
+
+    let out = &raw.output;
+    let out_dir = match (&ov.out, &out.dir) {
+        (Some(p), _) => p.clone(),
+        (None, Some(d)) => PathBuf::from(d.get_ref()),
+        (None, None) => PathBuf::from("runs").join(
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "run".into()),
+        ),
+    };
+
+    let est = |e: &RawEstimator| EstimatorParams {
+        parameters: cx.named(&e.parameters),
+        model: ModelParams {
+            values: cx.named(&e.model.parameters),
+            free: e
+                .model
+                .free
+                .iter()
+                .map(|s| NamedValue {
+                    key: s.get_ref().clone(),
+                    value: 1.0,
+                    line: cx.line(s.span()),
+                })
+                .collect(),
+            lower: cx.named(&e.model.lower),
+            upper: cx.named(&e.model.upper),
+            variance: cx.named(&e.model.variance),
+        },
+    };
+    let sc = &raw.scenario;
+    let seed = match &sc.seed {
+        Some(s) => cx.non_negative(s, "scenario.seed")?,
+        None => 1,
+    };
+    for (k, v) in &sc.noise_std {
+        if !(*v.get_ref() >= 0.0 && v.get_ref().is_finite()) {
+            return cx.err(
+                v.span(),
+                &format!("scenario.noise_std.{k}"),
+                "must be a finite value >= 0",
+            );
+        }
+    }
+    Ok(RunConfig {
+        path: path.to_path_buf(),
+        env: raw
+            .env
+            .iter()
+            .map(|(k, v)| (k.clone(), v.get_ref().clone()))
+            .collect(),
+        plugins,
+        period_ns,
+        steps,
+        duration_ns,
+        order,
+        overrun,
+        nan,
+        cpu_time: c.cpu_time.unwrap_or(false),
+        watchdog_periods,
+        details_horizon,
+        policy,
+        priority,
+        cpu,
+        lock_memory: r.lock_memory.unwrap_or(true),
+        require_rt: ov.require_rt || r.require_rt.unwrap_or(false),
+        cpu_dma_latency: r.cpu_dma_latency.unwrap_or(true),
+        out_dir,
+        trace: out.trace.unwrap_or(true),
+        meas: out.meas.unwrap_or(true),
+        timing: out.timing.unwrap_or(true),
+        truth: out.truth.unwrap_or(true),
+        optimizer: est(&raw.optimizer),
+        observer: est(&raw.observer),
+        scenario: Scenario {
+            name: sc.name.clone(),
+            seed,
+            noise_std: cx.named(&sc.noise_std),
+        },
+        safe_input: raw.safety.safe_input.as_ref().map(|s| s.get_ref().clone()),
+    })
+}
+
+/// Resolves named values against `names` (by name, then by index `"3"`, then by GEMS's
+/// default name such as `p_3`) into a full vector, erroring on unknown names.
+pub fn resolve_named(
+    file: &Path,
+    section: &str,
+    values: &[NamedValue],
+    names: &[String],
+    default_prefix: &str,
+) -> Result<Vec<Option<f64>>, ConfigError> {
+    let mut out = vec![None; names.len()];
+    for v in values {
+        let idx = names
+            .iter()
+            .position(|n| *n == v.key)
+            .or_else(|| v.key.parse::<usize>().ok().filter(|&i| i < names.len()))
+            .or_else(|| {
+                v.key
+                    .strip_prefix(default_prefix)
+                    .and_then(|s| s.strip_prefix('_'))
+                    .and_then(|s| s.parse::<usize>().ok())
+                    .filter(|&i| i < names.len())
+            });
+        match idx {
+            Some(i) => out[i] = Some(v.value),
+            None => {
+                return Err(ConfigError(format!(
+                    "{}:{}: {section}.{}: no such name or index (known: {})",
+                    file.display(),
+                    v.line,
+                    v.key,
+                    if names.is_empty() {
+                        "none".to_string()
+                    } else {
+                        names.join(", ")
+                    }
+                )))
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+[plugins]
+model = "libm.so"
+optimizer = "libo.so"
+observer = "libb.so"
+simulation = "libs.so"
+"#;
+
+    fn p(text: &str) -> Result<RunConfig, ConfigError> {
+        parse(Path::new("dir/run.toml"), text, &Overrides::default())
+    }
+
+    #[test]
+    fn minimal_file_resolves_paths_relative_to_the_file() {
+        let c = p(MINIMAL).unwrap();
+        assert_eq!(c.plugins.optimizer, PathBuf::from("dir/libo.so"));
+        assert!(c.plugins.single_model());
+        assert_eq!(c.period_ns, 1_000_000);
+        assert_eq!(c.order, Order::Spec);
+        assert_eq!(c.overrun, Overrun::Skip);
+        assert_eq!(c.out_dir, PathBuf::from("runs/run"));
+    }
+
+    #[test]
+    fn documented_keys_parse() {
+        let text = format!(
+            "{MINIMAL}[cycle]\nperiod_us = 1000\nsteps = 10000\norder = \"gems\"\noverrun = \"stop-after\"\nstop_after = 3\n[realtime]\npolicy = \"fifo\"\npriority = 80\ncpu = 0\nlock_memory = true\n[output]\ndir = \"runs/demo\"\n"
+        );
+        let c = p(&text).unwrap();
+        assert_eq!(c.steps, Some(10000));
+        assert_eq!(c.order, Order::Gems);
+        assert_eq!(c.overrun, Overrun::StopAfter(3));
+        assert_eq!(c.priority, 80);
+        assert_eq!(c.cpu, Some(0));
+        assert_eq!(c.out_dir, PathBuf::from("runs/demo"));
+    }
+
+    fn err_of(extra: &str) -> String {
+        p(&format!("{MINIMAL}{extra}")).unwrap_err().0
+    }
+
+    #[test]
+    fn unknown_key_names_key_and_line() {
+        let e = err_of("[cycle]\nperiod_us = 1000\nbogus = 3\n");
+        assert!(e.starts_with("dir/run.toml:9:"), "{e}");
+        assert!(e.contains("bogus"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_key_and_line() {
+        let e = err_of("[cycle]\nperiod_us = \"fast\"\n");
+        assert!(e.starts_with("dir/run.toml:8:"), "{e}");
+        assert!(e.contains("period_us"), "{e}");
+    }
+
+    #[test]
+    fn semantic_errors_name_key_and_line() {
+        for (extra, key, line) in [
+            ("[cycle]\nperiod_us = -5\n", "cycle.period_us", 8),
+            ("[cycle]\nsteps = 0\n", "cycle.steps", 8),
+            (
+                "[realtime]\npolicy = \"fifo\"\npriority = 0\n",
+                "realtime.priority",
+                9,
+            ),
+            ("[realtime]\npriority = 100\n", "realtime.priority", 8),
+            ("[realtime]\ncpu = 4096\n", "realtime.cpu", 8),
+            ("[cycle]\norder = \"random\"\n", "cycle.order", 8),
+        ] {
+            let e = err_of(extra);
+            assert!(
+                e.starts_with(&format!("dir/run.toml:{line}: {key}")),
+                "{extra:?} -> {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn overrides_win() {
+        let c = parse(
+            Path::new("run.toml"),
+            MINIMAL,
+            &Overrides {
+                steps: Some(5),
+                period_us: Some(250),
+                out: Some("x".into()),
+                cpu: Some(0),
+                priority: Some(10),
+                require_rt: true,
+            },
+        )
+        .unwrap();
+        assert_eq!(c.steps, Some(5));
+        assert_eq!(c.period_ns, 250_000);
+        assert_eq!(c.out_dir, PathBuf::from("x"));
+        assert_eq!(c.priority, 10);
+        assert!(c.require_rt);
+    }
+
+    #[test]
+    fn names_resolve_by_name_index_and_default_name() {
+        let names = vec!["kp".to_string(), "kd".to_string(), "ki".to_string()];
+        let v = |k: &str, x: f64| NamedValue {
+            key: k.into(),
+            value: x,
+            line: 1,
+        };
+        let r = resolve_named(
+            Path::new("f"),
+            "optimizer.parameters",
+            &[v("kd", 1.0), v("2", 2.0), v("opt_p_0", 3.0)],
+            &names,
+            "opt_p",
+        )
+        .unwrap();
+        assert_eq!(r, vec![Some(3.0), Some(1.0), Some(2.0)]);
+        let e = resolve_named(
+            Path::new("f"),
+            "optimizer.parameters",
+            &[v("zz", 1.0)],
+            &names,
+            "opt_p",
+        )
+        .unwrap_err();
+        assert!(e.0.contains("optimizer.parameters.zz"), "{}", e.0);
+    }
+
+    proptest::proptest! {
+        /// Any period, steps and priority are either accepted as given or refused with a
+        /// message naming the key and its line; the parser never panics.
+        #[test]
+        fn numbers_are_validated(period in -5_000i64..5_000_000, steps in -5i64..100_000, prio in -5i64..120) {
+            let text = format!("{MINIMAL}[cycle]\nperiod_us = {period}\nsteps = {steps}\n[realtime]\npriority = {prio}\n");
+            match p(&text) {
+                Ok(c) => {
+                    proptest::prop_assert!(period >= 0 && steps >= 1 && (1..=99).contains(&prio));
+                    proptest::prop_assert_eq!(c.period_ns, period as u64 * 1000);
+                    proptest::prop_assert_eq!(c.steps, Some(steps as u64));
+                    proptest::prop_assert_eq!(c.priority as i64, prio);
+                }
+                Err(e) => {
+                    let ok = (period < 0 && e.0.starts_with("dir/run.toml:8: cycle.period_us"))
+                        || (period >= 0 && steps < 1 && e.0.starts_with("dir/run.toml:9: cycle.steps"))
+                        || (period >= 0 && steps >= 1 && e.0.starts_with("dir/run.toml:11: realtime.priority"));
+                    proptest::prop_assert!(ok, "{}", e.0);
+                }
+            }
+        }
+
+        /// Arbitrary text never panics the parser and errors are one line.
+        #[test]
+        fn arbitrary_text_gives_one_line_errors(s in "\\PC{0,200}") {
+            if let Err(e) = p(&s) {
+                proptest::prop_assert!(!e.0.contains('\n'), "{}", e.0);
+            }
+        }
+    }
+}

@@ -1,0 +1,532 @@
+//! `rt-runner run CONFIG`: a periodic run from a run file.
+//!
+//! Order of work: validate the run file, make the output folder (writable, never an old run
+//! overwritten), set `[env]`, load every library (constructors run here, before any RT
+//! priority), create and check the instances, set parameters, compute the initial state, then
+//! lock memory and start the RT and logger threads. After the run: a safe input on an
+//! abnormal stop, `report.json`, the summary.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rt_core::cycle::{Backpressure, LoopConfig, Status};
+use rt_core::plugin::{CallError, Role};
+use rt_core::ring::SlotLayout;
+use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
+
+use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
+use crate::engine::{self, RtSettings};
+use crate::exit::{Exit, ExitCode};
+use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
+use crate::report;
+use crate::trace::{self, ParamLine, TraceHeader};
+
+/// Picks the output folder: `dir` if it does not exist or is empty, else the first free
+/// `dir.1`, `dir.2`, ... A previous run is never overwritten. Creates it and checks that it is
+/// writable. Returns the folder and whether it had to pick another name.
+pub fn make_output_dir(dir: &Path) -> Result<(PathBuf, bool), Exit> {
+    let is_free = |d: &Path| match std::fs::read_dir(d) {
+        Ok(mut it) => it.next().is_none(),
+        Err(_) => !d.exists(),
+    };
+    let mut chosen = dir.to_path_buf();
+    let mut renamed = false;
+    if !is_free(&chosen) {
+        renamed = true;
+        let mut n = 1;
+        loop {
+            let mut name = dir.as_os_str().to_owned();
+            name.push(format!(".{n}"));
+            chosen = PathBuf::from(name);
+            if is_free(&chosen) {
+                break;
+            }
+            n += 1;
+        }
+    }
+    std::fs::create_dir_all(&chosen).map_err(|e| {
+        Exit::new(
+            ExitCode::Config,
+            format!("output folder {}: cannot create: {e}", chosen.display()),
+        )
+    })?;
+    let probe = chosen.join(".write-test");
+    std::fs::write(&probe, b"").map_err(|e| {
+        Exit::new(
+            ExitCode::Config,
+            format!("output folder {}: not writable: {e}", chosen.display()),
+        )
+    })?;
+    let _ = std::fs::remove_file(probe);
+    Ok((chosen, renamed))
+}
+
+fn config_exit(e: ConfigError) -> Exit {
+    Exit::new(ExitCode::Config, e.0)
+}
+
+fn setup_exit(e: SetupError) -> Exit {
+    let code = match e {
+        SetupError::Call { .. } => ExitCode::Failed,
+        _ => ExitCode::Config,
+    };
+    Exit::new(code, e.to_string())
+}
+
+fn call_result(
+    role: Role,
+    function: &'static str,
+    r: Result<i32, CallError>,
+) -> Result<bool, Exit> {
+    match r {
+        Ok(0) => Ok(true),
+        Ok(code) => Err(Exit::new(
+            ExitCode::Failed,
+            format!("setup: {role} {function} returned {code}"),
+        )),
+        Err(CallError::Unsupported(f)) => Err(Exit::new(
+            ExitCode::Config,
+            format!(
+                "the run file sets values through {f}, which the {role} library does not export"
+            ),
+        )),
+    }
+}
+
+fn complete(
+    file: &Path,
+    section: &str,
+    vals: Vec<Option<f64>>,
+    names: &[String],
+) -> Result<Vec<f64>, Exit> {
+    let missing: Vec<&str> = vals
+        .iter()
+        .zip(names)
+        .filter(|(v, _)| v.is_none())
+        .map(|(_, n)| n.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Exit::new(
+            ExitCode::Config,
+            format!(
+                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given)",
+                file.display(),
+                missing.join(", ")
+            ),
+        ));
+    }
+    Ok(vals.into_iter().map(|v| v.unwrap_or(0.0)).collect())
+}
+
+/// Sets an optimizer's or observer's parameters from the run file; returns the intrinsic
+/// parameter values for the trace header.
+fn apply_params(
+    sup: &mut Supervisor,
+    cfg: &RunConfig,
+    optimizer: bool,
+) -> Result<Vec<ParamLine>, Exit> {
+    let (p, role, section, names, prefix): (&EstimatorParams, Role, &str, Vec<String>, &str) =
+        if optimizer {
+            (
+                &cfg.optimizer,
+                Role::Optimizer,
+                "optimizer",
+                sup.names.optimizer_parameters.clone(),
+                "opt_p",
+            )
+        } else {
+            (
+                &cfg.observer,
+                Role::Observer,
+                "observer",
+                sup.names.observer_parameters.clone(),
+                "obs_p",
+            )
+        };
+    let file = &cfg.path;
+    let pnames = sup.names.parameters.clone();
+    let mut lines: Vec<ParamLine> = names
+        .iter()
+        .map(|n| ParamLine {
+            name: n.clone(),
+            value: None,
+        })
+        .collect();
+    let set_param = |sup: &Supervisor, v: &[f64]| {
+        if optimizer {
+            sup.optimizer.set_parameter(v)
+        } else {
+            sup.observer.set_parameter(v)
+        }
+    };
+    if !p.parameters.is_empty() {
+        let vals = config::resolve_named(
+            file,
+            &format!("{section}.parameters"),
+            &p.parameters,
+            &names,
+            prefix,
+        )
+        .map_err(config_exit)?;
+        let full = complete(file, &format!("{section}.parameters"), vals, &names)?;
+        let fname = if optimizer {
+            "setOptParameter"
+        } else {
+            "setObsParameter"
+        };
+        call_result(role, fname, set_param(sup, &full))?;
+        for (l, v) in lines.iter_mut().zip(&full) {
+            l.value = Some(*v);
+        }
+    }
+    let m = &p.model;
+    if !m.values.is_empty() || !m.free.is_empty() {
+        let sec = format!("{section}.model.parameters");
+        let vals =
+            config::resolve_named(file, &sec, &m.values, &pnames, "p").map_err(config_exit)?;
+        let full = complete(file, &sec, vals, &pnames)?;
+        let free = config::resolve_named(
+            file,
+            &format!("{section}.model.free"),
+            &m.free,
+            &pnames,
+            "p",
+        )
+        .map_err(config_exit)?;
+        let flags: Vec<i32> = free.iter().map(|f| i32::from(f.is_some())).collect();
+        let r = if optimizer {
+            sup.optimizer.set_model_parameter(&full, &flags)
+        } else {
+            sup.observer.set_model_parameter(&full, &flags)
+        };
+        let fname = if optimizer {
+            "setOptModelParameter"
+        } else {
+            "setObsModelParameter"
+        };
+        call_result(role, fname, r)?;
+    }
+    if !m.lower.is_empty() || !m.upper.is_empty() || !m.variance.is_empty() {
+        let np = pnames.len();
+        let lo = config::resolve_named(
+            file,
+            &format!("{section}.model.lower"),
+            &m.lower,
+            &pnames,
+            "p",
+        )
+        .map_err(config_exit)?;
+        let hi = config::resolve_named(
+            file,
+            &format!("{section}.model.upper"),
+            &m.upper,
+            &pnames,
+            "p",
+        )
+        .map_err(config_exit)?;
+        let var = config::resolve_named(
+            file,
+            &format!("{section}.model.variance"),
+            &m.variance,
+            &pnames,
+            "p",
+        )
+        .map_err(config_exit)?;
+        let mut unc = vec![0i32; np];
+        let (mut lower, mut upper, mut cov) = (Vec::new(), Vec::new(), Vec::new());
+        if lo.iter().chain(&hi).any(Option::is_some) {
+            lower = vec![0.0; np];
+            upper = vec![0.0; np];
+            for i in 0..np {
+                if let (Some(l), Some(h)) = (lo[i], hi[i]) {
+                    unc[i] = 1;
+                    lower[i] = l;
+                    upper[i] = h;
+                } else if lo[i].is_some() != hi[i].is_some() {
+                    return Err(Exit::new(
+                        ExitCode::Config,
+                        format!(
+                            "{}: {section}.model: parameter {} needs both lower and upper",
+                            file.display(),
+                            pnames[i]
+                        ),
+                    ));
+                }
+            }
+        }
+        if var.iter().any(Option::is_some) {
+            cov = vec![0.0; np * np];
+            for i in 0..np {
+                if let Some(v) = var[i] {
+                    unc[i] = 2;
+                    cov[i * np + i] = v;
+                }
+            }
+        }
+        let r = if optimizer {
+            sup.optimizer
+                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+        } else {
+            sup.observer
+                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+        };
+        let fname = if optimizer {
+            "setOptModelParameterUncertainty"
+        } else {
+            "setObsModelParameterUncertainty"
+        };
+        call_result(role, fname, r)?;
+    }
+    Ok(lines)
+}
+
+fn create_log(dir: &Path, name: &str) -> Result<LogFile, Exit> {
+    let path = dir.join(name);
+    LogFile::create(&path).map_err(|e| {
+        Exit::new(
+            ExitCode::Config,
+            format!("cannot create {}: {e}", path.display()),
+        )
+    })
+}
+
+/// Runs a run file with overrides; returns the summary text for stdout.
+pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String, Exit> {
+    let cfg = config::load(config_path, ov).map_err(config_exit)?;
+    let (dir, renamed) = make_output_dir(&cfg.out_dir)?;
+    let result = run_in(&cfg, &dir, argv);
+    if let Err(e) = &result {
+        // A run that failed before its first step leaves no half-written folder behind.
+        let empty = std::fs::read_dir(&dir)
+            .map(|mut d| d.next().is_none())
+            .unwrap_or(false);
+        if empty {
+            let _ = std::fs::remove_dir(&dir);
+        }
+        let _ = e;
+    }
+    result.map(|text| {
+        if renamed {
+            format!(
+                "{} exists; this run is in {}\n{text}",
+                cfg.out_dir.display(),
+                dir.display()
+            )
+        } else {
+            text
+        }
+    })
+}
+
+fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> {
+    for (k, v) in &cfg.env {
+        // Set before any library is loaded, so constructors and create functions see it.
+        std::env::set_var(k, v);
+    }
+    let libs =
+        Libraries::load(&cfg.plugins).map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
+    let mut sup = Supervisor::new(libs).map_err(setup_exit)?;
+    let opt_params = apply_params(&mut sup, cfg, true)?;
+    let obs_params = apply_params(&mut sup, cfg, false)?;
+    if let Some(u) = &cfg.safe_input {
+        if u.len() != sup.counts.inputs {
+            return Err(Exit::new(
+                ExitCode::Config,
+                format!(
+                    "{}: safety.safe_input has {} values, the model has {} inputs",
+                    cfg.path.display(),
+                    u.len(),
+                    sup.counts.inputs
+                ),
+            ));
+        }
+    }
+    sup.initialize(InitialMeasurement::SimStep)
+        .map_err(setup_exit)?;
+
+    let loop_cfg = LoopConfig {
+        order: cfg.order,
+        period_ns: cfg.period_ns,
+        steps: cfg.steps,
+        duration_ns: cfg.duration_ns,
+        overrun: cfg.overrun,
+        nan: cfg.nan,
+        backpressure: if cfg.period_ns == 0 {
+            Backpressure::Wait
+        } else {
+            Backpressure::Drop
+        },
+        cpu_time: cfg.cpu_time,
+        details_horizon: cfg.details_horizon,
+        start_delay_ns: cfg.period_ns.max(1_000_000),
+    };
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let date = trace::gems_date(now);
+    let mut outputs = Outputs::default();
+    if cfg.trace {
+        let mut f = create_log(dir, "GEMSTrace.log")?;
+        trace::write_trace_header(
+            f.buf(),
+            &TraceHeader {
+                date: &date,
+                names: &sup.names,
+                steps: cfg.steps.unwrap_or(0),
+                optimizer_parameters: &opt_params,
+                observer_parameters: &obs_params,
+            },
+        )
+        .expect("writing to memory");
+        f.commit(0);
+        outputs.trace = Some(f);
+    }
+    if cfg.meas {
+        let mut f = create_log(dir, "MEAS.log")?;
+        f.buf()
+            .extend_from_slice(trace::version_line(&date).as_bytes());
+        f.commit(0);
+        outputs.meas = Some(f);
+    }
+    if cfg.timing {
+        let mut f = create_log(dir, "timing.csv")?;
+        f.buf().extend_from_slice(TIMING_HEADER.as_bytes());
+        f.commit(0);
+        outputs.timing = Some(f);
+    }
+    if cfg.truth {
+        let mut f = create_log(dir, "truth.csv")?;
+        let n = &sup.names;
+        let mut head = String::from("step");
+        for s in &n.states {
+            head.push_str(&format!(",true_{s}"));
+        }
+        for s in &n.parameters {
+            head.push_str(&format!(",true_{s}"));
+        }
+        head.push('\n');
+        f.buf().extend_from_slice(head.as_bytes());
+        f.commit(0);
+        outputs.truth = Some(f);
+    }
+    if cfg.details_horizon > 0 {
+        let mut f = create_log(dir, "opt_details.csv")?;
+        let n = &sup.names;
+        let mut head = String::from("step,row");
+        for s in n.inputs.iter().chain(&n.outputs).chain(&n.states) {
+            head.push(',');
+            head.push_str(s);
+        }
+        head.push('\n');
+        f.buf().extend_from_slice(head.as_bytes());
+        f.commit(0);
+        outputs.details = Some(f);
+    }
+    let layout = SlotLayout {
+        nx: sup.counts.states,
+        ny: sup.counts.outputs,
+        nu: sup.counts.inputs,
+        np: sup.counts.parameters,
+        details_horizon: cfg.details_horizon,
+    };
+    let mut logger = Logger {
+        outputs,
+        stats: Stats::new(0),
+        order: cfg.order.calls(),
+        layout,
+        last_step: None,
+    };
+    let rt = RtSettings {
+        policy: cfg.policy,
+        priority: cfg.priority,
+        cpu: cfg.cpu,
+        lock_memory: cfg.lock_memory,
+        require_rt: cfg.require_rt,
+        hold_dma_latency: cfg.cpu_dma_latency,
+    };
+    let status = Status::default();
+    let steal0 = report::steal_ns_now();
+    let outcome = engine::execute(
+        &mut sup,
+        &loop_cfg,
+        &rt,
+        &mut logger,
+        &status,
+        logger::live_status_wanted(),
+    )
+    .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
+    let steal1 = report::steal_ns_now();
+    for w in &outcome.rt.warnings {
+        eprintln!("rt-runner: warning: {w}");
+    }
+
+    let mut safe_input = None;
+    if !outcome.summary.stop.is_normal() {
+        let (rc, u) = sup.apply_safe_input(cfg.safe_input.as_deref());
+        if rc != 0 {
+            eprintln!("rt-runner: safe stop: makeSimStep returned {rc} for the safe input");
+        }
+        safe_input = Some(u);
+    }
+    if let Some(f) = logger.outputs.trace.as_mut() {
+        trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
+        f.commit(0);
+    }
+    logger.outputs.finish();
+
+    let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
+    rep.period_ns = cfg.period_ns;
+    rep.order = cfg.order.name().into();
+    rep.overrun = match cfg.overrun {
+        rt_core::cycle::Overrun::CatchUp => "catch-up".into(),
+        rt_core::cycle::Overrun::Skip => "skip".into(),
+        rt_core::cycle::Overrun::StopAfter(n) => format!("stop-after {n}"),
+    };
+    rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
+    rep.records_lost_reason = logger.outputs.first_error();
+    if rep.records_lost_reason.is_some() {
+        rep.stop_reason = "write-error".into();
+        rep.stop_detail = format!(
+            "cannot write the logs: {}",
+            rep.records_lost_reason.clone().unwrap_or_default()
+        );
+    }
+    rep.last_step = logger.last_step;
+    rep.safe_input = safe_input;
+    rep.plugins = report::plugin_entries(&sup);
+    rep.steal_ns = match (steal0, steal1) {
+        (Some(a), Some(b)) => Some(b.saturating_sub(a)),
+        _ => None,
+    };
+    let mut scenario = BTreeMap::new();
+    scenario.insert("seed".to_string(), serde_json::json!(cfg.scenario.seed));
+    if let Some(n) = &cfg.scenario.name {
+        scenario.insert("name".to_string(), serde_json::json!(n));
+    }
+    rep.scenario = scenario;
+    let json = serde_json::to_string_pretty(&rep).expect("report serialises");
+    let report_path = dir.join("report.json");
+    std::fs::write(&report_path, json + "\n").map_err(|e| {
+        Exit::new(
+            ExitCode::Failed,
+            format!("cannot write {}: {e}", report_path.display()),
+        )
+    })?;
+
+    let mut text = format!("run folder {}\n", dir.display());
+    text.push_str(&report::human(&rep));
+    // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
+    print!("{text}");
+    if rep.records_lost_reason.is_some() {
+        return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
+    }
+    if outcome.summary.stop.is_normal() {
+        Ok(String::new())
+    } else {
+        Err(Exit::new(
+            ExitCode::Failed,
+            format!("stopped: {}", outcome.summary.stop),
+        ))
+    }
+}
