@@ -257,7 +257,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             meas: Some(meas_file),
             ..Outputs::default()
         },
-        stats: Stats::new(0),
+        stats: Stats::free_run(),
         order: Order::Gems.calls(),
         layout: rt_core::ring::SlotLayout::default(),
         last_step: None,

@@ -105,14 +105,10 @@ impl LogFile {
         self.records_lost
     }
 
-    /// Flushes and syncs to disk.
+    /// Writes what is buffered. The data is then in the kernel's page cache, where a crash of
+    /// this process cannot lose it; like GEMS, the file is not fsync'ed.
     pub fn finish(&mut self) {
         self.flush();
-        if self.error.is_none() {
-            if let Err(e) = self.file.sync_all() {
-                self.error = Some(format!("{}: {e}", self.path.display()));
-            }
-        }
     }
 }
 
@@ -206,6 +202,9 @@ pub struct Stats {
     pub sum_latency_ns: u128,
     /// Maximum wake latency (ns).
     pub max_latency_ns: u64,
+    /// Whether wake-up latency and release offsets are recorded (not in free-run, where
+    /// there is no release time).
+    pub periodic: bool,
 }
 
 fn histogram() -> Histogram<u64> {
@@ -230,24 +229,36 @@ impl Stats {
             min_latency_ns: u64::MAX,
             sum_latency_ns: 0,
             max_latency_ns: 0,
+            periodic: true,
+        }
+    }
+
+    /// Statistics for a free-running run: no latency histograms.
+    pub fn free_run() -> Self {
+        Stats {
+            periodic: false,
+            ..Stats::new(0)
         }
     }
 
     /// Adds one record.
     pub fn add(&mut self, r: &CycleRecord, first_call: Call) {
-        let lat = r.wake_latency_ns();
-        self.wake_latency.saturating_record(lat.max(1));
         self.cycle_exec.saturating_record(r.cycle_exec_ns().max(1));
         for c in Call::ALL {
             self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
         }
         self.overhead.saturating_record(r.overhead_ns().max(1));
+        self.records += 1;
+        if !self.periodic {
+            return;
+        }
+        let lat = r.wake_latency_ns();
+        self.wake_latency.saturating_record(lat.max(1));
         self.first_call_offset.saturating_record(
             r.call_start_ns[first_call as usize]
                 .saturating_sub(r.release_ns)
                 .max(1),
         );
-        self.records += 1;
         self.misses += u64::from(r.missed());
         self.skipped += u64::from(r.skipped_before);
         self.min_latency_ns = self.min_latency_ns.min(lat);
@@ -323,7 +334,7 @@ impl Outputs {
         .unwrap_or(0)
     }
 
-    /// Flushes and syncs every file.
+    /// Flushes every file.
     pub fn finish(&mut self) {
         for f in self.each() {
             f.finish();
