@@ -1,0 +1,704 @@
+//! Exact, fast formatting of GEMS trace values.
+//!
+//! GEMS 0.32 writes every trace value as `round(v, 5)`, with
+//! `round(x, d) = floor(x * pow(10, d) + 0.5) / pow(10, d)` in C `double` arithmetic, printed
+//! through a default C++ `ostream`, which prints exactly what C's `printf("%g", r)` prints:
+//! 6 significant digits, trailing zeros removed, fixed notation for decimal exponents in
+//! `-4..6` and `1e-05`, `1.5e+06` otherwise, `-0` for negative zero, `inf`, `-inf`, `nan`,
+//! `-nan`. [`write_gems_value`] reproduces those bytes for every `f64`; on typical trace values
+//! it is about seven times faster than `snprintf` (`cargo bench -p rt-runner --bench gfmt`).
+//!
+//! # How exactness is guaranteed
+//!
+//! [`write_g`] takes a fast path for finite `|r|` in `[1e-5, 1e16)` (every non-zero
+//! [`gems_round`] result below `1e16`) and an exact slow path for everything else.
+//!
+//! The fast path scales `|r|` by an exact power of ten `10^s` (`|s| <= 11`, every such power
+//! is a `double`) so that `X = |r| * 10^s` lies in `[1e5, 1e6)`; `%g`'s six significant digits
+//! are then the integer nearest to `X`, ties to even, as glibc rounds the exact binary value
+//! in the default rounding mode. The one multiplication or division gives `x = fl(X)`,
+//! correctly rounded, hence monotone. Each half-integer `t = m + 0.5 < 2^20` is a `double`,
+//! so `x < t` implies `X < t` and `x > t` implies `X > t`: whenever `x` is not itself a
+//! half-integer, rounding `x` to the nearest integer rounds `X`. When `x == t` (about 10 % of
+//! 7-digit values such as `12.34565`), `X` is compared with `t` exactly in 128-bit integers
+//! from `r`'s mantissa and exponent. A carry to `1_000_000` raises the exponent, which is
+//! also how `%g` picks its exponent (from the already rounded value), and the digits are then
+//! laid out by `%g`'s rules.
+//!
+//! The slow path (values below `1e-5` or from `1e16` on, subnormals) prints the complete exact
+//! decimal expansion of `|r|` (at most 767 significant digits) with `core`'s formatter into a
+//! stack buffer, so no rounding happens there, and rounds it to six digits itself, ties to
+//! even. Neither path uses the C locale, and neither has `unsafe` code. The tests check both
+//! against glibc's `snprintf("%g")`.
+//!
+//! Like GEMS, the output assumes the default round-to-nearest floating-point mode.
+//!
+//! # Real-time
+//!
+//! These functions run only on the logger thread, never on the RT thread. They append to a
+//! caller's `Vec<u8>` and allocate only when that `Vec` has to grow (a value is written as a
+//! 16-byte block and then truncated, so keep 16 bytes of spare capacity to avoid a growth).
+//! The fast path makes no call except libm's `floor` in [`gems_round`]; the rare slow path
+//! takes about 1.5 µs and 1 KiB of stack.
+//!
+//! # Example
+//!
+//! ```
+//! use rt_runner::gfmt::{write_g, write_gems_value};
+//!
+//! let mut line = Vec::new();
+//! for v in [0.999_114, -1.881_006, 9.4e-5, -2.0, 1.5e6] {
+//!     write_gems_value(&mut line, v);
+//!     line.push(b'\t');
+//! }
+//! write_g(&mut line, -0.0);
+//! assert_eq!(line, b"0.99911\t-1.88101\t9e-05\t-2\t1.5e+06\t-0");
+//! ```
+
+/// `10^0 ..= 10^11`, all exactly representable.
+const POW10: [f64; 12] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11];
+
+/// `10^0 ..= 10^11` as integers, for the exact tie comparison.
+const POW10_U128: [u128; 12] = [
+    1,
+    10,
+    100,
+    1_000,
+    10_000,
+    100_000,
+    1_000_000,
+    10_000_000,
+    100_000_000,
+    1_000_000_000,
+    10_000_000_000,
+    100_000_000_000,
+];
+
+/// `"00" "01" ... "99"`.
+const PAIRS: &[u8; 200] = b"\
+0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
+
+const MANTISSA_MASK: u64 = (1 << 52) - 1;
+
+/// GEMS 0.32's `round(v, 5)`: `floor(v * 100000.0 + 0.5) / 100000.0`, the same IEEE
+/// operations in the same order as the C code (Rust never contracts them into an FMA).
+///
+/// ```
+/// use rt_runner::gfmt::gems_round;
+/// assert_eq!(gems_round(0.999_114), 0.99911);
+/// assert_eq!(gems_round(-1.881_006), -1.88101);
+/// assert_eq!(gems_round(-0.000_004), 0.0);
+/// ```
+#[inline]
+#[must_use]
+pub fn gems_round(v: f64) -> f64 {
+    (v * 100_000.0 + 0.5).floor() / 100_000.0
+}
+
+/// Appends exactly the bytes glibc's `printf("%g", r)` prints for `r` (which is also what a
+/// default C++ `ostream` prints), for every `f64`.
+///
+/// ```
+/// use rt_runner::gfmt::write_g;
+/// let mut out = Vec::new();
+/// for r in [1e-5, 0.0001, 123456.5, 999999.5, 1e15, f64::NEG_INFINITY] {
+///     write_g(&mut out, r);
+///     out.push(b' ');
+/// }
+/// assert_eq!(out, b"1e-05 0.0001 123456 1e+06 1e+15 -inf ");
+/// ```
+#[inline]
+pub fn write_g(buf: &mut Vec<u8>, r: f64) {
+    let ar = r.abs();
+    // `ar < 1e16` is false for NaN, so NaN takes the slow path.
+    if (1e-5..1e16).contains(&ar) {
+        let (digits, exp10) = six_digits(ar);
+        emit(buf, r.is_sign_negative(), digits, exp10);
+    } else if ar == 0.0 {
+        // Common in traces: keep it off the cold path.
+        buf.extend_from_slice(if r.is_sign_negative() { b"-0" } else { b"0" });
+    } else {
+        write_g_special(buf, r);
+    }
+}
+
+/// [`write_g`] of [`gems_round`]`(v)`: one GEMS trace value.
+#[inline]
+pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
+    write_g(buf, gems_round(v));
+}
+
+/// Appends the decimal digits of `n` (what C++ `ostream << n` prints for an unsigned integer):
+/// step numbers and `MEAS.log` durations.
+///
+/// ```
+/// use rt_runner::gfmt::write_u64;
+/// let mut out = Vec::new();
+/// write_u64(&mut out, 1567);
+/// assert_eq!(out, b"1567");
+/// ```
+#[inline]
+pub fn write_u64(buf: &mut Vec<u8>, mut n: u64) {
+    let mut tmp = [0u8; 20];
+    let mut pos = tmp.len();
+    while n >= 100 {
+        let pair = (n % 100) as usize * 2;
+        n /= 100;
+        pos -= 2;
+        tmp[pos..pos + 2].copy_from_slice(&PAIRS[pair..pair + 2]);
+    }
+    if n >= 10 {
+        let pair = n as usize * 2;
+        pos -= 2;
+        tmp[pos..pos + 2].copy_from_slice(&PAIRS[pair..pair + 2]);
+    } else {
+        pos -= 1;
+        tmp[pos] = b'0' + n as u8;
+    }
+    buf.extend_from_slice(&tmp[pos..]);
+}
+
+/// For `ar` in `[1e-5, 1e16)`: the six significant digits of `ar` rounded as `%g` rounds it,
+/// as an integer in `[100_000, 999_999]`, and the decimal exponent of the first digit.
+#[inline]
+fn six_digits(ar: f64) -> (u32, i32) {
+    let bits = ar.to_bits();
+    let exp2 = (bits >> 52) as i32 - 1023;
+    // floor(exp2 * log10(2)): the decimal exponent of `ar`, or one less.
+    let mut s = 5 - ((exp2 * 78_913) >> 18);
+    let mut x = scale(ar, s);
+    if x >= 1e6 {
+        s -= 1;
+        x = scale(ar, s);
+    }
+    // Now 99_999.5 < x < 1e6 (see the module docs), so the cast truncates exactly and the
+    // subtraction is exact (Sterbenz).
+    let m = x as u32;
+    let frac = x - f64::from(m);
+    let mut n = m;
+    if frac > 0.5 || (frac == 0.5 && tie_rounds_up(bits, s, m)) {
+        n += 1;
+    }
+    let mut exp10 = 5 - s;
+    if n == 1_000_000 {
+        n = 100_000;
+        exp10 += 1;
+    }
+    (n, exp10)
+}
+
+/// `ar * 10^s`, correctly rounded (`-11 <= s <= 11`).
+#[inline]
+fn scale(ar: f64, s: i32) -> f64 {
+    if s >= 0 {
+        ar * POW10[s as usize]
+    } else {
+        ar / POW10[(-s) as usize]
+    }
+}
+
+/// Whether the exact value `X = ar * 10^s` (where `ar` has the bit pattern `bits`, a normal
+/// positive number) rounds up from `m`, given that `fl(X) == m + 0.5`: ties go to even.
+#[cold]
+fn tie_rounds_up(bits: u64, s: i32, m: u32) -> bool {
+    // ar = mant * 2^exp2 exactly; compare 2 * mant * 2^exp2 * 10^s with 2m + 1.
+    let mant = u128::from((bits & MANTISSA_MASK) | (1 << 52));
+    let exp2 = (bits >> 52) as i32 - 1075;
+    let (mut lhs, mut rhs) = (2 * mant, 2 * u128::from(m) + 1);
+    if s >= 0 {
+        lhs *= POW10_U128[s as usize];
+    } else {
+        rhs *= POW10_U128[(-s) as usize];
+    }
+    // |exp2| <= 69 here: lhs < 2^91 and rhs < 2^91.
+    if exp2 >= 0 {
+        lhs <<= exp2;
+    } else {
+        rhs <<= -exp2;
+    }
+    lhs > rhs || (lhs == rhs && m % 2 == 1)
+}
+
+/// Lays out `digits * 10^(exp10 - 5)` (`digits` in `[100_000, 999_999]`) as `%g` does.
+///
+/// The text (at most 12 bytes) is assembled in a `u128`, first character in the lowest byte,
+/// and appended as a fixed 16-byte copy followed by a truncation: no variable-length copies.
+#[inline]
+fn emit(buf: &mut Vec<u8>, negative: bool, digits: u32, exp10: i32) {
+    let pair = |i: u32| {
+        let i = 2 * i as usize;
+        u64::from(u16::from_le_bytes([PAIRS[i], PAIRS[i + 1]]))
+    };
+    // The six ASCII digits, first digit in the lowest byte.
+    let d = pair(digits / 10_000) | pair(digits / 100 % 100) << 16 | pair(digits % 100) << 32;
+    // Significant digits once trailing zeros are removed (the first digit is never '0').
+    let nd = (64 - (d - 0x3030_3030_3030).leading_zeros() as usize).div_ceil(8);
+
+    let (mut text, mut len): (u128, usize) = if (-4..6).contains(&exp10) {
+        if exp10 >= 0 {
+            // `int_len` integer digits, then '.' and the rest if any are significant.
+            let int_len = exp10 as usize + 1;
+            if nd <= int_len {
+                (u128::from(d), int_len)
+            } else {
+                let low = (1u64 << (8 * int_len)) - 1;
+                let dotted = (d & low) | u64::from(b'.') << (8 * int_len) | (d & !low) << 8;
+                (u128::from(dotted), nd + 1)
+            }
+        } else {
+            // "0." and -exp10 - 1 zeros before the digits.
+            let prefix_len = (1 - exp10) as usize;
+            let prefix = u128::from(u64::from_le_bytes(*b"0.000000"));
+            let low = (1u128 << (8 * prefix_len)) - 1;
+            (
+                (prefix & low) | u128::from(d) << (8 * prefix_len),
+                prefix_len + nd,
+            )
+        }
+    } else {
+        // d[.ddddd]e±XX, or e±XXX for the fallback's |exp10| >= 100.
+        let (mantissa, mantissa_len) = if nd == 1 {
+            (u128::from(d & 0xff), 1)
+        } else {
+            // Drop the trailing zeros: the exponent goes in their place.
+            let dotted = (d & 0xff) | u64::from(b'.') << 8 | (d & !0xff) << 8;
+            (u128::from(dotted & ((1 << (8 * (nd + 1))) - 1)), nd + 1)
+        };
+        let sign = if exp10 < 0 { b'-' } else { b'+' };
+        let e = exp10.unsigned_abs();
+        let (e_digits, e_len) = if e < 100 {
+            (pair(e), 2)
+        } else {
+            (u64::from(b'0' + (e / 100) as u8) | pair(e % 100) << 8, 3)
+        };
+        let exponent = u64::from(b'e') | u64::from(sign) << 8 | e_digits << 16;
+        (
+            mantissa | u128::from(exponent) << (8 * mantissa_len),
+            mantissa_len + 2 + e_len,
+        )
+    };
+    if negative {
+        text = text << 8 | u128::from(b'-');
+        len += 1;
+    }
+    let start = buf.len();
+    buf.extend_from_slice(&text.to_le_bytes());
+    buf.truncate(start + len);
+}
+
+/// Infinities, NaN, and non-zero finite values outside the fast path's range.
+#[cold]
+fn write_g_special(buf: &mut Vec<u8>, r: f64) {
+    let text: &[u8] = match (r.is_nan(), r.is_infinite(), r.is_sign_negative()) {
+        (true, _, false) => b"nan",
+        (true, _, true) => b"-nan",
+        (_, true, false) => b"inf",
+        (_, true, true) => b"-inf",
+        _ => return write_g_exact(buf, r),
+    };
+    buf.extend_from_slice(text);
+}
+
+/// Significant digits printed by the fallback: more than the 767 of the longest exact decimal
+/// expansion of an `f64` (the largest subnormal's), so printing them never rounds.
+const EXACT_DIGITS: usize = 800;
+
+/// Any finite non-zero `r`, slowly (about 1.5 µs): prints the exact decimal expansion
+/// of `|r|` with `core`'s formatter into a stack buffer, then rounds it to six significant
+/// digits, ties to even, as glibc does.
+#[cold]
+fn write_g_exact(buf: &mut Vec<u8>, r: f64) {
+    use std::fmt::Write as _;
+
+    /// A fixed stack buffer as a `fmt::Write` sink; it never allocates.
+    struct StackText {
+        bytes: [u8; EXACT_DIGITS + 16],
+        len: usize,
+    }
+    impl std::fmt::Write for StackText {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            let end = self.len + s.len();
+            self.bytes
+                .get_mut(self.len..end)
+                .ok_or(std::fmt::Error)?
+                .copy_from_slice(s.as_bytes());
+            self.len = end;
+            Ok(())
+        }
+    }
+
+    let mut text = StackText {
+        bytes: [0; EXACT_DIGITS + 16],
+        len: 0,
+    };
+    // "d.<EXACT_DIGITS - 1 digits>e<exponent>": at most EXACT_DIGITS + 6 bytes, so this
+    // cannot fail.
+    let written = write!(text, "{:.*e}", EXACT_DIGITS - 1, r.abs());
+    debug_assert!(written.is_ok());
+    let t = &text.bytes[..text.len];
+    let digit = |i: usize| u32::from(t[i] - b'0');
+    // t[0] is the first digit, t[1] the point, t[2..] the other digits.
+    let mut digits = digit(0);
+    for i in 2..7 {
+        digits = digits * 10 + digit(i);
+    }
+    let next = t[7];
+    let rest_nonzero = t[8..=EXACT_DIGITS].iter().any(|&c| c != b'0');
+    let mut exp10: i32 = std::str::from_utf8(&t[EXACT_DIGITS + 2..])
+        .ok()
+        .and_then(|e| e.parse().ok())
+        .unwrap_or(0);
+    if next > b'5' || (next == b'5' && (rest_nonzero || digits % 2 == 1)) {
+        digits += 1;
+        if digits == 1_000_000 {
+            digits = 100_000;
+            exp10 += 1;
+        }
+    }
+    emit(buf, r.is_sign_negative(), digits, exp10);
+}
+
+#[cfg(test)]
+#[allow(unsafe_code)] // only for the snprintf oracle
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// glibc's `printf("%g", r)`, the oracle.
+    fn c_g(r: f64) -> Vec<u8> {
+        let mut tmp = [0u8; 64];
+        // SAFETY: `tmp` is writable for `tmp.len()` bytes and snprintf writes at most that
+        // many, NUL included; the literal format has one `double` conversion for the one
+        // `double` argument.
+        let n = unsafe { libc::snprintf(tmp.as_mut_ptr().cast(), tmp.len(), c"%g".as_ptr(), r) };
+        tmp[..usize::try_from(n).unwrap()].to_vec()
+    }
+
+    fn ours(r: f64) -> Vec<u8> {
+        let mut v = Vec::new();
+        write_g(&mut v, r);
+        v
+    }
+
+    fn check(r: f64) -> Result<(), TestCaseError> {
+        let (want, got) = (c_g(r), ours(r));
+        prop_assert_eq!(
+            String::from_utf8_lossy(&got),
+            String::from_utf8_lossy(&want),
+            "r = {:e} (bits {:#018x})",
+            r,
+            r.to_bits()
+        );
+        Ok(())
+    }
+
+    fn assert_same(r: f64) {
+        if let Err(e) = check(r) {
+            panic!("{e}");
+        }
+    }
+
+    fn next_up(r: f64) -> f64 {
+        match r {
+            _ if r.is_nan() || r == f64::INFINITY => r,
+            _ if r == 0.0 => f64::from_bits(1),
+            _ if r > 0.0 => f64::from_bits(r.to_bits() + 1),
+            _ => f64::from_bits(r.to_bits() - 1),
+        }
+    }
+
+    fn next_down(r: f64) -> f64 {
+        -next_up(-r)
+    }
+
+    /// Cases per property: `PROPTEST_CASES` if set, else 20 000 in debug and 200 000 with
+    /// optimisations (`cargo test --release`).
+    fn cases() -> u32 {
+        std::env::var("PROPTEST_CASES")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(if cfg!(debug_assertions) {
+                20_000
+            } else {
+                200_000
+            })
+    }
+
+    /// A value near `digits * 10^exp10` (digits has 7 significant digits): the double nearest
+    /// to the decimal, or one of its neighbours.
+    fn near_decimal(digits: u64, exp10: i32, nudge: i8) -> f64 {
+        let r: f64 = format!("{digits}e{exp10}").parse().unwrap();
+        match nudge {
+            -1 => next_down(r),
+            1 => next_up(r),
+            _ => r,
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(cases()))]
+
+        #[test]
+        fn gfmt_arbitrary_bits(bits in any::<u64>()) {
+            check(f64::from_bits(bits))?;
+        }
+
+        #[test]
+        fn gfmt_arbitrary_in_fast_range(
+            negative in any::<bool>(),
+            biased_exp in (1023u64 - 18)..(1023 + 55),
+            mantissa in 0u64..(1 << 52),
+        ) {
+            let bits = (u64::from(negative) << 63) | (biased_exp << 52) | mantissa;
+            check(f64::from_bits(bits))?;
+        }
+
+        #[test]
+        fn gfmt_gems_round_of_range(v in -1e7..1e7f64) {
+            check(gems_round(v))?;
+        }
+
+        #[test]
+        fn gfmt_gems_round_of_magnitudes(mag in -8i32..17, x in -10.0..10.0f64) {
+            check(gems_round(x * 10f64.powi(mag)))?;
+        }
+
+        #[test]
+        fn gfmt_gems_round_of_multiples(m in -100_000_000_000i64..100_000_000_000) {
+            // Exactly what gems_round produces: an integer-valued double divided by 1e5.
+            check(m as f64 / 100_000.0)?;
+        }
+
+        #[test]
+        fn gfmt_decimal_ties(
+            digits6 in 100_000u64..1_000_000,
+            exp10 in -330i32..310,
+            nudge in -1i8..=1,
+            negative in any::<bool>(),
+        ) {
+            // digits6 followed by a 5: a tie in the 6th significant digit.
+            let r = near_decimal(digits6 * 10 + 5, exp10, nudge);
+            check(if negative { -r } else { r })?;
+        }
+
+        #[test]
+        fn gfmt_decimal_ties_gems_range(
+            digits6 in 100_000u64..1_000_000,
+            exp10 in -12i32..10,
+            nudge in -1i8..=1,
+        ) {
+            check(near_decimal(digits6 * 10 + 5, exp10, nudge))?;
+        }
+
+        #[test]
+        fn gfmt_float_arithmetic_ties(k in -100_000_000i64..100_000_000, scale in 0usize..12) {
+            // k*1e-5 + 5e-6 style values: ties computed in float arithmetic, at magnitudes
+            // from 1e-5 to 1e6 times larger.
+            let p = 10f64.powi(scale as i32);
+            check((k as f64 * 1e-5 + 5e-6) * p)?;
+            check(k as f64 * 1e-5 * p + 5e-6 * p)?;
+        }
+
+        #[test]
+        fn gfmt_gems_value_is_write_g_of_gems_round(v in any::<f64>()) {
+            let mut a = Vec::new();
+            write_gems_value(&mut a, v);
+            prop_assert_eq!(a, c_g(gems_round(v)));
+        }
+
+        #[test]
+        fn gfmt_slow_path_alone(
+            bits in any::<u64>(),
+            in_range in (1023u64 - 18)..(1023 + 55),
+            pick_range in any::<bool>(),
+        ) {
+            // The exact slow path on its own, also where the fast path would run.
+            let bits = if pick_range { (bits & !(0x7ff << 52)) | (in_range << 52) } else { bits };
+            let r = f64::from_bits(bits);
+            prop_assume!(r.is_finite() && r != 0.0);
+            let mut v = Vec::new();
+            write_g_exact(&mut v, r);
+            prop_assert_eq!(v, c_g(r), "r = {:e}", r);
+        }
+
+        #[test]
+        fn gfmt_u64(n in any::<u64>()) {
+            let mut v = Vec::new();
+            write_u64(&mut v, n);
+            prop_assert_eq!(v, n.to_string().into_bytes());
+        }
+    }
+
+    #[test]
+    fn gfmt_special_values() {
+        let specials = [
+            0.0,
+            -0.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            f64::EPSILON,
+            f64::from_bits(1),
+            1e-5,
+            9e-5,
+            -9e-5,
+            1e-4,
+            99999.5,
+            999999.5,
+            999999.4,
+            9999995.0,
+            123456.5,
+            123457.5,
+            1e6,
+            1.5e6,
+            1e15,
+            1e16,
+            1e17,
+            0.99911,
+            -1.88101,
+            -0.05821,
+            -1.9398,
+            0.9999,
+            -0.02,
+            -2.0,
+            1.0,
+            0.5,
+            12.34565,
+            0.1,
+            0.3,
+            2.0f64.powi(-17),
+            2.0f64.powi(53),
+            9.999995e-5,
+            9.9999949e-6,
+            9.9999951e-6,
+        ];
+        for r in specials {
+            for r in [r, next_up(r), next_down(r), -r, next_up(-r), next_down(-r)] {
+                assert_same(r);
+            }
+        }
+    }
+
+    #[test]
+    fn gfmt_powers_of_ten_and_neighbours() {
+        for e in -324..=308 {
+            let p: f64 = format!("1e{e}").parse().unwrap();
+            let mut r = next_down(next_down(p));
+            for _ in 0..5 {
+                assert_same(r);
+                assert_same(-r);
+                r = next_up(r);
+            }
+            // The 6-digit rounding boundaries just below each power: 9.999995 * 10^(e-1).
+            let b = near_decimal(9_999_995, e - 7, 0);
+            for r in [next_down(b), b, next_up(b)] {
+                assert_same(r);
+            }
+        }
+    }
+
+    #[test]
+    fn gfmt_exact_binary_ties() {
+        // 7-digit decimals ending in 5 that are exact doubles: ties that glibc breaks to even.
+        // Below 1e-4 there are none; from 1e16 on they go through the slow path.
+        let mut exact = 0;
+        for j in -10..=22 {
+            for d in (100_000u64..1_000_000)
+                .step_by(997)
+                .chain([100_000, 999_999])
+            {
+                let r = near_decimal(d * 10 + 5, j, 0);
+                let tie = (d * 10 + 5).to_string();
+                let exact_text = format!("{}.{}{}e{}", &tie[..1], &tie[1..], "0".repeat(24), j + 6);
+                if format!("{r:.30e}") == exact_text {
+                    exact += 1;
+                }
+                for r in [r, -r, next_up(r), next_down(r)] {
+                    assert_same(r);
+                }
+            }
+        }
+        assert!(exact > 1_000, "only {exact} exact ties generated");
+    }
+
+    #[test]
+    fn gfmt_small_integers() {
+        for i in -100_000..=100_000 {
+            assert_same(f64::from(i));
+        }
+        for i in (1_000_000 - 1_000)..(1_000_000 + 1_000) {
+            for d in [0.0, 0.5, 0.25, 0.75] {
+                assert_same(f64::from(i) + d);
+                assert_same(f64::from(i) / 10.0 + d);
+            }
+        }
+    }
+
+    #[test]
+    fn gfmt_every_gems_value_near_boundaries() {
+        // Every gems_round output m / 1e5 with |m| < 10^6, and windows around each power of
+        // ten up to 10^16 (m up to 10^21).
+        for m in -1_000_000i64..=1_000_000 {
+            assert_same(m as f64 / 100_000.0);
+        }
+        for k in 6..=21 {
+            let c = 10f64.powi(k);
+            for d in -2_000..=2_000 {
+                assert_same((c + f64::from(d)) / 100_000.0);
+            }
+        }
+    }
+
+    #[test]
+    fn gfmt_gems_round_matches_c_formula() {
+        // The C expression evaluated step by step.
+        for v in [
+            0.999_114f64,
+            -1.881_005,
+            2.5e-6,
+            -2.5e-6,
+            4.999_99e-6,
+            1e300,
+            -0.0,
+            1.0,
+        ] {
+            let scaled = v * 100_000.0;
+            let shifted = scaled + 0.5;
+            let floored = shifted.floor();
+            assert_eq!(gems_round(v).to_bits(), (floored / 100_000.0).to_bits());
+        }
+        assert_eq!(gems_round(-0.000_004).to_bits(), 0.0f64.to_bits());
+        assert!(gems_round(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn gfmt_design_example_row() {
+        let mut line = Vec::new();
+        for v in [0.999_11, -0.058_21, 0.999_11, -0.058_21, -1.881_01, 1.0] {
+            write_gems_value(&mut line, v);
+            line.push(b'\t');
+        }
+        assert_eq!(line, b"0.99911\t-0.05821\t0.99911\t-0.05821\t-1.88101\t1\t");
+    }
+
+    #[test]
+    fn gfmt_no_reallocation_within_capacity() {
+        let mut buf = Vec::with_capacity(1 << 16);
+        let ptr = buf.as_ptr();
+        for i in 0..4_000 {
+            let v = (f64::from(i) * 0.01).sin() * 1.5;
+            write_gems_value(&mut buf, v);
+            buf.push(b'\t');
+        }
+        assert_eq!(buf.as_ptr(), ptr);
+        assert_eq!(buf.capacity(), 1 << 16);
+    }
+}
