@@ -247,6 +247,186 @@ pub fn block_signals(signals: &[nix::sys::signal::Signal]) -> io::Result<()> {
     pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), None).map_err(io::Error::from)
 }
 
+/// The flight recorder: a fault handler for the RT thread.
+///
+/// When a plugin raises SIGSEGV, SIGBUS, SIGFPE, SIGILL or SIGABRT on the RT thread, the
+/// handler records the signal, waits (bounded) until the logger thread has drained the ring
+/// and flushed the files ([`crash::mark_flushed`]), writes one last line to stderr naming the
+/// signal, the plugin role and function in flight and the step, then restores the default
+/// action and re-raises the signal, so that the process ends with the signal's status.
+/// Everything the handler does is async-signal-safe: atomic loads and stores, `nanosleep`,
+/// `write`, `signal`, `pthread_sigmask`, `raise`, and formatting into a stack buffer.
+pub mod crash {
+    use std::sync::atomic::{AtomicBool, AtomicI32, AtomicPtr, Ordering};
+
+    use crate::cycle::Status;
+
+    static STATUS: AtomicPtr<Status> = AtomicPtr::new(std::ptr::null_mut());
+    static SIGNAL: AtomicI32 = AtomicI32::new(0);
+    static FLUSHED: AtomicBool = AtomicBool::new(false);
+    static RT_TID: AtomicI32 = AtomicI32::new(0);
+    static FLUSH_WAIT_MS: AtomicI32 = AtomicI32::new(10_000);
+
+    /// The signals the flight recorder handles.
+    pub const FAULT_SIGNALS: [libc::c_int; 5] = [
+        libc::SIGSEGV,
+        libc::SIGBUS,
+        libc::SIGFPE,
+        libc::SIGILL,
+        libc::SIGABRT,
+    ];
+
+    /// Installs the handlers for a run whose RT loop publishes into `status`. `status` must
+    /// stay alive until [`disarm`] is called.
+    pub fn install(status: &Status) {
+        STATUS.store(status as *const Status as *mut Status, Ordering::Release);
+        SIGNAL.store(0, Ordering::Release);
+        FLUSHED.store(false, Ordering::Release);
+        for sig in FAULT_SIGNALS {
+            // SAFETY: `sa` is zero-initialised then filled; the handler has the SA_SIGINFO
+            // signature and only does async-signal-safe work.
+            unsafe {
+                let mut sa: libc::sigaction = std::mem::zeroed();
+                sa.sa_sigaction = handler as *const () as usize;
+                sa.sa_flags = libc::SA_SIGINFO | libc::SA_ONSTACK | libc::SA_NODEFER;
+                libc::sigemptyset(&mut sa.sa_mask);
+                libc::sigaction(sig, &sa, std::ptr::null_mut());
+            }
+        }
+    }
+
+    /// Marks the calling thread as the RT thread and gives it an alternate signal stack, so
+    /// that a stack overflow in a plugin is reported too. Call on the RT thread, before the
+    /// loop (it allocates the stack once).
+    pub fn arm_current_thread() {
+        RT_TID.store(super::gettid(), Ordering::Release);
+        const SIZE: usize = 256 * 1024;
+        let stack = Box::leak(vec![0u8; SIZE].into_boxed_slice());
+        let ss = libc::stack_t {
+            ss_sp: stack.as_mut_ptr().cast(),
+            ss_flags: 0,
+            ss_size: SIZE,
+        };
+        // SAFETY: `ss` describes a leaked (never freed) buffer of SIZE bytes.
+        unsafe { libc::sigaltstack(&ss, std::ptr::null_mut()) };
+    }
+
+    /// Restores the default actions; called after the run.
+    pub fn disarm() {
+        for sig in FAULT_SIGNALS {
+            // SAFETY: restoring SIG_DFL has no preconditions.
+            unsafe { libc::signal(sig, libc::SIG_DFL) };
+        }
+        RT_TID.store(0, Ordering::Release);
+        STATUS.store(std::ptr::null_mut(), Ordering::Release);
+    }
+
+    /// The fault signal raised on the RT thread, if any.
+    pub fn signal() -> Option<i32> {
+        match SIGNAL.load(Ordering::Acquire) {
+            0 => None,
+            s => Some(s),
+        }
+    }
+
+    /// Tells the handler that the logs are on disk.
+    pub fn mark_flushed() {
+        FLUSHED.store(true, Ordering::Release);
+    }
+
+    /// How long the handler waits for the logger (default 10 s).
+    pub fn set_flush_wait_ms(ms: i32) {
+        FLUSH_WAIT_MS.store(ms, Ordering::Release);
+    }
+
+    /// The signal's name, for messages.
+    pub fn signal_name(sig: i32) -> &'static str {
+        match sig {
+            libc::SIGSEGV => "SIGSEGV",
+            libc::SIGBUS => "SIGBUS",
+            libc::SIGFPE => "SIGFPE",
+            libc::SIGILL => "SIGILL",
+            libc::SIGABRT => "SIGABRT",
+            _ => "signal",
+        }
+    }
+
+    struct StackBuf {
+        buf: [u8; 512],
+        len: usize,
+    }
+
+    impl std::fmt::Write for StackBuf {
+        fn write_str(&mut self, s: &str) -> std::fmt::Result {
+            let n = s.len().min(self.buf.len() - self.len);
+            self.buf[self.len..self.len + n].copy_from_slice(&s.as_bytes()[..n]);
+            self.len += n;
+            Ok(())
+        }
+    }
+
+    extern "C" fn handler(sig: libc::c_int, _info: *mut libc::siginfo_t, _ctx: *mut libc::c_void) {
+        let on_rt = RT_TID.load(Ordering::Acquire) == super::gettid();
+        let first = on_rt
+            && SIGNAL
+                .compare_exchange(0, sig, Ordering::AcqRel, Ordering::Acquire)
+                .is_ok();
+        if first {
+            let ts = libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 1_000_000,
+            };
+            let mut waited = 0;
+            while !FLUSHED.load(Ordering::Acquire) && waited < FLUSH_WAIT_MS.load(Ordering::Acquire)
+            {
+                // SAFETY: nanosleep is async-signal-safe; `ts` is valid.
+                unsafe { libc::nanosleep(&ts, std::ptr::null_mut()) };
+                waited += 1;
+            }
+            let mut msg = StackBuf {
+                buf: [0; 512],
+                len: 0,
+            };
+            let status = STATUS.load(Ordering::Acquire);
+            // SAFETY: STATUS points to the run's Status while the handlers are installed.
+            let in_flight = unsafe { status.as_ref() }.and_then(|s| s.in_flight());
+            use std::fmt::Write as _;
+            let _ = match in_flight {
+                Some((call, step)) => write!(
+                    msg,
+                    "rt-runner: crash: {} in {} {} at step {step}; steps 0-{} are on disk{}\n",
+                    signal_name(sig),
+                    call.role(),
+                    call.function(),
+                    step as i64 - 1,
+                    if FLUSHED.load(Ordering::Acquire) {
+                        ""
+                    } else {
+                        " (the logger did not confirm in time)"
+                    }
+                ),
+                None => write!(
+                    msg,
+                    "rt-runner: crash: {} on the RT thread outside a plugin call\n",
+                    signal_name(sig)
+                ),
+            };
+            // SAFETY: write(2) on stderr with a valid buffer is async-signal-safe.
+            unsafe { libc::write(2, msg.buf.as_ptr().cast(), msg.len) };
+        }
+        // SAFETY: restoring the default action, unblocking and re-raising are
+        // async-signal-safe; the process ends with the signal's status.
+        unsafe {
+            libc::signal(sig, libc::SIG_DFL);
+            let mut set: libc::sigset_t = std::mem::zeroed();
+            libc::sigemptyset(&mut set);
+            libc::sigaddset(&mut set, sig);
+            libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut());
+            libc::raise(sig);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

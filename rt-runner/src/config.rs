@@ -66,6 +66,7 @@ struct RawCycle {
     stop_after: Option<Spanned<i64>>,
     nan: Option<Spanned<String>>,
     cpu_time: Option<bool>,
+    watchdog_periods: Option<Spanned<i64>>,
     details_horizon: Option<Spanned<i64>>,
 }
 
@@ -199,6 +200,9 @@ pub struct RunConfig {
     pub nan: NanPolicy,
     /// Measure thread CPU time per call.
     pub cpu_time: bool,
+    /// Periods one plugin call may run before the watchdog stops the run (0 = off; in
+    /// free-run a period counts as 10 ms).
+    pub watchdog_periods: u64,
     /// Rows of `getOptStepDetails` logged per step (0 = off).
     pub details_horizon: usize,
     /// RT policy.
@@ -476,6 +480,10 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         &[("stop", NanPolicy::Stop), ("continue", NanPolicy::Continue)],
         NanPolicy::Stop,
     )?;
+    let watchdog_periods = match &c.watchdog_periods {
+        Some(w) => cx.non_negative(w, "cycle.watchdog_periods")?,
+        None => 1000,
+    };
     let details_horizon = match &c.details_horizon {
         Some(h) => {
             let v = cx.non_negative(h, "cycle.details_horizon")?;
@@ -617,6 +625,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         overrun,
         nan,
         cpu_time: c.cpu_time.unwrap_or(false),
+        watchdog_periods,
         details_horizon,
         policy,
         priority,

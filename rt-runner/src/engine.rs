@@ -94,6 +94,41 @@ pub struct Outcome {
     pub signal: Option<Signal>,
 }
 
+/// Why a run ended without the RT thread returning.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Abnormal {
+    /// A fault signal on the RT thread (the flight recorder re-raises it afterwards).
+    Crash {
+        /// The signal number.
+        signal: i32,
+    },
+    /// A plugin call made no progress for longer than the watchdog allows.
+    Watchdog {
+        /// How long the call had been running.
+        stuck_ns: u64,
+    },
+}
+
+/// What to do when the RT thread crashes or hangs: `on_abnormal` runs on the logger thread
+/// after everything the RT thread published is written, with the call in flight; it should
+/// write the trailer, flush, and write the report. After a crash the fault handler then
+/// prints its last line and re-raises the signal; after a watchdog stop the process exits
+/// with status 1.
+pub struct Emergency<'a> {
+    /// Stop the run when one plugin call runs longer than this (None = no watchdog).
+    pub watchdog_ns: Option<u64>,
+    /// Called on the logger thread; see above.
+    pub on_abnormal: &'a (dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::Call, u64)>) + Sync),
+}
+
+impl std::fmt::Debug for Emergency<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Emergency")
+            .field("watchdog_ns", &self.watchdog_ns)
+            .finish()
+    }
+}
+
 /// The signals that stop a run at a cycle boundary.
 pub const STOP_SIGNALS: [Signal; 2] = [Signal::SIGINT, Signal::SIGTERM];
 
@@ -105,6 +140,7 @@ pub fn execute(
     logger: &mut Logger,
     status: &Status,
     live: bool,
+    emergency: &Emergency<'_>,
 ) -> Result<Outcome, EngineError> {
     let mut report = RtReport {
         policy: Policy::Other.name().into(),
@@ -174,6 +210,8 @@ pub fn execute(
     report.logger_cpu = logger_cpu;
 
     let rt_done = AtomicBool::new(false);
+    let abandon = AtomicBool::new(false);
+    os::crash::install(status);
     let (mut rt_end, mut log_end) = ring.split();
     let mut signal = None;
 
@@ -184,13 +222,25 @@ pub fn execute(
                 if let Some(cpu) = logger_cpu {
                     let _ = os::pin_current_thread(cpu);
                 }
-                logger::drain(logger, &mut log_end, status, &rt_done, live);
+                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, live);
+                if end == logger::DrainEnd::Abnormal {
+                    let kind = match os::crash::signal() {
+                        Some(signal) => Abnormal::Crash { signal },
+                        None => Abnormal::Watchdog {
+                            stuck_ns: os::monotonic_ns()
+                                .saturating_sub(status.in_flight_since_ns.load(Ordering::Relaxed)),
+                        },
+                    };
+                    (emergency.on_abnormal)(logger, kind, status.in_flight());
+                    os::crash::mark_flushed();
+                }
             })
             .expect("spawn logger thread");
         let rt_thread = std::thread::Builder::new()
             .name("rt-cycle".into())
             .stack_size(16 << 20)
             .spawn_scoped(s, || {
+                os::crash::arm_current_thread();
                 let prep = prepare_rt_thread(rt);
                 let result = match prep {
                     Ok(mut rep) => {
@@ -214,11 +264,23 @@ pub fn execute(
                 signal.get_or_insert(sig);
                 status.stop.store(true, Ordering::Relaxed);
             }
+            if let (Some(limit), Some(_)) = (emergency.watchdog_ns, status.in_flight()) {
+                let since = status.in_flight_since_ns.load(Ordering::Relaxed);
+                if status.in_flight().is_some() && os::monotonic_ns().saturating_sub(since) > limit
+                {
+                    // The RT thread is stuck inside a plugin: it cannot be stopped, only
+                    // abandoned. The logger writes what completed, then the process exits.
+                    abandon.store(true, Ordering::Release);
+                    let _ = logger_thread.join();
+                    std::process::exit(1);
+                }
+            }
         }
         let r = rt_thread.join().expect("RT thread panicked");
         logger_thread.join().expect("logger thread panicked");
         r
     });
+    os::crash::disarm();
     let (summary, rt_rep) = rt_result?;
     report.policy = rt_rep.policy;
     report.priority = rt_rep.priority;

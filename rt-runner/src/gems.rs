@@ -270,6 +270,23 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         details_horizon: 0,
     };
     let status = Status::default();
+    let on_abnormal = |logger: &mut Logger, kind, in_flight| {
+        if let Some(f) = logger.outputs.trace.as_mut() {
+            trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
+            f.commit(0);
+        }
+        logger.outputs.finish();
+        if let engine::Abnormal::Watchdog { .. } = kind {
+            eprintln!(
+                "rt-runner: {}",
+                crate::run::abnormal_words(kind, in_flight, 0).1
+            );
+        }
+    };
+    let emergency = engine::Emergency {
+        watchdog_ns: None,
+        on_abnormal: &on_abnormal,
+    };
     let outcome = engine::execute(
         &mut sup,
         &cfg,
@@ -277,6 +294,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         &mut logger,
         &status,
         false,
+        &emergency,
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
     if let Some(f) = logger.outputs.trace.as_mut() {

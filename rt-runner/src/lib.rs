@@ -7,7 +7,6 @@ pub mod config;
 pub mod engine;
 pub mod exit;
 pub mod gems;
-#[allow(unsafe_code)] // temporary: snprintf fallback moves to rt_core::os
 pub mod gfmt;
 pub mod logger;
 pub mod report;

@@ -431,21 +431,35 @@ fn format_truth(buf: &mut Vec<u8>, r: &CycleRecord, v: &SlotView<'_>) {
     buf.push(b'\n');
 }
 
+/// How [`drain`] ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DrainEnd {
+    /// The RT thread finished and the ring is empty.
+    Done,
+    /// The RT thread crashed (fault signal) or was abandoned by the watchdog; everything it
+    /// had published was drained.
+    Abnormal,
+}
+
 /// Drains the ring until the RT thread is done and the ring is empty (the files are flushed
-/// by the caller, after any trailer, with [`Outputs::finish`]). Shows a live status
-/// line every 250 ms when `live` (stdout is a terminal). Stops the run through `status.stop`
-/// when a file cannot be written.
+/// by the caller, after any trailer, with [`Outputs::finish`]), or until the RT thread
+/// crashed or was abandoned (`abandon`), after draining what it had published. Shows a live
+/// status line every 250 ms when `live` (stdout is a terminal). Stops the run through
+/// `status.stop` when a file cannot be written.
 pub fn drain(
     logger: &mut Logger,
     ring: &mut LogEnd<'_>,
     status: &Status,
     rt_done: &AtomicBool,
+    abandon: &AtomicBool,
     live: bool,
-) {
+) -> DrainEnd {
     let mut last_status = Instant::now();
     let mut shown = false;
-    loop {
+    let end = loop {
         let done = rt_done.load(std::sync::atomic::Ordering::Acquire);
+        let abnormal = abandon.load(std::sync::atomic::Ordering::Acquire)
+            || rt_core::os::crash::signal().is_some();
         let mut n = 0;
         while let Some(e) = ring.receive() {
             logger.handle(&e);
@@ -463,18 +477,22 @@ pub fn drain(
             shown = true;
             last_status = Instant::now();
         }
+        if abnormal && ring.pending() == 0 {
+            break DrainEnd::Abnormal;
+        }
         if done && ring.pending() == 0 {
-            break;
+            break DrainEnd::Done;
         }
         if n == 0 {
             std::thread::sleep(Duration::from_micros(200));
         }
-    }
+    };
     if shown {
         let mut out = io::stdout();
         let _ = write!(out, "\r\x1b[2K");
         let _ = out.flush();
     }
+    end
 }
 
 fn show_status(status: &Status, ring: &LogEnd<'_>) {

@@ -9,13 +9,16 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rt_core::cycle::{Backpressure, LoopConfig, Status};
+use std::sync::atomic::Ordering::Relaxed;
+
+use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
 use rt_core::plugin::{CallError, Role};
+use rt_core::ring::Call;
 use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
-use crate::engine::{self, RtSettings};
+use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
 use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
 use crate::report;
@@ -290,6 +293,46 @@ fn create_log(dir: &Path, name: &str) -> Result<LogFile, Exit> {
     })
 }
 
+/// The report key and a sentence for a crash or a watchdog stop.
+pub fn abnormal_words(
+    kind: Abnormal,
+    in_flight: Option<(Call, u64)>,
+    period_ns: u64,
+) -> (&'static str, String) {
+    let call = |c: Option<(Call, u64)>| match c {
+        Some((call, step)) => format!(
+            "{} {} at step {step}; steps 0-{} are on disk",
+            call.role(),
+            call.function(),
+            step as i64 - 1
+        ),
+        None => "outside a plugin call".into(),
+    };
+    match kind {
+        Abnormal::Crash { signal } => (
+            "crash",
+            format!(
+                "{} in {}",
+                rt_core::os::crash::signal_name(signal),
+                call(in_flight)
+            ),
+        ),
+        Abnormal::Watchdog { stuck_ns } => (
+            "watchdog",
+            format!(
+                "watchdog: no progress for {:.3} s{} in {}",
+                stuck_ns as f64 / 1e9,
+                if period_ns > 0 {
+                    format!(" ({} periods)", stuck_ns / period_ns)
+                } else {
+                    String::new()
+                },
+                call(in_flight)
+            ),
+        ),
+    }
+}
+
 /// Runs a run file with overrides; returns the summary text for stdout.
 pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String, Exit> {
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
@@ -447,6 +490,47 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     };
     let status = Status::default();
     let steal0 = report::steal_ns_now();
+    let plugins = report::plugin_entries(&sup);
+    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
+        if let Some(f) = logger.outputs.trace.as_mut() {
+            trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
+            f.commit(0);
+        }
+        logger.outputs.finish();
+        let (key, what) = abnormal_words(kind, in_flight, cfg.period_ns);
+        let summary = RunSummary {
+            cycles: status.cycles.load(Relaxed),
+            misses: status.misses.load(Relaxed),
+            skipped: status.skipped.load(Relaxed),
+            dropped: status.dropped.load(Relaxed),
+            nan_events: status.nan_events.load(Relaxed),
+            stop: rt_core::cycle::StopReason::Steps,
+            t0_ns: 0,
+            end_ns: 0,
+        };
+        let mut rep = report::build(&summary, &logger.stats, &engine::RtReport::default());
+        rep.period_ns = cfg.period_ns;
+        rep.order = cfg.order.name().into();
+        rep.stop_reason = key.into();
+        rep.stop_detail = what.clone();
+        rep.last_step = logger.last_step;
+        rep.records_lost = logger.outputs.records_lost() + summary.dropped;
+        rep.records_lost_reason = logger.outputs.first_error();
+        rep.plugins = plugins.clone();
+        if let Ok(json) = serde_json::to_string_pretty(&rep) {
+            let _ = std::fs::write(dir.join("report.json"), json + "\n");
+        }
+        if matches!(kind, Abnormal::Watchdog { .. }) {
+            eprintln!("rt-runner: {what}");
+        }
+    };
+    let watchdog_ns = (cfg.watchdog_periods > 0).then(|| {
+        cfg.watchdog_periods.saturating_mul(if cfg.period_ns > 0 {
+            cfg.period_ns
+        } else {
+            10_000_000
+        })
+    });
     let outcome = engine::execute(
         &mut sup,
         &loop_cfg,
@@ -454,6 +538,10 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         &mut logger,
         &status,
         logger::live_status_wanted(),
+        &Emergency {
+            watchdog_ns,
+            on_abnormal: &on_abnormal,
+        },
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let steal1 = report::steal_ns_now();
