@@ -278,9 +278,46 @@ pub struct RunSummary {
     pub end_ns: u64,
 }
 
+/// Seeded Gaussian measurement noise, added on the supervisor side between the simulation
+/// and the observer: `y[i] += std[i] * N(0, 1)`. The same seed gives the same sequence, bit
+/// for bit, on every machine (xoshiro256++ and rand_distr's ziggurat normal sampler).
+#[derive(Debug, Clone)]
+pub struct Noise {
+    std: Vec<f64>,
+    rng: rand_xoshiro::Xoshiro256PlusPlus,
+}
+
+impl Noise {
+    /// Noise with one standard deviation per output (0 = none on that output).
+    pub fn new(seed: u64, std: Vec<f64>) -> Self {
+        use rand_xoshiro::rand_core::SeedableRng;
+        Noise {
+            std,
+            rng: rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed),
+        }
+    }
+
+    /// Adds the noise to `y`.
+    ///
+    /// # Real-time
+    /// Arithmetic on the preallocated vector and the RNG state; no allocation, lock or I/O.
+    #[inline]
+    pub fn apply(&mut self, y: &mut [f64]) {
+        use rand_distr::Distribution;
+        for (v, &s) in y.iter_mut().zip(&self.std) {
+            if s > 0.0 {
+                let n: f64 = rand_distr::StandardNormal.sample(&mut self.rng);
+                *v += s * n;
+            }
+        }
+    }
+}
+
 /// The preallocated extra buffers the cycle needs beyond [`crate::supervisor::Buffers`].
 #[derive(Debug)]
 pub struct CycleScratch {
+    /// Measurement noise, if the scenario has any.
+    pub noise: Option<Noise>,
     /// The controls last applied to the plant by a successful `makeSimStep`.
     pub u_applied: Vec<f64>,
     details_u: Vec<f64>,
@@ -293,6 +330,7 @@ impl CycleScratch {
     pub fn new(sup: &Supervisor, details_horizon: usize) -> Self {
         let c = sup.counts;
         CycleScratch {
+            noise: None,
             u_applied: sup.buffers.u.clone(),
             details_u: vec![0.0; details_horizon * c.inputs],
             details_y: vec![0.0; details_horizon * c.outputs],
@@ -463,6 +501,11 @@ fn cycle(
         rec.call_ns[i] = end - t;
         rec.call_cpu_ns[i] = cpu1 - cpu0;
         t = end;
+        if call == Call::Sim {
+            if let Some(noise) = scratch.noise.as_mut() {
+                noise.apply(&mut b.y);
+            }
+        }
         if code != 0 {
             return Err(StopReason::Error {
                 call,

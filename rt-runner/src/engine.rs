@@ -141,6 +141,7 @@ pub fn execute(
     status: &Status,
     live: bool,
     emergency: &Emergency<'_>,
+    noise: Option<cycle::Noise>,
 ) -> Result<Outcome, EngineError> {
     let mut report = RtReport {
         policy: Policy::Other.name().into(),
@@ -162,6 +163,7 @@ pub fn execute(
     };
     let mut ring = Ring::new(layout, RING_CAPACITY - 1);
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
+    scratch.noise = noise;
 
     if rt.lock_memory {
         os::raise_memlock_limit();

@@ -295,6 +295,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         &status,
         false,
         &emergency,
+        None,
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
     if let Some(f) = logger.outputs.trace.as_mut() {

@@ -491,6 +491,30 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     let status = Status::default();
     let steal0 = report::steal_ns_now();
     let plugins = report::plugin_entries(&sup);
+    let noise_std = config::resolve_named(
+        &cfg.path,
+        "scenario.noise_std",
+        &cfg.scenario.noise_std,
+        &sup.names.outputs,
+        "y",
+    )
+    .map_err(config_exit)?;
+    let noise = noise_std
+        .iter()
+        .any(|s| s.is_some_and(|v| v > 0.0))
+        .then(|| {
+            rt_core::cycle::Noise::new(
+                cfg.scenario.seed,
+                noise_std.iter().map(|s| s.unwrap_or(0.0)).collect(),
+            )
+        });
+    let noise_json: BTreeMap<String, f64> = sup
+        .names
+        .outputs
+        .iter()
+        .zip(&noise_std)
+        .filter_map(|(n, s)| s.map(|v| (n.clone(), v)))
+        .collect();
     let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
@@ -542,6 +566,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             watchdog_ns,
             on_abnormal: &on_abnormal,
         },
+        noise,
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let steal1 = report::steal_ns_now();
@@ -589,6 +614,13 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     };
     let mut scenario = BTreeMap::new();
     scenario.insert("seed".to_string(), serde_json::json!(cfg.scenario.seed));
+    scenario.insert("noise_std".to_string(), serde_json::json!(noise_json));
+    let env: BTreeMap<&str, &str> = cfg
+        .env
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.as_str()))
+        .collect();
+    scenario.insert("env".to_string(), serde_json::json!(env));
     if let Some(n) = &cfg.scenario.name {
         scenario.insert("name".to_string(), serde_json::json!(n));
     }
