@@ -40,7 +40,9 @@
 //! | 11 | `p0` | 0.1 | initial standard deviation of every state |
 //! | 12 | `q_disturbance` | 2e-3 | random-walk standard deviation per step of `d` (0 disables `d`) |
 //!
-//! Standard deviations must be > 0 (`q_disturbance` >= 0). Setting the parameters before the first step also
+//! Standard deviations must be > 0 (`q_disturbance` >= 0). A NaN entry keeps the
+//! current value, so a host may set some parameters by name and pass NaN for the rest
+//! (this holds for `setObsModelParameter` too). Setting the parameters before the first step also
 //! resets `P` to `p0^2 I`. The model parameters (`setObsModelParameter`) live in the
 //! context, as specification 5.4 asks for reruns; `p_flag` is ignored (the filter
 //! estimates no parameters).
@@ -124,6 +126,19 @@ impl EkfConfig {
         a[11] = self.p0_std;
         a[12] = self.q_dist_std;
         a
+    }
+
+    /// Like [`EkfConfig::from_slice`], but a NaN entry keeps the value of `self`.
+    pub fn merged(&self, p: &[f64]) -> Result<Self, usize> {
+        if p.len() != N_OBS_PARAMS {
+            return Err(p.len().min(N_OBS_PARAMS));
+        }
+        let base = self.to_array();
+        let mut a = [0.0; N_OBS_PARAMS];
+        for i in 0..N_OBS_PARAMS {
+            a[i] = if p[i].is_nan() { base[i] } else { p[i] };
+        }
+        Self::from_slice(&a)
     }
 
     /// Validated parameters; the error is the index of the first bad value.
@@ -307,12 +322,15 @@ impl Observer for CraneEkf {
         p: &[f64],
         _p_flag: Option<&[i32]>,
     ) -> Result<(), ErrorCode> {
-        ctx.params = CraneParams::from_slice(p).map_err(ErrorCode::invalid_parameter)?;
+        ctx.params = ctx.params.merged(p).map_err(ErrorCode::invalid_parameter)?;
         Ok(())
     }
 
     fn set_parameters(&mut self, ctx: &mut EkfContext, obsp: &[f64]) -> Result<(), ErrorCode> {
-        let c = EkfConfig::from_slice(obsp).map_err(ErrorCode::invalid_parameter)?;
+        let c = ctx
+            .config
+            .merged(obsp)
+            .map_err(ErrorCode::invalid_parameter)?;
         ctx.config = c;
         if ctx.steps == 0 {
             *ctx = EkfContext::new(ctx.params, c);

@@ -68,7 +68,9 @@
 //! | 18 | `max_iter` | 200 | OSQP iteration limit (integer 1 to 100000) |
 //! | 19 | `eps` | 1e-4 | OSQP absolute and relative tolerance (> 0) |
 //!
-//! The model parameters (`setOptModelParameter`) live in the context; `p_flag` is
+//! A NaN entry keeps the current value, so a host may set some parameters by name and
+//! pass NaN for the rest (this holds for `setOptModelParameter` too). The model
+//! parameters (`setOptModelParameter`) live in the context; `p_flag` is
 //! ignored (no parameter is estimated). `getOptStepDetails` returns up to `N` rows:
 //! the planned inputs `u_k`, and the predicted states `x_k` and outputs `y_k`, row 0
 //! being the current sample (`u_0` is the applied control, `x_0` the given state).
@@ -182,6 +184,19 @@ impl MpcConfig {
         a[18] = f64::from(self.max_iter);
         a[19] = self.eps;
         a
+    }
+
+    /// Like [`MpcConfig::from_slice`], but a NaN entry keeps the value of `self`.
+    pub fn merged(&self, p: &[f64]) -> Result<Self, usize> {
+        if p.len() != N_OPT_PARAMS {
+            return Err(p.len().min(N_OPT_PARAMS));
+        }
+        let base = self.to_array();
+        let mut a = [0.0; N_OPT_PARAMS];
+        for i in 0..N_OPT_PARAMS {
+            a[i] = if p[i].is_nan() { base[i] } else { p[i] };
+        }
+        Self::from_slice(&a)
     }
 
     /// Validated parameters; the error is the index of the first bad value.
@@ -727,12 +742,15 @@ impl Optimizer for CraneMpc {
         p: &[f64],
         _p_flag: Option<&[i32]>,
     ) -> Result<(), ErrorCode> {
-        let params = CraneParams::from_slice(p).map_err(ErrorCode::invalid_parameter)?;
+        let params = ctx.params.merged(p).map_err(ErrorCode::invalid_parameter)?;
         ctx.reconfigure(params, ctx.config)
     }
 
     fn set_parameters(&mut self, ctx: &mut MpcContext, optp: &[f64]) -> Result<(), ErrorCode> {
-        let config = MpcConfig::from_slice(optp).map_err(ErrorCode::invalid_parameter)?;
+        let config = ctx
+            .config
+            .merged(optp)
+            .map_err(ErrorCode::invalid_parameter)?;
         ctx.reconfigure(ctx.params, config)
     }
 

@@ -205,6 +205,20 @@ impl CraneParams {
         c.validate().map(|()| c)
     }
 
+    /// Like [`CraneParams::from_slice`], but a NaN entry keeps the value of `self`:
+    /// hosts that set only some parameters by name pass NaN for the others.
+    pub fn merged(&self, p: &[f64]) -> Result<Self, usize> {
+        let base = self.to_array();
+        let mut a = [0.0; NP];
+        if p.len() != NP {
+            return Err(p.len().min(NP));
+        }
+        for i in 0..NP {
+            a[i] = if p[i].is_nan() { base[i] } else { p[i] };
+        }
+        Self::from_slice(&a)
+    }
+
     /// Checks the ranges of [`CraneParams::from_slice`].
     pub fn validate(&self) -> Result<(), usize> {
         let a = self.to_array();
@@ -326,6 +340,8 @@ pub fn array<const N: usize>(s: &[f64]) -> Option<[f64; N]> {
 
 /// The crane as an EMBOCON Model: 8 parameters, 6 states, 2 inputs, 3 outputs.
 ///
+/// `setParameter` validates like [`CraneParams::from_slice`]; a NaN entry keeps the
+/// current value.
 /// `getInitialState(u, y)` returns the state of rest at the measured cart position,
 /// cable length and swing angle (velocities 0); a cable length below [`L_MIN`] or
 /// not finite, as from a host that passes zeros, is replaced by
@@ -369,7 +385,10 @@ impl Model for CraneModel {
     }
 
     fn set_parameters(&mut self, p: &[f64]) -> Result<(), ErrorCode> {
-        self.params = CraneParams::from_slice(p).map_err(ErrorCode::invalid_parameter)?;
+        self.params = self
+            .params
+            .merged(p)
+            .map_err(ErrorCode::invalid_parameter)?;
         Ok(())
     }
 
@@ -558,6 +577,13 @@ mod tests {
         a[1] = 1.0;
         a[5] = f64::NAN;
         assert_eq!(CraneParams::from_slice(&a), Err(5));
+        let mut keep = [f64::NAN; NP];
+        keep[1] = 1.5;
+        assert_eq!(
+            p.merged(&keep).map(|q| q.payload_mass),
+            Ok(1.5),
+            "NaN keeps the rest"
+        );
         a[5] = 0.0;
         a[2] = 0.0;
         assert!(
