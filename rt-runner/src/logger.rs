@@ -20,7 +20,7 @@ use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
 use crate::trace;
 
 /// Chunk size of the file writes.
-const CHUNK: usize = 1 << 20;
+const CHUNK: usize = 256 << 10;
 
 /// An output file that is only ever cut at line boundaries.
 #[derive(Debug)]
@@ -334,6 +334,13 @@ impl Outputs {
         .unwrap_or(0)
     }
 
+    /// Writes what every file has buffered.
+    pub fn flush(&mut self) {
+        for f in self.each() {
+            f.flush();
+        }
+    }
+
     /// Flushes every file.
     pub fn finish(&mut self) {
         for f in self.each() {
@@ -455,6 +462,7 @@ pub fn drain(
     live: bool,
 ) -> DrainEnd {
     let mut last_status = Instant::now();
+    let mut last_flush = Instant::now();
     let mut shown = false;
     let end = loop {
         let done = rt_done.load(std::sync::atomic::Ordering::Acquire);
@@ -484,6 +492,12 @@ pub fn drain(
             break DrainEnd::Done;
         }
         if n == 0 {
+            if last_flush.elapsed() >= Duration::from_millis(50) {
+                // Idle: hand what is buffered to the kernel, so that it is on disk early and
+                // a full disk is noticed early.
+                logger.outputs.flush();
+                last_flush = Instant::now();
+            }
             std::thread::sleep(Duration::from_micros(200));
         }
     };

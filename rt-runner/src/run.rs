@@ -64,6 +64,35 @@ pub fn make_output_dir(dir: &Path) -> Result<(PathBuf, bool), Exit> {
     Ok((chosen, renamed))
 }
 
+/// Bytes reserved for `report.json` when a run starts, so that the report can still be
+/// written over them when the disk fills up during the run.
+const REPORT_RESERVE: usize = 256 << 10;
+
+/// Creates `report.json` filled with `REPORT_RESERVE` bytes of JSON whitespace after `{}`.
+fn reserve_report(path: &Path) -> std::io::Result<()> {
+    let mut bytes = vec![b' '; REPORT_RESERVE];
+    bytes[0] = b'{';
+    bytes[1] = b'}';
+    bytes[REPORT_RESERVE - 1] = b'\n';
+    std::fs::write(path, bytes)
+}
+
+/// Writes `json` over the reserved `report.json` (no new disk space needed when it fits)
+/// and cuts the file to its length.
+pub fn write_report(path: &Path, json: &str) -> std::io::Result<()> {
+    use std::io::{Seek, Write};
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)?;
+    f.seek(std::io::SeekFrom::Start(0))?;
+    f.write_all(json.as_bytes())?;
+    f.write_all(b"\n")?;
+    f.set_len(json.len() as u64 + 1)?;
+    Ok(())
+}
+
 fn config_exit(e: ConfigError) -> Exit {
     Exit::new(ExitCode::Config, e.0)
 }
@@ -408,6 +437,13 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         .map(|d| d.as_secs())
         .unwrap_or(0);
     let date = trace::gems_date(now);
+    let report_path = dir.join("report.json");
+    reserve_report(&report_path).map_err(|e| {
+        Exit::new(
+            ExitCode::Config,
+            format!("cannot create {}: {e}", report_path.display()),
+        )
+    })?;
     let mut outputs = Outputs::default();
     if cfg.trace {
         let mut f = create_log(dir, "GEMSTrace.log")?;
@@ -423,6 +459,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         )
         .expect("writing to memory");
         f.commit(0);
+        write_header(&mut f)?;
         outputs.trace = Some(f);
     }
     if cfg.meas {
@@ -430,12 +467,14 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         f.buf()
             .extend_from_slice(trace::version_line(&date).as_bytes());
         f.commit(0);
+        write_header(&mut f)?;
         outputs.meas = Some(f);
     }
     if cfg.timing {
         let mut f = create_log(dir, "timing.csv")?;
         f.buf().extend_from_slice(TIMING_HEADER.as_bytes());
         f.commit(0);
+        write_header(&mut f)?;
         outputs.timing = Some(f);
     }
     if cfg.truth {
@@ -451,6 +490,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         head.push('\n');
         f.buf().extend_from_slice(head.as_bytes());
         f.commit(0);
+        write_header(&mut f)?;
         outputs.truth = Some(f);
     }
     if cfg.details_horizon > 0 {
@@ -464,6 +504,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         head.push('\n');
         f.buf().extend_from_slice(head.as_bytes());
         f.commit(0);
+        write_header(&mut f)?;
         outputs.details = Some(f);
     }
     let layout = SlotLayout {
@@ -542,7 +583,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         rep.records_lost_reason = logger.outputs.first_error();
         rep.plugins = plugins.clone();
         if let Ok(json) = serde_json::to_string_pretty(&rep) {
-            let _ = std::fs::write(dir.join("report.json"), json + "\n");
+            let _ = write_report(&dir.join("report.json"), &json);
         }
         if matches!(kind, Abnormal::Watchdog { .. }) {
             eprintln!("rt-runner: {what}");
@@ -626,8 +667,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     }
     rep.scenario = scenario;
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
-    let report_path = dir.join("report.json");
-    std::fs::write(&report_path, json + "\n").map_err(|e| {
+    write_report(&report_path, &json).map_err(|e| {
         Exit::new(
             ExitCode::Failed,
             format!("cannot write {}: {e}", report_path.display()),
@@ -648,5 +688,15 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             ExitCode::Failed,
             format!("stopped: {}", outcome.summary.stop),
         ))
+    }
+}
+
+/// Writes a file's header at once, so that even a run that fills the disk at its first
+/// record leaves well-formed files.
+fn write_header(f: &mut LogFile) -> Result<(), Exit> {
+    f.flush();
+    match f.error() {
+        Some(e) => Err(Exit::new(ExitCode::Config, format!("cannot write {e}"))),
+        None => Ok(()),
     }
 }
