@@ -7,7 +7,8 @@
 //! of rest `x_ref` with the cart at `setpoint_cart_pos` and the cable at
 //! `setpoint_cable_len`, and the holding input `u_eq` (`u_w = -m g / k_w`). The
 //! discrete model `dx+ = A dx + B du` is the Jacobian of the same RK4 map over one
-//! sample period that the plant and the EKF use (central finite differences). Each
+//! sample period that the plant and the EKF use (central finite differences, the
+//! commands not clipped, so that a saturated equilibrium keeps its input sensitivity). Each
 //! `makeOptStep(x, uprev)` solves the quadratic program
 //!
 //! ```text
@@ -78,7 +79,8 @@
 #![deny(missing_docs)]
 
 use crane_physics::{
-    array, integrate, rest, CraneModel, CraneParams, Input, State, L_MIN, NU, NX, NY, U_MAX, U_MIN,
+    array, integrate_unsaturated, rest, CraneModel, CraneParams, Input, State, L_MIN, NU, NX, NY,
+    U_MAX, U_MIN,
 };
 use embocon_sdk::{ErrorCode, Optimizer, OwnedModel, StepDetails};
 use nalgebra::{SMatrix, SVector};
@@ -283,7 +285,7 @@ struct Linearisation {
 
 /// Central-difference Jacobians of the RK4 map at `(x, u)`.
 fn discretise(p: &CraneParams, x: &State, u: &Input, c: &MpcConfig) -> (Mat6, Mat62) {
-    let phi = |x: &State, u: &Input| integrate(p, x, u, c.sample_period_s, c.substeps);
+    let phi = |x: &State, u: &Input| integrate_unsaturated(p, x, u, c.sample_period_s, c.substeps);
     let mut a = Mat6::zeros();
     let mut b = Mat62::zeros();
     for j in 0..NX {
@@ -632,7 +634,8 @@ impl MpcContext {
                 for k in 0..n_h {
                     let blk = &z[k * NB..(k + 1) * NB];
                     for j in 0..NU {
-                        self.plan_u[k * NU + j] = u_ss[j] + blk[j];
+                        // an iterate stopped at max_iter may violate the bounds a little
+                        self.plan_u[k * NU + j] = (u_ss[j] + blk[j]).clamp(c.u_min[j], c.u_max[j]);
                     }
                     let row = &mut self.plan_x[k * NX..(k + 1) * NX];
                     if k == 0 {
@@ -823,6 +826,16 @@ mod tests {
         assert!((u[0] - U_MAX).abs() < 1e-6, "{u:?}");
         assert!(u[1] >= U_MIN && u[1] <= U_MAX);
         assert_eq!(ctx.fallbacks(), 0);
+    }
+
+    #[test]
+    fn a_payload_the_winch_cannot_hold_is_still_accepted() {
+        // m g / k_w = 9.81 > 1: the holding input is outside the bounds; the model is
+        // linearised without saturation, so the controller is defined (and saturates).
+        let params = CraneParams::from_slice(&[1.0; 8]).unwrap();
+        let mut ctx = MpcContext::new(params, MpcConfig::default()).unwrap();
+        let u = ctx.step(&rest(0.0, 1.0), &[0.0, 0.0]).unwrap();
+        assert_eq!(u[1], U_MIN);
     }
 
     #[test]

@@ -254,7 +254,13 @@ pub fn saturate(u: &Input) -> Input {
 /// # Real-time
 /// Pure arithmetic on fixed-size arrays; no allocation.
 pub fn derivatives(p: &CraneParams, x: &State, u: &Input) -> State {
-    let u = saturate(u);
+    derivatives_unsaturated(p, x, &saturate(u))
+}
+
+/// [`derivatives`] without clipping the commands: the smooth model that a
+/// linearisation needs (at a saturated input the clipped model has no input
+/// sensitivity at all).
+pub fn derivatives_unsaturated(p: &CraneParams, x: &State, u: &Input) -> State {
     let (m, mw, big_m) = (p.payload_mass, p.winch_mass, p.cart_mass);
     let (sv, l, lv, th, w) = (
         x[CART_VEL],
@@ -282,6 +288,17 @@ pub fn derivatives(p: &CraneParams, x: &State, u: &Input) -> State {
 /// # Real-time
 /// Four evaluations of [`derivatives`]; no allocation.
 pub fn rk4_step(p: &CraneParams, x: &State, u: &Input, dt: f64) -> State {
+    rk4_step_of(derivatives, p, x, u, dt)
+}
+
+fn rk4_step_of(
+    f: fn(&CraneParams, &State, &Input) -> State,
+    p: &CraneParams,
+    x: &State,
+    u: &Input,
+    dt: f64,
+) -> State {
+    let derivatives = f;
     let add = |a: &State, k: &State, h: f64| -> State {
         let mut r = *a;
         for i in 0..NX {
@@ -306,11 +323,36 @@ pub fn rk4_step(p: &CraneParams, x: &State, u: &Input, dt: f64) -> State {
 /// # Real-time
 /// `4 * substeps` evaluations of [`derivatives`]; no allocation.
 pub fn integrate(p: &CraneParams, x: &State, u: &Input, period: f64, substeps: u32) -> State {
+    integrate_of(derivatives, p, x, u, period, substeps)
+}
+
+/// [`integrate`] of [`derivatives_unsaturated`]: the discrete map to linearise.
+///
+/// # Real-time
+/// As [`integrate`].
+pub fn integrate_unsaturated(
+    p: &CraneParams,
+    x: &State,
+    u: &Input,
+    period: f64,
+    substeps: u32,
+) -> State {
+    integrate_of(derivatives_unsaturated, p, x, u, period, substeps)
+}
+
+fn integrate_of(
+    f: fn(&CraneParams, &State, &Input) -> State,
+    p: &CraneParams,
+    x: &State,
+    u: &Input,
+    period: f64,
+    substeps: u32,
+) -> State {
     let n = substeps.max(1);
     let dt = period / f64::from(n);
     let mut x = *x;
     for _ in 0..n {
-        x = rk4_step(p, &x, u, dt);
+        x = rk4_step_of(f, p, &x, u, dt);
     }
     x
 }
