@@ -392,9 +392,9 @@ pub mod crash {
             let in_flight = unsafe { status.as_ref() }.and_then(|s| s.in_flight());
             use std::fmt::Write as _;
             let _ = match in_flight {
-                Some((call, step)) => write!(
+                Some((call, step)) => writeln!(
                     msg,
-                    "rt-runner: crash: {} in {} {} at step {step}; steps 0-{} are on disk{}\n",
+                    "rt-runner: crash: {} in {} {} at step {step}; steps 0-{} are on disk{}",
                     signal_name(sig),
                     call.role(),
                     call.function(),
@@ -405,9 +405,9 @@ pub mod crash {
                         " (the logger did not confirm in time)"
                     }
                 ),
-                None => write!(
+                None => writeln!(
                     msg,
-                    "rt-runner: crash: {} on the RT thread outside a plugin call\n",
+                    "rt-runner: crash: {} on the RT thread outside a plugin call",
                     signal_name(sig)
                 ),
             };

@@ -836,9 +836,14 @@ simulation = "libs.so"
                     proptest::prop_assert_eq!(c.priority as i64, prio);
                 }
                 Err(e) => {
-                    let ok = (period < 0 && e.0.starts_with("dir/run.toml:8: cycle.period_us"))
-                        || (period >= 0 && steps < 1 && e.0.starts_with("dir/run.toml:9: cycle.steps"))
-                        || (period >= 0 && steps >= 1 && e.0.starts_with("dir/run.toml:11: realtime.priority"));
+                    let expected = if period < 0 {
+                        "dir/run.toml:8: cycle.period_us"
+                    } else if steps < 1 {
+                        "dir/run.toml:9: cycle.steps"
+                    } else {
+                        "dir/run.toml:11: realtime.priority"
+                    };
+                    let ok = e.0.starts_with(expected);
                     proptest::prop_assert!(ok, "{}", e.0);
                 }
             }

@@ -109,6 +109,10 @@ pub enum Abnormal {
     },
 }
 
+/// The callback of [`Emergency`]: the logger, what happened, the call in flight and its step.
+pub type AbnormalFn<'a> =
+    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::Call, u64)>) + Sync + 'a;
+
 /// What to do when the RT thread crashes or hangs: `on_abnormal` runs on the logger thread
 /// after everything the RT thread published is written, with the call in flight; it should
 /// write the trailer, flush, and write the report. After a crash the fault handler then
@@ -118,7 +122,7 @@ pub struct Emergency<'a> {
     /// Stop the run when one plugin call runs longer than this (None = no watchdog).
     pub watchdog_ns: Option<u64>,
     /// Called on the logger thread; see above.
-    pub on_abnormal: &'a (dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::Call, u64)>) + Sync),
+    pub on_abnormal: &'a AbnormalFn<'a>,
 }
 
 impl std::fmt::Debug for Emergency<'_> {
@@ -133,6 +137,7 @@ impl std::fmt::Debug for Emergency<'_> {
 pub const STOP_SIGNALS: [Signal; 2] = [Signal::SIGINT, Signal::SIGTERM];
 
 /// Runs the loop on an RT thread and the logger on another, until a stop condition.
+#[allow(clippy::too_many_arguments)] // each argument is a separate piece of the run's setup
 pub fn execute(
     sup: &mut Supervisor,
     cfg: &LoopConfig,

@@ -351,11 +351,10 @@ pub fn abnormal_words(
             format!(
                 "watchdog: no progress for {:.3} s{} in {}",
                 stuck_ns as f64 / 1e9,
-                if period_ns > 0 {
-                    format!(" ({} periods)", stuck_ns / period_ns)
-                } else {
-                    String::new()
-                },
+                stuck_ns
+                    .checked_div(period_ns)
+                    .map(|n| format!(" ({n} periods)"))
+                    .unwrap_or_default(),
                 call(in_flight)
             ),
         ),
