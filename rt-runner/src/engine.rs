@@ -188,9 +188,10 @@ pub fn execute(
                 Some(f)
             }
             Err(e) => {
-                report
-                    .warnings
-                    .push(format!("cannot hold /dev/cpu_dma_latency at 0: {e}"));
+                warn(
+                    &mut report,
+                    format!("cannot hold /dev/cpu_dma_latency at 0: {e}"),
+                );
                 None
             }
         }
@@ -208,7 +209,7 @@ pub fn execute(
     }
     if rt.policy != Policy::Other {
         if let Some(w) = throttling_warning() {
-            report.warnings.push(w);
+            warn(&mut report, w);
         }
     }
     let logger_cpu = rt
@@ -304,11 +305,17 @@ pub fn execute(
     })
 }
 
+/// Prints a warning once, when it happens, and keeps it for the report.
+fn warn(report: &mut RtReport, msg: String) {
+    eprintln!("rt-runner: warning: {msg}");
+    report.warnings.push(msg);
+}
+
 fn warn_or_fail(rt: &RtSettings, report: &mut RtReport, msg: String) -> Result<(), EngineError> {
     if rt.require_rt {
         Err(EngineError(format!("{msg} (--require-rt)")))
     } else {
-        report.warnings.push(msg);
+        warn(report, msg);
         Ok(())
     }
 }

@@ -610,9 +610,6 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let steal1 = report::steal_ns_now();
-    for w in &outcome.rt.warnings {
-        eprintln!("rt-runner: warning: {w}");
-    }
 
     let mut safe_input = None;
     if !outcome.summary.stop.is_normal() {
