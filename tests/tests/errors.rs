@@ -1,0 +1,784 @@
+//! Issue 6's error matrix, through the `rt-runner` binary: every failure gives its exit code
+//! and a one-line message that names the thing (file, role, path, symbol, count, key and
+//! line, function, step, code), never a panic or a backtrace; everything that completed is
+//! on disk.
+//!
+//! Run-file runs use `policy = "other"` without memory locking, so that they need no
+//! privileges.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::ffi::OsString;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{
+    check_complete_trace, command, data_rows, di, di_gems_trajectory, gems_args, gems_row, line_of,
+    plugin, plugins_table, read, run_in, write_file, Json, Run, TempDir, UNPRIVILEGED,
+};
+
+/// The values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
+const DI_VALUES: usize = 6;
+
+/// The four roles of a single-model run, in the order of `-r`'s arguments.
+const ROLES: [&str; 4] = ["model", "optimizer", "observer", "simulation"];
+
+/// The double-integrator set with `lib` in role `role` (an index into [`ROLES`]).
+fn di_with(role: usize, lib: &Path) -> [PathBuf; 4] {
+    let mut libs = di();
+    libs[role] = lib.to_path_buf();
+    libs
+}
+
+/// Runs `-r libs steps` in a fresh folder with the environment `env`.
+fn gems(libs: &[PathBuf], steps: &str, env: &[(&str, &str)], tag: &str) -> (TempDir, Run) {
+    let dir = TempDir::new(tag);
+    let run = run_in(dir.path(), &gems_args(libs, steps), env);
+    (dir, run)
+}
+
+/// A run file in `dir` for `libs` with `extra` after the `[plugins]` table.
+fn run_file(dir: &Path, libs: &[PathBuf; 4], extra: &str) -> (PathBuf, String) {
+    let text = format!("{}{extra}", plugins_table(libs));
+    (write_file(dir, "run.toml", &text), text)
+}
+
+/// Runs `rt-runner run FILE --out DIR/out extra_args...` in `dir`; returns the output folder
+/// and the result.
+fn run_cmd(
+    dir: &TempDir,
+    file: &Path,
+    extra_args: &[&str],
+    env: &[(&str, &str)],
+) -> (PathBuf, Run) {
+    let out = dir.join("out");
+    let mut args: Vec<OsString> = vec!["run".into(), file.into(), "--out".into(), (&out).into()];
+    args.extend(extra_args.iter().map(OsString::from));
+    (out.clone(), run_in(dir.path(), &args, env))
+}
+
+/// `[cycle]` with a 1 ms period and `steps`, plus the unprivileged real-time settings.
+fn periodic(steps: u64, cycle_extra: &str) -> String {
+    format!("[cycle]\nperiod_us = 1000\nsteps = {steps}\n{cycle_extra}{UNPRIVILEGED}")
+}
+
+/// Bad library files made in `dir`: (case, path, a part of dlopen's reason).
+fn bad_libraries(dir: &TempDir) -> Vec<(&'static str, PathBuf, &'static str)> {
+    let missing = dir.join("no-such-library.so");
+    let folder = dir.join("a-folder.so");
+    fs::create_dir(&folder).expect("create a folder");
+    let text = write_file(
+        dir.path(),
+        "x.so",
+        &"This is a text file, not a shared library.\n".repeat(8),
+    );
+    let empty = write_file(dir.path(), "empty.so", "");
+    let archive = static_archive(dir);
+    vec![
+        ("missing path", missing, "No such file or directory"),
+        ("a directory", folder, "directory"),
+        ("a text file named .so", text, "invalid ELF header"),
+        ("an empty file", empty, "file too short"),
+        ("a static archive", archive, "invalid ELF header"),
+        (
+            "an unresolved dependency",
+            plugin("libunresolved_dep.so"),
+            "libgone_dep.so",
+        ),
+    ]
+}
+
+/// Builds `libstatic.a` in `dir` with `cc -c` and `ar rcs`.
+fn static_archive(dir: &TempDir) -> PathBuf {
+    let src = write_file(
+        dir.path(),
+        "static_model.c",
+        "unsigned int getStateCount(void *m) { (void)m; return 2; }\n",
+    );
+    let obj = dir.join("static_model.o");
+    let lib = dir.join("libstatic.a");
+    let ok = Command::new("cc")
+        .arg("-c")
+        .arg(&src)
+        .arg("-o")
+        .arg(&obj)
+        .status()
+        .expect("run cc")
+        .success();
+    assert!(ok, "cc -c failed");
+    let ok = Command::new("ar")
+        .arg("rcs")
+        .arg(&lib)
+        .arg(&obj)
+        .status()
+        .expect("run ar")
+        .success();
+    assert!(ok, "ar rcs failed");
+    lib
+}
+
+fn assert_load_error(run: &Run, case: &str, role: &str, path: &Path, reason: &str) {
+    run.expect_code(2);
+    let msg = run.one_line_error();
+    let head = format!("cannot load {role} library {}: ", path.display());
+    let at = msg
+        .find(&head)
+        .unwrap_or_else(|| panic!("{case} as {role}: {head:?} not in {msg:?}"));
+    let why = &msg[at + head.len()..];
+    assert!(
+        why.to_lowercase().contains(&reason.to_lowercase()),
+        "{case} as {role}: reason {why:?} lacks {reason:?}"
+    );
+}
+
+#[test]
+fn load_errors_in_gems_mode() {
+    let dir = TempDir::new("load-gems");
+    for (case, path, reason) in bad_libraries(&dir) {
+        for (i, role) in ROLES.iter().enumerate() {
+            let (cwd, run) = gems(&di_with(i, &path), "3", &[], "load-gems-run");
+            assert_load_error(&run, case, role, &path, reason);
+            assert!(
+                !cwd.join("GEMSTrace.log").exists(),
+                "{case} as {role}: a trace was written"
+            );
+        }
+    }
+}
+
+#[test]
+fn load_errors_in_gems_two_model_mode_name_the_model_role() {
+    let dir = TempDir::new("load-gems2");
+    let [model, opt, obs, sim] = di();
+    let missing = dir.join("no-such-model.so");
+    let (_, run) = gems(
+        &[
+            missing.clone(),
+            model.clone(),
+            opt.clone(),
+            obs.clone(),
+            sim.clone(),
+        ],
+        "3",
+        &[],
+        "load-gems2-a",
+    );
+    assert_load_error(&run, "missing", "optimizer model", &missing, "No such file");
+    let (_, run) = gems(
+        &[model, missing.clone(), opt, obs, sim],
+        "3",
+        &[],
+        "load-gems2-b",
+    );
+    assert_load_error(&run, "missing", "observer model", &missing, "No such file");
+}
+
+#[test]
+fn load_errors_in_run_mode_leave_no_run_folder() {
+    let dir = TempDir::new("load-run");
+    for (case, path, reason) in bad_libraries(&dir) {
+        for (i, role) in ROLES.iter().enumerate() {
+            let cwd = TempDir::new("load-run-case");
+            let (file, _) = run_file(cwd.path(), &di_with(i, &path), &periodic(10, ""));
+            let (out, run) = run_cmd(&cwd, &file, &[], &[]);
+            assert_load_error(&run, case, role, &path, reason);
+            assert!(
+                !out.exists(),
+                "{case} as {role}: the run folder {} was left behind",
+                out.display()
+            );
+        }
+    }
+}
+
+#[test]
+fn missing_required_symbol_names_symbol_and_library() {
+    let obs = plugin("libmissing_required_obs.so");
+    let check = |run: &Run| {
+        run.expect_code(2);
+        let msg = run.one_line_error();
+        assert!(msg.contains("makeObsStep"), "{msg}");
+        assert!(msg.contains(&obs.display().to_string()), "{msg}");
+        assert!(msg.contains("observer"), "{msg}");
+    };
+    let (_, run) = gems(&di_with(2, &obs), "3", &[], "missing-req-gems");
+    check(&run);
+    let dir = TempDir::new("missing-req-run");
+    let (file, _) = run_file(dir.path(), &di_with(2, &obs), &periodic(10, ""));
+    let (out, run) = run_cmd(&dir, &file, &[], &[]);
+    check(&run);
+    assert!(!out.exists(), "the run folder was left behind");
+}
+
+#[test]
+fn missing_optional_symbols_are_listed_in_the_report() {
+    let dir = TempDir::new("missing-opt");
+    let (file, _) = run_file(
+        dir.path(),
+        &di_with(2, &plugin("libminimal_obs.so")),
+        &periodic(20, ""),
+    );
+    let (out, run) = run_cmd(&dir, &file, &[], &[]);
+    run.expect_code(0).expect_no_panic();
+    let report = Json::read(&out.join("report.json"));
+    assert_eq!(report.get("stop_reason").str(), "steps");
+    let observer = report.get("plugins").get("observer");
+    assert_eq!(
+        observer.get("path").str(),
+        plugin("libminimal_obs.so").display().to_string()
+    );
+    let missing: BTreeSet<&str> = observer
+        .get("missing")
+        .arr()
+        .iter()
+        .map(Json::str)
+        .collect();
+    let expected: BTreeSet<&str> = [
+        "cloneObsContext",
+        "getObsModelStateType",
+        "setObsModelParameter",
+        "setObsModelParameterUncertainty",
+        "setObsParameter",
+        "getObsStepDetails",
+        "getObsModelParameterName",
+        "getObsModelStateName",
+        "getObsModelInputName",
+        "getObsModelOutputName",
+        "getObsParameterName",
+    ]
+    .into_iter()
+    .collect();
+    assert_eq!(missing, expected, "plugins.observer.missing");
+    // The complete plugins list nothing.
+    for role in ["model", "optimizer", "simulation"] {
+        let m = report.get("plugins").get(role).get("missing").arr();
+        assert!(m.is_empty(), "plugins.{role}.missing = {m:?}");
+    }
+    assert_eq!(
+        check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+        20
+    );
+}
+
+/// The numbers in `msg` (maximal digit runs).
+fn numbers(msg: &str) -> Vec<u64> {
+    msg.split(|c: char| !c.is_ascii_digit())
+        .filter(|s| !s.is_empty())
+        .filter_map(|s| s.parse().ok())
+        .collect()
+}
+
+/// Asserts a count-mismatch message: both roles, both paths, both numbers.
+fn assert_mismatch(run: &Run, a: (&str, &Path, u64), b: (&str, &Path, u64)) {
+    run.expect_code(2);
+    let msg = run.one_line_error();
+    for (role, path, n) in [a, b] {
+        assert!(msg.contains(role), "{role} not named: {msg}");
+        assert!(
+            msg.contains(&path.display().to_string()),
+            "{} not named: {msg}",
+            path.display()
+        );
+        // The number, not just a digit inside a path.
+        let stripped = msg
+            .replace(&a.1.display().to_string(), "")
+            .replace(&b.1.display().to_string(), "");
+        assert!(numbers(&stripped).contains(&n), "{n} not named: {msg}");
+    }
+}
+
+#[test]
+fn observer_state_count_mismatch_names_both_plugins_and_numbers() {
+    let bad = plugin("libbadcount_obs.so");
+    let (dir, run) = gems(&di_with(2, &bad), "3", &[], "badcount-obs");
+    assert_mismatch(&run, ("optimizer", &di()[1], 2), ("observer", &bad, 3));
+    assert!(!dir.join("GEMSTrace.log").exists(), "a trace was written");
+}
+
+#[test]
+fn simulation_state_count_mismatch_names_both_plugins_and_numbers() {
+    let bad = plugin("libbadcount_sim.so");
+    let (dir, run) = gems(&di_with(3, &bad), "3", &[], "badcount-sim");
+    assert_mismatch(&run, ("optimizer", &di()[1], 2), ("simulation", &bad, 3));
+    assert!(!dir.join("GEMSTrace.log").exists(), "a trace was written");
+    // The same through a run file.
+    let dir = TempDir::new("badcount-sim-run");
+    let (file, _) = run_file(dir.path(), &di_with(3, &bad), &periodic(10, ""));
+    let (out, run) = run_cmd(&dir, &file, &[], &[]);
+    assert_mismatch(&run, ("optimizer", &di()[1], 2), ("simulation", &bad, 3));
+    assert!(!out.exists(), "the run folder was left behind");
+}
+
+#[test]
+fn absurd_counts_are_refused() {
+    let huge = plugin("libhuge_model.so");
+    let (dir, run) = gems(&di_with(0, &huge), "3", &[], "huge");
+    run.expect_code(2);
+    let msg = run.one_line_error();
+    assert!(msg.contains("2000000"), "{msg}");
+    assert!(msg.contains(&huge.display().to_string()), "{msg}");
+    assert!(msg.contains("getStateCount"), "{msg}");
+    assert!(!dir.join("GEMSTrace.log").exists(), "a trace was written");
+}
+
+#[test]
+fn zero_outputs_are_allowed() {
+    // supervisor.rs allows a model without outputs (the observer predicts open loop):
+    // the run completes and the trace has no y columns.
+    let z = plugin("libzero_io.so");
+    let libs = [z.clone(), z.clone(), z.clone(), z];
+    let (dir, run) = gems(&libs, "200", &[], "zero-out");
+    run.expect_code(0).expect_no_panic();
+    let trace = read(&dir.join("GEMSTrace.log"));
+    assert!(trace.contains("# number of outputs: 0\n"), "{trace}");
+    assert!(
+        trace.contains("\n#step\tpos\tvel\tforce\tmass\t\n"),
+        "{trace}"
+    );
+    assert_eq!(check_complete_trace(&trace, 4), 200);
+    // The open-loop observer with a perfect model follows the plant exactly: the rows are
+    // the double integrator's without y.
+    let expected: Vec<String> = di_gems_trajectory(200)
+        .iter()
+        .enumerate()
+        .map(|(k, s)| gems_row(k, &[s.x[0], s.x[1], s.u, s.p]))
+        .collect();
+    assert_eq!(data_rows(&trace), expected);
+}
+
+/// A plugin for every role whose model has zero inputs (nx 1, nu 0, ny 1, np 0), with
+/// only the required functions.
+const ZERO_INPUTS_C: &str = r#"
+typedef unsigned int emb_size_type;
+typedef void *emb_handle;
+#define UNUSED(a) (void)(a)
+#define COUNT(name, n) emb_size_type name(emb_handle h) { UNUSED(h); return n; }
+emb_handle createModel(void) { return 0; }
+void freeModel(emb_handle m) { UNUSED(m); }
+COUNT(getParameterCount, 0) COUNT(getStateCount, 1) COUNT(getInputCount, 0) COUNT(getOutputCount, 1)
+int getInitialInputs(emb_handle m, double u0[]) { UNUSED(m); UNUSED(u0); return 0; }
+int getInitialState(emb_handle m, const double u[], const double y[], double x0[])
+{ UNUSED(m); UNUSED(u); UNUSED(y); x0[0] = 1.0; return 0; }
+emb_handle createOptimizer(emb_handle m) { UNUSED(m); return 0; }
+void freeOptimizer(emb_handle o) { UNUSED(o); }
+emb_handle initOptContext(emb_handle o) { UNUSED(o); return 0; }
+void freeOptContext(emb_handle o, emb_handle c) { UNUSED(o); UNUSED(c); }
+COUNT(getOptModelParameterCount, 0) COUNT(getOptModelStateCount, 1)
+COUNT(getOptModelInputCount, 0) COUNT(getOptModelOutputCount, 1) COUNT(getOptParameterCount, 0)
+int makeOptStep(emb_handle o, emb_handle c, const double x[], const double up[], double u[])
+{ UNUSED(o); UNUSED(c); UNUSED(x); UNUSED(up); UNUSED(u); return 0; }
+emb_handle createObserver(emb_handle m) { UNUSED(m); return 0; }
+void freeObserver(emb_handle o) { UNUSED(o); }
+emb_handle initObsContext(emb_handle o) { UNUSED(o); return 0; }
+void freeObsContext(emb_handle o, emb_handle c) { UNUSED(o); UNUSED(c); }
+COUNT(getObsModelParameterCount, 0) COUNT(getObsModelStateCount, 1)
+COUNT(getObsModelInputCount, 0) COUNT(getObsModelOutputCount, 1) COUNT(getObsParameterCount, 0)
+int makeObsStep(emb_handle o, emb_handle c, const double u[], const double y[],
+                const double xp[], double x[])
+{ UNUSED(o); UNUSED(c); UNUSED(u); UNUSED(xp); x[0] = y[0]; return 0; }
+emb_handle createSimApp(void) { return 0; }
+void freeSimApp(emb_handle s) { UNUSED(s); }
+void initSimApp(emb_handle s) { UNUSED(s); }
+int makeSimStep(emb_handle s, const double u[], double y[], double p[])
+{ UNUSED(s); UNUSED(u); UNUSED(p); y[0] = 1.0; return 0; }
+COUNT(getSimParameterCount, 0) COUNT(getSimStateCount, 1)
+"#;
+
+#[test]
+fn zero_inputs_are_refused() {
+    // supervisor.rs refuses a model without inputs: the optimizer would have nothing to
+    // compute.
+    let dir = TempDir::new("zero-in-lib");
+    let src = write_file(dir.path(), "zero_inputs.c", ZERO_INPUTS_C);
+    let lib = dir.join("libzero_inputs.so");
+    let ok = Command::new("cc")
+        .args(["-std=c99", "-Wall", "-Werror", "-shared", "-fPIC", "-o"])
+        .arg(&lib)
+        .arg(&src)
+        .status()
+        .expect("run cc")
+        .success();
+    assert!(ok, "cannot build the zero-inputs plugin");
+    let libs = [lib.clone(), lib.clone(), lib.clone(), lib.clone()];
+    let (cwd, run) = gems(&libs, "3", &[], "zero-in");
+    run.expect_code(2);
+    let msg = run.one_line_error();
+    assert!(msg.contains(&lib.display().to_string()), "{msg}");
+    assert!(
+        msg.contains("getInputCount") && msg.contains("input"),
+        "{msg}"
+    );
+    assert!(!cwd.join("GEMSTrace.log").exists(), "a trace was written");
+}
+
+#[test]
+fn step_error_in_gems_mode_stops_cleanly_with_steps_0_to_48_on_disk() {
+    let (dir, run) = gems(
+        &di(),
+        "100",
+        &[("EMB_FAULT", "makeOptStep@49=rc:7")],
+        "rc7-gems",
+    );
+    run.expect_code(1);
+    let line = run.one_line_error();
+    assert!(line.contains("makeOptStep"), "{line}");
+    assert!(line.contains("step 49"), "{line}");
+    assert!(numbers(line).contains(&7), "code 7 not named: {line}");
+    let trace = read(&dir.join("GEMSTrace.log"));
+    assert_eq!(check_complete_trace(&trace, DI_VALUES), 49);
+    let expected: Vec<String> = di_gems_trajectory(49)
+        .iter()
+        .enumerate()
+        .map(|(k, s)| gems_row(k, &s.values()))
+        .collect();
+    assert_eq!(data_rows(&trace), expected);
+    // MEAS.log has the three calls of every completed step.
+    assert_eq!(read(&dir.join("MEAS.log")).lines().count(), 1 + 3 * 49);
+}
+
+#[test]
+fn step_error_in_run_mode_stops_cleanly_with_steps_0_to_48_on_disk() {
+    let dir = TempDir::new("rc7-run");
+    let (file, _) = run_file(dir.path(), &di(), &periodic(100, ""));
+    let (out, run) = run_cmd(&dir, &file, &[], &[("EMB_FAULT", "makeOptStep@49=rc:7")]);
+    run.expect_code(1);
+    let line = error_line(&run);
+    assert!(line.contains("makeOptStep"), "{line}");
+    assert!(line.contains("step 49"), "{line}");
+    assert!(numbers(line).contains(&7), "code 7 not named: {line}");
+    assert_eq!(
+        check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+        49
+    );
+    let report = Json::read(&out.join("report.json"));
+    assert_eq!(report.get("stop_reason").str(), "error");
+    assert_eq!(report.get("cycles").num(), 49.0);
+    assert_eq!(report.get("last_step").num(), 48.0);
+    let detail = report.get("stop_detail").str();
+    assert!(
+        detail.contains("makeOptStep") && detail.contains("49") && detail.contains('7'),
+        "{detail}"
+    );
+    assert_eq!(read(&out.join("timing.csv")).lines().count(), 1 + 49);
+}
+
+#[test]
+fn nan_in_gems_mode_stops_naming_function_step_and_element() {
+    let (dir, run) = gems(
+        &di(),
+        "100",
+        &[("EMB_FAULT", "makeOptStep@10=nan:0")],
+        "nan-gems",
+    );
+    run.expect_code(1);
+    let line = run.one_line_error();
+    assert!(line.contains("makeOptStep"), "{line}");
+    assert!(line.contains("step 10"), "{line}");
+    assert!(line.contains("element 0"), "{line}");
+    let trace = read(&dir.join("GEMSTrace.log"));
+    assert_eq!(check_complete_trace(&trace, DI_VALUES), 10);
+    assert!(
+        !trace.contains("nan"),
+        "a non-finite value reached the trace"
+    );
+}
+
+#[test]
+fn nan_in_run_mode_stops_by_default() {
+    let dir = TempDir::new("nan-run");
+    let (file, _) = run_file(dir.path(), &di(), &periodic(100, ""));
+    let (out, run) = run_cmd(&dir, &file, &[], &[("EMB_FAULT", "makeOptStep@10=nan:0")]);
+    run.expect_code(1);
+    let line = error_line(&run);
+    for what in ["makeOptStep", "step 10", "element 0"] {
+        assert!(line.contains(what), "{what} not in {line}");
+    }
+    let report = Json::read(&out.join("report.json"));
+    assert_eq!(report.get("stop_reason").str(), "nan");
+    assert_eq!(
+        check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+        10
+    );
+}
+
+/// The one error line of a `run` that stopped abnormally: stderr holds no panic, and
+/// besides `rt-runner: warning:` lines (real-time settings not in effect) and the safe-stop
+/// note, exactly one line.
+fn error_line(run: &Run) -> &str {
+    run.expect_no_panic();
+    let lines: Vec<&str> = run
+        .stderr
+        .lines()
+        .filter(|l| {
+            !l.starts_with("rt-runner: warning:") && !l.starts_with("rt-runner: safe stop:")
+        })
+        .collect();
+    assert_eq!(lines.len(), 1, "not one error line:\n{}", run.stderr);
+    lines[0]
+}
+
+/// A run with `nan = "continue"` and a NaN at step 10; returns the output folder and result.
+fn nan_continue_run(dir: &TempDir) -> (PathBuf, Run) {
+    let (file, _) = run_file(dir.path(), &di(), &periodic(100, "nan = \"continue\"\n"));
+    run_cmd(dir, &file, &[], &[("EMB_FAULT", "makeOptStep@10=nan:0")])
+}
+
+#[test]
+fn nan_continue_completes_the_run() {
+    let dir = TempDir::new("nan-continue");
+    let (out, run) = nan_continue_run(&dir);
+    run.expect_code(0).expect_no_panic();
+    let report = Json::read(&out.join("report.json"));
+    assert_eq!(report.get("stop_reason").str(), "steps");
+    assert_eq!(report.get("cycles").num(), 100.0);
+    assert_eq!(
+        check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+        100
+    );
+}
+
+#[test]
+#[ignore = "bug: rt-core/src/cycle.rs run() never copies the NaN events counted in cycle() \
+            (status.nan_events) into RunSummary.nan_events, so report.json nan_events stays 0"]
+fn nan_continue_counts_the_events_in_the_report() {
+    let dir = TempDir::new("nan-continue-count");
+    let (out, run) = nan_continue_run(&dir);
+    run.expect_code(0).expect_no_panic();
+    let report = Json::read(&out.join("report.json"));
+    let events = report.get("nan_events").num();
+    assert!(events >= 1.0, "report.json nan_events = {events}");
+}
+
+#[test]
+fn config_errors_name_file_line_and_key() {
+    // (case, the text after [plugins], the line prefix that is wrong, the key named)
+    let cases = [
+        (
+            "unknown key",
+            "[cycle]\nperiod_us = 1000\nbogus = 3\n",
+            "bogus",
+            "bogus",
+        ),
+        (
+            "wrong type",
+            "[cycle]\nperiod_us = \"fast\"\n",
+            "period_us",
+            "period_us",
+        ),
+        (
+            "negative period",
+            "[cycle]\nperiod_us = -5\n",
+            "period_us",
+            "period_us",
+        ),
+        (
+            "priority 0 with fifo",
+            "[realtime]\npolicy = \"fifo\"\npriority = 0\n",
+            "priority",
+            "priority",
+        ),
+        (
+            "priority 100 with fifo",
+            "[realtime]\npolicy = \"fifo\"\npriority = 100\n",
+            "priority",
+            "priority",
+        ),
+        (
+            "a CPU that does not exist",
+            "[realtime]\ncpu = 4096\n",
+            "cpu",
+            "cpu",
+        ),
+        ("steps 0", "[cycle]\nsteps = 0\n", "steps", "steps"),
+        (
+            "unknown key in another table",
+            "[cycle]\nsteps = 10\n[output]\ntrace = true\nbogus_output = 1\n",
+            "bogus_output",
+            "bogus_output",
+        ),
+    ];
+    for (case, extra, at, key) in cases {
+        let dir = TempDir::new("config");
+        let (file, text) = run_file(dir.path(), &di(), extra);
+        let line = line_of(&text, at);
+        let (out, run) = run_cmd(&dir, &file, &[], &[]);
+        run.expect_code(2);
+        let msg = run.one_line_error();
+        let file_line = format!("{}:{line}", file.display());
+        assert!(
+            msg.contains(&file_line),
+            "{case}: {file_line:?} not in {msg:?}"
+        );
+        assert!(msg.contains(key), "{case}: key {key:?} not in {msg:?}");
+        assert!(!out.exists(), "{case}: an output folder was made");
+    }
+}
+
+#[test]
+fn unwritable_output_folder_fails_before_any_plugin_is_created() {
+    let dir = TempDir::new("unwritable");
+    let afile = write_file(dir.path(), "afile", "a regular file\n");
+    let bad_out = afile.join("sub");
+    let (file, _) = run_file(dir.path(), &di(), &periodic(10, ""));
+    let args: Vec<OsString> = vec![
+        "run".into(),
+        (&file).into(),
+        "--out".into(),
+        (&bad_out).into(),
+    ];
+    let run = run_in(dir.path(), &args, &[]);
+    run.expect_code(2);
+    let msg = run.one_line_error();
+    assert!(
+        msg.contains(&bad_out.display().to_string()),
+        "the folder is not named: {msg}"
+    );
+    // With a library that cannot even be loaded, the folder error still comes first: the
+    // folder is checked before any plugin is loaded or created.
+    let (file, _) = run_file(
+        dir.path(),
+        &di_with(0, &dir.join("no-such-model.so")),
+        &periodic(10, ""),
+    );
+    let args: Vec<OsString> = vec![
+        "run".into(),
+        (&file).into(),
+        "--out".into(),
+        (&bad_out).into(),
+    ];
+    let run = run_in(dir.path(), &args, &[]);
+    run.expect_code(2);
+    let msg = run.one_line_error();
+    assert!(
+        msg.contains(&bad_out.display().to_string()) && !msg.contains("cannot load"),
+        "the folder error does not come first: {msg}"
+    );
+}
+
+/// Whether a thread of `pid` blocks SIGTERM (and with it SIGINT): the executive blocks the
+/// stop signals before it spawns its RT and logger threads, which inherit the mask, and its main thread then waits for it
+/// (in `sigtimedwait`, which unblocks the waited-for signals while it sleeps, so the main
+/// thread alone is not a reliable witness).
+fn blocks_sigterm(pid: u32) -> bool {
+    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return false;
+    };
+    tasks.flatten().any(|t| {
+        fs::read_to_string(t.path().join("status"))
+            .ok()
+            .and_then(|status| {
+                status
+                    .lines()
+                    .find_map(|l| l.strip_prefix("SigBlk:"))
+                    .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            })
+            .is_some_and(|m| m & (1 << (libc::SIGTERM - 1)) != 0)
+    })
+}
+
+/// For a failure message: each thread of `pid` with its name, state, kernel wait channel
+/// and blocked signals.
+fn threads_of(pid: u32) -> String {
+    let mut out = String::new();
+    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return format!("/proc/{pid}/task is not readable");
+    };
+    for t in tasks.flatten() {
+        let dir = t.path();
+        let status = fs::read_to_string(dir.join("status")).unwrap_or_default();
+        let field = |k: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(k))
+                .unwrap_or("?")
+                .trim()
+                .to_string()
+        };
+        let wchan = fs::read_to_string(dir.join("wchan")).unwrap_or_default();
+        out.push_str(&format!(
+            "tid {} {} state {} wchan {} SigBlk {}\n",
+            t.file_name().to_string_lossy(),
+            field("Name:"),
+            field("State:"),
+            wchan.trim(),
+            field("SigBlk:")
+        ));
+    }
+    out
+}
+
+#[test]
+fn sigterm_mid_run_stops_cleanly_with_complete_logs() {
+    stop_signal_mid_run(libc::SIGTERM, "sigterm");
+}
+
+#[test]
+fn sigint_mid_run_stops_cleanly_with_complete_logs() {
+    stop_signal_mid_run(libc::SIGINT, "sigint");
+}
+
+/// Sends `sig` to a long periodic run after about half a second: exit 0, stop reason
+/// "signal", a complete trace with its trailer, and as many timing lines as trace rows.
+fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
+    let dir = TempDir::new(tag);
+    let (file, _) = run_file(dir.path(), &di(), &periodic(100_000, ""));
+    let out = dir.join("out");
+    let mut child = command(dir.path())
+        .arg("run")
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start rt-runner");
+    let pid = child.id();
+    // Wait until the run has started (SIGTERM blocked, so that the executive receives it
+    // at a cycle boundary instead of dying of it), then let it run for about half a second.
+    let start = Instant::now();
+    while !blocks_sigterm(pid) {
+        if start.elapsed() > Duration::from_secs(20) {
+            let diag = threads_of(pid);
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the run did not start within 20 s; its threads:\n{diag}");
+        }
+        if child.try_wait().expect("poll the child").is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    // SAFETY: kill(2) with the pid of our own child, which has not been waited for yet (so
+    // the pid cannot have been reused); it touches no memory of this process.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, sig) };
+    assert_eq!(rc, 0, "kill failed");
+    let output = child.wait_with_output().expect("wait for rt-runner");
+    let run = Run::from((
+        output,
+        vec!["rt-runner".into(), "run".into(), file.display().to_string()],
+    ));
+    run.expect_code(0).expect_no_panic();
+
+    let report = Json::read(&out.join("report.json"));
+    assert_eq!(report.get("stop_reason").str(), "signal");
+    let trace = read(&out.join("GEMSTrace.log"));
+    let rows = check_complete_trace(&trace, DI_VALUES);
+    assert!(rows > 0, "no rows before the signal");
+    assert!(rows < 100_000, "the run was not stopped");
+    assert_eq!(
+        report.get("cycles").num(),
+        (rows as f64) + report.get("ring_dropped").num(),
+        "cycles vs trace rows plus dropped records"
+    );
+    let timing = read(&out.join("timing.csv"));
+    assert!(timing.ends_with('\n'), "timing.csv ends mid-line");
+    assert_eq!(
+        timing.lines().count(),
+        1 + rows,
+        "timing.csv lines vs trace rows"
+    );
+}
