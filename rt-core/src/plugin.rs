@@ -235,12 +235,34 @@ macro_rules! api_table {
                 Ok($name { lib, $($rf,)* $($of,)* missing })
             }
 
+            /// Resolves the interface leniently, for the connection test only: an absent
+            /// required function is recorded in `missing` like an optional one and replaced by
+            /// a stub that does nothing and returns NULL, 0 or -1. The connection test asks
+            /// [`Self::has`] before every call; a run never uses a table made this way.
+            pub fn resolve_lenient(lib: Arc<LoadedLibrary>) -> Self {
+                let mut missing = Vec::new();
+                $(
+                    let $rf = lib.symbol::<$rty>($rsym).unwrap_or_else(|| {
+                        missing.push($rsym);
+                        <$rty as Absent>::STUB
+                    });
+                )*
+                $(
+                    let $of = lib.symbol::<$oty>($osym);
+                    if $of.is_none() {
+                        missing.push($osym);
+                    }
+                )*
+                $name { lib, $($rf,)* $($of,)* missing }
+            }
+
             /// Opens `path` and resolves the interface.
             pub fn load(role: Role, path: &Path) -> Result<Arc<Self>, LoadError> {
                 Ok(Arc::new(Self::resolve(Arc::new(LoadedLibrary::open(role, path)?))?))
             }
 
-            /// The optional functions the library does not export.
+            /// The optional functions the library does not export (with
+            /// [`Self::resolve_lenient`], the absent required ones too).
             pub fn missing(&self) -> &[&'static str] {
                 &self.missing
             }
@@ -290,6 +312,40 @@ type DetailsFn = unsafe extern "C" fn(
 ) -> c_int;
 type InitSimFn = unsafe extern "C" fn(Handle);
 type SimStepFn = unsafe extern "C" fn(Handle, *const f64, *mut f64, *mut f64) -> c_int;
+
+/// A stand-in for an absent required function in a table made by `resolve_lenient` (the
+/// connection test): it touches nothing and returns NULL, 0 or -1, never success.
+trait Absent: Copy {
+    const STUB: Self;
+}
+
+macro_rules! absent_stub {
+    ($($ty:ty => fn($($at:ty),*) -> $rt:ty { $ret:expr })*) => {
+        $(
+            impl Absent for $ty {
+                const STUB: Self = {
+                    extern "C" fn stub($(_: $at),*) -> $rt {
+                        $ret
+                    }
+                    stub
+                };
+            }
+        )*
+    };
+}
+
+absent_stub! {
+    CreateFn => fn() -> Handle { std::ptr::null_mut() }
+    CreateFromModelFn => fn(Handle) -> Handle { std::ptr::null_mut() } // = InitContextFn
+    FreeFn => fn(Handle) -> () { () } // = InitSimFn
+    CountFn => fn(Handle) -> EmbSize { 0 }
+    GetVecFn => fn(Handle, *mut f64) -> c_int { -1 }
+    InitialStateFn => fn(Handle, *const f64, *const f64, *mut f64) -> c_int { -1 }
+    FreeContextFn => fn(Handle, Handle) -> () { () }
+    OptStepFn => fn(Handle, Handle, *const f64, *const f64, *mut f64) -> c_int { -1 }
+    ObsStepFn => fn(Handle, Handle, *const f64, *const f64, *const f64, *mut f64) -> c_int { -1 }
+    SimStepFn => fn(Handle, *const f64, *mut f64, *mut f64) -> c_int { -1 }
+}
 
 api_table! {
     /// The Model interface (specification 5.2), 15 functions.
@@ -504,6 +560,14 @@ pub struct Context {
     owner: Handle,
 }
 
+impl Context {
+    /// The raw context handle, for the connection test's check that a clone is not its
+    /// source.
+    pub fn handle(&self) -> Handle {
+        self.handle
+    }
+}
+
 /// An opaque reference to a resolved name function, handed out for the connection test.
 #[derive(Debug, Clone, Copy)]
 pub struct NameFnRef(NameFn);
@@ -570,6 +634,20 @@ impl Model {
             inputs: count(self.api.input_count, self.handle),
             outputs: count(self.api.output_count, self.handle),
         }
+    }
+
+    /// Calls one count function by its C name (`getParameterCount`, `getStateCount`,
+    /// `getInputCount`, `getOutputCount`), for the connection test, which reports every call
+    /// on its own; `None` for any other name.
+    pub fn count_of(&self, symbol: &str) -> Option<usize> {
+        let f = match symbol {
+            "getParameterCount" => self.api.parameter_count,
+            "getStateCount" => self.api.state_count,
+            "getInputCount" => self.api.input_count,
+            "getOutputCount" => self.api.output_count,
+            _ => return None,
+        };
+        Some(count(f, self.handle))
     }
 
     /// One name, with GEMS's default on failure (`OptimizerParameter`/`ObserverParameter`
@@ -711,6 +789,49 @@ macro_rules! estimator {
                 $name { api: api.clone(), handle, context }
             }
 
+            /// For the connection test: like [`Self::create`], but `model` may be `None`
+            /// (a NULL model handle, as GEMS's `-t 1` and `-t 2` pass), and `before(symbol)`
+            /// is called before the create and the init-context calls, so that a crash can
+            /// be attributed to the right function.
+            pub fn create_for_test(
+                api: &Arc<$api>,
+                model: Option<&mut Model>,
+                mut before: impl FnMut(&'static str),
+            ) -> Self {
+                let model_handle = match model {
+                    Some(m) => {
+                        m.freed = true;
+                        m.handle
+                    }
+                    None => std::ptr::null_mut(),
+                };
+                before(<$api>::SYMBOLS[0]);
+                // SAFETY: the model handle was created by createModel and is handed over, or
+                // is NULL, which GEMS's connection test passes too.
+                let handle = unsafe { (api.create)(model_handle) };
+                before(<$api>::SYMBOLS[2]);
+                // SAFETY: init*Context takes the handle its own library created.
+                let context = unsafe { (api.init_context)(handle) };
+                $name { api: api.clone(), handle, context }
+            }
+
+            /// For the connection test: frees the current context and then the instance, as
+            /// dropping does, calling `before(symbol)` before each of the two calls.
+            pub fn free_for_test(self, mut before: impl FnMut(&'static str)) {
+                let this = std::mem::ManuallyDrop::new(self);
+                before(<$api>::SYMBOLS[3]);
+                // SAFETY: as in Drop: the context and the handle come from this library and are
+                // freed once, context first; `this` is never dropped, so Drop does not free
+                // them again.
+                unsafe { (this.api.free_context)(this.handle, this.context) };
+                before(<$api>::SYMBOLS[1]);
+                // SAFETY: as above.
+                unsafe { (this.api.free)(this.handle) };
+                // SAFETY: the Arc is moved out of `this` exactly once, and `this` is never used
+                // or dropped afterwards.
+                drop(unsafe { std::ptr::read(&this.api) });
+            }
+
             /// The interface table.
             pub fn api(&self) -> &Arc<$api> {
                 &self.api
@@ -719,6 +840,27 @@ macro_rules! estimator {
             /// The raw handle.
             pub fn handle(&self) -> Handle {
                 self.handle
+            }
+
+            /// Calls one count function by its C name (the four `get*Model*Count` functions
+            /// and `get*ParameterCount`), for the connection test, which reports every call on
+            /// its own; `None` for any other name.
+            pub fn count_of(&self, symbol: &str) -> Option<usize> {
+                let s = <$api>::SYMBOLS;
+                let f = if symbol == s[4] {
+                    self.api.model_parameter_count
+                } else if symbol == s[5] {
+                    self.api.model_state_count
+                } else if symbol == s[6] {
+                    self.api.model_input_count
+                } else if symbol == s[7] {
+                    self.api.model_output_count
+                } else if symbol == s[8] {
+                    self.api.parameter_count
+                } else {
+                    return None;
+                };
+                Some(count(f, self.handle))
             }
 
             /// The current context.

@@ -1,0 +1,589 @@
+//! The connection test (`rt-runner -t ...`, `rt-runner check ...`), judged from the outside:
+//! every test runs the built `rt-runner` binary on the C test plugins and reads its output.
+//!
+//! - the double-integrator set passes, with the clone rule and the name rules, and no line
+//!   says `missing`;
+//! - a library without optional functions lists exactly those as `missing` and passes;
+//! - a library without a required function fails (exit 1) and names it;
+//! - a plugin that crashes is reported as `crashed (SIGSEGV) in <function>` and the test goes
+//!   on with the next library; one that hangs as `timed out in <function>`;
+//! - load errors, absurd counts, disagreeing counts and bad outputs are failures;
+//! - `-t 3 SIM NU NY` and `-t 3 SIM`; wrong `-t` argument counts exit 2 with the usage.
+//!
+//! Build the binary first (`cargo build --workspace`); the tests look for it next to their
+//! own `deps/` folder.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Folder with the C plugin libraries built by `build.rs`.
+const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+
+/// The environment variable that sets the timeout of the `-t` forms.
+const TIMEOUT_ENV: &str = "RT_RUNNER_CHECK_TIMEOUT_MS";
+
+fn plugin(name: &str) -> String {
+    Path::new(PLUGINS).join(name).display().to_string()
+}
+
+/// Model, optimizer, observer, simulation of the double integrator.
+fn di() -> [String; 4] {
+    [
+        plugin("libdi_model.so"),
+        plugin("libdi_opt.so"),
+        plugin("libdi_obs.so"),
+        plugin("libdi_sim.so"),
+    ]
+}
+
+/// `<target>/<profile>/rt-runner`, found from this test executable in `<profile>/deps`.
+fn rt_runner() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test executable's path");
+    let profile = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("the test executable lies in <target>/<profile>/deps");
+    let bin = profile.join("rt-runner");
+    assert!(
+        bin.is_file(),
+        "build rt-runner first: cargo build --workspace (looked for {})",
+        bin.display()
+    );
+    bin
+}
+
+/// What one run of the binary gave.
+#[derive(Debug)]
+struct Out {
+    code: Option<i32>,
+    stdout: String,
+    stderr: String,
+    elapsed: Duration,
+}
+
+impl Out {
+    fn text(&self) -> String {
+        format!(
+            "exit {:?}\n--- stdout\n{}--- stderr\n{}",
+            self.code, self.stdout, self.stderr
+        )
+    }
+
+    /// The stdout lines containing `needle`.
+    fn lines_with(&self, needle: &str) -> Vec<&str> {
+        self.stdout.lines().filter(|l| l.contains(needle)).collect()
+    }
+
+    /// The one stdout line containing all of `needles`; panics unless there is exactly one.
+    fn line(&self, needles: &[&str]) -> &str {
+        let found: Vec<&str> = self
+            .stdout
+            .lines()
+            .filter(|l| needles.iter().all(|n| l.contains(n)))
+            .collect();
+        assert_eq!(
+            found.len(),
+            1,
+            "expected one line with {needles:?}:\n{}",
+            self.text()
+        );
+        found[0]
+    }
+
+    /// The function names of the lines that say `missing`, once the library paths (a file
+    /// name may hold the word) are taken out; panics if a line other than a function's says it.
+    fn missing(&self) -> BTreeSet<String> {
+        self.stdout
+            .lines()
+            .map(|l| {
+                l.split(' ')
+                    .map(|w| if w.contains(PLUGINS) { "<lib>" } else { w })
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            })
+            .filter(|l| l.contains("missing"))
+            .map(|l| function_of(&l).unwrap_or_else(|| panic!("not a function line: {l}")))
+            .collect()
+    }
+}
+
+/// `makeObsStep` from `** (12/21) - makeObsStep():    ... **`.
+fn function_of(line: &str) -> Option<String> {
+    let rest = line.strip_prefix("** (")?;
+    let rest = &rest[rest.find(") - ")? + 4..];
+    Some(rest[..rest.find("():")?].to_string())
+}
+
+/// Runs `rt-runner args` with `env` (and no inherited fault injection or timeout).
+fn run(args: &[&str], env: &[(&str, &str)]) -> Out {
+    let mut c = Command::new(rt_runner());
+    c.args(args)
+        .stdin(Stdio::null())
+        .env_remove("EMB_FAULT")
+        .env_remove(TIMEOUT_ENV);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let t0 = Instant::now();
+    let o = c.output().expect("rt-runner starts");
+    Out {
+        code: o.status.code(),
+        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+        elapsed: t0.elapsed(),
+    }
+}
+
+fn t_all(extra: &[&str], env: &[(&str, &str)]) -> Out {
+    let [m, o, b, s] = di();
+    let mut args = vec!["-t", &m, &o, &b, &s];
+    args.extend_from_slice(extra);
+    run(&args, env)
+}
+
+#[test]
+fn double_integrator_set_passes_without_a_missing_line() {
+    let out = t_all(&[], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    let all = format!("{}{}", out.stdout, out.stderr);
+    assert!(!all.contains("missing"), "{}", out.text());
+    let [m, o, b, s] = di();
+    for summary in [
+        format!("model {m}: 15 passed, 0 failed, 0 absent;"),
+        format!("optimizer {o}: 21 passed, 0 failed, 0 absent;"),
+        // The DI observer has no parameters: getObsParameterName has no index to ask for.
+        format!("observer {b}: 20 passed, 0 failed, 0 absent, 1 skipped;"),
+        format!("simulation {s}: 8 passed, 0 failed, 0 absent"),
+        "setup checks: 3 passed, 0 failed".to_string(),
+    ] {
+        assert_eq!(
+            out.lines_with(&summary).len(),
+            1,
+            "{summary}\n{}",
+            out.text()
+        );
+    }
+    assert!(
+        out.line(&["(19/21) - getObsParameterName():", "skipped"])
+            .contains("getObsParameterCount returned 0"),
+        "{}",
+        out.text()
+    );
+    // One line per function, numbered like GEMS's.
+    assert!(out.stdout.contains("** (01/15) - createModel():"));
+    assert!(out.stdout.contains("** (21/21) - freeOptimizer():"));
+    assert!(out.stdout.contains("** (08/08) - freeSimApp():"));
+    assert!(
+        out.stdout.contains("then the setup checks"),
+        "{}",
+        out.text()
+    );
+    assert!(
+        out.stdout
+            .contains("connection test passed: 4 libraries, setup checks passed"),
+        "{}",
+        out.text()
+    );
+}
+
+#[test]
+fn clone_rule_passes_for_the_double_integrator() {
+    let out = t_all(&[], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    for f in ["cloneOptContext", "cloneObsContext"] {
+        let l = out.line(&["clone rule", f]);
+        assert!(l.contains("passed") && l.contains("identical"), "{l}");
+    }
+}
+
+#[test]
+fn name_rules_pass_for_the_double_integrator() {
+    let out = t_all(&[], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    let rules = out.lines_with("name rules,");
+    // 4 model, 5 optimizer, 5 observer name functions.
+    assert_eq!(rules.len(), 14, "{}", out.text());
+    let passed = rules.iter().filter(|l| l.contains("passed")).count();
+    assert_eq!(passed, 13, "{}", out.text());
+    let l = out.line(&["name rules, getStateName():"]);
+    assert!(
+        l.contains("maxlen 0 untouched") && l.contains("truncated") && l.contains("reqlen 4"),
+        "{l}"
+    );
+    let l = out.line(&["name rules, getObsParameterName():"]);
+    assert!(l.contains("skipped"), "{l}");
+}
+
+#[test]
+fn two_model_form_with_sizes_checks_them_against_the_model() {
+    let [m, o, b, s] = di();
+    // libdi_obs.so carries its own copy of the model functions: a second model library.
+    let out = run(&["-t", &m, &b, &o, &b, &s, "1", "2"], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert!(out
+        .line(&["setup: NU NY match the model:"])
+        .contains("passed"));
+    assert_eq!(out.lines_with("Testing EMBOCON Model Interface").len(), 2);
+    assert!(out
+        .stdout
+        .contains(&format!("optimizer model {m}: 15 passed")));
+    assert!(out
+        .stdout
+        .contains(&format!("observer model {b}: 15 passed")));
+    assert!(
+        out.stdout.contains("nu = 1, ny = 2 (given)"),
+        "{}",
+        out.text()
+    );
+
+    let out = run(&["-t", &m, &b, &o, &b, &s, "3", "2"], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["setup: NU NY match the model:"]);
+    assert!(
+        l.contains("failed") && l.contains("NU 3") && l.contains("1 inputs"),
+        "{l}"
+    );
+}
+
+#[test]
+fn minimal_observer_lists_exactly_its_absent_functions() {
+    let out = run(&["-t", "2", &plugin("libminimal_obs.so")], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    let expected: BTreeSet<String> = [
+        "getObsModelStateType",
+        "setObsModelParameter",
+        "setObsModelParameterUncertainty",
+        "setObsParameter",
+        "getObsStepDetails",
+        "cloneObsContext",
+        "getObsModelParameterName",
+        "getObsModelStateName",
+        "getObsModelInputName",
+        "getObsModelOutputName",
+        "getObsParameterName",
+    ]
+    .into_iter()
+    .map(String::from)
+    .collect();
+    assert_eq!(out.missing(), expected, "{}", out.text());
+    assert!(!out.stdout.contains("(required)"), "{}", out.text());
+    assert!(
+        out.stdout.contains(&format!(
+            "observer {}: 10 passed, 0 failed, 11 absent",
+            plugin("libminimal_obs.so")
+        )),
+        "{}",
+        out.text()
+    );
+    // The clone rule has its own line, skipped.
+    let l = out.line(&["clone rule, cloneObsContext():"]);
+    assert!(l.contains("skipped (cloneObsContext is absent)"), "{l}");
+    // Tested alone, the observer gets a NULL model, as in GEMS.
+    assert!(out.stdout.contains("NULL model"), "{}", out.text());
+}
+
+#[test]
+fn absent_required_function_fails_and_is_named() {
+    let lib = plugin("libmissing_required_obs.so");
+    let out = run(&["-t", "2", &lib], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let missing = out.missing();
+    assert_eq!(
+        missing,
+        BTreeSet::from(["makeObsStep".to_string()]),
+        "{}",
+        out.text()
+    );
+    assert!(out.line(&["makeObsStep():"]).contains("missing (required)"));
+    // Every other function is still called and reported.
+    assert!(out
+        .line(&["(01/21) - createObserver():"])
+        .contains("passed"));
+    assert!(out
+        .line(&["(14/21) - cloneObsContext():"])
+        .contains("passed"));
+    assert!(out
+        .line(&["clone rule"])
+        .contains("skipped (makeObsStep is absent)"));
+    assert!(out.stderr.contains("makeObsStep absent"), "{}", out.text());
+}
+
+#[test]
+fn a_crashing_observer_is_reported_and_the_test_goes_on() {
+    let out = t_all(&[], &[("EMB_FAULT", "makeObsStep@0=segv")]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["(12/21) - makeObsStep():"]);
+    assert!(l.contains("crashed (SIGSEGV) in makeObsStep"), "{l}");
+    // What the crash cut off is listed, not silently dropped.
+    assert!(out.line(&["(21/21) - freeObserver():"]).contains("not run"));
+    let obs = out.line(&["observer ", ": 11 passed"]);
+    assert!(
+        obs.contains("9 not run; crashed (SIGSEGV) in makeObsStep"),
+        "{obs}"
+    );
+    // The simulation after it and the setup checks still run.
+    let [_, _, _, s] = di();
+    assert!(out
+        .stdout
+        .contains(&format!("simulation {s}: 8 passed, 0 failed, 0 absent")));
+    assert!(out.stdout.contains("setup checks: 3 passed, 0 failed"));
+    assert!(
+        out.stderr.contains("crashed (SIGSEGV) in makeObsStep"),
+        "{}",
+        out.text()
+    );
+}
+
+#[test]
+fn a_crash_inside_the_clone_rule_names_the_call() {
+    // makeOptStep call 0 is the function's own line; calls 1..4 run on the original context.
+    let out = run(
+        &["-t", "1", &plugin("libdi_opt.so")],
+        &[("EMB_FAULT", "makeOptStep@2=abort")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["clone rule, cloneOptContext():"]);
+    assert!(l.contains("crashed (SIGABRT) in makeOptStep"), "{l}");
+    assert!(out.line(&["(15/21) -"]).contains("not run"));
+}
+
+#[test]
+fn a_hanging_optimizer_times_out() {
+    let out = run(
+        &["-t", "1", &plugin("libdi_opt.so")],
+        &[("EMB_FAULT", "makeOptStep@0=hang"), (TIMEOUT_ENV, "400")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["(12/21) - makeOptStep():"]);
+    assert!(l.contains("timed out in makeOptStep"), "{l}");
+    assert!(out.stdout.contains("(timeout 400 ms)"), "{}", out.text());
+    assert!(
+        out.elapsed < Duration::from_secs(8),
+        "took {:?}",
+        out.elapsed
+    );
+}
+
+#[test]
+fn a_bad_timeout_value_is_a_usage_error() {
+    let out = run(
+        &["-t", "0", &plugin("libdi_model.so")],
+        &[(TIMEOUT_ENV, "soon")],
+    );
+    assert_eq!(out.code, Some(2), "{}", out.text());
+    assert!(out.stderr.contains(TIMEOUT_ENV), "{}", out.text());
+}
+
+#[test]
+fn a_required_function_with_bad_output_fails() {
+    let out = run(
+        &["-t", "2", &plugin("libdi_obs.so")],
+        &[("EMB_FAULT", "makeObsStep@0=nan:1")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["makeObsStep():"]);
+    assert!(l.contains("failed (xcur[1] = NaN)"), "{l}");
+
+    let out = run(
+        &["-t", "3", &plugin("libdi_sim.so"), "1", "2"],
+        &[("EMB_FAULT", "makeSimStep@0=rc:7")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert!(out.line(&["makeSimStep():"]).contains("failed (code 7)"));
+}
+
+#[test]
+fn a_clone_that_diverges_breaks_the_clone_rule() {
+    // Call 6 is the second step on the clone; the original's second step returned 0.
+    let out = run(
+        &["-t", "1", &plugin("libdi_opt.so")],
+        &[("EMB_FAULT", "makeOptStep@6=rc:7")],
+    );
+    let l = out.line(&["clone rule, cloneOptContext():"]);
+    assert!(
+        l.contains("failed (step 1: makeOptStep returned 0 on the original, 7 on the clone)"),
+        "{l}"
+    );
+    // The rule is reported; it does not fail the test, as the cycle never clones.
+    assert_eq!(out.code, Some(0), "{}", out.text());
+}
+
+#[test]
+fn simulation_with_and_without_sizes() {
+    let sim = plugin("libdi_sim.so");
+    let out = run(&["-t", "3", &sim, "1", "2"], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert!(out.stdout.contains("makeSimStep: nu = 1, ny = 2 (given)"));
+    let l = out.line(&["makeSimStep():"]);
+    assert!(
+        l.contains("passed (meascur = [1.0, 0.0], pcur = [1.0])"),
+        "{l}"
+    );
+    assert!(out
+        .stdout
+        .contains(&format!("simulation {sim}: 8 passed, 0 failed, 0 absent")));
+
+    let out = run(&["-t", "3", &sim], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert!(
+        out.stdout
+            .contains("ucur and meascur hold 4096 values each"),
+        "{}",
+        out.text()
+    );
+}
+
+#[test]
+fn a_simulation_that_writes_more_outputs_than_ny_is_caught() {
+    // The DI plant writes two measurements; with NY = 1 the second lands in the guard zone.
+    let out = run(&["-t", "3", &plugin("libdi_sim.so"), "1", "1"], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["makeSimStep():"]);
+    assert!(
+        l.contains("wrote past the end of meascur (1 values)"),
+        "{l}"
+    );
+}
+
+#[test]
+fn wrong_t_argument_counts_exit_2_with_usage() {
+    let m = plugin("libdi_model.so");
+    for args in [
+        vec!["-t"],
+        vec!["-t", "0"],
+        vec!["-t", "0", &m, &m],
+        vec!["-t", "1", &m, "1", "2"],
+        vec!["-t", "3", &m, "1"],
+        vec!["-t", "3", &m, "1", "2", "3"],
+        vec!["-t", &m, &m, &m],
+        vec!["-t", &m, &m, &m, &m, &m, &m, &m, &m],
+        vec!["-t", "3", &m, "one", "2"],
+    ] {
+        let out = run(&args, &[]);
+        assert_eq!(out.code, Some(2), "{args:?}\n{}", out.text());
+        assert!(out.stderr.contains("usage"), "{args:?}\n{}", out.text());
+    }
+}
+
+#[test]
+fn load_errors_are_failures_with_the_loader_message() {
+    let out = run(&["-t", "0", &plugin("libunresolved_dep.so")], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert!(
+        out.stdout
+            .contains("libgone_dep.so: cannot open shared object file"),
+        "{}",
+        out.text()
+    );
+    assert!(out.stdout.contains("cannot be loaded"), "{}", out.text());
+
+    let out = run(&["-t", "3", "/nonexistent/libnothing.so"], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert!(out
+        .stdout
+        .contains("cannot load simulation library /nonexistent/libnothing.so"));
+}
+
+#[test]
+fn an_absurd_count_fails_the_required_count_function() {
+    let out = run(&["-t", "0", &plugin("libhuge_model.so")], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["getStateCount():"]);
+    assert!(
+        l.contains("failed (nx = 2000000, more than the limit of 1000000)"),
+        "{l}"
+    );
+    assert!(out
+        .line(&["getInitialState():"])
+        .contains("skipped (no usable count from getStateCount)"));
+}
+
+#[test]
+fn disagreeing_counts_fail_the_setup_checks() {
+    let [m, o, _, s] = di();
+    let b = plugin("libbadcount_obs.so");
+    let out = run(&["-t", &m, &o, &b, &s], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    let l = out.line(&["setup: the counts agree:"]);
+    assert!(
+        l.contains("failed") && l.contains("reports 2") && l.contains("reports 3"),
+        "{l}"
+    );
+    // The observer on its own is fine.
+    assert!(
+        out.stdout.contains(&format!("observer {b}: 20 passed")),
+        "{}",
+        out.text()
+    );
+}
+
+#[test]
+fn zero_io_library_passes_for_every_role() {
+    let z = plugin("libzero_io.so");
+    let out = run(&["-t", &z, &z, &z, &z], &[]);
+    // A run needs at least one input; zero_io has one input and no outputs.
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert!(out
+        .line(&["(14/15) - getOutputName():"])
+        .contains("skipped (getOutputCount returned 0"));
+}
+
+// `rt-runner check`: the subcommand is wired in main.rs by the command-line work; these run
+// once it is (cargo test -- --ignored until then).
+
+#[test]
+#[ignore = "needs `rt-runner check` wired in main.rs"]
+fn check_subcommand_tests_the_given_libraries() {
+    let [m, o, b, s] = di();
+    let out = run(
+        &[
+            "check",
+            "--model",
+            &m,
+            "--optimizer",
+            &o,
+            "--observer",
+            &b,
+            "--simulation",
+            &s,
+        ],
+        &[],
+    );
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert!(out.stdout.contains("setup checks: 3 passed, 0 failed"));
+    assert!(!out.stdout.contains("missing"));
+
+    let out = run(
+        &["check", "--simulation", &s, "--nu", "1", "--ny", "2"],
+        &[],
+    );
+    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert!(out.stdout.contains("nu = 1, ny = 2 (given)"));
+    assert!(!out.stdout.contains("setup checks"));
+
+    let out = run(&["check"], &[]);
+    assert_eq!(out.code, Some(2), "{}", out.text());
+    let out = run(&["check", "--model", &m, "--optimizer-model", &m], &[]);
+    assert_eq!(out.code, Some(2), "{}", out.text());
+}
+
+#[test]
+#[ignore = "needs `rt-runner check` wired in main.rs"]
+fn check_subcommand_timeout() {
+    let out = run(
+        &[
+            "check",
+            "--optimizer",
+            &plugin("libdi_opt.so"),
+            "--timeout-ms",
+            "300",
+        ],
+        &[("EMB_FAULT", "makeOptStep@0=hang")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert!(out
+        .line(&["makeOptStep():"])
+        .contains("timed out in makeOptStep"));
+}
