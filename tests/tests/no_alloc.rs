@@ -1,0 +1,570 @@
+//! Nothing on the RT thread allocates (issue 3, item 4), counted at the malloc level.
+//!
+//! This test binary defines `malloc`, `calloc`, `realloc`, `free`, `posix_memalign`,
+//! `aligned_alloc`, `memalign`, `valloc` and `pvalloc` itself. A definition in the executable
+//! interposes the C library's for every shared object of the process, so the count includes
+//! what the C plugins allocate with `malloc`, what Rust plugins allocate through their own
+//! global allocator (which ends in `malloc` too), what glibc allocates internally (its
+//! internal calls go through the interposable symbols), and what this binary's Rust code
+//! allocates (std's `System` allocator calls the same symbols). Each one forwards to glibc's
+//! `__libc_*` implementation and counts the call when a thread-local flag is set; the tests
+//! set that flag on the RT thread only, and only around `rt_core::cycle::run`.
+//!
+//! Controls keep the test from passing vacuously: the counter must see a `Box`, C-level
+//! `malloc`/`calloc`/`realloc`/`posix_memalign` calls, an allocation inside glibc (`strdup`),
+//! and a deliberately allocating simulation plugin, compiled at test time, run through the
+//! very same cycle.
+
+use std::cell::Cell;
+use std::ffi::c_void;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread;
+use std::time::Duration;
+
+use rt_core::cycle::{
+    self, Backpressure, CycleScratch, LoopConfig, RunSummary, Status, StopReason,
+};
+use rt_core::ring::{flags, Ring, SlotLayout, RING_CAPACITY};
+use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
+
+/// Folder with the C plugin libraries built by `build.rs`.
+const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+
+/// Cycles of each counted run: the issue asks for at least 10,000.
+const STEPS: u64 = 10_000;
+
+// ---------------------------------------------------------------------------------------
+// The counting allocator, at the C level.
+// ---------------------------------------------------------------------------------------
+
+extern "C" {
+    fn __libc_malloc(size: usize) -> *mut c_void;
+    fn __libc_calloc(n: usize, size: usize) -> *mut c_void;
+    fn __libc_realloc(p: *mut c_void, size: usize) -> *mut c_void;
+    fn __libc_free(p: *mut c_void);
+    fn __libc_memalign(align: usize, size: usize) -> *mut c_void;
+    fn __libc_valloc(size: usize) -> *mut c_void;
+    fn __libc_pvalloc(size: usize) -> *mut c_void;
+}
+
+thread_local! {
+    // Const-initialised, no destructor: native TLS of the executable, so reading them inside
+    // malloc neither allocates nor registers anything.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+    static FREES: Cell<u64> = const { Cell::new(0) };
+}
+
+#[inline(always)]
+fn count(which: &'static std::thread::LocalKey<Cell<u64>>) {
+    if COUNTING.try_with(Cell::get).unwrap_or(false) {
+        let _ = which.try_with(|c| c.set(c.get() + 1));
+    }
+}
+
+/// Counts an allocation and forwards to glibc.
+///
+/// # Safety
+/// The C `malloc` contract.
+#[no_mangle]
+pub unsafe extern "C" fn malloc(size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's arguments unchanged to glibc's implementation.
+    unsafe { __libc_malloc(size) }
+}
+
+/// Counts an allocation and forwards to glibc.
+///
+/// # Safety
+/// The C `calloc` contract.
+#[no_mangle]
+pub unsafe extern "C" fn calloc(n: usize, size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's arguments unchanged to glibc's implementation.
+    unsafe { __libc_calloc(n, size) }
+}
+
+/// Counts a reallocation (an allocation, or a free for size 0) and forwards to glibc.
+///
+/// # Safety
+/// The C `realloc` contract: `p` is NULL or from this allocator.
+#[no_mangle]
+pub unsafe extern "C" fn realloc(p: *mut c_void, size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's arguments unchanged to glibc's implementation.
+    unsafe { __libc_realloc(p, size) }
+}
+
+/// Counts a free of a non-NULL pointer and forwards to glibc.
+///
+/// # Safety
+/// The C `free` contract: `p` is NULL or from this allocator.
+#[no_mangle]
+pub unsafe extern "C" fn free(p: *mut c_void) {
+    if !p.is_null() {
+        count(&FREES);
+    }
+    // SAFETY: forwarding the caller's pointer unchanged to glibc's implementation.
+    unsafe { __libc_free(p) }
+}
+
+/// Counts an aligned allocation and forwards to glibc's `memalign`.
+///
+/// # Safety
+/// The C `memalign` contract.
+#[no_mangle]
+pub unsafe extern "C" fn memalign(align: usize, size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's arguments unchanged to glibc's implementation.
+    unsafe { __libc_memalign(align, size) }
+}
+
+/// Counts an aligned allocation and forwards to glibc's `memalign`.
+///
+/// # Safety
+/// The C `aligned_alloc` contract.
+#[no_mangle]
+pub unsafe extern "C" fn aligned_alloc(align: usize, size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's arguments unchanged to glibc's implementation, which
+    // accepts any power-of-two alignment (and rounds up others, as glibc's aligned_alloc does).
+    unsafe { __libc_memalign(align, size) }
+}
+
+/// Counts an aligned allocation and forwards to glibc's `memalign`.
+///
+/// # Safety
+/// The C `posix_memalign` contract: `out` points to writable storage for a pointer.
+#[no_mangle]
+pub unsafe extern "C" fn posix_memalign(out: *mut *mut c_void, align: usize, size: usize) -> i32 {
+    count(&ALLOCS);
+    if !align.is_power_of_two() || align & (std::mem::size_of::<*mut c_void>() - 1) != 0 {
+        return libc::EINVAL;
+    }
+    // SAFETY: a valid power-of-two alignment and the caller's size.
+    let p = unsafe { __libc_memalign(align, size) };
+    if p.is_null() && size != 0 {
+        return libc::ENOMEM;
+    }
+    // SAFETY: the caller guarantees `out` is writable.
+    unsafe { *out = p };
+    0
+}
+
+/// Counts a page-aligned allocation and forwards to glibc.
+///
+/// # Safety
+/// The C `valloc` contract.
+#[no_mangle]
+pub unsafe extern "C" fn valloc(size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's argument unchanged to glibc's implementation.
+    unsafe { __libc_valloc(size) }
+}
+
+/// Counts a page-aligned allocation and forwards to glibc.
+///
+/// # Safety
+/// The C `pvalloc` contract.
+#[no_mangle]
+pub unsafe extern "C" fn pvalloc(size: usize) -> *mut c_void {
+    count(&ALLOCS);
+    // SAFETY: forwarding the caller's argument unchanged to glibc's implementation.
+    unsafe { __libc_pvalloc(size) }
+}
+
+/// Allocations and frees counted on this thread so far.
+fn counts() -> (u64, u64) {
+    (ALLOCS.with(Cell::get), FREES.with(Cell::get))
+}
+
+/// Runs `f` on the calling thread with counting on; returns its result and what it
+/// allocated and freed.
+fn counted<T>(f: impl FnOnce() -> T) -> (T, u64, u64) {
+    let (a0, f0) = counts();
+    COUNTING.with(|c| c.set(true));
+    let r = f();
+    COUNTING.with(|c| c.set(false));
+    let (a1, f1) = counts();
+    (r, a1 - a0, f1 - f0)
+}
+
+// ---------------------------------------------------------------------------------------
+// The cycle, with a consumer thread standing in for the logger.
+// ---------------------------------------------------------------------------------------
+
+fn plugin(name: &str) -> PathBuf {
+    Path::new(PLUGINS).join(name)
+}
+
+fn di_paths(simulation: &Path) -> PluginPaths {
+    PluginPaths::single(
+        &plugin("libdi_model.so"),
+        &plugin("libdi_opt.so"),
+        &plugin("libdi_obs.so"),
+        simulation,
+    )
+}
+
+/// What one counted run gave.
+#[derive(Debug)]
+struct Counted {
+    summary: RunSummary,
+    /// Allocations on the RT thread inside `cycle::run`.
+    allocs: u64,
+    /// Frees of non-NULL pointers on the RT thread inside `cycle::run`.
+    frees: u64,
+    /// Records the consumer received.
+    received: u64,
+    /// Received records that carried `getOptStepDetails` values.
+    with_details: u64,
+}
+
+/// Loads and initialises the supervisor, builds the ring as the engine does, starts a
+/// consumer that drains and recycles (from the start, or only after the loop when `drain` is
+/// false, to force the ring's drop path), and runs `cycle::run` on a thread of its own with
+/// counting on only around the call.
+fn run_counted(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Counted {
+    // Ring::new builds its queues in place before boxing them (about 0.7 MB): give the setup
+    // a stack like the runner's main thread.
+    let paths = paths.clone();
+    thread::Builder::new()
+        .name("setup".into())
+        .stack_size(32 << 20)
+        .spawn(move || run_counted_inner(&paths, cfg, drain))
+        .expect("spawn setup thread")
+        .join()
+        .expect("setup thread panicked")
+}
+
+fn run_counted_inner(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Counted {
+    let libs = Libraries::load(paths).expect("load the plugins");
+    let mut sup = Supervisor::new(libs).expect("set up the supervisor");
+    sup.initialize(InitialMeasurement::SimStep)
+        .expect("initialise the supervisor");
+    let c = sup.counts;
+    let layout = SlotLayout {
+        nx: c.states,
+        ny: c.outputs,
+        nu: c.inputs,
+        np: c.parameters,
+        details_horizon: cfg.details_horizon,
+    };
+    let mut ring = Ring::new(layout, RING_CAPACITY - 1);
+    let mut scratch = CycleScratch::new(&sup, cfg.details_horizon);
+    let status = Status::default();
+    let done = AtomicBool::new(false);
+    let (mut rt_end, mut log_end) = ring.split();
+
+    thread::scope(|s| {
+        let consumer = s.spawn(|| {
+            let (mut received, mut with_details) = (0u64, 0u64);
+            loop {
+                let finished = done.load(Ordering::Acquire);
+                let mut n = 0;
+                if drain || finished {
+                    while let Some(e) = log_end.receive() {
+                        received += 1;
+                        if e.record.flags & flags::OPT_DETAILS != 0 {
+                            with_details += 1;
+                        }
+                        log_end.recycle(e.data);
+                        n += 1;
+                    }
+                }
+                if finished && log_end.pending() == 0 {
+                    break (received, with_details);
+                }
+                if n == 0 {
+                    thread::sleep(Duration::from_micros(200));
+                }
+            }
+        });
+        let rt = thread::Builder::new()
+            .name("rt-cycle".into())
+            .stack_size(8 << 20)
+            .spawn_scoped(s, || {
+                // The flag is thread-local: only this thread's calls are counted, and only
+                // inside cycle::run.
+                let (summary, allocs, frees) =
+                    counted(|| cycle::run(&mut sup, &mut scratch, &cfg, &mut rt_end, &status));
+                done.store(true, Ordering::Release);
+                (summary, allocs, frees)
+            })
+            .expect("spawn RT thread");
+        let (summary, allocs, frees) = rt.join().expect("RT thread panicked");
+        let (received, with_details) = consumer.join().expect("consumer panicked");
+        Counted {
+            summary,
+            allocs,
+            frees,
+            received,
+            with_details,
+        }
+    })
+}
+
+fn loop_config(period_ns: u64, backpressure: Backpressure, details_horizon: usize) -> LoopConfig {
+    LoopConfig {
+        period_ns,
+        steps: Some(STEPS),
+        backpressure,
+        details_horizon,
+        ..LoopConfig::default()
+    }
+}
+
+fn assert_no_allocation(what: &str, r: &Counted) {
+    eprintln!("{what}: {r:?}");
+    assert_eq!(
+        r.summary.stop,
+        StopReason::Steps,
+        "{what}: the run did not complete"
+    );
+    assert_eq!(r.summary.cycles, STEPS, "{what}: cycles");
+    assert_eq!(
+        r.allocs, 0,
+        "{what}: {} heap allocations on the RT thread during {} cycles",
+        r.allocs, r.summary.cycles
+    );
+    assert_eq!(
+        r.frees, 0,
+        "{what}: {} frees on the RT thread during {} cycles",
+        r.frees, r.summary.cycles
+    );
+    assert_eq!(
+        r.received + r.summary.dropped,
+        STEPS,
+        "{what}: every cycle is either received or counted as dropped"
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// The tests.
+// ---------------------------------------------------------------------------------------
+
+/// The positive control: with the flag set the counter sees Rust and C allocations, also
+/// one made inside glibc; with it clear, or on another thread, it sees nothing.
+#[test]
+fn the_counter_sees_rust_c_and_library_allocations() {
+    let (_, a, f) = counted(|| drop(std::hint::black_box(Box::new(1u64))));
+    assert!(a >= 1 && f >= 1, "Box::new: {a} allocations, {f} frees");
+
+    let (_, a, f) = counted(|| {
+        let mut v: Vec<u8> = Vec::with_capacity(1);
+        for i in 0..4096 {
+            v.push(std::hint::black_box(i as u8)); // grows: realloc
+        }
+        let z = vec![0u64; 1000]; // alloc_zeroed: calloc
+        let layout = std::alloc::Layout::from_size_align(64, 4096).expect("layout");
+        // SAFETY: a non-zero-size layout; freed right away with the same layout.
+        unsafe {
+            let p = std::alloc::alloc(layout); // over-aligned: posix_memalign
+            assert!(!p.is_null());
+            std::alloc::dealloc(p, layout);
+        }
+        std::hint::black_box((&v, &z));
+    });
+    assert!(
+        a >= 4,
+        "Vec growth, vec!, over-aligned alloc: {a} allocations"
+    );
+    assert!(f >= 3, "their frees: {f}");
+
+    let (_, a, f) = counted(|| {
+        // SAFETY: plain C calls with valid arguments; every pointer is freed once.
+        unsafe {
+            let p = libc::malloc(100);
+            let q = libc::calloc(10, 10);
+            let r = libc::realloc(p, 1000);
+            let mut m = std::ptr::null_mut();
+            assert_eq!(libc::posix_memalign(&mut m, 64, 100), 0);
+            let s = libc::strdup(c"allocated inside glibc".as_ptr());
+            for x in [q, r, m, s.cast()] {
+                assert!(!x.is_null());
+                libc::free(x);
+            }
+        }
+    });
+    assert!(
+        a >= 5,
+        "malloc, calloc, realloc, posix_memalign, strdup: {a} allocations"
+    );
+    assert!(f >= 4, "four frees: {f}");
+
+    thread::spawn(|| ()).join().expect("join"); // warm-up: one-time lazy state of spawning
+    let (_, a, _) = counted(|| {
+        thread::spawn(|| drop(std::hint::black_box(vec![1u8; 1000])))
+            .join()
+            .expect("join")
+    });
+    // Spawning allocates on this thread; the vector is allocated on the other thread, which
+    // must not be counted here.
+    let (_, b, _) = counted(|| thread::spawn(|| ()).join().expect("join"));
+    assert_eq!(a, b, "another thread's allocation was counted on this one");
+
+    let (a0, f0) = counts();
+    drop(std::hint::black_box(Box::new(2u64)));
+    assert_eq!(counts(), (a0, f0), "counted with the flag clear");
+}
+
+/// 10,000 cycles at 100 µs (ring backpressure Drop, the periodic mode), step details off.
+#[test]
+fn rt_thread_allocates_nothing_periodic() {
+    let sim = plugin("libdi_sim.so");
+    let r = run_counted(
+        &di_paths(&sim),
+        loop_config(100_000, Backpressure::Drop, 0),
+        true,
+    );
+    assert_no_allocation("periodic 100 us, details off", &r);
+    assert_eq!(r.with_details, 0);
+}
+
+/// 10,000 cycles at 100 µs with step details on: `getOptStepDetails` is called every cycle.
+#[test]
+fn rt_thread_allocates_nothing_periodic_with_details() {
+    let sim = plugin("libdi_sim.so");
+    let r = run_counted(
+        &di_paths(&sim),
+        loop_config(100_000, Backpressure::Drop, 1),
+        true,
+    );
+    assert_no_allocation("periodic 100 us, details on", &r);
+    assert_eq!(
+        r.with_details, r.received,
+        "every received record carries the step details"
+    );
+}
+
+/// 10,000 free-running cycles with backpressure Wait (GEMS's `-r` mode, the RT thread
+/// yields while the consumer catches up), details off and on; nothing may be dropped.
+#[test]
+fn rt_thread_allocates_nothing_free_run_wait() {
+    let sim = plugin("libdi_sim.so");
+    for details in [0, 1] {
+        let r = run_counted(
+            &di_paths(&sim),
+            loop_config(0, Backpressure::Wait, details),
+            true,
+        );
+        assert_no_allocation(&format!("free-run wait, details {details}"), &r);
+        assert_eq!(r.summary.dropped, 0, "free-run Wait must not drop");
+        assert_eq!(r.received, STEPS);
+        assert_eq!(r.with_details, if details > 0 { STEPS } else { 0 });
+    }
+}
+
+/// The drop path: a consumer that does not drain during the loop leaves no free slot after
+/// `RING_CAPACITY - 1` cycles; the rest are counted as dropped, still without allocating.
+#[test]
+fn rt_thread_allocates_nothing_when_the_ring_is_full() {
+    let sim = plugin("libdi_sim.so");
+    let r = run_counted(
+        &di_paths(&sim),
+        loop_config(0, Backpressure::Drop, 1),
+        false,
+    );
+    assert_no_allocation("free-run drop, ring full", &r);
+    assert!(
+        r.summary.dropped >= STEPS - (RING_CAPACITY as u64 - 1),
+        "dropped {} of {STEPS} with {} slots",
+        r.summary.dropped,
+        RING_CAPACITY - 1
+    );
+}
+
+/// A simulation plugin that allocates and frees in every `makeSimStep`, compiled now into a
+/// temporary folder: run through the same cycle, every one of its allocations is counted, so
+/// an allocating plugin cannot slip through the tests above.
+#[test]
+fn an_allocating_plugin_is_caught() {
+    let dir = tempfile::tempdir().expect("temporary folder");
+    let sim = build_allocating_sim(dir.path());
+    let steps = 1000;
+    let cfg = LoopConfig {
+        steps: Some(steps),
+        ..loop_config(0, Backpressure::Wait, 0)
+    };
+    let r = run_counted(&di_paths(&sim), cfg, true);
+    eprintln!("allocating simulation: {r:?}");
+    assert_eq!(r.summary.cycles, steps);
+    assert!(
+        r.allocs >= steps && r.frees >= steps,
+        "the plugin allocates and frees once per makeSimStep, yet the counter saw {} allocations and {} frees in {steps} cycles",
+        r.allocs,
+        r.frees
+    );
+}
+
+/// The SimulationApplication interface of the double integrator (8 functions), with one
+/// `malloc`/`free` pair per step. `-O0 -fno-builtin` keep the compiler from eliding the pair.
+const ALLOCATING_SIM_C: &str = r#"
+#include <stdlib.h>
+typedef unsigned int emb_size_type;
+struct plant { double pos, vel, mass; };
+static void *volatile keep;
+void *createSimApp(void) {
+    struct plant *s = malloc(sizeof *s);
+    if (s) { s->pos = 1.0; s->vel = 0.0; s->mass = 1.0; }
+    return s;
+}
+void freeSimApp(void *h) { free(h); }
+void initSimApp(void *h) {
+    struct plant *s = h;
+    if (s) { s->pos = 1.0; s->vel = 0.0; s->mass = 1.0; }
+}
+int makeSimStep(void *h, const double *ucur, double *meascur, double *pcur) {
+    struct plant *s = h;
+    double *scratch, a, dt = 0.01;
+    if (!s || !ucur || !meascur) return 2;
+    scratch = malloc(64 * sizeof(double)); /* the deliberate fault */
+    if (!scratch) return 5;
+    keep = scratch;
+    scratch[0] = ucur[0] / s->mass;
+    a = scratch[0];
+    free(scratch);
+    s->pos += s->vel * dt + 0.5 * a * dt * dt;
+    s->vel += a * dt;
+    meascur[0] = s->pos;
+    meascur[1] = s->vel;
+    if (pcur) pcur[0] = s->mass;
+    return 0;
+}
+emb_size_type getSimParameterCount(void *h) { (void)h; return 1; }
+emb_size_type getSimStateCount(void *h) { (void)h; return 2; }
+int getTrueStates(void *h, double *x) {
+    struct plant *s = h;
+    if (!s || !x) return 2;
+    x[0] = s->pos; x[1] = s->vel;
+    return 0;
+}
+int getTrueParameters(void *h, double *p) {
+    struct plant *s = h;
+    if (!s || !p) return 2;
+    p[0] = s->mass;
+    return 0;
+}
+"#;
+
+fn build_allocating_sim(dir: &Path) -> PathBuf {
+    let src = dir.join("allocating_sim.c");
+    let lib = dir.join("liballocating_sim.so");
+    std::fs::write(&src, ALLOCATING_SIM_C).expect("write the C source");
+    let cc = std::env::var_os("CC").unwrap_or_else(|| "cc".into());
+    let out = Command::new(&cc)
+        .args(["-shared", "-fPIC", "-O0", "-fno-builtin", "-std=c99"])
+        .arg(&src)
+        .arg("-o")
+        .arg(&lib)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run the C compiler {cc:?}: {e}"));
+    assert!(
+        out.status.success(),
+        "compiling the allocating simulation failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    lib
+}

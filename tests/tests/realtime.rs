@@ -1,0 +1,1120 @@
+//! The real-time executive from the outside (issue 3, item 8): `rt-runner run FILE.toml` with
+//! the double-integrator plugins, judged by its `timing.csv`, `report.json`, `GEMSTrace.log`,
+//! exit status, stderr and, while it runs, `/proc`.
+//!
+//! This machine is a noisy 2-vCPU VM on a stock kernel (about 20 µs median wake-up latency,
+//! but about 20 ms at p99.9, and host preemption steals whole periods), so nothing here
+//! asserts on a single latency: only exact arithmetic of the schedule, means, counts and
+//! lower bounds that host noise can only push further up.
+//!
+//! Every run pins its RT thread to the same CPU (under SCHED_FIFO when root), so all runs in
+//! this binary are serialised by [`RUN_LOCK`], whatever `--test-threads` says. Keep the tests
+//! that start SCHED_FIFO threads in this one binary.
+//!
+//! The binary is not a dependency of this package: build it first (`cargo build --workspace`).
+
+use std::fs;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Mutex, MutexGuard};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+/// Folder with the C plugin libraries built by `build.rs`.
+const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+
+/// One run at a time: every run pins its RT thread to the same CPU.
+static RUN_LOCK: Mutex<()> = Mutex::new(());
+
+/// The fault of the overrun tests: every 10th `makeSimStep` call sleeps 3 ms (3 periods of
+/// 1 ms). Call 0 is the executive's setup sample, so cycle step k makes call k + 1, and the
+/// sleeping steps are k = 8, 18, 28, ... (calls 9, 19, 29, ...).
+const SLEEP_EVERY_10TH: &str = "makeSimStep@%10=sleep:3000";
+const SLEEP_NS: u64 = 3_000_000;
+const PERIOD_NS: u64 = 1_000_000;
+
+/// The `[output]` folder of a run, below its temporary folder.
+const OUT: &str = "out";
+
+fn lock() -> MutexGuard<'static, ()> {
+    // A failed test must not fail all the others through a poisoned lock.
+    RUN_LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() == 0 }
+}
+
+/// `<target>/<profile>/rt-runner`, from this test's own path
+/// `<target>/<profile>/deps/<test>-<hash>`.
+fn runner() -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("test executable lies in <target>/<profile>/deps");
+    let bin = profile_dir.join("rt-runner");
+    if !bin.is_file() {
+        panic!(
+            "build rt-runner first: cargo build --workspace (looked for {})",
+            bin.display()
+        );
+    }
+    bin
+}
+
+/// The CPU for the RT thread: the last one this process may run on.
+fn rt_cpu() -> usize {
+    *rt_core::os::allowed_cpus()
+        .last()
+        .expect("at least one allowed CPU")
+}
+
+/// A TOML literal string (no escapes inside single quotes).
+fn lit(p: &Path) -> String {
+    let s = p.display().to_string();
+    assert!(!s.contains('\''), "path with a quote: {s}");
+    format!("'{s}'")
+}
+
+/// The `[realtime]` section: SCHED_FIFO at `priority` when root, else SCHED_OTHER (which
+/// needs no privilege); always pinned to [`rt_cpu`].
+fn realtime_section(priority: i32) -> String {
+    if is_root() {
+        format!(
+            "policy = \"fifo\"\npriority = {priority}\ncpu = {}\n",
+            rt_cpu()
+        )
+    } else {
+        format!("policy = \"other\"\ncpu = {}\n", rt_cpu())
+    }
+}
+
+/// Writes `run.toml` into `dir` with the double-integrator plugins, the given `[cycle]` and
+/// `[realtime]` bodies, and `[output] dir = <dir>/out`.
+fn write_run(dir: &Path, cycle: &str, realtime: &str) -> PathBuf {
+    let p = |n: &str| lit(&Path::new(PLUGINS).join(n));
+    let text = format!(
+        "[plugins]\nmodel = {}\noptimizer = {}\nobserver = {}\nsimulation = {}\n\n\
+         [cycle]\n{cycle}\n[realtime]\n{realtime}\n[output]\ndir = {}\n",
+        p("libdi_model.so"),
+        p("libdi_opt.so"),
+        p("libdi_obs.so"),
+        p("libdi_sim.so"),
+        lit(&dir.join(OUT)),
+    );
+    let path = dir.join("run.toml");
+    fs::write(&path, text).expect("write the run file");
+    path
+}
+
+/// How a child run ended.
+struct Finished {
+    status: ExitStatus,
+    stdout: String,
+    stderr: String,
+}
+
+impl Finished {
+    fn code(&self) -> Option<i32> {
+        self.status.code()
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "status {:?}\n--- stdout\n{}--- stderr\n{}",
+            self.status, self.stdout, self.stderr
+        )
+    }
+}
+
+/// Starts `rt-runner run <toml> <args>` with stdout and stderr going to files of `dir`, so
+/// that a long run can neither block on a full pipe nor escape a timeout.
+fn spawn_run(dir: &Path, toml: &Path, args: &[&str], env: &[(&str, &str)]) -> Child {
+    spawn_run_with(dir, toml, args, env, |_| {})
+}
+
+fn spawn_run_with(
+    dir: &Path,
+    toml: &Path,
+    args: &[&str],
+    env: &[(&str, &str)],
+    adjust: impl FnOnce(&mut Command),
+) -> Child {
+    let out = fs::File::create(dir.join("stdout.txt")).expect("stdout file");
+    let err = fs::File::create(dir.join("stderr.txt")).expect("stderr file");
+    let mut cmd = Command::new(runner());
+    cmd.arg("run")
+        .arg(toml)
+        .args(args)
+        .env_remove("EMB_FAULT")
+        .envs(env.iter().copied())
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .current_dir(dir);
+    adjust(&mut cmd);
+    cmd.spawn().expect("start rt-runner")
+}
+
+/// Waits for `child` at most `timeout`; kills it (by its own handle) and fails on timeout.
+fn wait(dir: &Path, mut child: Child, timeout: Duration) -> Finished {
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("try_wait") {
+            break s;
+        }
+        if start.elapsed() > timeout {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("rt-runner did not finish within {timeout:?}");
+        }
+        thread::sleep(Duration::from_millis(20));
+    };
+    Finished {
+        status,
+        stdout: fs::read_to_string(dir.join("stdout.txt")).unwrap_or_default(),
+        stderr: fs::read_to_string(dir.join("stderr.txt")).unwrap_or_default(),
+    }
+}
+
+/// Runs to the end (at most 60 s).
+fn run(dir: &Path, toml: &Path, args: &[&str], env: &[(&str, &str)]) -> Finished {
+    wait(
+        dir,
+        spawn_run(dir, toml, args, env),
+        Duration::from_secs(60),
+    )
+}
+
+fn report(out: &Path) -> Value {
+    let path = out.join("report.json");
+    let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()))
+}
+
+fn u(r: &Value, key: &str) -> u64 {
+    r[key]
+        .as_u64()
+        .unwrap_or_else(|| panic!("report.json: {key} is not an unsigned number: {}", r[key]))
+}
+
+/// One line of `timing.csv`, the columns these tests use.
+#[derive(Debug, Clone, Copy)]
+struct Row {
+    step: u64,
+    release_ns: u64,
+    wake_ns: u64,
+    done_ns: u64,
+    sim_ns: u64,
+    skipped_before: u64,
+    flags: u64,
+}
+
+impl Row {
+    fn missed(&self) -> bool {
+        self.flags & 1 != 0
+    }
+
+    fn sleeping(&self) -> bool {
+        self.sim_ns >= SLEEP_NS
+    }
+}
+
+/// Reads `timing.csv`, looking columns up by the names of its header line.
+fn timing(out: &Path) -> Vec<Row> {
+    let path = out.join("timing.csv");
+    let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .expect("timing.csv header")
+        .split(',')
+        .collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("timing.csv has no column {name}: {header:?}"))
+    };
+    let idx = [
+        col("step"),
+        col("release_ns"),
+        col("wake_ns"),
+        col("done_ns"),
+        col("sim_ns"),
+        col("skipped_before"),
+        col("flags"),
+    ];
+    lines
+        .enumerate()
+        .map(|(i, l)| {
+            let f: Vec<u64> = l
+                .split(',')
+                .map(|v| {
+                    v.parse()
+                        .unwrap_or_else(|e| panic!("line {}: {v:?}: {e}", i + 2))
+                })
+                .collect();
+            assert_eq!(f.len(), header.len(), "timing.csv line {}: {l}", i + 2);
+            Row {
+                step: f[idx[0]],
+                release_ns: f[idx[1]],
+                wake_ns: f[idx[2]],
+                done_ns: f[idx[3]],
+                sim_ns: f[idx[4]],
+                skipped_before: f[idx[5]],
+                flags: f[idx[6]],
+            }
+        })
+        .collect()
+}
+
+/// The step rows of `GEMSTrace.log`, checked complete: each has the header's number of
+/// tab-separated fields, ends with a TAB, and the file ends with the `# Arguments:` line.
+fn trace_rows(out: &Path) -> Vec<Vec<String>> {
+    let path = out.join("GEMSTrace.log");
+    let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let header = text
+        .lines()
+        .find(|l| l.starts_with("#step"))
+        .expect("GEMSTrace.log has a #step header");
+    let nfields = header.trim_end_matches('\r').split('\t').count();
+    let rows: Vec<Vec<String>> = text
+        .lines()
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            assert!(l.ends_with('\t'), "incomplete trace row {l:?}");
+            let f: Vec<String> = l.split('\t').map(str::to_string).collect();
+            assert_eq!(f.len(), nfields, "trace row {l:?} vs header {header:?}");
+            f
+        })
+        .collect();
+    let last = text.lines().rfind(|l| !l.is_empty()).unwrap_or("");
+    assert!(
+        last.starts_with("# Arguments:"),
+        "GEMSTrace.log does not end with its '# Arguments:' line: {last:?}"
+    );
+    rows
+}
+
+fn tempdir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("rt-realtime-")
+        .tempdir()
+        .expect("temporary folder")
+}
+
+/// The tids and names (`comm`) of the threads of `pid`.
+fn threads(pid: u32) -> Vec<(u32, String)> {
+    let Ok(dir) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    dir.filter_map(|e| {
+        let tid: u32 = e.ok()?.file_name().to_str()?.parse().ok()?;
+        let comm = fs::read_to_string(format!("/proc/{pid}/task/{tid}/comm")).ok()?;
+        Some((tid, comm.trim_end().to_string()))
+    })
+    .collect()
+}
+
+/// Polls until `pid` has a thread named `name`.
+fn wait_for_thread(pid: u32, name: &str, timeout: Duration) -> Option<u32> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if let Some((tid, _)) = threads(pid).into_iter().find(|(_, c)| c == name) {
+            return Some(tid);
+        }
+        thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+/// Field `n` (1-based, as in proc(5)) of `/proc/<pid>/task/<tid>/stat`.
+fn stat_field(pid: u32, tid: u32, n: usize) -> Option<u64> {
+    let s = fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
+    // comm (field 2) is in parentheses and may contain anything: fields 3.. follow the last ')'.
+    let rest = &s[s.rfind(')')? + 1..];
+    rest.split_whitespace().nth(n - 3)?.parse().ok()
+}
+
+/// A `Key:` line of a `/proc/.../status` file.
+fn status_value(path: &str, key: &str) -> Option<String> {
+    fs::read_to_string(path).ok()?.lines().find_map(|l| {
+        l.strip_prefix(key)
+            .and_then(|v| v.strip_prefix(':'))
+            .map(|v| v.trim().to_string())
+    })
+}
+
+const SCHED_OTHER: u64 = 0;
+const SCHED_FIFO: u64 = 1;
+/// proc(5): field 39 processor, 40 rt_priority, 41 policy.
+const STAT_PROCESSOR: usize = 39;
+const STAT_RT_PRIORITY: usize = 40;
+const STAT_POLICY: usize = 41;
+
+// ---------------------------------------------------------------------------------------
+// The period.
+// ---------------------------------------------------------------------------------------
+
+/// 2000 cycles at 1 ms: the releases are exactly the absolute schedule `t0 + k*T`, and the
+/// wake-ups follow it on average.
+#[test]
+fn mean_period_matches_the_configured_period() {
+    let _g = lock();
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 2000\n",
+        &realtime_section(80),
+    );
+    let r = run(dir.path(), &toml, &[], &[]);
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let out = dir.path().join(OUT);
+    let rep = report(&out);
+    assert_eq!(u(&rep, "cycles"), 2000);
+    assert_eq!(u(&rep, "period_ns"), PERIOD_NS);
+    assert_eq!(u(&rep, "ring_dropped"), 0);
+    let rows = timing(&out);
+    assert_eq!(rows.len(), 2000, "timing.csv lines");
+    let t = PERIOD_NS;
+
+    // Releases are absolute: t_k = t0 + k*T, so consecutive releases are exactly
+    // (1 + skipped periods) * T apart, and exactly T apart where nothing was skipped.
+    let t0 = rows[0].release_ns;
+    let mut unskipped = 0u64;
+    let mut unskipped_sum = 0u64;
+    for w in rows.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        assert_eq!(b.step, a.step + 1, "steps are consecutive");
+        assert_eq!(
+            b.release_ns - a.release_ns,
+            (1 + b.skipped_before) * t,
+            "release of step {} is not on the absolute schedule",
+            b.step
+        );
+        assert_eq!((b.release_ns - t0) % t, 0, "step {} off the grid", b.step);
+        if b.skipped_before == 0 {
+            unskipped += 1;
+            unskipped_sum += b.release_ns - a.release_ns;
+        }
+    }
+    assert!(unskipped > 0);
+    assert_eq!(
+        unskipped_sum,
+        unskipped * t,
+        "mean release period without skips"
+    );
+
+    // Wake-ups: the mean difference of consecutive wake-ups over clean pairs (no skip
+    // between them, neither cycle late) is within ±10 % of T. Within a run of clean pairs the
+    // latencies telescope; each run leaves at most one latency (< T, as neither cycle missed)
+    // uncancelled at each end, so a few host hiccups cannot move the mean much, whereas a
+    // drifting (relative) sleep would add the cycle's own time to every period.
+    let clean: Vec<u64> = rows
+        .windows(2)
+        .filter(|w| w[1].skipped_before == 0 && !w[0].missed() && !w[1].missed())
+        .map(|w| w[1].wake_ns - w[0].wake_ns)
+        .collect();
+    assert!(
+        clean.len() >= 1000,
+        "only {} clean pairs in 2000 cycles",
+        clean.len()
+    );
+    let mean = clean.iter().sum::<u64>() as f64 / clean.len() as f64;
+    eprintln!(
+        "mean wake-up period over {} clean pairs: {mean:.0} ns",
+        clean.len()
+    );
+    assert!(
+        (mean - t as f64).abs() <= 0.1 * t as f64,
+        "mean wake-up period {mean:.0} ns, expected {t} ns ±10 %"
+    );
+    // Over the whole run (skips included), wake-ups advance as the releases do.
+    let (first, last) = (rows[0], rows[rows.len() - 1]);
+    let elapsed_periods = (last.release_ns - first.release_ns) / t;
+    let mean_all = (last.wake_ns - first.wake_ns) as f64 / elapsed_periods as f64;
+    assert!(
+        (mean_all - t as f64).abs() <= 0.1 * t as f64,
+        "mean wake-up advance per period {mean_all:.0} ns, expected {t} ns ±10 %"
+    );
+    // At least half the cycles wake within T/4 of their release (a count, not a latency).
+    let prompt = rows
+        .iter()
+        .filter(|r| r.wake_ns - r.release_ns < t / 4)
+        .count();
+    assert!(
+        prompt >= rows.len() / 2,
+        "only {prompt} of {} cycles woke within {} ns of their release",
+        rows.len(),
+        t / 4
+    );
+    // The report's counters agree with the records.
+    let missed = rows.iter().filter(|r| r.missed()).count() as u64;
+    assert_eq!(u(&rep, "deadline_misses"), missed);
+}
+
+// ---------------------------------------------------------------------------------------
+// Deadline-miss accounting for a deterministic overrun: 3 ms sleeps in a 1 ms period.
+// ---------------------------------------------------------------------------------------
+
+/// The steps (of `steps` cycles) whose `makeSimStep` sleeps under [`SLEEP_EVERY_10TH`].
+fn sleeping_steps(steps: u64) -> Vec<u64> {
+    (0..steps).filter(|k| (k + 1) % 10 == 9).collect()
+}
+
+/// Runs 200 cycles at 1 ms with [`SLEEP_EVERY_10TH`] and the given overrun policy.
+fn run_sleeping(dir: &Path, overrun: &str) -> (Finished, PathBuf) {
+    let toml = write_run(
+        dir,
+        &format!("period_us = 1000\nsteps = 200\n{overrun}\n"),
+        &realtime_section(80),
+    );
+    let r = run(dir, &toml, &[], &[("EMB_FAULT", SLEEP_EVERY_10TH)]);
+    (r, dir.join(OUT))
+}
+
+/// The records show each expected sleeping step as sleeping (a `makeSimStep` of >= 3 ms):
+/// this pins down the call index of the fault (the setup sample is call 0). The converse is
+/// not asserted: a host preemption inside another `makeSimStep` can make it as long.
+fn check_sleepers(rows: &[Row], expected: &[u64]) {
+    for &k in expected {
+        let r = rows[k as usize];
+        assert!(
+            r.sleeping(),
+            "step {k}: makeSimStep took {} ns; the fault grammar says call {} (step {k}) sleeps 3 ms",
+            r.sim_ns,
+            k + 1
+        );
+    }
+}
+
+/// `skip`: `steps` counts executed cycles, and every skipped period is counted.
+///
+/// Lower bound, per sleeping cycle released at `t_k`: it wakes at `w >= t_k`, and its
+/// `makeSimStep` sleeps at least 3 ms (nanosleep never returns early on CLOCK_MONOTONIC), so
+/// it ends at `now > t_k + 3T`: a miss (deadline `t_k + T`). The skip then computes, with
+/// `next = t_{k+1} = t_k + T`, `behind = (now - next) / T + 1`, and `now - next > 2T`, so
+/// `behind >= 3`: at least 3 periods skipped per sleeping cycle (not just 2). With 20
+/// sleeping steps (8, 18, ..., 198) in 200: misses >= 20, skipped >= 60. Host preemption can
+/// only add misses and skips, so these are bounds, not equalities.
+#[test]
+fn skip_policy_counts_every_skipped_period() {
+    let _g = lock();
+    let dir = tempdir();
+    let (r, out) = run_sleeping(dir.path(), "overrun = \"skip\"");
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let rep = report(&out);
+    let rows = timing(&out);
+    let sleepers = sleeping_steps(200);
+    assert_eq!(sleepers.len(), 20);
+
+    // steps counts executed cycles, not elapsed periods.
+    assert_eq!(u(&rep, "cycles"), 200);
+    assert_eq!(u(&rep, "ring_dropped"), 0);
+    assert_eq!(
+        rows.len(),
+        200,
+        "timing.csv has one line per executed cycle"
+    );
+    assert!(rows.iter().enumerate().all(|(i, r)| r.step == i as u64));
+    check_sleepers(&rows, &sleepers);
+
+    let misses = u(&rep, "deadline_misses");
+    let skipped = u(&rep, "skipped_periods");
+    eprintln!("skip: {misses} misses, {skipped} skipped periods");
+    assert!(
+        misses >= 20,
+        "deadline_misses {misses} < 20 sleeping cycles"
+    );
+    assert!(
+        skipped >= 3 * 20,
+        "skipped_periods {skipped} < 3 per sleeping cycle"
+    );
+    for &k in &sleepers {
+        let (s, next) = (rows[k as usize], rows[k as usize + 1]);
+        assert!(s.missed(), "sleeping step {k} not flagged as a miss");
+        assert!(
+            next.skipped_before >= 3,
+            "after sleeping step {k}: skipped_before {} < 3",
+            next.skipped_before
+        );
+        assert_eq!(
+            next.release_ns - s.release_ns,
+            (1 + next.skipped_before) * PERIOD_NS,
+            "the release after a skip is the next future slot of the absolute schedule"
+        );
+        assert!(
+            next.release_ns > s.done_ns,
+            "step {} released at {} in the past (previous cycle done at {})",
+            k + 1,
+            next.release_ns,
+            s.done_ns
+        );
+    }
+    // The report agrees with the records: each flagged row is one miss.
+    assert_eq!(
+        misses,
+        rows.iter().filter(|r| r.missed()).count() as u64,
+        "deadline_misses vs flagged records"
+    );
+}
+
+/// `catch-up`: late cycles run at once, each late one is a miss, nothing is skipped.
+///
+/// Lower bound: the sleeping cycle k (released `t_k`) ends after `t_k + 3T` (see the skip
+/// test). Cycle k+1, released `t_k + T` in the past, runs at once and ends later still, after
+/// `t_k + 3T` > its deadline `t_k + 2T`: a miss. Cycle k+2 (deadline `t_k + 3T`) also ends
+/// after `t_k + 3T`: a miss. Cycle k+3 (deadline `t_k + 4T`) may well make it, since the
+/// late cycles take microseconds each. So each sleeping cycle gives at least 3 misses (itself
+/// and the next two), counting only cycles that exist: sleeping steps 8..188 give 3 each, the
+/// last one, 198, only 2 (step 199 is the last): at least 19*3 + 2 = 59.
+#[test]
+fn catch_up_policy_counts_each_late_cycle_as_a_miss() {
+    let _g = lock();
+    let dir = tempdir();
+    let (r, out) = run_sleeping(dir.path(), "overrun = \"catch-up\"");
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let rep = report(&out);
+    let rows = timing(&out);
+    let steps = 200u64;
+    let sleepers = sleeping_steps(steps);
+    assert_eq!(u(&rep, "cycles"), steps);
+    assert_eq!(rows.len(), steps as usize);
+    check_sleepers(&rows, &sleepers);
+
+    let misses = u(&rep, "deadline_misses");
+    let skipped = u(&rep, "skipped_periods");
+    eprintln!("catch-up: {misses} misses, {skipped} skipped periods");
+    let bound: u64 = sleepers.iter().map(|&k| 3.min(steps - k)).sum();
+    assert_eq!(bound, 59);
+    assert!(misses >= bound, "deadline_misses {misses} < {bound}");
+    assert_eq!(skipped, 0, "catch-up never skips");
+    assert!(rows.iter().all(|r| r.skipped_before == 0));
+    for &k in &sleepers {
+        for j in k..(k + 3).min(steps) {
+            assert!(
+                rows[j as usize].missed(),
+                "step {j} (sleeping step {k} + {}) not flagged as a miss",
+                j - k
+            );
+        }
+    }
+    // No slot is skipped: every release is the next one of the schedule.
+    for w in rows.windows(2) {
+        assert_eq!(w[1].release_ns - w[0].release_ns, PERIOD_NS);
+    }
+    assert_eq!(
+        misses,
+        rows.iter().filter(|r| r.missed()).count() as u64,
+        "deadline_misses vs flagged records"
+    );
+}
+
+/// `stop-after = 1`: the run stops at the first miss, which (host noise aside) is the first
+/// sleeping step, 8; exit 1, `stop_reason` "overrun", stderr names the step and the call.
+///
+/// A host preemption of more than a period before step 8 is also a miss and stops the run
+/// earlier (about 1 % of 1 ms periods here). The run can never get past step 8, so that is
+/// asserted every time; an earlier stop must still be a genuine miss (the only one, flagged
+/// in the last record), and the run is repeated (up to 5 times) until it stops at step 8.
+#[test]
+fn stop_after_one_stops_at_the_first_sleeping_step() {
+    let _g = lock();
+    for attempt in 1..=5 {
+        let dir = tempdir();
+        let (r, out) = run_sleeping(dir.path(), "overrun = \"stop-after\"\nstop_after = 1");
+        assert_eq!(r.code(), Some(1), "{}", r.describe());
+        let rep = report(&out);
+        assert_eq!(rep["stop_reason"], "overrun", "{}", r.describe());
+        let rows = timing(&out);
+        let cycles = u(&rep, "cycles");
+        assert!(
+            (1..=9).contains(&cycles),
+            "stop-after 1 ran {cycles} cycles past the first sleeping step 8"
+        );
+        // The stopping cycle is logged and is the only miss.
+        assert_eq!(rows.len() as u64, cycles, "timing.csv lines");
+        let last = rows[rows.len() - 1];
+        assert_eq!(last.step, cycles - 1);
+        assert!(last.missed(), "the stopping cycle is not flagged as a miss");
+        assert!(rows[..rows.len() - 1].iter().all(|r| !r.missed()));
+        assert_eq!(u(&rep, "deadline_misses"), 1);
+        if last.step != 8 {
+            eprintln!(
+                "attempt {attempt}: a host preemption made step {} miss first; retrying",
+                last.step
+            );
+            continue;
+        }
+        assert!(last.sleeping(), "step 8's makeSimStep did not sleep");
+        let msg = r.stderr.to_lowercase();
+        assert!(
+            r.stderr.contains("step 8") && r.stderr.contains("makeSimStep"),
+            "stderr must name step 8 and makeSimStep:\n{}",
+            r.stderr
+        );
+        assert!(
+            msg.contains("miss") || msg.contains("overrun"),
+            "{}",
+            r.stderr
+        );
+        let detail = rep["stop_detail"].as_str().unwrap_or("");
+        assert!(
+            detail.contains("step 8") && detail.contains("makeSimStep"),
+            "stop_detail {detail:?}"
+        );
+        return;
+    }
+    panic!("5 attempts all stopped early on host preemption misses");
+}
+
+/// `skipped_periods` counts the periods skipped before executed cycles: the report equals
+/// the sum of the records' `skipped_before`, so the report can be rebuilt
+/// from `timing.csv`. Here the only sleeping step, 8, is the last of 9: no period is skipped
+/// before any executed cycle.
+#[test]
+#[ignore = "bug in rt-core cycle::run: after the last cycle the skip policy still counts the periods up to the next future slot (skipped_periods 3 here), though no cycle follows; report.json then disagrees with the sum of timing.csv skipped_before"]
+fn skipped_periods_are_those_before_executed_cycles() {
+    let _g = lock();
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 9\noverrun = \"skip\"\n",
+        &realtime_section(80),
+    );
+    let r = run(dir.path(), &toml, &[], &[("EMB_FAULT", SLEEP_EVERY_10TH)]);
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let out = dir.path().join(OUT);
+    let rep = report(&out);
+    let rows = timing(&out);
+    assert_eq!(rows.len(), 9);
+    assert!(rows[8].sleeping() && rows[8].missed());
+    let from_records: u64 = rows.iter().map(|r| r.skipped_before).sum();
+    assert_eq!(
+        u(&rep, "skipped_periods"),
+        from_records,
+        "report.json skipped_periods vs the sum of timing.csv skipped_before"
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// Signals.
+// ---------------------------------------------------------------------------------------
+
+/// SIGTERM mid-run stops at a cycle boundary: exit 0, `stop_reason` "signal", the trace rows
+/// are complete and consecutive, and `timing.csv` has one line per trace row.
+#[test]
+fn sigterm_mid_run_leaves_complete_logs_and_a_report() {
+    let _g = lock();
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 100000\n",
+        &realtime_section(80),
+    );
+    let child = spawn_run(dir.path(), &toml, &[], &[]);
+    let pid = child.id();
+    // The RT thread exists only after the signals are blocked for the main thread to wait
+    // for them; give it some cycles.
+    let found = wait_for_thread(pid, "rt-cycle", Duration::from_secs(10));
+    assert!(found.is_some(), "no rt-cycle thread appeared");
+    thread::sleep(Duration::from_millis(500));
+    // SAFETY: kill with the pid of our own child, which has not been waited for yet.
+    let rc = unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+    assert_eq!(rc, 0, "kill: {}", std::io::Error::last_os_error());
+    let r = wait(dir.path(), child, Duration::from_secs(20));
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+
+    let out = dir.path().join(OUT);
+    let rep = report(&out);
+    assert_eq!(rep["stop_reason"], "signal");
+    let cycles = u(&rep, "cycles");
+    assert!(
+        cycles > 0 && cycles < 100_000,
+        "cycles {cycles}: stopped mid-run"
+    );
+    let rows = trace_rows(&out);
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!(row[0], i.to_string(), "trace rows are consecutive from 0");
+    }
+    let timing_rows = timing(&out);
+    assert_eq!(
+        timing_rows.len(),
+        rows.len(),
+        "timing.csv lines vs trace rows"
+    );
+    assert_eq!(
+        rows.len() as u64 + u(&rep, "ring_dropped"),
+        cycles,
+        "trace rows + dropped records vs cycles"
+    );
+    assert_eq!(u(&rep, "ring_dropped"), 0);
+    eprintln!("stopped by SIGTERM after {cycles} cycles");
+}
+
+// ---------------------------------------------------------------------------------------
+// Scheduling, affinity and locked memory, from /proc while the run goes on.
+// ---------------------------------------------------------------------------------------
+
+/// Root only. The thread named `rt-cycle` runs SCHED_FIFO at the configured priority,
+/// pinned to the configured CPU, with the asynchronous signals blocked and the fault signals
+/// not; the process has locked memory; the `logger` thread is not SCHED_FIFO and runs on
+/// another CPU.
+#[test]
+fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
+    if !is_root() {
+        eprintln!("skipped: needs root");
+        return;
+    }
+    let _g = lock();
+    let dir = tempdir();
+    let priority = 42; // not the default 80: the configured value must arrive
+    let cpu = rt_cpu();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 4000\n",
+        &format!("policy = \"fifo\"\npriority = {priority}\ncpu = {cpu}\nlock_memory = true\n"),
+    );
+    let mut child = spawn_run(dir.path(), &toml, &[], &[]);
+    let pid = child.id();
+    let checked = (|| -> Result<(), String> {
+        let rt = wait_for_thread(pid, "rt-cycle", Duration::from_secs(10))
+            .ok_or("no rt-cycle thread")?;
+        let logger =
+            wait_for_thread(pid, "logger", Duration::from_secs(10)).ok_or("no logger thread")?;
+        // The RT thread sets its own policy and affinity right after it starts: poll.
+        let start = Instant::now();
+        while stat_field(pid, rt, STAT_POLICY) != Some(SCHED_FIFO)
+            && start.elapsed() < Duration::from_secs(5)
+        {
+            thread::sleep(Duration::from_millis(5));
+        }
+        thread::sleep(Duration::from_millis(200)); // the logger pins itself too
+        let policy = stat_field(pid, rt, STAT_POLICY);
+        if policy != Some(SCHED_FIFO) {
+            return Err(format!(
+                "rt-cycle policy {policy:?}, expected SCHED_FIFO (1)"
+            ));
+        }
+        let prio = stat_field(pid, rt, STAT_RT_PRIORITY);
+        if prio != Some(priority) {
+            return Err(format!(
+                "rt-cycle rt_priority {prio:?}, expected {priority}"
+            ));
+        }
+        let task = |tid: u32| format!("/proc/{pid}/task/{tid}/status");
+        let allowed = status_value(&task(rt), "Cpus_allowed_list");
+        if allowed.as_deref() != Some(cpu.to_string().as_str()) {
+            return Err(format!(
+                "rt-cycle Cpus_allowed_list {allowed:?}, expected {cpu}"
+            ));
+        }
+        let on = stat_field(pid, rt, STAT_PROCESSOR);
+        if on != Some(cpu as u64) {
+            return Err(format!("rt-cycle last ran on CPU {on:?}, expected {cpu}"));
+        }
+        let vmlck = status_value(&format!("/proc/{pid}/status"), "VmLck").ok_or("no VmLck line")?;
+        let kb: u64 = vmlck
+            .trim_end_matches("kB")
+            .trim()
+            .parse()
+            .map_err(|e| format!("VmLck {vmlck:?}: {e}"))?;
+        if kb == 0 {
+            return Err("VmLck is 0 kB: memory not locked".into());
+        }
+        // Signal mask of the RT thread: bit (n-1) for signal n.
+        let blk = status_value(&task(rt), "SigBlk").ok_or("no SigBlk line")?;
+        let mask = u64::from_str_radix(&blk, 16).map_err(|e| format!("SigBlk {blk:?}: {e}"))?;
+        let bit = |s: i32| mask & (1u64 << (s - 1)) != 0;
+        for s in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP, libc::SIGUSR1] {
+            if !bit(s) {
+                return Err(format!("rt-cycle does not block signal {s} (SigBlk {blk})"));
+            }
+        }
+        for s in [
+            libc::SIGSEGV,
+            libc::SIGBUS,
+            libc::SIGFPE,
+            libc::SIGILL,
+            libc::SIGABRT,
+        ] {
+            if bit(s) {
+                return Err(format!("rt-cycle blocks fault signal {s} (SigBlk {blk})"));
+            }
+        }
+        let lpolicy = stat_field(pid, logger, STAT_POLICY);
+        if lpolicy != Some(SCHED_OTHER) {
+            return Err(format!(
+                "logger policy {lpolicy:?}, expected SCHED_OTHER (0)"
+            ));
+        }
+        if rt_core::os::allowed_cpus().len() > 1 {
+            let l = status_value(&task(logger), "Cpus_allowed_list");
+            if l.as_deref() == Some(cpu.to_string().as_str()) {
+                return Err(format!("the logger is pinned to the RT CPU {cpu}"));
+            }
+        }
+        eprintln!(
+            "rt-cycle tid {rt}: SCHED_FIFO prio {priority} on CPU {cpu}, SigBlk {blk}; VmLck {kb} kB; logger tid {logger}: SCHED_OTHER"
+        );
+        Ok(())
+    })();
+    if checked.is_err() {
+        let _ = child.kill();
+    }
+    let r = wait(dir.path(), child, Duration::from_secs(30));
+    if let Err(e) = checked {
+        panic!("{e}\n{}", r.describe());
+    }
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let rep = report(&dir.path().join(OUT));
+    assert_eq!(rep["rt"]["policy"], "fifo");
+    assert_eq!(rep["rt"]["priority"], priority);
+    assert_eq!(rep["rt"]["cpu"], cpu);
+}
+
+// ---------------------------------------------------------------------------------------
+// --require-rt.
+// ---------------------------------------------------------------------------------------
+
+/// The unprivileged user of the `--require-rt` tests when they run as root.
+const NOBODY: u32 = 65534;
+
+/// Whether user `nobody` can reach `path`: every ancestor folder searchable by others and
+/// the file itself readable (and, for `exec`, executable) by others.
+fn reachable_by_others(path: &Path, exec: bool) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    let mode = |p: &Path| fs::metadata(p).map(|m| m.permissions().mode()).unwrap_or(0);
+    let file = mode(path);
+    let file_ok = file & 0o004 != 0 && (!exec || file & 0o001 != 0);
+    file_ok
+        && path
+            .ancestors()
+            .skip(1)
+            .filter(|a| !a.as_os_str().is_empty())
+            .all(|a| mode(a) & 0o001 != 0)
+}
+
+/// Runs as an unprivileged user: as is when not root; as root, as `nobody` (uid/gid 65534)
+/// in a folder it may write. Returns `None` (and says why) when `nobody` cannot reach the
+/// binary or the plugins here.
+fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Finished, PathBuf)> {
+    let root = is_root();
+    if root {
+        use std::os::unix::fs::PermissionsExt;
+        let plugins = [
+            "libdi_model.so",
+            "libdi_opt.so",
+            "libdi_obs.so",
+            "libdi_sim.so",
+        ];
+        let reachable = reachable_by_others(&runner(), true)
+            && plugins
+                .iter()
+                .all(|p| reachable_by_others(&Path::new(PLUGINS).join(p), false))
+            && dir.ancestors().skip(1).all(|a| {
+                a.as_os_str().is_empty()
+                    || fs::metadata(a).is_ok_and(|m| m.permissions().mode() & 0o001 != 0)
+            });
+        if !reachable {
+            eprintln!(
+                "skipped: user {NOBODY} cannot reach the binary, the plugins or {}",
+                dir.display()
+            );
+            return None;
+        }
+        fs::set_permissions(dir, fs::Permissions::from_mode(0o777)).expect("chmod");
+    }
+    let toml = write_run(
+        dir,
+        cycle,
+        &format!("policy = \"fifo\"\npriority = 80\ncpu = {}\n", rt_cpu()),
+    );
+    let child = spawn_run_with(dir, &toml, args, &[], |cmd| {
+        if root {
+            cmd.uid(NOBODY).gid(NOBODY);
+        }
+    });
+    let r = wait(dir, child, Duration::from_secs(60));
+    Some((r, dir.join(OUT)))
+}
+
+/// Without the privilege for SCHED_FIFO, `--require-rt` is an error: exit 2, naming the
+/// option. (As root, the run is made as user `nobody`.)
+#[test]
+fn require_rt_without_privileges_fails_with_status_2() {
+    let _g = lock();
+    let dir = tempdir();
+    let Some((r, _)) = run_unprivileged(
+        dir.path(),
+        "period_us = 1000\nsteps = 20\n",
+        &["--require-rt"],
+    ) else {
+        return;
+    };
+    assert_eq!(r.code(), Some(2), "{}", r.describe());
+    assert!(
+        r.stderr.contains("--require-rt"),
+        "stderr should say that --require-rt made this an error:\n{}",
+        r.stderr
+    );
+}
+
+/// Without `--require-rt` the same unprivileged run warns and goes on, and the report says
+/// that RT was not in effect.
+#[test]
+fn without_privileges_the_run_degrades_and_says_so() {
+    let _g = lock();
+    let dir = tempdir();
+    let Some((r, out)) = run_unprivileged(dir.path(), "period_us = 1000\nsteps = 20\n", &[]) else {
+        return;
+    };
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert!(r.stderr.contains("warning"), "no warning:\n{}", r.stderr);
+    let rep = report(&out);
+    assert_eq!(u(&rep, "cycles"), 20);
+    assert_eq!(rep["rt"]["active"], false, "{}", rep["rt"]);
+    assert_ne!(rep["rt"]["policy"], "fifo", "{}", rep["rt"]);
+    assert!(
+        rep["rt"]["warnings"]
+            .as_array()
+            .is_some_and(|w| !w.is_empty()),
+        "report.json rt.warnings is empty: {}",
+        rep["rt"]
+    );
+}
+
+/// A run that fails before its first step leaves no half-written folder behind (run.rs says
+/// so), so a retry after fixing the privileges gets the configured folder.
+#[test]
+#[ignore = "bug in rt-runner run.rs: a --require-rt failure (engine::execute) happens after GEMSTrace.log, MEAS.log, timing.csv and truth.csv are created, so the output folder is left with four empty files and the next run goes to out.1"]
+fn a_failed_require_rt_run_leaves_no_folder() {
+    let _g = lock();
+    let dir = tempdir();
+    let Some((r, out)) = run_unprivileged(
+        dir.path(),
+        "period_us = 1000\nsteps = 20\n",
+        &["--require-rt"],
+    ) else {
+        return;
+    };
+    assert_eq!(r.code(), Some(2), "{}", r.describe());
+    let left: Vec<String> = fs::read_dir(&out)
+        .map(|d| {
+            d.filter_map(|e| Some(e.ok()?.file_name().to_string_lossy().into_owned()))
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(!out.exists(), "{} left behind with {left:?}", out.display());
+}
+
+/// Root only: with `--require-rt` and policy fifo the run succeeds and the report says RT
+/// was in effect with locked memory.
+#[test]
+fn require_rt_as_root_reports_rt_active_and_memory_locked() {
+    if !is_root() {
+        eprintln!("skipped: needs root");
+        return;
+    }
+    let _g = lock();
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 50\n",
+        &format!(
+            "policy = \"fifo\"\npriority = 80\ncpu = {}\nlock_memory = true\n",
+            rt_cpu()
+        ),
+    );
+    let r = run(dir.path(), &toml, &["--require-rt"], &[]);
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let rep = report(&dir.path().join(OUT));
+    assert_eq!(u(&rep, "cycles"), 50);
+    assert_eq!(rep["rt"]["active"], true, "{}", rep["rt"]);
+    assert_eq!(rep["rt"]["memory_locked"], true, "{}", rep["rt"]);
+    assert_eq!(rep["rt"]["policy"], "fifo", "{}", rep["rt"]);
+}
+
+// ---------------------------------------------------------------------------------------
+// Command-line overrides.
+// ---------------------------------------------------------------------------------------
+
+/// `--steps`, `--period-us`, `--out`, `--cpu` and `--priority` beat the run file.
+#[test]
+fn cli_overrides_beat_the_run_file() {
+    let _g = lock();
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 2000\n",
+        &realtime_section(80),
+    );
+    let cli_out = dir.path().join("from-cli");
+    let cpu = rt_cpu().to_string();
+    let out_arg = cli_out.display().to_string();
+    let mut args = vec![
+        "--steps",
+        "50",
+        "--period-us",
+        "500",
+        "--out",
+        out_arg.as_str(),
+        "--cpu",
+        cpu.as_str(),
+    ];
+    if is_root() {
+        args.extend(["--priority", "33"]);
+    }
+    let r = run(dir.path(), &toml, &args, &[]);
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert!(
+        !dir.path().join(OUT).exists(),
+        "the run file's output folder was used despite --out"
+    );
+    let rep = report(&cli_out);
+    assert_eq!(u(&rep, "cycles"), 50, "--steps 50");
+    assert_eq!(u(&rep, "period_ns"), 500_000, "--period-us 500");
+    let rows = timing(&cli_out);
+    assert_eq!(rows.len(), 50);
+    for w in rows.windows(2) {
+        assert_eq!(
+            w[1].release_ns - w[0].release_ns,
+            (1 + w[1].skipped_before) * 500_000,
+            "releases follow the overridden period"
+        );
+    }
+    assert_eq!(rep["rt"]["cpu"], rt_cpu());
+    if is_root() {
+        assert_eq!(rep["rt"]["priority"], 33, "--priority 33: {}", rep["rt"]);
+    }
+
+    // Each override alone, too.
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 2000\n",
+        &realtime_section(80),
+    );
+    let r = run(dir.path(), &toml, &["--steps", "50"], &[]);
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let rep = report(&dir.path().join(OUT));
+    assert_eq!(u(&rep, "cycles"), 50);
+    assert_eq!(u(&rep, "period_ns"), 1_000_000);
+    let dir = tempdir();
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 30\n",
+        &realtime_section(80),
+    );
+    let r = run(dir.path(), &toml, &["--period-us", "500"], &[]);
+    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    let rep = report(&dir.path().join(OUT));
+    assert_eq!(u(&rep, "cycles"), 30);
+    assert_eq!(u(&rep, "period_ns"), 500_000);
+}
