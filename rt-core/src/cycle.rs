@@ -383,6 +383,19 @@ pub fn run(
         if cfg.steps.is_some_and(|n| step >= n) {
             break StopReason::Steps;
         }
+        // Skip and stop-after: a late cycle jumps to the next future slot, and every period
+        // jumped over is counted (only when another cycle follows).
+        if period > 0 && step > 0 && !matches!(cfg.overrun, Overrun::CatchUp) {
+            let now = os::monotonic_ns();
+            let next = t0 + k * period;
+            if now > next {
+                let behind = (now - next) / period + 1;
+                k += behind;
+                totals.skipped += behind;
+                skipped_before = behind.min(u32::MAX as u64) as u32;
+                status.skipped.store(totals.skipped, Relaxed);
+            }
+        }
         let release = if period == 0 {
             os::monotonic_ns()
         } else {
@@ -440,6 +453,7 @@ pub fn run(
         step += 1;
         k += 1;
         totals.cycles = step;
+        totals.nan_events = status.nan_events.load(Relaxed);
         totals.end_ns = rec.done_ns;
         status.cycles.store(step, Relaxed);
 
@@ -450,17 +464,6 @@ pub fn run(
                     call: longest_call(&rec),
                     misses: misses_in_row,
                 };
-            }
-        }
-        if period > 0 && !matches!(cfg.overrun, Overrun::CatchUp) {
-            let now = os::monotonic_ns();
-            let next = t0 + k * period;
-            if now > next {
-                let behind = (now - next) / period + 1;
-                k += behind;
-                totals.skipped += behind;
-                skipped_before = behind.min(u32::MAX as u64) as u32;
-                status.skipped.store(totals.skipped, Relaxed);
             }
         }
     };

@@ -490,16 +490,11 @@ impl Supervisor {
         Ok(())
     }
 
-    /// Applies `u` (or, when `None`, the last valid controls) to the plant through one final
-    /// `makeSimStep`, for a safe stop after an abnormal end. Returns the code and the input.
-    pub fn apply_safe_input(&mut self, u: Option<&[f64]>) -> (i32, Vec<f64>) {
+    /// Applies `u` to the plant through one final `makeSimStep`, for a safe stop after an
+    /// abnormal end (the caller passes the run file's safe input, or the controls the plant
+    /// last accepted). Returns the code.
+    pub fn apply_safe_input(&mut self, u: &[f64]) -> i32 {
         let b = &mut self.buffers;
-        let input: Vec<f64> = match u {
-            Some(u) => u.to_vec(),
-            None if b.u.iter().all(|v| v.is_finite()) => b.u.clone(),
-            None => b.u_prev.clone(),
-        };
-        let rc = self.simulation.step(&input, &mut b.y, &mut b.p);
-        (rc, input)
+        self.simulation.step(u, &mut b.y, &mut b.p)
     }
 }

@@ -182,7 +182,8 @@ pub struct Scenario {
 pub struct RunConfig {
     /// The run file.
     pub path: PathBuf,
-    /// Environment variables set before any plugin is loaded.
+    /// Environment variables set before any plugin is loaded; `${CONFIG_DIR}` in a value is
+    /// replaced by the run file's folder.
     pub env: Vec<(String, String)>,
     /// Plugin paths, resolved relative to the run file.
     pub plugins: rt_core::supervisor::PluginPaths,
@@ -615,7 +616,11 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         env: raw
             .env
             .iter()
-            .map(|(k, v)| (k.clone(), v.get_ref().clone()))
+            .map(|(k, v)| {
+                let dir = base.to_string_lossy();
+                let dir = if dir.is_empty() { "." } else { &dir };
+                (k.clone(), v.get_ref().replace("${CONFIG_DIR}", dir))
+            })
             .collect(),
         plugins,
         period_ns,
@@ -770,6 +775,18 @@ simulation = "libs.so"
                 "{extra:?} -> {e}"
             );
         }
+    }
+
+    #[test]
+    fn env_values_can_name_the_run_file_folder() {
+        let c = p(&format!(
+            "[env]\nPLANT = \"${{CONFIG_DIR}}/plant.conf\"\n{MINIMAL}"
+        ))
+        .unwrap();
+        assert_eq!(
+            c.env,
+            vec![("PLANT".to_string(), "dir/plant.conf".to_string())]
+        );
     }
 
     #[test]

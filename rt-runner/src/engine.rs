@@ -92,6 +92,8 @@ pub struct Outcome {
     pub rt: RtReport,
     /// The signal that stopped the run, if any.
     pub signal: Option<Signal>,
+    /// The controls the plant last accepted (a successful `makeSimStep`), for a safe stop.
+    pub u_applied: Vec<f64>,
 }
 
 /// Why a run ended without the RT thread returning.
@@ -302,6 +304,7 @@ pub fn execute(
         summary,
         rt: report,
         signal,
+        u_applied: scratch.u_applied.clone(),
     })
 }
 

@@ -33,6 +33,8 @@ pub struct LogFile {
     records_written: u64,
     records_lost: u64,
     error: Option<String>,
+    last_in_buf: Option<u64>,
+    last_written: Option<u64>,
 }
 
 impl LogFile {
@@ -47,7 +49,22 @@ impl LogFile {
             records_written: 0,
             records_lost: 0,
             error: None,
+            last_in_buf: None,
+            last_written: None,
         })
+    }
+
+    /// Like [`LogFile::commit`] for one record of step `step`.
+    pub fn commit_step(&mut self, step: u64) {
+        if self.error.is_none() {
+            self.last_in_buf = Some(step);
+        }
+        self.commit(1);
+    }
+
+    /// The step of the last record on disk.
+    pub fn last_step_written(&self) -> Option<u64> {
+        self.last_written
     }
 
     /// The buffer to append complete lines to; call [`LogFile::commit`] after each record.
@@ -79,6 +96,9 @@ impl LogFile {
             Ok(()) => {
                 self.good_len += self.buf.len() as u64;
                 self.records_written += self.records_in_buf;
+                if self.last_in_buf.is_some() {
+                    self.last_written = self.last_in_buf;
+                }
             }
             Err(e) => {
                 let _ = self.file.set_len(self.good_len);
@@ -190,16 +210,23 @@ pub struct Stats {
     pub misses: u64,
     /// Skipped periods seen in records.
     pub skipped: u64,
-    /// Wake latencies in 1 µs buckets below `hist_buckets`, for cyclictest-style output.
+    /// Wake latencies in buckets of `bucket_ns` (1 µs unless changed), for cyclictest-style
+    /// output.
     pub us_buckets: Vec<u64>,
+    /// The width of one `us_buckets` bucket in ns: 1000 (cyclictest), 1 (cyclictest `-N`).
+    pub bucket_ns: u64,
     /// Latencies at or above the last bucket.
     pub us_overflows: u64,
-    /// Cycle numbers of the first overflows.
+    /// Cycle numbers of the first overflows (as many as there are buckets, at least 1024).
     pub overflow_cycles: Vec<u64>,
     /// Minimum wake latency (ns).
     pub min_latency_ns: u64,
     /// Sum of wake latencies (ns), for the average.
     pub sum_latency_ns: u128,
+    /// Sum of wake latencies each truncated to whole `bucket_ns`, for cyclictest's average.
+    pub sum_latency_buckets: u128,
+    /// The last wake latency (ns), cyclictest's `Act`.
+    pub last_latency_ns: u64,
     /// Maximum wake latency (ns).
     pub max_latency_ns: u64,
     /// Whether wake-up latency and release offsets are recorded (not in free-run, where
@@ -224,10 +251,13 @@ impl Stats {
             misses: 0,
             skipped: 0,
             us_buckets: vec![0; buckets],
+            bucket_ns: 1000,
             us_overflows: 0,
             overflow_cycles: Vec::new(),
             min_latency_ns: u64::MAX,
             sum_latency_ns: 0,
+            sum_latency_buckets: 0,
+            last_latency_ns: 0,
             max_latency_ns: 0,
             periodic: true,
         }
@@ -264,12 +294,14 @@ impl Stats {
         self.min_latency_ns = self.min_latency_ns.min(lat);
         self.max_latency_ns = self.max_latency_ns.max(lat);
         self.sum_latency_ns += u128::from(lat);
-        let us = (lat / 1000) as usize;
-        if us < self.us_buckets.len() {
-            self.us_buckets[us] += 1;
+        self.last_latency_ns = lat;
+        let bucket = lat / self.bucket_ns;
+        self.sum_latency_buckets += u128::from(bucket);
+        if let Some(n) = self.us_buckets.get_mut(bucket as usize) {
+            *n += 1;
         } else {
             self.us_overflows += 1;
-            if self.overflow_cycles.len() < 1024 {
+            if self.overflow_cycles.len() < self.us_buckets.len().max(1024) {
                 self.overflow_cycles.push(r.step);
             }
         }
@@ -341,6 +373,29 @@ impl Outputs {
         }
     }
 
+    /// The last step every file has on disk (the smallest of the files' last steps); `None`
+    /// when a file has none or there are no files.
+    pub fn last_step_on_disk(&self) -> Option<u64> {
+        let files: Vec<&LogFile> = [
+            self.trace.as_ref(),
+            self.meas.as_ref(),
+            self.timing.as_ref(),
+            self.details.as_ref(),
+            self.truth.as_ref(),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        if files.is_empty() {
+            return None;
+        }
+        files
+            .iter()
+            .map(|f| f.last_step_written())
+            .collect::<Option<Vec<u64>>>()
+            .and_then(|v| v.into_iter().min())
+    }
+
     /// Flushes every file.
     pub fn finish(&mut self) {
         for f in self.each() {
@@ -365,6 +420,21 @@ pub struct Logger {
 }
 
 impl Logger {
+    /// The last step on disk in every file, or the last step handled when no file is written.
+    pub fn last_step_on_disk(&self) -> Option<u64> {
+        let o = &self.outputs;
+        let any = o.trace.is_some()
+            || o.meas.is_some()
+            || o.timing.is_some()
+            || o.details.is_some()
+            || o.truth.is_some();
+        if any {
+            o.last_step_on_disk()
+        } else {
+            self.last_step
+        }
+    }
+
     /// Handles one entry.
     pub fn handle(&mut self, e: &Entry) {
         let r = &e.record;
@@ -372,25 +442,25 @@ impl Logger {
         self.stats.add(r, self.order[0]);
         if let Some(f) = self.outputs.trace.as_mut() {
             trace::format_row(f.buf(), r.step, &v);
-            f.commit(1);
+            f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.meas.as_mut() {
             trace::format_meas(f.buf(), self.order, r);
-            f.commit(1);
+            f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.timing.as_mut() {
             format_timing(f.buf(), r);
-            f.commit(1);
+            f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.details.as_mut() {
             if r.flags & rt_core::ring::flags::OPT_DETAILS != 0 {
                 format_details(f.buf(), r.step, &v, &self.layout);
             }
-            f.commit(1);
+            f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.truth.as_mut() {
             format_truth(f.buf(), r, &v);
-            f.commit(1);
+            f.commit_step(r.step);
         }
         self.last_step = Some(r.step);
     }
@@ -599,6 +669,8 @@ mod tests {
             records_written: 0,
             records_lost: 0,
             error: None,
+            last_in_buf: None,
+            last_written: None,
         };
         f.buf().extend_from_slice(b"line\n");
         f.commit(1);

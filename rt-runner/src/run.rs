@@ -66,7 +66,7 @@ pub fn make_output_dir(dir: &Path) -> Result<(PathBuf, bool), Exit> {
 
 /// Bytes reserved for `report.json` when a run starts, so that the report can still be
 /// written over them when the disk fills up during the run.
-const REPORT_RESERVE: usize = 256 << 10;
+const REPORT_RESERVE: usize = 32 << 10;
 
 /// Creates `report.json` filled with `REPORT_RESERVE` bytes of JSON whitespace after `{}`.
 fn reserve_report(path: &Path) -> std::io::Result<()> {
@@ -75,6 +75,11 @@ fn reserve_report(path: &Path) -> std::io::Result<()> {
     bytes[1] = b'}';
     bytes[REPORT_RESERVE - 1] = b'\n';
     std::fs::write(path, bytes)
+}
+
+/// Whether `report.json` holds a report (not missing, not the reserved placeholder).
+fn report_written(path: &Path) -> bool {
+    std::fs::read(path).is_ok_and(|b| b.len() > 2 && !b.starts_with(b"{} "))
 }
 
 /// Writes `json` over the reserved `report.json` (no new disk space needed when it fits)
@@ -366,15 +371,10 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
     let (dir, renamed) = make_output_dir(&cfg.out_dir)?;
     let result = run_in(&cfg, &dir, argv);
-    if let Err(e) = &result {
-        // A run that failed before its first step leaves no half-written folder behind.
-        let empty = std::fs::read_dir(&dir)
-            .map(|mut d| d.next().is_none())
-            .unwrap_or(false);
-        if empty {
-            let _ = std::fs::remove_dir(&dir);
-        }
-        let _ = e;
+    if result.is_err() && !report_written(&dir.join("report.json")) {
+        // A run that failed before its first step (no report yet) leaves no half-written
+        // folder behind. The folder was new or empty when the run chose it.
+        let _ = std::fs::remove_dir_all(&dir);
     }
     result.map(|text| {
         if renamed {
@@ -555,6 +555,31 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         .zip(&noise_std)
         .filter_map(|(n, s)| s.map(|v| (n.clone(), v)))
         .collect();
+    let mut scenario = BTreeMap::new();
+    scenario.insert("seed".to_string(), serde_json::json!(cfg.scenario.seed));
+    scenario.insert("noise_std".to_string(), serde_json::json!(noise_json));
+    let env: BTreeMap<&str, &str> = cfg
+        .env
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.as_str()))
+        .collect();
+    scenario.insert("env".to_string(), serde_json::json!(env));
+    if let Some(n) = &cfg.scenario.name {
+        scenario.insert("name".to_string(), serde_json::json!(n));
+    }
+    let overrun_name = match cfg.overrun {
+        rt_core::cycle::Overrun::CatchUp => "catch-up".to_string(),
+        rt_core::cycle::Overrun::Skip => "skip".to_string(),
+        rt_core::cycle::Overrun::StopAfter(n) => format!("stop-after {n}"),
+    };
+    // What the report can say when the RT thread never returns: the settings asked for.
+    let requested_rt = engine::RtReport {
+        policy: cfg.policy.name().into(),
+        priority: cfg.priority,
+        cpu: cfg.cpu,
+        warnings: vec!["the RT thread did not return; these are the requested settings".into()],
+        ..engine::RtReport::default()
+    };
     let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
@@ -572,15 +597,17 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             t0_ns: 0,
             end_ns: 0,
         };
-        let mut rep = report::build(&summary, &logger.stats, &engine::RtReport::default());
+        let mut rep = report::build(&summary, &logger.stats, &requested_rt);
         rep.period_ns = cfg.period_ns;
         rep.order = cfg.order.name().into();
+        rep.overrun = overrun_name.clone();
         rep.stop_reason = key.into();
         rep.stop_detail = what.clone();
-        rep.last_step = logger.last_step;
+        rep.last_step = logger.last_step_on_disk();
         rep.records_lost = logger.outputs.records_lost() + summary.dropped;
         rep.records_lost_reason = logger.outputs.first_error();
         rep.plugins = plugins.clone();
+        rep.scenario = scenario.clone();
         if let Ok(json) = serde_json::to_string_pretty(&rep) {
             let _ = write_report(&dir.join("report.json"), &json);
         }
@@ -613,7 +640,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
 
     let mut safe_input = None;
     if !outcome.summary.stop.is_normal() {
-        let (rc, u) = sup.apply_safe_input(cfg.safe_input.as_deref());
+        let u = cfg
+            .safe_input
+            .clone()
+            .unwrap_or_else(|| outcome.u_applied.clone());
+        let rc = sup.apply_safe_input(&u);
         if rc != 0 {
             eprintln!("rt-runner: safe stop: makeSimStep returned {rc} for the safe input");
         }
@@ -628,11 +659,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
     rep.period_ns = cfg.period_ns;
     rep.order = cfg.order.name().into();
-    rep.overrun = match cfg.overrun {
-        rt_core::cycle::Overrun::CatchUp => "catch-up".into(),
-        rt_core::cycle::Overrun::Skip => "skip".into(),
-        rt_core::cycle::Overrun::StopAfter(n) => format!("stop-after {n}"),
-    };
+    rep.overrun = overrun_name;
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
     if rep.records_lost_reason.is_some() {
@@ -642,25 +669,13 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             rep.records_lost_reason.clone().unwrap_or_default()
         );
     }
-    rep.last_step = logger.last_step;
+    rep.last_step = logger.last_step_on_disk();
     rep.safe_input = safe_input;
     rep.plugins = report::plugin_entries(&sup);
     rep.steal_ns = match (steal0, steal1) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
         _ => None,
     };
-    let mut scenario = BTreeMap::new();
-    scenario.insert("seed".to_string(), serde_json::json!(cfg.scenario.seed));
-    scenario.insert("noise_std".to_string(), serde_json::json!(noise_json));
-    let env: BTreeMap<&str, &str> = cfg
-        .env
-        .iter()
-        .map(|(k, v)| (k.as_str(), v.as_str()))
-        .collect();
-    scenario.insert("env".to_string(), serde_json::json!(env));
-    if let Some(n) = &cfg.scenario.name {
-        scenario.insert("name".to_string(), serde_json::json!(n));
-    }
     rep.scenario = scenario;
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write_report(&report_path, &json).map_err(|e| {
@@ -669,6 +684,10 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             format!("cannot write {}: {e}", report_path.display()),
         )
     })?;
+    // The plots and report.html, from the files just written (report_cmd.rs).
+    if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
+        eprintln!("rt-runner: warning: no plots: {}", e.message);
+    }
 
     let mut text = format!("run folder {}\n", dir.display());
     text.push_str(&report::human(&rep));

@@ -530,11 +530,9 @@ fn zero_io_library_passes_for_every_role() {
         .contains("skipped (getOutputCount returned 0"));
 }
 
-// `rt-runner check`: the subcommand is wired in main.rs by the command-line work; these run
-// once it is (cargo test -- --ignored until then).
+// `rt-runner check`: the subcommand form of the connection test.
 
 #[test]
-#[ignore = "needs `rt-runner check` wired in main.rs"]
 fn check_subcommand_tests_the_given_libraries() {
     let [m, o, b, s] = di();
     let out = run(
@@ -570,7 +568,6 @@ fn check_subcommand_tests_the_given_libraries() {
 }
 
 #[test]
-#[ignore = "needs `rt-runner check` wired in main.rs"]
 fn check_subcommand_timeout() {
     let out = run(
         &[

@@ -541,8 +541,6 @@ fn nan_continue_completes_the_run() {
 }
 
 #[test]
-#[ignore = "bug: rt-core/src/cycle.rs run() never copies the NaN events counted in cycle() \
-            (status.nan_events) into RunSummary.nan_events, so report.json nan_events stays 0"]
 fn nan_continue_counts_the_events_in_the_report() {
     let dir = TempDir::new("nan-continue-count");
     let (out, run) = nan_continue_run(&dir);

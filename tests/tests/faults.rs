@@ -1003,14 +1003,14 @@ fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
 }
 
 #[test]
-#[ignore = "bug: a run whose disk is full before its first step (a 256 KiB tmpfs, all taken by report.json's 256 KiB reservation) exits 2 but leaves its run folder behind with a report.json of '{}' and 256 KiB of spaces and an empty GEMSTrace.log; run::run removes the folder only when it is empty, but reserve_report always creates report.json first"]
 fn disk_full_before_the_first_step_leaves_no_half_written_folder() {
     if !is_root() {
         eprintln!("skipped: needs root");
         return;
     }
     let dir = TempDir::new("disk-full-start");
-    let Some(_mount) = Tmpfs::mount(&dir.join("tmpfs"), "256k") else {
+    // Smaller than report.json's reservation (32 KiB): the disk is full before the first step.
+    let Some(_mount) = Tmpfs::mount(&dir.join("tmpfs"), "16k") else {
         return;
     };
     let out = dir.join("tmpfs").join("out");
@@ -1240,7 +1240,6 @@ fn safe_stop_defaults_to_the_last_controls_the_plant_accepted() {
 }
 
 #[test]
-#[ignore = "bug: after makeSimStep refuses step 20's controls (returns 5), the default safe input is step 20's u (the optimizer's output the plant refused) instead of step 19's, the last the plant accepted: Supervisor::apply_safe_input takes buffers.u when it is finite and ignores CycleScratch::u_applied"]
 fn safe_stop_after_the_plant_refused_controls_applies_the_last_accepted_ones() {
     // makeSimStep call 21 is cycle step 20 (call 0 is the setup sample).
     let (r, rows, _dir) = safe_stop_run("safe-sim-refused", "makeSimStep@21=rc:5", "");

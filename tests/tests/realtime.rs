@@ -679,7 +679,6 @@ fn stop_after_one_stops_at_the_first_sleeping_step() {
 /// from `timing.csv`. Here the only sleeping step, 8, is the last of 9: no period is skipped
 /// before any executed cycle.
 #[test]
-#[ignore = "bug in rt-core cycle::run: after the last cycle the skip policy still counts the periods up to the next future slot (skipped_periods 3 here), though no cycle follows; report.json then disagrees with the sum of timing.csv skipped_before"]
 fn skipped_periods_are_those_before_executed_cycles() {
     let _g = lock();
     let dir = tempdir();
@@ -993,7 +992,6 @@ fn without_privileges_the_run_degrades_and_says_so() {
 /// A run that fails before its first step leaves no half-written folder behind (run.rs says
 /// so), so a retry after fixing the privileges gets the configured folder.
 #[test]
-#[ignore = "bug in rt-runner run.rs: a --require-rt failure (engine::execute) happens after GEMSTrace.log, MEAS.log, timing.csv and truth.csv are created, so the output folder is left with four empty files and the next run goes to out.1"]
 fn a_failed_require_rt_run_leaves_no_folder() {
     let _g = lock();
     let dir = tempdir();
