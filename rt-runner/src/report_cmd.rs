@@ -1,0 +1,827 @@
+//! `rt-runner report RUN_DIR`, and the plots and `report.html` that every run writes.
+//!
+//! A run folder's files are enough to inspect the run later or on another machine:
+//! `report.json` is rebuilt from `timing.csv` with the same statistics code the logger uses
+//! ([`Stats`], [`report::build`]); what cannot be rebuilt from the files (the plugins, the RT
+//! settings, the stop reason, the scenario, the order and the overrun policy) is kept from
+//! the existing `report.json` when there is one. The plots (see [`crate::plots`]) come from
+//! `timing.csv`, `GEMSTrace.log` and `truth.csv`; `report.html` shows the summary table and
+//! the plots on one page.
+//!
+//! Errors name the file and, for a malformed line, the line.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+
+use rt_core::cycle::{Order, RunSummary, StopReason};
+use rt_core::ring::{Call, CycleRecord};
+use serde_json::Value;
+
+use crate::engine::RtReport;
+use crate::exit::{Exit, ExitCode};
+use crate::logger::{self, Stats, TIMING_HEADER};
+use crate::plots::{self, Envelope, Named, TimingSeries, Trajectories, ENVELOPE_BUCKETS};
+use crate::report::{self, Dist, Report};
+
+/// `rt-runner report RUN_DIR`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReportArgs {
+    /// The run folder (with timing.csv; GEMSTrace.log, truth.csv and report.json when present).
+    pub run_dir: PathBuf,
+}
+
+fn bad(path: &Path, line: usize, what: impl std::fmt::Display) -> Exit {
+    Exit::new(
+        ExitCode::Config,
+        format!("{}:{line}: {what}", path.display()),
+    )
+}
+
+fn unreadable(path: &Path, e: std::io::Error) -> Exit {
+    Exit::new(
+        ExitCode::Config,
+        format!("{}: cannot read: {e}", path.display()),
+    )
+}
+
+fn open(path: &Path) -> Result<std::io::Lines<BufReader<File>>, Exit> {
+    File::open(path)
+        .map(|f| BufReader::new(f).lines())
+        .map_err(|e| unreadable(path, e))
+}
+
+/// A line for an error message: at most 60 characters of it.
+fn snippet(line: &str) -> String {
+    let mut s: String = line.chars().take(60).collect();
+    if s.len() < line.len() {
+        s.push_str("...");
+    }
+    format!("{s:?}")
+}
+
+/// What `timing.csv` gives.
+#[derive(Debug, Clone)]
+pub struct TimingData {
+    /// The histograms, built as the logger builds them.
+    pub stats: Stats,
+    /// The per-step series for the timeline.
+    pub series: TimingSeries,
+    /// The sample period: from `report.json`, else inferred from the release times.
+    pub period_ns: u64,
+    /// Cycle records in the file.
+    pub records: u64,
+    /// The last step in the file.
+    pub last_step: Option<u64>,
+    /// Records flagged with a non-finite value.
+    pub nan_flagged: u64,
+}
+
+/// Reads `timing.csv`, line by line.
+fn timing_lines(
+    path: &Path,
+    mut f: impl FnMut(usize, &CycleRecord) -> Result<(), Exit>,
+) -> Result<(), Exit> {
+    let mut prev: Option<u64> = None;
+    for (i, line) in open(path)?.enumerate() {
+        let n = i + 1;
+        let line = line.map_err(|e| unreadable(path, e))?;
+        if n == 1 {
+            if line.trim_end() != TIMING_HEADER.trim_end() {
+                return Err(bad(
+                    path,
+                    n,
+                    format!(
+                        "not the timing.csv header (expected {}): {}",
+                        snippet(TIMING_HEADER.trim_end()),
+                        snippet(&line)
+                    ),
+                ));
+            }
+            continue;
+        }
+        let r = logger::parse_timing(&line).ok_or_else(|| {
+            bad(
+                path,
+                n,
+                format!(
+                    "malformed timing record (expected 17 unsigned integers): {}",
+                    snippet(&line)
+                ),
+            )
+        })?;
+        if prev.is_some_and(|p| r.step <= p) {
+            return Err(bad(
+                path,
+                n,
+                format!("step {} after step {}", r.step, prev.unwrap_or(0)),
+            ));
+        }
+        prev = Some(r.step);
+        f(n, &r)?;
+    }
+    Ok(())
+}
+
+/// The period from the release times: a periodic run releases cycle `k` at `t0 + k·T`,
+/// `k` counting executed and skipped periods. 0 when the releases are not on such a grid
+/// (free-run, where the release is the cycle's start).
+fn infer_period_ns(path: &Path) -> Result<u64, Exit> {
+    let mut first: Option<u64> = None; // t0
+    let mut last: Option<(u64, u64)> = None; // (step, k)
+    let mut period: Option<u64> = None;
+    let mut on_grid = true;
+    timing_lines(path, |_, r| {
+        let k = match last {
+            None => 0,
+            Some((s, kp)) => kp + (r.step - s) + u64::from(r.skipped_before),
+        };
+        last = Some((r.step, k));
+        let Some(t0) = first else {
+            first = Some(r.release_ns);
+            return Ok(());
+        };
+        match period {
+            None if r.release_ns > t0 && (r.release_ns - t0) % k == 0 => {
+                period = Some((r.release_ns - t0) / k);
+            }
+            None => on_grid = false,
+            Some(t) => on_grid &= r.release_ns == t0 + k * t,
+        }
+        Ok(())
+    })?;
+    Ok(period.filter(|_| on_grid).unwrap_or(0))
+}
+
+/// Reads `timing.csv` into statistics and series. `period_ns` from `report.json` if known.
+pub fn read_timing(
+    path: &Path,
+    period_ns: Option<u64>,
+    first_call: Call,
+) -> Result<TimingData, Exit> {
+    let period_ns = match period_ns {
+        Some(p) => p,
+        None => infer_period_ns(path)?,
+    };
+    // As the logger of `rt-runner run` builds them (it also records the near-zero wake
+    // latency of a free-run cycle, whose release is its start), so that a rebuilt report
+    // equals the original.
+    let mut stats = Stats::new(0);
+    let mut series = TimingSeries::new(period_ns);
+    let mut last_step = None;
+    let mut nan_flagged = 0;
+    timing_lines(path, |_, r| {
+        stats.add(r, first_call);
+        series.add(r);
+        last_step = Some(r.step);
+        nan_flagged += u64::from(r.flags & rt_core::ring::flags::NAN != 0);
+        Ok(())
+    })?;
+    Ok(TimingData {
+        records: stats.records,
+        stats,
+        series,
+        period_ns,
+        last_step,
+        nan_flagged,
+    })
+}
+
+/// What `GEMSTrace.log` gives: the column names by kind and the series.
+#[derive(Debug, Clone)]
+pub struct TraceData {
+    /// State names.
+    pub states: Vec<String>,
+    /// Output names.
+    pub outputs: Vec<String>,
+    /// Input names.
+    pub inputs: Vec<String>,
+    /// Parameter names.
+    pub parameters: Vec<String>,
+    /// The states' and inputs' series.
+    pub trajectories: Trajectories,
+}
+
+/// Parses a GEMS value (`%g` output, also `nan`, `-nan`, `inf`).
+fn parse_value(s: &str) -> Option<f64> {
+    s.parse::<f64>().ok().or_else(|| {
+        let t = s.trim_start_matches(['-', '+']);
+        t.eq_ignore_ascii_case("nan").then_some(f64::NAN)
+    })
+}
+
+/// Reads `GEMSTrace.log`.
+pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
+    let mut counts: [Option<usize>; 4] = [None; 4];
+    let keys = [
+        "# number of states:",
+        "# number of outputs:",
+        "# number of inputs:",
+        "# number of parameters:",
+    ];
+    let mut names: Option<Vec<String>> = None;
+    let mut t: Option<Trajectories> = None;
+    for (i, line) in open(path)?.enumerate() {
+        let n = i + 1;
+        let line = line.map_err(|e| unreadable(path, e))?;
+        let line = line.trim_end_matches('\r');
+        if let Some(k) = keys.iter().position(|k| line.starts_with(k)) {
+            let v = line[keys[k].len()..].trim();
+            counts[k] = Some(
+                v.parse()
+                    .map_err(|_| bad(path, n, format!("not a count: {}", snippet(line))))?,
+            );
+            continue;
+        }
+        if let Some(rest) = line.strip_prefix("#step\t") {
+            let all: Vec<String> = rest
+                .split('\t')
+                .filter(|s| !s.is_empty())
+                .map(str::to_string)
+                .collect();
+            let [Some(nx), Some(ny), Some(nu), Some(np)] = counts else {
+                return Err(bad(
+                    path,
+                    n,
+                    "#step line before the '# number of states/outputs/inputs/parameters' lines",
+                ));
+            };
+            if all.len() != nx + ny + nu + np {
+                return Err(bad(
+                    path,
+                    n,
+                    format!(
+                        "#step names {} columns, the header counts {} states, {ny} outputs, {nu} inputs, {np} parameters",
+                        all.len(),
+                        nx
+                    ),
+                ));
+            }
+            let env = |name: &String| Named {
+                name: name.clone(),
+                values: Envelope::new(ENVELOPE_BUCKETS),
+            };
+            t = Some(Trajectories {
+                states: all[..nx].iter().map(env).collect(),
+                true_states: (0..nx).map(|_| Envelope::new(ENVELOPE_BUCKETS)).collect(),
+                inputs: all[nx + ny..nx + ny + nu].iter().map(env).collect(),
+            });
+            names = Some(all);
+            continue;
+        }
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let (Some(t), Some(all)) = (t.as_mut(), names.as_ref()) else {
+            return Err(bad(path, n, "data row before the #step line"));
+        };
+        let mut fields = line.split('\t');
+        let step: u64 = fields
+            .next()
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| bad(path, n, format!("no step number: {}", snippet(line))))?;
+        let vals: Vec<&str> = fields.collect();
+        let vals = match vals.split_last() {
+            Some((&"", rest)) => rest,
+            _ => &vals[..],
+        };
+        if vals.len() != all.len() {
+            return Err(bad(
+                path,
+                n,
+                format!(
+                    "{} values, the #step line names {}: {}",
+                    vals.len(),
+                    all.len(),
+                    snippet(line)
+                ),
+            ));
+        }
+        let nx = t.states.len();
+        let ny = counts[1].unwrap_or(0);
+        for (j, s) in vals.iter().enumerate() {
+            let v = parse_value(s)
+                .ok_or_else(|| bad(path, n, format!("not a number: {}", snippet(s))))?;
+            if j < nx {
+                t.states[j].values.push(step, v);
+            } else if j >= nx + ny && j < nx + ny + t.inputs.len() {
+                t.inputs[j - nx - ny].values.push(step, v);
+            }
+        }
+    }
+    let (Some(t), Some(all)) = (t, names) else {
+        return Err(Exit::new(
+            ExitCode::Config,
+            format!("{}: no #step line", path.display()),
+        ));
+    };
+    let [nx, ny, nu, _] = counts.map(|c| c.unwrap_or(0));
+    Ok(TraceData {
+        states: all[..nx].to_vec(),
+        outputs: all[nx..nx + ny].to_vec(),
+        inputs: all[nx + ny..nx + ny + nu].to_vec(),
+        parameters: all[nx + ny + nu..].to_vec(),
+        trajectories: t,
+    })
+}
+
+/// Reads the true states of `truth.csv` into the trace's `true_states`.
+pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
+    let nx = trace.states.len();
+    let columns = 1 + nx + trace.parameters.len();
+    for (i, line) in open(path)?.enumerate() {
+        let n = i + 1;
+        let line = line.map_err(|e| unreadable(path, e))?;
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != columns {
+            return Err(bad(
+                path,
+                n,
+                format!(
+                    "{} columns, expected {columns} (step, {nx} states, {} parameters of GEMSTrace.log)",
+                    fields.len(),
+                    trace.parameters.len()
+                ),
+            ));
+        }
+        if n == 1 {
+            if fields[0] != "step" {
+                return Err(bad(path, n, "the header does not start with 'step'"));
+            }
+            continue;
+        }
+        let step: u64 = fields[0]
+            .parse()
+            .map_err(|_| bad(path, n, format!("no step number: {}", snippet(&line))))?;
+        for (j, s) in fields[1..=nx].iter().enumerate() {
+            if s.is_empty() {
+                continue;
+            }
+            let v = parse_value(s)
+                .ok_or_else(|| bad(path, n, format!("not a number: {}", snippet(s))))?;
+            trace.trajectories.true_states[j].push(step, v);
+        }
+    }
+    Ok(())
+}
+
+/// The first call of an order name from `report.json` (`spec` when unknown).
+fn first_call(order: &str) -> Call {
+    let o = match order {
+        "gems" => Order::Gems,
+        "io-first" => Order::IoFirst,
+        _ => Order::Spec,
+    };
+    o.calls()[0]
+}
+
+/// Writes `dir/name` through a temporary file and a rename, so that a full disk leaves the
+/// old file or none, never half a file.
+fn write(dir: &Path, name: &str, text: &str) -> Result<(), Exit> {
+    let path = dir.join(name);
+    let tmp = dir.join(format!(".{name}.tmp"));
+    std::fs::write(&tmp, text)
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            Exit::new(
+                ExitCode::Failed,
+                format!("cannot write {}: {e}", path.display()),
+            )
+        })
+}
+
+fn plot_exit(name: &str, e: plots::PlotError) -> Exit {
+    Exit::new(ExitCode::Failed, format!("{name}: cannot draw: {e}"))
+}
+
+/// Writes the four plots and `report.html` into the run folder of a finished run, from its
+/// files. A missing `timing.csv` or `GEMSTrace.log` gives plots that say so.
+pub fn write_figures(dir: &Path, rep: &Report) -> Result<(), Exit> {
+    let path = dir.join("timing.csv");
+    let timing = if path.is_file() {
+        Some(read_timing(
+            &path,
+            Some(rep.period_ns),
+            first_call(&rep.order),
+        )?)
+    } else {
+        None
+    };
+    write_figures_with(dir, rep, timing.as_ref())
+}
+
+fn write_figures_with(dir: &Path, rep: &Report, timing: Option<&TimingData>) -> Result<(), Exit> {
+    let no_timing = |title: &str| {
+        plots::placeholder_svg(
+            title,
+            "no timing.csv in the run folder (output.timing = false)",
+        )
+    };
+    let (latency, timeline, calls) = match timing {
+        Some(t) => (
+            plots::latency_svg(&t.stats, t.period_ns).map_err(|e| plot_exit("latency.svg", e))?,
+            plots::timeline_svg(&t.series).map_err(|e| plot_exit("timeline.svg", e))?,
+            plots::calls_svg(&t.stats).map_err(|e| plot_exit("calls.svg", e))?,
+        ),
+        None => (
+            no_timing("Wake-up latency"),
+            no_timing("Timeline"),
+            no_timing("Plugin call durations"),
+        ),
+    };
+    let trace_path = dir.join("GEMSTrace.log");
+    let trajectories = if trace_path.is_file() {
+        let mut trace = read_trace(&trace_path)?;
+        let truth_path = dir.join("truth.csv");
+        if truth_path.is_file() {
+            read_truth(&truth_path, &mut trace)?;
+        }
+        plots::trajectories_svg(&trace.trajectories)
+            .map_err(|e| plot_exit("trajectories.svg", e))?
+    } else {
+        plots::placeholder_svg(
+            "Trajectories",
+            "no GEMSTrace.log in the run folder (output.trace = false)",
+        )
+    };
+    for (name, svg) in plots::FILES
+        .iter()
+        .zip([&latency, &timeline, &calls, &trajectories])
+    {
+        write(dir, name, svg)?;
+    }
+    write(dir, "report.html", &html(dir, rep))
+}
+
+/// The report fields that `timing.csv` cannot give, from an existing `report.json`.
+fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
+    fn take<T: serde::de::DeserializeOwned>(
+        old: &Value,
+        key: &str,
+        path: &Path,
+    ) -> Result<Option<T>, Exit> {
+        match old.get(key) {
+            None => Ok(None),
+            Some(v) => serde_json::from_value(v.clone()).map(Some).map_err(|e| {
+                Exit::new(
+                    ExitCode::Config,
+                    format!("{}: key '{key}': {e}", path.display()),
+                )
+            }),
+        }
+    }
+    macro_rules! keep {
+        ($($field:ident),*) => {$(
+            if let Some(v) = take(old, stringify!($field), path)? {
+                rep.$field = v;
+            }
+        )*};
+    }
+    keep!(
+        order,
+        overrun,
+        ring_dropped,
+        records_lost,
+        records_lost_reason,
+        nan_events,
+        rt,
+        stop_reason,
+        stop_detail,
+        safe_input,
+        plugins,
+        steal_ns,
+        scenario
+    );
+    Ok(())
+}
+
+/// Rebuilds the report of a run folder: `report.json` from `timing.csv` (keeping what
+/// cannot be rebuilt from the existing `report.json`), then the plots and `report.html`.
+/// Returns the summary for stdout.
+pub fn regenerate(dir: &Path) -> Result<String, Exit> {
+    if !dir.is_dir() {
+        return Err(Exit::new(
+            ExitCode::Config,
+            format!("{}: no such run folder", dir.display()),
+        ));
+    }
+    let json_path = dir.join("report.json");
+    let old: Option<Value> = if json_path.is_file() {
+        let text = std::fs::read_to_string(&json_path).map_err(|e| unreadable(&json_path, e))?;
+        Some(
+            serde_json::from_str(&text)
+                .map_err(|e| bad(&json_path, e.line(), format!("malformed JSON: {e}")))?,
+        )
+    } else {
+        None
+    };
+    let period = old
+        .as_ref()
+        .and_then(|o| o.get("period_ns"))
+        .and_then(Value::as_u64);
+    let order = old
+        .as_ref()
+        .and_then(|o| o.get("order"))
+        .and_then(Value::as_str)
+        .unwrap_or("spec")
+        .to_string();
+    let timing_path = dir.join("timing.csv");
+    if !timing_path.is_file() {
+        return Err(Exit::new(
+            ExitCode::Config,
+            format!(
+                "{}: missing (the report is rebuilt from it)",
+                timing_path.display()
+            ),
+        ));
+    }
+    let timing = read_timing(&timing_path, period, first_call(&order))?;
+    let cycles = timing.last_step.map_or(0, |s| s + 1).max(timing.records);
+    let summary = RunSummary {
+        cycles,
+        misses: timing.stats.misses,
+        skipped: timing.stats.skipped,
+        dropped: 0,
+        nan_events: timing.nan_flagged,
+        stop: StopReason::Steps,
+        t0_ns: 0,
+        end_ns: 0,
+    };
+    let mut rep = report::build(&summary, &timing.stats, &RtReport::default());
+    rep.period_ns = timing.period_ns;
+    rep.order = order;
+    rep.last_step = timing.last_step;
+    rep.records_lost = cycles - timing.records;
+    rep.stop_reason = "unknown".into();
+    rep.stop_detail = "not recorded (no report.json)".into();
+    rep.rt.policy = "unknown".into();
+    if let Some(old) = &old {
+        keep_from(old, &mut rep, &json_path)?;
+    }
+    let json = serde_json::to_string_pretty(&rep).expect("report serialises");
+    write(dir, "report.json", &(json + "\n"))?;
+    write_figures_with(dir, &rep, Some(&timing))?;
+    let mut text = format!("run folder {}\n", dir.display());
+    text.push_str(&report::human(&rep));
+    text.push_str(&format!(
+        "rewrote report.json, {} and report.html\n",
+        plots::FILES.join(", ")
+    ));
+    Ok(text)
+}
+
+/// Runs `rt-runner report`.
+pub fn main(args: &ReportArgs) -> Result<String, Exit> {
+    regenerate(&args.run_dir)
+}
+
+/// Escapes text for HTML.
+fn esc(s: &str) -> String {
+    let mut o = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '<' => o.push_str("&lt;"),
+            '>' => o.push_str("&gt;"),
+            '&' => o.push_str("&amp;"),
+            '"' => o.push_str("&quot;"),
+            _ => o.push(c),
+        }
+    }
+    o
+}
+
+fn us(ns: u64) -> String {
+    format!("{:.1}", ns as f64 / 1000.0)
+}
+
+const CSS: &str = "body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24px auto;max-width:1140px;color:#222;padding:0 12px}
+h1{font-size:1.6em;margin:0 0 4px}h2{font-size:1.2em;margin:28px 0 8px;border-bottom:1px solid #ddd;padding-bottom:4px}
+.sub{color:#555;margin:0 0 16px}
+.cols{display:flex;gap:28px;flex-wrap:wrap;align-items:flex-start}
+table{border-collapse:collapse;font-size:14px}
+th,td{padding:4px 10px;border-bottom:1px solid #e5e5e5;text-align:left;vertical-align:top}
+th{background:#f4f4f4}
+td.n,th.n{text-align:right;font-variant-numeric:tabular-nums}
+table.summary{max-width:760px}td.v{font-variant-numeric:tabular-nums}
+.bad{color:#b00020;font-weight:600}.ok{color:#17803d}
+ul.warn{margin:4px 0;padding-left:18px;color:#8a5300}
+img{width:100%;max-width:1100px;height:auto;border:1px solid #e5e5e5;margin:4px 0}
+code{font-size:13px;background:#f4f4f4;padding:1px 4px}";
+
+/// `report.html`: the summary table and the plots.
+pub fn html(dir: &Path, r: &Report) -> String {
+    let mut h = String::new();
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string());
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>rt-runner run {}</title>\n<style>\n{CSS}\n</style>\n</head>\n<body>\n",
+        esc(&name)
+    );
+    let normal = matches!(r.stop_reason.as_str(), "steps" | "duration" | "signal");
+    let _ = write!(
+        h,
+        "<h1>Run <code>{}</code></h1>\n<p class=\"sub\">{} cycles, {}, order {}. Stop: <span class=\"{}\">{}</span></p>\n",
+        esc(&name),
+        r.cycles,
+        if r.period_ns == 0 {
+            "free-run".to_string()
+        } else {
+            format!("period {} µs", us(r.period_ns))
+        },
+        esc(&r.order),
+        if normal { "ok" } else { "bad" },
+        esc(&r.stop_detail)
+    );
+    h.push_str("<div class=\"cols\">\n<table class=\"summary\">\n<tr><th colspan=\"2\">Summary</th></tr>\n");
+    let mut row = |k: &str, v: String, bad: bool| {
+        let _ = writeln!(
+            h,
+            "<tr><td>{k}</td><td class=\"v{}\">{v}</td></tr>",
+            if bad { " bad" } else { "" }
+        );
+    };
+    row("cycles", r.cycles.to_string(), false);
+    row(
+        "period",
+        if r.period_ns == 0 {
+            "0 (free-run)".into()
+        } else {
+            format!("{} µs", us(r.period_ns))
+        },
+        false,
+    );
+    row(
+        "deadline misses",
+        r.deadline_misses.to_string(),
+        r.deadline_misses > 0,
+    );
+    row(
+        "skipped periods",
+        r.skipped_periods.to_string(),
+        r.skipped_periods > 0,
+    );
+    row(
+        "ring dropped",
+        r.ring_dropped.to_string(),
+        r.ring_dropped > 0,
+    );
+    row(
+        "records lost",
+        match &r.records_lost_reason {
+            Some(why) => format!("{} ({})", r.records_lost, esc(why)),
+            None => r.records_lost.to_string(),
+        },
+        r.records_lost > 0,
+    );
+    if r.nan_events > 0 {
+        row("non-finite values", r.nan_events.to_string(), true);
+    }
+    row(
+        "stop reason",
+        format!("{} ({})", esc(&r.stop_reason), esc(&r.stop_detail)),
+        !normal,
+    );
+    if !r.overrun.is_empty() {
+        row("overrun policy", esc(&r.overrun), false);
+    }
+    let rt = &r.rt;
+    row(
+        "rt policy",
+        format!(
+            "{} prio {}{}",
+            esc(&rt.policy),
+            rt.priority,
+            if rt.active {
+                ""
+            } else {
+                " (requested policy not in effect)"
+            }
+        ),
+        !rt.active,
+    );
+    row(
+        "rt cpu / logger cpu",
+        format!(
+            "{} / {}",
+            rt.cpu.map_or("any".into(), |c| c.to_string()),
+            rt.logger_cpu.map_or("any".into(), |c| c.to_string())
+        ),
+        false,
+    );
+    row(
+        "memory locked",
+        if rt.memory_locked { "yes" } else { "no" }.into(),
+        !rt.memory_locked,
+    );
+    row(
+        "cpu_dma_latency held at 0",
+        if rt.cpu_dma_latency_held { "yes" } else { "no" }.into(),
+        false,
+    );
+    if rt.voluntary_ctxt_switches.is_some() || rt.involuntary_ctxt_switches.is_some() {
+        let f = |v: Option<u64>| v.map_or("?".into(), |v| v.to_string());
+        row(
+            "RT thread context switches",
+            format!(
+                "{} voluntary, {} involuntary",
+                f(rt.voluntary_ctxt_switches),
+                f(rt.involuntary_ctxt_switches)
+            ),
+            false,
+        );
+    }
+    row(
+        "host steal time",
+        r.steal_ns
+            .map_or("not available".into(), |s| format!("{} µs", us(s))),
+        false,
+    );
+    if let Some(u) = &r.safe_input {
+        row("safe input applied", esc(&format!("{u:?}")), true);
+    }
+    if !rt.warnings.is_empty() {
+        let mut w = String::from("<ul class=\"warn\">");
+        for x in &rt.warnings {
+            let _ = write!(w, "<li>{}</li>", esc(x));
+        }
+        w.push_str("</ul>");
+        let _ = writeln!(h, "<tr><td>rt warnings</td><td>{w}</td></tr>");
+    }
+    h.push_str("</table>\n");
+
+    h.push_str("<table>\n<tr><th>µs</th><th class=\"n\">min</th><th class=\"n\">p50</th><th class=\"n\">p99</th><th class=\"n\">p99.9</th><th class=\"n\">max</th></tr>\n");
+    let mut dist = |name: &str, d: Option<&Dist>| match d {
+        Some(d) => {
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td><td class=\"n\">{}</td></tr>",
+                esc(name),
+                us(d.min),
+                us(d.p50),
+                us(d.p99),
+                us(d.p999),
+                us(d.max)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td colspan=\"5\">n/a (free-run)</td></tr>",
+                esc(name)
+            );
+        }
+    };
+    dist(
+        "wake latency",
+        (r.period_ns > 0).then_some(&r.wake_latency_ns),
+    );
+    dist("cycle", Some(&r.cycle_exec_ns));
+    dist("overhead", Some(&r.overhead_ns));
+    for (name, d) in &r.calls {
+        dist(name, Some(d));
+    }
+    h.push_str("</table>\n");
+    if !r.plugins.is_empty() {
+        h.push_str("<table>\n<tr><th>plugin</th><th>library</th></tr>\n");
+        for (role, p) in &r.plugins {
+            let file = Path::new(&p.path)
+                .file_name()
+                .map_or(p.path.clone(), |f| f.to_string_lossy().into_owned());
+            let _ = writeln!(
+                h,
+                "<tr><td>{}</td><td title=\"{}\">{}{}</td></tr>",
+                esc(role),
+                esc(&p.path),
+                esc(&file),
+                if p.missing.is_empty() {
+                    String::new()
+                } else {
+                    format!("<br><small>missing: {}</small>", esc(&p.missing.join(", ")))
+                }
+            );
+        }
+        h.push_str("</table>\n");
+    }
+    h.push_str("</div>\n");
+    let captions: BTreeMap<&str, &str> = BTreeMap::from([
+        ("latency.svg", "Wake-up latency"),
+        ("timeline.svg", "Timeline"),
+        ("calls.svg", "Plugin call durations"),
+        ("trajectories.svg", "Trajectories"),
+    ]);
+    for f in plots::FILES {
+        let c = captions.get(f).copied().unwrap_or(f);
+        let _ = writeln!(
+            h,
+            "<h2>{c}</h2>\n<a href=\"{f}\"><img src=\"{f}\" alt=\"{c} ({f})\"></a>"
+        );
+    }
+    h.push_str("<p class=\"sub\">Written by rt-runner; regenerate with <code>rt-runner report RUN_DIR</code>.</p>\n</body>\n</html>\n");
+    h
+}
