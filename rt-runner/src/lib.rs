@@ -3,12 +3,15 @@
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod check;
 pub mod config;
 pub mod engine;
 pub mod exit;
 pub mod gems;
 pub mod gfmt;
 pub mod logger;
+pub mod plots;
 pub mod report;
+pub mod report_cmd;
 pub mod run;
 pub mod trace;

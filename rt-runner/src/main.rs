@@ -23,6 +23,10 @@ struct Cli {
 enum Command {
     /// Run a periodic, real-time run from a TOML run file (see config/*.toml).
     Run(RunArgs),
+    /// Rebuild report.json, the summary, the plots and report.html from a run folder.
+    Report(rt_runner::report_cmd::ReportArgs),
+    /// Connection test: call every function of the given libraries (GEMS's -t).
+    Check(rt_runner::check::CheckArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -67,15 +71,16 @@ fn main() {
 fn dispatch(argv: &[String]) -> Result<String, Exit> {
     let args = &argv[1..];
     match args.first().map(String::as_str) {
+        // The connection test's child process (not for users).
+        Some(rt_runner::check::WORKER_ARG) => rt_runner::check::worker_main(&args[1..]),
         Some("-h") | Some("-?") | Some("-r") | Some("-t") => match gems::parse(args)? {
             GemsCommand::Help => Ok(gems::USAGE.to_string()),
             GemsCommand::Run { paths, steps } => {
                 gems::run(&paths, steps, argv, std::path::Path::new("."))
             }
-            GemsCommand::TestAll { .. } | GemsCommand::TestOne { .. } => Err(Exit::new(
-                ExitCode::Usage,
-                "the connection test is not built yet",
-            )),
+            cmd @ (GemsCommand::TestAll { .. } | GemsCommand::TestOne { .. }) => {
+                rt_runner::check::gems_main(&cmd)
+            }
         },
         None => Err(Exit::new(ExitCode::Usage, gems::USAGE)),
         _ => {
@@ -103,6 +108,8 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                     },
                     argv,
                 ),
+                Command::Report(a) => rt_runner::report_cmd::main(&a),
+                Command::Check(a) => rt_runner::check::check_main(&a),
             }
         }
     }
