@@ -455,6 +455,16 @@ impl Supervisor {
     /// plant's first sample `y0, p0 = makeSimStep(u0)` or GEMS's zero measurement, then
     /// `x0 = getInitialState(u0, y0)`. Leaves `u = u_prev = u0`, `x = x_prev = x0`.
     pub fn initialize(&mut self, how: InitialMeasurement) -> Result<(), SetupError> {
+        self.initialize_with_noise(how, None)
+    }
+
+    /// [`Supervisor::initialize`], adding the scenario's measurement noise to the plant's first
+    /// sample too, so that the observer never sees an exact measurement.
+    pub fn initialize_with_noise(
+        &mut self,
+        how: InitialMeasurement,
+        noise: Option<&mut crate::cycle::Noise>,
+    ) -> Result<(), SetupError> {
         let b = &mut self.buffers;
         let rc = self.optimizer_model.initial_inputs(&mut b.u);
         if rc != 0 {
@@ -477,6 +487,9 @@ impl Supervisor {
                 }
             }
             InitialMeasurement::Zeros => b.y.fill(0.0),
+        }
+        if let (InitialMeasurement::SimStep, Some(noise)) = (how, noise) {
+            noise.apply(&mut b.y);
         }
         let rc = self.optimizer_model.initial_state(&b.u, &b.y, &mut b.x);
         if rc != 0 {

@@ -412,7 +412,24 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             ));
         }
     }
-    sup.initialize(InitialMeasurement::SimStep)
+    let noise_std = config::resolve_named(
+        &cfg.path,
+        "scenario.noise_std",
+        &cfg.scenario.noise_std,
+        &sup.names.outputs,
+        "y",
+    )
+    .map_err(config_exit)?;
+    let mut noise = noise_std
+        .iter()
+        .any(|s| s.is_some_and(|v| v > 0.0))
+        .then(|| {
+            rt_core::cycle::Noise::new(
+                cfg.scenario.seed,
+                noise_std.iter().map(|s| s.unwrap_or(0.0)).collect(),
+            )
+        });
+    sup.initialize_with_noise(InitialMeasurement::SimStep, noise.as_mut())
         .map_err(setup_exit)?;
 
     let loop_cfg = LoopConfig {
@@ -531,23 +548,6 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     let status = Status::default();
     let steal0 = report::steal_ns_now();
     let plugins = report::plugin_entries(&sup);
-    let noise_std = config::resolve_named(
-        &cfg.path,
-        "scenario.noise_std",
-        &cfg.scenario.noise_std,
-        &sup.names.outputs,
-        "y",
-    )
-    .map_err(config_exit)?;
-    let noise = noise_std
-        .iter()
-        .any(|s| s.is_some_and(|v| v > 0.0))
-        .then(|| {
-            rt_core::cycle::Noise::new(
-                cfg.scenario.seed,
-                noise_std.iter().map(|s| s.unwrap_or(0.0)).collect(),
-            )
-        });
     let noise_json: BTreeMap<String, f64> = sup
         .names
         .outputs

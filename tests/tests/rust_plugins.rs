@@ -929,7 +929,6 @@ fn opt_details_has_a_header_and_details_horizon_rows_for_every_step() {
 /// it is exactly 0 too if y0 carries no noise, and about 0.1 in size with a noise of
 /// standard deviation 0.1.
 #[test]
-#[ignore = "bug: [scenario] noise_std is not added to the setup sample y0 (rt-core cycle.rs applies Noise only after makeSimStep inside the cycle), so getInitialState and the first makeObsStep see a noise-free measurement"]
 fn measurement_noise_reaches_the_observers_first_measurement_too() {
     let dir = Scratch::new("noise-y0");
     let (out, run) = panic_plugin_run(
