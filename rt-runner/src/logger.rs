@@ -336,8 +336,8 @@ impl Outputs {
         .flatten()
     }
 
-    /// The first write error of any file.
-    pub fn first_error(&self) -> Option<String> {
+    /// The files that are written.
+    pub fn files(&self) -> impl Iterator<Item = &LogFile> {
         [
             self.trace.as_ref(),
             self.meas.as_ref(),
@@ -347,23 +347,16 @@ impl Outputs {
         ]
         .into_iter()
         .flatten()
-        .find_map(|f| f.error().map(str::to_string))
+    }
+
+    /// The first write error of any file.
+    pub fn first_error(&self) -> Option<String> {
+        self.files().find_map(|f| f.error().map(str::to_string))
     }
 
     /// The largest number of records any file lost.
     pub fn records_lost(&self) -> u64 {
-        [
-            self.trace.as_ref(),
-            self.meas.as_ref(),
-            self.timing.as_ref(),
-            self.details.as_ref(),
-            self.truth.as_ref(),
-        ]
-        .into_iter()
-        .flatten()
-        .map(LogFile::records_lost)
-        .max()
-        .unwrap_or(0)
+        self.files().map(LogFile::records_lost).max().unwrap_or(0)
     }
 
     /// Writes what every file has buffered.
@@ -376,22 +369,8 @@ impl Outputs {
     /// The last step every file has on disk (the smallest of the files' last steps); `None`
     /// when a file has none or there are no files.
     pub fn last_step_on_disk(&self) -> Option<u64> {
-        let files: Vec<&LogFile> = [
-            self.trace.as_ref(),
-            self.meas.as_ref(),
-            self.timing.as_ref(),
-            self.details.as_ref(),
-            self.truth.as_ref(),
-        ]
-        .into_iter()
-        .flatten()
-        .collect();
-        if files.is_empty() {
-            return None;
-        }
-        files
-            .iter()
-            .map(|f| f.last_step_written())
+        self.files()
+            .map(LogFile::last_step_written)
             .collect::<Option<Vec<u64>>>()
             .and_then(|v| v.into_iter().min())
     }
@@ -422,14 +401,8 @@ pub struct Logger {
 impl Logger {
     /// The last step on disk in every file, or the last step handled when no file is written.
     pub fn last_step_on_disk(&self) -> Option<u64> {
-        let o = &self.outputs;
-        let any = o.trace.is_some()
-            || o.meas.is_some()
-            || o.timing.is_some()
-            || o.details.is_some()
-            || o.truth.is_some();
-        if any {
-            o.last_step_on_disk()
+        if self.outputs.files().next().is_some() {
+            self.outputs.last_step_on_disk()
         } else {
             self.last_step
         }
