@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Free-run benchmark of the GEMS-compatible mode: `rt-runner -r` for 1,000,000 steps with
-# trivial C plugins (scripts/bench/trivial.c), writing GEMSTrace.log and MEAS.log, stdout
+# trivial C plugins (rt-runner/c/trivial.c), writing GEMSTrace.log and MEAS.log, stdout
 # discarded. Prints the wall time of each of RUNS runs and their median.
 #
 #   scripts/bench-gems.sh [STEPS] [RUNS]
@@ -12,7 +12,7 @@ cargo build --release -p rt-runner >/dev/null
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 lib="$work/libtrivial.so"
-${CC:-cc} -std=c99 -Wall -Werror -O2 -shared -fPIC -Iinclude scripts/bench/trivial.c -o "$lib"
+${CC:-cc} -std=c99 -Wall -Werror -O2 -shared -fPIC -Iinclude rt-runner/c/trivial.c -o "$lib"
 bin="$PWD/target/release/rt-runner"
 times=()
 for i in $(seq "$runs"); do

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Wake-up latency of the executive next to cyclictest, on this machine, at 1 kHz and 10 kHz:
 # cyclictest right before and right after each `rt-runner run` with trivial plugins
-# (scripts/bench/trivial.c), with the same priority, CPU, memory locking and duration.
+# (rt-runner/c/trivial.c), with the same priority, CPU, memory locking and duration.
 # Also prints the executive's own overhead per cycle (cycle time minus plugin calls).
 #
 #   scripts/bench-rt.sh [DURATION_S] [CPU]      (defaults: 30 s, CPU 1; needs root)
@@ -17,7 +17,7 @@ cargo build --release -p rt-runner >/dev/null
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 lib="$work/libtrivial.so"
-${CC:-cc} -std=c99 -Wall -Werror -O2 -shared -fPIC -Iinclude scripts/bench/trivial.c -o "$lib"
+${CC:-cc} -std=c99 -Wall -Werror -O2 -shared -fPIC -Iinclude rt-runner/c/trivial.c -o "$lib"
 bin="$PWD/target/release/rt-runner"
 
 percentiles() { # histogram file (cyclictest -q -h format) -> "p50 p99 max" in us

@@ -1,5 +1,6 @@
 /*
- * Trivial plugins for the free-run benchmark: one library that implements all four
+ * Trivial plugins for the benchmarks and the built-in no-op plugins of
+ * `rt-runner bench` (compiled by rt-runner/build.rs): one library that implements all four
  * EMBOCON interfaces with a few arithmetic operations each, so that the benchmark
  * measures the supervisor and its logging, not the plugins. The plant is a
  * sawtooth that never decays (no subnormal numbers), and the values have up to

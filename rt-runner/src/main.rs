@@ -27,6 +27,8 @@ enum Command {
     Report(rt_runner::report_cmd::ReportArgs),
     /// Connection test: call every function of the given libraries (GEMS's -t).
     Check(rt_runner::check::CheckArgs),
+    /// Wake-up latency of the executive's own cycle, with cyclictest's options and output.
+    Bench(rt_runner::bench::BenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -110,6 +112,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 ),
                 Command::Report(a) => rt_runner::report_cmd::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
+                Command::Bench(a) => rt_runner::bench::run(&a, argv),
             }
         }
     }
