@@ -6,42 +6,17 @@
 //! The cyclictest halves run when cyclictest is installed (Debian package rt-tests) and say
 //! "skipped: ..." otherwise.
 
-use std::path::{Path, PathBuf};
+mod common;
+
 use std::process::{Command, Output};
 
-/// The `rt-runner` binary: `current_exe()` is `<target>/<profile>/deps/<name>-<hash>`.
-fn rt_runner() -> PathBuf {
-    let exe = std::env::current_exe().expect("the test executable's path");
-    let profile = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("the test executable lies in <target>/<profile>/deps");
-    let bin = profile.join("rt-runner");
-    if !bin.is_file() {
-        panic!(
-            "build rt-runner first: cargo build --workspace (looked for {})",
-            bin.display()
-        );
-    }
-    bin
-}
-
-fn run(cmd: &mut Command) -> Output {
-    let out = cmd
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {cmd:?}: {e}"));
-    assert!(
-        out.status.success(),
-        "{cmd:?} failed ({}):\n{}{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use common::{is_root, output_ok, read_json, rt_runner, TempDir};
 
 fn bench(args: &[&str]) -> Output {
-    let out = run(Command::new(rt_runner()).arg("bench").args(args));
+    let out = output_ok(
+        Command::new(rt_runner()).arg("bench").args(args),
+        "rt-runner bench",
+    );
     assert_one_warning_at_most(&out);
     out
 }
@@ -336,8 +311,7 @@ fn object_keys(v: &serde_json::Value) -> Vec<String> {
 
 #[test]
 fn json_has_cyclictests_keys_and_the_run_figures() {
-    let dir = std::env::temp_dir().join(format!("rt-runner-bench-json-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = TempDir::new("bench-json");
     let ours_path = dir.join("bench.json");
     let out = bench(&[
         "-q",
@@ -352,8 +326,7 @@ fn json_has_cyclictests_keys_and_the_run_figures() {
     ]);
     let text = stdout(&out);
     parse(&text, false);
-    let ours: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&ours_path).unwrap()).unwrap();
+    let ours = read_json(&ours_path);
     for key in [
         "file_version",
         "start_time",
@@ -407,8 +380,7 @@ fn json_has_cyclictests_keys_and_the_run_figures() {
     let ct_path = dir.join("cyclictest.json");
     let json_arg = format!("--json={}", ct_path.display());
     if cyclictest(&["-q", "-h", "300", "-l", "400", "-i", "500", &json_arg]).is_some() {
-        let theirs: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&ct_path).unwrap()).unwrap();
+        let theirs = read_json(&ct_path);
         // Every key of cyclictest's, except its own version, is in ours.
         for key in object_keys(&theirs) {
             if key != "rt_test_version:" {
@@ -422,13 +394,11 @@ fn json_has_cyclictests_keys_and_the_run_figures() {
         assert_eq!(object_keys(&theirs["thread"]["0"]), object_keys(t));
         assert_eq!(theirs["sysinfo"], ours["sysinfo"], "the same machine");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn runs_without_privileges_with_one_warning() {
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    let root = unsafe { libc::geteuid() } == 0;
+    let root = is_root();
     let bin = rt_runner();
     let out = if root {
         // Drop to nobody for the child: no SCHED_FIFO, no cpu_dma_latency, an 8 MiB memlock

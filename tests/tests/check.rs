@@ -13,70 +13,42 @@
 //! Build the binary first (`cargo build --workspace`); the tests look for it next to their
 //! own `deps/` folder.
 
-use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+mod common;
 
-/// Folder with the C plugin libraries built by `build.rs`.
-const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+use common::{output_of, rt_runner_command, Run, MINIMAL_OBS_MISSING, PLUGINS};
 
 /// The environment variable that sets the timeout of the `-t` forms.
 const TIMEOUT_ENV: &str = "RT_RUNNER_CHECK_TIMEOUT_MS";
 
+/// A library of the plugin folder, as an argument.
 fn plugin(name: &str) -> String {
-    Path::new(PLUGINS).join(name).display().to_string()
+    common::plugin(name).display().to_string()
 }
 
-/// Model, optimizer, observer, simulation of the double integrator.
+/// Model, optimizer, observer, simulation of the double integrator, as arguments.
 fn di() -> [String; 4] {
-    [
-        plugin("libdi_model.so"),
-        plugin("libdi_opt.so"),
-        plugin("libdi_obs.so"),
-        plugin("libdi_sim.so"),
-    ]
+    common::di().map(|p| p.display().to_string())
 }
 
-/// `<target>/<profile>/rt-runner`, found from this test executable in `<profile>/deps`.
-fn rt_runner() -> PathBuf {
-    let exe = std::env::current_exe().expect("the test executable's path");
-    let profile = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("the test executable lies in <target>/<profile>/deps");
-    let bin = profile.join("rt-runner");
-    assert!(
-        bin.is_file(),
-        "build rt-runner first: cargo build --workspace (looked for {})",
-        bin.display()
-    );
-    bin
-}
-
-/// What one run of the binary gave.
-#[derive(Debug)]
-struct Out {
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-    elapsed: Duration,
-}
-
-impl Out {
-    fn text(&self) -> String {
-        format!(
-            "exit {:?}\n--- stdout\n{}--- stderr\n{}",
-            self.code, self.stdout, self.stderr
-        )
-    }
-
+/// What the connection test printed on stdout.
+trait Printed {
     /// The stdout lines containing `needle`.
+    fn lines_with(&self, needle: &str) -> Vec<&str>;
+    /// The one stdout line containing all of `needles`; panics unless there is exactly one.
+    fn line(&self, needles: &[&str]) -> &str;
+    /// The function names of the lines that say `missing`, once the library paths (a file
+    /// name may hold the word) are taken out; panics if a line other than a function's says it.
+    fn missing(&self) -> BTreeSet<String>;
+}
+
+impl Printed for Run {
     fn lines_with(&self, needle: &str) -> Vec<&str> {
         self.stdout.lines().filter(|l| l.contains(needle)).collect()
     }
 
-    /// The one stdout line containing all of `needles`; panics unless there is exactly one.
     fn line(&self, needles: &[&str]) -> &str {
         let found: Vec<&str> = self
             .stdout
@@ -87,13 +59,11 @@ impl Out {
             found.len(),
             1,
             "expected one line with {needles:?}:\n{}",
-            self.text()
+            self.show()
         );
         found[0]
     }
 
-    /// The function names of the lines that say `missing`, once the library paths (a file
-    /// name may hold the word) are taken out; panics if a line other than a function's says it.
     fn missing(&self) -> BTreeSet<String> {
         self.stdout
             .lines()
@@ -117,26 +87,13 @@ fn function_of(line: &str) -> Option<String> {
 }
 
 /// Runs `rt-runner args` with `env` (and no inherited fault injection or timeout).
-fn run(args: &[&str], env: &[(&str, &str)]) -> Out {
-    let mut c = Command::new(rt_runner());
-    c.args(args)
-        .stdin(Stdio::null())
-        .env_remove("EMB_FAULT")
-        .env_remove(TIMEOUT_ENV);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    let t0 = Instant::now();
-    let o = c.output().expect("rt-runner starts");
-    Out {
-        code: o.status.code(),
-        stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
-        elapsed: t0.elapsed(),
-    }
+fn run(args: &[&str], env: &[(&str, &str)]) -> Run {
+    let mut c = rt_runner_command();
+    c.env_remove(TIMEOUT_ENV).envs(env.iter().copied());
+    output_of(c, args)
 }
 
-fn t_all(extra: &[&str], env: &[(&str, &str)]) -> Out {
+fn t_all(extra: &[&str], env: &[(&str, &str)]) -> Run {
     let [m, o, b, s] = di();
     let mut args = vec!["-t", &m, &o, &b, &s];
     args.extend_from_slice(extra);
@@ -146,9 +103,9 @@ fn t_all(extra: &[&str], env: &[(&str, &str)]) -> Out {
 #[test]
 fn double_integrator_set_passes_without_a_missing_line() {
     let out = t_all(&[], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     let all = format!("{}{}", out.stdout, out.stderr);
-    assert!(!all.contains("missing"), "{}", out.text());
+    assert!(!all.contains("missing"), "{}", out.show());
     let [m, o, b, s] = di();
     for summary in [
         format!("model {m}: 15 passed, 0 failed, 0 absent;"),
@@ -162,14 +119,14 @@ fn double_integrator_set_passes_without_a_missing_line() {
             out.lines_with(&summary).len(),
             1,
             "{summary}\n{}",
-            out.text()
+            out.show()
         );
     }
     assert!(
         out.line(&["(19/21) - getObsParameterName():", "skipped"])
             .contains("getObsParameterCount returned 0"),
         "{}",
-        out.text()
+        out.show()
     );
     // One line per function, numbered like GEMS's.
     assert!(out.stdout.contains("** (01/15) - createModel():"));
@@ -178,20 +135,20 @@ fn double_integrator_set_passes_without_a_missing_line() {
     assert!(
         out.stdout.contains("then the setup checks"),
         "{}",
-        out.text()
+        out.show()
     );
     assert!(
         out.stdout
             .contains("connection test passed: 4 libraries, setup checks passed"),
         "{}",
-        out.text()
+        out.show()
     );
 }
 
 #[test]
 fn clone_rule_passes_for_the_double_integrator() {
     let out = t_all(&[], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     for f in ["cloneOptContext", "cloneObsContext"] {
         let l = out.line(&["clone rule", f]);
         assert!(l.contains("passed") && l.contains("identical"), "{l}");
@@ -201,12 +158,12 @@ fn clone_rule_passes_for_the_double_integrator() {
 #[test]
 fn name_rules_pass_for_the_double_integrator() {
     let out = t_all(&[], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     let rules = out.lines_with("name rules,");
     // 4 model, 5 optimizer, 5 observer name functions.
-    assert_eq!(rules.len(), 14, "{}", out.text());
+    assert_eq!(rules.len(), 14, "{}", out.show());
     let passed = rules.iter().filter(|l| l.contains("passed")).count();
-    assert_eq!(passed, 13, "{}", out.text());
+    assert_eq!(passed, 13, "{}", out.show());
     let l = out.line(&["name rules, getStateName():"]);
     assert!(
         l.contains("maxlen 0 untouched") && l.contains("truncated") && l.contains("reqlen 4"),
@@ -221,7 +178,7 @@ fn two_model_form_with_sizes_checks_them_against_the_model() {
     let [m, o, b, s] = di();
     // libdi_obs.so carries its own copy of the model functions: a second model library.
     let out = run(&["-t", &m, &b, &o, &b, &s, "1", "2"], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     assert!(out
         .line(&["setup: NU NY match the model:"])
         .contains("passed"));
@@ -235,11 +192,11 @@ fn two_model_form_with_sizes_checks_them_against_the_model() {
     assert!(
         out.stdout.contains("nu = 1, ny = 2 (given)"),
         "{}",
-        out.text()
+        out.show()
     );
 
     let out = run(&["-t", &m, &b, &o, &b, &s, "3", "2"], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["setup: NU NY match the model:"]);
     assert!(
         l.contains("failed") && l.contains("NU 3") && l.contains("1 inputs"),
@@ -250,51 +207,36 @@ fn two_model_form_with_sizes_checks_them_against_the_model() {
 #[test]
 fn minimal_observer_lists_exactly_its_absent_functions() {
     let out = run(&["-t", "2", &plugin("libminimal_obs.so")], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
-    let expected: BTreeSet<String> = [
-        "getObsModelStateType",
-        "setObsModelParameter",
-        "setObsModelParameterUncertainty",
-        "setObsParameter",
-        "getObsStepDetails",
-        "cloneObsContext",
-        "getObsModelParameterName",
-        "getObsModelStateName",
-        "getObsModelInputName",
-        "getObsModelOutputName",
-        "getObsParameterName",
-    ]
-    .into_iter()
-    .map(String::from)
-    .collect();
-    assert_eq!(out.missing(), expected, "{}", out.text());
-    assert!(!out.stdout.contains("(required)"), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
+    let expected: BTreeSet<String> = MINIMAL_OBS_MISSING.map(String::from).into();
+    assert_eq!(out.missing(), expected, "{}", out.show());
+    assert!(!out.stdout.contains("(required)"), "{}", out.show());
     assert!(
         out.stdout.contains(&format!(
             "observer {}: 10 passed, 0 failed, 11 absent",
             plugin("libminimal_obs.so")
         )),
         "{}",
-        out.text()
+        out.show()
     );
     // The clone rule has its own line, skipped.
     let l = out.line(&["clone rule, cloneObsContext():"]);
     assert!(l.contains("skipped (cloneObsContext is absent)"), "{l}");
     // Tested alone, the observer gets a NULL model, as in GEMS.
-    assert!(out.stdout.contains("NULL model"), "{}", out.text());
+    assert!(out.stdout.contains("NULL model"), "{}", out.show());
 }
 
 #[test]
 fn absent_required_function_fails_and_is_named() {
     let lib = plugin("libmissing_required_obs.so");
     let out = run(&["-t", "2", &lib], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let missing = out.missing();
     assert_eq!(
         missing,
         BTreeSet::from(["makeObsStep".to_string()]),
         "{}",
-        out.text()
+        out.show()
     );
     assert!(out.line(&["makeObsStep():"]).contains("missing (required)"));
     // Every other function is still called and reported.
@@ -307,13 +249,13 @@ fn absent_required_function_fails_and_is_named() {
     assert!(out
         .line(&["clone rule"])
         .contains("skipped (makeObsStep is absent)"));
-    assert!(out.stderr.contains("makeObsStep absent"), "{}", out.text());
+    assert!(out.stderr.contains("makeObsStep absent"), "{}", out.show());
 }
 
 #[test]
 fn a_crashing_observer_is_reported_and_the_test_goes_on() {
     let out = t_all(&[], &[("EMB_FAULT", "makeObsStep@0=segv")]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["(12/21) - makeObsStep():"]);
     assert!(l.contains("crashed (SIGSEGV) in makeObsStep"), "{l}");
     // What the crash cut off is listed, not silently dropped.
@@ -332,7 +274,7 @@ fn a_crashing_observer_is_reported_and_the_test_goes_on() {
     assert!(
         out.stderr.contains("crashed (SIGSEGV) in makeObsStep"),
         "{}",
-        out.text()
+        out.show()
     );
 }
 
@@ -343,7 +285,7 @@ fn a_crash_inside_the_clone_rule_names_the_call() {
         &["-t", "1", &plugin("libdi_opt.so")],
         &[("EMB_FAULT", "makeOptStep@2=abort")],
     );
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["clone rule, cloneOptContext():"]);
     assert!(l.contains("crashed (SIGABRT) in makeOptStep"), "{l}");
     assert!(out.line(&["(15/21) -"]).contains("not run"));
@@ -355,10 +297,10 @@ fn a_hanging_optimizer_times_out() {
         &["-t", "1", &plugin("libdi_opt.so")],
         &[("EMB_FAULT", "makeOptStep@0=hang"), (TIMEOUT_ENV, "400")],
     );
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["(12/21) - makeOptStep():"]);
     assert!(l.contains("timed out in makeOptStep"), "{l}");
-    assert!(out.stdout.contains("(timeout 400 ms)"), "{}", out.text());
+    assert!(out.stdout.contains("(timeout 400 ms)"), "{}", out.show());
     assert!(
         out.elapsed < Duration::from_secs(8),
         "took {:?}",
@@ -372,8 +314,8 @@ fn a_bad_timeout_value_is_a_usage_error() {
         &["-t", "0", &plugin("libdi_model.so")],
         &[(TIMEOUT_ENV, "soon")],
     );
-    assert_eq!(out.code, Some(2), "{}", out.text());
-    assert!(out.stderr.contains(TIMEOUT_ENV), "{}", out.text());
+    assert_eq!(out.code, Some(2), "{}", out.show());
+    assert!(out.stderr.contains(TIMEOUT_ENV), "{}", out.show());
 }
 
 #[test]
@@ -382,7 +324,7 @@ fn a_required_function_with_bad_output_fails() {
         &["-t", "2", &plugin("libdi_obs.so")],
         &[("EMB_FAULT", "makeObsStep@0=nan:1")],
     );
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["makeObsStep():"]);
     assert!(l.contains("failed (xcur[1] = NaN)"), "{l}");
 
@@ -390,7 +332,7 @@ fn a_required_function_with_bad_output_fails() {
         &["-t", "3", &plugin("libdi_sim.so"), "1", "2"],
         &[("EMB_FAULT", "makeSimStep@0=rc:7")],
     );
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     assert!(out.line(&["makeSimStep():"]).contains("failed (code 7)"));
 }
 
@@ -407,14 +349,14 @@ fn a_clone_that_diverges_breaks_the_clone_rule() {
         "{l}"
     );
     // The rule is reported; it does not fail the test, as the cycle never clones.
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
 }
 
 #[test]
 fn simulation_with_and_without_sizes() {
     let sim = plugin("libdi_sim.so");
     let out = run(&["-t", "3", &sim, "1", "2"], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     assert!(out.stdout.contains("makeSimStep: nu = 1, ny = 2 (given)"));
     let l = out.line(&["makeSimStep():"]);
     assert!(
@@ -426,12 +368,12 @@ fn simulation_with_and_without_sizes() {
         .contains(&format!("simulation {sim}: 8 passed, 0 failed, 0 absent")));
 
     let out = run(&["-t", "3", &sim], &[]);
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     assert!(
         out.stdout
             .contains("ucur and meascur hold 4096 values each"),
         "{}",
-        out.text()
+        out.show()
     );
 }
 
@@ -439,7 +381,7 @@ fn simulation_with_and_without_sizes() {
 fn a_simulation_that_writes_more_outputs_than_ny_is_caught() {
     // The DI plant writes two measurements; with NY = 1 the second lands in the guard zone.
     let out = run(&["-t", "3", &plugin("libdi_sim.so"), "1", "1"], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["makeSimStep():"]);
     assert!(
         l.contains("wrote past the end of meascur (1 values)"),
@@ -462,25 +404,25 @@ fn wrong_t_argument_counts_exit_2_with_usage() {
         vec!["-t", "3", &m, "one", "2"],
     ] {
         let out = run(&args, &[]);
-        assert_eq!(out.code, Some(2), "{args:?}\n{}", out.text());
-        assert!(out.stderr.contains("usage"), "{args:?}\n{}", out.text());
+        assert_eq!(out.code, Some(2), "{args:?}\n{}", out.show());
+        assert!(out.stderr.contains("usage"), "{args:?}\n{}", out.show());
     }
 }
 
 #[test]
 fn load_errors_are_failures_with_the_loader_message() {
     let out = run(&["-t", "0", &plugin("libunresolved_dep.so")], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     assert!(
         out.stdout
             .contains("libgone_dep.so: cannot open shared object file"),
         "{}",
-        out.text()
+        out.show()
     );
-    assert!(out.stdout.contains("cannot be loaded"), "{}", out.text());
+    assert!(out.stdout.contains("cannot be loaded"), "{}", out.show());
 
     let out = run(&["-t", "3", "/nonexistent/libnothing.so"], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     assert!(out
         .stdout
         .contains("cannot load simulation library /nonexistent/libnothing.so"));
@@ -489,7 +431,7 @@ fn load_errors_are_failures_with_the_loader_message() {
 #[test]
 fn an_absurd_count_fails_the_required_count_function() {
     let out = run(&["-t", "0", &plugin("libhuge_model.so")], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["getStateCount():"]);
     assert!(
         l.contains("failed (nx = 2000000, more than the limit of 1000000)"),
@@ -505,7 +447,7 @@ fn disagreeing_counts_fail_the_setup_checks() {
     let [m, o, _, s] = di();
     let b = plugin("libbadcount_obs.so");
     let out = run(&["-t", &m, &o, &b, &s], &[]);
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["setup: the counts agree:"]);
     assert!(
         l.contains("failed") && l.contains("reports 2") && l.contains("reports 3"),
@@ -515,7 +457,7 @@ fn disagreeing_counts_fail_the_setup_checks() {
     assert!(
         out.stdout.contains(&format!("observer {b}: 20 passed")),
         "{}",
-        out.text()
+        out.show()
     );
 }
 
@@ -524,7 +466,7 @@ fn zero_io_library_passes_for_every_role() {
     let z = plugin("libzero_io.so");
     let out = run(&["-t", &z, &z, &z, &z], &[]);
     // A run needs at least one input; zero_io has one input and no outputs.
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     assert!(out
         .line(&["(14/15) - getOutputName():"])
         .contains("skipped (getOutputCount returned 0"));
@@ -549,7 +491,7 @@ fn check_subcommand_tests_the_given_libraries() {
         ],
         &[],
     );
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     assert!(out.stdout.contains("setup checks: 3 passed, 0 failed"));
     assert!(!out.stdout.contains("missing"));
 
@@ -557,14 +499,14 @@ fn check_subcommand_tests_the_given_libraries() {
         &["check", "--simulation", &s, "--nu", "1", "--ny", "2"],
         &[],
     );
-    assert_eq!(out.code, Some(0), "{}", out.text());
+    assert_eq!(out.code, Some(0), "{}", out.show());
     assert!(out.stdout.contains("nu = 1, ny = 2 (given)"));
     assert!(!out.stdout.contains("setup checks"));
 
     let out = run(&["check"], &[]);
-    assert_eq!(out.code, Some(2), "{}", out.text());
+    assert_eq!(out.code, Some(2), "{}", out.show());
     let out = run(&["check", "--model", &m, "--optimizer-model", &m], &[]);
-    assert_eq!(out.code, Some(2), "{}", out.text());
+    assert_eq!(out.code, Some(2), "{}", out.show());
 }
 
 #[test]
@@ -579,7 +521,7 @@ fn check_subcommand_timeout() {
         ],
         &[("EMB_FAULT", "makeOptStep@0=hang")],
     );
-    assert_eq!(out.code, Some(1), "{}", out.text());
+    assert_eq!(out.code, Some(1), "{}", out.show());
     assert!(out
         .line(&["makeOptStep():"])
         .contains("timed out in makeOptStep"));

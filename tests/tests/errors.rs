@@ -12,12 +12,13 @@ use std::collections::BTreeSet;
 use std::ffi::OsString;
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use common::{
-    check_complete_trace, command, data_rows, di, di_gems_trajectory, gems_args, gems_row, line_of,
-    plugin, plugins_table, read, run_in, write_file, Json, Run, TempDir, UNPRIVILEGED,
+    blocks_signal, check_complete_trace, command, data_rows, di, di_gems_trajectory, gems_args,
+    gems_row, line_of, output_ok, plugin, plugins_table, read, run_in, spawn, write_file, Capture,
+    JsonExt, Run, TempDir, MINIMAL_OBS_MISSING, UNPRIVILEGED,
 };
 
 /// The values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
@@ -100,23 +101,11 @@ fn static_archive(dir: &TempDir) -> PathBuf {
     );
     let obj = dir.join("static_model.o");
     let lib = dir.join("libstatic.a");
-    let ok = Command::new("cc")
-        .arg("-c")
-        .arg(&src)
-        .arg("-o")
-        .arg(&obj)
-        .status()
-        .expect("run cc")
-        .success();
-    assert!(ok, "cc -c failed");
-    let ok = Command::new("ar")
-        .arg("rcs")
-        .arg(&lib)
-        .arg(&obj)
-        .status()
-        .expect("run ar")
-        .success();
-    assert!(ok, "ar rcs failed");
+    output_ok(
+        Command::new("cc").arg("-c").arg(&src).arg("-o").arg(&obj),
+        "cc -c",
+    );
+    output_ok(Command::new("ar").arg("rcs").arg(&lib).arg(&obj), "ar rcs");
     lib
 }
 
@@ -223,38 +212,28 @@ fn missing_optional_symbols_are_listed_in_the_report() {
     );
     let (out, run) = run_cmd(&dir, &file, &[], &[]);
     run.expect_code(0).expect_no_panic();
-    let report = Json::read(&out.join("report.json"));
-    assert_eq!(report.get("stop_reason").str(), "steps");
-    let observer = report.get("plugins").get("observer");
+    let report = common::report(&out);
+    assert_eq!(report.member("stop_reason").str(), "steps");
+    let observer = report.member("plugins").member("observer");
     assert_eq!(
-        observer.get("path").str(),
+        observer.member("path").str(),
         plugin("libminimal_obs.so").display().to_string()
     );
     let missing: BTreeSet<&str> = observer
-        .get("missing")
+        .member("missing")
         .arr()
         .iter()
-        .map(Json::str)
+        .map(|v| v.str())
         .collect();
-    let expected: BTreeSet<&str> = [
-        "cloneObsContext",
-        "getObsModelStateType",
-        "setObsModelParameter",
-        "setObsModelParameterUncertainty",
-        "setObsParameter",
-        "getObsStepDetails",
-        "getObsModelParameterName",
-        "getObsModelStateName",
-        "getObsModelInputName",
-        "getObsModelOutputName",
-        "getObsParameterName",
-    ]
-    .into_iter()
-    .collect();
+    let expected: BTreeSet<&str> = MINIMAL_OBS_MISSING.into();
     assert_eq!(missing, expected, "plugins.observer.missing");
     // The complete plugins list nothing.
     for role in ["model", "optimizer", "simulation"] {
-        let m = report.get("plugins").get(role).get("missing").arr();
+        let m = report
+            .member("plugins")
+            .member(role)
+            .member("missing")
+            .arr();
         assert!(m.is_empty(), "plugins.{role}.missing = {m:?}");
     }
     assert_eq!(
@@ -394,14 +373,13 @@ fn zero_inputs_are_refused() {
     let dir = TempDir::new("zero-in-lib");
     let src = write_file(dir.path(), "zero_inputs.c", ZERO_INPUTS_C);
     let lib = dir.join("libzero_inputs.so");
-    let ok = Command::new("cc")
-        .args(["-std=c99", "-Wall", "-Werror", "-shared", "-fPIC", "-o"])
-        .arg(&lib)
-        .arg(&src)
-        .status()
-        .expect("run cc")
-        .success();
-    assert!(ok, "cannot build the zero-inputs plugin");
+    output_ok(
+        Command::new("cc")
+            .args(["-std=c99", "-Wall", "-Werror", "-shared", "-fPIC", "-o"])
+            .arg(&lib)
+            .arg(&src),
+        "building the zero-inputs plugin",
+    );
     let libs = [lib.clone(), lib.clone(), lib.clone(), lib.clone()];
     let (cwd, run) = gems(&libs, "3", &[], "zero-in");
     run.expect_code(2);
@@ -453,11 +431,11 @@ fn step_error_in_run_mode_stops_cleanly_with_steps_0_to_48_on_disk() {
         check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
         49
     );
-    let report = Json::read(&out.join("report.json"));
-    assert_eq!(report.get("stop_reason").str(), "error");
-    assert_eq!(report.get("cycles").num(), 49.0);
-    assert_eq!(report.get("last_step").num(), 48.0);
-    let detail = report.get("stop_detail").str();
+    let report = common::report(&out);
+    assert_eq!(report.member("stop_reason").str(), "error");
+    assert_eq!(report.member("cycles").num(), 49.0);
+    assert_eq!(report.member("last_step").num(), 48.0);
+    let detail = report.member("stop_detail").str();
     assert!(
         detail.contains("makeOptStep") && detail.contains("49") && detail.contains('7'),
         "{detail}"
@@ -496,8 +474,8 @@ fn nan_in_run_mode_stops_by_default() {
     for what in ["makeOptStep", "step 10", "element 0"] {
         assert!(line.contains(what), "{what} not in {line}");
     }
-    let report = Json::read(&out.join("report.json"));
-    assert_eq!(report.get("stop_reason").str(), "nan");
+    let report = common::report(&out);
+    assert_eq!(report.member("stop_reason").str(), "nan");
     assert_eq!(
         check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
         10
@@ -531,9 +509,9 @@ fn nan_continue_completes_the_run() {
     let dir = TempDir::new("nan-continue");
     let (out, run) = nan_continue_run(&dir);
     run.expect_code(0).expect_no_panic();
-    let report = Json::read(&out.join("report.json"));
-    assert_eq!(report.get("stop_reason").str(), "steps");
-    assert_eq!(report.get("cycles").num(), 100.0);
+    let report = common::report(&out);
+    assert_eq!(report.member("stop_reason").str(), "steps");
+    assert_eq!(report.member("cycles").num(), 100.0);
     assert_eq!(
         check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
         100
@@ -545,8 +523,8 @@ fn nan_continue_counts_the_events_in_the_report() {
     let dir = TempDir::new("nan-continue-count");
     let (out, run) = nan_continue_run(&dir);
     run.expect_code(0).expect_no_panic();
-    let report = Json::read(&out.join("report.json"));
-    let events = report.get("nan_events").num();
+    let report = common::report(&out);
+    let events = report.member("nan_events").num();
     assert!(events >= 1.0, "report.json nan_events = {events}");
 }
 
@@ -656,58 +634,6 @@ fn unwritable_output_folder_fails_before_any_plugin_is_created() {
     );
 }
 
-/// Whether a thread of `pid` blocks SIGTERM (and with it SIGINT): the executive blocks the
-/// stop signals before it spawns its RT and logger threads, which inherit the mask, and its main thread then waits for it
-/// (in `sigtimedwait`, which unblocks the waited-for signals while it sleeps, so the main
-/// thread alone is not a reliable witness).
-fn blocks_sigterm(pid: u32) -> bool {
-    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
-        return false;
-    };
-    tasks.flatten().any(|t| {
-        fs::read_to_string(t.path().join("status"))
-            .ok()
-            .and_then(|status| {
-                status
-                    .lines()
-                    .find_map(|l| l.strip_prefix("SigBlk:"))
-                    .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
-            })
-            .is_some_and(|m| m & (1 << (libc::SIGTERM - 1)) != 0)
-    })
-}
-
-/// For a failure message: each thread of `pid` with its name, state, kernel wait channel
-/// and blocked signals.
-fn threads_of(pid: u32) -> String {
-    let mut out = String::new();
-    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
-        return format!("/proc/{pid}/task is not readable");
-    };
-    for t in tasks.flatten() {
-        let dir = t.path();
-        let status = fs::read_to_string(dir.join("status")).unwrap_or_default();
-        let field = |k: &str| {
-            status
-                .lines()
-                .find_map(|l| l.strip_prefix(k))
-                .unwrap_or("?")
-                .trim()
-                .to_string()
-        };
-        let wchan = fs::read_to_string(dir.join("wchan")).unwrap_or_default();
-        out.push_str(&format!(
-            "tid {} {} state {} wchan {} SigBlk {}\n",
-            t.file_name().to_string_lossy(),
-            field("Name:"),
-            field("State:"),
-            wchan.trim(),
-            field("SigBlk:")
-        ));
-    }
-    out
-}
-
 #[test]
 fn sigterm_mid_run_stops_cleanly_with_complete_logs() {
     stop_signal_mid_run(libc::SIGTERM, "sigterm");
@@ -724,52 +650,35 @@ fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
     let dir = TempDir::new(tag);
     let (file, _) = run_file(dir.path(), &di(), &periodic(100_000, ""));
     let out = dir.join("out");
-    let mut child = command(dir.path())
-        .arg("run")
-        .arg(&file)
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start rt-runner");
-    let pid = child.id();
+    let mut child = spawn(
+        command(dir.path()),
+        &[
+            Path::new("run"),
+            file.as_path(),
+            Path::new("--out"),
+            out.as_path(),
+        ],
+        Capture::Pipes,
+    );
     // Wait until the run has started (SIGTERM blocked, so that the executive receives it
     // at a cycle boundary instead of dying of it), then let it run for about half a second.
-    let start = Instant::now();
-    while !blocks_sigterm(pid) {
-        if start.elapsed() > Duration::from_secs(20) {
-            let diag = threads_of(pid);
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("the run did not start within 20 s; its threads:\n{diag}");
-        }
-        if child.try_wait().expect("poll the child").is_some() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    child.wait_until(Duration::from_secs(20), |pid| {
+        blocks_signal(pid, libc::SIGTERM)
+    });
     std::thread::sleep(Duration::from_millis(500));
-    // SAFETY: kill(2) with the pid of our own child, which has not been waited for yet (so
-    // the pid cannot have been reused); it touches no memory of this process.
-    let rc = unsafe { libc::kill(pid as libc::pid_t, sig) };
-    assert_eq!(rc, 0, "kill failed");
-    let output = child.wait_with_output().expect("wait for rt-runner");
-    let run = Run::from((
-        output,
-        vec!["rt-runner".into(), "run".into(), file.display().to_string()],
-    ));
+    child.signal(sig);
+    let run = child.finish(Duration::from_secs(20));
     run.expect_code(0).expect_no_panic();
 
-    let report = Json::read(&out.join("report.json"));
-    assert_eq!(report.get("stop_reason").str(), "signal");
+    let report = common::report(&out);
+    assert_eq!(report.member("stop_reason").str(), "signal");
     let trace = read(&out.join("GEMSTrace.log"));
     let rows = check_complete_trace(&trace, DI_VALUES);
     assert!(rows > 0, "no rows before the signal");
     assert!(rows < 100_000, "the run was not stopped");
     assert_eq!(
-        report.get("cycles").num(),
-        (rows as f64) + report.get("ring_dropped").num(),
+        report.member("cycles").num(),
+        (rows as f64) + report.member("ring_dropped").num(),
         "cycles vs trace rows plus dropped records"
     );
     let timing = read(&out.join("timing.csv"));

@@ -12,17 +12,17 @@
 //! the exceptions say why. The disk-full tests need root (they mount a tmpfs) and print
 //! "skipped: needs root" otherwise. Build the binary first: `cargo build --workspace`.
 
-use std::io::Read;
-use std::os::unix::process::ExitStatusExt;
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::process::Command;
+use std::time::Duration;
 
+use common::{
+    blocks_signal, di, is_root, needs_root, plugins_table, read, report, spawn, toml_str,
+    write_file, Capture, JsonExt, Run, Running, TempDir,
+};
 use serde_json::Value;
-
-/// Folder with the C plugin libraries built by `build.rs`.
-const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
 
 /// Values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
 const DI_VALUES: usize = 6;
@@ -42,91 +42,6 @@ const TIMEOUT: Duration = Duration::from_secs(30);
 // ---------------------------------------------------------------------------------------
 // Helpers
 // ---------------------------------------------------------------------------------------
-
-/// The double-integrator libraries: model, optimizer, observer, simulation.
-fn di() -> [PathBuf; 4] {
-    [
-        "libdi_model.so",
-        "libdi_opt.so",
-        "libdi_obs.so",
-        "libdi_sim.so",
-    ]
-    .map(|name| Path::new(PLUGINS).join(name))
-}
-
-/// The `rt-runner` binary: the test executable is `<target>/<profile>/deps/<name>-<hash>`,
-/// the binary `<target>/<profile>/rt-runner`.
-fn rt_runner() -> PathBuf {
-    let exe = std::env::current_exe().expect("the test executable's path");
-    let profile = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("the test executable lies in <target>/<profile>/deps");
-    let bin = profile.join("rt-runner");
-    if !bin.is_file() {
-        panic!(
-            "build rt-runner first: cargo build --workspace (looked for {})",
-            bin.display()
-        );
-    }
-    bin
-}
-
-/// Whether this process runs as root.
-fn is_root() -> bool {
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    unsafe { libc::geteuid() == 0 }
-}
-
-/// A fresh, empty folder under the system's temporary folder; removed when dropped, kept
-/// (and named on stderr) when the test fails.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        static N: AtomicU32 = AtomicU32::new(0);
-        let n = N.fetch_add(1, Ordering::Relaxed);
-        let ns = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0);
-        let path = std::env::temp_dir().join(format!(
-            "embocon-faults-{tag}-{}-{n}-{ns}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&path)
-            .unwrap_or_else(|e| panic!("cannot create {}: {e}", path.display()));
-        TempDir(path)
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            eprintln!("test failed: its files are kept in {}", self.0.display());
-        } else {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// A TOML literal string for a path (test paths hold no `'`).
-fn toml_path(p: &Path) -> String {
-    let s = p.display().to_string();
-    assert!(
-        !s.contains('\''),
-        "path {s} cannot be a TOML literal string"
-    );
-    format!("'{s}'")
-}
 
 /// A run file for the double integrator.
 struct RunFile<'a> {
@@ -160,18 +75,12 @@ impl Default for RunFile<'_> {
 impl RunFile<'_> {
     /// Writes `dir/run.toml` with its output folder `out`; returns the run file's path.
     fn write(&self, dir: &Path, out: &Path) -> PathBuf {
-        let [model, opt, obs, sim] = di();
         let mut text = String::new();
         if let Some(f) = self.fault {
             text.push_str(&format!("[env]\nEMB_FAULT = \"{f}\"\n\n"));
         }
-        text.push_str(&format!(
-            "[plugins]\nmodel = {}\noptimizer = {}\nobserver = {}\nsimulation = {}\n\n",
-            toml_path(&model),
-            toml_path(&opt),
-            toml_path(&obs),
-            toml_path(&sim)
-        ));
+        text.push_str(&plugins_table(&di()));
+        text.push('\n');
         text.push_str(&format!(
             "[cycle]\nperiod_us = {}\nsteps = {}\n{}\n",
             self.period_us, self.steps, self.cycle
@@ -181,86 +90,16 @@ impl RunFile<'_> {
             "[realtime]\npolicy = \"{}\"\npriority = {priority}\nlock_memory = false\ncpu_dma_latency = false\n\n",
             self.policy
         ));
-        text.push_str(&format!("[output]\ndir = {}\n\n", toml_path(out)));
+        text.push_str(&format!("[output]\ndir = {}\n\n", toml_str(out)));
         text.push_str(self.extra);
-        let path = dir.join("run.toml");
-        std::fs::write(&path, text)
-            .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
-        path
+        write_file(dir, "run.toml", &text)
     }
 }
 
-/// A finished `rt-runner` process.
-#[derive(Debug)]
-struct Finished {
-    status: ExitStatus,
-    stdout: String,
-    stderr: String,
-    elapsed: Duration,
-    what: String,
-}
-
-impl Finished {
-    /// Everything about the run, for assertion messages.
-    fn show(&self) -> String {
-        format!(
-            "{} ended with {:?} after {:?}\n--- stdout\n{}\n--- stderr\n{}",
-            self.what, self.status, self.elapsed, self.stdout, self.stderr
-        )
-    }
-
-    fn expect_code(&self, code: i32) -> &Self {
-        assert_eq!(self.status.code(), Some(code), "{}", self.show());
-        self
-    }
-
-    fn expect_signal(&self, sig: i32) -> &Self {
-        assert_eq!(self.status.signal(), Some(sig), "{}", self.show());
-        self
-    }
-
-    fn expect_stderr(&self, what: &str) -> &Self {
-        assert!(
-            self.stderr.contains(what),
-            "stderr lacks {what:?}\n{}",
-            self.show()
-        );
-        self
-    }
-
-    fn expect_no_panic(&self) -> &Self {
-        for bad in ["panicked", "stack backtrace", "RUST_BACKTRACE"] {
-            assert!(
-                !self.stderr.contains(bad),
-                "stderr contains {bad:?}\n{}",
-                self.show()
-            );
-        }
-        self
-    }
-
-    /// The last non-empty line of stderr.
-    fn last_stderr_line(&self) -> &str {
-        self.stderr
-            .lines()
-            .rev()
-            .find(|l| !l.trim().is_empty())
-            .unwrap_or("")
-    }
-}
-
-/// An `rt-runner` command in `cwd` with no stdin, piped output, no core dump, and none of the
-/// fault-injection environment of whoever runs the tests.
+/// An `rt-runner` command in `cwd` (see [`common::command`]) that dumps no core.
 fn command(cwd: &Path) -> Command {
     no_core_dumps();
-    let mut c = Command::new(rt_runner());
-    c.current_dir(cwd)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .env_remove("EMB_FAULT")
-        .env("RUST_BACKTRACE", "1");
-    c
+    common::command(cwd)
 }
 
 /// Sets this process's soft RLIMIT_CORE to 0 (children inherit it), so that the crash tests
@@ -280,81 +119,14 @@ fn no_core_dumps() {
     }
 }
 
-/// Waits for `child` (killing it and failing after `timeout`) and collects its output.
-fn finish(mut child: Child, timeout: Duration, what: String) -> Finished {
-    let start = Instant::now();
-    let mut out = child.stdout.take().expect("piped stdout");
-    let mut err = child.stderr.take().expect("piped stderr");
-    let t_out = std::thread::spawn(move || {
-        let mut s = Vec::new();
-        let _ = out.read_to_end(&mut s);
-        s
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut s = Vec::new();
-        let _ = err.read_to_end(&mut s);
-        s
-    });
-    let status = loop {
-        if let Some(status) = child.try_wait().expect("poll rt-runner") {
-            break status;
-        }
-        if start.elapsed() > timeout {
-            let _ = child.kill();
-            let _ = child.wait();
-            let stderr = t_err.join().unwrap_or_default();
-            panic!(
-                "{what} did not end within {timeout:?}; killed\n--- stderr\n{}",
-                String::from_utf8_lossy(&stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    };
-    let elapsed = start.elapsed();
-    Finished {
-        status,
-        stdout: String::from_utf8_lossy(&t_out.join().unwrap_or_default()).into_owned(),
-        stderr: String::from_utf8_lossy(&t_err.join().unwrap_or_default()).into_owned(),
-        elapsed,
-        what,
-    }
+/// Starts `rt-runner run FILE` in `cwd` directly (no shell), its output piped.
+fn start_run_file(cwd: &Path, file: &Path) -> Running {
+    spawn(command(cwd), &[Path::new("run"), file], Capture::Pipes)
 }
 
 /// Runs `rt-runner run FILE` in `cwd` directly (no shell), with the timeout.
-fn run_file(cwd: &Path, file: &Path) -> Finished {
-    let child = command(cwd)
-        .arg("run")
-        .arg(file)
-        .spawn()
-        .expect("start rt-runner");
-    finish(child, TIMEOUT, format!("rt-runner run {}", file.display()))
-}
-
-/// Reads a file as text, panicking with its path.
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()))
-}
-
-/// Reads and parses `report.json` in `out`.
-fn report(out: &Path) -> Value {
-    let path = out.join("report.json");
-    let text = read(&path);
-    serde_json::from_str(&text)
-        .unwrap_or_else(|e| panic!("{} does not parse: {e}\n{text}", path.display()))
-}
-
-/// A report member as u64.
-fn num(r: &Value, key: &str) -> u64 {
-    r[key]
-        .as_u64()
-        .unwrap_or_else(|| panic!("report.json: {key} is not a count: {}", r[key]))
-}
-
-/// A report member as str.
-fn text<'a>(r: &'a Value, key: &str) -> &'a str {
-    r[key]
-        .as_str()
-        .unwrap_or_else(|| panic!("report.json: {key} is not a string: {}", r[key]))
+fn run_file(cwd: &Path, file: &Path) -> Run {
+    start_run_file(cwd, file).finish(TIMEOUT)
 }
 
 /// Checks a `GEMSTrace.log`: it ends with a newline, has its `#GEMS` line and `#step`
@@ -555,9 +327,9 @@ fn crash_in_run(function: &str, role: &str, call: u32, kind: &str, sig: i32, nam
 
     expect_steps_on_disk(&out, 49);
     let r = report(&out);
-    assert_eq!(text(&r, "stop_reason"), "crash", "{fault}: {r:#}");
+    assert_eq!(r.member("stop_reason").str(), "crash", "{fault}: {r:#}");
     assert_eq!(r["last_step"].as_u64(), Some(48), "{fault}: last_step");
-    let detail = text(&r, "stop_detail");
+    let detail = r.member("stop_detail").str();
     for part in [name, role, function, "step 49"] {
         assert!(
             detail.contains(part),
@@ -615,15 +387,9 @@ fn crash_in_gems_mode_keeps_steps_0_to_48() {
     ] {
         let dir = TempDir::new("crash-gems");
         let fault = format!("{function}@49={kind}");
-        let [model, opt, obs, sim] = di();
-        let child = command(dir.path())
-            .env("EMB_FAULT", &fault)
-            .arg("-r")
-            .args([&model, &opt, &obs, &sim])
-            .arg("100")
-            .spawn()
-            .expect("start rt-runner");
-        let run = finish(child, TIMEOUT, format!("rt-runner -r ... 100 ({fault})"));
+        let mut c = command(dir.path());
+        c.env("EMB_FAULT", &fault);
+        let run = spawn(c, &common::gems_args(&di(), "100"), Capture::Pipes).finish(TIMEOUT);
         run.expect_signal(sig).expect_no_panic();
         let last = run.last_stderr_line();
         let want = format!("rt-runner: crash: {name} in {role} {function} at step 49");
@@ -677,9 +443,9 @@ fn hung_optimizer_is_stopped_by_the_watchdog_with_steps_0_to_48_on_disk() {
 
     expect_steps_on_disk(&out, 49);
     let r = report(&out);
-    assert_eq!(text(&r, "stop_reason"), "watchdog", "{r:#}");
+    assert_eq!(r.member("stop_reason").str(), "watchdog", "{r:#}");
     assert_eq!(r["last_step"].as_u64(), Some(48), "last_step");
-    let detail = text(&r, "stop_detail");
+    let detail = r.member("stop_detail").str();
     assert!(
         detail.contains("makeOptStep") && detail.contains("step 49"),
         "stop_detail does not name the hung call: {detail}"
@@ -712,8 +478,8 @@ fn overrun_ten_periods_with_skip_completes_and_counts_misses_and_skips() {
     let run = run_file(dir.path(), &file);
     run.expect_code(0).expect_no_panic();
     let r = report(&out);
-    assert_eq!(text(&r, "stop_reason"), "steps", "{r:#}");
-    assert_eq!(num(&r, "cycles"), steps, "cycles");
+    assert_eq!(r.member("stop_reason").str(), "steps", "{r:#}");
+    assert_eq!(r.member("cycles").count(), steps, "cycles");
     let sleepers = sleeping_steps(steps).len() as u64;
     assert_eq!(sleepers, 5);
     // A sleeping cycle k is released at t_k = t0 + k T and ends at or after t_k + 10 T (the
@@ -722,17 +488,17 @@ fn overrun_ten_periods_with_skip_completes_and_counts_misses_and_skips() {
     // without a cycle and are skipped (the executive also counts t_{k+10}, which has come by
     // then too, giving 10; 9 does not depend on how that tie is counted). Other misses, on
     // a loaded machine, only add to both counts.
-    let misses = num(&r, "deadline_misses");
-    let skipped = num(&r, "skipped_periods");
+    let misses = r.member("deadline_misses").count();
+    let skipped = r.member("skipped_periods").count();
     assert!(misses >= sleepers, "deadline_misses {misses} < {sleepers}");
     assert!(
         skipped >= 9 * sleepers,
         "skipped_periods {skipped} < 9 per sleeping cycle ({sleepers})"
     );
-    assert_eq!(text(&r, "overrun"), "skip");
+    assert_eq!(r.member("overrun").str(), "skip");
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), true, false);
     assert_eq!(
-        rows.len() as u64 + num(&r, "ring_dropped"),
+        rows.len() as u64 + r.member("ring_dropped").count(),
         steps,
         "trace rows plus dropped records"
     );
@@ -761,22 +527,22 @@ fn overrun_ten_periods_with_stop_after_1_stops_naming_makesimstep() {
         let run = run_file(dir.path(), &file);
         run.expect_code(1).expect_no_panic();
         let r = report(&out);
-        assert_eq!(text(&r, "stop_reason"), "overrun", "{r:#}");
+        assert_eq!(r.member("stop_reason").str(), "overrun", "{r:#}");
         let last_step = r["last_step"].as_u64();
         if last_step != Some(first_sleeper) {
             eprintln!(
                 "attempt {attempt}: an ordinary cycle missed first ({}); again",
-                text(&r, "stop_detail")
+                r.member("stop_detail").str()
             );
             continue;
         }
-        let detail = text(&r, "stop_detail");
+        let detail = r.member("stop_detail").str();
         assert!(
             detail.contains("makeSimStep") && detail.contains(&format!("step {first_sleeper}")),
             "stop_detail does not name makeSimStep at step {first_sleeper}: {detail}"
         );
         run.expect_stderr("makeSimStep");
-        assert_eq!(num(&r, "cycles"), first_sleeper + 1, "cycles");
+        assert_eq!(r.member("cycles").count(), first_sleeper + 1, "cycles");
         // The overrunning cycle completed: it is logged.
         expect_steps_on_disk(&out, first_sleeper as usize + 1);
         return;
@@ -788,28 +554,6 @@ fn overrun_ten_periods_with_stop_after_1_stops_naming_makesimstep() {
 // SIGINT mid-run
 // ---------------------------------------------------------------------------------------
 
-/// Whether a thread of `pid` blocks `sig`. The executive blocks SIGINT and SIGTERM in its main
-/// thread before it spawns the RT and logger threads, which inherit the mask, and then waits
-/// for them with `sigtimedwait`. Only the spawned threads are checked reliably: while the
-/// main thread sleeps in `sigtimedwait`, the kernel shows the awaited signals as unblocked
-/// in its `SigBlk`.
-fn blocks(pid: u32, sig: i32) -> bool {
-    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
-        return false;
-    };
-    tasks.filter_map(Result::ok).any(|task| {
-        std::fs::read_to_string(task.path().join("status"))
-            .ok()
-            .and_then(|status| {
-                status
-                    .lines()
-                    .find_map(|l| l.strip_prefix("SigBlk:"))
-                    .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
-            })
-            .is_some_and(|m| m & (1 << (sig - 1)) != 0)
-    })
-}
-
 #[test]
 fn sigint_mid_run_stops_cleanly_with_complete_logs() {
     let dir = TempDir::new("sigint");
@@ -820,40 +564,21 @@ fn sigint_mid_run_stops_cleanly_with_complete_logs() {
         ..RunFile::default()
     }
     .write(dir.path(), &out);
-    let mut child = command(dir.path())
-        .arg("run")
-        .arg(&file)
-        .spawn()
-        .expect("start rt-runner");
-    let pid = child.id();
-    let start = Instant::now();
-    while !blocks(pid, libc::SIGINT) {
-        if start.elapsed() > TIMEOUT {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("the run did not start within {TIMEOUT:?}; killed");
-        }
-        if child.try_wait().expect("poll rt-runner").is_some() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    let mut child = start_run_file(dir.path(), &file);
+    child.wait_until(TIMEOUT, |pid| blocks_signal(pid, libc::SIGINT));
     std::thread::sleep(Duration::from_millis(500));
-    // SAFETY: kill(2) on our own child, which has not been waited for (its pid cannot have
-    // been reused); it touches no memory of this process.
-    let rc = unsafe { libc::kill(pid as libc::pid_t, libc::SIGINT) };
-    assert_eq!(rc, 0, "kill(SIGINT) failed");
-    let run = finish(child, TIMEOUT, "rt-runner run (SIGINT)".into());
+    child.signal(libc::SIGINT);
+    let run = child.finish(TIMEOUT);
     run.expect_code(0).expect_no_panic();
 
     let r = report(&out);
-    assert_eq!(text(&r, "stop_reason"), "signal", "{r:#}");
-    let dropped = num(&r, "ring_dropped");
+    assert_eq!(r.member("stop_reason").str(), "signal", "{r:#}");
+    let dropped = r.member("ring_dropped").count();
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), true, dropped == 0);
     assert!(!rows.is_empty(), "no rows before the signal");
     assert!((rows.len() as u64) < steps, "the run was not stopped");
     assert_eq!(
-        num(&r, "cycles"),
+        r.member("cycles").count(),
         rows.len() as u64 + dropped,
         "cycles vs trace rows plus dropped records"
     );
@@ -933,8 +658,7 @@ impl Drop for Tmpfs {
 
 #[test]
 fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
-    if !is_root() {
-        eprintln!("skipped: needs root");
+    if !needs_root() {
         return;
     }
     let dir = TempDir::new("disk-full");
@@ -959,20 +683,20 @@ fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
         .expect_stderr("No space left");
 
     let r = report(&out);
-    assert_eq!(text(&r, "stop_reason"), "write-error", "{r:#}");
-    let lost = num(&r, "records_lost");
+    assert_eq!(r.member("stop_reason").str(), "write-error", "{r:#}");
+    let lost = r.member("records_lost").count();
     assert!(lost > 0, "records_lost is 0: {r:#}");
-    let reason = text(&r, "records_lost_reason");
+    let reason = r.member("records_lost_reason").str();
     assert!(
         reason.contains("No space left"),
         "records_lost_reason: {reason}"
     );
-    let cycles = num(&r, "cycles");
+    let cycles = r.member("cycles").count();
     assert!(cycles < steps, "the run was not stopped: {cycles} cycles");
 
     // Every file is valid up to its last complete line. Without ring drops the rows are
     // consecutive from 0.
-    let dropped = num(&r, "ring_dropped");
+    let dropped = r.member("ring_dropped").count();
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), false, dropped == 0);
     assert!(!rows.is_empty(), "no trace rows at all");
     let timing = check_csv(
@@ -1004,8 +728,7 @@ fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
 
 #[test]
 fn disk_full_before_the_first_step_leaves_no_half_written_folder() {
-    if !is_root() {
-        eprintln!("skipped: needs root");
+    if !needs_root() {
         return;
     }
     let dir = TempDir::new("disk-full-start");
@@ -1196,7 +919,7 @@ fn safe_stop_run(tag: &str, fault: &str, extra: &str) -> (Value, Vec<(u64, Vec<f
         .expect_no_panic()
         .expect_stderr("returned 5 at step 20");
     let r = report(&out);
-    assert_eq!(text(&r, "stop_reason"), "error", "{fault}: {r:#}");
+    assert_eq!(r.member("stop_reason").str(), "error", "{fault}: {r:#}");
     let rows = expect_steps_on_disk(&out, 20);
     (r, rows, dir)
 }

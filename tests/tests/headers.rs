@@ -12,6 +12,8 @@
 //!   compute what their README says (trajectory, names, details, clones), match
 //!   the GEMS 0.32 trace rows of DESIGN.md, and obey `EMB_FAULT`.
 
+mod common;
+
 use std::collections::BTreeSet;
 use std::fs;
 use std::os::unix::process::ExitStatusExt;
@@ -21,8 +23,7 @@ use std::sync::OnceLock;
 use std::thread;
 use std::time::{Duration, Instant};
 
-/// Folder with the plugin libraries built by `build.rs`.
-const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+use common::{di_gems_trajectory, output, output_ok, plugin, DiStep};
 
 /// One C function of an interface: name, return type, parameter list.
 type Sig = (&'static str, &'static str, &'static str);
@@ -232,25 +233,6 @@ fn names(sigs: &[Sig]) -> Vec<&'static str> {
     sigs.iter().map(|s| s.0).collect()
 }
 
-/// Runs a command to completion; panics if it cannot start.
-fn run(cmd: &mut Command) -> Output {
-    cmd.output()
-        .unwrap_or_else(|e| panic!("cannot run {cmd:?}: {e}"))
-}
-
-/// Runs a command and asserts it succeeded, showing its output otherwise.
-fn run_ok(cmd: &mut Command, what: &str) -> Output {
-    let out = run(cmd);
-    assert!(
-        out.status.success(),
-        "{what} failed ({}):\n{cmd:?}\n{}{}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
 /// `gcc -std=c99 -Wall -Werror -pedantic -c` of one file against include/.
 fn gcc_c99(source: &Path, object: &Path) -> Command {
     let mut cmd = Command::new("gcc");
@@ -286,9 +268,9 @@ fn c_sources(dir: &Path) -> Vec<PathBuf> {
 
 /// Text symbols (`T`) a shared library defines in its dynamic symbol table.
 fn exported(lib: &str) -> BTreeSet<String> {
-    let path = Path::new(PLUGINS).join(lib);
+    let path = plugin(lib);
     assert!(path.is_file(), "{} was not built", path.display());
-    let out = run_ok(
+    let out = output_ok(
         Command::new("nm").args(["-D", "--defined-only"]).arg(&path),
         "nm",
     );
@@ -340,7 +322,7 @@ fn every_c_source_compiles_against_the_headers_as_strict_c99() {
     for source in &sources {
         let stem = source.file_stem().expect("file name").to_string_lossy();
         let object = out_dir.join(format!("{stem}.o"));
-        run_ok(
+        output_ok(
             &mut gcc_c99(source, &object),
             &format!("compiling {}", source.display()),
         );
@@ -364,11 +346,11 @@ fn each_header_compiles_alone_and_twice_as_c99_and_cxx() {
             ),
         )
         .expect("write test source");
-        run_ok(
+        output_ok(
             &mut gcc_c99(&source, &dir.join(format!("{stem}.c.o"))),
             &format!("C99 with {header}"),
         );
-        run_ok(
+        output_ok(
             &mut gxx(&source, &dir.join(format!("{stem}.cxx.o"))),
             &format!("C++ with {header}"),
         );
@@ -407,11 +389,11 @@ fn headers_declare_every_function_with_the_specified_signature() {
     let dir = scratch("signatures");
     let source = dir.join("signatures.c");
     fs::write(&source, signature_check_source()).expect("write test source");
-    run_ok(
+    output_ok(
         &mut gcc_c99(&source, &dir.join("c.o")),
         "C99 signature check",
     );
-    run_ok(&mut gxx(&source, &dir.join("cxx.o")), "C++ signature check");
+    output_ok(&mut gxx(&source, &dir.join("cxx.o")), "C++ signature check");
 
     // The check has teeth: one wrong parameter type must fail to compile.
     let wrong = signature_check_source().replace(
@@ -425,7 +407,7 @@ fn headers_declare_every_function_with_the_specified_signature() {
     );
     let bad = dir.join("wrong.c");
     fs::write(&bad, wrong).expect("write test source");
-    let out = run(&mut gcc_c99(&bad, &dir.join("wrong.o")));
+    let out = output(&mut gcc_c99(&bad, &dir.join("wrong.o")));
     assert!(
         !out.status.success(),
         "a wrong signature compiled: the check proves nothing"
@@ -506,12 +488,12 @@ fn gems_era_fixture_compiles_unchanged_as_c99_and_as_cxx_with_c_linkage() {
     );
 
     let c_obj = dir.join("fixture.c.o");
-    run_ok(&mut gcc_c99(&fixture, &c_obj), "C99 build of the fixture");
+    output_ok(&mut gcc_c99(&fixture, &c_obj), "C99 build of the fixture");
     let cxx_obj = dir.join("fixture.cxx.o");
-    run_ok(&mut gxx(&fixture, &cxx_obj), "C++ build of the fixture");
+    output_ok(&mut gxx(&fixture, &cxx_obj), "C++ build of the fixture");
 
     // Built as C++, the definitions still have C names (extern "C" in the headers).
-    let out = run_ok(Command::new("nm").arg("--defined-only").arg(&cxx_obj), "nm");
+    let out = output_ok(Command::new("nm").arg("--defined-only").arg(&cxx_obj), "nm");
     let symbols = String::from_utf8_lossy(&out.stdout);
     let defined: BTreeSet<&str> = symbols
         .lines()
@@ -598,8 +580,8 @@ fn test_plugins_export_exactly_what_they_claim() {
 
 #[test]
 fn unresolved_dep_needs_a_library_that_is_not_there() {
-    let lib = Path::new(PLUGINS).join("libunresolved_dep.so");
-    let out = run_ok(Command::new("readelf").arg("-d").arg(&lib), "readelf");
+    let lib = plugin("libunresolved_dep.so");
+    let out = output_ok(Command::new("readelf").arg("-d").arg(&lib), "readelf");
     let dynamic = String::from_utf8_lossy(&out.stdout);
     assert!(
         dynamic
@@ -612,7 +594,7 @@ fn unresolved_dep_needs_a_library_that_is_not_there() {
         "a run path could let the loader find the dependency"
     );
     assert!(
-        !Path::new(PLUGINS).join("libgone_dep.so").exists(),
+        !plugin("libgone_dep.so").exists(),
         "libgone_dep.so must not be in the plugin folder"
     );
     assert_exports_all("libunresolved_dep.so", &names(MODEL));
@@ -635,7 +617,7 @@ fn driver() -> &'static Path {
             cmd.arg(di_dir().join(source));
         }
         cmd.arg("-o").arg(&exe);
-        run_ok(&mut cmd, "building the DI driver");
+        output_ok(&mut cmd, "building the DI driver");
         exe
     })
 }
@@ -647,7 +629,7 @@ fn drive(args: &[&str], fault: Option<&str>) -> Output {
     if let Some(value) = fault {
         cmd.env("EMB_FAULT", value);
     }
-    run(&mut cmd)
+    output(&mut cmd)
 }
 
 fn stdout_of(out: &Output) -> String {
@@ -688,21 +670,12 @@ fn rows(stdout: &str) -> Vec<Row> {
         .collect()
 }
 
-/// The expected GEMS-order trajectory, computed here from the README's
-/// equations: u = -(kp x0 + kd x1); exact step with dt = 0.01; x = y.
+/// The expected GEMS-order trajectory, computed from the README's equations
+/// (see [`di_gems_trajectory`]): x0 x1 y0 y1 u p per step.
 fn expected_rows(steps: usize) -> Vec<Row> {
-    let (kp, kd, mass, dt) = (2.0_f64, 3.0_f64, 1.0_f64, 0.01_f64);
-    let (mut pos, mut vel) = (1.0_f64, 0.0_f64);
-    let mut x = [1.0_f64, 0.0_f64];
-    (0..steps)
-        .map(|_| {
-            let u = -(kp * x[0] + kd * x[1]);
-            let a = u / mass;
-            pos += vel * dt + 0.5 * a * dt * dt;
-            vel += a * dt;
-            x = [pos, vel];
-            [pos, vel, pos, vel, u, mass]
-        })
+    di_gems_trajectory(steps)
+        .iter()
+        .map(DiStep::values)
         .collect()
 }
 

@@ -15,6 +15,8 @@
 //! and a deliberately allocating simulation plugin, compiled at test time, run through the
 //! very same cycle.
 
+mod common;
+
 use std::cell::Cell;
 use std::ffi::c_void;
 use std::path::{Path, PathBuf};
@@ -29,8 +31,7 @@ use rt_core::cycle::{
 use rt_core::ring::{flags, Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
 
-/// Folder with the C plugin libraries built by `build.rs`.
-const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+use common::{output_ok, plugin, write_file, TempDir};
 
 /// Cycles of each counted run: the issue asks for at least 10,000.
 const STEPS: u64 = 10_000;
@@ -194,10 +195,6 @@ fn counted<T>(f: impl FnOnce() -> T) -> (T, u64, u64) {
 // ---------------------------------------------------------------------------------------
 // The cycle, with a consumer thread standing in for the logger.
 // ---------------------------------------------------------------------------------------
-
-fn plugin(name: &str) -> PathBuf {
-    Path::new(PLUGINS).join(name)
-}
 
 fn di_paths(simulation: &Path) -> PluginPaths {
     PluginPaths::single(
@@ -481,7 +478,7 @@ fn rt_thread_allocates_nothing_when_the_ring_is_full() {
 /// an allocating plugin cannot slip through the tests above.
 #[test]
 fn an_allocating_plugin_is_caught() {
-    let dir = tempfile::tempdir().expect("temporary folder");
+    let dir = TempDir::new("allocating-sim");
     let sim = build_allocating_sim(dir.path());
     let steps = 1000;
     let cfg = LoopConfig {
@@ -550,21 +547,16 @@ int getTrueParameters(void *h, double *p) {
 "#;
 
 fn build_allocating_sim(dir: &Path) -> PathBuf {
-    let src = dir.join("allocating_sim.c");
+    let src = write_file(dir, "allocating_sim.c", ALLOCATING_SIM_C);
     let lib = dir.join("liballocating_sim.so");
-    std::fs::write(&src, ALLOCATING_SIM_C).expect("write the C source");
     let cc = std::env::var_os("CC").unwrap_or_else(|| "cc".into());
-    let out = Command::new(&cc)
-        .args(["-shared", "-fPIC", "-O0", "-fno-builtin", "-std=c99"])
-        .arg(&src)
-        .arg("-o")
-        .arg(&lib)
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run the C compiler {cc:?}: {e}"));
-    assert!(
-        out.status.success(),
-        "compiling the allocating simulation failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    output_ok(
+        Command::new(&cc)
+            .args(["-shared", "-fPIC", "-O0", "-fno-builtin", "-std=c99"])
+            .arg(&src)
+            .arg("-o")
+            .arg(&lib),
+        "compiling the allocating simulation",
     );
     lib
 }

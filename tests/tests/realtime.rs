@@ -13,18 +13,20 @@
 //!
 //! The binary is not a dependency of this package: build it first (`cargo build --workspace`).
 
+mod common;
+
 use std::fs;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::Command;
 use std::sync::{Mutex, MutexGuard};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use serde_json::Value;
-
-/// Folder with the C plugin libraries built by `build.rs`.
-const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
+use common::{
+    di, is_root, needs_root, plugins_table, read, report, rt_runner, rt_runner_command, spawn,
+    toml_str, write_file, Capture, JsonExt, Run, Running, TempDir,
+};
 
 /// One run at a time: every run pins its RT thread to the same CPU.
 static RUN_LOCK: Mutex<()> = Mutex::new(());
@@ -44,41 +46,11 @@ fn lock() -> MutexGuard<'static, ()> {
     RUN_LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn is_root() -> bool {
-    // SAFETY: geteuid has no preconditions and cannot fail.
-    unsafe { libc::geteuid() == 0 }
-}
-
-/// `<target>/<profile>/rt-runner`, from this test's own path
-/// `<target>/<profile>/deps/<test>-<hash>`.
-fn runner() -> PathBuf {
-    let exe = std::env::current_exe().expect("current_exe");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("test executable lies in <target>/<profile>/deps");
-    let bin = profile_dir.join("rt-runner");
-    if !bin.is_file() {
-        panic!(
-            "build rt-runner first: cargo build --workspace (looked for {})",
-            bin.display()
-        );
-    }
-    bin
-}
-
 /// The CPU for the RT thread: the last one this process may run on.
 fn rt_cpu() -> usize {
     *rt_core::os::allowed_cpus()
         .last()
         .expect("at least one allowed CPU")
-}
-
-/// A TOML literal string (no escapes inside single quotes).
-fn lit(p: &Path) -> String {
-    let s = p.display().to_string();
-    assert!(!s.contains('\''), "path with a quote: {s}");
-    format!("'{s}'")
 }
 
 /// The `[realtime]` section: SCHED_FIFO at `priority` when root, else SCHED_OTHER (which
@@ -97,44 +69,17 @@ fn realtime_section(priority: i32) -> String {
 /// Writes `run.toml` into `dir` with the double-integrator plugins, the given `[cycle]` and
 /// `[realtime]` bodies, and `[output] dir = <dir>/out`.
 fn write_run(dir: &Path, cycle: &str, realtime: &str) -> PathBuf {
-    let p = |n: &str| lit(&Path::new(PLUGINS).join(n));
     let text = format!(
-        "[plugins]\nmodel = {}\noptimizer = {}\nobserver = {}\nsimulation = {}\n\n\
-         [cycle]\n{cycle}\n[realtime]\n{realtime}\n[output]\ndir = {}\n",
-        p("libdi_model.so"),
-        p("libdi_opt.so"),
-        p("libdi_obs.so"),
-        p("libdi_sim.so"),
-        lit(&dir.join(OUT)),
+        "{}\n[cycle]\n{cycle}\n[realtime]\n{realtime}\n[output]\ndir = {}\n",
+        plugins_table(&di()),
+        toml_str(&dir.join(OUT)),
     );
-    let path = dir.join("run.toml");
-    fs::write(&path, text).expect("write the run file");
-    path
+    write_file(dir, "run.toml", &text)
 }
 
-/// How a child run ended.
-struct Finished {
-    status: ExitStatus,
-    stdout: String,
-    stderr: String,
-}
-
-impl Finished {
-    fn code(&self) -> Option<i32> {
-        self.status.code()
-    }
-
-    fn describe(&self) -> String {
-        format!(
-            "status {:?}\n--- stdout\n{}--- stderr\n{}",
-            self.status, self.stdout, self.stderr
-        )
-    }
-}
-
-/// Starts `rt-runner run <toml> <args>` with stdout and stderr going to files of `dir`, so
-/// that a long run can neither block on a full pipe nor escape a timeout.
-fn spawn_run(dir: &Path, toml: &Path, args: &[&str], env: &[(&str, &str)]) -> Child {
+/// Starts `rt-runner run <toml> <args>` in `dir` with stdout and stderr going to files of
+/// `dir`, so that a long run can neither block on a full pipe nor escape a timeout.
+fn spawn_run(dir: &Path, toml: &Path, args: &[&str], env: &[(&str, &str)]) -> Running {
     spawn_run_with(dir, toml, args, env, |_| {})
 }
 
@@ -144,63 +89,18 @@ fn spawn_run_with(
     args: &[&str],
     env: &[(&str, &str)],
     adjust: impl FnOnce(&mut Command),
-) -> Child {
-    let out = fs::File::create(dir.join("stdout.txt")).expect("stdout file");
-    let err = fs::File::create(dir.join("stderr.txt")).expect("stderr file");
-    let mut cmd = Command::new(runner());
-    cmd.arg("run")
-        .arg(toml)
-        .args(args)
-        .env_remove("EMB_FAULT")
-        .envs(env.iter().copied())
-        .stdin(Stdio::null())
-        .stdout(out)
-        .stderr(err)
-        .current_dir(dir);
+) -> Running {
+    let mut cmd = rt_runner_command();
+    cmd.envs(env.iter().copied()).current_dir(dir);
     adjust(&mut cmd);
-    cmd.spawn().expect("start rt-runner")
-}
-
-/// Waits for `child` at most `timeout`; kills it (by its own handle) and fails on timeout.
-fn wait(dir: &Path, mut child: Child, timeout: Duration) -> Finished {
-    let start = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            break s;
-        }
-        if start.elapsed() > timeout {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("rt-runner did not finish within {timeout:?}");
-        }
-        thread::sleep(Duration::from_millis(20));
-    };
-    Finished {
-        status,
-        stdout: fs::read_to_string(dir.join("stdout.txt")).unwrap_or_default(),
-        stderr: fs::read_to_string(dir.join("stderr.txt")).unwrap_or_default(),
-    }
+    let mut argv = vec![Path::new("run"), toml];
+    argv.extend(args.iter().map(Path::new));
+    spawn(cmd, &argv, Capture::Files(dir.to_path_buf()))
 }
 
 /// Runs to the end (at most 60 s).
-fn run(dir: &Path, toml: &Path, args: &[&str], env: &[(&str, &str)]) -> Finished {
-    wait(
-        dir,
-        spawn_run(dir, toml, args, env),
-        Duration::from_secs(60),
-    )
-}
-
-fn report(out: &Path) -> Value {
-    let path = out.join("report.json");
-    let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", path.display()))
-}
-
-fn u(r: &Value, key: &str) -> u64 {
-    r[key]
-        .as_u64()
-        .unwrap_or_else(|| panic!("report.json: {key} is not an unsigned number: {}", r[key]))
+fn run(dir: &Path, toml: &Path, args: &[&str], env: &[(&str, &str)]) -> Run {
+    spawn_run(dir, toml, args, env).finish(Duration::from_secs(60))
 }
 
 /// One line of `timing.csv`, the columns these tests use.
@@ -227,8 +127,7 @@ impl Row {
 
 /// Reads `timing.csv`, looking columns up by the names of its header line.
 fn timing(out: &Path) -> Vec<Row> {
-    let path = out.join("timing.csv");
-    let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let text = read(&out.join("timing.csv"));
     let mut lines = text.lines();
     let header: Vec<&str> = lines
         .next()
@@ -277,8 +176,7 @@ fn timing(out: &Path) -> Vec<Row> {
 /// The step rows of `GEMSTrace.log`, checked complete: each has the header's number of
 /// tab-separated fields, ends with a TAB, and the file ends with the `# Arguments:` line.
 fn trace_rows(out: &Path) -> Vec<Vec<String>> {
-    let path = out.join("GEMSTrace.log");
-    let text = fs::read_to_string(&path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let text = read(&out.join("GEMSTrace.log"));
     let header = text
         .lines()
         .find(|l| l.starts_with("#step"))
@@ -300,13 +198,6 @@ fn trace_rows(out: &Path) -> Vec<Vec<String>> {
         "GEMSTrace.log does not end with its '# Arguments:' line: {last:?}"
     );
     rows
-}
-
-fn tempdir() -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix("rt-realtime-")
-        .tempdir()
-        .expect("temporary folder")
 }
 
 /// The tids and names (`comm`) of the threads of `pid`.
@@ -367,19 +258,19 @@ const STAT_POLICY: usize = 41;
 #[test]
 fn mean_period_matches_the_configured_period() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 2000\n",
         &realtime_section(80),
     );
     let r = run(dir.path(), &toml, &[], &[]);
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let out = dir.path().join(OUT);
     let rep = report(&out);
-    assert_eq!(u(&rep, "cycles"), 2000);
-    assert_eq!(u(&rep, "period_ns"), PERIOD_NS);
-    assert_eq!(u(&rep, "ring_dropped"), 0);
+    assert_eq!(rep.member("cycles").count(), 2000);
+    assert_eq!(rep.member("period_ns").count(), PERIOD_NS);
+    assert_eq!(rep.member("ring_dropped").count(), 0);
     let rows = timing(&out);
     assert_eq!(rows.len(), 2000, "timing.csv lines");
     let t = PERIOD_NS;
@@ -456,7 +347,7 @@ fn mean_period_matches_the_configured_period() {
     );
     // The report's counters agree with the records.
     let missed = rows.iter().filter(|r| r.missed()).count() as u64;
-    assert_eq!(u(&rep, "deadline_misses"), missed);
+    assert_eq!(rep.member("deadline_misses").count(), missed);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -469,7 +360,7 @@ fn sleeping_steps(steps: u64) -> Vec<u64> {
 }
 
 /// Runs 200 cycles at 1 ms with [`SLEEP_EVERY_10TH`] and the given overrun policy.
-fn run_sleeping(dir: &Path, overrun: &str) -> (Finished, PathBuf) {
+fn run_sleeping(dir: &Path, overrun: &str) -> (Run, PathBuf) {
     let toml = write_run(
         dir,
         &format!("period_us = 1000\nsteps = 200\n{overrun}\n"),
@@ -506,17 +397,17 @@ fn check_sleepers(rows: &[Row], expected: &[u64]) {
 #[test]
 fn skip_policy_counts_every_skipped_period() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let (r, out) = run_sleeping(dir.path(), "overrun = \"skip\"");
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let rep = report(&out);
     let rows = timing(&out);
     let sleepers = sleeping_steps(200);
     assert_eq!(sleepers.len(), 20);
 
     // steps counts executed cycles, not elapsed periods.
-    assert_eq!(u(&rep, "cycles"), 200);
-    assert_eq!(u(&rep, "ring_dropped"), 0);
+    assert_eq!(rep.member("cycles").count(), 200);
+    assert_eq!(rep.member("ring_dropped").count(), 0);
     assert_eq!(
         rows.len(),
         200,
@@ -525,8 +416,8 @@ fn skip_policy_counts_every_skipped_period() {
     assert!(rows.iter().enumerate().all(|(i, r)| r.step == i as u64));
     check_sleepers(&rows, &sleepers);
 
-    let misses = u(&rep, "deadline_misses");
-    let skipped = u(&rep, "skipped_periods");
+    let misses = rep.member("deadline_misses").count();
+    let skipped = rep.member("skipped_periods").count();
     eprintln!("skip: {misses} misses, {skipped} skipped periods");
     assert!(
         misses >= 20,
@@ -577,19 +468,19 @@ fn skip_policy_counts_every_skipped_period() {
 #[test]
 fn catch_up_policy_counts_each_late_cycle_as_a_miss() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let (r, out) = run_sleeping(dir.path(), "overrun = \"catch-up\"");
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let rep = report(&out);
     let rows = timing(&out);
     let steps = 200u64;
     let sleepers = sleeping_steps(steps);
-    assert_eq!(u(&rep, "cycles"), steps);
+    assert_eq!(rep.member("cycles").count(), steps);
     assert_eq!(rows.len(), steps as usize);
     check_sleepers(&rows, &sleepers);
 
-    let misses = u(&rep, "deadline_misses");
-    let skipped = u(&rep, "skipped_periods");
+    let misses = rep.member("deadline_misses").count();
+    let skipped = rep.member("skipped_periods").count();
     eprintln!("catch-up: {misses} misses, {skipped} skipped periods");
     let bound: u64 = sleepers.iter().map(|&k| 3.min(steps - k)).sum();
     assert_eq!(bound, 59);
@@ -627,13 +518,13 @@ fn catch_up_policy_counts_each_late_cycle_as_a_miss() {
 fn stop_after_one_stops_at_the_first_sleeping_step() {
     let _g = lock();
     for attempt in 1..=5 {
-        let dir = tempdir();
+        let dir = TempDir::new("realtime");
         let (r, out) = run_sleeping(dir.path(), "overrun = \"stop-after\"\nstop_after = 1");
-        assert_eq!(r.code(), Some(1), "{}", r.describe());
+        assert_eq!(r.code, Some(1), "{}", r.show());
         let rep = report(&out);
-        assert_eq!(rep["stop_reason"], "overrun", "{}", r.describe());
+        assert_eq!(rep["stop_reason"], "overrun", "{}", r.show());
         let rows = timing(&out);
-        let cycles = u(&rep, "cycles");
+        let cycles = rep.member("cycles").count();
         assert!(
             (1..=9).contains(&cycles),
             "stop-after 1 ran {cycles} cycles past the first sleeping step 8"
@@ -644,7 +535,7 @@ fn stop_after_one_stops_at_the_first_sleeping_step() {
         assert_eq!(last.step, cycles - 1);
         assert!(last.missed(), "the stopping cycle is not flagged as a miss");
         assert!(rows[..rows.len() - 1].iter().all(|r| !r.missed()));
-        assert_eq!(u(&rep, "deadline_misses"), 1);
+        assert_eq!(rep.member("deadline_misses").count(), 1);
         if last.step != 8 {
             eprintln!(
                 "attempt {attempt}: a host preemption made step {} miss first; retrying",
@@ -681,14 +572,14 @@ fn stop_after_one_stops_at_the_first_sleeping_step() {
 #[test]
 fn skipped_periods_are_those_before_executed_cycles() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 9\noverrun = \"skip\"\n",
         &realtime_section(80),
     );
     let r = run(dir.path(), &toml, &[], &[("EMB_FAULT", SLEEP_EVERY_10TH)]);
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let out = dir.path().join(OUT);
     let rep = report(&out);
     let rows = timing(&out);
@@ -696,7 +587,7 @@ fn skipped_periods_are_those_before_executed_cycles() {
     assert!(rows[8].sleeping() && rows[8].missed());
     let from_records: u64 = rows.iter().map(|r| r.skipped_before).sum();
     assert_eq!(
-        u(&rep, "skipped_periods"),
+        rep.member("skipped_periods").count(),
         from_records,
         "report.json skipped_periods vs the sum of timing.csv skipped_before"
     );
@@ -711,29 +602,27 @@ fn skipped_periods_are_those_before_executed_cycles() {
 #[test]
 fn sigterm_mid_run_leaves_complete_logs_and_a_report() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 100000\n",
         &realtime_section(80),
     );
     let child = spawn_run(dir.path(), &toml, &[], &[]);
-    let pid = child.id();
+    let pid = child.pid();
     // The RT thread exists only after the signals are blocked for the main thread to wait
     // for them; give it some cycles.
     let found = wait_for_thread(pid, "rt-cycle", Duration::from_secs(10));
     assert!(found.is_some(), "no rt-cycle thread appeared");
     thread::sleep(Duration::from_millis(500));
-    // SAFETY: kill with the pid of our own child, which has not been waited for yet.
-    let rc = unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
-    assert_eq!(rc, 0, "kill: {}", std::io::Error::last_os_error());
-    let r = wait(dir.path(), child, Duration::from_secs(20));
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    child.signal(libc::SIGTERM);
+    let r = child.finish(Duration::from_secs(20));
+    assert_eq!(r.code, Some(0), "{}", r.show());
 
     let out = dir.path().join(OUT);
     let rep = report(&out);
     assert_eq!(rep["stop_reason"], "signal");
-    let cycles = u(&rep, "cycles");
+    let cycles = rep.member("cycles").count();
     assert!(
         cycles > 0 && cycles < 100_000,
         "cycles {cycles}: stopped mid-run"
@@ -749,11 +638,11 @@ fn sigterm_mid_run_leaves_complete_logs_and_a_report() {
         "timing.csv lines vs trace rows"
     );
     assert_eq!(
-        rows.len() as u64 + u(&rep, "ring_dropped"),
+        rows.len() as u64 + rep.member("ring_dropped").count(),
         cycles,
         "trace rows + dropped records vs cycles"
     );
-    assert_eq!(u(&rep, "ring_dropped"), 0);
+    assert_eq!(rep.member("ring_dropped").count(), 0);
     eprintln!("stopped by SIGTERM after {cycles} cycles");
 }
 
@@ -767,12 +656,11 @@ fn sigterm_mid_run_leaves_complete_logs_and_a_report() {
 /// another CPU.
 #[test]
 fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
-    if !is_root() {
-        eprintln!("skipped: needs root");
+    if !needs_root() {
         return;
     }
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let priority = 42; // not the default 80: the configured value must arrive
     let cpu = rt_cpu();
     let toml = write_run(
@@ -781,7 +669,7 @@ fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
         &format!("policy = \"fifo\"\npriority = {priority}\ncpu = {cpu}\nlock_memory = true\n"),
     );
     let mut child = spawn_run(dir.path(), &toml, &[], &[]);
-    let pid = child.id();
+    let pid = child.pid();
     let checked = (|| -> Result<(), String> {
         let rt = wait_for_thread(pid, "rt-cycle", Duration::from_secs(10))
             .ok_or("no rt-cycle thread")?;
@@ -865,13 +753,13 @@ fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
         Ok(())
     })();
     if checked.is_err() {
-        let _ = child.kill();
+        let _ = child.child.kill();
     }
-    let r = wait(dir.path(), child, Duration::from_secs(30));
+    let r = child.finish(Duration::from_secs(30));
     if let Err(e) = checked {
-        panic!("{e}\n{}", r.describe());
+        panic!("{e}\n{}", r.show());
     }
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let rep = report(&dir.path().join(OUT));
     assert_eq!(rep["rt"]["policy"], "fifo");
     assert_eq!(rep["rt"]["priority"], priority);
@@ -903,20 +791,12 @@ fn reachable_by_others(path: &Path, exec: bool) -> bool {
 /// Runs as an unprivileged user: as is when not root; as root, as `nobody` (uid/gid 65534)
 /// in a folder it may write. Returns `None` (and says why) when `nobody` cannot reach the
 /// binary or the plugins here.
-fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Finished, PathBuf)> {
+fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Run, PathBuf)> {
     let root = is_root();
     if root {
         use std::os::unix::fs::PermissionsExt;
-        let plugins = [
-            "libdi_model.so",
-            "libdi_opt.so",
-            "libdi_obs.so",
-            "libdi_sim.so",
-        ];
-        let reachable = reachable_by_others(&runner(), true)
-            && plugins
-                .iter()
-                .all(|p| reachable_by_others(&Path::new(PLUGINS).join(p), false))
+        let reachable = reachable_by_others(&rt_runner(), true)
+            && di().iter().all(|p| reachable_by_others(p, false))
             && dir.ancestors().skip(1).all(|a| {
                 a.as_os_str().is_empty()
                     || fs::metadata(a).is_ok_and(|m| m.permissions().mode() & 0o001 != 0)
@@ -940,7 +820,7 @@ fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Finished,
             cmd.uid(NOBODY).gid(NOBODY);
         }
     });
-    let r = wait(dir, child, Duration::from_secs(60));
+    let r = child.finish(Duration::from_secs(60));
     Some((r, dir.join(OUT)))
 }
 
@@ -949,7 +829,7 @@ fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Finished,
 #[test]
 fn require_rt_without_privileges_fails_with_status_2() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let Some((r, _)) = run_unprivileged(
         dir.path(),
         "period_us = 1000\nsteps = 20\n",
@@ -957,7 +837,7 @@ fn require_rt_without_privileges_fails_with_status_2() {
     ) else {
         return;
     };
-    assert_eq!(r.code(), Some(2), "{}", r.describe());
+    assert_eq!(r.code, Some(2), "{}", r.show());
     assert!(
         r.stderr.contains("--require-rt"),
         "stderr should say that --require-rt made this an error:\n{}",
@@ -970,14 +850,14 @@ fn require_rt_without_privileges_fails_with_status_2() {
 #[test]
 fn without_privileges_the_run_degrades_and_says_so() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let Some((r, out)) = run_unprivileged(dir.path(), "period_us = 1000\nsteps = 20\n", &[]) else {
         return;
     };
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     assert!(r.stderr.contains("warning"), "no warning:\n{}", r.stderr);
     let rep = report(&out);
-    assert_eq!(u(&rep, "cycles"), 20);
+    assert_eq!(rep.member("cycles").count(), 20);
     assert_eq!(rep["rt"]["active"], false, "{}", rep["rt"]);
     assert_ne!(rep["rt"]["policy"], "fifo", "{}", rep["rt"]);
     assert!(
@@ -994,7 +874,7 @@ fn without_privileges_the_run_degrades_and_says_so() {
 #[test]
 fn a_failed_require_rt_run_leaves_no_folder() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let Some((r, out)) = run_unprivileged(
         dir.path(),
         "period_us = 1000\nsteps = 20\n",
@@ -1002,7 +882,7 @@ fn a_failed_require_rt_run_leaves_no_folder() {
     ) else {
         return;
     };
-    assert_eq!(r.code(), Some(2), "{}", r.describe());
+    assert_eq!(r.code, Some(2), "{}", r.show());
     let left: Vec<String> = fs::read_dir(&out)
         .map(|d| {
             d.filter_map(|e| Some(e.ok()?.file_name().to_string_lossy().into_owned()))
@@ -1016,12 +896,11 @@ fn a_failed_require_rt_run_leaves_no_folder() {
 /// was in effect with locked memory.
 #[test]
 fn require_rt_as_root_reports_rt_active_and_memory_locked() {
-    if !is_root() {
-        eprintln!("skipped: needs root");
+    if !needs_root() {
         return;
     }
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 50\n",
@@ -1031,9 +910,9 @@ fn require_rt_as_root_reports_rt_active_and_memory_locked() {
         ),
     );
     let r = run(dir.path(), &toml, &["--require-rt"], &[]);
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let rep = report(&dir.path().join(OUT));
-    assert_eq!(u(&rep, "cycles"), 50);
+    assert_eq!(rep.member("cycles").count(), 50);
     assert_eq!(rep["rt"]["active"], true, "{}", rep["rt"]);
     assert_eq!(rep["rt"]["memory_locked"], true, "{}", rep["rt"]);
     assert_eq!(rep["rt"]["policy"], "fifo", "{}", rep["rt"]);
@@ -1047,7 +926,7 @@ fn require_rt_as_root_reports_rt_active_and_memory_locked() {
 #[test]
 fn cli_overrides_beat_the_run_file() {
     let _g = lock();
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 2000\n",
@@ -1070,14 +949,14 @@ fn cli_overrides_beat_the_run_file() {
         args.extend(["--priority", "33"]);
     }
     let r = run(dir.path(), &toml, &args, &[]);
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     assert!(
         !dir.path().join(OUT).exists(),
         "the run file's output folder was used despite --out"
     );
     let rep = report(&cli_out);
-    assert_eq!(u(&rep, "cycles"), 50, "--steps 50");
-    assert_eq!(u(&rep, "period_ns"), 500_000, "--period-us 500");
+    assert_eq!(rep.member("cycles").count(), 50, "--steps 50");
+    assert_eq!(rep.member("period_ns").count(), 500_000, "--period-us 500");
     let rows = timing(&cli_out);
     assert_eq!(rows.len(), 50);
     for w in rows.windows(2) {
@@ -1093,26 +972,26 @@ fn cli_overrides_beat_the_run_file() {
     }
 
     // Each override alone, too.
-    let dir = tempdir();
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 2000\n",
         &realtime_section(80),
     );
     let r = run(dir.path(), &toml, &["--steps", "50"], &[]);
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let rep = report(&dir.path().join(OUT));
-    assert_eq!(u(&rep, "cycles"), 50);
-    assert_eq!(u(&rep, "period_ns"), 1_000_000);
-    let dir = tempdir();
+    assert_eq!(rep.member("cycles").count(), 50);
+    assert_eq!(rep.member("period_ns").count(), 1_000_000);
+    let dir = TempDir::new("realtime");
     let toml = write_run(
         dir.path(),
         "period_us = 1000\nsteps = 30\n",
         &realtime_section(80),
     );
     let r = run(dir.path(), &toml, &["--period-us", "500"], &[]);
-    assert_eq!(r.code(), Some(0), "{}", r.describe());
+    assert_eq!(r.code, Some(0), "{}", r.show());
     let rep = report(&dir.path().join(OUT));
-    assert_eq!(u(&rep, "cycles"), 30);
-    assert_eq!(u(&rep, "period_ns"), 500_000);
+    assert_eq!(rep.member("cycles").count(), 30);
+    assert_eq!(rep.member("period_ns").count(), 500_000);
 }

@@ -13,8 +13,9 @@ mod common;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use common::{di, plugins_table, read, run_in, write_file, Run, TempDir, UNPRIVILEGED};
-use serde_json::Value;
+use common::{
+    di, plugins_table, read, read_json, run_in, toml_str, write_file, Run, TempDir, UNPRIVILEGED,
+};
 
 /// The plots every run folder gets.
 const SVGS: [&str; 4] = [
@@ -33,7 +34,7 @@ fn short_run(tmp: &TempDir) -> PathBuf {
     let text = format!(
         "{}[cycle]\nperiod_us = 1000\nsteps = {STEPS}\n{UNPRIVILEGED}[output]\ndir = {}\n",
         plugins_table(&di()),
-        common::toml_str(&out)
+        toml_str(&out)
     );
     let file = write_file(tmp.path(), "run.toml", &text);
     let r = run_in(tmp.path(), &[Path::new("run"), file.as_path()], &[]);
@@ -49,11 +50,6 @@ fn short_run(tmp: &TempDir) -> PathBuf {
 /// `rt-runner report <dir>`.
 fn report(tmp: &TempDir, dir: &Path) -> Run {
     run_in(tmp.path(), &[Path::new("report"), dir], &[])
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_str(&read(path))
-        .unwrap_or_else(|e| panic!("{} is not JSON: {e}", path.display()))
 }
 
 /// Asserts that `dir/name` is a well-formed SVG with text in it and below 2 MB.
@@ -120,7 +116,7 @@ fn a_run_leaves_four_plots_and_a_report_page() {
     ] {
         assert!(html.contains(row), "report.html has no {row:?} row");
     }
-    let rep = json(&dir.join("report.json"));
+    let rep = read_json(&dir.join("report.json"));
     assert!(
         html.contains(&format!("<td class=\"v\">{STEPS}</td>")),
         "the cycle count is not in the table"
@@ -132,7 +128,7 @@ fn a_run_leaves_four_plots_and_a_report_page() {
 fn report_rebuilds_the_json_and_the_plots_from_the_run_folder() {
     let tmp = TempDir::new("report-rebuild");
     let dir = short_run(&tmp);
-    let original = json(&dir.join("report.json"));
+    let original = read_json(&dir.join("report.json"));
 
     // Take away everything that timing.csv can give back, and the plots.
     let mut stripped = original.clone();
@@ -169,7 +165,7 @@ fn report_rebuilds_the_json_and_the_plots_from_the_run_folder() {
     }
     assert!(dir.join("report.html").is_file());
 
-    let rebuilt = json(&dir.join("report.json"));
+    let rebuilt = read_json(&dir.join("report.json"));
     assert_eq!(rebuilt["cycles"], original["cycles"]);
     assert_eq!(rebuilt["deadline_misses"], original["deadline_misses"]);
     assert_eq!(
@@ -185,11 +181,11 @@ fn report_rebuilds_the_json_and_the_plots_from_the_run_folder() {
 fn report_without_report_json_infers_the_period_from_the_releases() {
     let tmp = TempDir::new("report-nojson");
     let dir = short_run(&tmp);
-    let original = json(&dir.join("report.json"));
+    let original = read_json(&dir.join("report.json"));
     fs::remove_file(dir.join("report.json")).unwrap();
 
     report(&tmp, &dir).expect_code(0).expect_no_panic();
-    let rebuilt = json(&dir.join("report.json"));
+    let rebuilt = read_json(&dir.join("report.json"));
     assert_eq!(rebuilt["period_ns"], 1_000_000);
     assert_eq!(rebuilt["cycles"], original["cycles"]);
     assert_eq!(rebuilt["deadline_misses"], original["deadline_misses"]);

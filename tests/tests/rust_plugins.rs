@@ -15,41 +15,19 @@
 //! run uses `[realtime] policy = "other"` without memory locking or `cpu_dma_latency`, so no
 //! privileges are needed.
 
+mod common;
+
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
 
-use serde_json::Value;
+use common::{
+    artifact, check_complete_finite_trace, data_rows, output_of, plugins_table, read, report,
+    rt_runner_command, write_file, Run, TempDir, UNPRIVILEGED,
+};
 
 // ---------------------------------------------------------------------------------------
 // Where things are, and running the binary.
 // ---------------------------------------------------------------------------------------
-
-/// `<target>/<profile>/`: the test executable is `<target>/<profile>/deps/<name>-<hash>`.
-fn profile_dir() -> PathBuf {
-    let exe = std::env::current_exe().expect("the test executable's path");
-    exe.parent()
-        .and_then(Path::parent)
-        .expect("the test executable lies in <target>/<profile>/deps")
-        .to_path_buf()
-}
-
-/// A build product in `<target>/<profile>/`.
-fn artifact(name: &str) -> PathBuf {
-    let p = profile_dir().join(name);
-    if !p.is_file() {
-        panic!(
-            "build first: cargo build --workspace (looked for {})",
-            p.display()
-        );
-    }
-    p
-}
-
-fn rt_runner() -> PathBuf {
-    artifact("rt-runner")
-}
 
 /// The test plugin set of `tests/rust-panic-plugin`: one library for all four roles.
 fn panic_plugin() -> [PathBuf; 4] {
@@ -67,131 +45,26 @@ fn crane() -> [PathBuf; 4] {
     ]
 }
 
-/// A fresh folder under the system's temporary folder; removed when dropped, kept (and
-/// named on stderr) when the test fails.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(tag: &str) -> Self {
-        static N: AtomicU32 = AtomicU32::new(0);
-        let n = N.fetch_add(1, Ordering::Relaxed);
-        let p = std::env::temp_dir().join(format!(
-            "embocon-rust-plugins-{tag}-{}-{n}",
-            std::process::id()
-        ));
-        let _ = fs::remove_dir_all(&p);
-        fs::create_dir_all(&p).unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()));
-        Scratch(p)
-    }
-
-    fn path(&self) -> &Path {
-        &self.0
-    }
-
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        if std::thread::panicking() {
-            eprintln!("test failed: its files are kept in {}", self.0.display());
-        } else {
-            let _ = fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-/// What a finished `rt-runner` gave.
-#[derive(Debug)]
-struct Outcome {
-    args: Vec<String>,
-    code: Option<i32>,
-    stdout: String,
-    stderr: String,
-}
-
-impl Outcome {
-    fn expect_code(&self, code: i32) -> &Self {
-        assert_eq!(
-            self.code,
-            Some(code),
-            "exit code of rt-runner {:?}\n--- stdout\n{}\n--- stderr\n{}",
-            self.args,
-            self.stdout,
-            self.stderr
-        );
-        self
-    }
-}
-
 /// Runs `rt-runner args...` in `cwd` with `env` added to an environment cleared of the
 /// variables that would change the plugins' or the panic hook's behaviour.
-fn rt_runner_in(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Outcome {
-    let mut c = Command::new(rt_runner());
+fn rt_runner_in(cwd: &Path, args: &[&str], env: &[(&str, &str)]) -> Run {
+    let mut c = rt_runner_command();
     c.current_dir(cwd)
-        .stdin(Stdio::null())
-        .args(args)
         .env_remove("RUST_BACKTRACE")
         .env_remove("RUST_PANIC_AT")
         .env_remove("RUST_PANIC_IN")
         .env_remove("CRANE_SIM_CONFIG")
-        .env_remove("EMB_FAULT");
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    let out = c
-        .output()
-        .unwrap_or_else(|e| panic!("cannot run {}: {e}", rt_runner().display()));
-    Outcome {
-        args: args.iter().map(|s| s.to_string()).collect(),
-        code: out.status.code(),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+        .envs(env.iter().copied());
+    output_of(c, args)
 }
 
 fn path_str(p: &Path) -> &str {
     p.to_str().expect("test paths are UTF-8")
 }
 
-/// A TOML literal string for a path (no escapes; test paths hold no `'`).
-fn toml_path(p: &Path) -> String {
-    let s = path_str(p);
-    assert!(
-        !s.contains('\''),
-        "path {s} cannot be a TOML literal string"
-    );
-    format!("'{s}'")
-}
-
-fn plugins_table(libs: &[PathBuf; 4]) -> String {
-    format!(
-        "[plugins]\nmodel = {}\noptimizer = {}\nobserver = {}\nsimulation = {}\n",
-        toml_path(&libs[0]),
-        toml_path(&libs[1]),
-        toml_path(&libs[2]),
-        toml_path(&libs[3])
-    )
-}
-
-/// Real-time settings that need no privileges.
-const UNPRIVILEGED: &str =
-    "[realtime]\npolicy = \"other\"\nlock_memory = false\ncpu_dma_latency = false\n";
-
-fn write(path: &Path, text: &str) {
-    fs::write(path, text).unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
-}
-
-fn read(path: &Path) -> String {
-    fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
-}
-
 /// `rt-runner run <dir>/<name>.toml --out <dir>/<name>`; returns the output folder.
-fn run_file(dir: &Scratch, name: &str, text: &str) -> (PathBuf, Outcome) {
-    let file = dir.join(&format!("{name}.toml"));
-    write(&file, text);
+fn run_file(dir: &TempDir, name: &str, text: &str) -> (PathBuf, Run) {
+    let file = write_file(dir.path(), &format!("{name}.toml"), text);
     let out = dir.join(name);
     let run = rt_runner_in(
         dir.path(),
@@ -201,67 +74,9 @@ fn run_file(dir: &Scratch, name: &str, text: &str) -> (PathBuf, Outcome) {
     (out, run)
 }
 
-fn report(out: &Path) -> Value {
-    let p = out.join("report.json");
-    serde_json::from_str(&read(&p)).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
 // ---------------------------------------------------------------------------------------
 // The files a run writes.
 // ---------------------------------------------------------------------------------------
-
-/// The data rows of `GEMSTrace.log` (lines that start with a digit).
-fn data_rows(trace: &str) -> Vec<&str> {
-    trace
-        .lines()
-        .filter(|l| l.as_bytes().first().is_some_and(u8::is_ascii_digit))
-        .collect()
-}
-
-/// Checks that a trace holds complete rows numbered 0..N-1, each with `values`
-/// tab-terminated values, then a blank line and the `# Arguments:` trailer. Returns N.
-fn check_complete_trace(trace: &str, values: usize) -> usize {
-    assert!(
-        trace.ends_with('\n'),
-        "the trace does not end with a newline"
-    );
-    let lines: Vec<&str> = trace.lines().collect();
-    let header = lines
-        .iter()
-        .position(|l| l.starts_with("#step\t"))
-        .expect("a #step header line");
-    let n = lines.len();
-    assert!(n >= header + 3, "no trailer after the header");
-    assert!(
-        lines[n - 1].starts_with("# Arguments: "),
-        "the last line is not the trailer: {:?}",
-        lines[n - 1]
-    );
-    assert_eq!(lines[n - 2], "", "no blank line before the trailer");
-    let rows = &lines[header + 1..n - 2];
-    for (i, row) in rows.iter().enumerate() {
-        let fields: Vec<&str> = row.split('\t').collect();
-        assert_eq!(
-            fields.len(),
-            values + 2,
-            "row {i} has not {values} tab-terminated values: {row:?}"
-        );
-        assert_eq!(
-            fields[0],
-            i.to_string(),
-            "row {i} is numbered {:?}",
-            fields[0]
-        );
-        assert_eq!(fields[values + 1], "", "row {i} does not end with a tab");
-        for f in &fields[1..=values] {
-            let v: f64 = f
-                .parse()
-                .unwrap_or_else(|_| panic!("row {i}: {f:?} is not a number: {row:?}"));
-            assert!(v.is_finite(), "row {i}: {f:?} is not finite");
-        }
-    }
-    rows.len()
-}
 
 /// The values of a trace row (without the step number).
 fn row_values(row: &str) -> Vec<f64> {
@@ -310,7 +125,7 @@ const PANIC_PLUGIN_VALUES: usize = 4;
 const SDK_PANIC_CODE: &str = "-99";
 
 /// A 100-step run of the panic plugin at a 1 ms period with `env` in its `[env]` table.
-fn panic_plugin_run(dir: &Scratch, name: &str, env: &str, extra: &str) -> (PathBuf, Outcome) {
+fn panic_plugin_run(dir: &TempDir, name: &str, env: &str, extra: &str) -> (PathBuf, Run) {
     let text = format!(
         "[env]\n{env}{}[cycle]\nperiod_us = 1000\nsteps = 100\n{UNPRIVILEGED}{extra}",
         plugins_table(&panic_plugin())
@@ -319,7 +134,7 @@ fn panic_plugin_run(dir: &Scratch, name: &str, env: &str, extra: &str) -> (PathB
 }
 
 /// The run's error line on stderr (`rt-runner: ...`), besides the panic hook's lines.
-fn runner_error_line(run: &Outcome) -> &str {
+fn runner_error_line(run: &Run) -> &str {
     let lines: Vec<&str> = run
         .stderr
         .lines()
@@ -341,11 +156,14 @@ fn runner_error_line(run: &Outcome) -> &str {
 /// The panic reaches the user as the SDK's code, named with function and step; steps
 /// 0-48 are on disk exactly as in a run without the panic.
 fn a_panic_in(function: &str, role: &str) {
-    let dir = Scratch::new(&format!("panic-{function}"));
+    let dir = TempDir::new(&format!("panic-{function}"));
     let (ref_out, reference) = panic_plugin_run(&dir, "reference", "", "");
     reference.expect_code(0);
     let ref_trace = read(&ref_out.join("GEMSTrace.log"));
-    assert_eq!(check_complete_trace(&ref_trace, PANIC_PLUGIN_VALUES), 100);
+    assert_eq!(
+        check_complete_finite_trace(&ref_trace, PANIC_PLUGIN_VALUES),
+        100
+    );
 
     let env = format!("RUST_PANIC_AT = \"49\"\nRUST_PANIC_IN = \"{function}\"\n");
     let (out, run) = panic_plugin_run(&dir, "panic", &env, "");
@@ -369,7 +187,7 @@ fn a_panic_in(function: &str, role: &str) {
     );
 
     let trace = read(&out.join("GEMSTrace.log"));
-    assert_eq!(check_complete_trace(&trace, PANIC_PLUGIN_VALUES), 49);
+    assert_eq!(check_complete_finite_trace(&trace, PANIC_PLUGIN_VALUES), 49);
     assert_eq!(data_rows(&trace), data_rows(&ref_trace)[..49].to_vec());
     let (_, truth) = read_csv(&out.join("truth.csv"));
     assert_eq!(truth.len(), 49, "truth.csv rows");
@@ -410,7 +228,7 @@ fn a_rust_optimizer_that_panics_at_step_49_stops_the_run_with_the_sdk_code() {
 
 #[test]
 fn a_rust_panic_in_gems_mode_stops_with_steps_0_to_48_on_disk() {
-    let dir = Scratch::new("panic-gems");
+    let dir = TempDir::new("panic-gems");
     let lib = panic_plugin()[0].clone();
     let lib = path_str(&lib);
     let args = ["-r", lib, lib, lib, lib, "100"];
@@ -421,7 +239,10 @@ fn a_rust_panic_in_gems_mode_stops_with_steps_0_to_48_on_disk() {
     }
     rt_runner_in(&ref_dir, &args, &[]).expect_code(0);
     let ref_trace = read(&ref_dir.join("GEMSTrace.log"));
-    assert_eq!(check_complete_trace(&ref_trace, PANIC_PLUGIN_VALUES), 100);
+    assert_eq!(
+        check_complete_finite_trace(&ref_trace, PANIC_PLUGIN_VALUES),
+        100
+    );
 
     let run = rt_runner_in(&panic_dir, &args, &[("RUST_PANIC_AT", "49")]);
     run.expect_code(1);
@@ -430,13 +251,13 @@ fn a_rust_panic_in_gems_mode_stops_with_steps_0_to_48_on_disk() {
         assert!(line.contains(what), "{what:?} not named: {line}");
     }
     let trace = read(&panic_dir.join("GEMSTrace.log"));
-    assert_eq!(check_complete_trace(&trace, PANIC_PLUGIN_VALUES), 49);
+    assert_eq!(check_complete_finite_trace(&trace, PANIC_PLUGIN_VALUES), 49);
     assert_eq!(data_rows(&trace), data_rows(&ref_trace)[..49].to_vec());
 }
 
 #[test]
 fn a_bad_panic_setting_fails_at_setup_with_the_plugins_message() {
-    let dir = Scratch::new("panic-bad-env");
+    let dir = TempDir::new("panic-bad-env");
     let (out, run) = panic_plugin_run(&dir, "bad", "RUST_PANIC_AT = \"soon\"\n", "");
     run.expect_code(2);
     assert!(
@@ -456,7 +277,7 @@ fn a_bad_panic_setting_fails_at_setup_with_the_plugins_message() {
 // The connection test.
 // ---------------------------------------------------------------------------------------
 
-fn check(libs: &[PathBuf; 4], env: &[(&str, &str)]) -> Outcome {
+fn check(libs: &[PathBuf; 4], env: &[(&str, &str)]) -> Run {
     let dir = std::env::temp_dir();
     rt_runner_in(
         &dir,
@@ -475,7 +296,7 @@ fn check(libs: &[PathBuf; 4], env: &[(&str, &str)]) -> Outcome {
     )
 }
 
-fn no_missing_function(run: &Outcome) {
+fn no_missing_function(run: &Run) {
     for line in run.stdout.lines().chain(run.stderr.lines()) {
         assert!(
             !line.contains("missing"),
@@ -621,10 +442,10 @@ impl CraneRun {
 }
 
 /// Runs the crane with `c` in `dir` under `name`, expecting a normal end.
-fn run_crane(dir: &Scratch, name: &str, c: Crane) -> CraneRun {
-    let plant = dir.join(&format!("{name}-plant.conf"));
-    write(
-        &plant,
+fn run_crane(dir: &TempDir, name: &str, c: Crane) -> CraneRun {
+    let plant = write_file(
+        dir.path(),
+        &format!("{name}-plant.conf"),
         &format!(
             "# the crane plant of rust_plugins.rs: from rest at cart 0 m, cable 0.5 m\n\
              sample_period_s = 0.02\nsubsteps = 10\npayload_mass = {:?}\n\
@@ -665,7 +486,7 @@ fn run_crane(dir: &Scratch, name: &str, c: Crane) -> CraneRun {
         "the plant file reached the plant: {rep:#}"
     );
     let trace = read(&out.join("GEMSTrace.log"));
-    assert_eq!(check_complete_trace(&trace, CRANE_VALUES), c.steps);
+    assert_eq!(check_complete_finite_trace(&trace, CRANE_VALUES), c.steps);
     let rows: Vec<Vec<f64>> = data_rows(&trace).iter().map(|r| row_values(r)).collect();
     let (header, truth) = read_csv(&out.join("truth.csv"));
     assert!(
@@ -791,14 +612,14 @@ fn check_closed_loop(r: &CraneRun, noisy: bool, exact_model: bool) {
 
 #[test]
 fn crane_closed_loop_reaches_the_setpoint_without_noise() {
-    let dir = Scratch::new("crane-nominal");
+    let dir = TempDir::new("crane-nominal");
     let r = run_crane(&dir, "nominal", Crane::NOMINAL);
     check_closed_loop(&r, false, true);
 }
 
 #[test]
 fn crane_closed_loop_reaches_the_setpoint_with_noise_and_a_heavier_payload() {
-    let dir = Scratch::new("crane-noisy");
+    let dir = TempDir::new("crane-noisy");
     let r = run_crane(&dir, "noisy", Crane::NOMINAL.noisy().payload(1.1));
     check_closed_loop(&r, true, false);
     assert_eq!(
@@ -810,7 +631,7 @@ fn crane_closed_loop_reaches_the_setpoint_with_noise_and_a_heavier_payload() {
 
 #[test]
 fn crane_closed_loop_reaches_the_setpoint_with_a_heavier_payload_without_noise() {
-    let dir = Scratch::new("crane-mismatch");
+    let dir = TempDir::new("crane-mismatch");
     let r = run_crane(&dir, "mismatch", Crane::NOMINAL.payload(1.1));
     check_closed_loop(&r, false, false);
 }
@@ -821,7 +642,7 @@ fn crane_closed_loop_reaches_the_setpoint_with_a_heavier_payload_without_noise()
 
 #[test]
 fn the_same_seed_gives_the_same_trace_bit_for_bit_and_another_seed_does_not() {
-    let dir = Scratch::new("seed");
+    let dir = TempDir::new("seed");
     let c = Crane {
         steps: 300,
         period_us: 0,
@@ -867,7 +688,7 @@ fn the_same_seed_gives_the_same_trace_bit_for_bit_and_another_seed_does_not() {
 #[test]
 fn opt_details_has_a_header_and_details_horizon_rows_for_every_step() {
     const HORIZON: usize = 5;
-    let dir = Scratch::new("details");
+    let dir = TempDir::new("details");
     let r = run_crane(
         &dir,
         "details",
@@ -930,7 +751,7 @@ fn opt_details_has_a_header_and_details_horizon_rows_for_every_step() {
 /// standard deviation 0.1.
 #[test]
 fn measurement_noise_reaches_the_observers_first_measurement_too() {
-    let dir = Scratch::new("noise-y0");
+    let dir = TempDir::new("noise-y0");
     let (out, run) = panic_plugin_run(
         &dir,
         "noise",

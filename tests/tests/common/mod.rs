@@ -1,17 +1,27 @@
-//! Helpers shared by `gems_mode.rs` and `errors.rs`: where the `rt-runner` binary and the C
-//! test plugins are, fresh temporary folders, running the binary, run files, the double
-//! integrator's trajectory computed independently of the product, GEMS's value formatting
-//! through C's own `snprintf("%g")`, and a small JSON reader for `report.json`.
+//! Helpers shared by the integration tests: where the `rt-runner` binary, the C test plugins
+//! and the other build products are, fresh temporary folders, root detection, running the
+//! binary (to its end, or spawned with a timeout, waited for and signalled), run files,
+//! reading `report.json`, the double integrator's trajectory computed independently of the
+//! product, GEMS's value formatting through C's own `snprintf("%g")`, and checks of the
+//! trace's and the process's shape.
 //!
 //! Nothing here uses the product's crates: the tests judge the binary from the outside.
 #![allow(dead_code)] // each test file uses a different subset
 
 use std::ffi::{c_char, CStr, OsStr, OsString};
 use std::fs;
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde_json::Value;
+
+// ---------------------------------------------------------------------------------------
+// Where things are
+// ---------------------------------------------------------------------------------------
 
 /// Folder with the C plugin libraries built by `build.rs`.
 pub const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
@@ -20,6 +30,22 @@ pub const PLUGINS: &str = env!("EMB_TEST_PLUGINS");
 pub fn plugin(name: &str) -> PathBuf {
     Path::new(PLUGINS).join(name)
 }
+
+/// The optional functions that `libminimal_obs.so` (an observer with only the required
+/// functions) lacks.
+pub const MINIMAL_OBS_MISSING: [&str; 11] = [
+    "cloneObsContext",
+    "getObsModelStateType",
+    "setObsModelParameter",
+    "setObsModelParameterUncertainty",
+    "setObsParameter",
+    "getObsStepDetails",
+    "getObsModelParameterName",
+    "getObsModelStateName",
+    "getObsModelInputName",
+    "getObsModelOutputName",
+    "getObsParameterName",
+];
 
 /// The double-integrator set: model, optimizer, observer, simulation.
 pub fn di() -> [PathBuf; 4] {
@@ -31,22 +57,52 @@ pub fn di() -> [PathBuf; 4] {
     ]
 }
 
-/// The `rt-runner` binary next to this test executable's `deps/` folder.
-pub fn rt_runner() -> PathBuf {
+/// `<target>/<profile>/`: the test executable is `<target>/<profile>/deps/<name>-<hash>`.
+pub fn profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("the test executable's path");
-    let profile = exe
-        .parent()
+    exe.parent()
         .and_then(Path::parent)
-        .expect("the test executable lies in <target>/<profile>/deps");
-    let bin = profile.join("rt-runner");
-    if !bin.is_file() {
+        .expect("the test executable lies in <target>/<profile>/deps")
+        .to_path_buf()
+}
+
+/// A build product in `<target>/<profile>/` (the binary, the Rust plugin libraries), which
+/// is not a dependency of this package: panics, saying so, when it has not been built.
+pub fn artifact(name: &str) -> PathBuf {
+    let p = profile_dir().join(name);
+    if !p.is_file() {
         panic!(
-            "build rt-runner first: cargo build --workspace (looked for {})",
-            bin.display()
+            "build it first: cargo build --workspace (looked for {})",
+            p.display()
         );
     }
-    bin
+    p
 }
+
+/// The `rt-runner` binary next to this test executable's `deps/` folder.
+pub fn rt_runner() -> PathBuf {
+    artifact("rt-runner")
+}
+
+/// Whether this process runs as root.
+pub fn is_root() -> bool {
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    unsafe { libc::geteuid() == 0 }
+}
+
+/// For the tests that need root: whether this process runs as root; prints "skipped: needs
+/// root" when it does not.
+pub fn needs_root() -> bool {
+    let root = is_root();
+    if !root {
+        eprintln!("skipped: needs root");
+    }
+    root
+}
+
+// ---------------------------------------------------------------------------------------
+// Temporary folders
+// ---------------------------------------------------------------------------------------
 
 /// A fresh, empty folder under the system's temporary folder, removed when dropped (kept
 /// when the test fails, for a look at what was left).
@@ -92,20 +148,41 @@ impl Drop for TempDir {
     }
 }
 
-/// A command for `rt-runner` with `cwd` as its current directory, no stdin, and none of
-/// the fault-injection environment inherited from whoever runs the tests.
-pub fn command(cwd: &Path) -> Command {
+// ---------------------------------------------------------------------------------------
+// Running the binary
+// ---------------------------------------------------------------------------------------
+
+/// A command for `rt-runner` with no stdin and none of the fault-injection environment
+/// inherited from whoever runs the tests.
+pub fn rt_runner_command() -> Command {
     let mut c = Command::new(rt_runner());
-    c.current_dir(cwd)
-        .stdin(Stdio::null())
-        .env_remove("EMB_FAULT")
-        .env("RUST_BACKTRACE", "1");
+    c.stdin(Stdio::null()).env_remove("EMB_FAULT");
     c
+}
+
+/// [`rt_runner_command`] with `cwd` as its current directory and `RUST_BACKTRACE=1`, so that
+/// a panic would show in full (and [`Run::expect_no_panic`] would see it).
+pub fn command(cwd: &Path) -> Command {
+    let mut c = rt_runner_command();
+    c.current_dir(cwd).env("RUST_BACKTRACE", "1");
+    c
+}
+
+/// The argument vector `rt-runner args...` gets, argv[0] included.
+pub fn argv_of<S: AsRef<OsStr>>(args: &[S]) -> Vec<String> {
+    std::iter::once(rt_runner().display().to_string())
+        .chain(
+            args.iter()
+                .map(|a| a.as_ref().to_string_lossy().into_owned()),
+        )
+        .collect()
 }
 
 /// What a finished `rt-runner` gave.
 #[derive(Debug)]
 pub struct Run {
+    /// How it ended.
+    pub status: ExitStatus,
     /// The exit code (`None` if killed by a signal).
     pub code: Option<i32>,
     /// Standard output.
@@ -114,36 +191,114 @@ pub struct Run {
     pub stderr: String,
     /// The argument vector the binary saw, argv[0] included.
     pub argv: Vec<String>,
+    /// From its start (or, for a spawned run, from the end of [`spawn`]) to its end.
+    pub elapsed: Duration,
 }
 
-impl From<(Output, Vec<String>)> for Run {
-    fn from((o, argv): (Output, Vec<String>)) -> Self {
+impl Run {
+    fn new(
+        status: ExitStatus,
+        stdout: &[u8],
+        stderr: &[u8],
+        argv: Vec<String>,
+        elapsed: Duration,
+    ) -> Self {
         Run {
-            code: o.status.code(),
-            stdout: String::from_utf8_lossy(&o.stdout).into_owned(),
-            stderr: String::from_utf8_lossy(&o.stderr).into_owned(),
+            status,
+            code: status.code(),
+            stdout: String::from_utf8_lossy(stdout).into_owned(),
+            stderr: String::from_utf8_lossy(stderr).into_owned(),
             argv,
+            elapsed,
         }
     }
+
+    /// Everything about the run, for assertion messages.
+    pub fn show(&self) -> String {
+        format!(
+            "{:?} ended with {} after {:?}\n--- stdout\n{}\n--- stderr\n{}",
+            self.argv, self.status, self.elapsed, self.stdout, self.stderr
+        )
+    }
+
+    /// Asserts the exit code, showing everything on failure.
+    #[track_caller]
+    pub fn expect_code(&self, code: i32) -> &Self {
+        assert_eq!(self.code, Some(code), "exit code of {}", self.show());
+        self
+    }
+
+    /// Asserts that the process was killed by signal `sig`.
+    #[track_caller]
+    pub fn expect_signal(&self, sig: i32) -> &Self {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(self.status.signal(), Some(sig), "{}", self.show());
+        self
+    }
+
+    /// Asserts that stderr holds no panic and no backtrace.
+    #[track_caller]
+    pub fn expect_no_panic(&self) -> &Self {
+        for bad in ["panicked", "stack backtrace", "RUST_BACKTRACE", "thread '"] {
+            assert!(
+                !self.stderr.contains(bad),
+                "stderr contains {bad:?}: {}",
+                self.show()
+            );
+        }
+        self
+    }
+
+    /// Asserts that stderr is exactly one line, and returns it.
+    #[track_caller]
+    pub fn one_line_error(&self) -> &str {
+        self.expect_no_panic();
+        let text = self.stderr.trim_end_matches('\n');
+        assert!(
+            !text.is_empty() && !text.contains('\n'),
+            "stderr is not one line: {}",
+            self.show()
+        );
+        text
+    }
+
+    /// Asserts that stderr contains `what`.
+    #[track_caller]
+    pub fn expect_stderr(&self, what: &str) -> &Self {
+        assert!(
+            self.stderr.contains(what),
+            "stderr lacks {what:?}: {}",
+            self.show()
+        );
+        self
+    }
+
+    /// The last non-empty line of stderr.
+    pub fn last_stderr_line(&self) -> &str {
+        self.stderr
+            .lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .unwrap_or("")
+    }
 }
 
-/// Runs `rt-runner args...` in `cwd` with the extra environment `env`.
-pub fn run_in<S: AsRef<OsStr>>(cwd: &Path, args: &[S], env: &[(&str, &str)]) -> Run {
-    let mut c = command(cwd);
+/// Runs `c` (an `rt-runner` command, see [`rt_runner_command`]) with `args` to its end.
+pub fn output_of<S: AsRef<OsStr>>(mut c: Command, args: &[S]) -> Run {
     c.args(args);
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    let argv: Vec<String> = std::iter::once(rt_runner().display().to_string())
-        .chain(
-            args.iter()
-                .map(|a| a.as_ref().to_string_lossy().into_owned()),
-        )
-        .collect();
+    let argv = argv_of(args);
+    let start = Instant::now();
     let out = c
         .output()
         .unwrap_or_else(|e| panic!("cannot run {}: {e}", rt_runner().display()));
-    Run::from((out, argv))
+    Run::new(out.status, &out.stdout, &out.stderr, argv, start.elapsed())
+}
+
+/// Runs `rt-runner args...` in `cwd` (see [`command`]) with the extra environment `env`.
+pub fn run_in<S: AsRef<OsStr>>(cwd: &Path, args: &[S], env: &[(&str, &str)]) -> Run {
+    let mut c = command(cwd);
+    c.envs(env.iter().copied());
+    output_of(c, args)
 }
 
 /// `-r` arguments: `-r <libs...> <steps>`.
@@ -154,57 +309,262 @@ pub fn gems_args(libs: &[PathBuf], steps: &str) -> Vec<OsString> {
     a
 }
 
-impl Run {
-    /// Asserts the exit code, showing everything on failure.
-    pub fn expect_code(&self, code: i32) -> &Self {
-        assert_eq!(
-            self.code,
-            Some(code),
-            "exit code of {:?}\n--- stdout\n{}\n--- stderr\n{}",
-            self.argv,
-            self.stdout,
-            self.stderr
-        );
-        self
-    }
+/// Where a spawned run's stdout and stderr go.
+pub enum Capture {
+    /// Pipes, each drained by a thread of this process (so the child never blocks on one).
+    Pipes,
+    /// `stdout.txt` and `stderr.txt` in this folder: a long run can neither block on a full
+    /// pipe nor escape a timeout, and this process does no work while it runs.
+    Files(PathBuf),
+}
 
-    /// Asserts that stderr holds no panic and no backtrace.
-    pub fn expect_no_panic(&self) -> &Self {
-        for bad in ["panicked", "stack backtrace", "RUST_BACKTRACE", "thread '"] {
-            assert!(
-                !self.stderr.contains(bad),
-                "stderr of {:?} contains {bad:?}:\n{}",
-                self.argv,
-                self.stderr
-            );
+enum Sink {
+    Pipes {
+        out: JoinHandle<Vec<u8>>,
+        err: JoinHandle<Vec<u8>>,
+    },
+    Files(PathBuf),
+}
+
+impl Sink {
+    /// How often [`Running::finish`] polls the child: the file-captured runs are the long
+    /// timing runs, polled less often to stay out of their way.
+    fn poll(&self) -> Duration {
+        match self {
+            Sink::Pipes { .. } => Duration::from_millis(5),
+            Sink::Files(_) => Duration::from_millis(20),
         }
-        self
     }
 
-    /// Asserts that stderr is exactly one line, and returns it.
-    pub fn one_line_error(&self) -> &str {
-        self.expect_no_panic();
-        let text = self.stderr.trim_end_matches('\n');
-        assert!(
-            !text.is_empty() && !text.contains('\n'),
-            "stderr of {:?} is not one line:\n{}",
-            self.argv,
-            self.stderr
-        );
-        text
-    }
-
-    /// Asserts that stderr contains `what`.
-    pub fn expect_stderr(&self, what: &str) -> &Self {
-        assert!(
-            self.stderr.contains(what),
-            "stderr of {:?} lacks {what:?}:\n{}",
-            self.argv,
-            self.stderr
-        );
-        self
+    /// Stdout and stderr, once the child has ended.
+    fn collect(self) -> (Vec<u8>, Vec<u8>) {
+        match self {
+            Sink::Pipes { out, err } => (
+                out.join().unwrap_or_default(),
+                err.join().unwrap_or_default(),
+            ),
+            Sink::Files(dir) => (
+                fs::read(dir.join("stdout.txt")).unwrap_or_default(),
+                fs::read(dir.join("stderr.txt")).unwrap_or_default(),
+            ),
+        }
     }
 }
+
+fn drain(mut from: impl Read + Send + 'static) -> JoinHandle<Vec<u8>> {
+    std::thread::spawn(move || {
+        let mut s = Vec::new();
+        let _ = from.read_to_end(&mut s);
+        s
+    })
+}
+
+/// A spawned `rt-runner`, see [`spawn`].
+pub struct Running {
+    /// The child process.
+    pub child: Child,
+    argv: Vec<String>,
+    start: Instant,
+    sink: Sink,
+    /// How it ended, when [`Running::wait_until`] saw it end (and reaped it).
+    exited: Option<ExitStatus>,
+}
+
+/// Starts `c` (an `rt-runner` command) with `args`, its output going to `capture`.
+pub fn spawn<S: AsRef<OsStr>>(mut c: Command, args: &[S], capture: Capture) -> Running {
+    c.args(args);
+    let argv = argv_of(args);
+    match &capture {
+        Capture::Pipes => {
+            c.stdout(Stdio::piped()).stderr(Stdio::piped());
+        }
+        Capture::Files(dir) => {
+            let file = |name: &str| {
+                let p = dir.join(name);
+                fs::File::create(&p)
+                    .unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()))
+            };
+            c.stdout(file("stdout.txt")).stderr(file("stderr.txt"));
+        }
+    }
+    let mut child = c
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot start {argv:?}: {e}"));
+    let sink = match capture {
+        Capture::Pipes => Sink::Pipes {
+            out: drain(child.stdout.take().expect("piped stdout")),
+            err: drain(child.stderr.take().expect("piped stderr")),
+        },
+        Capture::Files(dir) => Sink::Files(dir),
+    };
+    Running {
+        child,
+        argv,
+        start: Instant::now(),
+        sink,
+        exited: None,
+    }
+}
+
+impl Running {
+    /// The child's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Polls until `ready(pid)` holds or the child has ended; after `timeout` kills the
+    /// child (by its own handle), reaps it and fails, showing its threads.
+    pub fn wait_until(&mut self, timeout: Duration, mut ready: impl FnMut(u32) -> bool) {
+        let pid = self.pid();
+        let start = Instant::now();
+        while !ready(pid) {
+            if start.elapsed() > timeout {
+                let diag = threads_of(pid);
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!(
+                    "{:?} did not start within {timeout:?}; killed; its threads:\n{diag}",
+                    self.argv
+                );
+            }
+            if let Some(status) = self.child.try_wait().expect("poll the child") {
+                self.exited = Some(status);
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Sends `sig` to the child, which must not have ended yet.
+    pub fn signal(&self, sig: libc::c_int) {
+        assert!(
+            self.exited.is_none(),
+            "{:?} ended ({:?}) before it could be sent signal {sig}",
+            self.argv,
+            self.exited
+        );
+        // SAFETY: kill(2) with the pid of our own child, which has not been reaped (no wait
+        // or try_wait has returned its status, checked above), so the pid cannot have been
+        // reused; it touches no memory of this process.
+        let rc = unsafe { libc::kill(self.pid() as libc::pid_t, sig) };
+        assert_eq!(
+            rc,
+            0,
+            "kill({sig}) of {:?}: {}",
+            self.argv,
+            std::io::Error::last_os_error()
+        );
+    }
+
+    /// Waits for the child at most `timeout` (from this call), killing it (by its own
+    /// handle) and failing after that, and collects its output.
+    pub fn finish(mut self, timeout: Duration) -> Run {
+        let waited = Instant::now();
+        let status = loop {
+            if let Some(status) = self.exited {
+                break status;
+            }
+            if let Some(status) = self.child.try_wait().expect("poll rt-runner") {
+                break status;
+            }
+            if waited.elapsed() > timeout {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                let (_, stderr) = self.sink.collect();
+                panic!(
+                    "{:?} did not end within {timeout:?}; killed\n--- stderr\n{}",
+                    self.argv,
+                    String::from_utf8_lossy(&stderr)
+                );
+            }
+            std::thread::sleep(self.sink.poll());
+        };
+        let elapsed = self.start.elapsed();
+        let (stdout, stderr) = self.sink.collect();
+        Run::new(status, &stdout, &stderr, self.argv, elapsed)
+    }
+}
+
+/// Whether a thread of `pid` blocks `sig`. The executive blocks SIGINT and SIGTERM in its
+/// main thread before it spawns the RT and logger threads, which inherit the mask, and then
+/// waits for them with `sigtimedwait`. Only the spawned threads are checked reliably: while
+/// the main thread sleeps in `sigtimedwait`, the kernel shows the awaited signals as
+/// unblocked in its `SigBlk`.
+pub fn blocks_signal(pid: u32, sig: libc::c_int) -> bool {
+    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return false;
+    };
+    tasks.flatten().any(|t| {
+        fs::read_to_string(t.path().join("status"))
+            .ok()
+            .and_then(|status| {
+                status
+                    .lines()
+                    .find_map(|l| l.strip_prefix("SigBlk:"))
+                    .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+            })
+            .is_some_and(|m| m & (1 << (sig - 1)) != 0)
+    })
+}
+
+/// For a failure message: each thread of `pid` with its name, state, kernel wait channel
+/// and blocked signals.
+pub fn threads_of(pid: u32) -> String {
+    let mut out = String::new();
+    let Ok(tasks) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return format!("/proc/{pid}/task is not readable");
+    };
+    for t in tasks.flatten() {
+        let dir = t.path();
+        let status = fs::read_to_string(dir.join("status")).unwrap_or_default();
+        let field = |k: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(k))
+                .unwrap_or("?")
+                .trim()
+                .to_string()
+        };
+        let wchan = fs::read_to_string(dir.join("wchan")).unwrap_or_default();
+        out.push_str(&format!(
+            "tid {} {} state {} wchan {} SigBlk {}\n",
+            t.file_name().to_string_lossy(),
+            field("Name:"),
+            field("State:"),
+            wchan.trim(),
+            field("SigBlk:")
+        ));
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------
+// Other commands
+// ---------------------------------------------------------------------------------------
+
+/// Runs a command to completion; panics if it cannot start.
+pub fn output(cmd: &mut Command) -> Output {
+    cmd.output()
+        .unwrap_or_else(|e| panic!("cannot run {cmd:?}: {e}"))
+}
+
+/// Runs a command and asserts it succeeded, showing its output otherwise.
+#[track_caller]
+pub fn output_ok(cmd: &mut Command, what: &str) -> Output {
+    let out = output(cmd);
+    assert!(
+        out.status.success(),
+        "{what} failed ({}):\n{cmd:?}\n{}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+// ---------------------------------------------------------------------------------------
+// Files
+// ---------------------------------------------------------------------------------------
 
 /// A TOML literal string (no escapes; test paths hold no `'`).
 pub fn toml_str(p: &Path) -> String {
@@ -250,6 +610,77 @@ pub fn line_of(text: &str, prefix: &str) -> usize {
 pub fn read(p: &Path) -> String {
     fs::read_to_string(p).unwrap_or_else(|e| panic!("cannot read {}: {e}", p.display()))
 }
+
+// ---------------------------------------------------------------------------------------
+// JSON
+// ---------------------------------------------------------------------------------------
+
+/// Reads and parses a JSON file, panicking with its path.
+pub fn read_json(path: &Path) -> Value {
+    let text = read(path);
+    serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("{} does not parse: {e}\n{text}", path.display()))
+}
+
+/// Reads and parses `report.json` in the run folder `out`.
+pub fn report(out: &Path) -> Value {
+    read_json(&out.join("report.json"))
+}
+
+/// Strict accessors of a JSON value: each panics unless the value has the asked-for shape
+/// (where indexing a `Value` would give `null`).
+pub trait JsonExt {
+    /// The member `key` of an object.
+    fn member(&self, key: &str) -> &Value;
+    /// A string value.
+    fn str(&self) -> &str;
+    /// A number value.
+    fn num(&self) -> f64;
+    /// A count: a non-negative integer.
+    fn count(&self) -> u64;
+    /// An array value.
+    fn arr(&self) -> &[Value];
+}
+
+impl JsonExt for Value {
+    #[track_caller]
+    fn member(&self, key: &str) -> &Value {
+        match self {
+            Value::Object(m) => m
+                .get(key)
+                .unwrap_or_else(|| panic!("no key {key:?} in {self}")),
+            _ => panic!("not an object: {self}"),
+        }
+    }
+
+    #[track_caller]
+    fn str(&self) -> &str {
+        self.as_str()
+            .unwrap_or_else(|| panic!("not a string: {self}"))
+    }
+
+    #[track_caller]
+    fn num(&self) -> f64 {
+        self.as_f64()
+            .unwrap_or_else(|| panic!("not a number: {self}"))
+    }
+
+    #[track_caller]
+    fn count(&self) -> u64 {
+        self.as_u64()
+            .unwrap_or_else(|| panic!("not a count: {self}"))
+    }
+
+    #[track_caller]
+    fn arr(&self) -> &[Value] {
+        self.as_array()
+            .unwrap_or_else(|| panic!("not an array: {self}"))
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// GEMS traces and the double integrator
+// ---------------------------------------------------------------------------------------
 
 /// A GEMS value: `round(v, 5)` = `floor(v * 1e5 + 0.5) / 1e5`, printed by C's
 /// `snprintf("%g")` (what a default C++ `ostream` prints).
@@ -329,6 +760,15 @@ pub fn data_rows(trace: &str) -> Vec<&str> {
 /// (each followed by a tab), and ends with a blank line and the `# Arguments:` trailer.
 /// Returns N.
 pub fn check_complete_trace(trace: &str, values: usize) -> usize {
+    complete_trace(trace, values, false)
+}
+
+/// [`check_complete_trace`], and every value is a finite number.
+pub fn check_complete_finite_trace(trace: &str, values: usize) -> usize {
+    complete_trace(trace, values, true)
+}
+
+fn complete_trace(trace: &str, values: usize, finite: bool) -> usize {
     assert!(
         trace.ends_with('\n'),
         "the trace does not end with a newline"
@@ -363,215 +803,13 @@ pub fn check_complete_trace(trace: &str, values: usize) -> usize {
         assert_eq!(fields[values + 1], "", "row {i} does not end with a tab");
         for f in &fields[1..=values] {
             assert!(!f.is_empty(), "row {i} has an empty value: {row:?}");
+            if finite {
+                let v: f64 = f
+                    .parse()
+                    .unwrap_or_else(|_| panic!("row {i}: {f:?} is not a number: {row:?}"));
+                assert!(v.is_finite(), "row {i}: {f:?} is not finite");
+            }
         }
     }
     rows.len()
-}
-
-/// A parsed JSON value (enough for `report.json`).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Json {
-    /// `null`.
-    Null,
-    /// `true`/`false`.
-    Bool(bool),
-    /// A number.
-    Num(f64),
-    /// A string.
-    Str(String),
-    /// An array.
-    Arr(Vec<Json>),
-    /// An object, in file order.
-    Obj(Vec<(String, Json)>),
-}
-
-impl Json {
-    /// Parses a whole document.
-    pub fn parse(text: &str) -> Json {
-        let mut p = JsonParser {
-            s: text.as_bytes(),
-            i: 0,
-        };
-        let v = p.value();
-        p.ws();
-        assert_eq!(p.i, p.s.len(), "trailing text after the JSON value");
-        v
-    }
-
-    /// Reads and parses `path`.
-    pub fn read(path: &Path) -> Json {
-        Json::parse(&read(path))
-    }
-
-    /// The member `key` of an object.
-    pub fn get(&self, key: &str) -> &Json {
-        match self {
-            Json::Obj(m) => m
-                .iter()
-                .find(|(k, _)| k == key)
-                .map(|(_, v)| v)
-                .unwrap_or_else(|| panic!("no key {key:?} in {self:?}")),
-            _ => panic!("not an object: {self:?}"),
-        }
-    }
-
-    /// A string value.
-    pub fn str(&self) -> &str {
-        match self {
-            Json::Str(s) => s,
-            _ => panic!("not a string: {self:?}"),
-        }
-    }
-
-    /// A number value.
-    pub fn num(&self) -> f64 {
-        match self {
-            Json::Num(n) => *n,
-            _ => panic!("not a number: {self:?}"),
-        }
-    }
-
-    /// An array value.
-    pub fn arr(&self) -> &[Json] {
-        match self {
-            Json::Arr(a) => a,
-            _ => panic!("not an array: {self:?}"),
-        }
-    }
-}
-
-struct JsonParser<'a> {
-    s: &'a [u8],
-    i: usize,
-}
-
-impl JsonParser<'_> {
-    fn ws(&mut self) {
-        while self.i < self.s.len() && self.s[self.i].is_ascii_whitespace() {
-            self.i += 1;
-        }
-    }
-
-    fn eat(&mut self, c: u8) {
-        self.ws();
-        assert_eq!(
-            self.s.get(self.i),
-            Some(&c),
-            "JSON: expected {:?} at byte {}",
-            c as char,
-            self.i
-        );
-        self.i += 1;
-    }
-
-    fn peek(&mut self) -> u8 {
-        self.ws();
-        *self.s.get(self.i).expect("JSON: unexpected end")
-    }
-
-    fn value(&mut self) -> Json {
-        match self.peek() {
-            b'{' => {
-                self.eat(b'{');
-                let mut m = Vec::new();
-                if self.peek() == b'}' {
-                    self.i += 1;
-                    return Json::Obj(m);
-                }
-                loop {
-                    let k = self.string();
-                    self.eat(b':');
-                    m.push((k, self.value()));
-                    match self.peek() {
-                        b',' => self.i += 1,
-                        _ => {
-                            self.eat(b'}');
-                            return Json::Obj(m);
-                        }
-                    }
-                }
-            }
-            b'[' => {
-                self.eat(b'[');
-                let mut a = Vec::new();
-                if self.peek() == b']' {
-                    self.i += 1;
-                    return Json::Arr(a);
-                }
-                loop {
-                    a.push(self.value());
-                    match self.peek() {
-                        b',' => self.i += 1,
-                        _ => {
-                            self.eat(b']');
-                            return Json::Arr(a);
-                        }
-                    }
-                }
-            }
-            b'"' => Json::Str(self.string()),
-            b't' => self.word("true", Json::Bool(true)),
-            b'f' => self.word("false", Json::Bool(false)),
-            b'n' => self.word("null", Json::Null),
-            _ => {
-                let start = self.i;
-                while self.i < self.s.len()
-                    && matches!(
-                        self.s[self.i],
-                        b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9'
-                    )
-                {
-                    self.i += 1;
-                }
-                let t = std::str::from_utf8(&self.s[start..self.i]).expect("ASCII");
-                Json::Num(
-                    t.parse()
-                        .unwrap_or_else(|_| panic!("JSON: bad number {t:?} at byte {start}")),
-                )
-            }
-        }
-    }
-
-    fn word(&mut self, w: &str, v: Json) -> Json {
-        assert!(
-            self.s[self.i..].starts_with(w.as_bytes()),
-            "JSON: bad literal at byte {}",
-            self.i
-        );
-        self.i += w.len();
-        v
-    }
-
-    fn string(&mut self) -> String {
-        self.eat(b'"');
-        let mut out = Vec::new();
-        loop {
-            let c = *self.s.get(self.i).expect("JSON: unterminated string");
-            self.i += 1;
-            match c {
-                b'"' => break,
-                b'\\' => {
-                    let e = self.s[self.i];
-                    self.i += 1;
-                    match e {
-                        b'n' => out.push(b'\n'),
-                        b't' => out.push(b'\t'),
-                        b'r' => out.push(b'\r'),
-                        b'b' => out.push(8),
-                        b'f' => out.push(12),
-                        b'u' => {
-                            let hex = std::str::from_utf8(&self.s[self.i..self.i + 4]).unwrap();
-                            self.i += 4;
-                            let cp = u32::from_str_radix(hex, 16).expect("JSON: bad \\u escape");
-                            let ch = char::from_u32(cp).unwrap_or('\u{fffd}');
-                            out.extend_from_slice(ch.to_string().as_bytes());
-                        }
-                        other => out.push(other),
-                    }
-                }
-                other => out.push(other),
-            }
-        }
-        String::from_utf8(out).expect("JSON strings are UTF-8")
-    }
 }
