@@ -93,6 +93,8 @@ pub struct LoopConfig {
     pub details_horizon: usize,
     /// Delay from the loop's start to the first release.
     pub start_delay_ns: u64,
+    /// Query `getTrueStates` and `getTrueParameters` each cycle (GEMS's `-r` does not).
+    pub true_values: bool,
 }
 
 impl Default for LoopConfig {
@@ -108,6 +110,7 @@ impl Default for LoopConfig {
             cpu_time: false,
             details_horizon: 0,
             start_delay_ns: 0,
+            true_values: true,
         }
     }
 }
@@ -347,9 +350,10 @@ impl CycleScratch {
 ///
 /// # Real-time
 /// Allocates nothing, takes no lock, does no I/O. System calls: `clock_nanosleep` once per
-/// period (none in free-run), `clock_gettime` through the vDSO four times per cycle (plus six
-/// `CLOCK_THREAD_CPUTIME_ID` reads when CPU timing is on), and `sched_yield` only while
-/// waiting for a ring slot in free-run mode.
+/// period (in free-run only while waiting for a ring slot), and `clock_gettime` through the
+/// vDSO: five reads per cycle, one more when the optional queries run (true values, step
+/// details), plus six `CLOCK_THREAD_CPUTIME_ID` system calls when CPU
+/// timing is on.
 pub fn run(
     sup: &mut Supervisor,
     scratch: &mut CycleScratch,
@@ -410,7 +414,12 @@ pub fn run(
         if period > 0 {
             os::sleep_until_ns(release);
         }
-        let wake = os::monotonic_ns();
+        // In free-run the release is "now": one clock read serves as both.
+        let wake = if period == 0 {
+            release
+        } else {
+            os::monotonic_ns()
+        };
         let mut rec = CycleRecord {
             step,
             release_ns: release,
@@ -540,18 +549,21 @@ fn cycle(
     rec.end_ns = t;
 
     // Optional plugin queries, timed apart from the executive's own work.
-    let b = &mut sup.buffers;
-    if sup.simulation.true_states(&mut b.x_true) == Ok(0) {
-        rec.flags |= flags::TRUE_STATES;
+    if cfg.true_values || cfg.details_horizon > 0 {
+        let b = &mut sup.buffers;
+        if cfg.true_values {
+            if sup.simulation.true_states(&mut b.x_true) == Ok(0) {
+                rec.flags |= flags::TRUE_STATES;
+            }
+            if sup.simulation.true_parameters(&mut b.p_true) == Ok(0) {
+                rec.flags |= flags::TRUE_PARAMETERS;
+            }
+        }
+        if cfg.details_horizon > 0 {
+            copy_details(sup, scratch, cfg.details_horizon, rec);
+        }
+        rec.query_ns = os::monotonic_ns() - t;
     }
-    if sup.simulation.true_parameters(&mut b.p_true) == Ok(0) {
-        rec.flags |= flags::TRUE_PARAMETERS;
-    }
-    if cfg.details_horizon > 0 {
-        copy_details(sup, scratch, cfg.details_horizon, rec);
-    }
-    let queries_end = os::monotonic_ns();
-    rec.query_ns = queries_end - t;
 
     // The executive's bookkeeping: the vectors the next cycle reads as "previous".
     let b = &mut sup.buffers;
@@ -604,8 +616,8 @@ fn copy_details(sup: &mut Supervisor, s: &mut CycleScratch, horizon: usize, rec:
 /// cycle's completion time (`done_ns`) and its deadline flag last, just before sending.
 ///
 /// # Real-time
-/// Wait-free queue operations and slice copies; in `Wait` mode, `sched_yield` while the
-/// logger catches up. No allocation, lock or I/O.
+/// Wait-free queue operations and slice copies; in `Wait` mode (free-run only), 50 µs
+/// `clock_nanosleep`s while the logger catches up. No allocation, lock or I/O.
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn publish(
@@ -629,7 +641,9 @@ fn publish(
         match ring.take_slot() {
             Some(slot) => break Some(slot),
             None if backpressure == Backpressure::Wait && !status.stop.load(Relaxed) => {
-                std::thread::yield_now()
+                // Free-run only: the logger is a whole ring behind; let it run instead of
+                // competing with it for a CPU.
+                os::sleep_for_ns(50_000)
             }
             None => break None,
         }

@@ -60,6 +60,21 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     }
 }
 
+/// Sleeps for `ns` nanoseconds on CLOCK_MONOTONIC (relative `clock_nanosleep`; an EINTR
+/// ends the sleep early, which is harmless for its one caller, the free-run backpressure).
+///
+/// # Real-time
+/// One `clock_nanosleep` system call; no allocation, lock or I/O.
+#[inline]
+pub fn sleep_for_ns(ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: `ts` is a valid timespec; the remaining-time pointer may be NULL.
+    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, 0, &ts, std::ptr::null_mut()) };
+}
+
 /// Scheduling policy of a thread.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Policy {

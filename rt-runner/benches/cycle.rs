@@ -76,6 +76,7 @@ fn main() {
         cpu_time: false,
         details_horizon: 0,
         start_delay_ns: 0,
+        true_values: true,
     };
 
     let mut results = Vec::new();

@@ -511,6 +511,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         cpu_time: false,
         details_horizon: 0,
         start_delay_ns: period_ns.max(1_000_000),
+        true_values: true,
     };
     let mut stats = Stats::new(histogram);
     stats.bucket_ns = if a.nsecs { 1 } else { 1000 };

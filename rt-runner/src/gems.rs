@@ -250,6 +250,8 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         cpu_time: false,
         details_horizon: 0,
         start_delay_ns: 0,
+        // GEMS's -r writes only the trace and MEAS.log: no true values to fetch.
+        true_values: false,
     };
     let mut logger = Logger {
         outputs: Outputs {

@@ -195,15 +195,15 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
 #[derive(Debug, Clone)]
 pub struct Stats {
     /// Wake-up latency.
-    pub wake_latency: Histogram<u64>,
+    pub wake_latency: Histogram<u32>,
     /// Cycle execution time.
-    pub cycle_exec: Histogram<u64>,
+    pub cycle_exec: Histogram<u32>,
     /// Per call duration, indexed by [`Call`].
-    pub calls: [Histogram<u64>; 3],
+    pub calls: [Histogram<u32>; 3],
     /// The executive's own time per cycle: cycle minus calls.
-    pub overhead: Histogram<u64>,
+    pub overhead: Histogram<u32>,
     /// Start of the first call after the release (the I/O instant in `io-first` order).
-    pub first_call_offset: Histogram<u64>,
+    pub first_call_offset: Histogram<u32>,
     /// Records seen.
     pub records: u64,
     /// Records flagged as missed.
@@ -234,8 +234,11 @@ pub struct Stats {
     pub periodic: bool,
 }
 
-fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 3_600_000_000_000, 3).expect("valid histogram bounds")
+/// Durations from 1 ns to 100 s at 3 significant digits; longer ones count as 100 s. `u32`
+/// counts keep the seven histograms small enough for the cache (the logger records five or
+/// seven values per cycle).
+fn histogram() -> Histogram<u32> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
 }
 
 impl Stats {

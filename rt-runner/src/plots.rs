@@ -386,12 +386,12 @@ fn bin_edge(i: i64) -> f64 {
 }
 
 /// The non-empty log-spaced bins of a histogram of ns values, in µs.
-fn log_bins(h: &Histogram<u64>) -> Vec<Bin> {
+fn log_bins(h: &Histogram<u32>) -> Vec<Bin> {
     let mut bins: Vec<Bin> = Vec::new();
     for v in h.iter_recorded() {
         let us = h.median_equivalent(v.value_iterated_to()) as f64 / 1000.0;
         let i = bin_index(us.max(1e-3));
-        let count = v.count_at_value();
+        let count = u64::from(v.count_at_value());
         match bins.last_mut() {
             Some(b) if bin_index(b.lo * 1.000_001) == i => b.count += count,
             _ => bins.push(Bin {
@@ -405,7 +405,7 @@ fn log_bins(h: &Histogram<u64>) -> Vec<Bin> {
 }
 
 /// The x range (µs) that holds every bin of these histograms, with some room.
-fn us_range<'a>(hs: impl Iterator<Item = &'a Histogram<u64>>) -> Option<(f64, f64)> {
+fn us_range<'a>(hs: impl Iterator<Item = &'a Histogram<u32>>) -> Option<(f64, f64)> {
     let mut lo = f64::INFINITY;
     let mut hi: f64 = 0.0;
     for h in hs.filter(|h| !h.is_empty()) {
@@ -418,7 +418,7 @@ fn us_range<'a>(hs: impl Iterator<Item = &'a Histogram<u64>>) -> Option<(f64, f6
 }
 
 /// The percentile markers of a histogram: label, value in µs, colour.
-fn markers(h: &Histogram<u64>) -> Vec<(String, f64, RGBColor)> {
+fn markers(h: &Histogram<u32>) -> Vec<(String, f64, RGBColor)> {
     let d = crate::report::Dist::of(h);
     [
         ("p50", d.p50, RGBColor(44, 160, 44)),
@@ -436,7 +436,7 @@ fn markers(h: &Histogram<u64>) -> Vec<(String, f64, RGBColor)> {
 fn histogram_panel(
     area: &Area<'_>,
     title: &str,
-    h: &Histogram<u64>,
+    h: &Histogram<u32>,
     x_range: (f64, f64),
     color: RGBColor,
 ) -> Result<(), PlotError> {
@@ -872,7 +872,7 @@ mod tests {
 
     #[test]
     fn log_bins_count_every_sample() {
-        let mut h = Histogram::<u64>::new_with_bounds(1, 3_600_000_000_000, 3).unwrap();
+        let mut h = Histogram::<u32>::new_with_bounds(1, 100_000_000_000, 3).unwrap();
         for v in [1_000u64, 1_100, 20_000, 20_500, 5_000_000] {
             h.record(v).unwrap();
         }

@@ -32,7 +32,7 @@ pub struct Dist {
 
 impl Dist {
     /// From a histogram; all zero when it is empty.
-    pub fn of(h: &Histogram<u64>) -> Dist {
+    pub fn of(h: &Histogram<u32>) -> Dist {
         if h.is_empty() {
             return Dist::default();
         }

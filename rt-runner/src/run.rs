@@ -447,6 +447,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         cpu_time: cfg.cpu_time,
         details_horizon: cfg.details_horizon,
         start_delay_ns: cfg.period_ns.max(1_000_000),
+        true_values: true,
     };
     let now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)

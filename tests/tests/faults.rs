@@ -813,6 +813,7 @@ mod ring {
             cpu_time: false,
             details_horizon: 0,
             start_delay_ns: 1_000_000,
+            true_values: true,
         }
     }
 
