@@ -229,8 +229,9 @@ pub struct Stats {
     pub last_latency_ns: u64,
     /// Maximum wake latency (ns).
     pub max_latency_ns: u64,
-    /// Whether wake-up latency and release offsets are recorded (not in free-run, where
-    /// there is no release time).
+    /// Whether the cycle's own figures are recorded: wake-up latency, release offsets, cycle
+    /// time and overhead. GEMS's `-r` records only the per-call durations, the figures of its
+    /// MEAS.log, to keep up with a free-running cycle.
     pub periodic: bool,
 }
 
@@ -276,15 +277,15 @@ impl Stats {
 
     /// Adds one record.
     pub fn add(&mut self, r: &CycleRecord, first_call: Call) {
-        self.cycle_exec.saturating_record(r.cycle_exec_ns().max(1));
         for c in Call::ALL {
             self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
         }
-        self.overhead.saturating_record(r.overhead_ns().max(1));
         self.records += 1;
         if !self.periodic {
             return;
         }
+        self.cycle_exec.saturating_record(r.cycle_exec_ns().max(1));
+        self.overhead.saturating_record(r.overhead_ns().max(1));
         let lat = r.wake_latency_ns();
         self.wake_latency.saturating_record(lat.max(1));
         self.first_call_offset.saturating_record(

@@ -296,8 +296,11 @@ pub fn human(r: &Report) -> String {
     if r.period_ns > 0 {
         row("wake latency", &r.wake_latency_ns);
     }
-    row("cycle", &r.cycle_exec_ns);
-    row("overhead", &r.overhead_ns);
+    // GEMS's -r records only the calls: no empty rows for what was not measured.
+    if r.cycle_exec_ns.max > 0 {
+        row("cycle", &r.cycle_exec_ns);
+        row("overhead", &r.overhead_ns);
+    }
     for (name, d) in &r.calls {
         row(name, d);
     }
