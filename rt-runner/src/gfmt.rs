@@ -127,9 +127,41 @@ pub fn write_g(buf: &mut Vec<u8>, r: f64) {
 }
 
 /// [`write_g`] of [`gems_round`]`(v)`: one GEMS trace value.
+///
+/// Most trace values round to `n / 1e5` with `10 <= |n| < 10^6`, i.e. `1e-4 <= |r| < 10`:
+/// then `%g`'s six significant digits hold every digit of `n` (the double `r` is within half
+/// an ulp of `n / 1e5`, far inside the rounding margin), and `%g` prints fixed notation, so
+/// the digits of `n` with the decimal point five places from the right, trailing zeros
+/// dropped, are exactly its output. Everything else goes through [`write_g`].
 #[inline]
 pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
-    write_g(buf, gems_round(v));
+    let n = (v * 100_000.0 + 0.5).floor();
+    if (10.0..1_000_000.0).contains(&n.abs()) {
+        let m = n.abs() as u32;
+        if n < 0.0 {
+            buf.push(b'-');
+        }
+        buf.push(b'0' + (m / 100_000) as u8);
+        let mut frac = m % 100_000;
+        if frac != 0 {
+            let mut digits = 5;
+            while frac % 10 == 0 {
+                frac /= 10;
+                digits -= 1;
+            }
+            buf.push(b'.');
+            let mut tmp = [b'0'; 5];
+            let mut i = digits;
+            while frac > 0 {
+                i -= 1;
+                tmp[i] = b'0' + (frac % 10) as u8;
+                frac /= 10;
+            }
+            buf.extend_from_slice(&tmp[..digits]);
+        }
+    } else {
+        write_g(buf, n / 100_000.0);
+    }
 }
 
 /// Appends the decimal digits of `n` (what C++ `ostream << n` prints for an unsigned integer):
@@ -508,6 +540,18 @@ mod tests {
             let mut a = Vec::new();
             write_gems_value(&mut a, v);
             prop_assert_eq!(a, c_g(gems_round(v)));
+        }
+
+        #[test]
+        fn gfmt_gems_value_fast_range(v in -12.0f64..12.0, small in -0.002f64..0.002, k in -1_100_000i64..1_100_000) {
+            // The integer fast path of write_gems_value (1e-4 <= |r| < 10) and its edges:
+            // arbitrary values, tiny ones near 1e-4, and exact multiples of 1e-5 with ties
+            // half a unit either side.
+            for x in [v, small, k as f64 * 1e-5, k as f64 * 1e-5 + 5e-6, k as f64 * 1e-5 - 5e-6] {
+                let mut a = Vec::new();
+                write_gems_value(&mut a, x);
+                prop_assert_eq!(&a, &c_g(gems_round(x)), "{:e}", x);
+            }
         }
 
         #[test]
