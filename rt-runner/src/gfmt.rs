@@ -145,7 +145,7 @@ pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
         let mut frac = m % 100_000;
         if frac != 0 {
             let mut digits = 5;
-            while frac % 10 == 0 {
+            while frac.is_multiple_of(10) {
                 frac /= 10;
                 digits -= 1;
             }
