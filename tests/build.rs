@@ -36,6 +36,7 @@ const HEADERS: &[&str] = &[
     "include/EMBOCON_SimulationApplicationInterface.h",
     "plugins/c-double-integrator/di_common.h",
     "plugins/c-double-integrator/di_fault.h",
+    "tests/c/pass_obs.h",
 ];
 
 fn main() {

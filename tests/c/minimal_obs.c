@@ -12,70 +12,9 @@
  * functions, getObsStepDetails, cloneObsContext, setObsParameter,
  * setObsModelParameter and setObsModelParameterUncertainty. A run with it
  * must work, with default names and the optional calls skipped.
+ *
+ * The code is the shared pass-through observer in pass_obs.h.
  */
-#include "EMBOCON_DataTypes.h"
-#include "EMBOCON_ObserverInterface.h"
+#define DI_TEST_MINIMAL
 
-emb_observer createObserver(emb_model model)
-{
-    return model; /* no data of its own; the model handle is NULL here */
-}
-
-void freeObserver(emb_observer obs)
-{
-    (void)obs;
-}
-
-emb_obs_context initObsContext(emb_observer obs)
-{
-    (void)obs;
-    return NULL; /* stateless: a NULL context is valid */
-}
-
-void freeObsContext(emb_observer obs, emb_obs_context obsContext)
-{
-    (void)obs;
-    (void)obsContext;
-}
-
-emb_size_type getObsModelParameterCount(emb_observer obs)
-{
-    (void)obs;
-    return 1;
-}
-
-emb_size_type getObsModelStateCount(emb_observer obs)
-{
-    (void)obs;
-    return 2;
-}
-
-emb_size_type getObsModelInputCount(emb_observer obs)
-{
-    (void)obs;
-    return 1;
-}
-
-emb_size_type getObsModelOutputCount(emb_observer obs)
-{
-    (void)obs;
-    return 2;
-}
-
-emb_size_type getObsParameterCount(emb_observer obs)
-{
-    (void)obs;
-    return 0;
-}
-
-int makeObsStep(emb_observer obs, emb_obs_context obs_context, const double ucur[],
-                const double ycur[], const double xprev[], double xcur[])
-{
-    (void)obs;
-    (void)obs_context;
-    (void)ucur;
-    (void)xprev;
-    xcur[0] = ycur[0];
-    xcur[1] = ycur[1];
-    return 0;
-}
+#include "pass_obs.h"

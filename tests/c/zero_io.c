@@ -15,7 +15,8 @@
  *   simulation the same plant from (1, 0); meascur is never written (it has
  *              0 elements), pcur = [mass].
  * Each library handle is resolved on its own (RTLD_LOCAL), so the shared
- * symbol names do not clash.
+ * symbol names do not clash. The optimizer and the observer see the model
+ * the same way; Z_MODEL_VIEW writes those functions once for both.
  */
 #include "EMBOCON_DataTypes.h"
 #include "EMBOCON_ModelInterface.h"
@@ -172,6 +173,123 @@ int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, s
     return 3; /* there are no outputs: every index is out of range */
 }
 
+/* ---- The model as the optimizer and the observer see it --------------- */
+
+/*
+ * Z_MODEL_VIEW(P, H, C) defines, for the interface prefix P (Opt or Obs), its
+ * handle type H and context type C, the functions the two interfaces share:
+ * init/clone/free<P>Context (a NULL context), get<P>ModelParameterCount,
+ * ...StateCount, ...InputCount, ...OutputCount, get<P>ModelStateType and the
+ * four get<P>Model*Name (answered by the model functions above),
+ * set<P>ModelParameter (sets the model's mass), set<P>ModelParameterUncertainty
+ * (accepted, ignored) and get<P>StepDetails (not available).
+ */
+#define Z_MODEL_VIEW(P, H, C)                                                                  \
+    C init##P##Context(H h)                                                                    \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return NULL;                                                                           \
+    }                                                                                          \
+                                                                                               \
+    C clone##P##Context(H h, C sourceContext)                                                  \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return sourceContext;                                                                  \
+    }                                                                                          \
+                                                                                               \
+    void free##P##Context(H h, C context)                                                      \
+    {                                                                                          \
+        (void)h;                                                                               \
+        (void)context;                                                                         \
+    }                                                                                          \
+                                                                                               \
+    emb_size_type get##P##ModelParameterCount(H h)                                             \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getParameterCount(NULL);                                                        \
+    }                                                                                          \
+                                                                                               \
+    emb_size_type get##P##ModelStateCount(H h)                                                 \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getStateCount(NULL);                                                            \
+    }                                                                                          \
+                                                                                               \
+    emb_size_type get##P##ModelInputCount(H h)                                                 \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getInputCount(NULL);                                                            \
+    }                                                                                          \
+                                                                                               \
+    emb_size_type get##P##ModelOutputCount(H h)                                                \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getOutputCount(NULL);                                                           \
+    }                                                                                          \
+                                                                                               \
+    int get##P##ModelStateType(H h, int is_algebraic[])                                        \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getStateType(NULL, is_algebraic);                                               \
+    }                                                                                          \
+                                                                                               \
+    int set##P##ModelParameter(H h, C context, const double p[], const int p_flag[])           \
+    {                                                                                          \
+        (void)h;                                                                               \
+        (void)context;                                                                         \
+        (void)p_flag;                                                                          \
+        return setParameter(NULL, p);                                                          \
+    }                                                                                          \
+                                                                                               \
+    int set##P##ModelParameterUncertainty(H h, const int uncType[], const double lower[],      \
+                                          const double upper[], const double cov[])            \
+    {                                                                                          \
+        (void)h;                                                                               \
+        (void)uncType;                                                                         \
+        (void)lower;                                                                           \
+        (void)upper;                                                                           \
+        (void)cov;                                                                             \
+        return 0;                                                                              \
+    }                                                                                          \
+                                                                                               \
+    int get##P##StepDetails(H h, C context, emb_size_type hor, emb_size_type *actHor,          \
+                            double u[], double y[], double x[])                                \
+    {                                                                                          \
+        (void)h;                                                                               \
+        (void)context;                                                                         \
+        (void)hor;                                                                             \
+        (void)u;                                                                               \
+        (void)y;                                                                               \
+        (void)x;                                                                               \
+        *actHor = 0;                                                                           \
+        return 1; /* not available */                                                          \
+    }                                                                                          \
+                                                                                               \
+    int get##P##ModelParameterName(H h, int name_idx, char name[], size_t maxlen,              \
+                                   size_t *reqlen)                                             \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getParameterName(NULL, name_idx, name, maxlen, reqlen);                         \
+    }                                                                                          \
+                                                                                               \
+    int get##P##ModelStateName(H h, int name_idx, char name[], size_t maxlen, size_t *reqlen)  \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getStateName(NULL, name_idx, name, maxlen, reqlen);                             \
+    }                                                                                          \
+                                                                                               \
+    int get##P##ModelInputName(H h, int name_idx, char name[], size_t maxlen, size_t *reqlen)  \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getInputName(NULL, name_idx, name, maxlen, reqlen);                             \
+    }                                                                                          \
+                                                                                               \
+    int get##P##ModelOutputName(H h, int name_idx, char name[], size_t maxlen, size_t *reqlen) \
+    {                                                                                          \
+        (void)h;                                                                               \
+        return getOutputName(NULL, name_idx, name, maxlen, reqlen);                            \
+    }
+
 /* ---- Optimizer -------------------------------------------------------- */
 
 struct z_opt {
@@ -195,74 +313,7 @@ void freeOptimizer(emb_optimizer optim)
     free(optim);
 }
 
-emb_opt_context initOptContext(emb_optimizer optim)
-{
-    (void)optim;
-    return NULL;
-}
-
-emb_opt_context cloneOptContext(emb_optimizer optim, emb_opt_context sourceContext)
-{
-    (void)optim;
-    return sourceContext;
-}
-
-void freeOptContext(emb_optimizer optim, emb_opt_context optContext)
-{
-    (void)optim;
-    (void)optContext;
-}
-
-emb_size_type getOptModelParameterCount(emb_optimizer optim)
-{
-    (void)optim;
-    return Z_NP;
-}
-
-emb_size_type getOptModelStateCount(emb_optimizer optim)
-{
-    (void)optim;
-    return Z_NX;
-}
-
-emb_size_type getOptModelInputCount(emb_optimizer optim)
-{
-    (void)optim;
-    return Z_NU;
-}
-
-emb_size_type getOptModelOutputCount(emb_optimizer optim)
-{
-    (void)optim;
-    return Z_NY;
-}
-
-int getOptModelStateType(emb_optimizer optim, int is_algebraic[])
-{
-    (void)optim;
-    return getStateType(NULL, is_algebraic);
-}
-
-int setOptModelParameter(emb_optimizer optim, emb_opt_context opt_context, const double p[],
-                         const int p_flag[])
-{
-    (void)optim;
-    (void)opt_context;
-    (void)p_flag;
-    return setParameter(NULL, p);
-}
-
-int setOptModelParameterUncertainty(emb_optimizer optim, const int uncType[],
-                                    const double lower[], const double upper[],
-                                    const double cov[])
-{
-    (void)optim;
-    (void)uncType;
-    (void)lower;
-    (void)upper;
-    (void)cov;
-    return 0;
-}
+Z_MODEL_VIEW(Opt, emb_optimizer, emb_opt_context)
 
 emb_size_type getOptParameterCount(emb_optimizer optim)
 {
@@ -293,48 +344,6 @@ int makeOptStep(emb_optimizer optim, emb_opt_context opt_context, const double x
     return 0;
 }
 
-int getOptStepDetails(emb_optimizer optim, emb_opt_context opt_context, emb_size_type predHor,
-                      emb_size_type *actHor, double uPredict[], double yPredict[],
-                      double xPredict[])
-{
-    (void)optim;
-    (void)opt_context;
-    (void)predHor;
-    (void)uPredict;
-    (void)yPredict;
-    (void)xPredict;
-    *actHor = 0;
-    return 1; /* not available */
-}
-
-int getOptModelParameterName(emb_optimizer optim, int name_idx, char par_name[], size_t maxlen,
-                             size_t *reqlen)
-{
-    (void)optim;
-    return getParameterName(NULL, name_idx, par_name, maxlen, reqlen);
-}
-
-int getOptModelStateName(emb_optimizer optim, int name_idx, char x_name[], size_t maxlen,
-                         size_t *reqlen)
-{
-    (void)optim;
-    return getStateName(NULL, name_idx, x_name, maxlen, reqlen);
-}
-
-int getOptModelInputName(emb_optimizer optim, int name_idx, char u_name[], size_t maxlen,
-                         size_t *reqlen)
-{
-    (void)optim;
-    return getInputName(NULL, name_idx, u_name, maxlen, reqlen);
-}
-
-int getOptModelOutputName(emb_optimizer optim, int name_idx, char y_name[], size_t maxlen,
-                          size_t *reqlen)
-{
-    (void)optim;
-    return getOutputName(NULL, name_idx, y_name, maxlen, reqlen);
-}
-
 int getOptParameterName(emb_optimizer optim, int name_idx, char par_name[], size_t maxlen,
                         size_t *reqlen)
 {
@@ -356,74 +365,7 @@ void freeObserver(emb_observer obs)
     (void)obs;
 }
 
-emb_obs_context initObsContext(emb_observer obs)
-{
-    (void)obs;
-    return NULL;
-}
-
-emb_obs_context cloneObsContext(emb_observer obs, emb_obs_context sourceContext)
-{
-    (void)obs;
-    return sourceContext;
-}
-
-void freeObsContext(emb_observer obs, emb_obs_context obsContext)
-{
-    (void)obs;
-    (void)obsContext;
-}
-
-emb_size_type getObsModelParameterCount(emb_observer obs)
-{
-    (void)obs;
-    return Z_NP;
-}
-
-emb_size_type getObsModelStateCount(emb_observer obs)
-{
-    (void)obs;
-    return Z_NX;
-}
-
-emb_size_type getObsModelInputCount(emb_observer obs)
-{
-    (void)obs;
-    return Z_NU;
-}
-
-emb_size_type getObsModelOutputCount(emb_observer obs)
-{
-    (void)obs;
-    return Z_NY;
-}
-
-int getObsModelStateType(emb_observer obs, int is_algebraic[])
-{
-    (void)obs;
-    return getStateType(NULL, is_algebraic);
-}
-
-int setObsModelParameter(emb_observer obs, emb_obs_context obs_context, const double p[],
-                         const int p_flag[])
-{
-    (void)obs;
-    (void)obs_context;
-    (void)p_flag;
-    return setParameter(NULL, p);
-}
-
-int setObsModelParameterUncertainty(emb_observer obs, const int uncType[],
-                                    const double lower[], const double upper[],
-                                    const double cov[])
-{
-    (void)obs;
-    (void)uncType;
-    (void)lower;
-    (void)upper;
-    (void)cov;
-    return 0;
-}
+Z_MODEL_VIEW(Obs, emb_observer, emb_obs_context)
 
 emb_size_type getObsParameterCount(emb_observer obs)
 {
@@ -453,47 +395,6 @@ int makeObsStep(emb_observer obs, emb_obs_context obs_context, const double ucur
     return 0;
 }
 
-int getObsStepDetails(emb_observer obs, emb_obs_context obs_context, emb_size_type pastHor,
-                      emb_size_type *actHor, double uPast[], double yPast[], double xPast[])
-{
-    (void)obs;
-    (void)obs_context;
-    (void)pastHor;
-    (void)uPast;
-    (void)yPast;
-    (void)xPast;
-    *actHor = 0;
-    return 1; /* not available */
-}
-
-int getObsModelParameterName(emb_observer obs, int name_idx, char par_name[], size_t maxlen,
-                             size_t *reqlen)
-{
-    (void)obs;
-    return getParameterName(NULL, name_idx, par_name, maxlen, reqlen);
-}
-
-int getObsModelStateName(emb_observer obs, int name_idx, char x_name[], size_t maxlen,
-                         size_t *reqlen)
-{
-    (void)obs;
-    return getStateName(NULL, name_idx, x_name, maxlen, reqlen);
-}
-
-int getObsModelInputName(emb_observer obs, int name_idx, char u_name[], size_t maxlen,
-                         size_t *reqlen)
-{
-    (void)obs;
-    return getInputName(NULL, name_idx, u_name, maxlen, reqlen);
-}
-
-int getObsModelOutputName(emb_observer obs, int name_idx, char y_name[], size_t maxlen,
-                          size_t *reqlen)
-{
-    (void)obs;
-    return getOutputName(NULL, name_idx, y_name, maxlen, reqlen);
-}
-
 int getObsParameterName(emb_observer obs, int name_idx, char par_name[], size_t maxlen,
                         size_t *reqlen)
 {
@@ -516,11 +417,7 @@ struct z_sim {
 emb_simapp createSimApp(void)
 {
     struct z_sim *s = malloc(sizeof *s);
-    if (s != NULL) {
-        s->pos = 1.0;
-        s->vel = 0.0;
-        s->mass = 1.0;
-    }
+    initSimApp(s);
     return s;
 }
 
@@ -533,7 +430,7 @@ void initSimApp(emb_simapp simapp)
 {
     struct z_sim *s = simapp;
     if (s != NULL) {
-        s->pos = 1.0;
+        s->pos = 1.0; /* the plant starts at (1, 0), like x0 of the model */
         s->vel = 0.0;
         s->mass = 1.0;
     }
