@@ -252,7 +252,7 @@ impl Default for Status {
 impl Status {
     /// The call in flight and its step, if a plugin is running now.
     pub fn in_flight(&self) -> Option<(Call, u64)> {
-        let c = self.in_flight.load(Relaxed);
+        let c = self.in_flight.load(std::sync::atomic::Ordering::Acquire);
         if c == 0 {
             return None;
         }
@@ -407,7 +407,7 @@ pub fn run(
         };
         if cfg
             .duration_ns
-            .is_some_and(|d| release - t0 >= d && step > 0)
+            .is_some_and(|d| release.saturating_sub(t0) >= d && step > 0)
         {
             break StopReason::Duration;
         }
@@ -498,7 +498,10 @@ fn cycle(
         let b = &mut sup.buffers;
         status.in_flight_step.store(rec.step, Relaxed);
         status.in_flight_since_ns.store(t, Relaxed);
-        status.in_flight.store(call as u8 + 1, Relaxed);
+        // Release: whoever sees the call in flight also sees its step and start time.
+        status
+            .in_flight
+            .store(call as u8 + 1, std::sync::atomic::Ordering::Release);
         let cpu0 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
         let code = match call {
             Call::Obs => sup.observer.step(&b.u, &b.y, &b.x_prev, &mut b.x),
@@ -513,7 +516,9 @@ fn cycle(
         rec.call_ns[i] = end - t;
         rec.call_cpu_ns[i] = cpu1 - cpu0;
         t = end;
-        if call == Call::Sim {
+        if call == Call::Sim && code == 0 {
+            // The plant accepted these controls: the default safe input from now on.
+            scratch.u_applied.copy_from_slice(&b.u);
             if let Some(noise) = scratch.noise.as_mut() {
                 noise.apply(&mut b.y);
             }
@@ -569,7 +574,6 @@ fn cycle(
     let b = &mut sup.buffers;
     b.x_prev.copy_from_slice(&b.x);
     b.u_prev.copy_from_slice(&b.u);
-    scratch.u_applied.copy_from_slice(&b.u);
     Ok(())
 }
 

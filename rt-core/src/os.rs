@@ -75,6 +75,14 @@ pub fn sleep_for_ns(ns: u64) {
     unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, 0, &ts, std::ptr::null_mut()) };
 }
 
+/// Ends the process at once with `code` (`_exit`): no exit handlers, no C++ static
+/// destructors, no stdio flush. For abandoning a run whose RT thread is still inside plugin
+/// code, after the logs are written.
+pub fn exit_now(code: i32) -> ! {
+    // SAFETY: _exit has no preconditions and does not return.
+    unsafe { libc::_exit(code) }
+}
+
 /// Scheduling policy of a thread.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Policy {
@@ -297,18 +305,33 @@ pub mod crash {
         STATUS.store(status as *const Status as *mut Status, Ordering::Release);
         SIGNAL.store(0, Ordering::Release);
         FLUSHED.store(false, Ordering::Release);
-        for sig in FAULT_SIGNALS {
+        let mut saved = OLD_ACTIONS.lock().unwrap_or_else(|e| e.into_inner());
+        for (i, sig) in FAULT_SIGNALS.into_iter().enumerate() {
             // SAFETY: `sa` is zero-initialised then filled; the handler has the SA_SIGINFO
-            // signature and only does async-signal-safe work.
+            // signature and only does async-signal-safe work; `old` receives the previous
+            // action (the Rust runtime's stack-overflow handler for SIGSEGV/SIGBUS).
             unsafe {
                 let mut sa: libc::sigaction = std::mem::zeroed();
                 sa.sa_sigaction = handler as *const () as usize;
                 sa.sa_flags = libc::SA_SIGINFO | libc::SA_ONSTACK | libc::SA_NODEFER;
                 libc::sigemptyset(&mut sa.sa_mask);
-                libc::sigaction(sig, &sa, std::ptr::null_mut());
+                let mut old: libc::sigaction = std::mem::zeroed();
+                if libc::sigaction(sig, &sa, &mut old) == 0 && saved[i].is_none() {
+                    saved[i] = Some(SavedAction(old));
+                }
             }
         }
     }
+
+    /// A previous signal action, kept to be restored by [`disarm`].
+    struct SavedAction(libc::sigaction);
+
+    // SAFETY: a sigaction is plain data (a handler address, flags and a mask); it is only
+    // read and written under the mutex, from the thread that installs and disarms.
+    unsafe impl Send for SavedAction {}
+
+    static OLD_ACTIONS: std::sync::Mutex<[Option<SavedAction>; 5]> =
+        std::sync::Mutex::new([None, None, None, None, None]);
 
     /// Marks the calling thread as the RT thread and gives it an alternate signal stack, so
     /// that a stack overflow in a plugin is reported too. Call on the RT thread, before the
@@ -326,11 +349,20 @@ pub mod crash {
         unsafe { libc::sigaltstack(&ss, std::ptr::null_mut()) };
     }
 
-    /// Restores the default actions; called after the run.
+    /// Restores the actions in place before [`install`]; called after the run.
     pub fn disarm() {
-        for sig in FAULT_SIGNALS {
-            // SAFETY: restoring SIG_DFL has no preconditions.
-            unsafe { libc::signal(sig, libc::SIG_DFL) };
+        let mut saved = OLD_ACTIONS.lock().unwrap_or_else(|e| e.into_inner());
+        for (i, sig) in FAULT_SIGNALS.into_iter().enumerate() {
+            match saved[i].take() {
+                // SAFETY: restores the action that was in place before `install`.
+                Some(old) => unsafe {
+                    libc::sigaction(sig, &old.0, std::ptr::null_mut());
+                },
+                // SAFETY: restoring SIG_DFL has no preconditions.
+                None => unsafe {
+                    libc::signal(sig, libc::SIG_DFL);
+                },
+            }
         }
         RT_TID.store(0, Ordering::Release);
         STATUS.store(std::ptr::null_mut(), Ordering::Release);
@@ -407,13 +439,20 @@ pub mod crash {
             let in_flight = unsafe { status.as_ref() }.and_then(|s| s.in_flight());
             use std::fmt::Write as _;
             let _ = match in_flight {
+                Some((call, 0)) => writeln!(
+                    msg,
+                    "rt-runner: crash: {} in {} {} at step 0; no step had completed",
+                    signal_name(sig),
+                    call.role(),
+                    call.function(),
+                ),
                 Some((call, step)) => writeln!(
                     msg,
                     "rt-runner: crash: {} in {} {} at step {step}; steps 0-{} are on disk{}",
                     signal_name(sig),
                     call.role(),
                     call.function(),
-                    step as i64 - 1,
+                    step - 1,
                     if FLUSHED.load(Ordering::Acquire) {
                         ""
                     } else {

@@ -174,10 +174,19 @@ impl LoadedLibrary {
     fn symbol<T: Copy>(&self, name: &'static str) -> Option<T> {
         debug_assert_eq!(std::mem::size_of::<T>(), std::mem::size_of::<*mut c_void>());
         // SAFETY: every caller instantiates T with the `unsafe extern "C" fn` type that the
-        // EMBOCON specification gives for `name`; the pointer is only called through that type.
+        // EMBOCON specification gives for `name` (pointer-sized, checked above), and a NULL
+        // address is rejected before it becomes a function pointer; the pointer is only called
+        // through that type.
         // The Library outlives the pointer: tables hold an Arc to this LoadedLibrary, and
         // RTLD_NODELETE keeps the code mapped even after dlclose.
-        unsafe { self._lib.get::<T>(name.as_bytes()).ok().map(|s| *s) }
+        unsafe {
+            let raw: *mut c_void = *self._lib.get::<*mut c_void>(name.as_bytes()).ok()?;
+            // A symbol can resolve to address 0 (an absolute symbol): that is no function.
+            if raw.is_null() {
+                return None;
+            }
+            Some(std::mem::transmute_copy::<*mut c_void, T>(&raw))
+        }
     }
 }
 

@@ -510,7 +510,11 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         backpressure: Backpressure::Drop,
         cpu_time: false,
         details_horizon: 0,
-        start_delay_ns: period_ns.max(1_000_000),
+        start_delay_ns: if period_ns == 0 {
+            0
+        } else {
+            period_ns.max(1_000_000)
+        },
         true_values: true,
     };
     let mut stats = Stats::new(histogram);

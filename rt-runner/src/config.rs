@@ -409,9 +409,26 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     };
 
     let c = &raw.cycle;
+    /// Longest accepted sample period: one hour.
+    const MAX_PERIOD_US: u64 = 3_600_000_000;
     let period_ns = match (&ov.period_us, &c.period_us) {
+        (Some(p), _) if *p > MAX_PERIOD_US => {
+            return Err(ConfigError(format!(
+                "--period-us: must be at most {MAX_PERIOD_US} (one hour), got {p}"
+            )))
+        }
         (Some(p), _) => p * 1000,
-        (None, Some(p)) => cx.non_negative(p, "cycle.period_us")? * 1000,
+        (None, Some(p)) => {
+            let v = cx.non_negative(p, "cycle.period_us")?;
+            if v > MAX_PERIOD_US {
+                return cx.err(
+                    p.span(),
+                    "cycle.period_us",
+                    format!("must be at most {MAX_PERIOD_US} (one hour), got {v}"),
+                );
+            }
+            v * 1000
+        }
         (None, None) => 1_000_000,
     };
     let steps = match (&ov.steps, &c.steps) {
@@ -464,8 +481,15 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         O::S,
     )?;
     let overrun = match (o, &c.stop_after) {
-        (O::C, _) => Overrun::CatchUp,
-        (O::S, _) => Overrun::Skip,
+        (O::C | O::S, Some(n)) => {
+            return cx.err(
+                n.span(),
+                "cycle.stop_after",
+                "only applies with overrun = \"stop-after\"",
+            )
+        }
+        (O::C, None) => Overrun::CatchUp,
+        (O::S, None) => Overrun::Skip,
         (O::A, Some(n)) => {
             let v = cx.non_negative(n, "cycle.stop_after")?;
             if v == 0 || v > u32::MAX as u64 {

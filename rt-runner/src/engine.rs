@@ -109,6 +109,17 @@ pub enum Abnormal {
         /// How long the call had been running.
         stuck_ns: u64,
     },
+    /// A second SIGINT/SIGTERM arrived before the run reached a cycle boundary.
+    Forced,
+}
+
+/// Sets the flag when dropped.
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
 }
 
 /// The callback of [`Emergency`]: the logger, what happened, the call in flight and its step.
@@ -135,8 +146,9 @@ impl std::fmt::Debug for Emergency<'_> {
     }
 }
 
-/// The signals that stop a run at a cycle boundary.
-pub const STOP_SIGNALS: [Signal; 2] = [Signal::SIGINT, Signal::SIGTERM];
+/// The signals that stop a run at a cycle boundary (a second one abandons a run stuck inside
+/// a plugin call).
+pub const STOP_SIGNALS: [Signal; 3] = [Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP];
 
 /// Runs the loop on an RT thread and the logger on another, until a stop condition.
 #[allow(clippy::too_many_arguments)] // each argument is a separate piece of the run's setup
@@ -221,6 +233,7 @@ pub fn execute(
 
     let rt_done = AtomicBool::new(false);
     let abandon = AtomicBool::new(false);
+    let forced = AtomicBool::new(false);
     os::crash::install(status);
     let (mut rt_end, mut log_end) = ring.split();
     let mut signal = None;
@@ -236,6 +249,7 @@ pub fn execute(
                 if end == logger::DrainEnd::Abnormal {
                     let kind = match os::crash::signal() {
                         Some(signal) => Abnormal::Crash { signal },
+                        None if forced.load(Ordering::Acquire) => Abnormal::Forced,
                         None => Abnormal::Watchdog {
                             stuck_ns: os::monotonic_ns()
                                 .saturating_sub(status.in_flight_since_ns.load(Ordering::Relaxed)),
@@ -250,44 +264,58 @@ pub fn execute(
             .name("rt-cycle".into())
             .stack_size(16 << 20)
             .spawn_scoped(s, || {
+                // Tells the logger the RT thread is done however it ends, a panic included.
+                let _done = SetOnDrop(&rt_done);
                 os::crash::arm_current_thread();
-                let prep = prepare_rt_thread(rt);
-                let result = match prep {
-                    Ok(mut rep) => {
-                        let start = thread_switches();
-                        let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
-                        let end = thread_switches();
-                        if let (Some(a), Some(b)) = (start, end) {
-                            rep.voluntary_switches = Some(b.0.saturating_sub(a.0));
-                            rep.involuntary_switches = Some(b.1.saturating_sub(a.1));
-                        }
-                        Ok((summary, rep))
-                    }
-                    Err(e) => Err(e),
-                };
-                rt_done.store(true, Ordering::Release);
-                result
+                let mut rep = prepare_rt_thread(rt)?;
+                let start = thread_switches();
+                let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
+                let end = thread_switches();
+                if let (Some(a), Some(b)) = (start, end) {
+                    rep.voluntary_switches = Some(b.0.saturating_sub(a.0));
+                    rep.involuntary_switches = Some(b.1.saturating_sub(a.1));
+                }
+                Ok((summary, rep))
             })
             .expect("spawn RT thread");
+        let abandon_now = |logger_thread: std::thread::ScopedJoinHandle<'_, ()>| -> ! {
+            // The RT thread is stuck inside a plugin: it cannot be stopped, only abandoned.
+            // The logger writes what completed; then the process ends without running exit
+            // handlers while plugin code is still on the RT thread.
+            abandon.store(true, Ordering::Release);
+            let _ = logger_thread.join();
+            os::exit_now(1)
+        };
         while !rt_thread.is_finished() {
             if let Some(sig) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
+                if signal.is_some() && !rt_thread.is_finished() {
+                    // A second stop signal: the run did not reach a cycle boundary.
+                    forced.store(true, Ordering::Release);
+                    abandon_now(logger_thread);
+                }
                 signal.get_or_insert(sig);
                 status.stop.store(true, Ordering::Relaxed);
             }
-            if let (Some(limit), Some(_)) = (emergency.watchdog_ns, status.in_flight()) {
-                let since = status.in_flight_since_ns.load(Ordering::Relaxed);
-                if status.in_flight().is_some() && os::monotonic_ns().saturating_sub(since) > limit
-                {
-                    // The RT thread is stuck inside a plugin: it cannot be stopped, only
-                    // abandoned. The logger writes what completed, then the process exits.
-                    abandon.store(true, Ordering::Release);
-                    let _ = logger_thread.join();
-                    std::process::exit(1);
+            if let Some(limit) = emergency.watchdog_ns {
+                let since = status.in_flight_since_ns.load(Ordering::Acquire);
+                let stuck = status.in_flight().is_some()
+                    && os::monotonic_ns().saturating_sub(since) > limit
+                    && status.in_flight_since_ns.load(Ordering::Acquire) == since;
+                // A crash being written out is the fault handler's to report.
+                if stuck && os::crash::signal().is_none() {
+                    abandon_now(logger_thread);
                 }
             }
         }
-        let r = rt_thread.join().expect("RT thread panicked");
-        logger_thread.join().expect("logger thread panicked");
+        let r = rt_thread
+            .join()
+            .map_err(|_| {
+                EngineError("the RT thread panicked; the logs hold every completed step".into())
+            })
+            .and_then(|r| r);
+        logger_thread
+            .join()
+            .map_err(|_| EngineError("the logger thread panicked".into()))?;
         r
     });
     os::crash::disarm();
@@ -296,6 +324,10 @@ pub fn execute(
     report.priority = rt_rep.priority;
     report.cpu = rt_rep.cpu;
     report.active = rt_rep.active;
+    for w in &rt_rep.warnings {
+        // Collected on the RT thread, printed here: the RT thread never prints.
+        eprintln!("rt-runner: warning: {w}");
+    }
     report.warnings.extend(rt_rep.warnings);
     report.rt_tid = status.rt_tid.load(Ordering::Relaxed);
     report.voluntary_switches = rt_rep.voluntary_switches;
@@ -306,6 +338,17 @@ pub fn execute(
         signal,
         u_applied: scratch.u_applied.clone(),
     })
+}
+
+/// On the RT thread: keeps a warning for the report (printed by the main thread), or fails
+/// with `--require-rt`.
+fn keep_or_fail(rt: &RtSettings, report: &mut RtReport, msg: String) -> Result<(), EngineError> {
+    if rt.require_rt {
+        Err(EngineError(format!("{msg} (--require-rt)")))
+    } else {
+        report.warnings.push(msg);
+        Ok(())
+    }
 }
 
 /// Prints a warning once, when it happens, and keeps it for the report.
@@ -332,7 +375,7 @@ fn prepare_rt_thread(rt: &RtSettings) -> Result<RtReport, EngineError> {
     if let Some(cpu) = rt.cpu {
         match os::pin_current_thread(cpu) {
             Ok(()) => rep.cpu = Some(cpu),
-            Err(e) => warn_or_fail(
+            Err(e) => keep_or_fail(
                 rt,
                 &mut rep,
                 format!("cannot pin the RT thread to CPU {cpu}: {e}"),
@@ -346,7 +389,7 @@ fn prepare_rt_thread(rt: &RtSettings) -> Result<RtReport, EngineError> {
                 rep.priority = rt.priority;
                 rep.active = true;
             }
-            Err(e) => warn_or_fail(
+            Err(e) => keep_or_fail(
                 rt,
                 &mut rep,
                 format!(

@@ -278,7 +278,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             f.commit(0);
         }
         logger.outputs.finish();
-        if let engine::Abnormal::Watchdog { .. } = kind {
+        if !matches!(kind, engine::Abnormal::Crash { .. }) {
             eprintln!(
                 "rt-runner: {}",
                 crate::run::abnormal_words(kind, in_flight, 0).1

@@ -334,6 +334,11 @@ pub fn abnormal_words(
     period_ns: u64,
 ) -> (&'static str, String) {
     let call = |c: Option<(Call, u64)>| match c {
+        Some((call, 0)) => format!(
+            "{} {} at step 0; no step had completed",
+            call.role(),
+            call.function()
+        ),
         Some((call, step)) => format!(
             "{} {} at step {step}; steps 0-{} are on disk",
             call.role(),
@@ -348,6 +353,13 @@ pub fn abnormal_words(
             format!(
                 "{} in {}",
                 rt_core::os::crash::signal_name(signal),
+                call(in_flight)
+            ),
+        ),
+        Abnormal::Forced => (
+            "signal",
+            format!(
+                "a second stop signal before a cycle boundary: abandoned the RT thread in {}",
                 call(in_flight)
             ),
         ),
@@ -446,7 +458,12 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         },
         cpu_time: cfg.cpu_time,
         details_horizon: cfg.details_horizon,
-        start_delay_ns: cfg.period_ns.max(1_000_000),
+        // A periodic run starts one period (at least 1 ms) after setup; free-run at once.
+        start_delay_ns: if cfg.period_ns == 0 {
+            0
+        } else {
+            cfg.period_ns.max(1_000_000)
+        },
         true_values: true,
     };
     let now = std::time::SystemTime::now()
@@ -612,7 +629,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         if let Ok(json) = serde_json::to_string_pretty(&rep) {
             let _ = write_report(&dir.join("report.json"), &json);
         }
-        if matches!(kind, Abnormal::Watchdog { .. }) {
+        if !matches!(kind, Abnormal::Crash { .. }) {
             eprintln!("rt-runner: {what}");
         }
     };
