@@ -202,18 +202,6 @@ pub const ASYNC_SIGNALS: [nix::sys::signal::Signal; 8] = {
     ]
 };
 
-/// Blocks [`ASYNC_SIGNALS`] on the calling thread. The synchronous fault signals (SIGSEGV,
-/// SIGBUS, SIGFPE, SIGILL, SIGABRT) stay unblocked: a blocked fault raised by a plugin would be
-/// lost or kill the process without a trace.
-pub fn block_async_signals() -> io::Result<()> {
-    use nix::sys::signal::{pthread_sigmask, SigSet, SigmaskHow};
-    let mut set = SigSet::empty();
-    for s in ASYNC_SIGNALS {
-        set.add(s);
-    }
-    pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), None).map_err(io::Error::from)
-}
-
 /// The names of the signals blocked on the calling thread, from its signal mask.
 pub fn blocked_signals() -> Vec<nix::sys::signal::Signal> {
     use nix::sys::signal::{pthread_sigmask, SigSet, SigmaskHow};
@@ -260,7 +248,10 @@ pub fn wait_for_signal(
     }
 }
 
-/// Blocks `signals` on the calling thread (threads spawned afterwards inherit the mask).
+/// Blocks `signals` on the calling thread (threads spawned afterwards inherit the mask). The
+/// executive blocks [`ASYNC_SIGNALS`] this way, never the synchronous fault signals
+/// (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT): a blocked fault raised by a plugin would be
+/// lost or kill the process without a trace.
 pub fn block_signals(signals: &[nix::sys::signal::Signal]) -> io::Result<()> {
     use nix::sys::signal::{pthread_sigmask, SigSet, SigmaskHow};
     let mut set = SigSet::empty();
@@ -508,7 +499,7 @@ mod tests {
     fn blocking_async_signals_leaves_fault_signals_alone() {
         use nix::sys::signal::Signal::*;
         std::thread::spawn(|| {
-            block_async_signals().unwrap();
+            block_signals(&ASYNC_SIGNALS).unwrap();
             let blocked = blocked_signals();
             for s in ASYNC_SIGNALS {
                 assert!(blocked.contains(&s), "{s:?} not blocked");

@@ -130,6 +130,8 @@ pub enum SetupError {
     Call {
         /// The plugin.
         role: Role,
+        /// Its library.
+        path: PathBuf,
         /// The C function.
         function: &'static str,
         /// The return code.
@@ -168,9 +170,14 @@ impl fmt::Display for SetupError {
             ),
             SetupError::Call {
                 role,
+                path,
                 function,
                 code,
-            } => write!(f, "setup: {role} {function} returned {code}"),
+            } => write!(
+                f,
+                "setup: {role} {}: {function} returned {code}",
+                path.display()
+            ),
             SetupError::NoInputs { path } => write!(
                 f,
                 "model {}: getInputCount returned 0; a run needs at least one input",
@@ -451,6 +458,15 @@ impl Supervisor {
         })
     }
 
+    /// The role of the optimizer's model library: `model` in single-model mode.
+    fn optimizer_model_role(&self) -> Role {
+        if self.libraries.paths.single_model() {
+            Role::Model
+        } else {
+            Role::OptimizerModel
+        }
+    }
+
     /// Computes the initial inputs and state: `u0 = getInitialInputs`, then either the
     /// plant's first sample `y0, p0 = makeSimStep(u0)` or GEMS's zero measurement, then
     /// `x0 = getInitialState(u0, y0)`. Leaves `u = u_prev = u0`, `x = x_prev = x0`.
@@ -469,7 +485,8 @@ impl Supervisor {
         let rc = self.optimizer_model.initial_inputs(&mut b.u);
         if rc != 0 {
             return Err(SetupError::Call {
-                role: Role::Model,
+                role: self.optimizer_model_role(),
+                path: self.libraries.paths.optimizer_model.clone(),
                 function: "getInitialInputs",
                 code: rc,
             });
@@ -481,6 +498,7 @@ impl Supervisor {
                 if rc != 0 {
                     return Err(SetupError::Call {
                         role: Role::Simulation,
+                        path: self.libraries.paths.simulation.clone(),
                         function: "makeSimStep",
                         code: rc,
                     });
@@ -494,7 +512,8 @@ impl Supervisor {
         let rc = self.optimizer_model.initial_state(&b.u, &b.y, &mut b.x);
         if rc != 0 {
             return Err(SetupError::Call {
-                role: Role::Model,
+                role: self.optimizer_model_role(),
+                path: self.libraries.paths.optimizer_model.clone(),
                 function: "getInitialState",
                 code: rc,
             });

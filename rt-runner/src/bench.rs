@@ -21,7 +21,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use rt_core::cycle::{Backpressure, LoopConfig, NanPolicy, Order, Overrun, Status};
 use rt_core::os::{self, Policy};
 use rt_core::ring::SlotLayout;
-use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, SetupError, Supervisor};
+use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
 
 use crate::config::{self, Overrides};
 use crate::engine::{self, Emergency, RtSettings};
@@ -178,14 +178,6 @@ fn user_plugins(a: &BenchArgs) -> Result<Option<PluginPaths>, Exit> {
             "bench: give all four of --model, --optimizer, --observer and --simulation, or --config, or none for the built-in no-op plugins",
         )),
     }
-}
-
-fn setup_exit(e: SetupError) -> Exit {
-    let code = match e {
-        SetupError::Call { .. } => ExitCode::Failed,
-        _ => ExitCode::Config,
-    };
-    Exit::new(code, e.to_string())
 }
 
 /// cyclictest's per-thread figures, in its unit (µs, or ns with `-N`).
@@ -492,9 +484,9 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         }
         None => load_noop().map_err(|e| Exit::new(ExitCode::Config, e))?,
     };
-    let mut sup = Supervisor::new(libs).map_err(setup_exit)?;
+    let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
     sup.initialize(InitialMeasurement::SimStep)
-        .map_err(setup_exit)?;
+        .map_err(Exit::from)?;
 
     let loop_cfg = LoopConfig {
         order: Order::Spec,

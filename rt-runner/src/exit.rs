@@ -56,3 +56,15 @@ impl fmt::Display for Exit {
         f.write_str(&self.message)
     }
 }
+
+impl From<rt_core::supervisor::SetupError> for Exit {
+    /// A failing setup function is a plugin error (1); count and other setup errors are
+    /// configuration errors (2).
+    fn from(e: rt_core::supervisor::SetupError) -> Self {
+        let code = match e {
+            rt_core::supervisor::SetupError::Call { .. } => ExitCode::Failed,
+            _ => ExitCode::Config,
+        };
+        Exit::new(code, e.to_string())
+    }
+}

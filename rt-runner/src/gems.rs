@@ -180,20 +180,14 @@ pub fn parse(args: &[String]) -> Result<GemsCommand, Exit> {
 /// 2, a failing setup function is 1.
 pub fn setup(paths: &PluginPaths) -> Result<Supervisor, Exit> {
     let libs = Libraries::load(paths).map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
-    Supervisor::new(libs).map_err(|e| {
-        let code = match e {
-            rt_core::supervisor::SetupError::Call { .. } => ExitCode::Failed,
-            _ => ExitCode::Config,
-        };
-        Exit::new(code, e.to_string())
-    })
+    Supervisor::new(libs).map_err(Exit::from)
 }
 
 /// `-r`: GEMS's free-running run, writing `GEMSTrace.log` and `MEAS.log` into `dir`.
 pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Result<String, Exit> {
     let mut sup = setup(paths)?;
     sup.initialize(InitialMeasurement::Zeros)
-        .map_err(|e| Exit::new(ExitCode::Failed, e.to_string()))?;
+        .map_err(Exit::from)?;
 
     let file = |name: &str| {
         let path = dir.join(name);
@@ -206,11 +200,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
     };
     let mut trace_file = file("GEMSTrace.log")?;
     let mut meas_file = file("MEAS.log")?;
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let date = trace::gems_date(now);
+    let date = trace::gems_date_today();
     let params = |names: &[String]| -> Vec<ParamLine> {
         names
             .iter()

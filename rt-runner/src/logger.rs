@@ -124,12 +124,6 @@ impl LogFile {
     pub fn records_lost(&self) -> u64 {
         self.records_lost
     }
-
-    /// Writes what is buffered. The data is then in the kernel's page cache, where a crash of
-    /// this process cannot lose it; like GEMS, the file is not fsync'ed.
-    pub fn finish(&mut self) {
-        self.flush();
-    }
 }
 
 /// The header line of `timing.csv`; one line per executed cycle follows. All times are
@@ -379,11 +373,11 @@ impl Outputs {
             .and_then(|v| v.into_iter().min())
     }
 
-    /// Flushes every file.
+    /// Writes what every file has buffered at the end of a run. The data is then in the
+    /// kernel's page cache, where a crash of this process cannot lose it; like GEMS, the
+    /// files are not fsync'ed.
     pub fn finish(&mut self) {
-        for f in self.each() {
-            f.finish();
-        }
+        self.flush();
     }
 }
 

@@ -15,7 +15,7 @@ use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
 use rt_core::plugin::{CallError, Role};
 use rt_core::ring::Call;
 use rt_core::ring::SlotLayout;
-use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
+use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
 
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
@@ -100,14 +100,6 @@ pub fn write_report(path: &Path, json: &str) -> std::io::Result<()> {
 
 fn config_exit(e: ConfigError) -> Exit {
     Exit::new(ExitCode::Config, e.0)
-}
-
-fn setup_exit(e: SetupError) -> Exit {
-    let code = match e {
-        SetupError::Call { .. } => ExitCode::Failed,
-        _ => ExitCode::Config,
-    };
-    Exit::new(code, e.to_string())
 }
 
 fn call_result(
@@ -408,7 +400,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     }
     let libs =
         Libraries::load(&cfg.plugins).map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
-    let mut sup = Supervisor::new(libs).map_err(setup_exit)?;
+    let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
     let opt_params = apply_params(&mut sup, cfg, true)?;
     let obs_params = apply_params(&mut sup, cfg, false)?;
     if let Some(u) = &cfg.safe_input {
@@ -442,7 +434,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             )
         });
     sup.initialize_with_noise(InitialMeasurement::SimStep, noise.as_mut())
-        .map_err(setup_exit)?;
+        .map_err(Exit::from)?;
 
     let loop_cfg = LoopConfig {
         order: cfg.order,
@@ -466,11 +458,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         },
         true_values: true,
     };
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let date = trace::gems_date(now);
+    let date = trace::gems_date_today();
     let report_path = dir.join("report.json");
     reserve_report(&report_path).map_err(|e| {
         Exit::new(

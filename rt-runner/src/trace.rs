@@ -34,6 +34,15 @@ pub fn gems_date(unix_secs: u64) -> String {
     format!("{} {:>2} {}", MONTHS[(m - 1) as usize], d, y)
 }
 
+/// [`gems_date`] of now.
+pub fn gems_date_today() -> String {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    gems_date(now)
+}
+
 /// Days since 1970-01-01 to (year, month 1-12, day 1-31), proleptic Gregorian.
 fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let z = z + 719_468;
