@@ -352,7 +352,8 @@ impl CycleScratch {
 /// Allocates nothing, takes no lock, does no I/O. System calls: `clock_nanosleep` once per
 /// period (in free-run only while waiting for a ring slot), and `clock_gettime` through the
 /// vDSO: five reads per cycle, one more when the optional queries run (true values, step
-/// details), plus six `CLOCK_THREAD_CPUTIME_ID` system calls when CPU
+/// details) and one after a missed deadline under skip and stop-after; `gettid` once before
+/// the loop; plus six `CLOCK_THREAD_CPUTIME_ID` system calls when CPU
 /// timing is on.
 pub fn run(
     sup: &mut Supervisor,
@@ -387,9 +388,10 @@ pub fn run(
         if cfg.steps.is_some_and(|n| step >= n) {
             break StopReason::Steps;
         }
-        // Skip and stop-after: a late cycle jumps to the next future slot, and every period
-        // jumped over is counted (only when another cycle follows).
-        if period > 0 && step > 0 && !matches!(cfg.overrun, Overrun::CatchUp) {
+        // Skip and stop-after: after a missed deadline the next cycle jumps to the next
+        // future slot, and every period jumped over is counted (only when another cycle
+        // follows). A cycle that met its deadline never causes a skip.
+        if period > 0 && misses_in_row > 0 && !matches!(cfg.overrun, Overrun::CatchUp) {
             let now = os::monotonic_ns();
             let next = t0 + k * period;
             if now > next {
