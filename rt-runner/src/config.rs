@@ -236,6 +236,8 @@ pub struct RunConfig {
     pub scenario: Scenario,
     /// The safe input applied after an abnormal stop (default: the last valid controls).
     pub safe_input: Option<Vec<f64>>,
+    /// The line of `safety.safe_input` in the run file, for messages.
+    pub safe_input_line: usize,
 }
 
 /// Command-line overrides of a run file.
@@ -675,6 +677,11 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             noise_std: cx.named(&sc.noise_std),
         },
         safe_input: raw.safety.safe_input.as_ref().map(|s| s.get_ref().clone()),
+        safe_input_line: raw
+            .safety
+            .safe_input
+            .as_ref()
+            .map_or(0, |s| cx.line(s.span())),
     })
 }
 

@@ -408,8 +408,9 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             return Err(Exit::new(
                 ExitCode::Config,
                 format!(
-                    "{}: safety.safe_input has {} values, the model has {} inputs",
+                    "{}:{}: safety.safe_input: has {} values, the model has {} inputs",
                     cfg.path.display(),
+                    cfg.safe_input_line,
                     u.len(),
                     sup.counts.inputs
                 ),
