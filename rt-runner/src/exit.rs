@@ -68,3 +68,15 @@ impl From<rt_core::supervisor::SetupError> for Exit {
         Exit::new(code, e.to_string())
     }
 }
+
+impl Exit {
+    /// The end of a run that printed its summary: success for a normal stop (steps,
+    /// duration, signal), else exit 1 with one line naming the stop.
+    pub fn from_stop(stop: rt_core::cycle::StopReason) -> Result<String, Exit> {
+        if stop.is_normal() {
+            Ok(String::new())
+        } else {
+            Err(Exit::new(ExitCode::Failed, format!("stopped: {stop}")))
+        }
+    }
+}

@@ -325,12 +325,5 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             ),
         ));
     }
-    if outcome.summary.stop.is_normal() {
-        Ok(String::new())
-    } else {
-        Err(Exit::new(
-            ExitCode::Failed,
-            format!("stopped: {}", outcome.summary.stop),
-        ))
-    }
+    Exit::from_stop(outcome.summary.stop)
 }

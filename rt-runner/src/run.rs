@@ -703,14 +703,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
-    if outcome.summary.stop.is_normal() {
-        Ok(String::new())
-    } else {
-        Err(Exit::new(
-            ExitCode::Failed,
-            format!("stopped: {}", outcome.summary.stop),
-        ))
-    }
+    Exit::from_stop(outcome.summary.stop)
 }
 
 /// Writes a file's header at once, so that even a run that fills the disk at its first
