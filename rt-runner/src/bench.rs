@@ -554,7 +554,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         }
     }
     if !warnings.is_empty() {
-        eprintln!("rt-runner: warning: {}", warnings.join("; "));
+        crate::console::warning(&warnings.join("; "));
     }
     let rt = RtSettings {
         policy: if fifo { Policy::Fifo } else { Policy::Other },
@@ -644,7 +644,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
     if normal {
         Ok(out)
     } else {
-        print!("{out}");
+        crate::console::out(&out)?;
         Err(Exit::new(
             ExitCode::Failed,
             format!("stopped: {}", outcome.summary.stop),

@@ -280,12 +280,8 @@ fn run_plan_stdout(plan: &Plan) -> Result<String, Exit> {
     })?;
     let stdout = io::stdout();
     let mut out = stdout.lock();
-    let verdict = run_plan(plan, &exe, &mut out).map_err(|e| {
-        Exit::new(
-            ExitCode::Config,
-            format!("cannot write the connection test's output: {e}"),
-        )
-    })?;
+    let verdict = run_plan(plan, &exe, &mut out)
+        .map_err(|e| Exit::new(ExitCode::Failed, format!("cannot write to stdout: {e}")))?;
     out.flush().ok();
     match verdict {
         Ok(line) => Ok(line),
@@ -638,7 +634,7 @@ impl<'a> Render<'a> {
     fn line(&mut self, line: &str) -> io::Result<()> {
         let Some(rest) = line.strip_prefix(TAG) else {
             // The plugin's own output: keep stdout for the test's lines.
-            eprintln!("{} plugin output: {line}", self.who());
+            crate::console::err_line(&format!("{} plugin output: {line}", self.who()));
             return Ok(());
         };
         let mut f = rest.split('\t');
@@ -712,7 +708,9 @@ impl<'a> Render<'a> {
                 self.out.flush()?;
             }
             ("end", _, _) => self.ended = true,
-            _ => eprintln!("{} worker: unknown event '{line}'", self.who()),
+            _ => {
+                crate::console::err_line(&format!("{} worker: unknown event '{line}'", self.who()))
+            }
         }
         Ok(())
     }

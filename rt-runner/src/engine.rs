@@ -326,7 +326,7 @@ pub fn execute(
     report.active = rt_rep.active;
     for w in &rt_rep.warnings {
         // Collected on the RT thread, printed here: the RT thread never prints.
-        eprintln!("rt-runner: warning: {w}");
+        crate::console::warning(w);
     }
     report.warnings.extend(rt_rep.warnings);
     report.rt_tid = status.rt_tid.load(Ordering::Relaxed);
@@ -353,7 +353,7 @@ fn keep_or_fail(rt: &RtSettings, report: &mut RtReport, msg: String) -> Result<(
 
 /// Prints a warning once, when it happens, and keeps it for the report.
 fn warn(report: &mut RtReport, msg: String) {
-    eprintln!("rt-runner: warning: {msg}");
+    crate::console::warning(&msg);
     report.warnings.push(msg);
 }
 

@@ -269,10 +269,10 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         }
         logger.outputs.finish();
         if !matches!(kind, engine::Abnormal::Crash { .. }) {
-            eprintln!(
+            crate::console::err_line(&format!(
                 "rt-runner: {}",
                 crate::run::abnormal_words(kind, in_flight, 0).1
-            );
+            ));
         }
     };
     let emergency = engine::Emergency {
@@ -315,7 +315,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         elapsed as f64 / 1e3 / outcome.summary.cycles.max(1) as f64
     );
     text.push_str(&report::human(&rep));
-    print!("{text}");
+    let printed = crate::console::out(&text);
     if let Some(err) = &rep.records_lost_reason {
         return Err(Exit::new(
             ExitCode::Failed,
@@ -325,5 +325,5 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             ),
         ));
     }
-    Exit::from_stop(outcome.summary.stop)
+    Exit::from_stop(outcome.summary.stop).and_then(|s| printed.map(|()| s))
 }

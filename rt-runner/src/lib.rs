@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod check;
 pub mod config;
+pub mod console;
 pub mod engine;
 pub mod exit;
 pub mod gems;

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 use rt_runner::config::Overrides;
+use rt_runner::console;
 use rt_runner::exit::{Exit, ExitCode};
 use rt_runner::gems::{self, GemsCommand};
 
@@ -57,16 +58,26 @@ struct RunArgs {
 
 fn main() {
     let argv: Vec<String> = std::env::args().collect();
-    match dispatch(&argv) {
-        Ok(text) => print!("{text}"),
+    let result = dispatch(&argv).and_then(|text| console::out(&text));
+    let status = match result {
+        Ok(()) => 0,
+        Err(e) if e.code == ExitCode::Ok => match console::out(&e.message) {
+            Ok(()) => 0,
+            Err(_) => 1,
+        },
         Err(e) => {
-            if e.code == ExitCode::Ok {
-                print!("{}", e.message);
-            } else {
-                eprintln!("rt-runner: {}", e.message.trim_end());
-            }
-            std::process::exit(e.code.status());
+            console::err_line(&format!("rt-runner: {}", e.message.trim_end()));
+            e.code.status()
         }
+    };
+    // A failed write to stdout or stderr anywhere makes the status 1; the line that says so
+    // goes to stderr (once, and only where that still works).
+    match console::failure() {
+        Some(line) if status == 0 => {
+            console::err_line(&format!("rt-runner: {line}"));
+            std::process::exit(1)
+        }
+        _ => std::process::exit(status),
     }
 }
 

@@ -18,6 +18,7 @@ use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
 
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
+use crate::console;
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
 use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
@@ -619,7 +620,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             let _ = write_report(&dir.join("report.json"), &json);
         }
         if !matches!(kind, Abnormal::Crash { .. }) {
-            eprintln!("rt-runner: {what}");
+            console::err_line(&format!("rt-runner: {what}"));
         }
     };
     let watchdog_ns = (cfg.watchdog_periods > 0).then(|| {
@@ -653,7 +654,9 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             .unwrap_or_else(|| outcome.u_applied.clone());
         let rc = sup.apply_safe_input(&u);
         if rc != 0 {
-            eprintln!("rt-runner: safe stop: makeSimStep returned {rc} for the safe input");
+            console::err_line(&format!(
+                "rt-runner: safe stop: makeSimStep returned {rc} for the safe input"
+            ));
         }
         safe_input = Some(u);
     }
@@ -693,17 +696,17 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     })?;
     // The plots and report.html, from the files just written (report_cmd.rs).
     if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
-        eprintln!("rt-runner: warning: no plots: {}", e.message);
+        console::warning(&format!("no plots: {}", e.message));
     }
 
     let mut text = format!("run folder {}\n", dir.display());
     text.push_str(&report::human(&rep));
     // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
-    print!("{text}");
+    let printed = console::out(&text);
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
-    Exit::from_stop(outcome.summary.stop)
+    Exit::from_stop(outcome.summary.stop).and_then(|s| printed.map(|()| s))
 }
 
 /// Writes a file's header at once, so that even a run that fills the disk at its first

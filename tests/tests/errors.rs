@@ -17,8 +17,8 @@ use std::time::Duration;
 
 use common::{
     blocks_signal, check_complete_trace, command, data_rows, di, di_gems_trajectory, gems_args,
-    gems_row, line_of, output_ok, plugin, plugins_table, read, run_in, spawn, write_file, Capture,
-    JsonExt, Run, TempDir, MINIMAL_OBS_MISSING, UNPRIVILEGED,
+    gems_row, line_of, output_ok, plugin, plugins_table, read, run_in, run_with_bad_stdout, spawn,
+    write_file, BadStdout, Capture, JsonExt, Run, TempDir, MINIMAL_OBS_MISSING, UNPRIVILEGED,
 };
 
 /// The values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
@@ -688,4 +688,52 @@ fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
         1 + rows,
         "timing.csv lines vs trace rows"
     );
+}
+
+/// Asserts what a command whose stdout failed must give: exit 1, no panic, and as its last
+/// line on stderr the one line that names the failed write.
+#[track_caller]
+fn expect_failed_stdout(run: &Run, bad: BadStdout) {
+    run.expect_code(1).expect_no_panic();
+    assert_eq!(run.last_stderr_line(), bad.error_line(), "{}", run.show());
+}
+
+#[test]
+fn a_failed_write_to_stdout_exits_1_with_one_line_and_leaves_the_run_complete() {
+    for bad in [BadStdout::DevFull, BadStdout::ClosedPipe] {
+        let dir = TempDir::new("bad-stdout");
+        let (file, _) = run_file(dir.path(), &di(), &periodic(50, ""));
+        let out = dir.join("out");
+        let run = run_with_bad_stdout(
+            dir.path(),
+            &[Path::new("run"), &file, Path::new("--out"), &out],
+            bad,
+        );
+        expect_failed_stdout(&run, bad);
+        let report = common::report(&out);
+        assert_eq!(report.member("stop_reason").str(), "steps", "{bad:?}");
+        assert_eq!(
+            check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+            50,
+            "{bad:?}"
+        );
+        assert_eq!(read(&out.join("timing.csv")).lines().count(), 51, "{bad:?}");
+        assert!(out.join("report.html").is_file(), "{bad:?}: no report.html");
+
+        // `rt-runner report` rebuilds everything, then fails the same way.
+        fs::remove_file(out.join("report.html")).expect("remove report.html");
+        let run = run_with_bad_stdout(dir.path(), &[Path::new("report"), &out], bad);
+        expect_failed_stdout(&run, bad);
+        assert_eq!(common::report(&out).member("cycles").num(), 50.0, "{bad:?}");
+        assert!(out.join("report.html").is_file(), "{bad:?}: not rebuilt");
+
+        // And GEMS's -r, which writes its logs in the current folder.
+        let run = run_with_bad_stdout(dir.path(), &gems_args(&di(), "20"), bad);
+        expect_failed_stdout(&run, bad);
+        assert_eq!(
+            check_complete_trace(&read(&dir.join("GEMSTrace.log")), DI_VALUES),
+            20,
+            "{bad:?}"
+        );
+    }
 }

@@ -294,6 +294,54 @@ pub fn output_of<S: AsRef<OsStr>>(mut c: Command, args: &[S]) -> Run {
     Run::new(out.status, &out.stdout, &out.stderr, argv, start.elapsed())
 }
 
+/// A standard output that fails every write.
+#[derive(Clone, Copy, Debug)]
+pub enum BadStdout {
+    /// `/dev/full`: every write fails with ENOSPC.
+    DevFull,
+    /// A pipe whose reading end is closed right after the start: writes fail with EPIPE,
+    /// as in `rt-runner ... | head` once `head` has gone.
+    ClosedPipe,
+}
+
+impl BadStdout {
+    /// The error line the executive prints for a failed write to this stdout.
+    pub fn error_line(self) -> &'static str {
+        match self {
+            BadStdout::DevFull => {
+                "rt-runner: cannot write to stdout: No space left on device (os error 28)"
+            }
+            BadStdout::ClosedPipe => "rt-runner: cannot write to stdout: Broken pipe (os error 32)",
+        }
+    }
+}
+
+/// Runs `rt-runner args...` in `cwd` (see [`command`]) to its end with the standard output
+/// `bad`; `stdout` of the result is empty.
+pub fn run_with_bad_stdout<S: AsRef<OsStr>>(cwd: &Path, args: &[S], bad: BadStdout) -> Run {
+    let mut c = command(cwd);
+    c.args(args).stderr(Stdio::piped());
+    match bad {
+        BadStdout::DevFull => {
+            let full = fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .expect("open /dev/full");
+            c.stdout(full);
+        }
+        BadStdout::ClosedPipe => {
+            c.stdout(Stdio::piped());
+        }
+    }
+    let start = Instant::now();
+    let mut child = c
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", rt_runner().display()));
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait for rt-runner");
+    Run::new(out.status, &[], &out.stderr, argv_of(args), start.elapsed())
+}
+
 /// Runs `rt-runner args...` in `cwd` (see [`command`]) with the extra environment `env`.
 pub fn run_in<S: AsRef<OsStr>>(cwd: &Path, args: &[S], env: &[(&str, &str)]) -> Run {
     let mut c = command(cwd);
