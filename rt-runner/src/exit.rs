@@ -1,7 +1,7 @@
 //! Exit statuses, documented in the README:
 //! 0 a completed run (also one stopped by SIGINT or SIGTERM as asked), 1 a run stopped by a
-//! plugin error, a non-finite value, the overrun policy or the watchdog, 2 usage, config and
-//! load errors, 128+signal for a crash.
+//! plugin error, a non-finite value, the overrun policy or the watchdog (or a failed write to
+//! stdout or stderr), 2 usage, config, load and setup errors, 128+signal for a crash.
 
 use std::fmt;
 
@@ -14,7 +14,7 @@ pub enum ExitCode {
     Failed,
     /// 2: bad command line.
     Usage,
-    /// 2: bad config, file or library.
+    /// 2: bad config, file or library, or a failed setup (the run never started).
     Config,
     /// 128 + the signal.
     Crash(i32),
@@ -58,14 +58,11 @@ impl fmt::Display for Exit {
 }
 
 impl From<rt_core::supervisor::SetupError> for Exit {
-    /// A failing setup function is a plugin error (1); count and other setup errors are
-    /// configuration errors (2).
+    /// Every setup error is status 2, like load and count errors: a setup function that
+    /// fails (a create function returning an error, `initSimApp`'s first sample refused, a
+    /// parameter the plugin rejects) means the run never started.
     fn from(e: rt_core::supervisor::SetupError) -> Self {
-        let code = match e {
-            rt_core::supervisor::SetupError::Call { .. } => ExitCode::Failed,
-            _ => ExitCode::Config,
-        };
-        Exit::new(code, e.to_string())
+        Exit::new(ExitCode::Config, e.to_string())
     }
 }
 

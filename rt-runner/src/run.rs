@@ -15,7 +15,7 @@ use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
 use rt_core::plugin::{CallError, Role};
 use rt_core::ring::Call;
 use rt_core::ring::SlotLayout;
-use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
+use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::console;
@@ -103,17 +103,23 @@ fn config_exit(e: ConfigError) -> Exit {
     Exit::new(ExitCode::Config, e.0)
 }
 
+/// The result of a setup call that sets values from the run file: a code other than 0 is a
+/// setup error (exit 2) naming the role, the library and the function.
 fn call_result(
     role: Role,
+    path: &Path,
     function: &'static str,
     r: Result<i32, CallError>,
 ) -> Result<bool, Exit> {
     match r {
         Ok(0) => Ok(true),
-        Ok(code) => Err(Exit::new(
-            ExitCode::Failed,
-            format!("setup: {role} {function} returned {code}"),
-        )),
+        Ok(code) => Err(SetupError::Call {
+            role,
+            path: path.to_path_buf(),
+            function,
+            code,
+        }
+        .into()),
         Err(CallError::Unsupported(f)) => Err(Exit::new(
             ExitCode::Config,
             format!(
@@ -174,6 +180,11 @@ fn apply_params(
             )
         };
     let file = &cfg.path;
+    let lib_path = if optimizer {
+        sup.libraries.paths.optimizer.clone()
+    } else {
+        sup.libraries.paths.observer.clone()
+    };
     let pnames = sup.names.parameters.clone();
     let mut lines: Vec<ParamLine> = names
         .iter()
@@ -204,7 +215,7 @@ fn apply_params(
         } else {
             "setObsParameter"
         };
-        call_result(role, fname, set_param(sup, &full))?;
+        call_result(role, &lib_path, fname, set_param(sup, &full))?;
         for (l, v) in lines.iter_mut().zip(&full) {
             l.value = Some(*v);
         }
@@ -234,7 +245,7 @@ fn apply_params(
         } else {
             "setObsModelParameter"
         };
-        call_result(role, fname, r)?;
+        call_result(role, &lib_path, fname, r)?;
     }
     if !m.lower.is_empty() || !m.upper.is_empty() || !m.variance.is_empty() {
         let np = pnames.len();
@@ -305,7 +316,7 @@ fn apply_params(
         } else {
             "setObsModelParameterUncertainty"
         };
-        call_result(role, fname, r)?;
+        call_result(role, &lib_path, fname, r)?;
     }
     Ok(lines)
 }

@@ -737,3 +737,42 @@ fn a_failed_write_to_stdout_exits_1_with_one_line_and_leaves_the_run_complete() 
         );
     }
 }
+
+#[test]
+fn a_setup_call_that_fails_exits_2_naming_the_library_and_the_function() {
+    let libs = di();
+    // (case, run file after [plugins], EMB_FAULT, the library named, what the line says)
+    let cases = [
+        (
+            "setOptModelParameter refuses mass 0",
+            format!(
+                "{}[optimizer.model]\nparameters = {{ mass = 0.0 }}\n",
+                periodic(10, "")
+            ),
+            "",
+            &libs[1],
+            "setOptModelParameter returned 4",
+        ),
+        (
+            "the plant refuses the first sample",
+            periodic(10, ""),
+            "makeSimStep@0=rc:9",
+            &libs[3],
+            "makeSimStep returned 9",
+        ),
+    ];
+    for (case, extra, fault, lib, what) in cases {
+        let dir = TempDir::new("setup-call");
+        let (file, _) = run_file(dir.path(), &libs, &extra);
+        let (_, run) = run_cmd(&dir, &file, &[], &[("EMB_FAULT", fault)]);
+        run.expect_code(2);
+        let line = run.one_line_error();
+        assert!(line.starts_with("rt-runner: setup: "), "{case}: {line}");
+        assert!(line.contains(what), "{case}: {what:?} not in {line}");
+        assert!(
+            line.contains(&lib.display().to_string()),
+            "{case}: {} not named in {line}",
+            lib.display()
+        );
+    }
+}
