@@ -27,6 +27,10 @@
  *              | "abort"           abort()
  *              | "hang"            for (;;) pause();
  *              | "sleep:" US       sleep US microseconds, then run normally
+ *              | "print"           print the call's input to stderr, then run normally:
+ *                                  EMB_FAULT: makeSimStep call 21: ucur = 0.25
+ *                                  (xcur for makeOptStep, ycur for makeObsStep, ucur
+ *                                  for makeSimStep; each value with %.17g)
  *
  * At most DI_FAULT_MAX_ENTRIES entries. A value that does not follow the
  * grammar (also an IDX outside the function's output) is ignored as a whole
@@ -62,7 +66,8 @@ enum di_fault_kind {
     DI_FK_FPE,
     DI_FK_ABORT,
     DI_FK_HANG,
-    DI_FK_SLEEP
+    DI_FK_SLEEP,
+    DI_FK_PRINT
 };
 
 struct di_fault_entry {
@@ -85,6 +90,9 @@ static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {"makeOptStep", "
                                                                 "makeSimStep"};
 /* Length of the output array that nan:/inf: may write: ucur, xcur, meascur. */
 static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2};
+/* The input that print shows, and its length: xcur, ycur, ucur. */
+static const char *const di_fault_in_names[DI_FAULT_NFUNC] = {"xcur", "ycur", "ucur"};
+static const unsigned long di_fault_in_len[DI_FAULT_NFUNC] = {2, 2, 1};
 
 static struct di_fault_entry di_fault_entries[DI_FAULT_MAX_ENTRIES];
 static unsigned di_fault_nentries;
@@ -203,6 +211,10 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
         e->kind = DI_FK_HANG;
         return r;
     }
+    if (di_fault_word(s, "print", &r)) {
+        e->kind = DI_FK_PRINT;
+        return r;
+    }
     return NULL;
 }
 
@@ -257,15 +269,27 @@ static void di_fault_segv(void)
     raise(SIGSEGV); /* only reached if the store did not fault */
 }
 
+/* Prints the call's input (di_fault_in_names) to stderr in one line. */
+static void di_fault_print(int func, unsigned long call, const double in[])
+{
+    unsigned long i;
+    fprintf(stderr, "EMB_FAULT: %s call %lu: %s =", di_fault_func_names[func], call,
+            di_fault_in_names[func]);
+    for (i = 0; in != NULL && i < di_fault_in_len[func]; i++)
+        fprintf(stderr, " %.17g", in[i]);
+    fprintf(stderr, "%s\n", in == NULL ? " NULL" : "");
+}
+
 /*
- * Called first thing by a step function. Counts the call, then applies the
- * entries that match it, in the order written: sleep waits and goes on;
+ * Called first thing by a step function with its input (di_fault_in_names,
+ * for print). Counts the call, then applies the
+ * entries that match it, in the order written: sleep and print go on;
  * segv/bus/fpe/abort/hang do not come back (unless a signal handler
  * returns); rc fills hit->rc and returns 1, and the caller must return that
  * code at once without changing any state; nan/inf are recorded in hit for
  * di_fault_poison. Returns 0 if the step must run normally.
  */
-static int di_fault_enter(int func, struct di_fault_hit *hit)
+static int di_fault_enter(int func, const double in[], struct di_fault_hit *hit)
 {
     unsigned long call;
     unsigned k;
@@ -309,6 +333,9 @@ static int di_fault_enter(int func, struct di_fault_hit *hit)
                 pause();
         case DI_FK_SLEEP:
             di_fault_sleep_us(e->arg);
+            break;
+        case DI_FK_PRINT:
+            di_fault_print(func, call, in);
             break;
         default:
             break;

@@ -166,7 +166,7 @@ int makeObsStep(emb_observer obs, emb_obs_context obs_context, const double ucur
     emb_size_type i;
 
     (void)xprev; /* a pass-through has no memory */
-    if (di_fault_enter(DI_FAULT_OBS, &hit))
+    if (di_fault_enter(DI_FAULT_OBS, ycur, &hit))
         return hit.rc;
     if (ucur == NULL || ycur == NULL || xcur == NULL)
         return DI_ERR_NULL;

@@ -174,7 +174,7 @@ int makeOptStep(emb_optimizer optim, emb_opt_context opt_context, const double x
     struct di_fault_hit hit;
 
     (void)uprev; /* a static feedback does not need the previous controls */
-    if (di_fault_enter(DI_FAULT_OPT, &hit))
+    if (di_fault_enter(DI_FAULT_OPT, xcur, &hit))
         return hit.rc;
     if (o == NULL)
         return DI_ERR_HANDLE;

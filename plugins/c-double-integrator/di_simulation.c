@@ -65,7 +65,7 @@ int makeSimStep(emb_simapp simapp, const double ucur[], double meascur[], double
     const double dt = DI_DT;
     double a;
 
-    if (di_fault_enter(DI_FAULT_SIM, &hit))
+    if (di_fault_enter(DI_FAULT_SIM, ucur, &hit))
         return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;

@@ -290,6 +290,8 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         None,
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
+    // GEMS had no safe stop; the executive applies the controls the plant last accepted.
+    let safe_input = crate::run::safe_stop(&mut sup, None, &outcome);
     if let Some(f) = logger.outputs.trace.as_mut() {
         trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
         f.commit(0);
@@ -302,6 +304,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
     rep.records_lost = logger.outputs.records_lost();
     rep.records_lost_reason = logger.outputs.first_error();
     rep.last_step = logger.last_step;
+    rep.safe_input = safe_input;
     let elapsed = outcome.summary.end_ns.saturating_sub(outcome.summary.t0_ns);
     let mut text = format!(
         "GEMSTrace.log and MEAS.log written to {} ({} steps in {:.3} s, {:.3} us per step)\n",

@@ -657,20 +657,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let steal1 = report::steal_ns_now();
 
-    let mut safe_input = None;
-    if !outcome.summary.stop.is_normal() {
-        let u = cfg
-            .safe_input
-            .clone()
-            .unwrap_or_else(|| outcome.u_applied.clone());
-        let rc = sup.apply_safe_input(&u);
-        if rc != 0 {
-            console::err_line(&format!(
-                "rt-runner: safe stop: makeSimStep returned {rc} for the safe input"
-            ));
-        }
-        safe_input = Some(u);
-    }
+    let safe_input = safe_stop(&mut sup, cfg.safe_input.as_deref(), &outcome);
     if let Some(f) = logger.outputs.trace.as_mut() {
         trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
         f.commit(0);
@@ -718,6 +705,28 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
     Exit::from_stop(outcome.summary.stop).and_then(|s| printed.map(|()| s))
+}
+
+/// After an abnormal stop that left the RT thread alive (error code, NaN, overrun policy):
+/// applies the safe input, `configured` or else the controls the plant last accepted,
+/// through one final `makeSimStep`, and returns it (None after a normal stop). A plant that
+/// refuses it is named in one line on stderr.
+pub(crate) fn safe_stop(
+    sup: &mut Supervisor,
+    configured: Option<&[f64]>,
+    outcome: &engine::Outcome,
+) -> Option<Vec<f64>> {
+    if outcome.summary.stop.is_normal() {
+        return None;
+    }
+    let u = configured.map_or_else(|| outcome.u_applied.clone(), <[f64]>::to_vec);
+    let rc = sup.apply_safe_input(&u);
+    if rc != 0 {
+        console::err_line(&format!(
+            "rt-runner: safe stop: makeSimStep returned {rc} for the safe input"
+        ));
+    }
+    Some(u)
 }
 
 /// Writes a file's header at once, so that even a run that fills the disk at its first

@@ -904,9 +904,14 @@ mod ring {
 // Safe stop
 // ---------------------------------------------------------------------------------------
 
-/// Runs 100 steps with `fault` and `extra` tables; expects exit 1 with stop reason "error";
-/// returns the report and the trace rows.
-fn safe_stop_run(tag: &str, fault: &str, extra: &str) -> (Value, Vec<(u64, Vec<f64>)>, TempDir) {
+/// Runs 100 steps with `fault` and `extra` tables; expects exit 1 with stop reason "error"
+/// and the error line `returned 5 at step 20`; returns the run, the report and the trace
+/// rows.
+fn safe_stop_run(
+    tag: &str,
+    fault: &str,
+    extra: &str,
+) -> (Run, Value, Vec<(u64, Vec<f64>)>, TempDir) {
     let dir = TempDir::new(tag);
     let out = dir.join("out");
     let file = RunFile {
@@ -922,7 +927,7 @@ fn safe_stop_run(tag: &str, fault: &str, extra: &str) -> (Value, Vec<(u64, Vec<f
     let r = report(&out);
     assert_eq!(r.member("stop_reason").str(), "error", "{fault}: {r:#}");
     let rows = expect_steps_on_disk(&out, 20);
-    (r, rows, dir)
+    (run, r, rows, dir)
 }
 
 /// The report's safe input, which must be a vector of one value.
@@ -946,26 +951,99 @@ fn expect_trace_u(safe: f64, rows: &[(u64, Vec<f64>)], step: usize) {
     );
 }
 
+/// The `ucur` that the plant printed for its makeSimStep call `call` (the fault injection's
+/// `print`), parsed; fails if the plant never received that call.
+fn plant_received(run: &Run, call: u32) -> f64 {
+    let prefix = format!("EMB_FAULT: makeSimStep call {call}: ucur = ");
+    let line = run
+        .stderr
+        .lines()
+        .find_map(|l| l.strip_prefix(&prefix))
+        .unwrap_or_else(|| panic!("the plant never got call {call}: {}", run.show()));
+    line.parse()
+        .unwrap_or_else(|e| panic!("{line:?}: not one number: {e}"))
+}
+
 #[test]
 fn safe_stop_applies_the_configured_safe_input() {
-    let (r, _rows, _dir) = safe_stop_run(
+    // makeOptStep fails at step 20, so step 20 never reaches the plant: makeSimStep call 21
+    // is the safe stop's.
+    let (run, r, _rows, _dir) = safe_stop_run(
         "safe-configured",
-        "makeOptStep@20=rc:5",
+        "makeOptStep@20=rc:5,makeSimStep@21=print",
         "[safety]\nsafe_input = [0.25]\n",
     );
+    assert_eq!(plant_received(&run, 21), 0.25, "{}", run.show());
     assert_eq!(r["safe_input"], serde_json::json!([0.25]), "{r:#}");
 }
 
 #[test]
 fn safe_stop_defaults_to_the_last_controls_the_plant_accepted() {
     // makeOptStep fails at step 20 without touching ucur: the plant last accepted step 19's u.
-    let (r, rows, _dir) = safe_stop_run("safe-default", "makeOptStep@20=rc:5", "");
-    expect_trace_u(safe_input(&r), &rows, 19);
+    let (run, r, rows, _dir) = safe_stop_run(
+        "safe-default",
+        "makeOptStep@20=rc:5,makeSimStep@20=print,makeSimStep@21=print",
+        "",
+    );
+    let accepted = plant_received(&run, 20);
+    assert_eq!(plant_received(&run, 21), accepted, "{}", run.show());
+    assert_eq!(safe_input(&r), accepted, "{r:#}");
+    expect_trace_u(accepted, &rows, 19);
 }
 
 #[test]
 fn safe_stop_after_the_plant_refused_controls_applies_the_last_accepted_ones() {
-    // makeSimStep call 21 is cycle step 20 (call 0 is the setup sample).
-    let (r, rows, _dir) = safe_stop_run("safe-sim-refused", "makeSimStep@21=rc:5", "");
-    expect_trace_u(safe_input(&r), &rows, 19);
+    // makeSimStep call 21 is cycle step 20 (call 0 is the setup sample); it refuses step 20's
+    // controls, so call 22, the safe stop's, gets those of call 20 (step 19).
+    let (run, r, rows, _dir) = safe_stop_run(
+        "safe-sim-refused",
+        "makeSimStep@20=print,makeSimStep@21=print,makeSimStep@21=rc:5,makeSimStep@22=print",
+        "",
+    );
+    let accepted = plant_received(&run, 20);
+    let refused = plant_received(&run, 21);
+    assert_ne!(
+        refused, accepted,
+        "step 20's controls equal step 19's: no test"
+    );
+    assert_eq!(plant_received(&run, 22), accepted, "{}", run.show());
+    assert_eq!(safe_input(&r), accepted, "{r:#}");
+    expect_trace_u(accepted, &rows, 19);
+}
+
+#[test]
+fn safe_stop_says_when_the_plant_refuses_the_safe_input() {
+    let (run, _r, _rows, _dir) = safe_stop_run(
+        "safe-refused",
+        "makeOptStep@20=rc:5,makeSimStep@21=rc:9",
+        "[safety]\nsafe_input = [0.25]\n",
+    );
+    run.expect_stderr("rt-runner: safe stop: makeSimStep returned 9 for the safe input");
+}
+
+#[test]
+fn safe_stop_in_gems_mode_applies_the_last_controls_the_plant_accepted() {
+    // -r: all call indices are the step. makeOptStep fails at step 20, so makeSimStep call 20
+    // is the safe stop's, with the controls of call 19.
+    let dir = TempDir::new("safe-gems");
+    let mut c = command(dir.path());
+    c.env(
+        "EMB_FAULT",
+        "makeOptStep@20=rc:5,makeSimStep@19=print,makeSimStep@20=print",
+    );
+    let run = spawn(c, &common::gems_args(&di(), "100"), Capture::Pipes).finish(TIMEOUT);
+    run.expect_code(1)
+        .expect_no_panic()
+        .expect_stderr("returned 5 at step 20");
+    let accepted = plant_received(&run, 19);
+    assert_eq!(plant_received(&run, 20), accepted, "{}", run.show());
+    let rows = check_trace(&read(&dir.join("GEMSTrace.log")), true, true);
+    assert_eq!(rows.len(), 20, "trace rows");
+    expect_trace_u(accepted, &rows, 19);
+    assert!(
+        run.stdout
+            .contains(&format!("safe input applied: [{accepted:?}]")),
+        "the summary does not name the safe input: {}",
+        run.show()
+    );
 }

@@ -165,7 +165,11 @@ fn a_panic_in(function: &str, role: &str) {
         100
     );
 
-    let env = format!("RUST_PANIC_AT = \"49\"\nRUST_PANIC_IN = \"{function}\"\n");
+    // The plant prints the controls of its calls from 49 (step 48; call 0 is the setup
+    // sample) on.
+    let env = format!(
+        "RUST_PANIC_AT = \"49\"\nRUST_PANIC_IN = \"{function}\"\nRUST_PLANT_PRINT_FROM = \"49\"\n"
+    );
     let (out, run) = panic_plugin_run(&dir, "panic", &env, "");
     run.expect_code(1);
     let line = runner_error_line(&run);
@@ -203,17 +207,34 @@ fn a_panic_in(function: &str, role: &str) {
             "{what:?} not in stop_detail {detail:?}"
         );
     }
-    // Safe stop: by default the controls the plant last accepted, those of step 48.
+    // Safe stop: by default the controls the plant last accepted, those of step 48 (its
+    // call 49), applied by one more call, 50, and reported.
     let u48 = row_values(data_rows(&trace)[48])[2];
+    let received: Vec<&str> = run
+        .stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("rust-panic-plugin: makeSimStep call "))
+        .collect();
+    let drive = |call: &str| -> f64 {
+        received
+            .iter()
+            .find_map(|l| l.strip_prefix(&format!("{call}: drive = ")))
+            .unwrap_or_else(|| panic!("the plant never got call {call}:\n{}", run.stderr))
+            .parse()
+            .expect("a number")
+    };
+    assert_eq!(received.len(), 2, "plant calls from 49 on: {received:?}");
+    let accepted = drive("49");
+    assert!(
+        (accepted - u48).abs() <= 1e-5,
+        "the plant's call 49 got {accepted}, the trace's u at step 48 is {u48}"
+    );
+    assert_eq!(drive("50"), accepted, "the safe stop's call");
     let safe = rep["safe_input"]
         .as_array()
         .unwrap_or_else(|| panic!("no safe_input in {rep:#}"));
     assert_eq!(safe.len(), 1);
-    let safe = safe[0].as_f64().expect("a number");
-    assert!(
-        (safe - u48).abs() <= 1e-5,
-        "safe input {safe} vs u at step 48 {u48}"
-    );
+    assert_eq!(safe[0].as_f64(), Some(accepted), "{rep:#}");
 }
 
 #[test]

@@ -59,6 +59,12 @@
 //! step or setter call on it returns -98 ([`ErrorCode::POISONED`]) without calling the
 //! plugin. A value that is not a number, or an unknown function name, makes the create
 //! function print one line saying why and return NULL.
+//!
+//! # Watching the plant
+//!
+//! With `RUST_PLANT_PRINT_FROM=N` (read by `createSimApp`), every `makeSimStep` call from
+//! index N on prints the control it received: `rust-panic-plugin: makeSimStep call 50:
+//! drive = 0.8`. Under the executive call 0 is the setup sample, so step k is call k + 1.
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -74,6 +80,9 @@ pub const PANIC_AT_ENV: &str = "RUST_PANIC_AT";
 
 /// The environment variable naming the function that panics.
 pub const PANIC_IN_ENV: &str = "RUST_PANIC_IN";
+
+/// The environment variable with the first `makeSimStep` call whose control the plant prints.
+pub const PLANT_PRINT_FROM_ENV: &str = "RUST_PLANT_PRINT_FROM";
 
 /// Which step function panics, and on which call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -393,18 +402,38 @@ impl Observer for Filter {
 pub struct LagPlant {
     level: f64,
     rate: f64,
+    /// `makeSimStep` calls so far.
+    calls: u64,
+    /// From [`PLANT_PRINT_FROM_ENV`]: the first call whose control is printed.
+    print_from: Option<u64>,
 }
 
 impl LagPlant {
     const START: LagPlant = LagPlant {
         level: 0.0,
         rate: 1.0,
+        calls: 0,
+        print_from: None,
     };
 }
 
 impl Simulation for LagPlant {
+    /// Reads [`PLANT_PRINT_FROM_ENV`]: with a call index N, every `makeSimStep` call from N
+    /// on prints `rust-panic-plugin: makeSimStep call <i>: drive = <ucur[0]>` to stderr
+    /// (the shortest text that reads back as the same double), so that a test sees what the
+    /// plant received. A value that is not a number makes it print why and fail.
     fn create() -> Result<Self, ErrorCode> {
-        Ok(Self::START)
+        let print_from = match std::env::var(PLANT_PRINT_FROM_ENV) {
+            Err(_) => None,
+            Ok(v) => Some(v.trim().parse::<u64>().map_err(|e| {
+                eprintln!("rust-panic-plugin: {PLANT_PRINT_FROM_ENV}={v:?}: not a call index: {e}");
+                ErrorCode::FAILED
+            })?),
+        };
+        Ok(LagPlant {
+            print_from,
+            ..Self::START
+        })
     }
     fn dims(&self) -> SimDims {
         SimDims {
@@ -415,9 +444,19 @@ impl Simulation for LagPlant {
         }
     }
     fn init(&mut self) {
-        *self = Self::START;
+        *self = LagPlant {
+            print_from: self.print_from,
+            ..Self::START
+        };
     }
     fn step(&mut self, ucur: &[f64], meas: &mut [f64], p: &mut [f64]) -> Result<(), ErrorCode> {
+        if self.print_from.is_some_and(|n| self.calls >= n) {
+            eprintln!(
+                "rust-panic-plugin: makeSimStep call {}: drive = {:?}",
+                self.calls, ucur[0]
+            );
+        }
+        self.calls += 1;
         let (phi, gamma) = discretise(self.rate);
         self.level = phi * self.level + gamma * ucur[0];
         meas[0] = self.level;
