@@ -490,9 +490,19 @@ mod tests {
 
     #[test]
     fn sleep_until_past_deadline_returns() {
-        let t0 = monotonic_ns();
-        sleep_until_ns(t0.saturating_sub(1_000_000_000));
-        assert!(monotonic_ns() >= t0);
+        // A deadline 1 s in the past returns at once; the bound only tells "returns" from
+        // "sleeps or hangs" (a relative sleep would last the machine's uptime), so it is
+        // generous for this noisy VM. The sleeping thread is left behind on a failure.
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let t0 = monotonic_ns();
+            sleep_until_ns(t0.saturating_sub(1_000_000_000));
+            let _ = tx.send(());
+        });
+        assert!(
+            rx.recv_timeout(std::time::Duration::from_secs(1)).is_ok(),
+            "sleep_until_ns with a past deadline did not return within 1 s"
+        );
     }
 
     #[test]
@@ -501,7 +511,10 @@ mod tests {
         std::thread::spawn(|| {
             block_signals(&ASYNC_SIGNALS).unwrap();
             let blocked = blocked_signals();
-            for s in ASYNC_SIGNALS {
+            // The README's list, written out here, not taken from ASYNC_SIGNALS.
+            for s in [
+                SIGINT, SIGTERM, SIGHUP, SIGUSR1, SIGUSR2, SIGCHLD, SIGPIPE, SIGALRM,
+            ] {
                 assert!(blocked.contains(&s), "{s:?} not blocked");
             }
             for s in [SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT] {
@@ -517,6 +530,6 @@ mod tests {
         let n = configured_cpus();
         let allowed = allowed_cpus();
         assert!(!allowed.is_empty());
-        assert!(allowed.iter().all(|&c| c < n.max(allowed.len())));
+        assert!(allowed.iter().all(|&c| c < n), "{allowed:?} vs {n} CPUs");
     }
 }

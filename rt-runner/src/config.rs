@@ -822,9 +822,14 @@ simulation = "libs.so"
 
     #[test]
     fn overrides_win() {
+        // The file names the last CPU, the command line CPU 0 (on a machine with one CPU
+        // they are the same, and the CPU check below cannot tell them apart).
+        let last = rt_core::os::configured_cpus() - 1;
+        let text = format!("{MINIMAL}[realtime]\ncpu = {last}\n");
+        assert_eq!(p(&text).unwrap().cpu, Some(last), "without --cpu");
         let c = parse(
             Path::new("run.toml"),
-            MINIMAL,
+            &text,
             &Overrides {
                 steps: Some(5),
                 period_us: Some(250),
@@ -839,6 +844,7 @@ simulation = "libs.so"
         assert_eq!(c.period_ns, 250_000);
         assert_eq!(c.out_dir, PathBuf::from("x"));
         assert_eq!(c.priority, 10);
+        assert_eq!(c.cpu, Some(0), "--cpu 0");
         assert!(c.require_rt);
     }
 
