@@ -10,7 +10,7 @@ mod common;
 
 use std::process::{Command, Output};
 
-use common::{is_root, output_ok, read_json, rt_runner, TempDir};
+use common::{is_root, output_ok, read_json, rt_runner, PublicCopies, TempDir};
 
 fn bench(args: &[&str]) -> Output {
     let out = output_ok(
@@ -271,7 +271,12 @@ fn summary_line_is_cyclictests_format() {
         let [t, tid, prio, interval, cycles, min, act, avg, max] = ours.summaries[0];
         assert_eq!((t, interval, cycles), (0, 500, 300));
         assert!(tid > 0);
-        assert!(prio == 80 || prio == 0, "P:{prio}");
+        if is_root() {
+            assert_eq!(prio, 80, "P: as root, SCHED_FIFO at the default priority");
+        } else {
+            // P: is 0 under SCHED_OTHER; a user with CAP_SYS_NICE may get 80.
+            assert!(prio == 80 || prio == 0, "P:{prio}");
+        }
         assert!(min <= avg && avg <= max && act <= max && min <= act);
         assert!(ours.rows.is_empty() && ours.total.is_none());
 
@@ -338,6 +343,10 @@ fn json_has_cyclictests_keys_and_the_run_figures() {
         "thread",
         "overflows",
         "skipped_periods",
+        "deadline_misses",
+        "ring_dropped",
+        "min_ns",
+        "max_ns",
         "p50",
         "p99",
         "p999",
@@ -371,6 +380,17 @@ fn json_has_cyclictests_keys_and_the_run_figures() {
         ours["p999"].as_u64().unwrap(),
     );
     assert!(p50 > 0 && p50 <= p99 && p99 <= p999, "{p50} {p99} {p999}");
+    // min_ns and max_ns are the run's extremes, of which the thread's min and max are the
+    // whole µs; 400 records cannot fill a ring of 4095, and a miss is a cycle of the run.
+    let ns = |key: &str| {
+        ours[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{key}: {}", ours[key]))
+    };
+    assert_eq!(Some(ns("min_ns") / 1000), t["min"].as_u64(), "min_ns");
+    assert_eq!(Some(ns("max_ns") / 1000), t["max"].as_u64(), "max_ns");
+    assert_eq!(ns("ring_dropped"), 0, "ring_dropped");
+    assert!(ns("deadline_misses") <= 400, "deadline_misses");
     // The JSON and the histogram on stdout are the same run.
     let parsed = parse(&text, false);
     assert_eq!(t["min"].as_u64(), parsed.min);
@@ -400,13 +420,16 @@ fn json_has_cyclictests_keys_and_the_run_figures() {
 fn runs_without_privileges_with_one_warning() {
     let root = is_root();
     let bin = rt_runner();
+    // As root, a copy of the binary that nobody can reach wherever the checkout lies.
+    let copies = PublicCopies::new("bench-nobody");
     let out = if root {
         // Drop to nobody for the child: no SCHED_FIFO, no cpu_dma_latency, an 8 MiB memlock
         // limit.
         let mut cmd = Command::new("setpriv");
         cmd.args(["--reuid=65534", "--regid=65534", "--clear-groups"])
-            .arg(&bin)
+            .arg(&copies.bin)
             .args(["bench", "-m", "-q", "-l", "200", "-i", "500"])
+            .current_dir(copies.dir.path())
             .env_remove("TMPDIR");
         match cmd.output() {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -414,14 +437,6 @@ fn runs_without_privileges_with_one_warning() {
                 return;
             }
             Err(e) => panic!("cannot run setpriv: {e}"),
-            Ok(o) if !o.status.success() && o.stderr.windows(6).any(|w| w == b"denied") => {
-                println!(
-                    "skipped: {} is not readable by an unprivileged user: {}",
-                    bin.display(),
-                    String::from_utf8_lossy(&o.stderr).trim()
-                );
-                return;
-            }
             Ok(o) => o,
         }
     } else {

@@ -24,8 +24,8 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use common::{
-    di, is_root, needs_root, plugins_table, read, report, rt_runner, rt_runner_command, spawn,
-    toml_str, write_file, Capture, JsonExt, Run, Running, TempDir,
+    di, is_root, needs_root, plugins_table, read, report, rt_runner_command, spawn, toml_str,
+    write_file, Capture, JsonExt, PublicCopies, Run, Running, TempDir,
 };
 
 /// One run at a time: every run pins its RT thread to the same CPU.
@@ -53,6 +53,14 @@ fn rt_cpu() -> usize {
         .expect("at least one allowed CPU")
 }
 
+/// An allowed CPU other than [`rt_cpu`] (the first one), if there is one.
+fn other_cpu() -> Option<usize> {
+    rt_core::os::allowed_cpus()
+        .first()
+        .copied()
+        .filter(|&c| c != rt_cpu())
+}
+
 /// The `[realtime]` section: SCHED_FIFO at `priority` when root, else SCHED_OTHER (which
 /// needs no privilege); always pinned to [`rt_cpu`].
 fn realtime_section(priority: i32) -> String {
@@ -69,9 +77,14 @@ fn realtime_section(priority: i32) -> String {
 /// Writes `run.toml` into `dir` with the double-integrator plugins, the given `[cycle]` and
 /// `[realtime]` bodies, and `[output] dir = <dir>/out`.
 fn write_run(dir: &Path, cycle: &str, realtime: &str) -> PathBuf {
+    write_run_with(dir, &di(), cycle, realtime)
+}
+
+/// [`write_run`] with the plugins `libs`.
+fn write_run_with(dir: &Path, libs: &[PathBuf; 4], cycle: &str, realtime: &str) -> PathBuf {
     let text = format!(
         "{}\n[cycle]\n{cycle}\n[realtime]\n{realtime}\n[output]\ndir = {}\n",
-        plugins_table(&di()),
+        plugins_table(libs),
         toml_str(&dir.join(OUT)),
     );
     write_file(dir, "run.toml", &text)
@@ -242,6 +255,79 @@ fn status_value(path: &str, key: &str) -> Option<String> {
     })
 }
 
+/// The signals the README says the RT and logger threads block, from its sentence "The RT
+/// and logger threads block SIGINT, SIGTERM, ... and SIGALRM;" (`SIGUSR1/2` is two).
+fn readme_blocked_signals() -> Vec<(String, i32)> {
+    let readme = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"));
+    let text = readme.split_whitespace().collect::<Vec<_>>().join(" ");
+    let start = "The RT and logger threads block ";
+    let list = text
+        .split_once(start)
+        .and_then(|(_, rest)| rest.split_once(';'))
+        .map(|(list, _)| list)
+        .unwrap_or_else(|| panic!("README.md lacks the sentence {start:?}...;"));
+    let number = |name: &str| match name {
+        "SIGINT" => libc::SIGINT,
+        "SIGTERM" => libc::SIGTERM,
+        "SIGHUP" => libc::SIGHUP,
+        "SIGUSR1" => libc::SIGUSR1,
+        "SIGUSR2" => libc::SIGUSR2,
+        "SIGCHLD" => libc::SIGCHLD,
+        "SIGPIPE" => libc::SIGPIPE,
+        "SIGALRM" => libc::SIGALRM,
+        "SIGQUIT" => libc::SIGQUIT,
+        "SIGWINCH" => libc::SIGWINCH,
+        other => panic!("README.md names a signal this test does not know: {other:?}"),
+    };
+    let names: Vec<String> = list
+        .replace(" and ", ", ")
+        .split(", ")
+        .flat_map(|n| match n.strip_suffix("1/2") {
+            Some(base) => vec![format!("{base}1"), format!("{base}2")],
+            None => vec![n.trim().to_string()],
+        })
+        .collect();
+    names
+        .into_iter()
+        .map(|n| {
+            let sig = number(&n);
+            (n, sig)
+        })
+        .collect()
+}
+
+/// Checks the signal mask (`SigBlk`, bit n-1 for signal n) of thread `tid` of `pid`: every
+/// signal of the README's list blocked, no fault signal blocked. Returns the mask's text.
+fn check_signal_mask(pid: u32, tid: u32, who: &str) -> Result<String, String> {
+    let blk = status_value(&format!("/proc/{pid}/task/{tid}/status"), "SigBlk")
+        .ok_or("no SigBlk line")?;
+    let mask = u64::from_str_radix(&blk, 16).map_err(|e| format!("SigBlk {blk:?}: {e}"))?;
+    let bit = |s: i32| mask & (1u64 << (s - 1)) != 0;
+    let listed = readme_blocked_signals();
+    if listed.len() != 8 {
+        return Err(format!("the README lists {listed:?}, not eight signals"));
+    }
+    for (name, s) in listed {
+        if !bit(s) {
+            return Err(format!("{who} does not block {name} (SigBlk {blk})"));
+        }
+    }
+    for (name, s) in [
+        ("SIGSEGV", libc::SIGSEGV),
+        ("SIGBUS", libc::SIGBUS),
+        ("SIGFPE", libc::SIGFPE),
+        ("SIGILL", libc::SIGILL),
+        ("SIGABRT", libc::SIGABRT),
+    ] {
+        if bit(s) {
+            return Err(format!(
+                "{who} blocks the fault signal {name} (SigBlk {blk})"
+            ));
+        }
+    }
+    Ok(blk)
+}
+
 const SCHED_OTHER: u64 = 0;
 const SCHED_FIFO: u64 = 1;
 /// proc(5): field 39 processor, 40 rt_priority, 41 policy.
@@ -277,9 +363,6 @@ fn mean_period_matches_the_configured_period() {
 
     // Releases are absolute: t_k = t0 + k*T, so consecutive releases are exactly
     // (1 + skipped periods) * T apart, and exactly T apart where nothing was skipped.
-    let t0 = rows[0].release_ns;
-    let mut unskipped = 0u64;
-    let mut unskipped_sum = 0u64;
     for w in rows.windows(2) {
         let (a, b) = (w[0], w[1]);
         assert_eq!(b.step, a.step + 1, "steps are consecutive");
@@ -289,18 +372,7 @@ fn mean_period_matches_the_configured_period() {
             "release of step {} is not on the absolute schedule",
             b.step
         );
-        assert_eq!((b.release_ns - t0) % t, 0, "step {} off the grid", b.step);
-        if b.skipped_before == 0 {
-            unskipped += 1;
-            unskipped_sum += b.release_ns - a.release_ns;
-        }
     }
-    assert!(unskipped > 0);
-    assert_eq!(
-        unskipped_sum,
-        unskipped * t,
-        "mean release period without skips"
-    );
 
     // Wake-ups: the mean difference of consecutive wake-ups over clean pairs (no skip
     // between them, neither cycle late) is within ±10 % of T. Within a run of clean pairs the
@@ -715,26 +787,7 @@ fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
         if kb == 0 {
             return Err("VmLck is 0 kB: memory not locked".into());
         }
-        // Signal mask of the RT thread: bit (n-1) for signal n.
-        let blk = status_value(&task(rt), "SigBlk").ok_or("no SigBlk line")?;
-        let mask = u64::from_str_radix(&blk, 16).map_err(|e| format!("SigBlk {blk:?}: {e}"))?;
-        let bit = |s: i32| mask & (1u64 << (s - 1)) != 0;
-        for s in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP, libc::SIGUSR1] {
-            if !bit(s) {
-                return Err(format!("rt-cycle does not block signal {s} (SigBlk {blk})"));
-            }
-        }
-        for s in [
-            libc::SIGSEGV,
-            libc::SIGBUS,
-            libc::SIGFPE,
-            libc::SIGILL,
-            libc::SIGABRT,
-        ] {
-            if bit(s) {
-                return Err(format!("rt-cycle blocks fault signal {s} (SigBlk {blk})"));
-            }
-        }
+        let blk = check_signal_mask(pid, rt, "rt-cycle")?;
         let lpolicy = stat_field(pid, logger, STAT_POLICY);
         if lpolicy != Some(SCHED_OTHER) {
             return Err(format!(
@@ -766,6 +819,39 @@ fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
     assert_eq!(rep["rt"]["cpu"], cpu);
 }
 
+/// The RT and the logger thread block exactly what the README says, also without
+/// privileges (SCHED_OTHER).
+#[test]
+fn rt_and_logger_threads_block_the_readmes_signals() {
+    let _g = lock();
+    let dir = TempDir::new("realtime");
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 20000\n",
+        &format!(
+            "policy = \"other\"\ncpu = {}\nlock_memory = false\ncpu_dma_latency = false\n",
+            rt_cpu()
+        ),
+    );
+    let child = spawn_run(dir.path(), &toml, &[], &[]);
+    let pid = child.pid();
+    let checked = (|| -> Result<(), String> {
+        for who in ["rt-cycle", "logger"] {
+            let tid = wait_for_thread(pid, who, Duration::from_secs(10))
+                .ok_or(format!("no {who} thread"))?;
+            check_signal_mask(pid, tid, who)?;
+        }
+        Ok(())
+    })();
+    // SIGTERM ends the run at a cycle boundary (the main thread waits for it).
+    child.signal(libc::SIGTERM);
+    let r = child.finish(Duration::from_secs(30));
+    if let Err(e) = checked {
+        panic!("{e}\n{}", r.show());
+    }
+    assert_eq!(r.code, Some(0), "{}", r.show());
+}
+
 // ---------------------------------------------------------------------------------------
 // --require-rt.
 // ---------------------------------------------------------------------------------------
@@ -773,55 +859,30 @@ fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
 /// The unprivileged user of the `--require-rt` tests when they run as root.
 const NOBODY: u32 = 65534;
 
-/// Whether user `nobody` can reach `path`: every ancestor folder searchable by others and
-/// the file itself readable (and, for `exec`, executable) by others.
-fn reachable_by_others(path: &Path, exec: bool) -> bool {
+/// Runs as an unprivileged user: as is when not root; as root, as `nobody` (uid/gid 65534),
+/// with copies of the binary and the plugins in a folder that `nobody` can reach (wherever
+/// the checkout lies), the run file and its output in `dir` inside it.
+fn run_unprivileged(cycle: &str, args: &[&str]) -> (Run, PathBuf, PublicCopies) {
     use std::os::unix::fs::PermissionsExt;
-    let mode = |p: &Path| fs::metadata(p).map(|m| m.permissions().mode()).unwrap_or(0);
-    let file = mode(path);
-    let file_ok = file & 0o004 != 0 && (!exec || file & 0o001 != 0);
-    file_ok
-        && path
-            .ancestors()
-            .skip(1)
-            .filter(|a| !a.as_os_str().is_empty())
-            .all(|a| mode(a) & 0o001 != 0)
-}
-
-/// Runs as an unprivileged user: as is when not root; as root, as `nobody` (uid/gid 65534)
-/// in a folder it may write. Returns `None` (and says why) when `nobody` cannot reach the
-/// binary or the plugins here.
-fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Run, PathBuf)> {
-    let root = is_root();
-    if root {
-        use std::os::unix::fs::PermissionsExt;
-        let reachable = reachable_by_others(&rt_runner(), true)
-            && di().iter().all(|p| reachable_by_others(p, false))
-            && dir.ancestors().skip(1).all(|a| {
-                a.as_os_str().is_empty()
-                    || fs::metadata(a).is_ok_and(|m| m.permissions().mode() & 0o001 != 0)
-            });
-        if !reachable {
-            eprintln!(
-                "skipped: user {NOBODY} cannot reach the binary, the plugins or {}",
-                dir.display()
-            );
-            return None;
-        }
-        fs::set_permissions(dir, fs::Permissions::from_mode(0o777)).expect("chmod");
-    }
-    let toml = write_run(
-        dir,
+    let copies = PublicCopies::new("realtime-nobody");
+    let dir = copies.dir.join("run");
+    fs::create_dir(&dir).expect("create the run folder");
+    fs::set_permissions(&dir, fs::Permissions::from_mode(0o777)).expect("chmod");
+    let toml = write_run_with(
+        &dir,
+        &copies.di,
         cycle,
         &format!("policy = \"fifo\"\npriority = 80\ncpu = {}\n", rt_cpu()),
     );
-    let child = spawn_run_with(dir, &toml, args, &[], |cmd| {
-        if root {
-            cmd.uid(NOBODY).gid(NOBODY);
-        }
-    });
-    let r = child.finish(Duration::from_secs(60));
-    Some((r, dir.join(OUT)))
+    let mut cmd = copies.command();
+    cmd.current_dir(&dir);
+    if is_root() {
+        cmd.uid(NOBODY).gid(NOBODY);
+    }
+    let mut argv = vec![Path::new("run"), toml.as_path()];
+    argv.extend(args.iter().map(Path::new));
+    let r = spawn(cmd, &argv, Capture::Files(dir.clone())).finish(Duration::from_secs(60));
+    (r, dir.join(OUT), copies)
 }
 
 /// Without the privilege for SCHED_FIFO, `--require-rt` is an error: exit 2, naming the
@@ -829,14 +890,7 @@ fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Run, Path
 #[test]
 fn require_rt_without_privileges_fails_with_status_2() {
     let _g = lock();
-    let dir = TempDir::new("realtime");
-    let Some((r, _)) = run_unprivileged(
-        dir.path(),
-        "period_us = 1000\nsteps = 20\n",
-        &["--require-rt"],
-    ) else {
-        return;
-    };
+    let (r, _, _copies) = run_unprivileged("period_us = 1000\nsteps = 20\n", &["--require-rt"]);
     assert_eq!(r.code, Some(2), "{}", r.show());
     assert!(
         r.stderr.contains("--require-rt"),
@@ -850,10 +904,7 @@ fn require_rt_without_privileges_fails_with_status_2() {
 #[test]
 fn without_privileges_the_run_degrades_and_says_so() {
     let _g = lock();
-    let dir = TempDir::new("realtime");
-    let Some((r, out)) = run_unprivileged(dir.path(), "period_us = 1000\nsteps = 20\n", &[]) else {
-        return;
-    };
+    let (r, out, _copies) = run_unprivileged("period_us = 1000\nsteps = 20\n", &[]);
     assert_eq!(r.code, Some(0), "{}", r.show());
     assert!(r.stderr.contains("warning"), "no warning:\n{}", r.stderr);
     let rep = report(&out);
@@ -874,14 +925,7 @@ fn without_privileges_the_run_degrades_and_says_so() {
 #[test]
 fn a_failed_require_rt_run_leaves_no_folder() {
     let _g = lock();
-    let dir = TempDir::new("realtime");
-    let Some((r, out)) = run_unprivileged(
-        dir.path(),
-        "period_us = 1000\nsteps = 20\n",
-        &["--require-rt"],
-    ) else {
-        return;
-    };
+    let (r, out, _copies) = run_unprivileged("period_us = 1000\nsteps = 20\n", &["--require-rt"]);
     assert_eq!(r.code, Some(2), "{}", r.show());
     let left: Vec<String> = fs::read_dir(&out)
         .map(|d| {
@@ -933,7 +977,9 @@ fn cli_overrides_beat_the_run_file() {
         &realtime_section(80),
     );
     let cli_out = dir.path().join("from-cli");
-    let cpu = rt_cpu().to_string();
+    // The run file names rt_cpu(), the last allowed CPU; --cpu another one where there is one.
+    let cli_cpu = other_cpu().unwrap_or_else(rt_cpu);
+    let cpu = cli_cpu.to_string();
     let out_arg = cli_out.display().to_string();
     let mut args = vec![
         "--steps",
@@ -966,9 +1012,48 @@ fn cli_overrides_beat_the_run_file() {
             "releases follow the overridden period"
         );
     }
-    assert_eq!(rep["rt"]["cpu"], rt_cpu());
+    assert_eq!(rep["rt"]["cpu"], cli_cpu, "--cpu {cli_cpu}: {}", rep["rt"]);
     if is_root() {
         assert_eq!(rep["rt"]["priority"], 33, "--priority 33: {}", rep["rt"]);
+    }
+
+    // --cpu, seen from /proc: the RT thread's affinity is the command line's CPU.
+    match other_cpu() {
+        None => eprintln!("skipped: --cpu against the run file's CPU needs two allowed CPUs"),
+        Some(cpu) => {
+            let dir = TempDir::new("realtime");
+            let toml = write_run(
+                dir.path(),
+                "period_us = 1000\nsteps = 20000\n",
+                &realtime_section(80),
+            );
+            let arg = cpu.to_string();
+            let child = spawn_run(dir.path(), &toml, &["--cpu", &arg], &[]);
+            let pid = child.pid();
+            let allowed = wait_for_thread(pid, "rt-cycle", Duration::from_secs(10)).map(|tid| {
+                // The RT thread pins itself right after it starts: poll until it has.
+                let task = format!("/proc/{pid}/task/{tid}/status");
+                let start = Instant::now();
+                loop {
+                    let l = status_value(&task, "Cpus_allowed_list");
+                    let pinned = l.as_deref().is_some_and(|v| v.parse::<usize>().is_ok());
+                    if pinned || start.elapsed() > Duration::from_secs(5) {
+                        break l;
+                    }
+                    thread::sleep(Duration::from_millis(5));
+                }
+            });
+            child.signal(libc::SIGTERM);
+            let r = child.finish(Duration::from_secs(30));
+            assert_eq!(
+                allowed,
+                Some(Some(arg.clone())),
+                "rt-cycle's Cpus_allowed_list with --cpu {cpu} (the run file says {})\n{}",
+                rt_cpu(),
+                r.show()
+            );
+            assert_eq!(r.code, Some(0), "{}", r.show());
+        }
     }
 
     // Each override alone, too.

@@ -112,13 +112,18 @@ pub struct TempDir(PathBuf);
 impl TempDir {
     /// Creates `<tmp>/embocon-itest-<tag>-<pid>-<n>-<ns>`.
     pub fn new(tag: &str) -> Self {
+        Self::new_in(&std::env::temp_dir(), tag)
+    }
+
+    /// Creates `<base>/embocon-itest-<tag>-<pid>-<n>-<ns>`.
+    pub fn new_in(base: &Path, tag: &str) -> Self {
         static N: AtomicU32 = AtomicU32::new(0);
         let n = N.fetch_add(1, Ordering::Relaxed);
         let ns = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map(|d| d.subsec_nanos())
             .unwrap_or(0);
-        let path = std::env::temp_dir().join(format!(
+        let path = base.join(format!(
             "embocon-itest-{tag}-{}-{n}-{ns}",
             std::process::id()
         ));
@@ -135,6 +140,46 @@ impl TempDir {
     /// A path inside the folder.
     pub fn join(&self, name: &str) -> PathBuf {
         self.0.join(name)
+    }
+}
+
+/// Copies of the `rt-runner` binary and the double-integrator plugins, for a test that runs
+/// them as user `nobody`: in a fresh folder under `/tmp` that every user may enter and read,
+/// so that the test runs wherever the checkout lies (one in root's home folder is not
+/// enterable by other users).
+#[derive(Debug)]
+pub struct PublicCopies {
+    /// The folder (mode 0755; make a folder inside it writable for the run's output).
+    pub dir: TempDir,
+    /// The copy of the binary (mode 0755).
+    pub bin: PathBuf,
+    /// The copies of [`di`]'s libraries, in the same order (mode 0644).
+    pub di: [PathBuf; 4],
+}
+
+impl PublicCopies {
+    /// Makes the copies.
+    pub fn new(tag: &str) -> Self {
+        use std::os::unix::fs::PermissionsExt;
+        // Not the temporary folder of TMPDIR, which may be private.
+        let dir = TempDir::new_in(Path::new("/tmp"), tag);
+        let copy = |from: &Path, mode: u32| {
+            let to = dir.join(&from.file_name().expect("a file name").to_string_lossy());
+            fs::copy(from, &to).unwrap_or_else(|e| panic!("copy {}: {e}", from.display()));
+            fs::set_permissions(&to, fs::Permissions::from_mode(mode)).expect("chmod");
+            to
+        };
+        fs::set_permissions(dir.path(), fs::Permissions::from_mode(0o755)).expect("chmod");
+        let bin = copy(&rt_runner(), 0o755);
+        let di = di().map(|p| copy(&p, 0o644));
+        PublicCopies { dir, bin, di }
+    }
+
+    /// A command for the copied binary, set up as [`rt_runner_command`].
+    pub fn command(&self) -> Command {
+        let mut c = Command::new(&self.bin);
+        c.stdin(Stdio::null()).env_remove("EMB_FAULT");
+        c
     }
 }
 
