@@ -1,4 +1,4 @@
-//! Integration tests count every heap allocation, Rust's and the C solver's, by
+//! Integration tests count every heap allocation, Rust's and C's, by
 //! wrapping the C allocator's entry points at link time (`tests/crane/malloc_count.rs`
 //! defines the `__wrap_*` functions).
 fn main() {

@@ -17,8 +17,12 @@
 //!      u_min <= u_ss + du_k <= u_max
 //! ```
 //!
-//! with OSQP over the stacked `(du_k, dx_{k+1})` (the sparse formulation: `8 N`
-//! variables and `8 N` constraints), and applies `u = u_ss + du_0`. `P` solves the
+//! as a condensed QP: the predicted states are eliminated, so the `2 N` inputs
+//! `du_k` are the only variables and the input bounds the only constraints,
+//! `min 1/2 U' H U + (F dx_0)' U, lo <= U <= hi` (see [`boxqp`]). `H` and `F` depend on
+//! the linearisation and the weights only, and are built with it. The QP is solved by
+//! the dense primal active-set method of [`boxqp`], warm-started from the last solution
+//! shifted by one stage; the controller applies `u = u_ss + du_0`. `P` solves the
 //! discrete algebraic Riccati equation, so the horizon only needs to cover the time
 //! in which the input bounds are active. `Q = diag(q_*)`, `R = diag(r_*)`.
 //!
@@ -32,17 +36,15 @@
 //!
 //! Every matrix is built when a context is created or its parameters change
 //! (`initOptContext`, `cloneOptContext`, `setOptParameter`, `setOptModelParameter`;
-//! these allocate). `makeOptStep` only updates the constraint bounds and the warm
-//! start in place (`osqp_update_data_vec`, `osqp_warm_start`) and calls `osqp_solve`,
-//! with polishing and adaptive rho off: it allocates nothing (a test in `crane-tests`
-//! counts every `malloc`, the C solver's included). The ADMM iterations are bounded by
-//! `max_iter`; if OSQP does not converge the iterate is used when it exists,
-//! otherwise the Riccati (LQR) feedback, clipped to the bounds.
+//! these allocate). `makeOptStep` computes the linear term and the bounds in place and
+//! runs the active-set solver on preallocated buffers: it allocates nothing (a test in
+//! `crane-tests` counts every `malloc`). The iterations are bounded by `max_iter`; the
+//! iterate is always feasible, and is used if the limit is reached. Only data that is not
+//! finite falls back to the Riccati (LQR) feedback, clipped to the bounds.
 //!
 //! Reruns are exact: the context holds the parameters, the warm start and the
-//! disturbance estimate, and with adaptive rho off an OSQP solve is a function of the
-//! problem data and the warm start alone, so a cloned context replays the same
-//! controls bit for bit.
+//! disturbance estimate, and a solve is a function of the problem data and the warm start
+//! alone, so a cloned context replays the same controls bit for bit.
 //!
 //! # Optimizer parameters (`setOptParameter`, in this order)
 //!
@@ -66,8 +68,8 @@
 //! | 15 | `u_winch_min` | -1 | |
 //! | 16 | `u_winch_max` | 1 | |
 //! | 17 | `disturbance_gain` | 0.1 | offset-free estimator gain, `[0, 1]` |
-//! | 18 | `max_iter` | 200 | OSQP iteration limit (integer 1 to 100000) |
-//! | 19 | `eps` | 1e-4 | OSQP absolute and relative tolerance (> 0) |
+//! | 18 | `max_iter` | 200 | active-set iteration limit (integer 1 to 100000) |
+//! | 19 | `eps` | 1e-9 | multiplier tolerance of the active-set method, relative to `1 + |g|_inf` (> 0) |
 //!
 //! A NaN entry keeps the current value, so a host may set some parameters by name and
 //! pass NaN for the rest (this holds for `setOptModelParameter` too). The model
@@ -84,7 +86,9 @@ use crane_physics::{
 };
 use embocon_sdk::{ErrorCode, Optimizer, OwnedModel, StepDetails};
 use nalgebra::{SMatrix, SVector};
-use osqp::{CscMatrix, Problem, Settings, Status};
+
+pub mod boxqp;
+use boxqp::{BoxQp, Status};
 
 type Mat6 = SMatrix<f64, NX, NX>;
 type Mat62 = SMatrix<f64, NX, NU>;
@@ -144,9 +148,9 @@ pub struct MpcConfig {
     pub u_max: Input,
     /// Gain of the input-disturbance estimator.
     pub disturbance_gain: f64,
-    /// OSQP iteration limit.
+    /// Active-set iteration limit.
     pub max_iter: u32,
-    /// OSQP tolerance.
+    /// Tolerance of the active-set method's multiplier test.
     pub eps: f64,
 }
 
@@ -163,7 +167,7 @@ impl Default for MpcConfig {
             u_max: [U_MAX; NU],
             disturbance_gain: 0.1,
             max_iter: 200,
-            eps: 1e-4,
+            eps: 1e-9,
         }
     }
 }
@@ -358,130 +362,100 @@ impl Linearisation {
     }
 }
 
-/// Stage block: `(du_k, dx_{k+1})`.
-const NB: usize = NU + NX;
-
-/// The OSQP problem of one context and its preallocated vectors.
+/// The condensed QP of one context: the inputs `du_0..du_{N-1}` are the variables, the
+/// predicted states are eliminated (`dx_{k+1} = A^{k+1} dx_0 + sum_j A^{k-j} B du_j`), and
+/// only the input bounds remain. Built once per linearisation; solved in place.
 struct Qp {
-    problem: Problem,
+    solver: BoxQp,
     horizon: usize,
+    /// `g = F dx_0`: `F` is `(N NU) x NX`, row-major.
+    f: Vec<f64>,
+    /// The linear term, the bounds and the warm start / solution of the last solve.
+    g: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
-    /// Warm start (primal, dual), shifted by one stage after each solve.
-    ws_x: Vec<f64>,
-    ws_y: Vec<f64>,
+    z: Vec<f64>,
+    solution: Vec<f64>,
 }
 
 impl Qp {
     fn new(lin: &Linearisation, c: &MpcConfig) -> Result<Self, ErrorCode> {
         let n_h = c.horizon;
-        let n = n_h * NB;
-        let m_dyn = n_h * NX;
-        let m = m_dyn + n_h * NU;
-
-        // P: block diagonal, upper triangle, column by column.
-        let mut p_ptr = vec![0usize];
-        let mut p_idx = Vec::new();
-        let mut p_val = Vec::new();
-        for k in 0..n_h {
-            for j in 0..NB {
-                let col = k * NB + j;
-                if j < NU {
-                    p_idx.push(col);
-                    p_val.push(c.r[j]);
-                } else if k + 1 < n_h {
-                    if c.q[j - NU] != 0.0 {
-                        p_idx.push(col);
-                        p_val.push(c.q[j - NU]);
-                    }
-                } else {
-                    let jj = j - NU;
-                    for ii in 0..=jj {
-                        let v = lin.p[(ii, jj)];
-                        if v != 0.0 {
-                            p_idx.push(k * NB + NU + ii);
-                            p_val.push(v);
-                        }
+        let n = n_h * NU;
+        // powers A^k B (k = 0..N-1) and A^k (k = 1..N)
+        let mut a_pow_b = Vec::with_capacity(n_h);
+        let mut a_pow = Vec::with_capacity(n_h);
+        let (mut ab, mut ak) = (lin.b, lin.a);
+        for _ in 0..n_h {
+            a_pow_b.push(ab);
+            a_pow.push(ak);
+            ab = lin.a * ab;
+            ak = lin.a * ak;
+        }
+        let q = Mat6::from_diagonal(&Vec6::from_row_slice(&c.q));
+        // the weight of dx_{k+1}: Q, and the Riccati P on the last one
+        let weight = |k: usize| if k + 1 == n_h { lin.p } else { q };
+        // H = R_bar + Gamma' Q_bar Gamma; block (i, j) = sum_{k >= max(i,j)}
+        // (A^{k-i} B)' W_k (A^{k-j} B)
+        let mut h = vec![0.0; n * n];
+        let mut f = vec![0.0; n * NX];
+        for i in 0..n_h {
+            for j in 0..=i {
+                let mut blk = Mat2::zeros();
+                for k in i..n_h {
+                    blk += a_pow_b[k - i].transpose() * weight(k) * a_pow_b[k - j];
+                }
+                if i == j {
+                    blk += Mat2::from_diagonal(&Vec2::from_row_slice(&c.r));
+                }
+                for r in 0..NU {
+                    for s in 0..NU {
+                        h[(i * NU + r) * n + j * NU + s] = blk[(r, s)];
+                        h[(j * NU + s) * n + i * NU + r] = blk[(r, s)];
                     }
                 }
-                p_ptr.push(p_idx.len());
             }
-        }
-        // A: dynamics rows (k*NX + i), then input rows (m_dyn + k*NU + j).
-        let mut a_ptr = vec![0usize];
-        let mut a_idx = Vec::new();
-        let mut a_val = Vec::new();
-        for k in 0..n_h {
-            for j in 0..NU {
-                for i in 0..NX {
-                    let v = -lin.b[(i, j)];
-                    if v != 0.0 {
-                        a_idx.push(k * NX + i);
-                        a_val.push(v);
-                    }
+            // F block i = sum_{k >= i} (A^{k-i} B)' W_k A^{k+1}
+            let mut blk = Mat26::zeros();
+            for k in i..n_h {
+                blk += a_pow_b[k - i].transpose() * weight(k) * a_pow[k];
+            }
+            for r in 0..NU {
+                for s in 0..NX {
+                    f[(i * NU + r) * NX + s] = blk[(r, s)];
                 }
-                a_idx.push(m_dyn + k * NU + j);
-                a_val.push(1.0);
-                a_ptr.push(a_idx.len());
-            }
-            for j in 0..NX {
-                a_idx.push(k * NX + j);
-                a_val.push(1.0);
-                if k + 1 < n_h {
-                    for i in 0..NX {
-                        let v = -lin.a[(i, j)];
-                        if v != 0.0 {
-                            a_idx.push((k + 1) * NX + i);
-                            a_val.push(v);
-                        }
-                    }
-                }
-                a_ptr.push(a_idx.len());
             }
         }
-        let pm = CscMatrix {
-            nrows: n,
-            ncols: n,
-            indptr: p_ptr.into(),
-            indices: p_idx.into(),
-            data: p_val.into(),
-        };
-        let am = CscMatrix {
-            nrows: m,
-            ncols: n,
-            indptr: a_ptr.into(),
-            indices: a_idx.into(),
-            data: a_val.into(),
-        };
-        let mut lower = vec![0.0; m];
-        let mut upper = vec![0.0; m];
-        for k in 0..n_h {
-            for j in 0..NU {
-                lower[m_dyn + k * NU + j] = c.u_min[j] - lin.u_eq[j];
-                upper[m_dyn + k * NU + j] = c.u_max[j] - lin.u_eq[j];
-            }
-        }
-        let settings = Settings::default()
-            .verbose(false)
-            .polish(false)
-            .adaptive_rho(false)
-            .warm_start(true)
-            .max_iter(c.max_iter)
-            .eps_abs(c.eps)
-            .eps_rel(c.eps)
-            .check_termination(Some(5));
-        let q = vec![0.0; n];
-        let problem = Problem::new(pm, &q, am, &lower, &upper, &settings)
-            .map_err(|_| ErrorCode::NUMERICAL)?;
+        let solver = BoxQp::new(&h, n).map_err(|_| ErrorCode::NUMERICAL)?;
         Ok(Qp {
-            problem,
+            solver,
             horizon: n_h,
-            lower,
-            upper,
-            ws_x: vec![0.0; n],
-            ws_y: vec![0.0; m],
+            f,
+            g: vec![0.0; n],
+            lower: vec![0.0; n],
+            upper: vec![0.0; n],
+            z: vec![0.0; n],
+            solution: vec![0.0; n],
         })
     }
+}
+
+/// One recorded QP of a step: `min 1/2 z' H z + g' z, lower <= z <= upper`, and the
+/// solution the controller applied (its first stage is `du_0`).
+#[derive(Clone, Copy, Debug)]
+pub struct QpView<'a> {
+    /// The number of variables, `N NU`.
+    pub n: usize,
+    /// `H`, row-major, `n x n`.
+    pub hessian: &'a [f64],
+    /// `g`.
+    pub linear: &'a [f64],
+    /// The lower bounds.
+    pub lower: &'a [f64],
+    /// The upper bounds.
+    pub upper: &'a [f64],
+    /// The solution.
+    pub solution: &'a [f64],
 }
 
 /// The optimizer context: parameters, the linearisation, the QP and the state of the
@@ -497,7 +471,7 @@ pub struct MpcContext {
     plan_u: Vec<f64>,
     plan_x: Vec<f64>,
     have_plan: bool,
-    /// Steps, fallbacks to LQR, OSQP iterations of the last step.
+    /// Steps, fallbacks to LQR, active-set iterations of the last step.
     steps: u64,
     fallbacks: u64,
     last_iter: u32,
@@ -528,10 +502,11 @@ impl MpcContext {
     /// An independent copy that replays identically (allocates a new QP).
     pub fn try_clone(&self) -> Result<Self, ErrorCode> {
         let mut c = MpcContext::new(self.params, self.config)?;
+        c.qp.g.copy_from_slice(&self.qp.g);
         c.qp.lower.copy_from_slice(&self.qp.lower);
         c.qp.upper.copy_from_slice(&self.qp.upper);
-        c.qp.ws_x.copy_from_slice(&self.qp.ws_x);
-        c.qp.ws_y.copy_from_slice(&self.qp.ws_y);
+        c.qp.z.copy_from_slice(&self.qp.z);
+        c.qp.solution.copy_from_slice(&self.qp.solution);
         c.d_hat = self.d_hat;
         c.prev_x = self.prev_x;
         c.plan_u.copy_from_slice(&self.plan_u);
@@ -558,14 +533,26 @@ impl MpcContext {
         self.d_hat
     }
 
-    /// Steps in which OSQP gave no usable solution and the LQR law was applied.
+    /// Steps in which the QP gave no usable solution and the LQR law was applied.
     pub fn fallbacks(&self) -> u64 {
         self.fallbacks
     }
 
-    /// OSQP iterations of the last step.
+    /// Active-set iterations of the last step.
     pub fn last_iterations(&self) -> u32 {
         self.last_iter
+    }
+
+    /// The QP of the last step and its solution (all zeros before the first step).
+    pub fn last_qp(&self) -> QpView<'_> {
+        QpView {
+            n: self.qp.g.len(),
+            hessian: self.qp.solver.hessian(),
+            linear: &self.qp.g,
+            lower: &self.qp.lower,
+            upper: &self.qp.upper,
+            solution: &self.qp.solution,
+        }
     }
 
     /// Applies new settings, keeping the disturbance estimate.
@@ -582,7 +569,7 @@ impl MpcContext {
     ///
     /// # Real-time
     /// Updates the QP bounds and warm start in place and runs at most `max_iter`
-    /// OSQP iterations; no allocation, no I/O.
+    /// active-set iterations of [`boxqp::BoxQp::solve`]; no allocation, no I/O.
     pub fn step(&mut self, x: &State, uprev: &Input) -> Result<Input, ErrorCode> {
         if x.iter().chain(uprev).any(|v| !v.is_finite()) {
             return Err(ErrorCode::NUMERICAL);
@@ -590,7 +577,6 @@ impl MpcContext {
         let lin = &self.lin;
         let c = &self.config;
         let n_h = self.qp.horizon;
-        let m_dyn = n_h * NX;
         let dx = Vec6::from_fn(|i, _| x[i] - lin.x_ref[i]);
 
         // Offset-free: input disturbance from the one-step prediction error.
@@ -608,65 +594,57 @@ impl MpcContext {
         self.prev_x = Some(*x);
         let u_ss: Input = [lin.u_eq[0] - self.d_hat[0], lin.u_eq[1] - self.d_hat[1]];
 
-        let ax0 = lin.a * dx;
-        self.qp.lower[..NX].copy_from_slice(ax0.as_slice());
-        self.qp.upper[..NX].copy_from_slice(ax0.as_slice());
+        let qp = &mut self.qp;
+        let n = n_h * NU;
+        for (row, g) in qp.f.chunks_exact(NX).zip(qp.g.iter_mut()) {
+            *g = row.iter().zip(dx.iter()).map(|(a, b)| a * b).sum();
+        }
         let lo = [c.u_min[0] - u_ss[0], c.u_min[1] - u_ss[1]];
         let hi = [c.u_max[0] - u_ss[0], c.u_max[1] - u_ss[1]];
-        for k in 0..n_h {
-            let at = m_dyn + k * NU;
-            self.qp.lower[at..at + NU].copy_from_slice(&lo);
-            self.qp.upper[at..at + NU].copy_from_slice(&hi);
+        for (l, u) in qp
+            .lower
+            .chunks_exact_mut(NU)
+            .zip(qp.upper.chunks_exact_mut(NU))
+        {
+            l.copy_from_slice(&lo);
+            u.copy_from_slice(&hi);
         }
-        let qp = &mut self.qp;
-        qp.problem.update_bounds(&qp.lower, &qp.upper);
-        qp.problem.warm_start(&qp.ws_x, &qp.ws_y);
-        let status = qp.problem.solve();
-        self.last_iter = status.iter();
-        let solution = match &status {
-            Status::Solved(s) | Status::SolvedInaccurate(s) | Status::MaxIterationsReached(s) => {
-                Some((s.x(), s.y()))
-            }
-            _ => None,
-        };
-        let du0 = match solution {
-            Some((z, y)) if z.iter().all(|v| v.is_finite()) => {
-                for k in 0..n_h {
-                    let blk = &z[k * NB..(k + 1) * NB];
-                    for j in 0..NU {
-                        // an iterate stopped at max_iter may violate the bounds a little
-                        self.plan_u[k * NU + j] = (u_ss[j] + blk[j]).clamp(c.u_min[j], c.u_max[j]);
-                    }
-                    let row = &mut self.plan_x[k * NX..(k + 1) * NX];
-                    if k == 0 {
-                        row.copy_from_slice(x);
-                    } else {
-                        let prev = &z[(k - 1) * NB + NU..k * NB];
-                        for i in 0..NX {
-                            row[i] = lin.x_ref[i] + prev[i];
-                        }
+        // warm start: the last solution shifted by one stage (already in qp.z)
+        let out = qp
+            .solver
+            .solve(&qp.g, &qp.lower, &qp.upper, &mut qp.z, c.max_iter, c.eps);
+        self.last_iter = out.iterations;
+        let du0 = if out.status != Status::BadData && qp.z.iter().all(|v| v.is_finite()) {
+            let z = &qp.z;
+            let mut dxk = dx;
+            for k in 0..n_h {
+                let du = Vec2::new(z[k * NU], z[k * NU + 1]);
+                for j in 0..NU {
+                    // feasible up to rounding
+                    self.plan_u[k * NU + j] = (u_ss[j] + du[j]).clamp(c.u_min[j], c.u_max[j]);
+                }
+                let row = &mut self.plan_x[k * NX..(k + 1) * NX];
+                if k == 0 {
+                    row.copy_from_slice(x);
+                } else {
+                    for i in 0..NX {
+                        row[i] = lin.x_ref[i] + dxk[i];
                     }
                 }
-                // warm start for the next step: shift by one stage
-                let n = n_h * NB;
-                qp.ws_x[..n - NB].copy_from_slice(&z[NB..]);
-                qp.ws_x[n - NB..].copy_from_slice(&z[n - NB..]);
-                qp.ws_y[..m_dyn - NX].copy_from_slice(&y[NX..m_dyn]);
-                qp.ws_y[m_dyn - NX..m_dyn].copy_from_slice(&y[m_dyn - NX..m_dyn]);
-                let m = qp.ws_y.len();
-                qp.ws_y[m_dyn..m - NU].copy_from_slice(&y[m_dyn + NU..]);
-                qp.ws_y[m - NU..].copy_from_slice(&y[m - NU..]);
-                self.have_plan = true;
-                [z[0], z[1]]
+                dxk = lin.a * dxk + lin.b * du;
             }
-            _ => {
-                self.fallbacks += 1;
-                self.have_plan = false;
-                qp.ws_x.fill(0.0);
-                qp.ws_y.fill(0.0);
-                let du = -(lin.k * dx);
-                [du[0], du[1]]
-            }
+            let du0 = [z[0], z[1]];
+            qp.solution.copy_from_slice(z);
+            // warm start for the next step: shift by one stage, repeat the last
+            qp.z.copy_within(NU..n, 0);
+            self.have_plan = true;
+            du0
+        } else {
+            self.fallbacks += 1;
+            self.have_plan = false;
+            qp.z.fill(0.0);
+            let du = -(lin.k * dx);
+            [du[0], du[1]]
         };
         self.steps += 1;
         let u = [

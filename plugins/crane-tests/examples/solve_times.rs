@@ -75,7 +75,7 @@ fn measure(horizon: usize, period_s: f64) {
     }
     let (m, p99) = median_p99_us(&iters);
     println!(
-        "  OSQP iterations: median {m:.0}, p99 {p99:.0}, max {:.0}; LQR fallbacks {}",
+        "  active-set iterations: median {m:.0}, p99 {p99:.0}, max {:.0}; LQR fallbacks {}",
         max(&iters),
         lp.mpc_ctx.fallbacks()
     );

@@ -1,4 +1,4 @@
-//! The step functions allocate nothing: Rust's allocator and OSQP's C `malloc` are
+//! The step functions allocate nothing: Rust's allocator and the C `malloc` are
 //! both counted (see `malloc_count.rs`).
 use std::ptr::null_mut;
 

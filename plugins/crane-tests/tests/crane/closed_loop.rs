@@ -19,7 +19,7 @@ fn check_inputs(t: &Trace) {
             "input out of bounds: {u:?}"
         );
     }
-    assert_eq!(t.fallbacks, 0, "OSQP always gave a usable solution");
+    assert_eq!(t.fallbacks, 0, "the QP always gave a usable solution");
 }
 
 fn mean_error_last(t: &Trace, steps: usize, sp: [f64; 2]) -> [f64; 3] {

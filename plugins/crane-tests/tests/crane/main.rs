@@ -6,3 +6,4 @@ mod allocation;
 mod closed_loop;
 mod estimation;
 mod malloc_count;
+mod qp_reference;

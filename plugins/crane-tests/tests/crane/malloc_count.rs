@@ -3,7 +3,7 @@
 //! `build.rs` links this test binary with `-Wl,--wrap=malloc` (and `calloc`,
 //! `realloc`, `posix_memalign`, `aligned_alloc`, `memalign`): every reference to
 //! those functions from the objects linked into the binary, Rust's standard library
-//! and OSQP's static C library included, calls the `__wrap_*` function below, which
+//! and any C code included, calls the `__wrap_*` function below, which
 //! counts and forwards to the real one (`__real_*`).
 use std::cell::Cell;
 use std::ffi::{c_int, c_void};
@@ -96,18 +96,27 @@ pub unsafe extern "C" fn __wrap_memalign(align: usize, size: usize) -> *mut c_vo
     unsafe { __real_memalign(align, size) }
 }
 
+extern "C" {
+    fn malloc(size: usize) -> *mut c_void;
+    fn free(p: *mut c_void);
+}
+
 #[test]
 fn the_counter_sees_rust_and_c_allocations() {
     let (n, v) = calls_in(|| Vec::<u64>::with_capacity(100));
     assert!(n >= 1, "a Vec allocation must be counted");
     drop(v);
-    // OSQP's setup allocates with the C library's malloc/calloc
+    // a direct call of the C library's malloc, as C code in a plugin makes it
+    // SAFETY: malloc and free of one block of 64 bytes.
+    let (n, ()) = calls_in(|| unsafe { free(malloc(64)) });
+    assert_eq!(n, 1, "a C malloc must be counted");
+    // the MPC's setup allocates its QP
     let (n, ctx) = calls_in(|| {
         crane_mpc::MpcContext::new(
             crane_physics::CraneParams::default(),
             crane_mpc::MpcConfig::default(),
         )
     });
-    assert!(n >= 20, "OSQP setup must be counted, got {n}");
+    assert!(n >= 5, "the MPC's setup must be counted, got {n}");
     drop(ctx);
 }
