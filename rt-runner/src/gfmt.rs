@@ -703,23 +703,33 @@ mod tests {
 
     #[test]
     fn gfmt_gems_round_matches_c_formula() {
-        // The C expression evaluated step by step.
-        for v in [
-            0.999_114f64,
-            -1.881_005,
-            2.5e-6,
-            -2.5e-6,
-            4.999_99e-6,
-            1e300,
-            -0.0,
-            1.0,
-        ] {
-            let scaled = v * 100_000.0;
-            let shifted = scaled + 0.5;
-            let floored = shifted.floor();
-            assert_eq!(gems_round(v).to_bits(), (floored / 100_000.0).to_bits());
+        // (v, GEMS 0.32's rounding of v), both as C prints them with %.17g: the output of
+        // `printf("%.17g", floor(v * 100000.0 + 0.5) / 100000.0)` compiled with gcc -O0,
+        // GEMS's own expression, for each v. Written out here, not computed by Rust.
+        let cases = [
+            ("0.99911399999999995", "0.99911000000000005"),
+            ("-1.881005", "-1.881"),
+            ("2.5000000000000002e-06", "0"),
+            ("-2.5000000000000002e-06", "0"),
+            ("4.9999899999999997e-06", "0"),
+            ("1.0000000000000001e+300", "1.0000000000000002e+300"),
+            ("-0", "0"),
+            ("1", "1"),
+            ("-0.058205", "-0.058200000000000002"),
+            ("-3.9999999999999998e-06", "0"),
+            ("5.0000000000000004e-06", "1.0000000000000001e-05"),
+            ("-5.0000000000000004e-06", "0"),
+            ("1.000005", "1.0000100000000001"),
+            ("123.456785", "123.45679"),
+            ("-2.0000149999999999", "-2.0000100000000001"),
+            ("1e-300", "0"),
+            ("0.14999999999999999", "0.14999999999999999"),
+            ("1000000000000000.2", "1000000000000000.4"),
+        ];
+        for (v, want) in cases {
+            let (v, want): (f64, f64) = (v.parse().unwrap(), want.parse().unwrap());
+            assert_eq!(gems_round(v).to_bits(), want.to_bits(), "gems_round({v:e})");
         }
-        assert_eq!(gems_round(-0.000_004).to_bits(), 0.0f64.to_bits());
         assert!(gems_round(f64::NAN).is_nan());
     }
 

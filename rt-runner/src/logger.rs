@@ -624,37 +624,80 @@ mod tests {
         assert_eq!(s.max_latency_ns, 50_000);
     }
 
+    /// A tmpfs of 64 KiB mounted on a fresh folder (root only), unmounted when dropped.
+    struct SmallTmpfs(PathBuf);
+
+    impl SmallTmpfs {
+        fn mount() -> Option<SmallTmpfs> {
+            use std::process::Command;
+            let dir = std::env::temp_dir().join(format!(
+                "rt-runner-logger-tmpfs-{}-{:?}",
+                std::process::id(),
+                std::thread::current().id()
+            ));
+            std::fs::create_dir_all(&dir).ok()?;
+            let ok = Command::new("mount")
+                .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+                .arg(&dir)
+                .output()
+                .is_ok_and(|o| o.status.success());
+            if ok {
+                Some(SmallTmpfs(dir))
+            } else {
+                let _ = std::fs::remove_dir(&dir);
+                eprintln!("skipped: needs root (cannot mount a tmpfs)");
+                None
+            }
+        }
+    }
+
+    impl Drop for SmallTmpfs {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(&self.0).status();
+            let _ = std::fs::remove_dir(&self.0);
+        }
+    }
+
     #[test]
     fn failed_write_cuts_back_to_last_good_chunk() {
-        // /dev/full accepts open and fails every write with ENOSPC.
-        let Ok(file) = File::options().write(true).open("/dev/full") else {
-            eprintln!("skipped: /dev/full not available");
+        // A real file on a 64 KiB tmpfs: the first chunk (40,000 bytes) fits; of the second
+        // the kernel writes what fits before ENOSPC, and the file must be cut back to the
+        // first chunk's end.
+        let Some(fs) = SmallTmpfs::mount() else {
             return;
         };
-        let mut f = LogFile {
-            path: "/dev/full".into(),
-            file,
-            buf: Vec::new(),
-            good_len: 0,
-            records_in_buf: 0,
-            records_written: 0,
-            records_lost: 0,
-            error: None,
-            last_in_buf: None,
-            last_written: None,
+        let path = fs.0.join("trace.log");
+        let mut f = LogFile::create(&path).expect("create on the tmpfs");
+        let line = [b"0123456789".repeat(9).as_slice(), b"\n"].concat(); // 91 bytes
+        let chunk = |f: &mut LogFile, step: u64| {
+            while f.buf().len() + line.len() <= 40_000 {
+                f.buf().extend_from_slice(&line);
+            }
+            f.commit_step(step);
+            f.flush();
         };
-        f.buf().extend_from_slice(b"line\n");
-        f.commit(1);
-        f.flush();
+        chunk(&mut f, 0);
+        assert_eq!(f.error(), None);
+        let good = std::fs::metadata(&path).unwrap().len();
+        assert_eq!(good, (40_000 / 91) * 91);
+        chunk(&mut f, 1);
         assert!(
             f.error().unwrap().contains("No space left"),
             "{:?}",
             f.error()
         );
-        assert_eq!(f.records_lost(), 1);
-        f.buf().extend_from_slice(b"line\n");
+        let text = std::fs::read(&path).unwrap();
+        assert_eq!(
+            text.len() as u64,
+            good,
+            "not cut back to the last good chunk"
+        );
+        assert!(text.ends_with(b"\n"));
+        assert_eq!(f.last_step_written(), Some(0));
+        assert_eq!((f.records_written(), f.records_lost()), (1, 1));
+        f.buf().extend_from_slice(&line);
         f.commit(1);
         assert_eq!(f.records_lost(), 2);
-        assert_eq!(f.records_written(), 0);
+        assert_eq!(f.records_written(), 1);
     }
 }

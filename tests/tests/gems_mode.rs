@@ -15,12 +15,19 @@ use common::{
     data_rows, di, di_gems_trajectory, gems_args, gems_row, plugin, read, run_in, Run, TempDir,
 };
 
-/// The three data rows that DESIGN.md shows from the GEMS 0.32 binary.
-const DESIGN_ROWS: [&str; 3] = [
-    "0\t0.9999\t-0.02\t0.9999\t-0.02\t-2\t1\t",
-    "1\t0.9996\t-0.0394\t0.9996\t-0.0394\t-1.9398\t1\t",
-    "2\t0.99911\t-0.05821\t0.99911\t-0.05821\t-1.88101\t1\t",
-];
+/// GEMS 0.32's own output for a 3-step run of the double-integrator set (how it was
+/// produced: `tests/fixtures/gems-0.32/README.md`).
+const GEMS_EXCERPT: &str = include_str!("../fixtures/gems-0.32/di-r-3-steps.excerpt");
+
+/// The three data rows of [`GEMS_EXCERPT`], without their newlines.
+fn gems_rows() -> Vec<&'static str> {
+    let rows: Vec<&str> = GEMS_EXCERPT
+        .lines()
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
+        .collect();
+    assert_eq!(rows.len(), 3, "the GEMS fixture's rows");
+    rows
+}
 
 /// `unix_secs` formatted like C's `__DATE__` (`Dec 12 2026`, `Jan  1 2026`) by C's own
 /// strftime, in UTC (`utc`) or local time.
@@ -136,9 +143,9 @@ fn three_step_run_writes_gems_bytes() {
          {}\n{}\n{}\n\
          \n\
          # Arguments: {}\n",
-        DESIGN_ROWS[0],
-        DESIGN_ROWS[1],
-        DESIGN_ROWS[2],
+        gems_rows()[0],
+        gems_rows()[1],
+        gems_rows()[2],
         run.argv.join(" ")
     );
     assert_eq!(rest, expected_rest, "GEMSTrace.log after the version line");
@@ -206,8 +213,8 @@ fn assert_rows(rows: &[String], expected: &[String]) {
 #[test]
 fn five_hundred_rows_match_independent_trajectory() {
     let expected = expected_500();
-    // The independent computation itself reproduces DESIGN.md's GEMS rows.
-    assert_eq!(&expected[..3], &DESIGN_ROWS);
+    // The independent computation itself reproduces GEMS's rows.
+    assert_eq!(expected[..3].to_vec(), gems_rows());
     let rows = rows_of_500_step_run(&di(), "five-hundred");
     assert_rows(&rows, &expected);
     for (k, row) in rows.iter().enumerate() {
@@ -318,7 +325,7 @@ fn gems_run_takes_relative_library_paths_from_the_current_directory() {
     let run = run_in(dir.path(), &args, &[]);
     run.expect_code(0).expect_no_panic();
     let trace = read(&dir.join("GEMSTrace.log"));
-    assert_eq!(data_rows(&trace), DESIGN_ROWS);
+    assert_eq!(data_rows(&trace), gems_rows());
 }
 
 #[test]

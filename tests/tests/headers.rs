@@ -10,7 +10,7 @@
 //!   claim to miss;
 //! - the double-integrator sources, linked into a small C driver without dlopen,
 //!   compute what their README says (trajectory, names, details, clones), match
-//!   the GEMS 0.32 trace rows of DESIGN.md, and obey `EMB_FAULT`.
+//!   the GEMS 0.32 trace rows of `tests/fixtures/gems-0.32`, and obey `EMB_FAULT`.
 
 mod common;
 
@@ -703,13 +703,22 @@ fn di_set_gives_the_independent_trajectory_bit_for_bit() {
 }
 
 #[test]
-fn di_set_reproduces_the_gems_trace_rows_of_design_md() {
-    // The data rows of DESIGN.md's GEMS 0.32 trace: x, y, u, p rounded to 5 decimals.
-    let gems: [Row; 3] = [
-        [0.9999, -0.02, 0.9999, -0.02, -2.0, 1.0],
-        [0.9996, -0.0394, 0.9996, -0.0394, -1.9398, 1.0],
-        [0.99911, -0.05821, 0.99911, -0.05821, -1.88101, 1.0],
-    ];
+fn di_set_reproduces_the_gems_trace_rows_of_the_fixture() {
+    // The data rows of GEMS 0.32's trace (tests/fixtures/gems-0.32/README.md): the step,
+    // then x, y, u, p rounded to 5 decimals.
+    let gems: Vec<Row> = include_str!("../fixtures/gems-0.32/di-r-3-steps.excerpt")
+        .lines()
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
+        .map(|l| {
+            let v: Vec<f64> = l
+                .split_terminator('\t')
+                .skip(1)
+                .map(|f| f.parse().expect("a number"))
+                .collect();
+            v.try_into().expect("six values")
+        })
+        .collect();
+    assert_eq!(gems.len(), 3, "the fixture's rows");
     let out = drive(&["gems", "3"], None);
     assert!(out.status.success(), "driver failed: {out:?}");
     let got = rows(&stdout_of(&out));
