@@ -116,6 +116,11 @@ fn main() {
             sources: &["tests/c/zero_io.c"],
             link: vec![],
         },
+        Lib {
+            name: "libbare_di.so",
+            sources: &["tests/c/bare_di.c"],
+            link: vec![],
+        },
     ];
 
     for header in HEADERS {

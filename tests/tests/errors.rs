@@ -524,8 +524,30 @@ fn nan_continue_counts_the_events_in_the_report() {
     let (out, run) = nan_continue_run(&dir);
     run.expect_code(0).expect_no_panic();
     let report = common::report(&out);
+    // An event is a call whose output is not finite. The NaN in step 10's controls reaches
+    // the plant, whose state stays NaN: step 10 has two events (makeOptStep's ucur, then
+    // makeSimStep's meascur), and each of steps 11 to 99 three (the observer passes the
+    // measurement through, the feedback of a NaN state is NaN, and so is the plant's).
     let events = report.member("nan_events").num();
-    assert!(events >= 1.0, "report.json nan_events = {events}");
+    assert_eq!(events, (2 + 3 * 89) as f64, "report.json nan_events");
+    // timing.csv's flag 16 (NaN seen) marks exactly the steps 10 to 99.
+    let timing = read(&out.join("timing.csv"));
+    let mut lines = timing.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    let flags = header
+        .iter()
+        .position(|h| *h == "flags")
+        .expect("a flags column");
+    let nan_steps: Vec<u64> = lines
+        .map(|l| l.split(',').collect::<Vec<&str>>())
+        .filter(|f| f[flags].parse::<u64>().expect("flags") & 16 != 0)
+        .map(|f| f[0].parse().expect("step"))
+        .collect();
+    assert_eq!(
+        nan_steps,
+        (10..100).collect::<Vec<u64>>(),
+        "steps with flag 16"
+    );
 }
 
 #[test]
@@ -642,6 +664,54 @@ fn sigterm_mid_run_stops_cleanly_with_complete_logs() {
 #[test]
 fn sigint_mid_run_stops_cleanly_with_complete_logs() {
     stop_signal_mid_run(libc::SIGINT, "sigint");
+}
+
+#[test]
+fn sighup_mid_run_stops_cleanly_with_complete_logs() {
+    stop_signal_mid_run(libc::SIGHUP, "sighup");
+}
+
+#[test]
+fn a_second_stop_signal_abandons_a_run_stuck_in_a_plugin() {
+    // makeOptStep hangs at step 30 and the watchdog is off: the first SIGINT cannot stop the
+    // run at a cycle boundary; the second abandons it, with steps 0-29 on disk.
+    let dir = TempDir::new("second-signal");
+    let (file, _) = run_file(
+        dir.path(),
+        &di(),
+        &periodic(100_000, "watchdog_periods = 0\n"),
+    );
+    let out = dir.join("out");
+    let mut c = command(dir.path());
+    c.env("EMB_FAULT", "makeOptStep@30=hang");
+    let mut child = spawn(
+        c,
+        &[
+            Path::new("run"),
+            file.as_path(),
+            Path::new("--out"),
+            out.as_path(),
+        ],
+        Capture::Pipes,
+    );
+    child.wait_until(Duration::from_secs(20), |pid| {
+        blocks_signal(pid, libc::SIGTERM)
+    });
+    // Step 30 comes 30 ms after the start; the run is stuck in it well before this.
+    std::thread::sleep(Duration::from_millis(500));
+    child.signal(libc::SIGINT);
+    std::thread::sleep(Duration::from_millis(300));
+    child.signal(libc::SIGINT);
+    let run = child.finish(Duration::from_secs(20));
+    run.expect_code(1).expect_no_panic().expect_stderr(
+        "a second stop signal before a cycle boundary: abandoned the RT thread in optimizer makeOptStep",
+    );
+    let report = common::report(&out);
+    assert_eq!(report.member("stop_reason").str(), "signal", "{report:#}");
+    assert_eq!(
+        check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+        30
+    );
 }
 
 /// Sends `sig` to a long periodic run after about half a second: exit 0, stop reason
