@@ -681,22 +681,7 @@ fn a_second_stop_signal_abandons_a_run_stuck_in_a_plugin() {
         &di(),
         &periodic(100_000, "watchdog_periods = 0\n"),
     );
-    let out = dir.join("out");
-    let mut c = command(dir.path());
-    c.env("EMB_FAULT", "makeOptStep@30=hang");
-    let mut child = spawn(
-        c,
-        &[
-            Path::new("run"),
-            file.as_path(),
-            Path::new("--out"),
-            out.as_path(),
-        ],
-        Capture::Pipes,
-    );
-    child.wait_until(Duration::from_secs(20), |pid| {
-        blocks_signal(pid, libc::SIGTERM)
-    });
+    let (out, mut child) = start_long_run(&dir, &file, &[("EMB_FAULT", "makeOptStep@30=hang")]);
     // Step 30 comes 30 ms after the start; the run is stuck in it well before this.
     std::thread::sleep(Duration::from_millis(500));
     child.signal(libc::SIGINT);
@@ -714,27 +699,31 @@ fn a_second_stop_signal_abandons_a_run_stuck_in_a_plugin() {
     );
 }
 
+/// Starts `rt-runner run FILE --out DIR/out` with the extra environment `env` and waits
+/// until the run has started (SIGTERM blocked, so that the executive receives a stop signal
+/// at a cycle boundary instead of dying of it); returns the output folder and the child.
+fn start_long_run(dir: &TempDir, file: &Path, env: &[(&str, &str)]) -> (PathBuf, common::Running) {
+    let out = dir.join("out");
+    let mut c = command(dir.path());
+    c.envs(env.iter().copied());
+    let mut child = spawn(
+        c,
+        &[Path::new("run"), file, Path::new("--out"), out.as_path()],
+        Capture::Pipes,
+    );
+    child.wait_until(Duration::from_secs(20), |pid| {
+        blocks_signal(pid, libc::SIGTERM)
+    });
+    (out, child)
+}
+
 /// Sends `sig` to a long periodic run after about half a second: exit 0, stop reason
 /// "signal", a complete trace with its trailer, and as many timing lines as trace rows.
 fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
     let dir = TempDir::new(tag);
     let (file, _) = run_file(dir.path(), &di(), &periodic(100_000, ""));
-    let out = dir.join("out");
-    let mut child = spawn(
-        command(dir.path()),
-        &[
-            Path::new("run"),
-            file.as_path(),
-            Path::new("--out"),
-            out.as_path(),
-        ],
-        Capture::Pipes,
-    );
-    // Wait until the run has started (SIGTERM blocked, so that the executive receives it
-    // at a cycle boundary instead of dying of it), then let it run for about half a second.
-    child.wait_until(Duration::from_secs(20), |pid| {
-        blocks_signal(pid, libc::SIGTERM)
-    });
+    let (out, mut child) = start_long_run(&dir, &file, &[]);
+    // Let it run for about half a second.
     std::thread::sleep(Duration::from_millis(500));
     child.signal(sig);
     let run = child.finish(Duration::from_secs(20));
