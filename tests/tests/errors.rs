@@ -681,7 +681,7 @@ fn a_second_stop_signal_abandons_a_run_stuck_in_a_plugin() {
         &di(),
         &periodic(100_000, "watchdog_periods = 0\n"),
     );
-    let (out, mut child) = start_long_run(&dir, &file, &[("EMB_FAULT", "makeOptStep@30=hang")]);
+    let (out, child) = start_long_run(&dir, &file, &[("EMB_FAULT", "makeOptStep@30=hang")]);
     // Step 30 comes 30 ms after the start; the run is stuck in it well before this.
     std::thread::sleep(Duration::from_millis(500));
     child.signal(libc::SIGINT);
@@ -722,7 +722,7 @@ fn start_long_run(dir: &TempDir, file: &Path, env: &[(&str, &str)]) -> (PathBuf,
 fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
     let dir = TempDir::new(tag);
     let (file, _) = run_file(dir.path(), &di(), &periodic(100_000, ""));
-    let (out, mut child) = start_long_run(&dir, &file, &[]);
+    let (out, child) = start_long_run(&dir, &file, &[]);
     // Let it run for about half a second.
     std::thread::sleep(Duration::from_millis(500));
     child.signal(sig);
