@@ -911,4 +911,96 @@ simulation = "libs.so"
             }
         }
     }
+
+    /// The field names of `struct NAME` in this file: the parser's keys.
+    fn parser_keys(name: &str) -> Vec<String> {
+        let src = include_str!("config.rs");
+        let start = src
+            .find(&format!("struct {name} {{"))
+            .unwrap_or_else(|| panic!("no struct {name}"));
+        let body = &src[start..];
+        let body = &body[..body.find("\n}").expect("the struct's end")];
+        body.lines()
+            .skip(1)
+            .map(str::trim)
+            .filter(|l| !l.starts_with('#') && !l.starts_with("//"))
+            .filter_map(|l| l.split_once(':').map(|(k, _)| k.trim().to_string()))
+            .collect()
+    }
+
+    /// The tables of a run file (`[name]`, also commented out as `# [name]`) and the keys
+    /// each one shows (`key = ...`, also as `# key = ...`), each with whether a comment
+    /// explains it (on its line or the line above).
+    fn example_keys(text: &str) -> BTreeMap<String, Vec<(String, bool)>> {
+        let mut tables: BTreeMap<String, Vec<(String, bool)>> = BTreeMap::new();
+        let mut table = String::new();
+        let mut previous = "";
+        for line in text.lines() {
+            let bare = line.trim_start_matches(['#', ' ']);
+            if let Some(name) = bare.strip_prefix('[').and_then(|r| r.split_once(']')) {
+                table = name.0.to_string();
+                tables.entry(table.clone()).or_default();
+            } else if let Some((key, _)) = bare.split_once('=') {
+                let key = key.trim();
+                if !key.is_empty() && key.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_') {
+                    let explained = bare.contains('#') || previous.contains('#');
+                    tables
+                        .entry(table.clone())
+                        .or_default()
+                        .push((key.to_string(), explained));
+                }
+            }
+            previous = line;
+        }
+        tables
+    }
+
+    #[test]
+    fn the_double_integrator_example_shows_every_key_with_a_comment() {
+        let text = include_str!("../../config/double-integrator.toml");
+        let shown = example_keys(text);
+        let tables = [
+            ("plugins", "RawPlugins"),
+            ("cycle", "RawCycle"),
+            ("realtime", "RawRealtime"),
+            ("output", "RawOutput"),
+            ("optimizer", "RawEstimator"),
+            ("observer", "RawEstimator"),
+            ("optimizer.model", "RawModelParams"),
+            ("observer.model", "RawModelParams"),
+            ("scenario", "RawScenario"),
+            ("safety", "RawSafety"),
+        ];
+        // Every top-level table of the parser is here (env holds free keys).
+        let mut top: Vec<String> = tables
+            .iter()
+            .filter(|(t, _)| !t.contains('.'))
+            .map(|(t, _)| t.to_string())
+            .collect();
+        top.push("env".into());
+        top.sort();
+        let mut parsed = parser_keys("RawFile");
+        parsed.sort();
+        assert_eq!(parsed, top, "the tables of RawFile");
+        assert!(shown.contains_key("env"), "no [env] table");
+        for (table, raw) in tables {
+            let keys = shown
+                .get(table)
+                .unwrap_or_else(|| panic!("no [{table}] table in the example"));
+            for key in parser_keys(raw) {
+                if key == "model" && raw == "RawEstimator" {
+                    continue; // the [<table>.model] table, checked on its own
+                }
+                match keys.iter().find(|(k, _)| *k == key) {
+                    None => panic!("[{table}] {key} is not in config/double-integrator.toml"),
+                    Some((_, explained)) => {
+                        assert!(explained, "[{table}] {key} has no comment")
+                    }
+                }
+            }
+        }
+        // And the parser takes the file as it stands (keys and types; the CPU it names is
+        // this machine's business).
+        toml::from_str::<RawFile>(text).expect("config/double-integrator.toml parses");
+    }
 }
