@@ -145,7 +145,11 @@ fn main() {
     };
     build(&compiler, &root, &includes, &unresolved, &plugins);
 
+    let fmus = out.join("fmus");
+    build_fmus(&compiler, &root, &out.join("fmu-build"), &fmus);
+
     println!("cargo:rustc-env=EMB_TEST_PLUGINS={}", plugins.display());
+    println!("cargo:rustc-env=EMB_TEST_FMUS={}", fmus.display());
     println!("cargo:rerun-if-changed=build.rs");
 }
 
@@ -176,6 +180,113 @@ fn build(compiler: &cc::Tool, root: &Path, includes: &[PathBuf], lib: &Lib, dir:
             String::from_utf8_lossy(&result.stdout),
             String::from_utf8_lossy(&result.stderr)
         );
+    }
+}
+
+/// A test FMU: `tests/fmu/<dir>/<dir>.c` and its `modelDescription.xml`, zipped into
+/// `<name>.fmu`, with edits to the description and defines for the C compiler (to make
+/// the FMUs the error tests need).
+struct Fmu {
+    name: &'static str,
+    dir: &'static str,
+    /// `binaries/<platform>/`: `linux64` (FMI 2) or `x86_64-linux` (FMI 3); None: no binary.
+    platform: Option<&'static str>,
+    /// (from, to) replacements in modelDescription.xml.
+    edits: &'static [(&'static str, &'static str)],
+    defines: &'static [&'static str],
+}
+
+/// The test FMUs, written in this project (no third-party FMU can be fetched here).
+const FMUS: &[Fmu] = &[
+    Fmu { name: "di2", dir: "di2", platform: Some("linux64"), edits: &[], defines: &[] },
+    Fmu {
+        name: "di2_nobinary",
+        dir: "di2",
+        platform: None,
+        edits: &[],
+        defines: &[],
+    },
+    Fmu {
+        name: "di2_cs_only",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[("<ModelExchange modelIdentifier=\"di2\"/>", "")],
+        defines: &[],
+    },
+    Fmu {
+        name: "di2_badguid",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[("guid=\"{5b1c3a7e-di2-0001}\"", "guid=\"{00000000-other}\"")],
+        defines: &[],
+    },
+    Fmu {
+        name: "di2_once",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[
+            ("<ModelExchange modelIdentifier=\"di2\"/>", "<ModelExchange modelIdentifier=\"di2\" canBeInstantiatedOnlyOncePerProcess=\"true\"/>"),
+            ("canHandleVariableCommunicationStepSize=\"true\"", "canHandleVariableCommunicationStepSize=\"true\" canBeInstantiatedOnlyOncePerProcess=\"true\""),
+        ],
+        defines: &[],
+    },
+    Fmu {
+        name: "di2_nodostep",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[],
+        defines: &["-DTEST_NO_DOSTEP"],
+    },
+];
+
+/// Builds every test FMU into `dir`: compiles its binary in `work`, zips it with its
+/// description.
+fn build_fmus(compiler: &cc::Tool, root: &Path, work: &Path, dir: &Path) {
+    use std::io::Write;
+    for d in [work, dir] {
+        fs::create_dir_all(d).unwrap_or_else(|e| panic!("cannot create {}: {e}", d.display()));
+    }
+    let src = root.join("tests/fmu");
+    rerun_if_changed(&src.join("fmi2_common.h"));
+    for fmu in FMUS {
+        let xml_path = src.join(fmu.dir).join("modelDescription.xml");
+        rerun_if_changed(&xml_path);
+        let mut xml = fs::read_to_string(&xml_path)
+            .unwrap_or_else(|e| panic!("cannot read {}: {e}", xml_path.display()));
+        for (from, to) in fmu.edits {
+            assert!(xml.contains(from), "{}: no {from:?} to edit", fmu.name);
+            xml = xml.replace(from, to);
+        }
+        let so = format!("{}.so", fmu.dir);
+        let lib_dir = work.join(fmu.name);
+        fs::create_dir_all(&lib_dir).expect("create the FMU's build folder");
+        let c = format!("tests/fmu/{0}/{0}.c", fmu.dir);
+        let lib = Lib {
+            name: Box::leak(so.clone().into_boxed_str()),
+            sources: Box::leak(vec![&*Box::leak(c.into_boxed_str())].into_boxed_slice()),
+            link: fmu
+                .defines
+                .iter()
+                .map(|d| d.to_string())
+                .chain(["-fvisibility=hidden".to_string(), "-lm".to_string()])
+                .collect(),
+        };
+        build(compiler, root, std::slice::from_ref(&src), &lib, &lib_dir);
+        let path = dir.join(format!("{}.fmu", fmu.name));
+        let file = fs::File::create(&path)
+            .unwrap_or_else(|e| panic!("cannot create {}: {e}", path.display()));
+        let mut zip = zip::ZipWriter::new(file);
+        let opts = zip::write::SimpleFileOptions::default()
+            .compression_method(zip::CompressionMethod::Deflated);
+        zip.start_file("modelDescription.xml", opts).expect("zip");
+        zip.write_all(xml.as_bytes()).expect("zip");
+        if let Some(platform) = fmu.platform {
+            let bin = fs::read(lib_dir.join(&so)).expect("the FMU's binary");
+            zip.start_file(format!("binaries/{platform}/{so}"), opts)
+                .expect("zip");
+            zip.write_all(&bin).expect("zip");
+        }
+        zip.finish().expect("zip");
     }
 }
 

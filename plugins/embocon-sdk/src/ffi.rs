@@ -23,8 +23,8 @@ use std::ptr::{self, NonNull};
 use std::slice;
 
 use crate::{
-    Dims, ErrorCode, Model, Observer, Optimizer, SharedModel, SimDims, Simulation, StepDetails,
-    Uncertainty,
+    Dims, ErrorCode, ExportModel, Model, Observer, Optimizer, SharedModel, SimDims, Simulation,
+    StepDetails, Uncertainty,
 };
 
 /// `emb_size_type` of the C headers.
@@ -39,7 +39,7 @@ pub type EmbHandle = *mut c_void;
 /// "EMBSDK" plus the layout version of [`ModelBox`] (01).
 const MAGIC: u64 = u64::from_le_bytes(*b"EMBSDK01");
 
-/// FNV-1a, 64 bit: the hash of a [`SharedModel::ID`].
+/// FNV-1a, 64 bit: the hash of an [`ExportModel::ID`].
 const fn fnv1a(s: &str) -> u64 {
     let bytes = s.as_bytes();
     let mut hash = 0xcbf2_9ce4_8422_2325_u64;
@@ -62,10 +62,10 @@ struct ModelHeader {
 }
 
 impl ModelHeader {
-    fn of<M: SharedModel>() -> Self {
+    fn of<M: ExportModel>() -> Self {
         ModelHeader {
             magic: MAGIC,
-            id_hash: fnv1a(M::ID),
+            id_hash: fnv1a(<M as ExportModel>::ID),
             box_size: size_of::<ModelBox<M>>() as u64,
             box_align: align_of::<ModelBox<M>>() as u64,
         }
@@ -137,7 +137,7 @@ impl std::error::Error for ModelHandleError {}
 /// model.a = 3.0;
 /// assert_eq!(model.dims().states, 1);
 /// ```
-pub struct OwnedModel<M: SharedModel> {
+pub struct OwnedModel<M: ExportModel> {
     ptr: NonNull<ModelBox<M>>,
     _owns: PhantomData<M>,
 }
@@ -145,11 +145,11 @@ pub struct OwnedModel<M: SharedModel> {
 // SAFETY: an `OwnedModel` is the unique owner of its box, like a `Box<M>`; the raw
 // scratch pointer inside is only reached through `&mut self`. Sending it is sending
 // an `M` (plain `Copy` data when `M: Send`).
-unsafe impl<M: SharedModel + Send> Send for OwnedModel<M> {}
+unsafe impl<M: ExportModel + Send> Send for OwnedModel<M> {}
 // SAFETY: `&OwnedModel` only hands out `&M`; the scratch buffer needs `&mut self`.
-unsafe impl<M: SharedModel + Sync> Sync for OwnedModel<M> {}
+unsafe impl<M: ExportModel + Sync> Sync for OwnedModel<M> {}
 
-impl<M: SharedModel> OwnedModel<M> {
+impl<M: ExportModel> OwnedModel<M> {
     /// Boxes `model` as an SDK model handle. Allocates (once); aborts if the allocator
     /// fails, as `Box::new` does.
     pub fn new(model: M) -> Self {
@@ -249,27 +249,30 @@ impl<M: SharedModel> OwnedModel<M> {
     }
 }
 
-impl<M: SharedModel> Deref for OwnedModel<M> {
+impl<M: ExportModel> Deref for OwnedModel<M> {
     type Target = M;
     fn deref(&self) -> &M {
         &self.boxed().model
     }
 }
 
-impl<M: SharedModel> DerefMut for OwnedModel<M> {
+impl<M: ExportModel> DerefMut for OwnedModel<M> {
     fn deref_mut(&mut self) -> &mut M {
         // SAFETY: unique owner, and `&mut self` excludes other borrows.
         unsafe { &mut self.ptr.as_mut().model }
     }
 }
 
-impl<M: SharedModel> Drop for OwnedModel<M> {
+impl<M: ExportModel> Drop for OwnedModel<M> {
     fn drop(&mut self) {
         let p = self.ptr.as_ptr();
         // SAFETY: we own the box; its scratch buffer and the box itself were allocated
         // by `System` with exactly these layouts (in `new`, possibly in another library
-        // whose header matched ours). `M: Copy` has no destructor to run.
+        // whose header matched ours). The model's destructor runs once, here: a
+        // `SharedModel` (`Copy`) has none, and any other `ExportModel` is only ever freed
+        // by its own library, which adoption cannot bypass (adopters need `SharedModel`).
         unsafe {
+            ptr::drop_in_place(&raw mut (*p).model);
             let b = &*p;
             if !b.scratch.is_null() {
                 let layout = Layout::array::<f64>(b.scratch_len).expect("checked in new");
@@ -280,7 +283,7 @@ impl<M: SharedModel> Drop for OwnedModel<M> {
     }
 }
 
-impl<M: SharedModel + fmt::Debug> fmt::Debug for OwnedModel<M> {
+impl<M: ExportModel + fmt::Debug> fmt::Debug for OwnedModel<M> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_tuple("OwnedModel").field(&**self).finish()
     }
@@ -439,7 +442,7 @@ pub mod model {
     ///
     /// # Safety
     /// `h` must be NULL or a handle from `createModel` of a model of the same crate.
-    unsafe fn boxed<'a, M: SharedModel>(h: EmbHandle) -> Result<&'a mut ModelBox<M>, ErrorCode> {
+    unsafe fn boxed<'a, M: ExportModel>(h: EmbHandle) -> Result<&'a mut ModelBox<M>, ErrorCode> {
         if h.is_null() {
             return Err(ErrorCode::NULL_HANDLE);
         }
@@ -453,7 +456,7 @@ pub mod model {
     ///
     /// # Safety
     /// As [`boxed`].
-    unsafe fn run<M: SharedModel>(
+    unsafe fn run<M: ExportModel>(
         h: EmbHandle,
         f: impl FnOnce(&mut ModelBox<M>) -> Result<(), ErrorCode>,
     ) -> c_int {
@@ -478,11 +481,11 @@ pub mod model {
     }
 
     /// `createModel`.
-    pub fn create<M: SharedModel>() -> EmbHandle {
+    pub fn create<M: ExportModel>() -> EmbHandle {
         guard(ptr::null_mut(), || match M::create() {
             Ok(m) => OwnedModel::new(m).into_raw(),
             Err(e) => {
-                eprintln!("{}: createModel failed: {e}", M::ID);
+                eprintln!("{}: createModel failed: {e}", <M as ExportModel>::ID);
                 ptr::null_mut()
             }
         })
@@ -492,14 +495,14 @@ pub mod model {
     ///
     /// # Safety
     /// `h` must be NULL or an unfreed handle from `createModel` of this model crate.
-    pub unsafe fn free<M: SharedModel>(h: EmbHandle) {
+    pub unsafe fn free<M: ExportModel>(h: EmbHandle) {
         if h.is_null() {
             return;
         }
         // SAFETY: forwarded precondition; ownership passes to `OwnedModel`.
         match unsafe { OwnedModel::<M>::from_raw(h) } {
             Ok(m) => guard((), move || drop(m)),
-            Err(e) => eprintln!("{}: freeModel: {e}; not freed", M::ID),
+            Err(e) => eprintln!("{}: freeModel: {e}; not freed", <M as ExportModel>::ID),
         }
     }
 
@@ -507,7 +510,7 @@ pub mod model {
     ///
     /// # Safety
     /// As [`free`], but the handle stays owned by the caller.
-    pub unsafe fn count<M: SharedModel>(h: EmbHandle, which: fn(&Dims) -> usize) -> EmbSize {
+    pub unsafe fn count<M: ExportModel>(h: EmbHandle, which: fn(&Dims) -> usize) -> EmbSize {
         // SAFETY: forwarded precondition.
         match unsafe { boxed::<M>(h) } {
             Ok(b) => to_size(which(&b.dims)),
@@ -519,7 +522,7 @@ pub mod model {
     ///
     /// # Safety
     /// C ABI contract: `is_algebraic` holds `nx` writable ints.
-    pub unsafe fn state_type<M: SharedModel>(h: EmbHandle, is_algebraic: *mut c_int) -> c_int {
+    pub unsafe fn state_type<M: ExportModel>(h: EmbHandle, is_algebraic: *mut c_int) -> c_int {
         // SAFETY: forwarded precondition.
         unsafe {
             run::<M>(h, |b| {
@@ -534,7 +537,7 @@ pub mod model {
     ///
     /// # Safety
     /// C ABI contract: `p` holds `np` readable doubles.
-    pub unsafe fn set_parameter<M: SharedModel>(h: EmbHandle, p: *const f64) -> c_int {
+    pub unsafe fn set_parameter<M: ExportModel>(h: EmbHandle, p: *const f64) -> c_int {
         // SAFETY: forwarded precondition.
         unsafe {
             run::<M>(h, |b| {
@@ -548,7 +551,7 @@ pub mod model {
     ///
     /// # Safety
     /// C ABI contract: `u0` holds `nu` writable doubles.
-    pub unsafe fn initial_inputs<M: SharedModel>(h: EmbHandle, u0: *mut f64) -> c_int {
+    pub unsafe fn initial_inputs<M: ExportModel>(h: EmbHandle, u0: *mut f64) -> c_int {
         // SAFETY: forwarded precondition.
         unsafe {
             run::<M>(h, |b| {
@@ -562,7 +565,7 @@ pub mod model {
     ///
     /// # Safety
     /// C ABI contract: `u` (`nu`), `y` (`ny`) readable, `x0` (`nx`) writable.
-    pub unsafe fn initial_state<M: SharedModel>(
+    pub unsafe fn initial_state<M: ExportModel>(
         h: EmbHandle,
         u: *const f64,
         y: *const f64,
@@ -588,7 +591,7 @@ pub mod model {
     /// # Safety
     /// C ABI contract: `x` (`nx`), `u` (`nu`) readable, `deriv` (`nx`) writable,
     /// `objective` NULL or writable.
-    pub unsafe fn derivatives<M: SharedModel>(
+    pub unsafe fn derivatives<M: ExportModel>(
         h: EmbHandle,
         x: *const f64,
         u: *const f64,
@@ -656,7 +659,7 @@ pub mod model {
     ///
     /// # Safety
     /// C ABI contract: `buf` holds `maxlen` writable bytes, `reqlen` NULL or writable.
-    pub unsafe fn name<M: SharedModel>(
+    pub unsafe fn name<M: ExportModel>(
         h: EmbHandle,
         which: Name,
         i: c_int,
@@ -1468,12 +1471,14 @@ pub mod simulation {
 // The export macros.
 // ---------------------------------------------------------------------------------
 
-/// Exports the 15 C functions of the Model interface for a [`SharedModel`] type.
+/// Exports the 15 C functions of the Model interface for an [`ExportModel`] type (every
+/// [`SharedModel`] is one).
 ///
 /// Use it once, at the root of a `cdylib` crate: `embocon_sdk::export_model!(MyModel);`.
 /// The functions are `#[no_mangle] pub unsafe extern "C"` items named exactly as in the
 /// specification (`createModel`, `freeModel`, `getParameterCount`, ...).
 ///
+/// [`ExportModel`]: crate::ExportModel
 /// [`SharedModel`]: crate::SharedModel
 #[macro_export]
 macro_rules! export_model {

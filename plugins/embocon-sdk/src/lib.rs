@@ -9,7 +9,7 @@
 //!
 //! | trait | macro | symbols |
 //! |---|---|---|
-//! | [`Model`] | [`export_model!`] | `createModel`, `freeModel`, `get*Count`, `getStateType`, `setParameter`, `getInitialInputs`, `getInitialState`, `getDerivatives`, `get*Name` |
+//! | [`Model`] ([`ExportModel`]) | [`export_model!`] | `createModel`, `freeModel`, `get*Count`, `getStateType`, `setParameter`, `getInitialInputs`, `getInitialState`, `getDerivatives`, `get*Name` |
 //! | [`Optimizer`] | [`export_optimizer!`] | `createOptimizer` ... `getOptParameterName` |
 //! | [`Observer`] | [`export_observer!`] | `createObserver` ... `getObsParameterName` |
 //! | [`Simulation`] | [`export_simulation!`] | `createSimApp` ... `getTrueParameters` |
@@ -363,6 +363,23 @@ pub trait SharedModel: Model + Copy {
     /// Identifies the model type and its layout across libraries, for example
     /// `"crane-physics 0.1.0 CraneModel"`. Change it whenever the type's fields change.
     const ID: &'static str;
+}
+
+/// A model that [`export_model!`] can export.
+///
+/// Every [`SharedModel`] is one, with the same ID. A model that owns resources, and so
+/// cannot be `Copy` (a loaded library, an FMU instance, a temporary folder), implements
+/// this trait instead of [`SharedModel`]: its handles are then freed only by its own
+/// library's `freeModel`, which runs its destructor, and no optimizer or observer can
+/// adopt them (adopters need a [`SharedModel`]; the handle's ID check refuses the rest).
+pub trait ExportModel: Model {
+    /// Identifies the model type in the handle's header and in `createModel`'s error
+    /// messages, as [`SharedModel::ID`] does.
+    const ID: &'static str;
+}
+
+impl<M: SharedModel> ExportModel for M {
+    const ID: &'static str = <M as SharedModel>::ID;
 }
 
 /// Parameter uncertainty, as given to `set*ModelParameterUncertainty`.
