@@ -15,9 +15,10 @@ use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
 use rt_core::plugin::{CallError, Role};
 use rt_core::ring::Call;
 use rt_core::ring::SlotLayout;
-use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
+use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
+use crate::console;
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
 use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
@@ -102,17 +103,23 @@ fn config_exit(e: ConfigError) -> Exit {
     Exit::new(ExitCode::Config, e.0)
 }
 
+/// The result of a setup call that sets values from the run file: a code other than 0 is a
+/// setup error (exit 2) naming the role, the library and the function.
 fn call_result(
     role: Role,
+    path: &Path,
     function: &'static str,
     r: Result<i32, CallError>,
 ) -> Result<bool, Exit> {
     match r {
         Ok(0) => Ok(true),
-        Ok(code) => Err(Exit::new(
-            ExitCode::Failed,
-            format!("setup: {role} {function} returned {code}"),
-        )),
+        Ok(code) => Err(SetupError::Call {
+            role,
+            path: path.to_path_buf(),
+            function,
+            code,
+        }
+        .into()),
         Err(CallError::Unsupported(f)) => Err(Exit::new(
             ExitCode::Config,
             format!(
@@ -173,6 +180,11 @@ fn apply_params(
             )
         };
     let file = &cfg.path;
+    let lib_path = if optimizer {
+        sup.libraries.paths.optimizer.clone()
+    } else {
+        sup.libraries.paths.observer.clone()
+    };
     let pnames = sup.names.parameters.clone();
     let mut lines: Vec<ParamLine> = names
         .iter()
@@ -203,7 +215,7 @@ fn apply_params(
         } else {
             "setObsParameter"
         };
-        call_result(role, fname, set_param(sup, &full))?;
+        call_result(role, &lib_path, fname, set_param(sup, &full))?;
         for (l, v) in lines.iter_mut().zip(&full) {
             l.value = Some(*v);
         }
@@ -233,7 +245,7 @@ fn apply_params(
         } else {
             "setObsModelParameter"
         };
-        call_result(role, fname, r)?;
+        call_result(role, &lib_path, fname, r)?;
     }
     if !m.lower.is_empty() || !m.upper.is_empty() || !m.variance.is_empty() {
         let np = pnames.len();
@@ -304,7 +316,7 @@ fn apply_params(
         } else {
             "setObsModelParameterUncertainty"
         };
-        call_result(role, fname, r)?;
+        call_result(role, &lib_path, fname, r)?;
     }
     Ok(lines)
 }
@@ -619,7 +631,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             let _ = write_report(&dir.join("report.json"), &json);
         }
         if !matches!(kind, Abnormal::Crash { .. }) {
-            eprintln!("rt-runner: {what}");
+            console::err_line(&format!("rt-runner: {what}"));
         }
     };
     let watchdog_ns = (cfg.watchdog_periods > 0).then(|| {
@@ -653,7 +665,9 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             .unwrap_or_else(|| outcome.u_applied.clone());
         let rc = sup.apply_safe_input(&u);
         if rc != 0 {
-            eprintln!("rt-runner: safe stop: makeSimStep returned {rc} for the safe input");
+            console::err_line(&format!(
+                "rt-runner: safe stop: makeSimStep returned {rc} for the safe input"
+            ));
         }
         safe_input = Some(u);
     }
@@ -693,17 +707,17 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     })?;
     // The plots and report.html, from the files just written (report_cmd.rs).
     if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
-        eprintln!("rt-runner: warning: no plots: {}", e.message);
+        console::warning(&format!("no plots: {}", e.message));
     }
 
     let mut text = format!("run folder {}\n", dir.display());
     text.push_str(&report::human(&rep));
     // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
-    print!("{text}");
+    let printed = console::out(&text);
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
-    Exit::from_stop(outcome.summary.stop)
+    Exit::from_stop(outcome.summary.stop).and_then(|s| printed.map(|()| s))
 }
 
 /// Writes a file's header at once, so that even a run that fills the disk at its first
