@@ -231,6 +231,20 @@ const FMUS: &[Fmu] = &[
         defines: &[],
     },
     Fmu {
+        name: "bounce2",
+        dir: "bounce2",
+        platform: Some("linux64"),
+        edits: &[],
+        defines: &[],
+    },
+    Fmu {
+        name: "lin3",
+        dir: "lin3",
+        platform: Some("x86_64-linux"),
+        edits: &[],
+        defines: &[],
+    },
+    Fmu {
         name: "di2_nodostep",
         dir: "di2",
         platform: Some("linux64"),

@@ -1,0 +1,197 @@
+/*
+ * bounce2.c - an FMI 2.0 model-exchange FMU with a state event: a bouncing ball.
+ *     der(h) = v,  der(v) = force - g,  event indicator z = h;
+ * when h falls through 0 the event update reverses the speed, v := -e v (e = 0.8); a
+ * bounce slower than 1 cm/s puts the ball at rest on the floor (h = v = 0, no more
+ * events), so the bounces do not pile up (Zeno).
+ * Input force, outputs h_out, v_out, tunable parameter e, fixed parameter g = 9.81.
+ *
+ * SPDX-License-Identifier: MIT
+ */
+#include "fmi2_common.h"
+
+#define GUID "{bounce2-0001}"
+
+enum { VR_H, VR_V, VR_DH, VR_DV, VR_FORCE, VR_H_OUT, VR_V_OUT, VR_E, VR_G, NVR };
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char name[64];
+    double v[NVR];
+    double time;
+    long bounces;
+    int resting;
+} Inst;
+
+static void derive(Inst *s)
+{
+    s->v[VR_DH] = s->resting ? 0.0 : s->v[VR_V];
+    s->v[VR_DV] = s->resting ? 0.0 : s->v[VR_FORCE] - s->v[VR_G];
+    s->v[VR_H_OUT] = s->v[VR_H];
+    s->v[VR_V_OUT] = s->v[VR_V];
+}
+
+static void defaults(Inst *s)
+{
+    memset(s->v, 0, sizeof s->v);
+    s->v[VR_H] = 1.0;
+    s->v[VR_E] = 0.8;
+    s->v[VR_G] = 9.81;
+    s->time = 0;
+    s->bounces = 0;
+    s->resting = 0;
+}
+
+FMI2_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
+FMI2_EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
+                                          fmi2String res, const fmi2CallbackFunctions *cb,
+                                          fmi2Boolean visible, fmi2Boolean logging)
+{
+    Inst *s;
+    (void)res;
+    (void)visible;
+    (void)logging;
+    if (cb == NULL || type != fmi2ModelExchange || guid == NULL || strcmp(guid, GUID) != 0)
+        return NULL;
+    s = cb->allocateMemory(1, sizeof *s);
+    if (s == NULL)
+        return NULL;
+    s->cb = *cb;
+    strncpy(s->name, name ? name : "", sizeof s->name - 1);
+    defaults(s);
+    return s;
+}
+
+FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
+{
+    Inst *s = c;
+    if (s != NULL) {
+        LOG(s, fmi2OK, "%ld bounces", s->bounces);
+        s->cb.freeMemory(s);
+    }
+}
+
+FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean a, fmi2Real b,
+                                           fmi2Real start, fmi2Boolean d, fmi2Real e)
+{
+    (void)a;
+    (void)b;
+    (void)d;
+    (void)e;
+    ((Inst *)c)->time = start;
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { derive(c); return fmi2OK; }
+FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c) { defaults(c); return fmi2OK; }
+
+FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                   const fmi2Real value[])
+{
+    Inst *s = c;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        if (vr[i] >= NVR)
+            return fmi2Error;
+        s->v[vr[i]] = value[i];
+    }
+    derive(s);
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                   fmi2Real value[])
+{
+    Inst *s = c;
+    size_t i;
+    derive(s);
+    for (i = 0; i < n; i++) {
+        if (vr[i] >= NVR)
+            return fmi2Error;
+        value[i] = s->v[vr[i]];
+    }
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
+
+FMI2_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
+{
+    Inst *s = c;
+    memset(info, 0, sizeof *info);
+    if (s->v[VR_H] <= 0 && s->v[VR_V] < 0) {
+        s->v[VR_H] = 0;
+        s->v[VR_V] = -s->v[VR_E] * s->v[VR_V];
+        s->bounces++;
+        if (s->v[VR_V] < 0.01) {
+            s->v[VR_V] = 0;
+            s->resting = 1;
+        }
+        info->valuesOfContinuousStatesChanged = 1;
+    }
+    derive(s);
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
+
+FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSet,
+                                                   fmi2Boolean *event, fmi2Boolean *stop)
+{
+    (void)c;
+    (void)noSet;
+    *event = 0;
+    *stop = 0;
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t)
+{
+    ((Inst *)c)->time = t;
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n)
+{
+    Inst *s = c;
+    if (n != 2)
+        return fmi2Error;
+    s->v[VR_H] = x[0];
+    s->v[VR_V] = x[1];
+    derive(s);
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
+{
+    Inst *s = c;
+    if (n != 2)
+        return fmi2Error;
+    x[0] = s->v[VR_H];
+    x[1] = s->v[VR_V];
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n)
+{
+    Inst *s = c;
+    if (n != 2)
+        return fmi2Error;
+    derive(s);
+    dx[0] = s->v[VR_DH];
+    dx[1] = s->v[VR_DV];
+    return fmi2OK;
+}
+
+FMI2_EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n)
+{
+    Inst *s = c;
+    if (n != 1)
+        return fmi2Error;
+    z[0] = s->resting ? 1.0 : s->v[VR_H];
+    return fmi2OK;
+}
