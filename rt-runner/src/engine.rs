@@ -13,6 +13,7 @@ use rt_core::os::{self, Policy};
 use rt_core::ring::{Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::Supervisor;
 
+use crate::host::{self, Host, Throttling};
 use crate::logger::{self, Logger};
 
 /// The real-time settings of a run.
@@ -63,14 +64,81 @@ pub struct RtReport {
     pub dma_latency_held: bool,
     /// The CPU of the logger thread.
     pub logger_cpu: Option<usize>,
-    /// Warnings, each printed once.
+    /// Warnings, each printed once: what failed (see `failures`) and the rest.
     pub warnings: Vec<String>,
+    /// What the run asked for and did not get, each with its fix.
+    pub failures: Vec<RtFailure>,
+    /// The RT throttling setting, when it could be read.
+    pub throttling: Option<Throttling>,
+    /// The most time the RT thread's cycles took within one RT throttling period.
+    pub max_busy_ns: u64,
+    /// Whether that reached the throttling runtime, so that the kernel may have stopped the
+    /// RT thread (only with an RT policy in effect).
+    pub throttling_mattered: bool,
     /// The RT thread's kernel thread id.
     pub rt_tid: i64,
     /// Voluntary context switches of the RT thread during the run.
     pub voluntary_switches: Option<u64>,
     /// Involuntary context switches of the RT thread during the run.
     pub involuntary_switches: Option<u64>,
+}
+
+/// Which of the run's RT settings failed.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureKind {
+    /// The RT policy (SCHED_FIFO or SCHED_RR) was refused.
+    Policy,
+    /// `mlockall` was refused.
+    Memory,
+    /// The RT thread could not be pinned to its CPU.
+    Cpu,
+    /// `/dev/cpu_dma_latency` could not be held at 0.
+    CpuDmaLatency,
+}
+
+/// An RT setting the run asked for and did not get: what happened and how to fix it.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RtFailure {
+    /// Which setting.
+    pub kind: FailureKind,
+    /// What was refused and why (the error, the limit, the missing capability).
+    pub what: String,
+    /// The fix.
+    pub fix: String,
+}
+
+impl RtFailure {
+    fn new(kind: FailureKind, (what, fix): (String, String)) -> Self {
+        RtFailure { kind, what, fix }
+    }
+}
+
+/// The banner of a run that is not real time, naming what failed:
+/// `NOT REAL-TIME: SCHED_OTHER, memory not locked`. `None` when the policy, the memory lock
+/// and the pinning all succeeded (`/dev/cpu_dma_latency` alone does not make a run
+/// non-real-time; it is listed with the failures).
+pub fn banner(failures: &[RtFailure]) -> Option<String> {
+    let parts: Vec<&str> = [
+        (FailureKind::Policy, "SCHED_OTHER"),
+        (FailureKind::Memory, "memory not locked"),
+        (FailureKind::Cpu, "not pinned"),
+    ]
+    .iter()
+    .filter(|(k, _)| failures.iter().any(|f| f.kind == *k))
+    .map(|(_, w)| *w)
+    .collect();
+    (!parts.is_empty()).then(|| format!("NOT REAL-TIME: {}", parts.join(", ")))
+}
+
+/// The failures, two lines each: `  what` and `    fix: ...`.
+pub fn failure_lines(failures: &[RtFailure]) -> String {
+    failures
+        .iter()
+        .map(|f| format!("  {}\n    fix: {}\n", f.what, f.fix))
+        .collect()
 }
 
 /// Why the run could not start.
@@ -184,15 +252,17 @@ pub fn execute(
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
     scratch.noise = noise;
 
+    let system = Host::system();
+    // What the main thread asks for; the RT thread adds its own (policy, pinning).
+    let mut failures = Vec::new();
     if rt.lock_memory {
         os::raise_memlock_limit();
         match os::lock_memory() {
             Ok(()) => report.memory_locked = true,
-            Err(e) => warn_or_fail(
-                rt,
-                &mut report,
-                format!("mlockall failed ({e}); running with unlocked memory"),
-            )?,
+            Err(e) => failures.push(RtFailure::new(
+                FailureKind::Memory,
+                host::memory_refused(&system, &e),
+            )),
         }
     }
     let _dma = if rt.hold_dma_latency {
@@ -202,29 +272,19 @@ pub fn execute(
                 Some(f)
             }
             Err(e) => {
-                warn(
-                    &mut report,
-                    format!("cannot hold /dev/cpu_dma_latency at 0: {e}"),
-                );
+                failures.push(RtFailure::new(
+                    FailureKind::CpuDmaLatency,
+                    host::dma_latency_refused(&e),
+                ));
                 None
             }
         }
     } else {
         None
     };
-    if let Some(cpu) = rt.cpu {
-        if !os::allowed_cpus().contains(&cpu) {
-            warn_or_fail(
-                rt,
-                &mut report,
-                format!("CPU {cpu} is outside this process's affinity mask"),
-            )?;
-        }
-    }
-    if rt.policy != Policy::Other {
-        if let Some(w) = throttling_warning() {
-            warn(&mut report, w);
-        }
+    report.throttling = host::throttling(&system);
+    if let Some(t) = report.throttling {
+        logger.stats.busy.set_window(t.period_ns());
     }
     let logger_cpu = rt
         .cpu
@@ -237,6 +297,9 @@ pub fn execute(
     os::crash::install(status);
     let (mut rt_end, mut log_end) = ring.split();
     let mut signal = None;
+    // The RT thread's own failures, sent once it is prepared and before its first cycle.
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Vec<RtFailure>>(1);
+    let main_failures = &failures;
 
     let rt_result = std::thread::scope(|s| {
         let logger_thread = std::thread::Builder::new()
@@ -266,8 +329,22 @@ pub fn execute(
             .spawn_scoped(s, || {
                 // Tells the logger the RT thread is done however it ends, a panic included.
                 let _done = SetOnDrop(&rt_done);
+                // Owned here, so that an early return hangs up the channel.
+                let ready_tx = ready_tx;
                 os::crash::arm_current_thread();
-                let mut rep = prepare_rt_thread(rt)?;
+                let mut rep = prepare_rt_thread(rt);
+                if rt.require_rt {
+                    let mut all: Vec<RtFailure> =
+                        main_failures.iter().chain(&rep.failures).cloned().collect();
+                    all.sort_by_key(|f| f.kind);
+                    if let Some(b) = banner(&all) {
+                        return Err(EngineError(format!(
+                            "--require-rt: {b}\n{}",
+                            failure_lines(&all).trim_end()
+                        )));
+                    }
+                }
+                let _ = ready_tx.send(rep.failures.clone());
                 let start = thread_switches();
                 let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
                 let end = thread_switches();
@@ -286,6 +363,14 @@ pub fn execute(
             let _ = logger_thread.join();
             os::exit_now(1)
         };
+        // Until the RT thread is prepared (a stop signal stays pending meanwhile); it hangs
+        // up without sending when it fails.
+        if let Ok(rt_failures) = ready_rx.recv() {
+            let all: Vec<RtFailure> = main_failures.iter().chain(&rt_failures).cloned().collect();
+            if let Some(line) = start_warning(&all) {
+                eprintln!("rt-runner: warning: {line}");
+            }
+        }
         while !rt_thread.is_finished() {
             if let Some(sig) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
                 if signal.is_some() && !rt_thread.is_finished() {
@@ -324,11 +409,31 @@ pub fn execute(
     report.priority = rt_rep.priority;
     report.cpu = rt_rep.cpu;
     report.active = rt_rep.active;
-    for w in &rt_rep.warnings {
-        // Collected on the RT thread, printed here: the RT thread never prints.
-        eprintln!("rt-runner: warning: {w}");
+    failures.extend(rt_rep.failures);
+    failures.sort_by_key(|f| f.kind);
+    report
+        .warnings
+        .extend(failures.iter().map(|f| f.what.clone()));
+    report.failures = failures;
+    report.max_busy_ns = logger.stats.busy.max_ns();
+    if let Some(t) = report.throttling {
+        report.throttling_mattered = report.active
+            && rt.policy != Policy::Other
+            && t.is_on()
+            && report.max_busy_ns >= t.runtime_ns();
+        if report.throttling_mattered {
+            let msg = format!(
+                    "RT throttling: the RT thread was busy {:.3} s within one {:.3} s period, and RT threads get {} us of every {} us ({}): the kernel may have stopped it for up to {:.3} s; `sysctl kernel.sched_rt_runtime_us=-1` turns throttling off",
+                    report.max_busy_ns as f64 / 1e9,
+                    t.period_ns() as f64 / 1e9,
+                    t.sched_rt_runtime_us,
+                    t.sched_rt_period_us,
+                    system.show(host::RT_RUNTIME_FILE),
+                    t.period_ns().saturating_sub(t.runtime_ns()) as f64 / 1e9,
+            );
+            warn(&mut report, msg);
+        }
     }
-    report.warnings.extend(rt_rep.warnings);
     report.rt_tid = status.rt_tid.load(Ordering::Relaxed);
     report.voluntary_switches = rt_rep.voluntary_switches;
     report.involuntary_switches = rt_rep.involuntary_switches;
@@ -340,46 +445,40 @@ pub fn execute(
     })
 }
 
-/// On the RT thread: keeps a warning for the report (printed by the main thread), or fails
-/// with `--require-rt`.
-fn keep_or_fail(rt: &RtSettings, report: &mut RtReport, msg: String) -> Result<(), EngineError> {
-    if rt.require_rt {
-        Err(EngineError(format!("{msg} (--require-rt)")))
-    } else {
-        report.warnings.push(msg);
-        Ok(())
-    }
-}
-
 /// Prints a warning once, when it happens, and keeps it for the report.
 fn warn(report: &mut RtReport, msg: String) {
     eprintln!("rt-runner: warning: {msg}");
     report.warnings.push(msg);
 }
 
-fn warn_or_fail(rt: &RtSettings, report: &mut RtReport, msg: String) -> Result<(), EngineError> {
-    if rt.require_rt {
-        Err(EngineError(format!("{msg} (--require-rt)")))
-    } else {
-        warn(report, msg);
-        Ok(())
+/// The one stderr line when the run starts without what it asked for: the banner, or the
+/// one failure that does not make the run non-real-time. The summary lists the fixes.
+fn start_warning(failures: &[RtFailure]) -> Option<String> {
+    match banner(failures) {
+        Some(b) => Some(format!(
+            "{b} (the summary and report.json list each failure with its fix)"
+        )),
+        None => failures
+            .first()
+            .map(|f| format!("{} (the summary has the fix)", f.what)),
     }
 }
 
-/// Pins, sets the policy and prefaults the stack on the RT thread itself.
-fn prepare_rt_thread(rt: &RtSettings) -> Result<RtReport, EngineError> {
+/// Pins, sets the policy and prefaults the stack on the RT thread itself. What fails is
+/// kept in `failures`, for the main thread to print: the RT thread never prints.
+fn prepare_rt_thread(rt: &RtSettings) -> RtReport {
     let mut rep = RtReport {
         policy: Policy::Other.name().into(),
         ..RtReport::default()
     };
     if let Some(cpu) = rt.cpu {
+        let allowed = os::allowed_cpus();
         match os::pin_current_thread(cpu) {
             Ok(()) => rep.cpu = Some(cpu),
-            Err(e) => keep_or_fail(
-                rt,
-                &mut rep,
-                format!("cannot pin the RT thread to CPU {cpu}: {e}"),
-            )?,
+            Err(e) => rep.failures.push(RtFailure::new(
+                FailureKind::Cpu,
+                host::pin_refused(cpu, &allowed, &e),
+            )),
         }
     }
     if rt.policy != Policy::Other {
@@ -389,21 +488,21 @@ fn prepare_rt_thread(rt: &RtSettings) -> Result<RtReport, EngineError> {
                 rep.priority = rt.priority;
                 rep.active = true;
             }
-            Err(e) => keep_or_fail(
-                rt,
-                &mut rep,
-                format!(
-                    "cannot set SCHED_{} priority {} ({e}); running under SCHED_OTHER",
-                    rt.policy.name().to_uppercase(),
-                    rt.priority
+            Err(e) => rep.failures.push(RtFailure::new(
+                FailureKind::Policy,
+                host::policy_refused(
+                    &Host::system(),
+                    &rt.policy.name().to_uppercase(),
+                    rt.priority,
+                    &e,
                 ),
-            )?,
+            )),
         }
     } else {
         rep.active = true;
     }
     os::prefault_stack(512 << 10);
-    Ok(rep)
+    rep
 }
 
 /// Opens `/dev/cpu_dma_latency` and writes 0, as cyclictest does; the kernel keeps the
@@ -412,25 +511,6 @@ fn hold_dma_latency() -> std::io::Result<File> {
     let mut f = File::options().write(true).open("/dev/cpu_dma_latency")?;
     f.write_all(&0i32.to_ne_bytes())?;
     Ok(f)
-}
-
-/// A warning when RT throttling limits SCHED_FIFO threads.
-pub fn throttling_warning() -> Option<String> {
-    let runtime: i64 = std::fs::read_to_string("/proc/sys/kernel/sched_rt_runtime_us")
-        .ok()?
-        .trim()
-        .parse()
-        .ok()?;
-    let period: i64 = std::fs::read_to_string("/proc/sys/kernel/sched_rt_period_us")
-        .ok()?
-        .trim()
-        .parse()
-        .ok()?;
-    (runtime >= 0 && runtime < period).then(|| {
-        format!(
-            "RT throttling is on: RT threads get {runtime} of every {period} us (/proc/sys/kernel/sched_rt_runtime_us); a cycle that runs past that is preempted"
-        )
-    })
 }
 
 /// Voluntary and involuntary context switches of the calling thread.

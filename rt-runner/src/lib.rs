@@ -10,6 +10,7 @@ pub mod engine;
 pub mod exit;
 pub mod gems;
 pub mod gfmt;
+pub mod host;
 pub mod logger;
 pub mod plots;
 pub mod report;

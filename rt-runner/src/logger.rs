@@ -227,6 +227,69 @@ pub struct Stats {
     /// time and overhead. GEMS's `-r` records only the per-call durations, the figures of its
     /// MEAS.log, to keep up with a free-running cycle.
     pub periodic: bool,
+    /// The RT thread's busiest RT throttling period.
+    pub busy: BusyWindow,
+}
+
+/// The most time the RT thread ran (did not sleep) within any window of `window_ns`: with
+/// the RT throttling period as the window, whether the kernel's RT throttling could have
+/// stopped the thread. The thread runs from its wake-up to the cycle's end, and from the end
+/// of the previous cycle when it did not sleep in between (its release had passed, or a
+/// free-run, whose release is its wake-up). A stretch counts wholly in the windows that
+/// contain its start.
+#[derive(Debug, Clone)]
+pub struct BusyWindow {
+    window_ns: u64,
+    recent: std::collections::VecDeque<(u64, u64)>,
+    sum_ns: u64,
+    max_ns: u64,
+    last_done_ns: Option<u64>,
+}
+
+impl BusyWindow {
+    /// An empty window of `window_ns` (0 = not tracked).
+    pub fn new(window_ns: u64) -> Self {
+        BusyWindow {
+            window_ns,
+            recent: std::collections::VecDeque::new(),
+            sum_ns: 0,
+            max_ns: 0,
+            last_done_ns: None,
+        }
+    }
+
+    /// Changes the window (before the first cycle).
+    pub fn set_window(&mut self, window_ns: u64) {
+        *self = BusyWindow::new(window_ns);
+    }
+
+    /// Adds one cycle released at `release_ns`, woken at `wake_ns`, done at `done_ns`.
+    pub fn add(&mut self, release_ns: u64, wake_ns: u64, done_ns: u64) {
+        if self.window_ns == 0 {
+            return;
+        }
+        let start = match self.last_done_ns {
+            Some(prev) if release_ns <= prev || release_ns == wake_ns => prev.min(wake_ns),
+            _ => wake_ns,
+        };
+        self.last_done_ns = Some(done_ns);
+        let busy = done_ns.saturating_sub(start);
+        self.recent.push_back((start, busy));
+        self.sum_ns += busy;
+        while let Some(&(w, b)) = self.recent.front() {
+            if w.saturating_add(self.window_ns) >= done_ns {
+                break;
+            }
+            self.recent.pop_front();
+            self.sum_ns -= b;
+        }
+        self.max_ns = self.max_ns.max(self.sum_ns);
+    }
+
+    /// The busiest window's busy time.
+    pub fn max_ns(&self) -> u64 {
+        self.max_ns
+    }
 }
 
 /// Durations from 1 ns to 100 s at 3 significant digits; longer ones count as 100 s. `u32`
@@ -258,6 +321,7 @@ impl Stats {
             last_latency_ns: 0,
             max_latency_ns: 0,
             periodic: true,
+            busy: BusyWindow::new(1_000_000_000),
         }
     }
 
@@ -287,6 +351,7 @@ impl Stats {
                 .saturating_sub(r.release_ns)
                 .max(1),
         );
+        self.busy.add(r.release_ns, r.wake_ns, r.done_ns);
         self.misses += u64::from(r.missed());
         self.skipped += u64::from(r.skipped_before);
         self.min_latency_ns = self.min_latency_ns.min(lat);
@@ -656,5 +721,37 @@ mod tests {
         f.commit(1);
         assert_eq!(f.records_lost(), 2);
         assert_eq!(f.records_written(), 0);
+    }
+
+    #[test]
+    fn busy_window_counts_only_what_the_thread_ran() {
+        const MS: u64 = 1_000_000;
+        // Periodic, 1 ms period, 0.1 ms per cycle, 3 s: 0.1 s in any 1 s window.
+        let mut b = BusyWindow::new(1000 * MS);
+        for k in 0..3000 {
+            let release = k * MS;
+            b.add(release, release + 20_000, release + 20_000 + MS / 10);
+        }
+        let m = b.max_ns();
+        assert!((99 * MS..=101 * MS).contains(&m), "{m}");
+        // Free-run: the release is the wake-up, the thread never sleeps: the whole window.
+        let mut b = BusyWindow::new(1000 * MS);
+        let mut t = 0;
+        for _ in 0..3000 {
+            b.add(t + 50, t + 50, t + MS);
+            t += MS;
+        }
+        assert!(b.max_ns() >= 1000 * MS, "{}", b.max_ns());
+        // Overruns back to back (each release already past): from one end to the next.
+        let mut b = BusyWindow::new(1000 * MS);
+        for k in 0..3000 {
+            let done = (k + 1) * 2 * MS;
+            b.add(k * MS, k * 2 * MS + 1000, done);
+        }
+        assert!(b.max_ns() >= 1000 * MS, "{}", b.max_ns());
+        // Not tracked.
+        let mut b = BusyWindow::new(0);
+        b.add(0, 0, 5 * MS);
+        assert_eq!(b.max_ns(), 0);
     }
 }

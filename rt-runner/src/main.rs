@@ -50,7 +50,8 @@ struct RunArgs {
     /// Override realtime.priority.
     #[arg(long)]
     priority: Option<i32>,
-    /// Fail instead of warning when SCHED_FIFO, pinning or mlockall are not available.
+    /// Fail (exit 2, listing every failure) instead of warning when SCHED_FIFO, pinning or
+    /// mlockall are not available.
     #[arg(long)]
     require_rt: bool,
 }

@@ -10,7 +10,8 @@ use rt_core::ring::Call;
 use rt_core::supervisor::Supervisor;
 use serde::Serialize;
 
-use crate::engine::RtReport;
+use crate::engine::{self, RtFailure, RtReport};
+use crate::host::Throttling;
 use crate::logger::Stats;
 
 /// `{min, avg, p50, p99, p999, max}` of a histogram, in ns.
@@ -79,8 +80,20 @@ pub struct RtSection {
     pub voluntary_ctxt_switches: Option<u64>,
     /// Involuntary context switches of the RT thread during the run.
     pub involuntary_ctxt_switches: Option<u64>,
-    /// Warnings.
+    /// Warnings: what failed (as in `failures`) and the rest.
     pub warnings: Vec<String>,
+    /// What the run asked for and did not get, each with its fix.
+    #[serde(default)]
+    pub failures: Vec<RtFailure>,
+    /// RT throttling: `sched_rt_runtime_us` of every `sched_rt_period_us`.
+    #[serde(default)]
+    pub throttling: Option<Throttling>,
+    /// The most time the RT thread's cycles took within one RT throttling period.
+    #[serde(default)]
+    pub max_busy_ns_per_rt_period: u64,
+    /// Whether that reached the throttling runtime under an RT policy (then stderr said so).
+    #[serde(default)]
+    pub throttling_mattered: bool,
 }
 
 impl From<&RtReport> for RtSection {
@@ -96,6 +109,10 @@ impl From<&RtReport> for RtSection {
             voluntary_ctxt_switches: r.voluntary_switches,
             involuntary_ctxt_switches: r.involuntary_switches,
             warnings: r.warnings.clone(),
+            failures: r.failures.clone(),
+            throttling: r.throttling,
+            max_busy_ns_per_rt_period: r.max_busy_ns,
+            throttling_mattered: r.throttling_mattered,
         }
     }
 }
@@ -247,8 +264,25 @@ fn us(ns: u64) -> String {
     format!("{:.1}", ns as f64 / 1000.0)
 }
 
-/// The human summary.
+/// The human summary: [`rt_banner`], then [`summary_body`].
 pub fn human(r: &Report) -> String {
+    rt_banner(r) + &summary_body(r)
+}
+
+/// The summary's first lines when the run did not get every RT setting it asked for: the
+/// `NOT REAL-TIME: ...` banner naming what failed, then each failure with its fix. Empty
+/// when nothing failed.
+pub fn rt_banner(r: &Report) -> String {
+    let f = &r.rt.failures;
+    if f.is_empty() {
+        return String::new();
+    }
+    let head = engine::banner(f).unwrap_or_else(|| "RT settings not obtained:".into());
+    format!("{head}\n{}", engine::failure_lines(f))
+}
+
+/// The summary without the banner.
+pub fn summary_body(r: &Report) -> String {
     let mut s = String::new();
     let mode = if r.period_ns == 0 {
         "free-run".to_string()
@@ -320,6 +354,16 @@ pub fn human(r: &Report) -> String {
             ""
         }
     ));
+    if r.rt.throttling_mattered {
+        if let Some(t) = r.rt.throttling {
+            s.push_str(&format!(
+                "RT throttling may have stopped the RT thread: it ran {:.3} s within one {:.3} s period, of which RT threads get {:.3} s\n",
+                r.rt.max_busy_ns_per_rt_period as f64 / 1e9,
+                t.period_ns() as f64 / 1e9,
+                t.runtime_ns() as f64 / 1e9
+            ));
+        }
+    }
     if let Some(st) = r.steal_ns {
         s.push_str(&format!("host steal time during the run: {} us\n", us(st)));
     }

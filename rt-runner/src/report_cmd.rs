@@ -564,8 +564,9 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write(dir, "report.json", &(json + "\n"))?;
     write_figures_with(dir, &rep, Some(&timing))?;
-    let mut text = format!("run folder {}\n", dir.display());
-    text.push_str(&report::human(&rep));
+    let mut text = report::rt_banner(&rep);
+    text.push_str(&format!("run folder {}\n", dir.display()));
+    text.push_str(&report::summary_body(&rep));
     text.push_str(&format!(
         "rewrote report.json, {} and report.html\n",
         plots::FILES.join(", ")

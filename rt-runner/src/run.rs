@@ -696,8 +696,9 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         eprintln!("rt-runner: warning: no plots: {}", e.message);
     }
 
-    let mut text = format!("run folder {}\n", dir.display());
-    text.push_str(&report::human(&rep));
+    let mut text = report::rt_banner(&rep);
+    text.push_str(&format!("run folder {}\n", dir.display()));
+    text.push_str(&report::summary_body(&rep));
     // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
     print!("{text}");
     if rep.records_lost_reason.is_some() {

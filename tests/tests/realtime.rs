@@ -824,8 +824,24 @@ fn run_unprivileged(dir: &Path, cycle: &str, args: &[&str]) -> Option<(Run, Path
     Some((r, dir.join(OUT)))
 }
 
+/// The failures of an unprivileged run, each with its remedy: what the summary and the
+/// `--require-rt` error must both say.
+const UNPRIVILEGED_FAILURES: [&str; 10] = [
+    "SCHED_FIFO priority 80 refused",
+    "the rtprio limit is 0",
+    "CAP_SYS_NICE",
+    "mlockall refused",
+    "the memlock limit is ",
+    "`ulimit -l unlimited`",
+    "/etc/security/limits.conf",
+    "sudo setcap cap_sys_nice,cap_ipc_lock+ep ",
+    "/dev/cpu_dma_latency not held at 0",
+    "CAP_IPC_LOCK",
+];
+
 /// Without the privilege for SCHED_FIFO, `--require-rt` is an error: exit 2, naming the
-/// option. (As root, the run is made as user `nobody`.)
+/// option and every failure, each with its fix, and never "running with" what it does not
+/// run with. (As root, the run is made as user `nobody`.)
 #[test]
 fn require_rt_without_privileges_fails_with_status_2() {
     let _g = lock();
@@ -839,14 +855,23 @@ fn require_rt_without_privileges_fails_with_status_2() {
     };
     assert_eq!(r.code, Some(2), "{}", r.show());
     assert!(
-        r.stderr.contains("--require-rt"),
-        "stderr should say that --require-rt made this an error:\n{}",
+        r.stderr.starts_with(
+            "rt-runner: --require-rt: NOT REAL-TIME: SCHED_OTHER, memory not locked\n"
+        ),
+        "stderr should say that --require-rt made this an error, and what failed:\n{}",
         r.stderr
     );
+    for want in UNPRIVILEGED_FAILURES {
+        assert!(r.stderr.contains(want), "no {want:?} in:\n{}", r.stderr);
+    }
+    assert_eq!(r.stderr.matches("    fix: ").count(), 3, "{}", r.stderr);
+    assert!(!r.stderr.contains("running "), "{}", r.stderr);
 }
 
-/// Without `--require-rt` the same unprivileged run warns and goes on, and the report says
-/// that RT was not in effect.
+/// Without `--require-rt` the same unprivileged run warns once on stderr and goes on; the
+/// summary starts with the banner naming what failed, then every failure with its fix; the
+/// report says that RT was not in effect and records RT throttling, which stderr leaves out
+/// (the cycle never ran long enough for it to matter).
 #[test]
 fn without_privileges_the_run_degrades_and_says_so() {
     let _g = lock();
@@ -855,18 +880,102 @@ fn without_privileges_the_run_degrades_and_says_so() {
         return;
     };
     assert_eq!(r.code, Some(0), "{}", r.show());
-    assert!(r.stderr.contains("warning"), "no warning:\n{}", r.stderr);
+    assert_eq!(
+        r.stderr,
+        "rt-runner: warning: NOT REAL-TIME: SCHED_OTHER, memory not locked (the summary and report.json list each failure with its fix)\n"
+    );
+    assert_eq!(
+        r.stdout.lines().next(),
+        Some("NOT REAL-TIME: SCHED_OTHER, memory not locked"),
+        "{}",
+        r.stdout
+    );
+    for want in UNPRIVILEGED_FAILURES {
+        assert!(r.stdout.contains(want), "no {want:?} in:\n{}", r.stdout);
+    }
     let rep = report(&out);
     assert_eq!(rep.member("cycles").count(), 20);
     assert_eq!(rep["rt"]["active"], false, "{}", rep["rt"]);
     assert_ne!(rep["rt"]["policy"], "fifo", "{}", rep["rt"]);
-    assert!(
-        rep["rt"]["warnings"]
-            .as_array()
-            .is_some_and(|w| !w.is_empty()),
-        "report.json rt.warnings is empty: {}",
+    let kinds: Vec<&str> = rep["rt"]
+        .member("failures")
+        .arr()
+        .iter()
+        .map(|f| f.member("kind").str())
+        .collect();
+    assert_eq!(
+        kinds,
+        ["policy", "memory", "cpu_dma_latency"],
+        "{}",
         rep["rt"]
     );
+    assert_eq!(
+        rep["rt"].member("warnings").arr().len(),
+        3,
+        "report.json rt.warnings: {}",
+        rep["rt"]
+    );
+    if let Ok(runtime) = fs::read_to_string("/proc/sys/kernel/sched_rt_runtime_us") {
+        assert_eq!(
+            rep["rt"]["throttling"]["sched_rt_runtime_us"]
+                .as_i64()
+                .map(|v| v.to_string()),
+            Some(runtime.trim().to_string()),
+            "{}",
+            rep["rt"]
+        );
+    }
+    assert_eq!(rep["rt"]["throttling_mattered"], false, "{}", rep["rt"]);
+}
+
+/// RT throttling goes to stderr only when the RT thread ran long enough for it to matter:
+/// a free-running SCHED_FIFO cycle never sleeps, so 1.5 s of it outlasts the RT runtime;
+/// a periodic 1 ms cycle with no-op plugins sleeps most of each period and stays silent.
+/// Root only (an RT policy), and only where throttling is on.
+#[test]
+fn rt_throttling_warns_only_when_the_rt_thread_ran_long_enough() {
+    if !needs_root() {
+        return;
+    }
+    let runtime: i64 = read(Path::new("/proc/sys/kernel/sched_rt_runtime_us"))
+        .trim()
+        .parse()
+        .expect("sched_rt_runtime_us");
+    if runtime < 0 {
+        eprintln!("skipped: RT throttling is off here (sched_rt_runtime_us -1)");
+        return;
+    }
+    let _g = lock();
+    let quiet = "[output]\ntrace = false\nmeas = false\ntiming = false\ntruth = false\n";
+    let cases = [
+        ("period_us = 0\nduration_s = 1.5\n", true),
+        ("period_us = 1000\nsteps = 300\n", false),
+    ];
+    for (cycle, mattered) in cases {
+        let dir = TempDir::new("realtime");
+        let toml = write_run(dir.path(), cycle, &realtime_section(10));
+        let text = read(&toml).replace("[output]\n", quiet);
+        fs::write(&toml, text).expect("write run file");
+        let r = run(dir.path(), &toml, &[], &[]);
+        assert_eq!(r.code, Some(0), "{}", r.show());
+        let rep = report(&dir.path().join(OUT));
+        assert_eq!(
+            rep["rt"]["throttling_mattered"], mattered,
+            "{cycle}: {}",
+            rep["rt"]
+        );
+        assert_eq!(
+            r.stderr
+                .contains("rt-runner: warning: RT throttling: the RT thread was busy"),
+            mattered,
+            "{cycle}: {}",
+            r.show()
+        );
+        assert_eq!(
+            rep["rt"]["throttling"]["sched_rt_runtime_us"].as_i64(),
+            Some(runtime)
+        );
+    }
 }
 
 /// A run that fails before its first step leaves no half-written folder behind (run.rs says
