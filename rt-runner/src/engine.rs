@@ -368,7 +368,7 @@ pub fn execute(
         if let Ok(rt_failures) = ready_rx.recv() {
             let all: Vec<RtFailure> = main_failures.iter().chain(&rt_failures).cloned().collect();
             if let Some(line) = start_warning(&all) {
-                eprintln!("rt-runner: warning: {line}");
+                crate::console::warning(&line);
             }
         }
         while !rt_thread.is_finished() {
@@ -447,7 +447,7 @@ pub fn execute(
 
 /// Prints a warning once, when it happens, and keeps it for the report.
 fn warn(report: &mut RtReport, msg: String) {
-    eprintln!("rt-runner: warning: {msg}");
+    crate::console::warning(&msg);
     report.warnings.push(msg);
 }
 
