@@ -42,6 +42,8 @@ for cycles in "$n" $((2 * n)); do
         >"$work/annot.$cycles" 2>/dev/null
 done
 
+# The figures depend on the code and the compiler: say which.
+echo "$(date -u +%Y-%m-%d), $(rustc --version), $(valgrind --version), commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
 python3 - "$work" "$n" <<'PY'
 import re, sys
 work, n = sys.argv[1], int(sys.argv[2])
