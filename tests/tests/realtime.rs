@@ -1045,8 +1045,8 @@ fn a_failed_require_rt_run_leaves_no_folder() {
     assert!(!out.exists(), "{} left behind with {left:?}", out.display());
 }
 
-/// Root only: with `--require-rt` and policy fifo the run succeeds and the report says RT
-/// was in effect with locked memory.
+/// Root only: with `--require-rt` and policy fifo the run succeeds without a warning and
+/// the report says RT was in effect with locked memory.
 #[test]
 fn require_rt_as_root_reports_rt_active_and_memory_locked() {
     if !needs_root() {
@@ -1064,6 +1064,11 @@ fn require_rt_as_root_reports_rt_active_and_memory_locked() {
     );
     let r = run(dir.path(), &toml, &["--require-rt"], &[]);
     assert_eq!(r.code, Some(0), "{}", r.show());
+    // With everything granted a periodic run warns about nothing: no line on stderr, and
+    // no banner in the summary.
+    assert_eq!(r.stderr, "", "{}", r.show());
+    assert!(r.stdout.starts_with("run folder "), "{}", r.show());
+    assert!(!r.stdout.contains("NOT REAL-TIME"), "{}", r.show());
     let rep = report(&dir.path().join(OUT));
     assert_eq!(rep.member("cycles").count(), 50);
     assert_eq!(rep["rt"]["active"], true, "{}", rep["rt"]);
