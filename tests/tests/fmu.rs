@@ -70,31 +70,38 @@ fn co_simulation_plant_gives_the_independent_trajectory_row_for_row() {
     );
 }
 
-#[test]
-fn model_exchange_plant_integrated_by_the_adapter_matches_within_tolerance() {
-    let dir = TempDir::new("fmu-me");
+/// A 300-step `-r` run with the plant settings `body` (after `fmu = ...`) gives the
+/// independent trajectory within the trace's rounding: half a unit of the 5th decimal
+/// (5e-6); an integration error must stay far below that.
+fn assert_near_the_trajectory(fmu_name: &str, body: &str) {
+    let dir = TempDir::new("fmu-near");
     let settings = write_file(
         dir.path(),
         "plant.toml",
-        &format!(
-            "fmu = '{}'\ninterface = \"model-exchange\"\nrtol = 1e-9\natol = 1e-12\n",
-            s(&fmu("di2"))
-        ),
+        &format!("fmu = '{}'\n{body}", s(&fmu(fmu_name))),
     );
     let run = gems_run(&dir, &s(&settings), 300);
     run.expect_code(0);
     let trace = read(&dir.join("GEMSTrace.log"));
     let rows = data_rows(&trace);
     let want = di_gems_trajectory(300);
-    assert_eq!(rows.len(), want.len(), "{}", run.show());
+    assert_eq!(rows.len(), want.len(), "{body}: {}", run.show());
     for (k, (row, w)) in rows.iter().zip(&want).enumerate() {
         let got = values(row);
         assert_eq!(got[0] as usize, k);
         for (g, e) in got[1..].iter().zip(w.values()) {
-            // The trace rounds to 5 decimals; the integration error is far below that.
-            assert!((g - e).abs() <= 1.1e-5, "row {k}: {g} vs {e}: {row}");
+            assert!(
+                (g - e).abs() <= 5.1e-6,
+                "{body}: row {k}: {g} vs {e}: {row}"
+            );
         }
     }
+}
+
+#[test]
+fn model_exchange_plant_integrated_by_the_adapter_matches_within_tolerance() {
+    assert_near_the_trajectory("di2", "interface = \"model-exchange\"\n");
+    assert_near_the_trajectory("di2", "interface = \"model-exchange\"\nrtol = 1e-6\n");
 }
 
 #[test]
@@ -132,6 +139,17 @@ fn a_periodic_run_with_the_fmu_plant_equals_the_run_with_the_c_plant() {
     assert!(truth.lines().count() > 200, "truth.csv: {truth}");
 }
 
+#[test]
+fn fmi3_plants_with_arrays_give_the_independent_trajectory() {
+    // lin3's defaults are the double integrator: x[2] states, y = x, gain = 1/mass = 1.
+    for iface in ["co-simulation", "model-exchange"] {
+        assert_near_the_trajectory(
+            "lin3",
+            &format!("interface = \"{iface}\"\nparameters = [\"gain\"]\n"),
+        );
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // The connection test in both roles.
 // ---------------------------------------------------------------------------------------
@@ -139,6 +157,30 @@ fn a_periodic_run_with_the_fmu_plant_equals_the_run_with_the_c_plant() {
 fn check(args: &[&str], env: &[(&str, &str)]) -> Run {
     let dir = TempDir::new("fmu-check");
     run_in(dir.path(), args, env)
+}
+
+#[test]
+fn connection_test_passes_for_fmi3_in_both_roles_and_for_a_state_event_plant() {
+    let a = s(&adapter());
+    let run = check(&["-t", "0", &a], &[("EMBOCON_FMU_MODEL", &s(&fmu("lin3")))]);
+    run.expect_code(0);
+    assert!(
+        run.stdout.contains("(nx = 2)") && run.stdout.contains("(np = 7)"),
+        "{}",
+        run.show()
+    );
+    for sim in ["lin3", "bounce2"] {
+        let run = check(
+            &["-t", "3", &a, "1", "2"],
+            &[("EMBOCON_FMU_SIM", &s(&fmu(sim)))],
+        );
+        run.expect_code(0);
+        assert!(
+            run.stdout.contains("8 passed, 0 failed"),
+            "{sim}: {}",
+            run.show()
+        );
+    }
 }
 
 #[test]

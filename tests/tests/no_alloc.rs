@@ -407,6 +407,36 @@ fn the_counter_sees_rust_c_and_library_allocations() {
     assert_eq!(counts(), (a0, f0), "counted with the flag clear");
 }
 
+/// The FMU adapter as the plant: co-simulation (`di2.fmu`), model exchange integrated by the
+/// adapter (`di2.fmu` with `interface = "model-exchange"`) and a plant with a state event
+/// (`bounce2.fmu`: event location and event iteration on the RT thread). 10,000 cycles each
+/// at 100 µs; nothing on the RT thread allocates.
+#[test]
+fn rt_thread_allocates_nothing_with_an_fmu_plant() {
+    let adapter = common::artifact("libembocon_fmu.so");
+    let fmus = Path::new(env!("EMB_TEST_FMUS"));
+    let dir = TempDir::new("noalloc-fmu");
+    let me = write_file(
+        dir.path(),
+        "me.toml",
+        &format!(
+            "fmu = '{}'\ninterface = \"model-exchange\"\n",
+            fmus.join("di2.fmu").display()
+        ),
+    );
+    for sim in [fmus.join("di2.fmu"), me, fmus.join("bounce2.fmu")] {
+        // Read by the adapter's createSimApp in `run_counted`; no other test of this file
+        // reads it.
+        std::env::set_var("EMBOCON_FMU_SIM", &sim);
+        let r = run_counted(
+            &di_paths(&adapter),
+            loop_config(100_000, Backpressure::Drop, 0),
+            true,
+        );
+        assert_no_allocation(&format!("FMU plant {}", sim.display()), &r);
+    }
+}
+
 /// 10,000 cycles at 100 µs (ring backpressure Drop, the periodic mode), step details off.
 #[test]
 fn rt_thread_allocates_nothing_periodic() {

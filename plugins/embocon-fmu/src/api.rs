@@ -63,6 +63,11 @@ pub struct EventInfo {
 pub trait Api {
     /// The instance's log.
     fn log(&mut self) -> &mut Log;
+    /// Nanoseconds spent inside the FMU's functions and the calls made, when the calls
+    /// are timed ([`crate::timing::Timed`]); `None` otherwise.
+    fn timing(&mut self) -> Option<(u64, u64)> {
+        None
+    }
     /// Sets real (`Float64`) variables: `values` holds every element of every `vrs`.
     fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Res;
     /// Gets real (`Float64`) variables.

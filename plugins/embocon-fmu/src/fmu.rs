@@ -332,6 +332,11 @@ impl Fmu {
                 log,
             )?),
         };
+        let api: Box<dyn Api> = if role == Role::Plant && crate::timing::enabled() {
+            Box::new(crate::timing::Timed::new(api))
+        } else {
+            api
+        };
         let mut fmu = Fmu {
             name,
             api,
@@ -463,14 +468,14 @@ impl Fmu {
         self.inputs = self.vector(&inputs, "inputs")?;
         self.outputs = self.vector(&outputs, "outputs")?;
         self.parameters = self.vector(&parameters, "parameters")?;
-        if let Some(bad) = parameters.iter().find(|n| {
+        if let Some(bad) = parameters.iter().filter(|_| role == Role::Model).find(|n| {
             self.desc
                 .var(n)
                 .is_some_and(|i| self.desc.vars[i].variability != Variability::Tunable)
         }) {
             return Err(format!(
-                "parameters: `{bad}` is not tunable: setParameter/makeSimStep would set it \
-                 after initialization"
+                "parameters: `{bad}` is not tunable: setParameter would set it after \
+                 initialization"
             ));
         }
         self.states = self.vector(&states, "states")?;

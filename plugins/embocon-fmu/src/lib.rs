@@ -26,9 +26,9 @@ pub mod fmi3;
 pub mod fmu;
 pub mod log;
 pub mod model;
-pub mod ode;
 pub mod plant;
 pub mod settings;
+pub mod timing;
 
 pub use model::FmuModel;
 pub use plant::FmuPlant;

@@ -4,8 +4,8 @@ use embocon_sdk::{ErrorCode, SimDims, Simulation};
 
 use crate::api::{Api, Fail};
 use crate::fmu::{event_iteration, fail_text, line, Fmu, Role};
-use crate::ode::{Dopri5, Stop, System};
 use crate::settings::{Interface, Settings};
+use embocon_ode::{Dopri5, Error, Stop, System};
 
 /// The environment variable naming the plant's FMU or settings file.
 pub const SIM_ENV: &str = "EMBOCON_FMU_SIM";
@@ -23,6 +23,8 @@ struct Equations<'a> {
 }
 
 impl System for Equations<'_> {
+    type Error = Fail;
+
     fn derivatives(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), Fail> {
         self.api.set_time(t)?;
         self.api.set_states(x)?;
@@ -65,6 +67,8 @@ pub struct FmuPlant {
     me: Option<Me>,
     failure: Option<StepFailure>,
     stepped: bool,
+    /// With `EMBOCON_FMU_TIMING`: each step's time, in `makeSimStep` and inside the FMU.
+    timing: Option<crate::timing::StepTimes>,
     /// The true states and parameters after the last step (the trait's getters take
     /// `&self`, reading the FMU needs it mutably).
     xtrue: Vec<f64>,
@@ -83,27 +87,17 @@ impl FmuPlant {
                      the plant's sample period is unknown",
             )
         })?;
+        let mut fmu = fmu;
         let me = if fmu.interface == Interface::ModelExchange {
             let mut x = vec![0.0; fmu.nx];
-            let mut f = fmu;
-            let r = f.api.get_states(&mut x);
-            if let Err(e) = r {
-                return Err(line(&name, &fail_text(e, f.api.log())));
+            if let Err(e) = fmu.api.get_states(&mut x) {
+                return Err(line(&name, &fail_text(e, fmu.api.log())));
             }
-            let ode = Dopri5::new(f.nx, f.nz, settings.rtol, settings.atol);
-            let next_time = f.next_time;
-            return FmuPlant {
-                t0: f.desc.start_time,
-                fmu: f,
-                h,
-                k: 0,
-                me: Some(Me { ode, x, next_time }),
-                failure: None,
-                stepped: false,
-                xtrue: Vec::new(),
-                ptrue: Vec::new(),
-            }
-            .with_truth();
+            Some(Me {
+                ode: Dopri5::new(fmu.nx, fmu.nz, settings.rtol, settings.atol),
+                x,
+                next_time: fmu.next_time,
+            })
         } else {
             None
         };
@@ -115,10 +109,17 @@ impl FmuPlant {
             me,
             failure: None,
             stepped: false,
+            timing: None,
             xtrue: Vec::new(),
             ptrue: Vec::new(),
         }
         .with_truth()
+        .map(|mut p| {
+            if p.fmu.api.timing().is_some() {
+                p.timing = Some(crate::timing::StepTimes::new());
+            }
+            p
+        })
     }
 
     /// Sizes the true-value buffers and reads them once.
@@ -190,12 +191,16 @@ impl FmuPlant {
                         Some(te) if te < t1 => te.max(now),
                         _ => t1,
                     };
-                    let stop = me.ode.advance(
-                        &mut Equations { api: &mut *api },
-                        &mut now,
-                        &mut me.x,
-                        end,
-                    )?;
+                    let stop =
+                        me.ode
+                            .advance(&mut Equations { api: &mut *api }, &mut now, &mut me.x, end);
+                    let stop = stop.map_err(|e| match e {
+                        Error::System(f) => f,
+                        Error::StepSizeUnderflow => Fail {
+                            func: "the integrator (step size underflow)",
+                            status: 3,
+                        },
+                    })?;
                     let time_event = stop == Stop::End && me.next_time.is_some_and(|te| now >= te);
                     if stop != Stop::End || time_event {
                         api.set_time(now)?;
@@ -276,7 +281,16 @@ impl Simulation for FmuPlant {
         if self.failure.is_some() {
             return Err(ErrorCode::FAILED);
         }
-        self.advance(ucur, meas, p).map_err(|f| self.record(f))
+        let Some((ns0, calls0)) = self.fmu.api.timing() else {
+            return self.advance(ucur, meas, p).map_err(|f| self.record(f));
+        };
+        let t = std::time::Instant::now();
+        let r = self.advance(ucur, meas, p);
+        let step_ns = t.elapsed().as_nanos() as u64;
+        if let (Some((ns1, calls1)), Some(times)) = (self.fmu.api.timing(), &mut self.timing) {
+            times.record(step_ns, ns1 - ns0, calls1 - calls0);
+        }
+        r.map_err(|f| self.record(f))
     }
 
     fn true_states(&self, x: &mut [f64]) -> Result<(), ErrorCode> {
@@ -292,6 +306,9 @@ impl Simulation for FmuPlant {
 
 impl Drop for FmuPlant {
     fn drop(&mut self) {
+        if let Some(summary) = self.timing.as_ref().and_then(|t| t.summary()) {
+            eprintln!("{}", line(&self.fmu.name, &summary));
+        }
         let log = self.fmu.api.log();
         log.set_printing(true);
         if let Some(f) = self.failure {

@@ -1,31 +1,56 @@
 //! A preallocated Dormand–Prince 5(4) integrator with step-size control and event
-//! location by bisection on sign changes of event indicators.
+//! location by bisection on sign changes of event indicators: the integrator of
+//! `libembocon_fmu.so` (model-exchange FMUs) and `libembocon_model_sim.so` (any EMBOCON
+//! model library as a plant).
+//!
+//! Why our own: the integrator runs inside `makeSimStep`, on the real-time thread, and
+//! must not allocate. `ode_solvers`' `Dopri5` stores every step in its results (counted
+//! in this crate's tests); this one allocates only in [`Dopri5::new`]. Its solutions are
+//! checked against `ode_solvers` outside the real-time path.
 //!
 //! Every buffer is allocated by [`Dopri5::new`]; [`Dopri5::advance`] allocates nothing,
 //! so it can run inside the control cycle. The tableau is the standard one (Dormand and
 //! Prince 1980; Hairer, Nørsett, Wanner, *Solving ODEs I*, table 5.2), with FSAL and the
 //! error norm of Hairer's `dopri5`.
 
-use crate::api::Fail;
+#![deny(unsafe_code)]
+#![deny(missing_docs)]
+
+/// Why an integration failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Error<E> {
+    /// The system's own error.
+    System(E),
+    /// The step size fell below 1e-14 of the time: the problem is too stiff or singular.
+    StepSizeUnderflow,
+}
+
+impl<E> From<E> for Error<E> {
+    fn from(e: E) -> Self {
+        Error::System(e)
+    }
+}
 
 /// What the integrator integrates.
 pub trait System {
+    /// The error its functions return.
+    type Error;
     /// `dx = f(t, x)`.
     ///
     /// # Real-time
     /// Called inside the cycle: must not allocate.
-    fn derivatives(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), Fail>;
+    fn derivatives(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), Self::Error>;
     /// The event indicators at `(t, x)` (not called when there are none).
     ///
     /// # Real-time
     /// As [`System::derivatives`].
-    fn indicators(&mut self, t: f64, x: &[f64], z: &mut [f64]) -> Result<(), Fail>;
+    fn indicators(&mut self, t: f64, x: &[f64], z: &mut [f64]) -> Result<(), Self::Error>;
     /// An accepted step ended at `(t, x)`, where [`System::derivatives`] was last called;
     /// `Ok(true)` stops the integration there (an FMU's step event).
     ///
     /// # Real-time
     /// As [`System::derivatives`].
-    fn accepted(&mut self, t: f64, x: &[f64]) -> Result<bool, Fail>;
+    fn accepted(&mut self, t: f64, x: &[f64]) -> Result<bool, Self::Error>;
 }
 
 /// Why [`Dopri5::advance`] returned.
@@ -93,8 +118,6 @@ pub struct Dopri5 {
     z0: Vec<f64>,
     z1: Vec<f64>,
     zm: Vec<f64>,
-    /// `k[0]` holds `f(t, x)` for the current point.
-    fsal: bool,
     h: f64,
     /// Relative tolerance.
     pub rtol: f64,
@@ -108,8 +131,13 @@ pub struct Dopri5 {
     pub evaluations: u64,
 }
 
+/// Whether an indicator changed sign from `a` to `b`: from positive to zero or negative,
+/// or from negative to zero or positive. An indicator that starts at exactly zero (right
+/// after an event put it there) has not crossed.
 fn crossed(a: &[f64], b: &[f64]) -> bool {
-    a.iter().zip(b).any(|(&p, &q)| (p > 0.0) != (q > 0.0))
+    a.iter()
+        .zip(b)
+        .any(|(&p, &q)| (p > 0.0 && q <= 0.0) || (p < 0.0 && q >= 0.0))
 }
 
 impl Dopri5 {
@@ -124,7 +152,6 @@ impl Dopri5 {
             z0: vec![0.0; nz],
             z1: vec![0.0; nz],
             zm: vec![0.0; nz],
-            fsal: false,
             h: 0.0,
             rtol,
             atol,
@@ -134,12 +161,12 @@ impl Dopri5 {
         }
     }
 
-    /// Forgets `f(t, x)` and the step size: after the states jumped (an event).
+    /// Forgets the step size: after the states jumped (an event), start small again.
     ///
     /// # Real-time
-    /// Two stores.
+    /// One store.
     pub fn restart(&mut self) {
-        self.fsal = false;
+        self.h = 0.0;
     }
 
     /// One step of size `h` from `(t, x)` into `out`, with `k[0] = f(t, x)` already set;
@@ -151,7 +178,7 @@ impl Dopri5 {
         x: &[f64],
         h: f64,
         out_is_xm: bool,
-    ) -> Result<f64, Fail> {
+    ) -> Result<f64, Error<S::Error>> {
         let n = self.n;
         for s in 1..7 {
             #[allow(clippy::needless_range_loop)]
@@ -200,18 +227,17 @@ impl Dopri5 {
         t: &mut f64,
         x: &mut [f64],
         t_end: f64,
-    ) -> Result<Stop, Fail> {
+    ) -> Result<Stop, Error<S::Error>> {
         let n = self.n;
         let nz = self.z0.len();
         let span = t_end - *t;
         if span <= 0.0 {
             return Ok(Stop::End);
         }
-        if !self.fsal {
-            sys.derivatives(*t, x, &mut self.k[..n])?;
-            self.evaluations += 1;
-            self.fsal = true;
-        }
+        // Always evaluated afresh: between two calls the system may have changed (a plant's
+        // inputs are set before each period), so the last step's f(t + h, x) is stale.
+        sys.derivatives(*t, x, &mut self.k[..n])?;
+        self.evaluations += 1;
         if nz > 0 {
             sys.indicators(*t, x, &mut self.z0)?;
         }
@@ -237,10 +263,7 @@ impl Dopri5 {
                 };
                 self.h = h * f;
                 if self.h < tiny {
-                    return Err(Fail {
-                        func: "the integrator (step size underflow)",
-                        status: 3,
-                    });
+                    return Err(Error::StepSizeUnderflow);
                 }
                 continue;
             }
@@ -274,7 +297,6 @@ impl Dopri5 {
                     *t += hi;
                     x.copy_from_slice(&self.xn);
                     self.accepted_steps += 1;
-                    self.fsal = false;
                     return Ok(Stop::Indicator);
                 }
             }
@@ -306,16 +328,17 @@ mod tests {
     /// x'' = -x (harmonic oscillator), one indicator z = x.
     struct Osc;
     impl System for Osc {
-        fn derivatives(&mut self, _t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), Fail> {
+        type Error = ();
+        fn derivatives(&mut self, _t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), ()> {
             dx[0] = x[1];
             dx[1] = -x[0];
             Ok(())
         }
-        fn indicators(&mut self, _t: f64, x: &[f64], z: &mut [f64]) -> Result<(), Fail> {
+        fn indicators(&mut self, _t: f64, x: &[f64], z: &mut [f64]) -> Result<(), ()> {
             z[0] = x[0];
             Ok(())
         }
-        fn accepted(&mut self, _t: f64, _x: &[f64]) -> Result<bool, Fail> {
+        fn accepted(&mut self, _t: f64, _x: &[f64]) -> Result<bool, ()> {
             Ok(false)
         }
     }

@@ -1,0 +1,184 @@
+//! The FMU adapter's roles called from Rust (the crate `embocon-fmu` as a library): FMI 3
+//! arrays and structural parameters, the model role's equations, the model-exchange
+//! integrator against closed-form solutions, and a state event located in time.
+//!
+//! The test FMUs are written in this project (`tests/fmu/`) and zipped by `build.rs`.
+
+use std::path::Path;
+
+use embocon_fmu::settings::Settings;
+use embocon_fmu::{FmuModel, FmuPlant};
+use embocon_sdk::{Model, Simulation};
+
+const FMUS: &str = env!("EMB_TEST_FMUS");
+
+/// Settings parsed as if from a file next to the test FMUs.
+fn settings(text: &str) -> Settings {
+    Settings::parse(text, &Path::new(FMUS).join("settings.toml")).expect("settings")
+}
+
+fn model(text: &str) -> Result<FmuModel, String> {
+    FmuModel::open(settings(text), "the test")
+}
+
+fn plant(text: &str) -> Result<FmuPlant, String> {
+    FmuPlant::open(settings(text), "the test")
+}
+
+/// lin3 with n = 3, `keys` before its `[start]` table: three lags `x_i' = -i x_i + u`.
+fn lin3_n3(keys: &str) -> String {
+    format!(
+        "fmu = \"lin3.fmu\"\n{keys}[start]\nn = 3\nx = [1.0, 2.0, 3.0]\n\
+         A = [-1.0, 0.0, 0.0, 0.0, -2.0, 0.0, 0.0, 0.0, -3.0]\nb = [1.0, 1.0, 1.0]\n"
+    )
+}
+
+#[test]
+fn a_structural_parameter_sizes_the_arrays_and_names_are_row_major() {
+    let m = model(&lin3_n3("")).expect("open lin3 with n = 3");
+    let d = m.dims();
+    assert_eq!((d.states, d.inputs, d.outputs), (3, 1, 3));
+    assert_eq!(
+        d.parameters,
+        9 + 3 + 1,
+        "A, b and gain (every tunable parameter)"
+    );
+    let states: Vec<&str> = (0..3).map(|i| m.state_name(i)).collect();
+    assert_eq!(states, ["x[1]", "x[2]", "x[3]"]);
+    let outputs: Vec<&str> = (0..3).map(|i| m.output_name(i)).collect();
+    assert_eq!(outputs, ["y[1]", "y[2]", "y[3]"]);
+    let params: Vec<&str> = (0..13).map(|i| m.parameter_name(i)).collect();
+    assert_eq!(&params[..4], ["A[1,1]", "A[1,2]", "A[1,3]", "A[2,1]"]);
+    assert_eq!(&params[8..], ["A[3,3]", "b[1]", "b[2]", "b[3]", "gain"]);
+    let mut x0 = [0.0; 3];
+    m.initial_state(&[0.0], &[0.0; 3], &mut x0).unwrap();
+    assert_eq!(x0, [1.0, 2.0, 3.0], "start values after initialization");
+    let mut dx = [0.0; 3];
+    let obj = m.derivatives(&[1.0, 1.0, 1.0], &[2.0], &mut dx).unwrap();
+    assert_eq!(obj, 0.0);
+    assert_eq!(dx, [1.0, 0.0, -1.0], "A x + gain b u");
+}
+
+#[test]
+fn set_parameter_sets_the_tunable_parameters_in_event_mode() {
+    let mut m = model(&lin3_n3("")).unwrap();
+    let mut p = vec![0.0; 13];
+    p[0] = -10.0; // A[1,1]
+    p[12] = 0.5; // gain
+    m.set_parameters(&p).unwrap();
+    let mut dx = [0.0; 3];
+    m.derivatives(&[1.0, 1.0, 1.0], &[2.0], &mut dx).unwrap();
+    assert_eq!(dx, [-10.0, 0.0, 0.0], "A = diag(-10, 0, 0), b = 0");
+}
+
+#[test]
+fn array_length_and_structural_parameter_errors_are_one_line() {
+    let cases = [
+        (
+            "fmu = \"lin3.fmu\"\n[start]\nn = 3\nA = [1.0, 2.0, 3.0, 4.0]\n",
+            "[start] A: 4 values for an array of 9 (3x3)",
+        ),
+        (
+            "fmu = \"lin3.fmu\"\n[start]\nn = 20\n",
+            "fmi3SetUInt64 returned fmi3Error: n must be from 1 to 16",
+        ),
+        (
+            "fmu = \"lin3.fmu\"\n[start]\nn = 2.5\n",
+            "[start] n: a UInt64 takes one integer >= 0",
+        ),
+    ];
+    for (text, want) in cases {
+        let e = model(text).err().expect("refused");
+        assert!(e.starts_with("embocon-fmu: "), "{e}");
+        assert!(e.contains("lin3.fmu: "), "names the FMU: {e}");
+        assert!(e.ends_with(want), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+}
+
+/// `x_i(t)` of `x' = -l x + u` from `x0`.
+fn lag(x0: f64, l: f64, u: f64, t: f64) -> f64 {
+    let e = (-l * t).exp();
+    x0 * e + u / l * (1.0 - e)
+}
+
+#[test]
+fn fmi3_plants_match_the_closed_form_in_both_interfaces() {
+    for (iface, tol) in [("model-exchange", 1e-7), ("co-simulation", 1e-8)] {
+        let text = lin3_n3(&format!(
+            "interface = \"{iface}\"\nstep_s = 0.05\nparameters = []\n"
+        ));
+        let mut p = plant(&text).unwrap_or_else(|e| panic!("{iface}: {e}\n{text}"));
+        let (mut y, mut pp, mut x) = ([0.0; 3], [0.0; 0], [0.0; 3]);
+        for k in 1..=40 {
+            p.step(&[1.0], &mut y, &mut pp).unwrap();
+            p.true_states(&mut x).unwrap();
+            let t = 0.05 * k as f64;
+            for i in 0..3 {
+                let want = lag((i + 1) as f64, (i + 1) as f64, 1.0, t);
+                assert!(
+                    (y[i] - want).abs() < tol,
+                    "{iface} t={t} y[{i}] {} vs {want}",
+                    y[i]
+                );
+                assert_eq!(x[i], y[i]);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_state_event_is_located_and_the_bounce_follows_the_closed_form() {
+    let mut p = plant("fmu = \"bounce2.fmu\"\nrtol = 1e-10\natol = 1e-12\n").unwrap();
+    let (g, e) = (9.81_f64, 0.8_f64);
+    let t1 = (2.0 / g).sqrt();
+    let v1 = e * g * t1;
+    let t2 = t1 + 2.0 * v1 / g;
+    let exact = |t: f64| -> f64 {
+        if t < t1 {
+            1.0 - 0.5 * g * t * t
+        } else if t < t2 {
+            let s = t - t1;
+            v1 * s - 0.5 * g * s * s
+        } else {
+            f64::NAN
+        }
+    };
+    let (mut y, mut pp) = ([0.0; 2], [0.0; 1]);
+    let mut bounced = false;
+    for k in 1..=120 {
+        p.step(&[0.0], &mut y, &mut pp).unwrap();
+        let t = 0.01 * k as f64;
+        if t >= t2 {
+            break;
+        }
+        assert!(
+            (y[0] - exact(t)).abs() < 1e-7,
+            "t={t}: h {} vs {}",
+            y[0],
+            exact(t)
+        );
+        bounced |= y[1] > 0.0;
+    }
+    assert!(bounced, "the ball came back up");
+    assert_eq!(pp, [e], "the tunable parameter e");
+}
+
+#[test]
+fn the_model_role_refuses_an_fmu_with_events() {
+    let e = model("fmu = \"bounce2.fmu\"\n").err().expect("refused");
+    assert!(
+        e.ends_with(
+            "it has 1 event indicators: an FMU with events belongs in the plant role \
+             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
+        ),
+        "{e}"
+    );
+    let e = plant("fmu = \"bounce2.fmu\"\ninterface = \"co-simulation\"\n")
+        .err()
+        .expect("refused");
+    assert!(
+        e.ends_with("the FMU has no co-simulation (it has model exchange)"),
+        "{e}"
+    );
+}
