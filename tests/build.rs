@@ -112,6 +112,11 @@ fn main() {
             link: vec![],
         },
         Lib {
+            name: "libbad_ctor.so",
+            sources: &["tests/c/bad_ctor.c"],
+            link: vec![],
+        },
+        Lib {
             name: "libzero_io.so",
             sources: &["tests/c/zero_io.c"],
             link: vec![],

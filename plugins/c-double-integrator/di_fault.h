@@ -15,7 +15,7 @@
  *
  *   EMB_FAULT := ENTRY { "," ENTRY }        (spaces around an ENTRY allowed)
  *   ENTRY     := FUNC "@" WHEN "=" KIND
- *   FUNC      := "makeOptStep" | "makeObsStep" | "makeSimStep"
+ *   FUNC      := "makeOptStep" | "makeObsStep" | "makeSimStep" | "initSimApp"
  *   WHEN      := N                 the call with 0-based index N
  *              | "%" M             every call i with i % M == M - 1 (M >= 1)
  *   KIND      := "rc:" CODE        return CODE (a decimal int, may be negative)
@@ -27,6 +27,9 @@
  *              | "abort"           abort()
  *              | "hang"            for (;;) pause();
  *              | "sleep:" US       sleep US microseconds, then run normally
+ *              | "exit:" CODE      exit(CODE) (runs the process's exit handlers)
+ *              | "raise:term"      raise(SIGTERM) on the calling thread, then run normally
+ *              | "kill:term"       kill(getpid(), SIGTERM), then run normally
  *
  * At most DI_FAULT_MAX_ENTRIES entries. A value that does not follow the
  * grammar (also an IDX outside the function's output) is ignored as a whole
@@ -51,7 +54,13 @@
 #define DI_FAULT_MAX_ENTRIES 32
 
 /* The instrumented functions; the value indexes the tables below. */
-enum di_fault_func { DI_FAULT_OPT = 0, DI_FAULT_OBS = 1, DI_FAULT_SIM = 2, DI_FAULT_NFUNC = 3 };
+enum di_fault_func {
+    DI_FAULT_OPT = 0,
+    DI_FAULT_OBS = 1,
+    DI_FAULT_SIM = 2,
+    DI_FAULT_INIT_SIM = 3,
+    DI_FAULT_NFUNC = 4
+};
 
 enum di_fault_kind {
     DI_FK_RC,
@@ -62,7 +71,10 @@ enum di_fault_kind {
     DI_FK_FPE,
     DI_FK_ABORT,
     DI_FK_HANG,
-    DI_FK_SLEEP
+    DI_FK_SLEEP,
+    DI_FK_EXIT,
+    DI_FK_RAISE_TERM,
+    DI_FK_KILL_TERM
 };
 
 struct di_fault_entry {
@@ -82,9 +94,9 @@ struct di_fault_hit {
 };
 
 static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {"makeOptStep", "makeObsStep",
-                                                                "makeSimStep"};
-/* Length of the output array that nan:/inf: may write: ucur, xcur, meascur. */
-static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2};
+                                                                "makeSimStep", "initSimApp"};
+/* Length of the output array that nan:/inf: may write: ucur, xcur, meascur, none. */
+static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2, 0};
 
 static struct di_fault_entry di_fault_entries[DI_FAULT_MAX_ENTRIES];
 static unsigned di_fault_nentries;
@@ -154,9 +166,9 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
     s++;
 
     e->arg = 0;
-    if (di_fault_word(s, "rc:", &r)) {
+    if (di_fault_word(s, "rc:", &r) || di_fault_word(s, "exit:", &r)) {
         int negative = 0;
-        e->kind = DI_FK_RC;
+        e->kind = s[0] == 'r' ? DI_FK_RC : DI_FK_EXIT;
         if (*r == '-' || *r == '+') {
             negative = *r == '-';
             r++;
@@ -201,6 +213,14 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
     }
     if (di_fault_word(s, "hang", &r)) {
         e->kind = DI_FK_HANG;
+        return r;
+    }
+    if (di_fault_word(s, "raise:term", &r)) {
+        e->kind = DI_FK_RAISE_TERM;
+        return r;
+    }
+    if (di_fault_word(s, "kill:term", &r)) {
+        e->kind = DI_FK_KILL_TERM;
         return r;
     }
     return NULL;
@@ -309,6 +329,14 @@ static int di_fault_enter(int func, struct di_fault_hit *hit)
                 pause();
         case DI_FK_SLEEP:
             di_fault_sleep_us(e->arg);
+            break;
+        case DI_FK_EXIT:
+            exit((int)e->arg);
+        case DI_FK_RAISE_TERM:
+            raise(SIGTERM);
+            break;
+        case DI_FK_KILL_TERM:
+            kill(getpid(), SIGTERM);
             break;
         default:
             break;

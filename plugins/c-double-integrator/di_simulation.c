@@ -11,7 +11,8 @@
  * then measures meascur = [pos, vel] and pcur = [mass]. The true states and
  * parameters are available (getTrueStates, getTrueParameters return 0).
  *
- * makeSimStep supports the EMB_FAULT fault injection (di_fault.h, README.md).
+ * makeSimStep and initSimApp support the EMB_FAULT fault injection (di_fault.h,
+ * README.md).
  *
  * SPDX-License-Identifier: MIT
  */
@@ -54,6 +55,9 @@ void freeSimApp(emb_simapp simapp)
 
 void initSimApp(emb_simapp simapp)
 {
+    struct di_fault_hit hit;
+
+    di_fault_enter(DI_FAULT_INIT_SIM, &hit);
     if (simapp != NULL)
         di_sim_reset(simapp);
 }

@@ -223,8 +223,11 @@ pub struct Status {
     pub max_latency_ns: AtomicU64,
     /// The call in flight: 0 none, 1 + [`Call`] index while a plugin runs.
     pub in_flight: AtomicU8,
-    /// The step of the call in flight.
+    /// The step of the call in flight (of the last call after it returned).
     pub in_flight_step: AtomicU64,
+    /// 1 + [`Call`] index of the last call started, kept after it returned (0 before the
+    /// first): whom to blame for a signal this process sent itself.
+    pub last_call: AtomicU8,
     /// CLOCK_MONOTONIC time at which the call in flight started.
     pub in_flight_since_ns: AtomicU64,
     /// The RT thread's kernel thread id (0 until the loop starts).
@@ -243,6 +246,7 @@ impl Default for Status {
             max_latency_ns: AtomicU64::new(0),
             in_flight: AtomicU8::new(0),
             in_flight_step: AtomicU64::new(0),
+            last_call: AtomicU8::new(0),
             in_flight_since_ns: AtomicU64::new(0),
             rt_tid: AtomicI64::new(0),
         }
@@ -257,6 +261,16 @@ impl Status {
             return None;
         }
         Call::from_index(c - 1).map(|call| (call, self.in_flight_step.load(Relaxed)))
+    }
+
+    /// The call in flight, or else the last call started, with its step.
+    pub fn in_flight_or_last(&self) -> Option<(Call, u64)> {
+        self.in_flight().or_else(|| {
+            let c = self.last_call.load(std::sync::atomic::Ordering::Acquire);
+            c.checked_sub(1)
+                .and_then(Call::from_index)
+                .map(|call| (call, self.in_flight_step.load(Relaxed)))
+        })
     }
 }
 
@@ -504,6 +518,7 @@ fn cycle(
         status
             .in_flight
             .store(call as u8 + 1, std::sync::atomic::Ordering::Release);
+        status.last_call.store(call as u8 + 1, Relaxed);
         let cpu0 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
         let code = match call {
             Call::Obs => sup.observer.step(&b.u, &b.y, &b.x_prev, &mut b.x),

@@ -225,12 +225,29 @@ pub fn raise_memlock_limit() {
     }
 }
 
+/// A signal taken by [`wait_for_signal`], with who sent it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Received {
+    /// The signal.
+    pub signal: nix::sys::signal::Signal,
+    /// The sender's process id (`si_pid`; 0 for a signal from the kernel).
+    pub sender_pid: i32,
+}
+
+impl Received {
+    /// Whether this process sent it to itself (`kill(getpid(), ...)`, `raise` on another
+    /// thread's behalf): no thread of the executive does, so plugin code did.
+    pub fn from_this_process(&self) -> bool {
+        self.sender_pid == std::process::id() as i32
+    }
+}
+
 /// Waits up to `timeout` for one of `signals` (which the caller must have blocked), with
-/// `sigtimedwait`. Returns the signal, or `None` on timeout.
+/// `sigtimedwait`. Returns the signal and its sender, or `None` on timeout.
 pub fn wait_for_signal(
     signals: &[nix::sys::signal::Signal],
     timeout: std::time::Duration,
-) -> Option<nix::sys::signal::Signal> {
+) -> Option<Received> {
     let mut set = nix::sys::signal::SigSet::empty();
     for &s in signals {
         set.add(s);
@@ -239,13 +256,34 @@ pub fn wait_for_signal(
         tv_sec: timeout.as_secs() as libc::time_t,
         tv_nsec: timeout.subsec_nanos() as libc::c_long,
     };
-    // SAFETY: the set and timespec are valid; the siginfo pointer may be NULL.
-    let rc = unsafe { libc::sigtimedwait(set.as_ref(), std::ptr::null_mut(), &ts) };
-    if rc > 0 {
-        nix::sys::signal::Signal::try_from(rc).ok()
-    } else {
-        None
+    // SAFETY: an all-zero siginfo_t is a valid value to be overwritten.
+    let mut info: libc::siginfo_t = unsafe { std::mem::zeroed() };
+    // SAFETY: the set, the siginfo and the timespec are valid for the call.
+    let rc = unsafe { libc::sigtimedwait(set.as_ref(), &mut info, &ts) };
+    if rc <= 0 {
+        return None;
     }
+    // SAFETY: for a signal taken by sigtimedwait the kernel fills si_pid (0 when the kernel
+    // itself sent it).
+    let sender_pid = unsafe { info.si_pid() };
+    nix::sys::signal::Signal::try_from(rc)
+        .ok()
+        .map(|signal| Received { signal, sender_pid })
+}
+
+/// The signals pending on the calling thread itself (not on the process), from the
+/// `SigPnd` line of `/proc/thread-self/status`: a signal a plugin raised on a thread that
+/// blocks it stays there.
+pub fn thread_pending_signals() -> Vec<i32> {
+    let Ok(text) = std::fs::read_to_string("/proc/thread-self/status") else {
+        return Vec::new();
+    };
+    let mask = text
+        .lines()
+        .find_map(|l| l.strip_prefix("SigPnd:"))
+        .and_then(|v| u64::from_str_radix(v.trim(), 16).ok())
+        .unwrap_or(0);
+    (1..=64).filter(|s| mask & (1u64 << (s - 1)) != 0).collect()
 }
 
 /// Blocks `signals` on the calling thread (threads spawned afterwards inherit the mask). The
@@ -261,7 +299,7 @@ pub fn block_signals(signals: &[nix::sys::signal::Signal]) -> io::Result<()> {
     pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), None).map_err(io::Error::from)
 }
 
-/// The flight recorder: a fault handler for the RT thread.
+/// The flight recorder: a fault handler and an exit handler for plugin code.
 ///
 /// When a plugin raises SIGSEGV, SIGBUS, SIGFPE, SIGILL or SIGABRT on the RT thread, the
 /// handler records the signal, waits (bounded) until the logger thread has drained the ring
@@ -270,10 +308,350 @@ pub fn block_signals(signals: &[nix::sys::signal::Signal]) -> io::Result<()> {
 /// action and re-raises the signal, so that the process ends with the signal's status.
 /// Everything the handler does is async-signal-safe: atomic loads and stores, `nanosleep`,
 /// `write`, `signal`, `pthread_sigmask`, `raise`, and formatting into a stack buffer.
+///
+/// Outside the cycle (loading a library, which runs its constructors, and the setup calls)
+/// the executive marks each plugin call with [`crash::plugin_call`]; a fault there gives the
+/// last line `crash: SIGSEGV while loading LIB (its constructor)` or `crash: SIGSEGV in
+/// simulation initSimApp during setup (LIB)`. [`crash::install_handlers`] is called before
+/// the first `dlopen`.
+///
+/// A plugin that calls `exit()` runs the handler [`crash::install_exit_handler`] registers
+/// with `on_exit`. It acts only while a plugin call is in flight (a step call on the RT
+/// thread, or a marked setup call on its own thread), which the executive's own exits never
+/// are: on the RT thread it lets the logger write every completed step and the report
+/// (`plugin_exit`), prints the last line and ends with `_exit(1)`; during setup it calls the
+/// hook set by [`crash::set_setup_exit_hook`] and ends with `_exit(2)`. `_exit` and
+/// `quick_exit` run no handlers and cannot be caught.
 pub mod crash {
-    use std::sync::atomic::{AtomicBool, AtomicI32, AtomicPtr, Ordering};
+    use std::marker::PhantomData;
+    use std::path::Path;
+    use std::sync::atomic::{AtomicBool, AtomicI32, AtomicPtr, AtomicU8, AtomicUsize, Ordering};
 
     use crate::cycle::Status;
+
+    /// Where plugin code outside the cycle runs.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Phase {
+        /// `dlopen` of a library: its constructors.
+        Loading,
+        /// A setup call (create, init, counts, names, parameters, the initial state).
+        Setup,
+    }
+
+    impl Phase {
+        /// The name in reports: `loading`, `setup`.
+        pub fn name(self) -> &'static str {
+            match self {
+                Phase::Loading => "loading",
+                Phase::Setup => "setup",
+            }
+        }
+    }
+
+    /// A `&str` kept in two atomics, readable from a signal handler.
+    struct AtomicStr {
+        ptr: AtomicPtr<u8>,
+        len: AtomicUsize,
+    }
+
+    impl AtomicStr {
+        const fn new() -> Self {
+            AtomicStr {
+                ptr: AtomicPtr::new(std::ptr::null_mut()),
+                len: AtomicUsize::new(0),
+            }
+        }
+
+        fn set(&self, s: &[u8]) {
+            self.ptr.store(s.as_ptr() as *mut u8, Ordering::Relaxed);
+            self.len.store(s.len(), Ordering::Relaxed);
+        }
+
+        /// The bytes last set.
+        ///
+        /// # Safety
+        /// The slice given to `set` must still be alive (the [`PluginCall`] that set it).
+        unsafe fn get(&self) -> &[u8] {
+            let p = self.ptr.load(Ordering::Relaxed);
+            if p.is_null() {
+                return &[];
+            }
+            // SAFETY: ptr and len were stored together from one live slice (the caller's
+            // contract).
+            unsafe { std::slice::from_raw_parts(p, self.len.load(Ordering::Relaxed)) }
+        }
+    }
+
+    /// The thread that has a marked plugin call in flight (0: none).
+    static CALL_TID: AtomicI32 = AtomicI32::new(0);
+    /// 1 + [`Phase`] of that call.
+    static CALL_PHASE: AtomicU8 = AtomicU8::new(0);
+    static CALL_ROLE: AtomicStr = AtomicStr::new();
+    static CALL_LIBRARY: AtomicStr = AtomicStr::new();
+    static CALL_FUNCTION: AtomicStr = AtomicStr::new();
+
+    /// A marked call as stored: the thread, the phase and the three strings.
+    #[derive(Debug, Clone, Copy)]
+    struct RawCall<'a> {
+        tid: i32,
+        phase: Phase,
+        role: &'a [u8],
+        library: &'a [u8],
+        function: &'a [u8],
+    }
+
+    /// A plugin call outside the cycle, in flight until this is dropped.
+    #[derive(Debug)]
+    pub struct PluginCall<'a> {
+        previous: Option<RawCall<'static>>,
+        _library: PhantomData<&'a Path>,
+    }
+
+    /// The marked call on this thread.
+    ///
+    /// # Safety
+    /// The strings are valid only while the [`PluginCall`] that set them lives, which holds
+    /// for its own thread until it is dropped; the caller must not keep them longer.
+    unsafe fn current_raw() -> Option<RawCall<'static>> {
+        let tid = CALL_TID.load(Ordering::Acquire);
+        if tid == 0 || tid != super::gettid() {
+            return None;
+        }
+        let phase = match CALL_PHASE.load(Ordering::Relaxed) {
+            1 => Phase::Loading,
+            _ => Phase::Setup,
+        };
+        // SAFETY: the call was marked on this thread and is still in flight (the caller's
+        // contract); the lifetimes are widened only for the caller's immediate use.
+        unsafe {
+            Some(RawCall {
+                tid,
+                phase,
+                role: std::mem::transmute::<&[u8], &'static [u8]>(CALL_ROLE.get()),
+                library: std::mem::transmute::<&[u8], &'static [u8]>(CALL_LIBRARY.get()),
+                function: std::mem::transmute::<&[u8], &'static [u8]>(CALL_FUNCTION.get()),
+            })
+        }
+    }
+
+    /// Marks a call of `function` in the `role` library at `library` as in flight on the
+    /// calling thread until the returned guard is dropped (calls may nest: the outer call is
+    /// marked again afterwards). For the fault handler and the exit handler.
+    pub fn plugin_call<'a>(
+        phase: Phase,
+        role: &'static str,
+        library: &'a Path,
+        function: &'static str,
+    ) -> PluginCall<'a> {
+        // SAFETY: the previous call, if any, is on this thread and outlives this one (guards
+        // drop in reverse order), so its strings stay valid while this guard keeps them.
+        let previous = unsafe { current_raw() };
+        set_call(&RawCall {
+            tid: super::gettid(),
+            phase,
+            role: role.as_bytes(),
+            library: library.as_os_str().as_encoded_bytes(),
+            function: function.as_bytes(),
+        });
+        PluginCall {
+            previous,
+            _library: PhantomData,
+        }
+    }
+
+    fn set_call(c: &RawCall<'_>) {
+        CALL_TID.store(0, Ordering::Release);
+        CALL_PHASE.store(c.phase as u8 + 1, Ordering::Relaxed);
+        CALL_ROLE.set(c.role);
+        CALL_LIBRARY.set(c.library);
+        CALL_FUNCTION.set(c.function);
+        CALL_TID.store(c.tid, Ordering::Release);
+    }
+
+    impl Drop for PluginCall<'_> {
+        fn drop(&mut self) {
+            match &self.previous {
+                Some(c) => set_call(c),
+                None => CALL_TID.store(0, Ordering::Release),
+            }
+        }
+    }
+
+    /// A marked plugin call outside the cycle, as the exit hook sees it.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    pub struct SetupCall {
+        /// Loading or setup.
+        pub phase: Phase,
+        /// The plugin role (`simulation`).
+        pub role: String,
+        /// The library path.
+        pub library: String,
+        /// The C function, or `its constructor`.
+        pub function: String,
+    }
+
+    /// The marked call in flight on the calling thread.
+    pub fn current_call() -> Option<SetupCall> {
+        // SAFETY: read on the thread that marked it, while its guard lives.
+        unsafe { current_raw() }.map(|c| SetupCall {
+            phase: c.phase,
+            role: String::from_utf8_lossy(c.role).into_owned(),
+            library: String::from_utf8_lossy(c.library).into_owned(),
+            function: String::from_utf8_lossy(c.function).into_owned(),
+        })
+    }
+
+    /// What the exit handler calls when a plugin calls `exit(status)` during setup, before it
+    /// prints the last line and ends with `_exit(2)`: for writing the report.
+    pub type SetupExitHook = fn(&SetupCall, i32);
+
+    static SETUP_EXIT_HOOK: AtomicPtr<()> = AtomicPtr::new(std::ptr::null_mut());
+
+    /// Sets (or, with `None`, clears) the hook of a plugin's `exit()` during setup.
+    pub fn set_setup_exit_hook(hook: Option<SetupExitHook>) {
+        SETUP_EXIT_HOOK.store(
+            hook.map_or(std::ptr::null_mut(), |h| h as *mut ()),
+            Ordering::Release,
+        );
+    }
+
+    /// No plugin exit seen.
+    const NO_EXIT: i32 = i32::MIN;
+    static EXIT_STATUS: AtomicI32 = AtomicI32::new(NO_EXIT);
+
+    /// The status a plugin passed to `exit()` on the RT thread, if one did.
+    pub fn plugin_exit_status() -> Option<i32> {
+        match EXIT_STATUS.load(Ordering::Acquire) {
+            NO_EXIT => None,
+            s => Some(s),
+        }
+    }
+
+    /// Whether the RT thread ended abnormally inside a plugin: a fault signal, or `exit()`.
+    pub fn abnormal() -> bool {
+        signal().is_some() || plugin_exit_status().is_some()
+    }
+
+    extern "C" {
+        /// glibc's `on_exit`: like `atexit`, with the exit status.
+        fn on_exit(
+            function: extern "C" fn(libc::c_int, *mut libc::c_void),
+            arg: *mut libc::c_void,
+        ) -> libc::c_int;
+    }
+
+    /// Registers the exit handler (once per process; later calls do nothing). Call before the
+    /// first `dlopen`.
+    pub fn install_exit_handler() {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            // SAFETY: the handler has the signature on_exit expects and lives for the whole
+            // program; the argument is unused.
+            unsafe { on_exit(exit_handler, std::ptr::null_mut()) };
+        });
+    }
+
+    /// Installs the fault handlers with no run yet (before the first `dlopen`, so that a
+    /// library constructor's crash is named); [`install`] then adds the run's status.
+    pub fn install_handlers() {
+        install_actions();
+    }
+
+    fn write_stderr(msg: &StackBuf) {
+        // SAFETY: write(2) on stderr with a valid buffer is async-signal-safe.
+        unsafe { libc::write(2, msg.buf.as_ptr().cast(), msg.len) };
+    }
+
+    /// Waits, bounded, until the logger thread says the logs are on disk.
+    fn wait_for_logger() {
+        let ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 1_000_000,
+        };
+        let mut waited = 0;
+        while !FLUSHED.load(Ordering::Acquire) && waited < FLUSH_WAIT_MS.load(Ordering::Acquire) {
+            // SAFETY: nanosleep is async-signal-safe; `ts` is valid.
+            unsafe { libc::nanosleep(&ts, std::ptr::null_mut()) };
+            waited += 1;
+        }
+    }
+
+    /// `on step N; steps 0-(N-1) are on disk` for the last line.
+    fn write_step(msg: &mut StackBuf, step: u64) {
+        use std::fmt::Write as _;
+        let _ = if step == 0 {
+            write!(msg, " at step 0; no step had completed")
+        } else {
+            write!(
+                msg,
+                " at step {step}; steps 0-{} are on disk{}",
+                step - 1,
+                if FLUSHED.load(Ordering::Acquire) {
+                    ""
+                } else {
+                    " (the logger did not confirm in time)"
+                }
+            )
+        };
+    }
+
+    extern "C" fn exit_handler(status: libc::c_int, _arg: *mut libc::c_void) {
+        use std::fmt::Write as _;
+        let mut msg = StackBuf {
+            buf: [0; 512],
+            len: 0,
+        };
+        let on_rt = RT_TID.load(Ordering::Acquire) == super::gettid();
+        let run = STATUS.load(Ordering::Acquire);
+        // SAFETY: STATUS points to the run's Status while the handlers are installed.
+        let in_flight = unsafe { run.as_ref() }.and_then(|s| s.in_flight());
+        if let (true, Some((call, step))) = (on_rt, in_flight) {
+            EXIT_STATUS.store(status, Ordering::Release);
+            wait_for_logger();
+            let _ = write!(
+                msg,
+                "rt-runner: plugin_exit: {} {} called exit({status})",
+                call.role(),
+                call.function()
+            );
+            write_step(&mut msg, step);
+            let _ = writeln!(msg);
+            write_stderr(&msg);
+            super::exit_now(1);
+        }
+        if let Some(call) = current_call() {
+            let hook = SETUP_EXIT_HOOK.load(Ordering::Acquire);
+            if !hook.is_null() {
+                // SAFETY: the pointer was stored from a SetupExitHook by set_setup_exit_hook.
+                let hook: SetupExitHook =
+                    unsafe { std::mem::transmute::<*mut (), SetupExitHook>(hook) };
+                hook(&call, status);
+            }
+            let _ = writeln!(
+                msg,
+                "rt-runner: plugin_exit: {}",
+                describe(&call, &format!("called exit({status})"))
+            );
+            write_stderr(&msg);
+            super::exit_now(2);
+        }
+        // The executive's own exit: nothing to do.
+    }
+
+    /// `simulation initSimApp called exit(3) during setup (LIB)`, or `LIB called exit(3)
+    /// while loading (its constructor)`: `what` happened in the marked call.
+    pub fn describe(call: &SetupCall, what: &str) -> String {
+        match call.phase {
+            Phase::Loading => format!(
+                "{what} while loading {} library {} ({})",
+                call.role, call.library, call.function
+            ),
+            Phase::Setup => format!(
+                "{what} in {} {} during setup ({})",
+                call.role, call.function, call.library
+            ),
+        }
+    }
 
     static STATUS: AtomicPtr<Status> = AtomicPtr::new(std::ptr::null_mut());
     static SIGNAL: AtomicI32 = AtomicI32::new(0);
@@ -295,7 +673,12 @@ pub mod crash {
     pub fn install(status: &Status) {
         STATUS.store(status as *const Status as *mut Status, Ordering::Release);
         SIGNAL.store(0, Ordering::Release);
+        EXIT_STATUS.store(NO_EXIT, Ordering::Release);
         FLUSHED.store(false, Ordering::Release);
+        install_actions();
+    }
+
+    fn install_actions() {
         let mut saved = OLD_ACTIONS.lock().unwrap_or_else(|e| e.into_inner());
         for (i, sig) in FAULT_SIGNALS.into_iter().enumerate() {
             // SAFETY: `sa` is zero-initialised then filled; the handler has the SA_SIGINFO
@@ -394,70 +777,93 @@ pub mod crash {
         len: usize,
     }
 
+    impl StackBuf {
+        /// Appends what fits of `b`.
+        fn push_bytes(&mut self, b: &[u8]) {
+            let n = b.len().min(self.buf.len() - self.len);
+            self.buf[self.len..self.len + n].copy_from_slice(&b[..n]);
+            self.len += n;
+        }
+    }
+
     impl std::fmt::Write for StackBuf {
         fn write_str(&mut self, s: &str) -> std::fmt::Result {
-            let n = s.len().min(self.buf.len() - self.len);
-            self.buf[self.len..self.len + n].copy_from_slice(&s.as_bytes()[..n]);
-            self.len += n;
+            self.push_bytes(s.as_bytes());
             Ok(())
         }
     }
 
     extern "C" fn handler(sig: libc::c_int, _info: *mut libc::siginfo_t, _ctx: *mut libc::c_void) {
+        use std::fmt::Write as _;
+        let mut msg = StackBuf {
+            buf: [0; 512],
+            len: 0,
+        };
         let on_rt = RT_TID.load(Ordering::Acquire) == super::gettid();
-        let first = on_rt
-            && SIGNAL
-                .compare_exchange(0, sig, Ordering::AcqRel, Ordering::Acquire)
-                .is_ok();
-        if first {
-            let ts = libc::timespec {
-                tv_sec: 0,
-                tv_nsec: 1_000_000,
-            };
-            let mut waited = 0;
-            while !FLUSHED.load(Ordering::Acquire) && waited < FLUSH_WAIT_MS.load(Ordering::Acquire)
-            {
-                // SAFETY: nanosleep is async-signal-safe; `ts` is valid.
-                unsafe { libc::nanosleep(&ts, std::ptr::null_mut()) };
-                waited += 1;
-            }
-            let mut msg = StackBuf {
-                buf: [0; 512],
-                len: 0,
-            };
+        let first = SIGNAL
+            .compare_exchange(0, sig, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok();
+        if on_rt && first {
+            wait_for_logger();
             let status = STATUS.load(Ordering::Acquire);
             // SAFETY: STATUS points to the run's Status while the handlers are installed.
             let in_flight = unsafe { status.as_ref() }.and_then(|s| s.in_flight());
-            use std::fmt::Write as _;
             let _ = match in_flight {
-                Some((call, 0)) => writeln!(
-                    msg,
-                    "rt-runner: crash: {} in {} {} at step 0; no step had completed",
-                    signal_name(sig),
-                    call.role(),
-                    call.function(),
-                ),
-                Some((call, step)) => writeln!(
-                    msg,
-                    "rt-runner: crash: {} in {} {} at step {step}; steps 0-{} are on disk{}",
-                    signal_name(sig),
-                    call.role(),
-                    call.function(),
-                    step - 1,
-                    if FLUSHED.load(Ordering::Acquire) {
-                        ""
-                    } else {
-                        " (the logger did not confirm in time)"
-                    }
-                ),
+                Some((call, step)) => {
+                    let _ = write!(
+                        msg,
+                        "rt-runner: crash: {} in {} {}",
+                        signal_name(sig),
+                        call.role(),
+                        call.function(),
+                    );
+                    write_step(&mut msg, step);
+                    writeln!(msg)
+                }
                 None => writeln!(
                     msg,
                     "rt-runner: crash: {} on the RT thread outside a plugin call",
                     signal_name(sig)
                 ),
             };
-            // SAFETY: write(2) on stderr with a valid buffer is async-signal-safe.
-            unsafe { libc::write(2, msg.buf.as_ptr().cast(), msg.len) };
+            write_stderr(&msg);
+        } else if first {
+            // SAFETY: read on the faulting thread, inside the marked call, and used only here.
+            let marked = unsafe { current_raw() };
+            if let Some(RawCall {
+                phase,
+                role,
+                library,
+                function,
+                ..
+            }) = marked
+            {
+                let _ = write!(msg, "rt-runner: crash: {}", signal_name(sig));
+                let parts: [&[u8]; 7] = match phase {
+                    Phase::Loading => [
+                        b" while loading ",
+                        role,
+                        b" library ",
+                        library,
+                        b" (",
+                        function,
+                        b")\n",
+                    ],
+                    Phase::Setup => [
+                        b" in ",
+                        role,
+                        b" ",
+                        function,
+                        b" during setup (",
+                        library,
+                        b")\n",
+                    ],
+                };
+                for p in parts {
+                    msg.push_bytes(p);
+                }
+                write_stderr(&msg);
+            }
         }
         // SAFETY: restoring the default action, unblocking and re-raising are
         // async-signal-safe; the process ends with the signal's status.

@@ -21,6 +21,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::os::crash;
+
 use libloading::os::unix::{Library, RTLD_LOCAL, RTLD_NOW};
 
 /// `emb_size_type` of the C interfaces.
@@ -62,16 +64,23 @@ impl Role {
     }
 }
 
-impl fmt::Display for Role {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
+impl Role {
+    /// The role's name in sentences (`optimizer model`).
+    pub fn name(self) -> &'static str {
+        match self {
             Role::Model => "model",
             Role::OptimizerModel => "optimizer model",
             Role::ObserverModel => "observer model",
             Role::Optimizer => "optimizer",
             Role::Observer => "observer",
             Role::Simulation => "simulation",
-        })
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -149,6 +158,8 @@ impl LoadedLibrary {
         } else {
             path.to_path_buf()
         };
+        let _constructors =
+            crash::plugin_call(crash::Phase::Loading, role.name(), path, "its constructor");
         // SAFETY: dlopen runs the library's constructors; loading third-party plugin code is
         // the purpose of this executive and happens during setup, before any RT priority.
         let lib = unsafe { Library::open(Some(&lookup), RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE) }
@@ -163,6 +174,12 @@ impl LoadedLibrary {
     /// The path as given by the user.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Marks a setup call of `function` in this library as in flight until the guard is
+    /// dropped, for the flight recorder and the exit handler (see [`crash`]).
+    pub fn calling(&self, function: &'static str) -> crash::PluginCall<'_> {
+        crash::plugin_call(crash::Phase::Setup, self.role.name(), &self.path, function)
     }
 
     /// The role the library was loaded for.
@@ -606,7 +623,8 @@ pub struct ModelCounts {
     pub outputs: usize,
 }
 
-fn count(f: CountFn, handle: Handle) -> usize {
+fn count(lib: &LoadedLibrary, function: &'static str, f: CountFn, handle: Handle) -> usize {
+    let _call = lib.calling(function);
     // SAFETY: `f` is a count function of the specification, called with the handle its own
     // library created.
     unsafe { f(handle) as usize }
@@ -615,6 +633,7 @@ fn count(f: CountFn, handle: Handle) -> usize {
 impl Model {
     /// Calls `createModel`.
     pub fn create(api: &Arc<ModelApi>) -> Self {
+        let _call = api.library().calling("createModel");
         // SAFETY: createModel takes no arguments; any returned value, NULL included, is a
         // valid handle.
         let handle = unsafe { (api.create)() };
@@ -638,10 +657,10 @@ impl Model {
     /// `getParameterCount`, `getStateCount`, `getInputCount`, `getOutputCount`.
     pub fn counts(&self) -> ModelCounts {
         ModelCounts {
-            parameters: count(self.api.parameter_count, self.handle),
-            states: count(self.api.state_count, self.handle),
-            inputs: count(self.api.input_count, self.handle),
-            outputs: count(self.api.output_count, self.handle),
+            parameters: self.count("getParameterCount", self.api.parameter_count),
+            states: self.count("getStateCount", self.api.state_count),
+            inputs: self.count("getInputCount", self.api.input_count),
+            outputs: self.count("getOutputCount", self.api.output_count),
         }
     }
 
@@ -649,14 +668,18 @@ impl Model {
     /// `getInputCount`, `getOutputCount`), for the connection test, which reports every call
     /// on its own; `None` for any other name.
     pub fn count_of(&self, symbol: &str) -> Option<usize> {
-        let f = match symbol {
-            "getParameterCount" => self.api.parameter_count,
-            "getStateCount" => self.api.state_count,
-            "getInputCount" => self.api.input_count,
-            "getOutputCount" => self.api.output_count,
+        let (name, f) = match symbol {
+            "getParameterCount" => ("getParameterCount", self.api.parameter_count),
+            "getStateCount" => ("getStateCount", self.api.state_count),
+            "getInputCount" => ("getInputCount", self.api.input_count),
+            "getOutputCount" => ("getOutputCount", self.api.output_count),
             _ => return None,
         };
-        Some(count(f, self.handle))
+        Some(self.count(name, f))
+    }
+
+    fn count(&self, function: &'static str, f: CountFn) -> usize {
+        count(self.api.library(), function, f, self.handle)
     }
 
     /// One name, with GEMS's default on failure (`OptimizerParameter`/`ObserverParameter`
@@ -791,8 +814,11 @@ macro_rules! estimator {
             /// the executive), then initialises one context.
             pub fn create(api: &Arc<$api>, model: &mut Model) -> Self {
                 model.freed = true;
+                let call = api.library().calling(<$api>::SYMBOLS[0]);
                 // SAFETY: the model handle was created by createModel and is handed over.
                 let handle = unsafe { (api.create)(model.handle) };
+                drop(call);
+                let _call = api.library().calling(<$api>::SYMBOLS[2]);
                 // SAFETY: init*Context takes the handle its own library created.
                 let context = unsafe { (api.init_context)(handle) };
                 $name { api: api.clone(), handle, context }
@@ -856,20 +882,20 @@ macro_rules! estimator {
             /// its own; `None` for any other name.
             pub fn count_of(&self, symbol: &str) -> Option<usize> {
                 let s = <$api>::SYMBOLS;
-                let f = if symbol == s[4] {
-                    self.api.model_parameter_count
+                let (i, f) = if symbol == s[4] {
+                    (4, self.api.model_parameter_count)
                 } else if symbol == s[5] {
-                    self.api.model_state_count
+                    (5, self.api.model_state_count)
                 } else if symbol == s[6] {
-                    self.api.model_input_count
+                    (6, self.api.model_input_count)
                 } else if symbol == s[7] {
-                    self.api.model_output_count
+                    (7, self.api.model_output_count)
                 } else if symbol == s[8] {
-                    self.api.parameter_count
+                    (8, self.api.parameter_count)
                 } else {
                     return None;
                 };
-                Some(count(f, self.handle))
+                Some(self.count(i, f))
             }
 
             /// The current context.
@@ -880,16 +906,21 @@ macro_rules! estimator {
             /// The model counts the plugin reports.
             pub fn model_counts(&self) -> ModelCounts {
                 ModelCounts {
-                    parameters: count(self.api.model_parameter_count, self.handle),
-                    states: count(self.api.model_state_count, self.handle),
-                    inputs: count(self.api.model_input_count, self.handle),
-                    outputs: count(self.api.model_output_count, self.handle),
+                    parameters: self.count(4, self.api.model_parameter_count),
+                    states: self.count(5, self.api.model_state_count),
+                    inputs: self.count(6, self.api.model_input_count),
+                    outputs: self.count(7, self.api.model_output_count),
                 }
+            }
+
+            /// Calls the count function `SYMBOLS[i]`.
+            fn count(&self, i: usize, f: CountFn) -> usize {
+                count(self.api.library(), <$api>::SYMBOLS[i], f, self.handle)
             }
 
             /// The count of intrinsic parameters.
             pub fn parameter_count(&self) -> usize {
-                count(self.api.parameter_count, self.handle)
+                self.count(8, self.api.parameter_count)
             }
 
             /// The raw name function of `kind`, for the connection test.
@@ -1094,6 +1125,7 @@ pub struct Simulation {
 impl Simulation {
     /// Calls `createSimApp` (no `initSimApp` yet).
     pub fn create(api: &Arc<SimulationApi>) -> Self {
+        let _call = api.library().calling("createSimApp");
         // SAFETY: createSimApp takes no arguments; NULL is a valid handle.
         let handle = unsafe { (api.create)() };
         Simulation {
@@ -1114,18 +1146,29 @@ impl Simulation {
 
     /// `initSimApp`.
     pub fn init(&mut self) {
+        let _call = self.api.library().calling("initSimApp");
         // SAFETY: the handle came from this library's createSimApp.
         unsafe { (self.api.init)(self.handle) }
     }
 
     /// `getSimStateCount`.
     pub fn state_count(&self) -> usize {
-        count(self.api.state_count, self.handle)
+        count(
+            self.api.library(),
+            "getSimStateCount",
+            self.api.state_count,
+            self.handle,
+        )
     }
 
     /// `getSimParameterCount`.
     pub fn parameter_count(&self) -> usize {
-        count(self.api.parameter_count, self.handle)
+        count(
+            self.api.library(),
+            "getSimParameterCount",
+            self.api.parameter_count,
+            self.handle,
+        )
     }
 
     /// `makeSimStep(ucur) -> meascur, pcur`.

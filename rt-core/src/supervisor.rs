@@ -482,7 +482,10 @@ impl Supervisor {
         noise: Option<&mut crate::cycle::Noise>,
     ) -> Result<(), SetupError> {
         let b = &mut self.buffers;
+        let libs = &self.libraries;
+        let call = libs.optimizer_model.library().calling("getInitialInputs");
         let rc = self.optimizer_model.initial_inputs(&mut b.u);
+        drop(call);
         if rc != 0 {
             return Err(SetupError::Call {
                 role: self.optimizer_model_role(),
@@ -494,7 +497,9 @@ impl Supervisor {
         b.u_prev.copy_from_slice(&b.u);
         match how {
             InitialMeasurement::SimStep => {
+                let call = libs.simulation.library().calling("makeSimStep");
                 let rc = self.simulation.step(&b.u, &mut b.y, &mut b.p);
+                drop(call);
                 if rc != 0 {
                     return Err(SetupError::Call {
                         role: Role::Simulation,
@@ -509,7 +514,9 @@ impl Supervisor {
         if let (InitialMeasurement::SimStep, Some(noise)) = (how, noise) {
             noise.apply(&mut b.y);
         }
+        let call = libs.optimizer_model.library().calling("getInitialState");
         let rc = self.optimizer_model.initial_state(&b.u, &b.y, &mut b.x);
+        drop(call);
         if rc != 0 {
             return Err(SetupError::Call {
                 role: self.optimizer_model_role(),

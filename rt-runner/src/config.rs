@@ -596,6 +596,13 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     let out = &raw.output;
     let out_dir = match (&ov.out, &out.dir) {
         (Some(p), _) => p.clone(),
+        (None, Some(d)) if d.get_ref().is_empty() => {
+            return cx.err(
+                d.span(),
+                "output.dir",
+                "must not be empty (it would write into the current folder)",
+            )
+        }
         (None, Some(d)) => PathBuf::from(d.get_ref()),
         (None, None) => PathBuf::from("runs").join(
             path.file_stem()
@@ -806,6 +813,15 @@ simulation = "libs.so"
                 "{extra:?} -> {e}"
             );
         }
+    }
+
+    #[test]
+    fn empty_output_dir_is_refused_with_its_line() {
+        let e = err_of("[output]\ndir = \"\"\n");
+        assert!(
+            e.starts_with("dir/run.toml:8: output.dir: must not be empty"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -71,6 +71,9 @@ pub struct RtReport {
     pub voluntary_switches: Option<u64>,
     /// Involuntary context switches of the RT thread during the run.
     pub involuntary_switches: Option<u64>,
+    /// Signals left pending on the RT thread at the end of the run (a plugin raised them;
+    /// the thread blocks them).
+    pub pending_signals: Vec<i32>,
 }
 
 /// Why the run could not start.
@@ -92,8 +95,21 @@ pub struct Outcome {
     pub rt: RtReport,
     /// The signal that stopped the run, if any.
     pub signal: Option<Signal>,
+    /// Set when that signal came from this process itself: plugin code sent it.
+    pub self_signal: Option<SelfSignal>,
     /// The controls the plant last accepted (a successful `makeSimStep`), for a safe stop.
     pub u_applied: Vec<f64>,
+}
+
+/// A stop signal that this process sent itself (`kill(getpid(), SIGTERM)` in a plugin).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SelfSignal {
+    /// The call in flight when the signal arrived, else the last call started before it,
+    /// with its step (`None` before the first step call).
+    pub call: Option<(rt_core::ring::Call, u64)>,
+    /// Whether `call` was still in flight when the signal arrived (else it had returned, and
+    /// the signal came from it or from plugin code that ran before it).
+    pub in_flight: bool,
 }
 
 /// Why a run ended without the RT thread returning.
@@ -111,6 +127,19 @@ pub enum Abnormal {
     },
     /// A second SIGINT/SIGTERM arrived before the run reached a cycle boundary.
     Forced,
+    /// A plugin called `exit(status)` on the RT thread (the exit handler prints the last line
+    /// and ends the process with status 1).
+    PluginExit {
+        /// The status the plugin passed to `exit`.
+        status: i32,
+    },
+}
+
+impl Abnormal {
+    /// Whether the flight recorder prints the last line itself (a crash, a plugin's exit).
+    pub fn prints_own_line(self) -> bool {
+        matches!(self, Abnormal::Crash { .. } | Abnormal::PluginExit { .. })
+    }
 }
 
 /// Sets the flag when dropped.
@@ -237,6 +266,7 @@ pub fn execute(
     os::crash::install(status);
     let (mut rt_end, mut log_end) = ring.split();
     let mut signal = None;
+    let mut self_signal = None;
 
     let rt_result = std::thread::scope(|s| {
         let logger_thread = std::thread::Builder::new()
@@ -249,6 +279,9 @@ pub fn execute(
                 if end == logger::DrainEnd::Abnormal {
                     let kind = match os::crash::signal() {
                         Some(signal) => Abnormal::Crash { signal },
+                        None if os::crash::plugin_exit_status().is_some() => Abnormal::PluginExit {
+                            status: os::crash::plugin_exit_status().unwrap_or(0),
+                        },
                         None if forced.load(Ordering::Acquire) => Abnormal::Forced,
                         None => Abnormal::Watchdog {
                             stuck_ns: os::monotonic_ns()
@@ -270,6 +303,7 @@ pub fn execute(
                 let mut rep = prepare_rt_thread(rt)?;
                 let start = thread_switches();
                 let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
+                rep.pending_signals = os::thread_pending_signals();
                 let end = thread_switches();
                 if let (Some(a), Some(b)) = (start, end) {
                     rep.voluntary_switches = Some(b.0.saturating_sub(a.0));
@@ -287,13 +321,21 @@ pub fn execute(
             os::exit_now(1)
         };
         while !rt_thread.is_finished() {
-            if let Some(sig) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
+            if let Some(rx) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
                 if signal.is_some() && !rt_thread.is_finished() {
                     // A second stop signal: the run did not reach a cycle boundary.
                     forced.store(true, Ordering::Release);
                     abandon_now(logger_thread);
                 }
-                signal.get_or_insert(sig);
+                if signal.is_none() && rx.from_this_process() {
+                    // No thread of the executive signals its own process: plugin code did.
+                    let in_flight = status.in_flight();
+                    self_signal = Some(SelfSignal {
+                        call: in_flight.or_else(|| status.in_flight_or_last()),
+                        in_flight: in_flight.is_some(),
+                    });
+                }
+                signal.get_or_insert(rx.signal);
                 status.stop.store(true, Ordering::Relaxed);
             }
             if let Some(limit) = emergency.watchdog_ns {
@@ -302,7 +344,7 @@ pub fn execute(
                     && os::monotonic_ns().saturating_sub(since) > limit
                     && status.in_flight_since_ns.load(Ordering::Acquire) == since;
                 // A crash being written out is the fault handler's to report.
-                if stuck && os::crash::signal().is_none() {
+                if stuck && !os::crash::abnormal() {
                     abandon_now(logger_thread);
                 }
             }
@@ -332,10 +374,12 @@ pub fn execute(
     report.rt_tid = status.rt_tid.load(Ordering::Relaxed);
     report.voluntary_switches = rt_rep.voluntary_switches;
     report.involuntary_switches = rt_rep.involuntary_switches;
+    report.pending_signals = rt_rep.pending_signals;
     Ok(Outcome {
         summary,
         rt: report,
         signal,
+        self_signal,
         u_applied: scratch.u_applied.clone(),
     })
 }

@@ -185,6 +185,7 @@ pub fn setup(paths: &PluginPaths) -> Result<Supervisor, Exit> {
 
 /// `-r`: GEMS's free-running run, writing `GEMSTrace.log` and `MEAS.log` into `dir`.
 pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Result<String, Exit> {
+    crate::run::install_flight_recorder();
     let mut sup = setup(paths)?;
     sup.initialize(InitialMeasurement::Zeros)
         .map_err(Exit::from)?;
@@ -262,13 +263,13 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         details_horizon: 0,
     };
     let status = Status::default();
-    let on_abnormal = |logger: &mut Logger, kind, in_flight| {
+    let on_abnormal = |logger: &mut Logger, kind: engine::Abnormal, in_flight| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
             f.commit(0);
         }
         logger.outputs.finish();
-        if !matches!(kind, engine::Abnormal::Crash { .. }) {
+        if !kind.prints_own_line() {
             eprintln!(
                 "rt-runner: {}",
                 crate::run::abnormal_words(kind, in_flight, 0).1
@@ -297,6 +298,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
     logger.outputs.finish();
 
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
+    report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
     rep.order = Order::Gems.name().into();
     rep.overrun = "none".into();
     rep.records_lost = logger.outputs.records_lost();
@@ -325,5 +327,5 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             ),
         ));
     }
-    Exit::from_stop(outcome.summary.stop)
+    Exit::from_report(&rep)
 }

@@ -507,8 +507,8 @@ pub fn drain(
     let mut shown = false;
     let end = loop {
         let done = rt_done.load(std::sync::atomic::Ordering::Acquire);
-        let abnormal = abandon.load(std::sync::atomic::Ordering::Acquire)
-            || rt_core::os::crash::signal().is_some();
+        let abnormal =
+            abandon.load(std::sync::atomic::Ordering::Acquire) || rt_core::os::crash::abnormal();
         let mut n = 0;
         while let Some(e) = ring.receive() {
             logger.handle(&e);

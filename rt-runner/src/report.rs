@@ -81,6 +81,10 @@ pub struct RtSection {
     pub involuntary_ctxt_switches: Option<u64>,
     /// Warnings.
     pub warnings: Vec<String>,
+    /// Signals pending on the RT thread at the end of the run: a plugin raised them on a
+    /// thread that blocks them, so they never acted.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pending_signals: Vec<String>,
 }
 
 impl From<&RtReport> for RtSection {
@@ -96,13 +100,27 @@ impl From<&RtReport> for RtSection {
             voluntary_ctxt_switches: r.voluntary_switches,
             involuntary_ctxt_switches: r.involuntary_switches,
             warnings: r.warnings.clone(),
+            pending_signals: r
+                .pending_signals
+                .iter()
+                .map(|&s| {
+                    nix::sys::signal::Signal::try_from(s)
+                        .map_or_else(|_| format!("signal {s}"), |s| s.as_str().to_string())
+                })
+                .collect(),
         }
     }
 }
 
 /// `report.json`.
-#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
 pub struct Report {
+    /// The run file, as given on the command line (absent for GEMS's `-r`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run_file: Option<String>,
+    /// When the run started (UTC, `YYYY-MM-DDTHH:MM:SSZ`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_time: Option<String>,
     /// Executed cycles.
     pub cycles: u64,
     /// The sample period (0 = free-run).
@@ -135,11 +153,15 @@ pub struct Report {
     pub calls: BTreeMap<String, Dist>,
     /// RT settings in effect.
     pub rt: RtSection,
-    /// `steps`, `duration`, `signal`, `error`, `nan`, `overrun`, `watchdog`, `crash`,
-    /// `write-error`.
+    /// Why the run ended: one of the values in the README's table of stop reasons
+    /// (`steps`, `duration`, `signal`, ..., `incomplete`, `plugin_exit`).
     pub stop_reason: String,
     /// The stop in words.
     pub stop_detail: String,
+    /// The plugin code that ended the run (a crash, an `exit()`, a signal it sent), when the
+    /// executive knows it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub culprit: Option<Culprit>,
     /// The last step on disk.
     pub last_step: Option<u64>,
     /// The safe input applied after an abnormal stop.
@@ -150,6 +172,164 @@ pub struct Report {
     pub steal_ns: Option<u64>,
     /// Scenario settings (noise seed and the like).
     pub scenario: BTreeMap<String, serde_json::Value>,
+}
+
+/// The `stop_reason` of the report reserved when a run starts: the process ended without
+/// writing its report (it was killed, or the machine went down).
+pub const INCOMPLETE: &str = "incomplete";
+
+/// Every `stop_reason` of `report.json`: the value, the exit status it comes with, and when.
+/// The README's table of stop reasons is this table (a test compares them).
+pub const STOP_REASONS: &[(&str, &str, &str)] = &[
+    ("steps", "0", "the requested steps completed"),
+    ("duration", "0", "the requested duration completed"),
+    (
+        "signal",
+        "0",
+        "SIGINT or SIGTERM from outside the process: stopped at a cycle boundary, as asked",
+    ),
+    (
+        "hangup",
+        "1",
+        "SIGHUP (the terminal went away): stopped at a cycle boundary",
+    ),
+    (
+        "plugin_signal",
+        "1",
+        "a plugin sent SIGINT, SIGTERM or SIGHUP to its own process (`kill(getpid(), ...)`): stopped at a cycle boundary; `culprit` names the call",
+    ),
+    ("error", "1", "a step function returned non-zero"),
+    ("nan", "1", "a step function wrote NaN or Inf (`[cycle] nan = \"stop\"`)"),
+    ("overrun", "1", "`stop-after` deadline misses in a row"),
+    ("watchdog", "1", "a plugin call ran longer than the watchdog allows"),
+    (
+        "forced",
+        "1",
+        "a second stop signal while a plugin call was in flight: the RT thread was abandoned",
+    ),
+    ("write-error", "1", "a log file could not be written (a full disk)"),
+    (
+        "plugin_exit",
+        "1 (2 during setup)",
+        "a plugin called `exit()`; `culprit` names the function, the step and its status",
+    ),
+    (
+        "crash",
+        "128+N",
+        "a plugin raised fault signal N (SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT)",
+    ),
+    (
+        INCOMPLETE,
+        "none",
+        "the process ended without writing its report (`kill -9`, power loss); `rt-runner report` fills in the figures",
+    ),
+    (
+        "unknown",
+        "none",
+        "written by `rt-runner report` for a folder without `report.json`",
+    ),
+];
+
+/// Whether a run that ended with `stop_reason` ends with exit status 0.
+pub fn is_normal_stop(stop_reason: &str) -> bool {
+    STOP_REASONS
+        .iter()
+        .any(|(key, status, _)| *key == stop_reason && *status == "0")
+}
+
+/// Names a stop by signal in the report: SIGHUP is `hangup`, a signal that plugin code sent
+/// to its own process is `plugin_signal` with the call it came from, and SIGINT/SIGTERM from
+/// outside stay `signal`.
+pub fn name_signal_stop(
+    rep: &mut Report,
+    signal: Option<nix::sys::signal::Signal>,
+    self_signal: Option<crate::engine::SelfSignal>,
+) {
+    let Some(sig) = signal.filter(|_| rep.stop_reason == "signal") else {
+        return;
+    };
+    let name = sig.as_str();
+    match self_signal {
+        Some(from) => {
+            let call = from.call;
+            rep.stop_reason = "plugin_signal".into();
+            rep.stop_detail = match call {
+                Some((c, step)) if from.in_flight => format!(
+                    "{} {} at step {step} sent {name} to its own process; stopped at a cycle boundary",
+                    c.role(),
+                    c.function()
+                ),
+                Some((c, step)) => format!(
+                    "plugin code sent {name} to its own process; the last call before it arrived was {} {} at step {step}; stopped at a cycle boundary",
+                    c.role(),
+                    c.function()
+                ),
+                None => format!(
+                    "plugin code sent {name} to its own process before the first step call; stopped at a cycle boundary"
+                ),
+            };
+            rep.culprit = Some(Culprit {
+                phase: "cycle".into(),
+                role: call.map(|(c, _)| c.role().to_string()),
+                function: call.map(|(c, _)| c.function().to_string()),
+                step: call.map(|(_, s)| s),
+                signal: Some(name.into()),
+                in_flight: Some(from.in_flight),
+                ..Culprit::default()
+            });
+        }
+        None if sig == nix::sys::signal::Signal::SIGHUP => {
+            rep.stop_reason = "hangup".into();
+            rep.stop_detail = "stopped by SIGHUP at a cycle boundary".into();
+        }
+        None => rep.stop_detail = format!("stopped by {name} at a cycle boundary"),
+    }
+}
+
+/// The plugin code that ended a run.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
+pub struct Culprit {
+    /// `loading` (the library's constructors), `setup`, `cycle` or `teardown`.
+    pub phase: String,
+    /// The plugin role (`simulation`, ...), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub role: Option<String>,
+    /// The library path, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub library: Option<String>,
+    /// The C function in flight (`makeOptStep`), when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub function: Option<String>,
+    /// The step of the call, in the cycle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub step: Option<u64>,
+    /// The status the plugin passed to `exit()`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exit_status: Option<i32>,
+    /// The signal it raised or sent (`SIGTERM`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal: Option<String>,
+    /// For a signal the process sent itself: whether `function` was still running when the
+    /// signal arrived (`false`: it had returned, so the sender ran in it or before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub in_flight: Option<bool>,
+}
+
+/// The report reserved in `report.json` when a run starts: valid JSON that says the run is
+/// `incomplete` and names the run file and the start time. A run that ends writes its report
+/// over it; `rt-runner report` rebuilds the rest from the folder's files.
+pub fn incomplete(run_file: Option<String>, start_time: &str) -> Report {
+    Report {
+        run_file,
+        start_time: Some(start_time.to_string()),
+        stop_reason: INCOMPLETE.into(),
+        stop_detail: "the process ended without writing its report".into(),
+        rt: RtSection {
+            policy: "unknown".into(),
+            ..RtSection::default()
+        },
+        ..Report::default()
+    }
 }
 
 /// The plugin entries from a supervisor.
@@ -218,14 +398,9 @@ pub fn stop_key(stop: &StopReason) -> &'static str {
 pub fn build(summary: &RunSummary, stats: &Stats, rt: &RtReport) -> Report {
     Report {
         cycles: summary.cycles,
-        period_ns: 0,
-        order: String::new(),
-        overrun: String::new(),
         deadline_misses: summary.misses,
         skipped_periods: summary.skipped,
         ring_dropped: summary.dropped,
-        records_lost: 0,
-        records_lost_reason: None,
         nan_events: summary.nan_events,
         wake_latency_ns: Dist::of(&stats.wake_latency),
         cycle_exec_ns: Dist::of(&stats.cycle_exec),
@@ -235,11 +410,7 @@ pub fn build(summary: &RunSummary, stats: &Stats, rt: &RtReport) -> Report {
         rt: RtSection::from(rt),
         stop_reason: summary.stop.key().into(),
         stop_detail: summary.stop.to_string(),
-        last_step: None,
-        safe_input: None,
-        plugins: BTreeMap::new(),
-        steal_ns: None,
-        scenario: BTreeMap::new(),
+        ..Report::default()
     }
 }
 
@@ -320,6 +491,12 @@ pub fn human(r: &Report) -> String {
             ""
         }
     ));
+    if !r.rt.pending_signals.is_empty() {
+        s.push_str(&format!(
+            "signals a plugin raised on the RT thread (blocked there, never acted on): {}\n",
+            r.rt.pending_signals.join(", ")
+        ));
+    }
     if let Some(st) = r.steal_ns {
         s.push_str(&format!("host steal time during the run: {} us\n", us(st)));
     }
@@ -335,4 +512,31 @@ pub fn steal_ns_now() -> Option<u64> {
     let line = text.lines().find(|l| l.starts_with("cpu "))?;
     let steal: u64 = line.split_whitespace().nth(8)?.parse().ok()?;
     Some(steal * 10_000_000)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The README's table of stop reasons is [`STOP_REASONS`], value for value and in order.
+    #[test]
+    fn the_readme_lists_every_stop_reason_with_its_exit_status() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md");
+        let readme = std::fs::read_to_string(path).expect("README.md");
+        let table: Vec<(String, String)> = readme
+            .lines()
+            .skip_while(|l| !l.starts_with("| `stop_reason` |"))
+            .skip(2)
+            .take_while(|l| l.starts_with('|'))
+            .map(|l| {
+                let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+                (cells[1].trim_matches('`').to_string(), cells[2].to_string())
+            })
+            .collect();
+        let code: Vec<(String, String)> = STOP_REASONS
+            .iter()
+            .map(|(k, s, _)| (k.to_string(), s.to_string()))
+            .collect();
+        assert_eq!(table, code);
+    }
 }

@@ -481,6 +481,9 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         )*};
     }
     keep!(
+        run_file,
+        start_time,
+        culprit,
         order,
         overrun,
         ring_dropped,
@@ -623,7 +626,7 @@ pub fn html(dir: &Path, r: &Report) -> String {
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>rt-runner run {}</title>\n<style>\n{CSS}\n</style>\n</head>\n<body>\n",
         esc(&name)
     );
-    let normal = matches!(r.stop_reason.as_str(), "steps" | "duration" | "signal");
+    let normal = report::is_normal_stop(&r.stop_reason);
     let _ = write!(
         h,
         "<h1>Run <code>{}</code></h1>\n<p class=\"sub\">{} cycles, {}, order {}. Stop: <span class=\"{}\">{}</span></p>\n",

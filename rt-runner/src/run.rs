@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
 use rt_core::ring::Call;
 use rt_core::ring::SlotLayout;
@@ -21,65 +22,104 @@ use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
 use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
-use crate::report;
+use crate::report::{self, Culprit};
 use crate::trace::{self, ParamLine, TraceHeader};
 
-/// Picks the output folder: `dir` if it does not exist or is empty, else the first free
-/// `dir.1`, `dir.2`, ... A previous run is never overwritten. Creates it and checks that it is
-/// writable. Returns the folder and whether it had to pick another name.
-pub fn make_output_dir(dir: &Path) -> Result<(PathBuf, bool), Exit> {
-    let is_free = |d: &Path| match std::fs::read_dir(d) {
-        Ok(mut it) => it.next().is_none(),
-        Err(_) => !d.exists(),
+/// Claims the output folder: `dir` if it can be created (or is an existing empty folder),
+/// else the first free `dir.1`, `dir.2`, ... A previous run is never overwritten, and two
+/// runs started at the same moment never share a folder: a folder is made with one `mkdir`
+/// (no `-p` semantics; `EEXIST` moves on to the next suffix) and claimed by creating its
+/// `report.json` with `O_CREAT | O_EXCL`, which only one process can do. The claimed
+/// `report.json` holds `reserved`, padded to the reserved size. Returns the folder and whether it
+/// had to pick another name.
+pub fn make_output_dir(dir: &Path, reserved: &str) -> Result<(PathBuf, bool), Exit> {
+    if dir.as_os_str().is_empty() {
+        return Err(Exit::new(
+            ExitCode::Config,
+            "output folder: the name is empty (it would write into the current folder)",
+        ));
+    }
+    let cannot = |d: &Path, what: &str, e: std::io::Error| {
+        Exit::new(
+            ExitCode::Config,
+            format!("output folder {}: {what}: {e}", d.display()),
+        )
     };
-    let mut chosen = dir.to_path_buf();
-    let mut renamed = false;
-    if !is_free(&chosen) {
-        renamed = true;
-        let mut n = 1;
-        loop {
+    if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| {
+            cannot(
+                dir,
+                &format!("cannot create its parent {}", parent.display()),
+                e,
+            )
+        })?;
+    }
+    for n in 0u64.. {
+        let chosen = if n == 0 {
+            dir.to_path_buf()
+        } else {
             let mut name = dir.as_os_str().to_owned();
             name.push(format!(".{n}"));
-            chosen = PathBuf::from(name);
-            if is_free(&chosen) {
-                break;
+            PathBuf::from(name)
+        };
+        let created = match std::fs::create_dir(&chosen) {
+            Ok(()) => true,
+            // An existing folder is used only when it is empty, and only by the process
+            // whose exclusive create of report.json succeeds.
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let empty = std::fs::read_dir(&chosen).is_ok_and(|mut it| it.next().is_none());
+                if !empty {
+                    continue;
+                }
+                false
             }
-            n += 1;
+            Err(e) => return Err(cannot(&chosen, "cannot create", e)),
+        };
+        let report = chosen.join("report.json");
+        match reserve_report(&report, reserved) {
+            Ok(()) => return Ok((chosen, n > 0)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => {
+                // Nothing of a run may stay behind: not the half-written reservation, not the
+                // folder made for it.
+                let _ = std::fs::remove_file(&report);
+                if created {
+                    let _ = std::fs::remove_dir(&chosen);
+                }
+                return Err(cannot(&chosen, "cannot reserve report.json", e));
+            }
         }
     }
-    std::fs::create_dir_all(&chosen).map_err(|e| {
-        Exit::new(
-            ExitCode::Config,
-            format!("output folder {}: cannot create: {e}", chosen.display()),
-        )
-    })?;
-    let probe = chosen.join(".write-test");
-    std::fs::write(&probe, b"").map_err(|e| {
-        Exit::new(
-            ExitCode::Config,
-            format!("output folder {}: not writable: {e}", chosen.display()),
-        )
-    })?;
-    let _ = std::fs::remove_file(probe);
-    Ok((chosen, renamed))
+    unreachable!("u64 suffixes run out")
 }
 
 /// Bytes reserved for `report.json` when a run starts, so that the report can still be
 /// written over them when the disk fills up during the run.
 const REPORT_RESERVE: usize = 32 << 10;
 
-/// Creates `report.json` filled with `REPORT_RESERVE` bytes of JSON whitespace after `{}`.
-fn reserve_report(path: &Path) -> std::io::Result<()> {
-    let mut bytes = vec![b' '; REPORT_RESERVE];
-    bytes[0] = b'{';
-    bytes[1] = b'}';
-    bytes[REPORT_RESERVE - 1] = b'\n';
-    std::fs::write(path, bytes)
+/// Creates `report.json` exclusively (`O_EXCL`) holding `json`, padded with JSON whitespace
+/// to `REPORT_RESERVE` bytes. `json` is a valid report that says `"stop_reason":
+/// "incomplete"`: what a process that dies without writing its report (`kill -9`) leaves.
+fn reserve_report(path: &Path, json: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut bytes = json.as_bytes().to_vec();
+    bytes.resize(REPORT_RESERVE.max(json.len() + 1), b' ');
+    let last = bytes.len() - 1;
+    bytes[last] = b'\n';
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)?;
+    f.write_all(&bytes)
 }
 
-/// Whether `report.json` holds a report (not missing, not the reserved placeholder).
+/// Whether `report.json` holds a final report (not missing, not the reserved one).
 fn report_written(path: &Path) -> bool {
-    std::fs::read(path).is_ok_and(|b| b.len() > 2 && !b.starts_with(b"{} "))
+    std::fs::read(path).is_ok_and(|b| {
+        serde_json::from_slice::<serde_json::Value>(&b).is_ok_and(|v| {
+            v.get("stop_reason").and_then(serde_json::Value::as_str) != Some(report::INCOMPLETE)
+        })
+    })
 }
 
 /// Writes `json` over the reserved `report.json` (no new disk space needed when it fits)
@@ -319,12 +359,13 @@ fn create_log(dir: &Path, name: &str) -> Result<LogFile, Exit> {
     })
 }
 
-/// The report key and a sentence for a crash or a watchdog stop.
+/// The report key, a sentence and the culprit for a stop that the RT thread did not return
+/// from: a crash, a plugin's `exit()`, the watchdog, a second stop signal.
 pub fn abnormal_words(
     kind: Abnormal,
     in_flight: Option<(Call, u64)>,
     period_ns: u64,
-) -> (&'static str, String) {
+) -> (&'static str, String, Culprit) {
     let call = |c: Option<(Call, u64)>| match c {
         Some((call, 0)) => format!(
             "{} {} at step 0; no step had completed",
@@ -339,21 +380,55 @@ pub fn abnormal_words(
         ),
         None => "outside a plugin call".into(),
     };
+    let culprit = Culprit {
+        phase: "cycle".into(),
+        role: in_flight.map(|(c, _)| c.role().to_string()),
+        function: in_flight.map(|(c, _)| c.function().to_string()),
+        step: in_flight.map(|(_, s)| s),
+        ..Culprit::default()
+    };
     match kind {
-        Abnormal::Crash { signal } => (
-            "crash",
-            format!(
-                "{} in {}",
-                rt_core::os::crash::signal_name(signal),
-                call(in_flight)
-            ),
-        ),
+        Abnormal::Crash { signal } => {
+            let name = rt_core::os::crash::signal_name(signal);
+            (
+                "crash",
+                format!("{name} in {}", call(in_flight)),
+                Culprit {
+                    signal: Some(name.into()),
+                    ..culprit
+                },
+            )
+        }
+        Abnormal::PluginExit { status } => {
+            let words = match in_flight {
+                Some((c, step)) => format!(
+                    "{} {} called exit({status}) at step {step}{}",
+                    c.role(),
+                    c.function(),
+                    if step == 0 {
+                        "; no step had completed".to_string()
+                    } else {
+                        format!("; steps 0-{} are on disk", step - 1)
+                    }
+                ),
+                None => format!("a plugin called exit({status}) outside a plugin call"),
+            };
+            (
+                "plugin_exit",
+                words,
+                Culprit {
+                    exit_status: Some(status),
+                    ..culprit
+                },
+            )
+        }
         Abnormal::Forced => (
-            "signal",
+            "forced",
             format!(
                 "a second stop signal before a cycle boundary: abandoned the RT thread in {}",
                 call(in_flight)
             ),
+            culprit,
         ),
         Abnormal::Watchdog { stuck_ns } => (
             "watchdog",
@@ -366,15 +441,62 @@ pub fn abnormal_words(
                     .unwrap_or_default(),
                 call(in_flight)
             ),
+            culprit,
         ),
     }
+}
+
+/// The run folder and the reserved report of the run in setup, for [`setup_exit_hook`].
+static SETUP_REPORT: std::sync::Mutex<Option<(PathBuf, report::Report)>> =
+    std::sync::Mutex::new(None);
+
+/// Called by the exit handler when a plugin calls `exit(status)` during setup (loading a
+/// library or a setup call): writes the report, `stop_reason` `plugin_exit`, naming the
+/// phase, the library and the function. The handler then prints the last line and ends the
+/// process with status 2.
+fn setup_exit_hook(call: &crash::SetupCall, status: i32) {
+    let Ok(guard) = SETUP_REPORT.try_lock() else {
+        return;
+    };
+    let Some((dir, reserved)) = guard.as_ref() else {
+        return;
+    };
+    let mut rep = reserved.clone();
+    rep.stop_reason = "plugin_exit".into();
+    rep.stop_detail = crash::describe(call, &format!("called exit({status})"));
+    rep.culprit = Some(Culprit {
+        phase: call.phase.name().into(),
+        role: Some(call.role.clone()),
+        library: Some(call.library.clone()),
+        function: Some(call.function.clone()),
+        exit_status: Some(status),
+        ..Culprit::default()
+    });
+    if let Ok(json) = serde_json::to_string_pretty(&rep) {
+        let _ = write_report(&dir.join("report.json"), &json);
+    }
+}
+
+/// Installs the flight recorder's fault and exit handlers, before the first `dlopen`.
+pub fn install_flight_recorder() {
+    crash::install_handlers();
+    crash::install_exit_handler();
 }
 
 /// Runs a run file with overrides; returns the summary text for stdout.
 pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String, Exit> {
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
-    let (dir, renamed) = make_output_dir(&cfg.out_dir)?;
-    let result = run_in(&cfg, &dir, argv);
+    let started = trace::iso_utc_now();
+    let reserved = report::incomplete(Some(cfg.path.display().to_string()), &started);
+    let json = serde_json::to_string_pretty(&reserved).expect("report serialises");
+    let (dir, renamed) = make_output_dir(&cfg.out_dir, &json)?;
+    install_flight_recorder();
+    if let Ok(mut r) = SETUP_REPORT.lock() {
+        *r = Some((dir.clone(), reserved));
+    }
+    crash::set_setup_exit_hook(Some(setup_exit_hook));
+    let result = run_in(&cfg, &dir, argv, &started);
+    crash::set_setup_exit_hook(None);
     if result.is_err() && !report_written(&dir.join("report.json")) {
         // A run that failed before its first step (no report yet) leaves no half-written
         // folder behind. The folder was new or empty when the run chose it.
@@ -393,7 +515,7 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
     })
 }
 
-fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> {
+fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result<String, Exit> {
     for (k, v) in &cfg.env {
         // Set before any library is loaded, so constructors and create functions see it.
         std::env::set_var(k, v);
@@ -461,12 +583,6 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     };
     let date = trace::gems_date_today();
     let report_path = dir.join("report.json");
-    reserve_report(&report_path).map_err(|e| {
-        Exit::new(
-            ExitCode::Config,
-            format!("cannot create {}: {e}", report_path.display()),
-        )
-    })?;
     let mut outputs = Outputs::default();
     if cfg.trace {
         let mut f = create_log(dir, "GEMSTrace.log")?;
@@ -587,13 +703,23 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         warnings: vec!["the RT thread did not return; these are the requested settings".into()],
         ..engine::RtReport::default()
     };
+    // What every report of this run says besides the figures.
+    let identify = |rep: &mut report::Report| {
+        rep.run_file = Some(cfg.path.display().to_string());
+        rep.start_time = Some(started.to_string());
+        rep.period_ns = cfg.period_ns;
+        rep.order = cfg.order.name().into();
+        rep.overrun = overrun_name.clone();
+        rep.plugins = plugins.clone();
+        rep.scenario = scenario.clone();
+    };
     let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
             f.commit(0);
         }
         logger.outputs.finish();
-        let (key, what) = abnormal_words(kind, in_flight, cfg.period_ns);
+        let (key, what, culprit) = abnormal_words(kind, in_flight, cfg.period_ns);
         let summary = RunSummary {
             cycles: status.cycles.load(Relaxed),
             misses: status.misses.load(Relaxed),
@@ -605,20 +731,17 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             end_ns: 0,
         };
         let mut rep = report::build(&summary, &logger.stats, &requested_rt);
-        rep.period_ns = cfg.period_ns;
-        rep.order = cfg.order.name().into();
-        rep.overrun = overrun_name.clone();
+        identify(&mut rep);
         rep.stop_reason = key.into();
         rep.stop_detail = what.clone();
+        rep.culprit = Some(culprit);
         rep.last_step = logger.last_step_on_disk();
         rep.records_lost = logger.outputs.records_lost() + summary.dropped;
         rep.records_lost_reason = logger.outputs.first_error();
-        rep.plugins = plugins.clone();
-        rep.scenario = scenario.clone();
         if let Ok(json) = serde_json::to_string_pretty(&rep) {
             let _ = write_report(&dir.join("report.json"), &json);
         }
-        if !matches!(kind, Abnormal::Crash { .. }) {
+        if !kind.prints_own_line() {
             eprintln!("rt-runner: {what}");
         }
     };
@@ -664,9 +787,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     logger.outputs.finish();
 
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
-    rep.period_ns = cfg.period_ns;
-    rep.order = cfg.order.name().into();
-    rep.overrun = overrun_name;
+    report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
+    identify(&mut rep);
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
     if rep.records_lost_reason.is_some() {
@@ -678,12 +800,10 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     }
     rep.last_step = logger.last_step_on_disk();
     rep.safe_input = safe_input;
-    rep.plugins = report::plugin_entries(&sup);
     rep.steal_ns = match (steal0, steal1) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
         _ => None,
     };
-    rep.scenario = scenario;
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write_report(&report_path, &json).map_err(|e| {
         Exit::new(
@@ -703,7 +823,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
-    Exit::from_stop(outcome.summary.stop)
+    Exit::from_report(&rep)
 }
 
 /// Writes a file's header at once, so that even a run that fills the disk at its first

@@ -1,0 +1,404 @@
+//! Hostile plugins and hostile input (issue 10): runs that must never mix or vanish, plugins
+//! that end the process or signal it, and inputs no ordinary run file holds. Each test checks
+//! what the process ended with, what it said, which party it blamed, and what it left on
+//! disk.
+//!
+//! Run files use `policy = "other"` without memory locking, so that they need no privileges.
+//! Call indices of the fault injection (`EMB_FAULT`, see
+//! `plugins/c-double-integrator/di_fault.h`): in `run` mode `makeSimStep` call 0 is the
+//! executive's setup sample, so cycle step k calls `makeSimStep` with index k + 1 and
+//! `makeObsStep`/`makeOptStep` with index k. Build the binary first: `cargo build --workspace`.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use common::{
+    check_complete_trace, data_rows, di, plugins_table, read, report, spawn, toml_str, write_file,
+    Capture, JsonExt, Run, TempDir, UNPRIVILEGED,
+};
+
+/// Values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
+const DI_VALUES: usize = 6;
+
+/// How long any single `rt-runner` run of these tests may take before it is killed.
+const TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Writes `dir/run.toml`: the double integrator for `steps` steps at 1 kHz, the `[env]`
+/// lines `env` (may be empty), `[output] dir = out` and the `extra` tables; returns its path.
+fn di_run_file(dir: &Path, env: &str, steps: u64, out: &Path, extra: &str) -> PathBuf {
+    let text = format!(
+        "[env]\n{env}\n{}\n[cycle]\nperiod_us = 1000\nsteps = {steps}\n\n{UNPRIVILEGED}\n[output]\ndir = {}\n\n{extra}",
+        plugins_table(&di()),
+        toml_str(out)
+    );
+    write_file(dir, "run.toml", &text)
+}
+
+/// `rt-runner run FILE` in `cwd`, no core dumps, to its end (killed after [`TIMEOUT`]).
+fn run_file(cwd: &Path, file: &Path) -> Run {
+    spawn(
+        common::command(cwd),
+        &[Path::new("run"), file],
+        Capture::Pipes,
+    )
+    .finish(TIMEOUT)
+}
+
+/// The folder a run printed as `run folder DIR`.
+fn run_folder_of(run: &Run) -> PathBuf {
+    run.stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("run folder "))
+        .map(PathBuf::from)
+        .unwrap_or_else(|| panic!("no 'run folder' line: {}", run.show()))
+}
+
+// ---------------------------------------------------------------------------------------
+// Runs never mix or vanish (items 1-3)
+// ---------------------------------------------------------------------------------------
+
+/// Eight `rt-runner run` processes started at once with the same output folder, twenty
+/// times: each gets a folder of its own, and each folder holds one complete run (its trace
+/// has exactly the requested rows, MEAS.log three lines per step).
+#[test]
+fn eight_simultaneous_runs_get_eight_folders_twenty_times() {
+    const PROCESSES: usize = 8;
+    const ROUNDS: usize = 20;
+    const STEPS: u64 = 5;
+    let dir = TempDir::new("race");
+    for round in 0..ROUNDS {
+        let out = dir.join(&format!("round{round}/out"));
+        let file = di_run_file(dir.path(), "", STEPS, &out, "");
+        let running: Vec<_> = (0..PROCESSES)
+            .map(|_| {
+                spawn(
+                    common::command(dir.path()),
+                    &[Path::new("run"), &file],
+                    Capture::Pipes,
+                )
+            })
+            .collect();
+        let runs: Vec<Run> = running.into_iter().map(|r| r.finish(TIMEOUT)).collect();
+        let mut folders = Vec::new();
+        for run in &runs {
+            run.expect_code(0).expect_no_panic();
+            let folder = run_folder_of(run);
+            let trace = read(&folder.join("GEMSTrace.log"));
+            assert_eq!(
+                check_complete_trace(&trace, DI_VALUES),
+                STEPS as usize,
+                "round {round}: {}",
+                folder.display()
+            );
+            let meas = read(&folder.join("MEAS.log"));
+            assert_eq!(
+                meas.lines().count(),
+                1 + 3 * STEPS as usize,
+                "round {round}: MEAS.log of {} is mixed:\n{meas}",
+                folder.display()
+            );
+            folders.push(folder);
+        }
+        folders.sort();
+        folders.dedup();
+        assert_eq!(
+            folders.len(),
+            PROCESSES,
+            "round {round}: {PROCESSES} runs shared folders: {folders:?}"
+        );
+    }
+}
+
+/// `[output] dir = ""` is a run-file error naming the line, and nothing is written into the
+/// current folder.
+#[test]
+fn empty_output_dir_is_refused() {
+    let dir = TempDir::new("empty-out");
+    let text = format!(
+        "{}\n{UNPRIVILEGED}\n[output]\ndir = \"\"\n",
+        plugins_table(&di())
+    );
+    let file = write_file(dir.path(), "run.toml", &text);
+    let run = run_file(dir.path(), &file);
+    run.expect_code(2);
+    let line = common::line_of(&text, "dir = ");
+    let err = run.one_line_error();
+    assert!(
+        err.contains(&format!("run.toml:{line}: output.dir: must not be empty")),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, vec![std::ffi::OsString::from("run.toml")]);
+}
+
+/// A run killed with SIGKILL mid-run leaves a `report.json` that is a valid report saying
+/// "incomplete", with the run file and the start time; `rt-runner report` then fills in the
+/// figures from the files and keeps the stop reason.
+#[test]
+fn sigkill_leaves_an_incomplete_report_that_report_fills_in() {
+    let dir = TempDir::new("kill9");
+    let out = dir.join("out");
+    let file = di_run_file(dir.path(), "", 100_000, &out, "");
+    let mut running = spawn(
+        common::command(dir.path()),
+        &[Path::new("run"), &file],
+        Capture::Pipes,
+    );
+    let trace = out.join("GEMSTrace.log");
+    running.wait_until(TIMEOUT, |_| {
+        std::fs::read_to_string(&trace).is_ok_and(|t| data_rows(&t).len() > 50)
+    });
+    running.signal(libc::SIGKILL);
+    running.finish(TIMEOUT).expect_signal(libc::SIGKILL);
+
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "incomplete", "{r:#}");
+    assert_eq!(
+        r.member("run_file").str(),
+        file.display().to_string(),
+        "{r:#}"
+    );
+    let start = r.member("start_time").str();
+    assert!(
+        start.len() == 20 && start.ends_with('Z') && start.as_bytes()[10] == b'T',
+        "start_time {start:?}"
+    );
+    assert_eq!(r.member("cycles").count(), 0, "{r:#}");
+
+    let rebuilt = common::output_of(common::command(dir.path()), &[Path::new("report"), &out]);
+    rebuilt.expect_code(0).expect_no_panic();
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "incomplete", "{r:#}");
+    assert_eq!(r.member("start_time").str(), start);
+    assert!(r.member("cycles").count() > 50, "{r:#}");
+    assert!(r.member("last_step").count() > 49, "{r:#}");
+}
+
+// ---------------------------------------------------------------------------------------
+// Plugins that end the process (items 9, 10)
+// ---------------------------------------------------------------------------------------
+
+/// `[env]` lines for a fault.
+fn fault(spec: &str) -> String {
+    format!("EMB_FAULT = \"{spec}\"\n")
+}
+
+/// A run whose optimizer calls `exit(code)` at step 100 of 300: exit status 1 (never the
+/// plugin's status), the last line names the function, the step and the status, steps 0-99
+/// are in every log, and report.json says `plugin_exit` with the culprit.
+fn plugin_exit_at_step_100(code: i32) {
+    let dir = TempDir::new("plugin-exit");
+    let out = dir.join("out");
+    let file = di_run_file(
+        dir.path(),
+        &fault(&format!("makeOptStep@100=exit:{code}")),
+        300,
+        &out,
+        "",
+    );
+    let run = run_file(dir.path(), &file);
+    run.expect_code(1).expect_no_panic();
+    assert_eq!(
+        run.last_stderr_line(),
+        format!(
+            "rt-runner: plugin_exit: optimizer makeOptStep called exit({code}) at step 100; steps 0-99 are on disk"
+        ),
+        "{}",
+        run.show()
+    );
+    assert_eq!(
+        check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
+        100
+    );
+    assert_eq!(read(&out.join("timing.csv")).lines().count(), 101);
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "plugin_exit", "{r:#}");
+    assert_eq!(r.member("last_step").count(), 99, "{r:#}");
+    let c = r.member("culprit");
+    assert_eq!(c.member("function").str(), "makeOptStep", "{r:#}");
+    assert_eq!(c.member("step").count(), 100, "{r:#}");
+    assert_eq!(c.member("exit_status").num() as i32, code, "{r:#}");
+}
+
+#[test]
+fn plugin_exit_0_at_step_100_is_a_failed_run_with_steps_0_to_99() {
+    plugin_exit_at_step_100(0);
+}
+
+#[test]
+fn plugin_exit_3_at_step_100_is_a_failed_run_with_steps_0_to_99() {
+    plugin_exit_at_step_100(3);
+}
+
+/// A setup run with `env` that ends by the plugin: `status` (exit code) or `signal`, and
+/// the last line of stderr equals `last`. Returns the run folder's report, if any.
+fn setup_failure(
+    env: &str,
+    model: Option<&Path>,
+    code: Option<i32>,
+    signal: Option<i32>,
+    last: &str,
+) -> Option<serde_json::Value> {
+    let dir = TempDir::new("setup-fault");
+    let out = dir.join("out");
+    let mut file = di_run_file(dir.path(), env, 10, &out, "");
+    if let Some(m) = model {
+        let text = read(&file).replacen(&toml_str(&di()[0]), &toml_str(m), 1);
+        file = write_file(dir.path(), "run.toml", &text);
+    }
+    let run = run_file(dir.path(), &file);
+    if let Some(c) = code {
+        run.expect_code(c);
+    }
+    if let Some(s) = signal {
+        run.expect_signal(s);
+    }
+    run.expect_no_panic();
+    let sim = di()[3].display().to_string();
+    let lib = model.map_or(sim, |m| m.display().to_string());
+    assert_eq!(
+        run.last_stderr_line(),
+        last.replace("LIB", &lib),
+        "{}",
+        run.show()
+    );
+    out.join("report.json").is_file().then(|| report(&out))
+}
+
+#[test]
+fn plugin_exit_during_setup_ends_with_2_naming_the_phase_and_function() {
+    for (spec, function) in [
+        ("makeSimStep@0=exit:3", "makeSimStep"),
+        ("initSimApp@0=exit:0", "initSimApp"),
+    ] {
+        let status = spec.rsplit(':').next().unwrap();
+        let r = setup_failure(
+            &fault(spec),
+            None,
+            Some(2),
+            None,
+            &format!(
+                "rt-runner: plugin_exit: called exit({status}) in simulation {function} during setup (LIB)"
+            ),
+        )
+        .expect("a report");
+        assert_eq!(r.member("stop_reason").str(), "plugin_exit", "{r:#}");
+        let c = r.member("culprit");
+        assert_eq!(c.member("phase").str(), "setup");
+        assert_eq!(c.member("function").str(), function);
+        assert_eq!(c.member("library").str(), di()[3].display().to_string());
+    }
+}
+
+#[test]
+fn a_library_constructor_that_exits_or_crashes_is_named() {
+    let bad = common::plugin("libbad_ctor.so");
+    let r = setup_failure(
+        "EMB_CTOR_FAULT = \"exit:4\"\n",
+        Some(&bad),
+        Some(2),
+        None,
+        "rt-runner: plugin_exit: called exit(4) while loading model library LIB (its constructor)",
+    )
+    .expect("a report");
+    assert_eq!(r.member("culprit").member("phase").str(), "loading");
+    let r = setup_failure(
+        "EMB_CTOR_FAULT = \"segv\"\n",
+        Some(&bad),
+        None,
+        Some(libc::SIGSEGV),
+        "rt-runner: crash: SIGSEGV while loading model library LIB (its constructor)",
+    )
+    .expect("the reserved report");
+    assert_eq!(r.member("stop_reason").str(), "incomplete", "{r:#}");
+}
+
+#[test]
+fn a_crash_in_setup_names_the_function_and_the_library() {
+    for (spec, sig, name, function) in [
+        ("initSimApp@0=segv", libc::SIGSEGV, "SIGSEGV", "initSimApp"),
+        (
+            "makeSimStep@0=abort",
+            libc::SIGABRT,
+            "SIGABRT",
+            "makeSimStep",
+        ),
+    ] {
+        setup_failure(
+            &fault(spec),
+            None,
+            None,
+            Some(sig),
+            &format!("rt-runner: crash: {name} in simulation {function} during setup (LIB)"),
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Signals that plugins raise (item 13) and stop reasons (item 5)
+// ---------------------------------------------------------------------------------------
+
+/// `raise(SIGTERM)` inside makeOptStep goes to the RT thread, which blocks it: the run
+/// completes, and the report names the signal left pending there.
+#[test]
+fn sigterm_raised_on_the_rt_thread_is_named_in_the_report() {
+    let dir = TempDir::new("raise-term");
+    let out = dir.join("out");
+    let file = di_run_file(
+        dir.path(),
+        &fault("makeOptStep@20=raise:term"),
+        50,
+        &out,
+        "",
+    );
+    let run = run_file(dir.path(), &file);
+    run.expect_code(0).expect_no_panic();
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "steps", "{r:#}");
+    let pending: Vec<&str> = r
+        .member("rt")
+        .member("pending_signals")
+        .arr()
+        .iter()
+        .map(JsonExt::str)
+        .collect();
+    assert_eq!(pending, ["SIGTERM"], "{r:#}");
+    assert!(run.stdout.contains("SIGTERM"), "{}", run.show());
+}
+
+/// `kill(getpid(), SIGTERM)` inside makeOptStep at step 20 is not a user's stop: it blames
+/// the plugin, exit status 1, with every completed step on disk.
+#[test]
+fn sigterm_a_plugin_sends_its_own_process_blames_the_plugin() {
+    let dir = TempDir::new("kill-term");
+    let out = dir.join("out");
+    // The call goes on for 200 ms after the kill, so that the signal arrives while it runs.
+    let file = di_run_file(
+        dir.path(),
+        &fault("makeOptStep@20=kill:term,makeOptStep@20=sleep:200000"),
+        1000,
+        &out,
+        "",
+    );
+    let run = run_file(dir.path(), &file);
+    run.expect_code(1).expect_no_panic();
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "plugin_signal", "{r:#}");
+    let c = r.member("culprit");
+    assert_eq!(c.member("function").str(), "makeOptStep", "{r:#}");
+    assert_eq!(c.member("step").count(), 20, "{r:#}");
+    assert_eq!(c.member("signal").str(), "SIGTERM", "{r:#}");
+    assert!(
+        run.last_stderr_line()
+            .contains("optimizer makeOptStep at step 20 sent SIGTERM to its own process"),
+        "{}",
+        run.show()
+    );
+    let rows = check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES);
+    assert!((21..1000).contains(&rows), "{rows} rows");
+}
