@@ -270,10 +270,10 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         }
         logger.outputs.finish();
         if !kind.prints_own_line() {
-            eprintln!(
+            crate::console::err_line(&format!(
                 "rt-runner: {}",
                 crate::run::abnormal_words(kind, in_flight, 0).1
-            );
+            ));
         }
     };
     let emergency = engine::Emergency {
@@ -317,7 +317,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         elapsed as f64 / 1e3 / outcome.summary.cycles.max(1) as f64
     );
     text.push_str(&report::human(&rep));
-    print!("{text}");
+    let printed = crate::console::out(&text);
     if let Some(err) = &rep.records_lost_reason {
         return Err(Exit::new(
             ExitCode::Failed,
@@ -327,5 +327,5 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             ),
         ));
     }
-    Exit::from_report(&rep)
+    Exit::from_report(&rep).and_then(|s| printed.map(|()| s))
 }

@@ -16,9 +16,10 @@ use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
 use rt_core::ring::Call;
 use rt_core::ring::SlotLayout;
-use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
+use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
+use crate::console;
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
 use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
@@ -142,17 +143,23 @@ fn config_exit(e: ConfigError) -> Exit {
     Exit::new(ExitCode::Config, e.0)
 }
 
+/// The result of a setup call that sets values from the run file: a code other than 0 is a
+/// setup error (exit 2) naming the role, the library and the function.
 fn call_result(
     role: Role,
+    path: &Path,
     function: &'static str,
     r: Result<i32, CallError>,
 ) -> Result<bool, Exit> {
     match r {
         Ok(0) => Ok(true),
-        Ok(code) => Err(Exit::new(
-            ExitCode::Failed,
-            format!("setup: {role} {function} returned {code}"),
-        )),
+        Ok(code) => Err(SetupError::Call {
+            role,
+            path: path.to_path_buf(),
+            function,
+            code,
+        }
+        .into()),
         Err(CallError::Unsupported(f)) => Err(Exit::new(
             ExitCode::Config,
             format!(
@@ -213,6 +220,11 @@ fn apply_params(
             )
         };
     let file = &cfg.path;
+    let lib_path = if optimizer {
+        sup.libraries.paths.optimizer.clone()
+    } else {
+        sup.libraries.paths.observer.clone()
+    };
     let pnames = sup.names.parameters.clone();
     let mut lines: Vec<ParamLine> = names
         .iter()
@@ -243,7 +255,7 @@ fn apply_params(
         } else {
             "setObsParameter"
         };
-        call_result(role, fname, set_param(sup, &full))?;
+        call_result(role, &lib_path, fname, set_param(sup, &full))?;
         for (l, v) in lines.iter_mut().zip(&full) {
             l.value = Some(*v);
         }
@@ -273,7 +285,7 @@ fn apply_params(
         } else {
             "setObsModelParameter"
         };
-        call_result(role, fname, r)?;
+        call_result(role, &lib_path, fname, r)?;
     }
     if !m.lower.is_empty() || !m.upper.is_empty() || !m.variance.is_empty() {
         let np = pnames.len();
@@ -344,7 +356,7 @@ fn apply_params(
         } else {
             "setObsModelParameterUncertainty"
         };
-        call_result(role, fname, r)?;
+        call_result(role, &lib_path, fname, r)?;
     }
     Ok(lines)
 }
@@ -742,7 +754,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             let _ = write_report(&dir.join("report.json"), &json);
         }
         if !kind.prints_own_line() {
-            eprintln!("rt-runner: {what}");
+            console::err_line(&format!("rt-runner: {what}"));
         }
     };
     let watchdog_ns = (cfg.watchdog_periods > 0).then(|| {
@@ -776,7 +788,9 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             .unwrap_or_else(|| outcome.u_applied.clone());
         let rc = sup.apply_safe_input(&u);
         if rc != 0 {
-            eprintln!("rt-runner: safe stop: makeSimStep returned {rc} for the safe input");
+            console::err_line(&format!(
+                "rt-runner: safe stop: makeSimStep returned {rc} for the safe input"
+            ));
         }
         safe_input = Some(u);
     }
@@ -813,17 +827,17 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     })?;
     // The plots and report.html, from the files just written (report_cmd.rs).
     if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
-        eprintln!("rt-runner: warning: no plots: {}", e.message);
+        console::warning(&format!("no plots: {}", e.message));
     }
 
     let mut text = format!("run folder {}\n", dir.display());
     text.push_str(&report::human(&rep));
     // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
-    print!("{text}");
+    let printed = console::out(&text);
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
-    Exit::from_report(&rep)
+    Exit::from_report(&rep).and_then(|s| printed.map(|()| s))
 }
 
 /// Writes a file's header at once, so that even a run that fills the disk at its first
