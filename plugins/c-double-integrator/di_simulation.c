@@ -57,7 +57,7 @@ void initSimApp(emb_simapp simapp)
 {
     struct di_fault_hit hit;
 
-    di_fault_enter(DI_FAULT_INIT_SIM, &hit);
+    di_fault_enter(DI_FAULT_INIT_SIM, NULL, &hit);
     if (simapp != NULL)
         di_sim_reset(simapp);
 }
@@ -69,7 +69,7 @@ int makeSimStep(emb_simapp simapp, const double ucur[], double meascur[], double
     const double dt = DI_DT;
     double a;
 
-    if (di_fault_enter(DI_FAULT_SIM, &hit))
+    if (di_fault_enter(DI_FAULT_SIM, ucur, &hit))
         return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;
