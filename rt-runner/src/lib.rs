@@ -11,6 +11,7 @@ pub mod engine;
 pub mod exit;
 pub mod gems;
 pub mod gfmt;
+pub mod host;
 pub mod logger;
 pub mod plots;
 pub mod report;
