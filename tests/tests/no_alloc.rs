@@ -437,6 +437,29 @@ fn rt_thread_allocates_nothing_with_an_fmu_plant() {
     }
 }
 
+/// `libembocon_model_sim.so` as the plant: the DI model library integrated by the
+/// preallocated Dormand–Prince on the RT thread. Nothing allocates.
+#[test]
+fn rt_thread_allocates_nothing_with_a_model_library_as_the_plant() {
+    let dir = TempDir::new("noalloc-msim");
+    let settings = write_file(
+        dir.path(),
+        "plant.toml",
+        &format!(
+            "model = '{}'\nstep_s = 0.01\noutputs = [\"pos\", \"vel\"]\n[parameters]\nmass = 1.0\n",
+            plugin("libdi_model.so").display()
+        ),
+    );
+    // Read by the plant's createSimApp in `run_counted`; no other test of this file reads it.
+    std::env::set_var("EMBOCON_MODEL_SIM", &settings);
+    let r = run_counted(
+        &di_paths(&common::artifact("libembocon_model_sim.so")),
+        loop_config(100_000, Backpressure::Drop, 0),
+        true,
+    );
+    assert_no_allocation("libembocon_model_sim.so", &r);
+}
+
 /// 10,000 cycles at 100 µs (ring backpressure Drop, the periodic mode), step details off.
 #[test]
 fn rt_thread_allocates_nothing_periodic() {
