@@ -17,3 +17,4 @@ pub mod report;
 pub mod report_cmd;
 pub mod run;
 pub mod trace;
+pub mod untrusted;

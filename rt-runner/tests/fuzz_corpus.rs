@@ -1,0 +1,50 @@
+//! Replays the fuzzers' corpus (`fuzz/corpus/<target>/`, minimised with `cargo fuzz cmin`)
+//! through the same entry points the fuzz targets call: no input may panic, and the seeds
+//! that are real files of a run must still be accepted.
+use std::path::{Path, PathBuf};
+
+use rt_runner::untrusted::{run_file, run_folder_file, RunFile};
+
+fn corpus(target: &str) -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../fuzz/corpus")
+        .join(target);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.expect("corpus entry").path())
+        .collect();
+    files.sort();
+    assert!(files.len() >= 2, "{}: the corpus is missing", dir.display());
+    files
+}
+
+/// Runs every input of `target`'s corpus through `read`; returns how many were accepted.
+fn replay(target: &str, mut read: impl FnMut(&[u8]) -> bool) -> usize {
+    corpus(target)
+        .iter()
+        .filter(|path| read(&std::fs::read(path).expect("corpus file")))
+        .count()
+}
+
+#[test]
+fn the_run_file_corpus_replays_without_a_panic() {
+    let accepted = replay("run_file", run_file);
+    assert!(
+        accepted >= 1,
+        "not even the example run files were accepted"
+    );
+}
+
+#[test]
+fn the_run_folder_corpora_replay_without_a_panic() {
+    let scratch = std::env::temp_dir().join(format!("fuzz-corpus-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch).unwrap();
+    for (kind, target) in RunFile::ALL {
+        let accepted = replay(target, |data| run_folder_file(kind, data, &scratch));
+        assert!(
+            accepted >= 1,
+            "{target}: not even the seed from a real run was accepted"
+        );
+    }
+    std::fs::remove_dir_all(&scratch).unwrap();
+}
