@@ -228,6 +228,14 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
         let line = line.map_err(|e| unreadable(path, e))?;
         let line = line.trim_end_matches('\r');
         if let Some(k) = keys.iter().position(|k| line.starts_with(k)) {
+            if t.is_some() {
+                // the columns are fixed by the #step line
+                return Err(bad(
+                    path,
+                    n,
+                    format!("a count after the #step line: {}", snippet(line)),
+                ));
+            }
             let v = line[keys[k].len()..].trim();
             counts[k] = Some(
                 v.parse()
@@ -248,7 +256,8 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
                     "#step line before the '# number of states/outputs/inputs/parameters' lines",
                 ));
             };
-            if all.len() != nx + ny + nu + np {
+            let columns = [ny, nu, np].iter().try_fold(nx, |a, b| a.checked_add(*b));
+            if columns != Some(all.len()) {
                 return Err(bad(
                     path,
                     n,
