@@ -658,17 +658,18 @@ fn unwritable_output_folder_fails_before_any_plugin_is_created() {
 
 #[test]
 fn sigterm_mid_run_stops_cleanly_with_complete_logs() {
-    stop_signal_mid_run(libc::SIGTERM, "sigterm");
+    stop_signal_mid_run(libc::SIGTERM, "sigterm", (0, "signal"));
 }
 
 #[test]
 fn sigint_mid_run_stops_cleanly_with_complete_logs() {
-    stop_signal_mid_run(libc::SIGINT, "sigint");
+    stop_signal_mid_run(libc::SIGINT, "sigint", (0, "signal"));
 }
 
 #[test]
 fn sighup_mid_run_stops_cleanly_with_complete_logs() {
-    stop_signal_mid_run(libc::SIGHUP, "sighup");
+    // The terminal went away: not a stop the user asked for (README, the stop_reason table).
+    stop_signal_mid_run(libc::SIGHUP, "sighup", (1, "hangup"));
 }
 
 #[test]
@@ -692,7 +693,7 @@ fn a_second_stop_signal_abandons_a_run_stuck_in_a_plugin() {
         "a second stop signal before a cycle boundary: abandoned the RT thread in optimizer makeOptStep",
     );
     let report = common::report(&out);
-    assert_eq!(report.member("stop_reason").str(), "signal", "{report:#}");
+    assert_eq!(report.member("stop_reason").str(), "forced", "{report:#}");
     assert_eq!(
         check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
         30
@@ -717,9 +718,10 @@ fn start_long_run(dir: &TempDir, file: &Path, env: &[(&str, &str)]) -> (PathBuf,
     (out, child)
 }
 
-/// Sends `sig` to a long periodic run after about half a second: exit 0, stop reason
-/// "signal", a complete trace with its trailer, and as many timing lines as trace rows.
-fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
+/// Sends `sig` to a long periodic run after about half a second: the exit status and stop
+/// reason `(code, reason)`, a complete trace with its trailer, and as many timing lines as
+/// trace rows.
+fn stop_signal_mid_run(sig: libc::c_int, tag: &str, (code, reason): (i32, &str)) {
     let dir = TempDir::new(tag);
     let (file, _) = run_file(dir.path(), &di(), &periodic(100_000, ""));
     let (out, child) = start_long_run(&dir, &file, &[]);
@@ -727,10 +729,10 @@ fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
     std::thread::sleep(Duration::from_millis(500));
     child.signal(sig);
     let run = child.finish(Duration::from_secs(20));
-    run.expect_code(0).expect_no_panic();
+    run.expect_code(code).expect_no_panic();
 
     let report = common::report(&out);
-    assert_eq!(report.member("stop_reason").str(), "signal");
+    assert_eq!(report.member("stop_reason").str(), reason);
     let trace = read(&out.join("GEMSTrace.log"));
     let rows = check_complete_trace(&trace, DI_VALUES);
     assert!(rows > 0, "no rows before the signal");
