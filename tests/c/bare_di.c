@@ -16,7 +16,13 @@
 
 #include <stdlib.h>
 
-#include "di_common.h"
+/* The double integrator's counts and constants (as plugins/c-double-integrator). */
+#define DI_NX 2
+#define DI_NU 1
+#define DI_NY 2
+#define DI_NP 1
+#define DI_MASS 1.0
+#define DI_DT 0.01
 
 /* Model: no data; createModel's NULL is a valid handle. */
 emb_model createModel(void) { return NULL; }
@@ -30,7 +36,7 @@ int getInitialInputs(emb_model model, double u0[])
 {
     (void)model;
     u0[0] = 0.0;
-    return DI_OK;
+    return 0;
 }
 
 int getInitialState(emb_model model, const double u[], const double y[], double x0[])
@@ -40,7 +46,7 @@ int getInitialState(emb_model model, const double u[], const double y[], double 
     (void)y; /* as the DI model: the initial state does not depend on u or y */
     x0[0] = 1.0;
     x0[1] = 0.0;
-    return DI_OK;
+    return 0;
 }
 
 /* Simulation: the DI plant. */
@@ -63,13 +69,13 @@ int makeSimStep(emb_simapp simapp, const double ucur[], double meascur[], double
 {
     struct bare_sim *s = simapp;
     const double dt = DI_DT;
-    const double a = ucur[0] / DI_MASS_DEFAULT;
+    const double a = ucur[0] / DI_MASS;
     s->pos += s->vel * dt + 0.5 * a * dt * dt;
     s->vel += a * dt;
     meascur[0] = s->pos;
     meascur[1] = s->vel;
-    pcur[0] = DI_MASS_DEFAULT;
-    return DI_OK;
+    pcur[0] = DI_MASS;
+    return 0;
 }
 
 emb_size_type getSimParameterCount(emb_simapp simapp) { (void)simapp; return DI_NP; }
