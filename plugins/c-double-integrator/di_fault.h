@@ -16,6 +16,8 @@
  *   EMB_FAULT := ENTRY { "," ENTRY }        (spaces around an ENTRY allowed)
  *   ENTRY     := FUNC "@" WHEN "=" KIND
  *   FUNC      := "makeOptStep" | "makeObsStep" | "makeSimStep"
+ *              | "getTrueStates" | "getTrueParameters"
+ *              | "getOptStepDetails" | "getObsStepDetails"
  *   WHEN      := N                 the call with 0-based index N
  *              | "%" M             every call i with i % M == M - 1 (M >= 1)
  *   KIND      := "rc:" CODE        return CODE (a decimal int, may be negative)
@@ -27,10 +29,18 @@
  *              | "abort"           abort()
  *              | "hang"            for (;;) pause();
  *              | "sleep:" US       sleep US microseconds, then run normally
+ *              | "past:" N         run normally, then write N values past the end of
+ *                                  the output (1 <= N <= 64)
+ *              | "input:" IDX      run normally, then write into element IDX of the
+ *                                  const input (xcur, ycur, ucur; step functions only)
+ *              | "munlockall"      munlockall(), then run normally
+ *              | "sched_other"     switch the calling thread to SCHED_OTHER, then run
+ *                                  normally
  *
  * At most DI_FAULT_MAX_ENTRIES entries. A value that does not follow the
  * grammar (also an IDX outside the function's output) is ignored as a whole
- * and the library prints one line to stderr:
+ * (nan/inf/input need a step function; the queries' outputs are their first vector:
+ * xtrue, ptrue, uPredict, uPast), and the library prints one line to stderr:
  *     EMB_FAULT: cannot parse '<value>'
  *
  * SPDX-License-Identifier: MIT
@@ -41,17 +51,34 @@
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <time.h>
 #include <unistd.h>
 
 #define DI_FAULT_MAX_ENTRIES 32
 
 /* The instrumented functions; the value indexes the tables below. */
-enum di_fault_func { DI_FAULT_OPT = 0, DI_FAULT_OBS = 1, DI_FAULT_SIM = 2, DI_FAULT_NFUNC = 3 };
+enum di_fault_func {
+    DI_FAULT_OPT = 0,
+    DI_FAULT_OBS = 1,
+    DI_FAULT_SIM = 2,
+    DI_FAULT_TRUE_STATES = 3,
+    DI_FAULT_TRUE_PARAMETERS = 4,
+    DI_FAULT_OPT_DETAILS = 5,
+    DI_FAULT_OBS_DETAILS = 6,
+    DI_FAULT_NFUNC = 7
+};
+
+/* The most values past:N writes. */
+#define DI_FAULT_PAST_MAX 64
+
+/* What past: and input: write. */
+#define DI_FAULT_MARK 7777.0
 
 enum di_fault_kind {
     DI_FK_RC,
@@ -62,7 +89,11 @@ enum di_fault_kind {
     DI_FK_FPE,
     DI_FK_ABORT,
     DI_FK_HANG,
-    DI_FK_SLEEP
+    DI_FK_SLEEP,
+    DI_FK_PAST,
+    DI_FK_INPUT,
+    DI_FK_MUNLOCKALL,
+    DI_FK_SCHED_OTHER
 };
 
 struct di_fault_entry {
@@ -79,12 +110,18 @@ struct di_fault_hit {
     unsigned n_poison;  /* number of output elements to overwrite */
     unsigned long idx[DI_FAULT_MAX_ENTRIES];
     double value[DI_FAULT_MAX_ENTRIES];
+    unsigned long past;  /* values to write past the end of the output */
+    unsigned n_input;    /* number of const-input elements to overwrite */
+    unsigned long input_idx[DI_FAULT_MAX_ENTRIES];
 };
 
-static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {"makeOptStep", "makeObsStep",
-                                                                "makeSimStep"};
-/* Length of the output array that nan:/inf: may write: ucur, xcur, meascur. */
-static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2};
+static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {
+    "makeOptStep",   "makeObsStep",       "makeSimStep",      "getTrueStates",
+    "getTrueParameters", "getOptStepDetails", "getObsStepDetails"};
+/* Length of the output array that nan:/inf: may write: ucur, xcur, meascur (0: none). */
+static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2, 0, 0, 0, 0};
+/* Length of the const input that input: may write: xcur, ycur, ucur (0: none). */
+static const unsigned long di_fault_in_len[DI_FAULT_NFUNC] = {2, 2, 1, 0, 0, 0, 0};
 
 static struct di_fault_entry di_fault_entries[DI_FAULT_MAX_ENTRIES];
 static unsigned di_fault_nentries;
@@ -173,6 +210,30 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
         if (r == NULL || v >= di_fault_out_len[e->func])
             return NULL;
         e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "past:", &r)) {
+        e->kind = DI_FK_PAST;
+        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
+        if (r == NULL || v == 0 || v > DI_FAULT_PAST_MAX)
+            return NULL;
+        e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "input:", &r)) {
+        e->kind = DI_FK_INPUT;
+        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
+        if (r == NULL || v >= di_fault_in_len[e->func])
+            return NULL;
+        e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "munlockall", &r)) {
+        e->kind = DI_FK_MUNLOCKALL;
+        return r;
+    }
+    if (di_fault_word(s, "sched_other", &r)) {
+        e->kind = DI_FK_SCHED_OTHER;
         return r;
     }
     if (di_fault_word(s, "sleep:", &r)) {
@@ -272,6 +333,8 @@ static int di_fault_enter(int func, struct di_fault_hit *hit)
 
     hit->rc = 0;
     hit->n_poison = 0;
+    hit->past = 0;
+    hit->n_input = 0;
     if (!di_fault_loaded) {
         di_fault_load();
         di_fault_loaded = 1;
@@ -310,6 +373,21 @@ static int di_fault_enter(int func, struct di_fault_hit *hit)
         case DI_FK_SLEEP:
             di_fault_sleep_us(e->arg);
             break;
+        case DI_FK_PAST:
+            hit->past = (unsigned long)e->arg;
+            break;
+        case DI_FK_INPUT:
+            hit->input_idx[hit->n_input++] = (unsigned long)e->arg;
+            break;
+        case DI_FK_MUNLOCKALL:
+            munlockall();
+            break;
+        case DI_FK_SCHED_OTHER: {
+            struct sched_param sp;
+            memset(&sp, 0, sizeof sp);
+            sched_setscheduler(0, SCHED_OTHER, &sp); /* 0: the calling thread */
+            break;
+        }
         default:
             break;
         }
@@ -317,12 +395,25 @@ static int di_fault_enter(int func, struct di_fault_hit *hit)
     return 0;
 }
 
-/* Overwrites the output elements recorded by di_fault_enter with NaN/+Inf. */
-static void di_fault_poison(const struct di_fault_hit *hit, double out[])
+/*
+ * Applies what di_fault_enter recorded to the output `out` of `len` values and to the
+ * const input `in` (NULL for the queries): NaN/+Inf into output elements, DI_FAULT_MARK
+ * past the end of the output and into input elements. NULL arrays are left alone.
+ */
+static void di_fault_poison(const struct di_fault_hit *hit, double out[], unsigned long len,
+                            const double in[])
 {
     unsigned k;
-    for (k = 0; k < hit->n_poison; k++)
-        out[hit->idx[k]] = hit->value[k];
+    unsigned long i;
+    if (out != NULL) {
+        for (k = 0; k < hit->n_poison; k++)
+            out[hit->idx[k]] = hit->value[k];
+        for (i = 0; i < hit->past; i++)
+            out[len + i] = DI_FAULT_MARK;
+    }
+    if (in != NULL)
+        for (k = 0; k < hit->n_input; k++)
+            ((double *)in)[hit->input_idx[k]] = DI_FAULT_MARK; /* what a faulty plugin does */
 }
 
 #endif /* DI_FAULT_H */

@@ -176,7 +176,7 @@ int makeObsStep(emb_observer obs, emb_obs_context obs_context, const double ucur
     ny = getObsModelOutputCount(obs);
     for (i = 0; i < nx; i++)
         xcur[i] = ycur[i];
-    di_fault_poison(&hit, xcur);
+    di_fault_poison(&hit, xcur, DI_NX, ycur);
 
     if (c != NULL) {
         for (i = 0; i < nu; i++)
@@ -193,7 +193,10 @@ int getObsStepDetails(emb_observer obs, emb_obs_context obs_context, emb_size_ty
                       emb_size_type *actHor, double uPast[], double yPast[], double xPast[])
 {
     const struct di_obs_context *c = obs_context;
+    struct di_fault_hit hit;
     (void)obs;
+    if (di_fault_enter(DI_FAULT_OBS_DETAILS, &hit))
+        return hit.rc;
     if (actHor == NULL)
         return DI_ERR_NULL;
     if (c == NULL) {
@@ -213,6 +216,7 @@ int getObsStepDetails(emb_observer obs, emb_obs_context obs_context, emb_size_ty
         xPast[0] = c->x[0];
         xPast[1] = c->x[1];
     }
+    di_fault_poison(&hit, uPast, (unsigned long)pastHor * DI_NU, NULL);
     return DI_OK;
 }
 

@@ -182,7 +182,7 @@ int makeOptStep(emb_optimizer optim, emb_opt_context opt_context, const double x
         return DI_ERR_NULL;
 
     ucur[0] = -(o->kp * xcur[0] + o->kd * xcur[1]);
-    di_fault_poison(&hit, ucur);
+    di_fault_poison(&hit, ucur, DI_NU, xcur);
 
     if (c != NULL) {
         c->u[0] = ucur[0];
@@ -197,7 +197,10 @@ int getOptStepDetails(emb_optimizer optim, emb_opt_context opt_context, emb_size
                       double xPredict[])
 {
     const struct di_opt_context *c = opt_context;
+    struct di_fault_hit hit;
     (void)optim;
+    if (di_fault_enter(DI_FAULT_OPT_DETAILS, &hit))
+        return hit.rc;
     if (actHor == NULL)
         return DI_ERR_NULL;
     if (c == NULL) {
@@ -218,6 +221,7 @@ int getOptStepDetails(emb_optimizer optim, emb_opt_context opt_context, emb_size
         xPredict[0] = c->x[0];
         xPredict[1] = c->x[1];
     }
+    di_fault_poison(&hit, uPredict, (unsigned long)predHor * DI_NU, NULL);
     return DI_OK;
 }
 

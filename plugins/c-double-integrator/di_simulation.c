@@ -80,7 +80,7 @@ int makeSimStep(emb_simapp simapp, const double ucur[], double meascur[], double
     meascur[1] = s->vel;
     if (pcur != NULL)
         pcur[0] = s->mass;
-    di_fault_poison(&hit, meascur);
+    di_fault_poison(&hit, meascur, DI_NY, ucur);
     return DI_OK;
 }
 
@@ -99,22 +99,30 @@ emb_size_type getSimStateCount(emb_simapp simapp)
 int getTrueStates(emb_simapp simapp, double xtrue[])
 {
     const struct di_simapp *s = simapp;
+    struct di_fault_hit hit;
+    if (di_fault_enter(DI_FAULT_TRUE_STATES, &hit))
+        return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;
     if (xtrue == NULL)
         return DI_ERR_NULL;
     xtrue[0] = s->pos;
     xtrue[1] = s->vel;
+    di_fault_poison(&hit, xtrue, DI_NX, NULL);
     return DI_OK;
 }
 
 int getTrueParameters(emb_simapp simapp, double ptrue[])
 {
     const struct di_simapp *s = simapp;
+    struct di_fault_hit hit;
+    if (di_fault_enter(DI_FAULT_TRUE_PARAMETERS, &hit))
+        return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;
     if (ptrue == NULL)
         return DI_ERR_NULL;
     ptrue[0] = s->mass;
+    di_fault_poison(&hit, ptrue, DI_NP, NULL);
     return DI_OK;
 }

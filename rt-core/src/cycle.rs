@@ -5,9 +5,10 @@
 
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, AtomicU8, Ordering::Relaxed};
 
+use crate::guard::{self, Guarded, InputShadow, Violation};
 use crate::os;
-use crate::ring::{flags, Call, CycleRecord, RtEnd, SlotLayout};
-use crate::supervisor::Supervisor;
+use crate::ring::{flags, Call, CycleRecord, PluginFn, RtEnd, SlotLayout};
+use crate::supervisor::{args, Buffers, Supervisor};
 
 /// The order of the three calls in a cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -142,6 +143,16 @@ pub enum StopReason {
         /// The element of the call's output vector.
         index: usize,
     },
+    /// A call wrote past the end of a vector it was handed (its guard zone changed), or into
+    /// a vector the interface declares `const`.
+    Overwrite {
+        /// The function.
+        function: PluginFn,
+        /// The step.
+        step: u64,
+        /// What it wrote.
+        violation: Violation,
+    },
     /// `stop-after` misses in a row.
     Overrun {
         /// The step of the last miss.
@@ -154,7 +165,8 @@ pub enum StopReason {
 }
 
 impl StopReason {
-    /// The `report.json` name: `steps`, `duration`, `signal`, `error`, `nan`, `overrun`.
+    /// The `report.json` name: `steps`, `duration`, `signal`, `error`, `nan`, `overwrite`,
+    /// `overrun`.
     pub fn key(self) -> &'static str {
         match self {
             StopReason::Steps => "steps",
@@ -162,6 +174,7 @@ impl StopReason {
             StopReason::Signal => "signal",
             StopReason::Error { .. } => "error",
             StopReason::Nan { .. } => "nan",
+            StopReason::Overwrite { .. } => "overwrite",
             StopReason::Overrun { .. } => "overrun",
         }
     }
@@ -193,6 +206,28 @@ impl std::fmt::Display for StopReason {
                 call.role(),
                 call.function()
             ),
+            StopReason::Overwrite {
+                function,
+                step,
+                violation,
+            } => match violation {
+                Violation::PastEnd { .. } => write!(
+                    f,
+                    "{} {} wrote past the end of {} at step {step} ({})",
+                    function.role(),
+                    function.function(),
+                    violation.target(),
+                    violation.extent()
+                ),
+                Violation::ConstWritten { .. } => write!(
+                    f,
+                    "{} {} wrote to its const input {} at step {step}, {}",
+                    function.role(),
+                    function.function(),
+                    violation.target(),
+                    violation.extent()
+                ),
+            },
             StopReason::Overrun { step, call, misses } => write!(
                 f,
                 "{misses} deadline misses in a row, the last at step {step} (longest call {} {})",
@@ -221,7 +256,7 @@ pub struct Status {
     pub nan_events: AtomicU64,
     /// Largest wake-up latency so far.
     pub max_latency_ns: AtomicU64,
-    /// The call in flight: 0 none, 1 + [`Call`] index while a plugin runs.
+    /// The plugin function in flight: 0 none, else its [`PluginFn::code`].
     pub in_flight: AtomicU8,
     /// The step of the call in flight.
     pub in_flight_step: AtomicU64,
@@ -250,13 +285,33 @@ impl Default for Status {
 }
 
 impl Status {
-    /// The call in flight and its step, if a plugin is running now.
-    pub fn in_flight(&self) -> Option<(Call, u64)> {
+    /// The plugin function in flight and its step, if a plugin is running now.
+    pub fn in_flight(&self) -> Option<(PluginFn, u64)> {
         let c = self.in_flight.load(std::sync::atomic::Ordering::Acquire);
-        if c == 0 {
-            return None;
-        }
-        Call::from_index(c - 1).map(|call| (call, self.in_flight_step.load(Relaxed)))
+        PluginFn::from_code(c).map(|f| (f, self.in_flight_step.load(Relaxed)))
+    }
+
+    /// Publishes `function` as in flight at `step` since `since_ns`, for the watchdog and the
+    /// flight recorder.
+    ///
+    /// # Real-time
+    /// Three atomic stores; no allocation, lock or I/O.
+    #[inline]
+    pub fn enter(&self, function: PluginFn, step: u64, since_ns: u64) {
+        self.in_flight_step.store(step, Relaxed);
+        self.in_flight_since_ns.store(since_ns, Relaxed);
+        // Release: whoever sees the function in flight also sees its step and start time.
+        self.in_flight
+            .store(function.code(), std::sync::atomic::Ordering::Release);
+    }
+
+    /// No plugin function is in flight any more.
+    ///
+    /// # Real-time
+    /// One atomic store.
+    #[inline]
+    pub fn leave(&self) {
+        self.in_flight.store(0, Relaxed);
     }
 }
 
@@ -323,9 +378,11 @@ pub struct CycleScratch {
     pub noise: Option<Noise>,
     /// The controls last applied to the plant by a successful `makeSimStep`.
     pub u_applied: Vec<f64>,
-    details_u: Vec<f64>,
-    details_y: Vec<f64>,
-    details_x: Vec<f64>,
+    /// Copies of the call's const inputs, compared after the call.
+    shadow: InputShadow,
+    details_u: Guarded,
+    details_y: Guarded,
+    details_x: Guarded,
 }
 
 impl CycleScratch {
@@ -334,10 +391,12 @@ impl CycleScratch {
         let c = sup.counts;
         CycleScratch {
             noise: None,
-            u_applied: sup.buffers.u.clone(),
-            details_u: vec![0.0; details_horizon * c.inputs],
-            details_y: vec![0.0; details_horizon * c.outputs],
-            details_x: vec![0.0; details_horizon * c.states],
+            u_applied: sup.buffers.u.to_vec(),
+            // The longest const inputs of one call: makeObsStep's ucur, ycur and xprev.
+            shadow: InputShadow::new(c.inputs + c.outputs + c.states),
+            details_u: Guarded::zeros(details_horizon * c.inputs),
+            details_y: Guarded::zeros(details_horizon * c.outputs),
+            details_x: Guarded::zeros(details_horizon * c.states),
         }
     }
 }
@@ -482,11 +541,12 @@ pub fn run(
     totals
 }
 
-/// Runs the three calls once in `cfg.order`, timing each, checking codes and NaN/Inf.
+/// Runs the three calls once in `cfg.order`, timing each, checking the guard zones and the
+/// const inputs of each, its code and NaN/Inf.
 ///
 /// # Real-time
 /// Three plugin calls, four vDSO clock reads (more with CPU timing), a few slice copies of
-/// the preallocated buffers; no allocation, lock or I/O.
+/// the preallocated buffers and the guard-zone scans; no allocation, lock or I/O.
 #[inline]
 fn cycle(
     sup: &mut Supervisor,
@@ -498,12 +558,9 @@ fn cycle(
     let mut t = rec.wake_ns;
     for call in cfg.order.calls() {
         let b = &mut sup.buffers;
-        status.in_flight_step.store(rec.step, Relaxed);
-        status.in_flight_since_ns.store(t, Relaxed);
-        // Release: whoever sees the call in flight also sees its step and start time.
-        status
-            .in_flight
-            .store(call as u8 + 1, std::sync::atomic::Ordering::Release);
+        status.enter(call.into(), rec.step, t);
+        // The copy of the const inputs is counted in the call's duration (a few ns).
+        save_inputs(call, b, &mut scratch.shadow);
         let cpu0 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
         let code = match call {
             Call::Obs => sup.observer.step(&b.u, &b.y, &b.x_prev, &mut b.x),
@@ -512,12 +569,18 @@ fn cycle(
         };
         let cpu1 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
         let end = os::monotonic_ns();
-        status.in_flight.store(0, Relaxed);
+        status.leave();
         let i = call as usize;
         rec.call_start_ns[i] = t;
         rec.call_ns[i] = end - t;
         rec.call_cpu_ns[i] = cpu1 - cpu0;
         t = end;
+        // Memory first: after a write past the end nothing the call returned is trusted.
+        check_vectors(call, b, &scratch.shadow).map_err(|violation| StopReason::Overwrite {
+            function: call.into(),
+            step: rec.step,
+            violation,
+        })?;
         if call == Call::Sim && code == 0 {
             // The plant accepted these controls: the default safe input from now on.
             scratch.u_applied.copy_from_slice(&b.u);
@@ -555,19 +618,40 @@ fn cycle(
     }
     rec.end_ns = t;
 
-    // Optional plugin queries, timed apart from the executive's own work.
+    // Optional plugin queries, timed apart from the executive's own work. Each is in flight
+    // like a step call (the watchdog and the flight recorder name it), timed from the end
+    // of the last step call.
     if cfg.true_values || cfg.details_horizon > 0 {
         let b = &mut sup.buffers;
+        let step = rec.step;
+        let stop = |function| {
+            move |violation| StopReason::Overwrite {
+                function,
+                step,
+                violation,
+            }
+        };
         if cfg.true_values {
-            if sup.simulation.true_states(&mut b.x_true) == Ok(0) {
+            status.enter(PluginFn::TrueStates, step, t);
+            let r = sup.simulation.true_states(&mut b.x_true);
+            status.leave();
+            guard::check(args::TRUE_X, &b.x_true).map_err(stop(PluginFn::TrueStates))?;
+            if r == Ok(0) {
                 rec.flags |= flags::TRUE_STATES;
             }
-            if sup.simulation.true_parameters(&mut b.p_true) == Ok(0) {
+            status.enter(PluginFn::TrueParameters, step, t);
+            let r = sup.simulation.true_parameters(&mut b.p_true);
+            status.leave();
+            guard::check(args::TRUE_P, &b.p_true).map_err(stop(PluginFn::TrueParameters))?;
+            if r == Ok(0) {
                 rec.flags |= flags::TRUE_PARAMETERS;
             }
         }
         if cfg.details_horizon > 0 {
-            copy_details(sup, scratch, cfg.details_horizon, rec);
+            status.enter(PluginFn::OptStepDetails, step, t);
+            let r = copy_details(sup, scratch, cfg.details_horizon, rec);
+            status.leave();
+            r.map_err(stop(PluginFn::OptStepDetails))?;
         }
         rec.query_ns = os::monotonic_ns() - t;
     }
@@ -577,6 +661,55 @@ fn cycle(
     b.x_prev.copy_from_slice(&b.x);
     b.u_prev.copy_from_slice(&b.u);
     Ok(())
+}
+
+/// The const inputs of `call`, as the interface names them.
+const OBS_INPUTS: [guard::Arg; 3] = [args::OBS_U, args::OBS_Y, args::OBS_XPREV];
+const OPT_INPUTS: [guard::Arg; 2] = [args::OPT_X, args::OPT_UPREV];
+const SIM_INPUTS: [guard::Arg; 1] = [args::SIM_U];
+
+/// Saves the const inputs of `call` before it runs.
+///
+/// # Real-time
+/// Slice copies into the preallocated shadow; no allocation, lock or I/O.
+#[inline]
+fn save_inputs(call: Call, b: &Buffers, shadow: &mut InputShadow) {
+    match call {
+        Call::Obs => shadow.save(&[&b.u, &b.y, &b.x_prev]),
+        Call::Opt => shadow.save(&[&b.x, &b.u_prev]),
+        Call::Sim => shadow.save(&[&b.u]),
+    }
+}
+
+/// After `call`: the guard zone of every vector it was handed, then its const inputs
+/// against the copies [`save_inputs`] made.
+///
+/// # Real-time
+/// Scans of the guard zones and a comparison with the shadow; no allocation, lock or I/O.
+#[inline]
+fn check_vectors(call: Call, b: &Buffers, shadow: &InputShadow) -> Result<(), Violation> {
+    use guard::check;
+    match call {
+        Call::Obs => {
+            check(args::OBS_U, &b.u)?;
+            check(args::OBS_Y, &b.y)?;
+            check(args::OBS_XPREV, &b.x_prev)?;
+            check(args::OBS_X, &b.x)?;
+            shadow.compare(&OBS_INPUTS, &[&b.u, &b.y, &b.x_prev])
+        }
+        Call::Opt => {
+            check(args::OPT_X, &b.x)?;
+            check(args::OPT_UPREV, &b.u_prev)?;
+            check(args::OPT_U, &b.u)?;
+            shadow.compare(&OPT_INPUTS, &[&b.x, &b.u_prev])
+        }
+        Call::Sim => {
+            check(args::SIM_U, &b.u)?;
+            check(args::SIM_Y, &b.y)?;
+            check(args::SIM_P, &b.p)?;
+            shadow.compare(&SIM_INPUTS, &[&b.u])
+        }
+    }
 }
 
 /// The first element that is NaN or infinite.
@@ -602,19 +735,30 @@ fn longest_call(rec: &CycleRecord) -> Call {
     best
 }
 
-/// Copies `getOptStepDetails` for `horizon` rows into the scratch buffers.
+/// Copies `getOptStepDetails` for `horizon` rows into the scratch buffers and checks their
+/// guard zones.
 ///
 /// # Real-time
-/// One plugin call and a flag; no allocation, lock or I/O.
-fn copy_details(sup: &mut Supervisor, s: &mut CycleScratch, horizon: usize, rec: &mut CycleRecord) {
-    if let Ok((0, _)) = sup.optimizer.step_details(
+/// One plugin call, three guard-zone scans and a flag; no allocation, lock or I/O.
+fn copy_details(
+    sup: &mut Supervisor,
+    s: &mut CycleScratch,
+    horizon: usize,
+    rec: &mut CycleRecord,
+) -> Result<(), Violation> {
+    let r = sup.optimizer.step_details(
         horizon,
         &mut s.details_u,
         &mut s.details_y,
         &mut s.details_x,
-    ) {
+    );
+    guard::check(args::OPT_DETAILS_U, &s.details_u)?;
+    guard::check(args::OPT_DETAILS_Y, &s.details_y)?;
+    guard::check(args::OPT_DETAILS_X, &s.details_x)?;
+    if let Ok((0, _)) = r {
         rec.flags |= flags::OPT_DETAILS;
     }
+    Ok(())
 }
 
 /// Copies the cycle's vectors into a free slot and sends it with the record; without a free

@@ -23,6 +23,8 @@ use std::sync::Arc;
 
 use libloading::os::unix::{Library, RTLD_LOCAL, RTLD_NOW};
 
+use crate::guard::Guarded;
+
 /// `emb_size_type` of the C interfaces.
 pub type EmbSize = c_uint;
 /// `emb_handle` of the C interfaces: opaque, and NULL is a valid value.
@@ -685,50 +687,52 @@ impl Model {
     }
 
     /// `getInitialInputs`; `u0` must hold nu values.
-    pub fn initial_inputs(&self, u0: &mut [f64]) -> c_int {
-        // SAFETY: u0 is sized by the model's input count (checked by the caller's setup).
+    pub fn initial_inputs(&self, u0: &mut Guarded) -> c_int {
+        // SAFETY: u0 is sized by the model's input count, with a guard zone behind it.
         unsafe { (self.api.initial_inputs)(self.handle, u0.as_mut_ptr()) }
     }
 
     /// `getInitialState`; `u` holds nu, `y` ny and `x0` nx values.
-    pub fn initial_state(&self, u: &[f64], y: &[f64], x0: &mut [f64]) -> c_int {
-        // SAFETY: the slices are sized from the model's counts by the caller.
+    pub fn initial_state(&self, u: &Guarded, y: &Guarded, x0: &mut Guarded) -> c_int {
+        // SAFETY: the vectors are sized from the model's counts by the caller, each with a
+        // guard zone behind it.
         unsafe { (self.api.initial_state)(self.handle, u.as_ptr(), y.as_ptr(), x0.as_mut_ptr()) }
     }
 
     /// `getStateType`; `is_algebraic` holds nx values.
-    pub fn state_type(&self, is_algebraic: &mut [c_int]) -> Result<c_int, CallError> {
+    pub fn state_type(&self, is_algebraic: &mut Guarded<c_int>) -> Result<c_int, CallError> {
         let f = self
             .api
             .state_type
             .ok_or(CallError::Unsupported("getStateType"))?;
-        // SAFETY: the slice is sized by the state count.
+        // SAFETY: the vector is sized by the state count, with a guard zone behind it.
         Ok(unsafe { f(self.handle, is_algebraic.as_mut_ptr()) })
     }
 
     /// `setParameter`; `p` holds np values.
-    pub fn set_parameter(&self, p: &[f64]) -> Result<c_int, CallError> {
+    pub fn set_parameter(&self, p: &Guarded) -> Result<c_int, CallError> {
         let f = self
             .api
             .set_parameter
             .ok_or(CallError::Unsupported("setParameter"))?;
-        // SAFETY: the slice is sized by the parameter count.
+        // SAFETY: the vector is sized by the parameter count, with a guard zone behind it.
         Ok(unsafe { f(self.handle, p.as_ptr()) })
     }
 
     /// `getDerivatives`; `x`, `deriv` hold nx values, `u` nu values.
     pub fn derivatives(
         &self,
-        x: &[f64],
-        u: &[f64],
-        deriv: &mut [f64],
+        x: &Guarded,
+        u: &Guarded,
+        deriv: &mut Guarded,
         objective: &mut f64,
     ) -> Result<c_int, CallError> {
         let f = self
             .api
             .derivatives
             .ok_or(CallError::Unsupported("getDerivatives"))?;
-        // SAFETY: the slices are sized from the model's counts by the caller.
+        // SAFETY: the vectors are sized from the model's counts by the caller, each with a
+        // guard zone behind it.
         Ok(unsafe {
             f(
                 self.handle,
@@ -911,73 +915,84 @@ macro_rules! estimator {
             }
 
             /// The model state types; `is_algebraic` holds nx values.
-            pub fn model_state_type(&self, is_algebraic: &mut [c_int]) -> Result<c_int, CallError> {
+            pub fn model_state_type(&self, is_algebraic: &mut Guarded<c_int>) -> Result<c_int, CallError> {
                 let f = self.api.model_state_type.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[11],
                 ))?;
-                // SAFETY: the slice is sized by the state count.
+                // SAFETY: the vector is sized by the state count and is a valid pointer with a
+                // guard zone behind it, also when empty.
                 Ok(unsafe { f(self.handle, is_algebraic.as_mut_ptr()) })
             }
 
             /// Sets the model parameters with their flags (0 fixed, 1 free) in the current
             /// context.
-            pub fn set_model_parameter(&self, p: &[f64], flags: &[c_int]) -> Result<c_int, CallError> {
+            pub fn set_model_parameter(&self, p: &Guarded, flags: &Guarded<c_int>) -> Result<c_int, CallError> {
                 let f = self.api.set_model_parameter.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[12],
                 ))?;
-                // SAFETY: both slices are sized by the model's parameter count.
+                // SAFETY: both vectors are sized by the model's parameter count, each a valid
+                // pointer with a guard zone behind it.
                 Ok(unsafe { f(self.handle, self.context, p.as_ptr(), flags.as_ptr()) })
             }
 
             /// Sets the parameter uncertainty: `unc_type` per parameter (0 certain,
             /// 1 bounded, 2 statistical), `lower`/`upper` bounds and an np×np row-major `cov`;
-            /// empty slices are passed as NULL, as the specification allows.
+            /// `None` is passed as NULL, as the specification allows.
             pub fn set_model_parameter_uncertainty(
                 &self,
-                unc_type: &[c_int],
-                lower: &[f64],
-                upper: &[f64],
-                cov: &[f64],
+                unc_type: &Guarded<c_int>,
+                lower: Option<&Guarded>,
+                upper: Option<&Guarded>,
+                cov: Option<&Guarded>,
             ) -> Result<c_int, CallError> {
                 let f = self.api.set_model_parameter_uncertainty.ok_or(
                     CallError::Unsupported(<$api>::SYMBOLS[13]),
                 )?;
-                let ptr = |s: &[f64]| if s.is_empty() { std::ptr::null() } else { s.as_ptr() };
-                // SAFETY: slices are sized by the parameter count (cov np*np) or NULL.
+                let ptr = |s: Option<&Guarded>| s.map_or(std::ptr::null(), Guarded::as_ptr);
+                // SAFETY: the vectors are sized by the parameter count (cov np*np), each with a
+                // guard zone behind it, or NULL.
                 Ok(unsafe { f(self.handle, unc_type.as_ptr(), ptr(lower), ptr(upper), ptr(cov)) })
             }
 
             /// Sets the intrinsic parameters in the current context.
-            pub fn set_parameter(&self, values: &[f64]) -> Result<c_int, CallError> {
+            pub fn set_parameter(&self, values: &Guarded) -> Result<c_int, CallError> {
                 let f = self.api.set_parameter.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[14],
                 ))?;
-                // SAFETY: the slice is sized by the intrinsic parameter count.
+                // SAFETY: the vector is sized by the intrinsic parameter count, with a guard
+                // zone behind it.
                 Ok(unsafe { f(self.handle, self.context, values.as_ptr()) })
             }
 
             /// Queries step details of the current context for `horizon` rows. `u`, `y`, `x`
-            /// are either empty (passed as NULL) or hold horizon*nu, horizon*ny, horizon*nx
-            /// values. Returns the code and the plugin's actual horizon.
+            /// hold horizon*nu, horizon*ny, horizon*nx values (a zero-length one is a valid
+            /// pointer to its guard zone). Returns the code and the plugin's actual horizon.
             ///
             /// # Real-time
             /// Calls the plugin's details function; no allocation, lock or I/O of its own.
             pub fn step_details(
                 &self,
                 horizon: usize,
-                u: &mut [f64],
-                y: &mut [f64],
-                x: &mut [f64],
+                u: &mut Guarded,
+                y: &mut Guarded,
+                x: &mut Guarded,
             ) -> Result<(c_int, usize), CallError> {
                 let f = self.api.step_details.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[15],
                 ))?;
-                let ptr = |s: &mut [f64]| if s.is_empty() { std::ptr::null_mut() } else { s.as_mut_ptr() };
                 let mut actual: EmbSize = 0;
-                // SAFETY: non-empty slices hold `horizon` rows of the model's counts; `actual`
-                // is a valid EmbSize.
+                // SAFETY: the vectors hold `horizon` rows of the model's counts, each with a
+                // guard zone behind it; `actual` is a valid EmbSize.
                 let rc = unsafe {
-                    f(self.handle, self.context, horizon as EmbSize, &mut actual, ptr(u), ptr(y), ptr(x))
+                    f(
+                        self.handle,
+                        self.context,
+                        horizon as EmbSize,
+                        &mut actual,
+                        u.as_mut_ptr(),
+                        y.as_mut_ptr(),
+                        x.as_mut_ptr(),
+                    )
                 };
                 Ok((rc, actual as usize))
             }
@@ -1049,8 +1064,9 @@ impl Optimizer {
     /// # Real-time
     /// One indirect call into the plugin; no allocation, lock or I/O of its own.
     #[inline]
-    pub fn step(&mut self, xcur: &[f64], uprev: &[f64], ucur: &mut [f64]) -> c_int {
-        // SAFETY: the slices are preallocated from the agreed counts (nx, nu, nu).
+    pub fn step(&mut self, xcur: &Guarded, uprev: &Guarded, ucur: &mut Guarded) -> c_int {
+        // SAFETY: the vectors are preallocated from the agreed counts (nx, nu, nu), each a
+        // valid pointer with a guard zone behind it, also when empty.
         unsafe {
             (self.api.step)(
                 self.handle,
@@ -1069,8 +1085,15 @@ impl Observer {
     /// # Real-time
     /// One indirect call into the plugin; no allocation, lock or I/O of its own.
     #[inline]
-    pub fn step(&mut self, ucur: &[f64], ycur: &[f64], xprev: &[f64], xcur: &mut [f64]) -> c_int {
-        // SAFETY: the slices are preallocated from the agreed counts (nu, ny, nx, nx).
+    pub fn step(
+        &mut self,
+        ucur: &Guarded,
+        ycur: &Guarded,
+        xprev: &Guarded,
+        xcur: &mut Guarded,
+    ) -> c_int {
+        // SAFETY: the vectors are preallocated from the agreed counts (nu, ny, nx, nx), each a
+        // valid pointer with a guard zone behind it, also when empty.
         unsafe {
             (self.api.step)(
                 self.handle,
@@ -1133,8 +1156,9 @@ impl Simulation {
     /// # Real-time
     /// One indirect call into the plugin; no allocation, lock or I/O of its own.
     #[inline]
-    pub fn step(&mut self, ucur: &[f64], meas: &mut [f64], params: &mut [f64]) -> c_int {
-        // SAFETY: the slices are preallocated from the agreed counts (nu, ny, np).
+    pub fn step(&mut self, ucur: &Guarded, meas: &mut Guarded, params: &mut Guarded) -> c_int {
+        // SAFETY: the vectors are preallocated from the agreed counts (nu, ny, np), each a
+        // valid pointer with a guard zone behind it, also when empty.
         unsafe {
             (self.api.step)(
                 self.handle,
@@ -1150,12 +1174,12 @@ impl Simulation {
     /// # Real-time
     /// One indirect call into the plugin; no allocation, lock or I/O of its own.
     #[inline]
-    pub fn true_states(&mut self, x: &mut [f64]) -> Result<c_int, CallError> {
+    pub fn true_states(&mut self, x: &mut Guarded) -> Result<c_int, CallError> {
         let f = self
             .api
             .true_states
             .ok_or(CallError::Unsupported("getTrueStates"))?;
-        // SAFETY: the slice holds getSimStateCount values.
+        // SAFETY: the vector holds getSimStateCount values and a guard zone.
         Ok(unsafe { f(self.handle, x.as_mut_ptr()) })
     }
 
@@ -1164,12 +1188,12 @@ impl Simulation {
     /// # Real-time
     /// One indirect call into the plugin; no allocation, lock or I/O of its own.
     #[inline]
-    pub fn true_parameters(&mut self, p: &mut [f64]) -> Result<c_int, CallError> {
+    pub fn true_parameters(&mut self, p: &mut Guarded) -> Result<c_int, CallError> {
         let f = self
             .api
             .true_parameters
             .ok_or(CallError::Unsupported("getTrueParameters"))?;
-        // SAFETY: the slice holds getSimParameterCount values.
+        // SAFETY: the vector holds getSimParameterCount values and a guard zone.
         Ok(unsafe { f(self.handle, p.as_mut_ptr()) })
     }
 }

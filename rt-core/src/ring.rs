@@ -71,6 +71,78 @@ impl Call {
     }
 }
 
+/// A plugin function the RT thread calls: one of the three step calls or one of the optional
+/// queries. The watchdog, the flight recorder and the stop reasons name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PluginFn {
+    /// A step call.
+    Step(Call),
+    /// `getTrueStates` of the simulation.
+    TrueStates,
+    /// `getTrueParameters` of the simulation.
+    TrueParameters,
+    /// `getOptStepDetails` of the optimizer.
+    OptStepDetails,
+    /// `getObsStepDetails` of the observer.
+    ObsStepDetails,
+}
+
+impl PluginFn {
+    /// The C function name.
+    pub fn function(self) -> &'static str {
+        match self {
+            PluginFn::Step(c) => c.function(),
+            PluginFn::TrueStates => "getTrueStates",
+            PluginFn::TrueParameters => "getTrueParameters",
+            PluginFn::OptStepDetails => "getOptStepDetails",
+            PluginFn::ObsStepDetails => "getObsStepDetails",
+        }
+    }
+
+    /// The plugin role that implements it.
+    pub fn role(self) -> &'static str {
+        match self {
+            PluginFn::Step(c) => c.role(),
+            PluginFn::TrueStates | PluginFn::TrueParameters => "simulation",
+            PluginFn::OptStepDetails => "optimizer",
+            PluginFn::ObsStepDetails => "observer",
+        }
+    }
+
+    /// A non-zero code for an atomic (the inverse of [`PluginFn::from_code`]).
+    ///
+    /// # Real-time
+    /// Arithmetic only.
+    #[inline]
+    pub fn code(self) -> u8 {
+        match self {
+            PluginFn::Step(c) => 1 + c as u8,
+            PluginFn::TrueStates => 4,
+            PluginFn::TrueParameters => 5,
+            PluginFn::OptStepDetails => 6,
+            PluginFn::ObsStepDetails => 7,
+        }
+    }
+
+    /// The function of a [`PluginFn::code`]; `None` for 0 and unknown codes.
+    pub fn from_code(code: u8) -> Option<PluginFn> {
+        match code {
+            1..=3 => Call::from_index(code - 1).map(PluginFn::Step),
+            4 => Some(PluginFn::TrueStates),
+            5 => Some(PluginFn::TrueParameters),
+            6 => Some(PluginFn::OptStepDetails),
+            7 => Some(PluginFn::ObsStepDetails),
+            _ => None,
+        }
+    }
+}
+
+impl From<Call> for PluginFn {
+    fn from(c: Call) -> Self {
+        PluginFn::Step(c)
+    }
+}
+
 /// Flags of a [`CycleRecord`].
 pub mod flags {
     /// The cycle ended after its deadline `t_k + T`.

@@ -6,6 +6,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::guard::{self, Arg, Guarded, Violation};
 use crate::plugin::{
     LoadError, Model, ModelApi, ModelCounts, NameKind, Names, Observer, ObserverApi, Optimizer,
     OptimizerApi, Role, Simulation, SimulationApi,
@@ -143,6 +144,32 @@ pub enum SetupError {
         /// The model's path.
         path: PathBuf,
     },
+    /// A setup function wrote past the end of a vector or into a const input.
+    Overwrite {
+        /// The plugin.
+        role: Role,
+        /// Its library.
+        path: PathBuf,
+        /// The C function.
+        function: &'static str,
+        /// What it did.
+        violation: Violation,
+    },
+    /// A setup function gave a NaN or an infinity (u0, the first sample, x0).
+    NonFinite {
+        /// The plugin.
+        role: Role,
+        /// Its library.
+        path: PathBuf,
+        /// The C function.
+        function: &'static str,
+        /// The C parameter it wrote.
+        vector: &'static str,
+        /// The element.
+        index: usize,
+        /// The value, as text (`NaN`, `inf`).
+        value: String,
+    },
 }
 
 impl fmt::Display for SetupError {
@@ -183,6 +210,28 @@ impl fmt::Display for SetupError {
                 "model {}: getInputCount returned 0; a run needs at least one input",
                 path.display()
             ),
+            SetupError::Overwrite {
+                role,
+                path,
+                function,
+                violation,
+            } => write!(
+                f,
+                "setup: {role} {}: {function} {violation}",
+                path.display()
+            ),
+            SetupError::NonFinite {
+                role,
+                path,
+                function,
+                vector,
+                index,
+                value,
+            } => write!(
+                f,
+                "setup: {role} {}: {function} gave {vector}[{index}] = {value}, not a finite number",
+                path.display()
+            ),
         }
     }
 }
@@ -198,40 +247,88 @@ pub enum InitialMeasurement {
     Zeros,
 }
 
-/// The working vectors of the cycle, allocated once from the counts.
+/// The working vectors of the cycle, allocated once from the counts, each with its guard
+/// zone ([`crate::guard`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Buffers {
     /// The current state estimate.
-    pub x: Vec<f64>,
+    pub x: Guarded,
     /// The previous state estimate.
-    pub x_prev: Vec<f64>,
+    pub x_prev: Guarded,
     /// The current controls.
-    pub u: Vec<f64>,
+    pub u: Guarded,
     /// The previous controls.
-    pub u_prev: Vec<f64>,
+    pub u_prev: Guarded,
     /// The latest measurement.
-    pub y: Vec<f64>,
+    pub y: Guarded,
     /// The latest parameters from the plant.
-    pub p: Vec<f64>,
+    pub p: Guarded,
     /// The simulation's true states.
-    pub x_true: Vec<f64>,
+    pub x_true: Guarded,
     /// The simulation's true parameters.
-    pub p_true: Vec<f64>,
+    pub p_true: Guarded,
+    /// The controls of a safe stop, copied in by [`Supervisor::apply_safe_input`].
+    pub safe_u: Guarded,
 }
 
 impl Buffers {
     fn new(c: ModelCounts) -> Self {
         Buffers {
-            x: vec![0.0; c.states],
-            x_prev: vec![0.0; c.states],
-            u: vec![0.0; c.inputs],
-            u_prev: vec![0.0; c.inputs],
-            y: vec![0.0; c.outputs],
-            p: vec![0.0; c.parameters],
-            x_true: vec![0.0; c.states],
-            p_true: vec![0.0; c.parameters],
+            x: Guarded::zeros(c.states),
+            x_prev: Guarded::zeros(c.states),
+            u: Guarded::zeros(c.inputs),
+            u_prev: Guarded::zeros(c.inputs),
+            y: Guarded::zeros(c.outputs),
+            p: Guarded::zeros(c.parameters),
+            x_true: Guarded::zeros(c.states),
+            p_true: Guarded::zeros(c.parameters),
+            safe_u: Guarded::zeros(c.inputs),
         }
     }
+}
+
+/// The C parameters of the step and query functions, for the guard-zone messages.
+pub mod args {
+    use crate::guard::Arg;
+
+    /// `makeObsStep`'s `ucur`.
+    pub const OBS_U: Arg = Arg::new("ucur", "nu");
+    /// `makeObsStep`'s `ycur`.
+    pub const OBS_Y: Arg = Arg::new("ycur", "ny");
+    /// `makeObsStep`'s `xprev`.
+    pub const OBS_XPREV: Arg = Arg::new("xprev", "nx");
+    /// `makeObsStep`'s `xcur`.
+    pub const OBS_X: Arg = Arg::new("xcur", "nx");
+    /// `makeOptStep`'s `xcur`.
+    pub const OPT_X: Arg = Arg::new("xcur", "nx");
+    /// `makeOptStep`'s `uprev`.
+    pub const OPT_UPREV: Arg = Arg::new("uprev", "nu");
+    /// `makeOptStep`'s `ucur`.
+    pub const OPT_U: Arg = Arg::new("ucur", "nu");
+    /// `makeSimStep`'s `ucur`.
+    pub const SIM_U: Arg = Arg::new("ucur", "nu");
+    /// `makeSimStep`'s `meascur`.
+    pub const SIM_Y: Arg = Arg::new("meascur", "ny");
+    /// `makeSimStep`'s `pcur`.
+    pub const SIM_P: Arg = Arg::new("pcur", "np");
+    /// `getTrueStates`'s `xtrue`.
+    pub const TRUE_X: Arg = Arg::new("xtrue", "nx");
+    /// `getTrueParameters`'s `ptrue`.
+    pub const TRUE_P: Arg = Arg::new("ptrue", "np");
+    /// `getOptStepDetails`'s `uPredict`.
+    pub const OPT_DETAILS_U: Arg = Arg::new("uPredict", "predHor * nu");
+    /// `getOptStepDetails`'s `yPredict`.
+    pub const OPT_DETAILS_Y: Arg = Arg::new("yPredict", "predHor * ny");
+    /// `getOptStepDetails`'s `xPredict`.
+    pub const OPT_DETAILS_X: Arg = Arg::new("xPredict", "predHor * nx");
+    /// `getInitialInputs`'s `u0`.
+    pub const INIT_U0: Arg = Arg::new("u0", "nu");
+    /// `getInitialState`'s `u`.
+    pub const INIT_U: Arg = Arg::new("u", "nu");
+    /// `getInitialState`'s `y`.
+    pub const INIT_Y: Arg = Arg::new("y", "ny");
+    /// `getInitialState`'s `x0`.
+    pub const INIT_X0: Arg = Arg::new("x0", "nx");
 }
 
 /// Every plugin instance of a run, its counts and names, and the cycle's buffers.
@@ -481,43 +578,47 @@ impl Supervisor {
         how: InitialMeasurement,
         noise: Option<&mut crate::cycle::Noise>,
     ) -> Result<(), SetupError> {
+        let model = (
+            self.optimizer_model_role(),
+            self.libraries.paths.optimizer_model.clone(),
+        );
+        let sim = (Role::Simulation, self.libraries.paths.simulation.clone());
         let b = &mut self.buffers;
         let rc = self.optimizer_model.initial_inputs(&mut b.u);
-        if rc != 0 {
-            return Err(SetupError::Call {
-                role: self.optimizer_model_role(),
-                path: self.libraries.paths.optimizer_model.clone(),
-                function: "getInitialInputs",
-                code: rc,
-            });
-        }
+        let u0 = [(args::INIT_U0, &b.u)];
+        setup_call(&model, "getInitialInputs", rc, &u0, &u0)?;
         b.u_prev.copy_from_slice(&b.u);
         match how {
             InitialMeasurement::SimStep => {
+                let mut shadow = guard::InputShadow::new(b.u.len());
+                shadow.save(&[&b.u]);
                 let rc = self.simulation.step(&b.u, &mut b.y, &mut b.p);
-                if rc != 0 {
-                    return Err(SetupError::Call {
-                        role: Role::Simulation,
-                        path: self.libraries.paths.simulation.clone(),
-                        function: "makeSimStep",
-                        code: rc,
-                    });
-                }
+                let written = shadow.compare(&[args::SIM_U], &[&b.u]);
+                let out = [
+                    (args::SIM_U, &b.u),
+                    (args::SIM_Y, &b.y),
+                    (args::SIM_P, &b.p),
+                ];
+                written.map_err(|v| overwrite(&sim, "makeSimStep", v))?;
+                // The cycle checks meascur for NaN, not pcur: so does setup.
+                setup_call(&sim, "makeSimStep", rc, &out, &out[1..2])?;
             }
             InitialMeasurement::Zeros => b.y.fill(0.0),
         }
         if let (InitialMeasurement::SimStep, Some(noise)) = (how, noise) {
             noise.apply(&mut b.y);
         }
+        let mut shadow = guard::InputShadow::new(b.u.len() + b.y.len());
+        shadow.save(&[&b.u, &b.y]);
         let rc = self.optimizer_model.initial_state(&b.u, &b.y, &mut b.x);
-        if rc != 0 {
-            return Err(SetupError::Call {
-                role: self.optimizer_model_role(),
-                path: self.libraries.paths.optimizer_model.clone(),
-                function: "getInitialState",
-                code: rc,
-            });
-        }
+        let written = shadow.compare(&[args::INIT_U, args::INIT_Y], &[&b.u, &b.y]);
+        written.map_err(|v| overwrite(&model, "getInitialState", v))?;
+        let x0 = [
+            (args::INIT_U, &b.u),
+            (args::INIT_Y, &b.y),
+            (args::INIT_X0, &b.x),
+        ];
+        setup_call(&model, "getInitialState", rc, &x0, &x0[2..])?;
         b.x_prev.copy_from_slice(&b.x);
         Ok(())
     }
@@ -527,6 +628,52 @@ impl Supervisor {
     /// last accepted). Returns the code.
     pub fn apply_safe_input(&mut self, u: &[f64]) -> i32 {
         let b = &mut self.buffers;
-        self.simulation.step(u, &mut b.y, &mut b.p)
+        let n = u.len().min(b.safe_u.len());
+        b.safe_u[..n].copy_from_slice(&u[..n]);
+        self.simulation.step(&b.safe_u, &mut b.y, &mut b.p)
     }
+}
+
+fn overwrite(who: &(Role, PathBuf), function: &'static str, violation: Violation) -> SetupError {
+    SetupError::Overwrite {
+        role: who.0,
+        path: who.1.clone(),
+        function,
+        violation,
+    }
+}
+
+/// The checks after a setup call: the guard zones of every vector of the call, its return
+/// code, then the values of the outputs in `finite` (NaN or an infinity names the element).
+fn setup_call(
+    who: &(Role, PathBuf),
+    function: &'static str,
+    rc: i32,
+    vectors: &[(Arg, &Guarded)],
+    finite: &[(Arg, &Guarded)],
+) -> Result<(), SetupError> {
+    for (arg, v) in vectors {
+        guard::check(*arg, v).map_err(|e| overwrite(who, function, e))?;
+    }
+    if rc != 0 {
+        return Err(SetupError::Call {
+            role: who.0,
+            path: who.1.clone(),
+            function,
+            code: rc,
+        });
+    }
+    for (arg, v) in finite {
+        if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+            return Err(SetupError::NonFinite {
+                role: who.0,
+                path: who.1.clone(),
+                function,
+                vector: arg.name,
+                index,
+                value: v[index].to_string(),
+            });
+        }
+    }
+    Ok(())
 }

@@ -569,7 +569,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
     let start = SystemTime::now();
     let steal0 = report::steal_ns_now();
     let on_abnormal =
-        |_: &mut Logger, _: engine::Abnormal, _: Option<(rt_core::ring::Call, u64)>| {};
+        |_: &mut Logger, _: engine::Abnormal, _: Option<(rt_core::ring::PluginFn, u64)>| {};
     let outcome = engine::execute(
         &mut sup,
         &loop_cfg,

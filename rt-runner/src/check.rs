@@ -43,6 +43,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
+use rt_core::guard::{self, Arg, Guarded};
 use rt_core::plugin::{
     CallError, Context, Handle, LoadError, LoadedLibrary, Model, ModelApi, NameFnRef, NameKind,
     Observer, ObserverApi, Optimizer, OptimizerApi, Role, Simulation, SimulationApi,
@@ -1185,65 +1186,123 @@ fn count_verdict(n: usize, what: &str, slot: &mut Option<usize>) -> Verdict {
     }
 }
 
-/// The guard zone behind every output buffer, in values.
-const GUARD_LEN: usize = 16;
-/// The guard value: a NaN with a payload no computation produces.
-const GUARD_BITS: u64 = 0x7FF4_C0DE_DEAD_BEEF;
-
-/// An output buffer of `n` zeros followed by a guard zone.
-struct Out {
-    buf: Vec<f64>,
-    n: usize,
-}
+/// An output vector of `n` zeros with its guard zone (zero-length ones too: a valid pointer).
+struct Out(Guarded);
 
 impl Out {
     fn new(n: usize) -> Self {
-        let mut buf = vec![0.0; n + GUARD_LEN];
-        buf[n..].fill(f64::from_bits(GUARD_BITS));
-        Out { buf, n }
+        Out(Guarded::zeros(n))
     }
 
-    /// The whole buffer, guard zone included, to hand to the plugin.
-    fn all(&mut self) -> &mut [f64] {
-        &mut self.buf
+    /// The vector to hand to the plugin.
+    fn all(&mut self) -> &mut Guarded {
+        &mut self.0
     }
 
     fn values(&self) -> &[f64] {
-        &self.buf[..self.n]
+        &self.0
     }
 
-    fn overran(&self) -> bool {
-        self.buf[self.n..].iter().any(|v| v.to_bits() != GUARD_BITS)
+    /// What the plugin wrote past the end, as a sentence.
+    fn overrun(&self, arg: Arg) -> Option<String> {
+        guard::check(arg, &self.0).err().map(|v| v.to_string())
     }
 
-    /// `None` if fine, else what is wrong with the buffer named `name`.
-    fn problem(&self, name: &str) -> Option<String> {
-        if self.overran() {
-            return Some(format!("wrote past the end of {name} ({} values)", self.n));
-        }
-        self.values()
-            .iter()
-            .position(|v| !v.is_finite())
-            .map(|i| format!("{name}[{i}] = {}", self.buf[i]))
+    /// `None` if fine, else what is wrong with the vector `arg`: a write past its end, or a
+    /// NaN or an infinity in it.
+    fn problem(&self, arg: Arg) -> Option<String> {
+        self.overrun(arg).or_else(|| {
+            self.values()
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|i| format!("{}[{i}] = {}", arg.name, self.0[i]))
+        })
     }
 }
 
-/// The verdict of a call that returns a code and fills `outs`; passes with the values.
-fn output_verdict(rc: c_int, outs: &[(&str, &Out)]) -> Verdict {
+/// A const input vector with its guard zone and the values it was given, to see whether the
+/// plugin wrote to it.
+struct In {
+    v: Guarded,
+    given: Vec<f64>,
+}
+
+impl In {
+    fn new(values: &[f64]) -> Self {
+        In {
+            v: Guarded::from_slice(values),
+            given: values.to_vec(),
+        }
+    }
+
+    /// `None` if untouched, else what the plugin wrote.
+    fn problem(&self, arg: Arg) -> Option<String> {
+        if let Err(v) = guard::check(arg, &self.v) {
+            return Some(v.to_string());
+        }
+        let mut shadow = guard::InputShadow::new(self.given.len());
+        shadow.save(&[&self.given]);
+        shadow
+            .compare(&[arg], &[&self.v])
+            .err()
+            .map(|v| v.to_string())
+    }
+}
+
+/// The first problem of the const inputs `ins`.
+fn inputs_problem(ins: &[(Arg, &In)]) -> Option<String> {
+    ins.iter().find_map(|(arg, i)| i.problem(*arg))
+}
+
+/// The verdict of a call that reads `ins`, returns a code and fills `outs`: writes past an
+/// end or into a const input first (memory the plugin must not touch), then the code, then
+/// NaN/Inf. Passes with the values.
+fn output_verdict(rc: c_int, ins: &[(Arg, &In)], outs: &[(Arg, &Out)]) -> Verdict {
+    if let Some(p) = outs
+        .iter()
+        .find_map(|(arg, o)| o.overrun(*arg))
+        .or_else(|| inputs_problem(ins))
+    {
+        return Fail(p);
+    }
     if rc != 0 {
         return code(rc);
     }
-    for (name, o) in outs {
-        if let Some(p) = o.problem(name) {
+    for (arg, o) in outs {
+        if let Some(p) = o.problem(*arg) {
             return Fail(p);
         }
     }
     let shown: Vec<String> = outs
         .iter()
-        .filter(|(_, o)| o.n > 0)
-        .map(|(name, o)| format!("{name} = {}", fmt_values(o.values())))
+        .filter(|(_, o)| !o.values().is_empty())
+        .map(|(arg, o)| format!("{} = {}", arg.name, fmt_values(o.values())))
         .collect();
     Pass(shown.join(", "))
+}
+
+/// The verdict of a setter that reads `ins` only.
+fn setter_verdict(r: Result<c_int, CallError>, ins: &[(Arg, &In)]) -> Verdict {
+    if let Some(p) = inputs_problem(ins) {
+        return Fail(p);
+    }
+    match r {
+        Ok(0) => pass(),
+        Ok(rc) => code(rc),
+        Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
+    }
+}
+
+/// The verdict of a state-type call: its guard zone, its code, its values.
+fn state_type_call(r: Result<c_int, CallError>, t: &Guarded<c_int>) -> Verdict {
+    if let Err(v) = guard::check(Arg::new("is_algebraic", "nx"), t) {
+        return Fail(v.to_string());
+    }
+    match r {
+        Ok(0) => state_type_verdict(t),
+        Ok(rc) => code(rc),
+        Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
+    }
 }
 
 /// `[1.0, -0.5]`, at most four values.
@@ -1296,12 +1355,9 @@ fn test_model(w: &mut Worker, role: Role, path: &Path) {
     let np = (c.np, "getParameterCount");
 
     w.run("getStateType", has("getStateType"), need(&[nx]), |_, n| {
-        let mut t: Vec<c_int> = vec![-1; n[0]];
-        match model.state_type(&mut t) {
-            Ok(0) => state_type_verdict(&t),
-            Ok(rc) => code(rc),
-            Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
-        }
+        let mut t = Guarded::<c_int>::filled(n[0], -1);
+        let r = model.state_type(&mut t);
+        state_type_call(r, &t)
     });
     if let Some(n) = c.np.filter(|&n| n > 0 && has("setParameter")) {
         w.info(&format!(
@@ -1309,16 +1365,11 @@ fn test_model(w: &mut Worker, role: Role, path: &Path) {
             plural(n, "parameter", "parameters")
         ));
     }
-    w.run(
-        "setParameter",
-        has("setParameter"),
-        need(&[np]),
-        |_, n| match model.set_parameter(&vec![1.0; n[0]]) {
-            Ok(0) => pass(),
-            Ok(rc) => code(rc),
-            Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
-        },
-    );
+    w.run("setParameter", has("setParameter"), need(&[np]), |_, n| {
+        let p = In::new(&vec![1.0; n[0]]);
+        let r = model.set_parameter(&p.v);
+        setter_verdict(r, &[(Arg::new("p", "np"), &p)])
+    });
     let mut u0 = None;
     w.run(
         "getInitialInputs",
@@ -1327,7 +1378,7 @@ fn test_model(w: &mut Worker, role: Role, path: &Path) {
         |_, n| {
             let mut o = Out::new(n[0]);
             let rc = model.initial_inputs(o.all());
-            let v = output_verdict(rc, &[("u0", &o)]);
+            let v = output_verdict(rc, &[], &[(Arg::new("u0", "nu"), &o)]);
             if matches!(v, Pass(_)) {
                 u0 = Some(o.values().to_vec());
             }
@@ -1340,11 +1391,12 @@ fn test_model(w: &mut Worker, role: Role, path: &Path) {
         has("getInitialState"),
         need(&[nu, ny, nx]),
         |_, n| {
-            let u = u0.clone().unwrap_or_else(|| vec![0.0; n[0]]);
-            let y = vec![0.0; n[1]];
+            let u = In::new(&u0.clone().unwrap_or_else(|| vec![0.0; n[0]]));
+            let y = In::new(&vec![0.0; n[1]]);
             let mut o = Out::new(n[2]);
-            let rc = model.initial_state(&u, &y, o.all());
-            let v = output_verdict(rc, &[("x0", &o)]);
+            let rc = model.initial_state(&u.v, &y.v, o.all());
+            let ins = [(Arg::new("u", "nu"), &u), (Arg::new("y", "ny"), &y)];
+            let v = output_verdict(rc, &ins, &[(Arg::new("x0", "nx"), &o)]);
             if matches!(v, Pass(_)) {
                 x0 = Some(o.values().to_vec());
             }
@@ -1356,12 +1408,13 @@ fn test_model(w: &mut Worker, role: Role, path: &Path) {
         has("getDerivatives"),
         need(&[nx, nu]),
         |_, n| {
-            let x = x0.clone().unwrap_or_else(|| vec![0.0; n[0]]);
-            let u = u0.clone().unwrap_or_else(|| vec![0.0; n[1]]);
+            let x = In::new(&x0.clone().unwrap_or_else(|| vec![0.0; n[0]]));
+            let u = In::new(&u0.clone().unwrap_or_else(|| vec![0.0; n[1]]));
             let mut d = Out::new(n[0]);
             let mut objective = 0.0;
-            match model.derivatives(&x, &u, d.all(), &mut objective) {
-                Ok(rc) => match output_verdict(rc, &[("deriv_resid", &d)]) {
+            let ins = [(Arg::new("x", "nx"), &x), (Arg::new("u", "nu"), &u)];
+            match model.derivatives(&x.v, &u.v, d.all(), &mut objective) {
+                Ok(rc) => match output_verdict(rc, &ins, &[(Arg::new("deriv_resid", "nx"), &d)]) {
                     Pass(t) => Pass(format!("{t}, objective = {objective:?}")),
                     other => other,
                 },
@@ -1540,8 +1593,10 @@ trait Estimator: Sized {
     const SYMBOLS: &'static [&'static str];
     /// The name kind of the intrinsic parameters.
     const OWN: NameKind;
-    /// The name of the step's output, for messages.
-    const OUT: &'static str;
+    /// The step's output, for messages.
+    const OUT: Arg;
+    /// The step's const inputs as [`Estimator::step`] takes them: x, u, y.
+    const INS: [Arg; 3];
     fn resolve(lib: Arc<LoadedLibrary>) -> Arc<Self::Api>;
     fn has(api: &Self::Api, symbol: &str) -> bool;
     fn create(
@@ -1553,19 +1608,19 @@ trait Estimator: Sized {
     fn handle(&self) -> Handle;
     fn context(&self) -> Handle;
     fn name_fn(&self, kind: NameKind) -> Option<NameFnRef>;
-    fn state_type(&self, t: &mut [c_int]) -> Result<c_int, CallError>;
-    fn set_model_parameter(&self, p: &[f64], flags: &[c_int]) -> Result<c_int, CallError>;
-    fn set_uncertainty(&self, unc: &[c_int]) -> Result<c_int, CallError>;
-    fn set_parameter(&self, v: &[f64]) -> Result<c_int, CallError>;
+    fn state_type(&self, t: &mut Guarded<c_int>) -> Result<c_int, CallError>;
+    fn set_model_parameter(&self, p: &Guarded, flags: &Guarded<c_int>) -> Result<c_int, CallError>;
+    fn set_uncertainty(&self, unc: &Guarded<c_int>) -> Result<c_int, CallError>;
+    fn set_parameter(&self, v: &Guarded) -> Result<c_int, CallError>;
     /// The length of the step's output.
     fn out_len(nx: usize, nu: usize) -> usize;
-    fn step(&mut self, x: &[f64], u: &[f64], y: &[f64], out: &mut [f64]) -> c_int;
+    fn step(&mut self, x: &Guarded, u: &Guarded, y: &Guarded, out: &mut Guarded) -> c_int;
     fn details(
         &self,
         horizon: usize,
-        u: &mut [f64],
-        y: &mut [f64],
-        x: &mut [f64],
+        u: &mut Guarded,
+        y: &mut Guarded,
+        x: &mut Guarded,
     ) -> Result<(c_int, usize), CallError>;
     fn clone_context(&self) -> Result<Context, CallError>;
     fn swap_context(&mut self, c: Context) -> Context;
@@ -1574,13 +1629,14 @@ trait Estimator: Sized {
 }
 
 macro_rules! estimator_impl {
-    ($ty:ty, $api:ty, $own:expr, $out:literal, $out_len:expr,
+    ($ty:ty, $api:ty, $own:expr, $out:expr, $ins:expr, $out_len:expr,
      |$s:ident, $x:ident, $u:ident, $y:ident, $o:ident| $step:expr) => {
         impl Estimator for $ty {
             type Api = $api;
             const SYMBOLS: &'static [&'static str] = <$api>::SYMBOLS;
             const OWN: NameKind = $own;
-            const OUT: &'static str = $out;
+            const OUT: Arg = $out;
+            const INS: [Arg; 3] = $ins;
             fn resolve(lib: Arc<LoadedLibrary>) -> Arc<$api> {
                 Arc::new(<$api>::resolve_lenient(lib))
             }
@@ -1606,32 +1662,36 @@ macro_rules! estimator_impl {
             fn name_fn(&self, kind: NameKind) -> Option<NameFnRef> {
                 <$ty>::name_fn(self, kind)
             }
-            fn state_type(&self, t: &mut [c_int]) -> Result<c_int, CallError> {
+            fn state_type(&self, t: &mut Guarded<c_int>) -> Result<c_int, CallError> {
                 self.model_state_type(t)
             }
-            fn set_model_parameter(&self, p: &[f64], flags: &[c_int]) -> Result<c_int, CallError> {
+            fn set_model_parameter(
+                &self,
+                p: &Guarded,
+                flags: &Guarded<c_int>,
+            ) -> Result<c_int, CallError> {
                 <$ty>::set_model_parameter(self, p, flags)
             }
-            fn set_uncertainty(&self, unc: &[c_int]) -> Result<c_int, CallError> {
-                self.set_model_parameter_uncertainty(unc, &[], &[], &[])
+            fn set_uncertainty(&self, unc: &Guarded<c_int>) -> Result<c_int, CallError> {
+                self.set_model_parameter_uncertainty(unc, None, None, None)
             }
-            fn set_parameter(&self, v: &[f64]) -> Result<c_int, CallError> {
+            fn set_parameter(&self, v: &Guarded) -> Result<c_int, CallError> {
                 <$ty>::set_parameter(self, v)
             }
             fn out_len(nx: usize, nu: usize) -> usize {
                 let f: fn(usize, usize) -> usize = $out_len;
                 f(nx, nu)
             }
-            fn step(&mut self, $x: &[f64], $u: &[f64], $y: &[f64], $o: &mut [f64]) -> c_int {
+            fn step(&mut self, $x: &Guarded, $u: &Guarded, $y: &Guarded, $o: &mut Guarded) -> c_int {
                 let $s = self;
                 $step
             }
             fn details(
                 &self,
                 horizon: usize,
-                u: &mut [f64],
-                y: &mut [f64],
-                x: &mut [f64],
+                u: &mut Guarded,
+                y: &mut Guarded,
+                x: &mut Guarded,
             ) -> Result<(c_int, usize), CallError> {
                 self.step_details(horizon, u, y, x)
             }
@@ -1655,7 +1715,12 @@ estimator_impl!(
     Optimizer,
     OptimizerApi,
     NameKind::OptimizerParameter,
-    "ucur",
+    Arg::new("ucur", "nu"),
+    [
+        Arg::new("xcur", "nx"),
+        Arg::new("uprev", "nu"),
+        Arg::new("(none)", "ny")
+    ],
     |_nx, nu| nu,
     |s, x, u, _y, o| s.step(x, u, o)
 );
@@ -1663,7 +1728,12 @@ estimator_impl!(
     Observer,
     ObserverApi,
     NameKind::ObserverParameter,
-    "xcur",
+    Arg::new("xcur", "nx"),
+    [
+        Arg::new("xprev", "nx"),
+        Arg::new("ucur", "nu"),
+        Arg::new("ycur", "ny")
+    ],
     |nx, _nu| nx,
     |s, x, u, y, o| s.step(u, y, x, o)
 );
@@ -1727,15 +1797,15 @@ fn prepare_model(w: &mut Worker, role: Role, path: &Path, user: &str) -> Option<
     let [nu, ny, nx] = counts;
     let (mut u0, mut x0) = (None, None);
     if counts.iter().all(|&n| n <= MAX_COUNT) {
-        let mut u = vec![0.0; nu];
+        let mut u = Guarded::zeros(nu);
         w.call("getInitialInputs");
         if model.initial_inputs(&mut u) == 0 {
-            let mut x = vec![0.0; nx];
+            let mut x = Guarded::zeros(nx);
             w.call("getInitialState");
-            if model.initial_state(&u, &vec![0.0; ny], &mut x) == 0 {
-                x0 = Some(x);
+            if model.initial_state(&u, &Guarded::zeros(ny), &mut x) == 0 {
+                x0 = Some(x.to_vec());
             }
-            u0 = Some(u);
+            u0 = Some(u.to_vec());
         }
     }
     w.info(&format!(
@@ -1863,12 +1933,9 @@ fn test_estimator<E: Estimator>(
 
     let f = sym(est::STATE_TYPE);
     w.run(f, has(f), need(&[nx]), |_, n| {
-        let mut t: Vec<c_int> = vec![-1; n[0]];
-        match e.state_type(&mut t) {
-            Ok(0) => state_type_verdict(&t),
-            Ok(rc) => code(rc),
-            Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
-        }
+        let mut t = Guarded::<c_int>::filled(n[0], -1);
+        let r = e.state_type(&mut t);
+        state_type_call(r, &t)
     });
     let setters = [sym(est::SET_MODEL_PARAMETER), sym(est::SET_PARAMETER)];
     let wanted = [c.np, c.own].map(|n| n.is_some_and(|n| n > 0));
@@ -1890,15 +1957,22 @@ fn test_estimator<E: Estimator>(
     }
     let f = sym(est::SET_MODEL_PARAMETER);
     w.run(f, has(f), with_ctx(need(&[np])), |_, n| {
-        match e.set_model_parameter(&vec![1.0; n[0]], &vec![0; n[0]]) {
-            Ok(0) => pass(),
-            Ok(rc) => code(rc),
-            Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
+        let p = In::new(&vec![1.0; n[0]]);
+        let flags = Guarded::<c_int>::zeros(n[0]);
+        let r = e.set_model_parameter(&p.v, &flags);
+        match guard::check(Arg::new("p_flag", "np"), &flags) {
+            Err(v) => Fail(v.to_string()),
+            Ok(()) => setter_verdict(r, &[(Arg::new("p", "np"), &p)]),
         }
     });
     let f = sym(est::SET_UNCERTAINTY);
     w.run(f, has(f), need(&[np]), |_, n| {
-        match e.set_uncertainty(&vec![0; n[0]]) {
+        let unc = Guarded::<c_int>::zeros(n[0]);
+        let r = e.set_uncertainty(&unc);
+        if let Err(v) = guard::check(Arg::new("uncType", "np"), &unc) {
+            return Fail(v.to_string());
+        }
+        match r {
             Ok(0) => Pass("all certain; lower, upper and cov NULL".into()),
             Ok(rc) => code(rc),
             Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
@@ -1906,11 +1980,9 @@ fn test_estimator<E: Estimator>(
     });
     let f = sym(est::SET_PARAMETER);
     w.run(f, has(f), with_ctx(need(&[own])), |_, n| {
-        match e.set_parameter(&vec![1.0; n[0]]) {
-            Ok(0) => pass(),
-            Ok(rc) => code(rc),
-            Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
-        }
+        let v = In::new(&vec![1.0; n[0]]);
+        let r = e.set_parameter(&v.v);
+        setter_verdict(r, &[(Arg::new("optp", own_what), &v)])
     });
 
     // The step.
@@ -1930,9 +2002,11 @@ fn test_estimator<E: Estimator>(
     });
     let step_ok = w.run(step, has(step), with_ctx(sizes.clone()), |_, n| {
         let inp = base.as_ref().expect("sizes known");
+        let (x, u, y) = (In::new(&inp.x), In::new(&inp.u), In::new(&inp.y));
         let mut o = Out::new(E::out_len(n[0], n[1]));
-        let rc = e.step(&inp.x, &inp.u, &inp.y, o.all());
-        output_verdict(rc, &[(E::OUT, &o)])
+        let rc = e.step(&x.v, &u.v, &y.v, o.all());
+        let ins = [(E::INS[0], &x), (E::INS[1], &u), (E::INS[2], &y)];
+        output_verdict(rc, &ins, &[(E::OUT, &o)])
     });
     let details = sym(est::DETAILS);
     const HORIZON: usize = 5;
@@ -1946,8 +2020,9 @@ fn test_estimator<E: Estimator>(
             Ok((0, act)) => {
                 let rows = act.min(HORIZON);
                 for (name, o, width) in [("u", &u, n[1]), ("y", &y, n[2]), ("x", &x, n[0])] {
-                    if o.overran() {
-                        return Fail(format!("wrote past the end of {name} ({HORIZON} rows)"));
+                    let arg = Arg::new(name, "rows * count");
+                    if let Some(p) = o.overrun(arg) {
+                        return Fail(format!("{p}, {HORIZON} rows asked"));
                     }
                     if let Some(i) = o.values()[..rows * width]
                         .iter()
@@ -2097,9 +2172,10 @@ fn clone_rule<E: Estimator>(
         (0..STEPS)
             .map(|k| {
                 let inp = base.nth(k);
+                let (x, u, y) = (In::new(&inp.x), In::new(&inp.u), In::new(&inp.y));
                 let mut o = Out::new(E::out_len(nx, nu));
                 w.call(step);
-                let rc = e.step(&inp.x, &inp.u, &inp.y, o.all());
+                let rc = e.step(&x.v, &u.v, &y.v, o.all());
                 let d = with_details.then(|| {
                     let (mut x, mut u, mut y) = (Out::new(nx), Out::new(nu), Out::new(ny));
                     w.call(details);
@@ -2131,7 +2207,7 @@ fn clone_rule<E: Estimator>(
         if let Some(i) = (0..ra.1.len()).find(|&i| ra.1[i] != rb.1[i]) {
             return Fail(format!(
                 "step {k}: {}[{i}] = {:?} on the original, {:?} on the clone",
-                E::OUT,
+                E::OUT.name,
                 f64::from_bits(ra.1[i]),
                 f64::from_bits(rb.1[i])
             ));
@@ -2204,24 +2280,23 @@ fn test_simulation(w: &mut Worker, path: &Path, sizes: Option<(usize, usize)>, f
     let np = (c.np, "getSimParameterCount");
     let nx = (c.nx, "getSimStateCount");
     w.run("makeSimStep", has("makeSimStep"), need(&[np]), |_, n| {
-        let u = vec![0.0; nu];
+        let u = In::new(&vec![0.0; nu]);
         let mut meas = Out::new(ny);
         let mut p = Out::new(n[0]);
-        let rc = sim.step(&u, meas.all(), p.all());
+        let rc = sim.step(&u.v, meas.all(), p.all());
+        let (ua, ma, pa) = (ARG_SIM_U, Arg::new("meascur", "ny"), Arg::new("pcur", "np"));
         if exact {
-            output_verdict(rc, &[("meascur", &meas), ("pcur", &p)])
-        } else if rc != 0 {
-            code(rc)
+            output_verdict(rc, &[(ua, &u)], &[(ma, &meas), (pa, &p)])
         } else {
-            match p.problem("pcur") {
-                Some(e) => Fail(e),
-                None => Pass(format!("ucur = 0, pcur = {}", fmt_values(p.values()))),
+            match output_verdict(rc, &[(ua, &u)], &[(pa, &p)]) {
+                Pass(_) => Pass(format!("ucur = 0, pcur = {}", fmt_values(p.values()))),
+                other => other,
             }
         }
     });
     for (sym, n, name) in [
-        ("getTrueStates", nx, "xtrue"),
-        ("getTrueParameters", np, "ptrue"),
+        ("getTrueStates", nx, Arg::new("xtrue", "nx")),
+        ("getTrueParameters", np, Arg::new("ptrue", "np")),
     ] {
         w.run(sym, has(sym), need(&[n]), |_, n| {
             let mut o = Out::new(n[0]);
@@ -2232,7 +2307,7 @@ fn test_simulation(w: &mut Worker, path: &Path, sizes: Option<(usize, usize)>, f
             };
             match r {
                 Ok(1) => Pass("not available, code 1".into()),
-                Ok(rc) => output_verdict(rc, &[(name, &o)]),
+                Ok(rc) => output_verdict(rc, &[], &[(name, &o)]),
                 Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
             }
         });
@@ -2242,6 +2317,9 @@ fn test_simulation(w: &mut Worker, path: &Path, sizes: Option<(usize, usize)>, f
         pass()
     });
 }
+
+/// `makeSimStep`'s `ucur`.
+const ARG_SIM_U: Arg = Arg::new("ucur", "nu");
 
 /// The setup checks of a complete set.
 fn test_setup(w: &mut Worker, paths: &PluginPaths, sizes: Option<(usize, usize)>) {
@@ -2431,17 +2509,20 @@ mod tests {
 
     #[test]
     fn guard_zone_and_values() {
+        // Writes past the end are rt_core::guard's tests; here the values and const inputs.
         let mut o = Out::new(2);
         o.all()[1] = 3.0;
-        assert_eq!(o.problem("x"), None);
-        o.all()[2] = 0.0;
-        assert_eq!(
-            o.problem("x").unwrap(),
-            "wrote past the end of x (2 values)"
-        );
+        assert_eq!(o.problem(Arg::new("x", "nx")), None);
         let mut o = Out::new(1);
         o.all()[0] = f64::NAN;
-        assert_eq!(o.problem("u").unwrap(), "u[0] = NaN");
+        assert_eq!(o.problem(Arg::new("u", "nu")).unwrap(), "u[0] = NaN");
+        let mut i = In::new(&[1.0, 2.0]);
+        assert_eq!(i.problem(Arg::new("ycur", "ny")), None);
+        i.v[1] = 0.5;
+        assert_eq!(
+            i.problem(Arg::new("ycur", "ny")).unwrap(),
+            "wrote to its const input ycur (ny = 2), element 1"
+        );
         assert_eq!(fmt_values(&[1.0, -0.5]), "[1.0, -0.5]");
         assert_eq!(signal_name(11), "SIGSEGV");
     }

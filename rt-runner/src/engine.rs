@@ -124,7 +124,7 @@ impl Drop for SetOnDrop<'_> {
 
 /// The callback of [`Emergency`]: the logger, what happened, the call in flight and its step.
 pub type AbnormalFn<'a> =
-    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::Call, u64)>) + Sync + 'a;
+    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::PluginFn, u64)>) + Sync + 'a;
 
 /// What to do when the RT thread crashes or hangs: `on_abnormal` runs on the logger thread
 /// after everything the RT thread published is written, with the call in flight; it should

@@ -58,11 +58,14 @@ impl fmt::Display for Exit {
 }
 
 impl From<rt_core::supervisor::SetupError> for Exit {
-    /// A failing setup function is a plugin error (1); count and other setup errors are
-    /// configuration errors (2).
+    /// A failing setup function, one that writes where it must not or gives a NaN, is a
+    /// plugin error (1); count and other setup errors are configuration errors (2).
     fn from(e: rt_core::supervisor::SetupError) -> Self {
+        use rt_core::supervisor::SetupError;
         let code = match e {
-            rt_core::supervisor::SetupError::Call { .. } => ExitCode::Failed,
+            SetupError::Call { .. }
+            | SetupError::Overwrite { .. }
+            | SetupError::NonFinite { .. } => ExitCode::Failed,
             _ => ExitCode::Config,
         };
         Exit::new(code, e.to_string())

@@ -12,8 +12,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::guard::Guarded;
 use rt_core::plugin::{CallError, Role};
-use rt_core::ring::Call;
+use rt_core::ring::PluginFn;
 use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
 
@@ -182,6 +183,8 @@ fn apply_params(
         })
         .collect();
     let set_param = |sup: &Supervisor, v: &[f64]| {
+        let v = Guarded::from_slice(v);
+        let v = &v;
         if optimizer {
             sup.optimizer.set_parameter(v)
         } else {
@@ -223,6 +226,7 @@ fn apply_params(
         )
         .map_err(config_exit)?;
         let flags: Vec<i32> = free.iter().map(|f| i32::from(f.is_some())).collect();
+        let (full, flags) = (Guarded::from_slice(&full), Guarded::from_slice(&flags));
         let r = if optimizer {
             sup.optimizer.set_model_parameter(&full, &flags)
         } else {
@@ -292,12 +296,17 @@ fn apply_params(
                 }
             }
         }
+        // Empty bounds and covariance go as NULL, as the specification allows.
+        let opt = |v: Vec<f64>| (!v.is_empty()).then(|| Guarded::from_slice(&v));
+        let (unc, lower, upper, cov) =
+            (Guarded::from_slice(&unc), opt(lower), opt(upper), opt(cov));
+        let (lower, upper, cov) = (lower.as_ref(), upper.as_ref(), cov.as_ref());
         let r = if optimizer {
             sup.optimizer
-                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+                .set_model_parameter_uncertainty(&unc, lower, upper, cov)
         } else {
             sup.observer
-                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+                .set_model_parameter_uncertainty(&unc, lower, upper, cov)
         };
         let fname = if optimizer {
             "setOptModelParameterUncertainty"
@@ -322,10 +331,10 @@ fn create_log(dir: &Path, name: &str) -> Result<LogFile, Exit> {
 /// The report key and a sentence for a crash or a watchdog stop.
 pub fn abnormal_words(
     kind: Abnormal,
-    in_flight: Option<(Call, u64)>,
+    in_flight: Option<(PluginFn, u64)>,
     period_ns: u64,
 ) -> (&'static str, String) {
-    let call = |c: Option<(Call, u64)>| match c {
+    let call = |c: Option<(PluginFn, u64)>| match c {
         Some((call, 0)) => format!(
             "{} {} at step 0; no step had completed",
             call.role(),
@@ -587,7 +596,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         warnings: vec!["the RT thread did not return; these are the requested settings".into()],
         ..engine::RtReport::default()
     };
-    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
+    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(PluginFn, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
             f.commit(0);

@@ -384,9 +384,71 @@ fn a_simulation_that_writes_more_outputs_than_ny_is_caught() {
     assert_eq!(out.code, Some(1), "{}", out.show());
     let l = out.line(&["makeSimStep():"]);
     assert!(
-        l.contains("wrote past the end of meascur (1 values)"),
+        l.contains("wrote 1 value past the end of meascur (ny = 1)"),
         "{l}"
     );
+}
+
+#[test]
+fn zero_length_vectors_are_real_pointers_and_a_write_there_is_named() {
+    // nu = ny = 0: ucur and meascur are zero-length. The DI plant tests them for NULL and
+    // then writes two measurements: they land in meascur's guard zone, not at address 0x8.
+    let out = run(&["-t", "3", &plugin("libdi_sim.so"), "0", "0"], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.show());
+    let l = out.line(&["makeSimStep():"]);
+    assert!(
+        l.contains("failed (wrote 2 values past the end of a zero-length meascur (ny = 0))"),
+        "{l}"
+    );
+    assert!(!out.stdout.contains("crashed"), "{}", out.show());
+    // The rest of the test ran.
+    assert!(out.line(&["(08/08) - freeSimApp():"]).contains("passed"));
+}
+
+#[test]
+fn a_write_into_a_const_input_or_past_an_output_fails_the_function() {
+    let out = run(
+        &["-t", "2", &plugin("libdi_obs.so")],
+        &[("EMB_FAULT", "makeObsStep@0=input:1")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.show());
+    let l = out.line(&["makeObsStep():"]);
+    assert!(
+        l.contains("failed (wrote to its const input ycur (ny = 2), element 1)"),
+        "{l}"
+    );
+    let out = run(
+        &["-t", "1", &plugin("libdi_opt.so")],
+        &[("EMB_FAULT", "makeOptStep@0=past:3")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.show());
+    let l = out.line(&["makeOptStep():"]);
+    assert!(
+        l.contains("failed (wrote 3 values past the end of ucur (nu = 1))"),
+        "{l}"
+    );
+}
+
+#[test]
+fn a_crash_or_a_hang_in_get_obs_step_details_names_it() {
+    let obs = plugin("libdi_obs.so");
+    let out = run(
+        &["-t", "2", &obs],
+        &[("EMB_FAULT", "getObsStepDetails@0=segv")],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.show());
+    let l = out.line(&["getObsStepDetails():"]);
+    assert!(l.contains("crashed (SIGSEGV) in getObsStepDetails"), "{l}");
+    let out = run(
+        &["-t", "2", &obs],
+        &[
+            ("EMB_FAULT", "getObsStepDetails@0=hang"),
+            (TIMEOUT_ENV, "400"),
+        ],
+    );
+    assert_eq!(out.code, Some(1), "{}", out.show());
+    let l = out.line(&["getObsStepDetails():"]);
+    assert!(l.contains("timed out in getObsStepDetails"), "{l}");
 }
 
 #[test]

@@ -303,11 +303,25 @@ const CRASHES: [(i32, &str, &str); 4] = [
 /// role, the function and step 49, steps 0..48 are on disk in every log, and report.json says
 /// "crash" with last_step 48.
 fn crash_in_run(function: &str, role: &str, call: u32, kind: &str, sig: i32, name: &str) {
+    crash_in_run_with(function, role, call, kind, sig, name, "");
+}
+
+/// [`crash_in_run`] with more `[cycle]` lines.
+fn crash_in_run_with(
+    function: &str,
+    role: &str,
+    call: u32,
+    kind: &str,
+    sig: i32,
+    name: &str,
+    cycle: &str,
+) {
     let dir = TempDir::new(&format!("crash-{kind}"));
     let out = dir.join("out");
     let fault = format!("{function}@{call}={kind}");
     let file = RunFile {
         fault: Some(&fault),
+        cycle,
         ..RunFile::default()
     }
     .write(dir.path(), &out);
@@ -412,43 +426,50 @@ fn crash_in_gems_mode_keeps_steps_0_to_48() {
 // A plugin hangs: the watchdog
 // ---------------------------------------------------------------------------------------
 
-#[test]
-fn hung_optimizer_is_stopped_by_the_watchdog_with_steps_0_to_48_on_disk() {
+/// A 1 kHz run whose `role function` hangs at cycle step 49 (`fault`), with the watchdog at
+/// `periods`: exit 1, the last line of stderr and the report name the watchdog, the function
+/// and step 49, and steps 0..48 are on disk in every log. Returns how long the run took.
+fn hang_in_run(fault: &str, role: &str, function: &str, periods: u32) -> Duration {
     let dir = TempDir::new("hang");
     let out = dir.join("out");
+    let cycle = format!("watchdog_periods = {periods}\n");
     let file = RunFile {
-        fault: Some("makeOptStep@49=hang"),
+        fault: Some(fault),
         period_us: 1000,
-        cycle: "watchdog_periods = 200\n",
+        cycle: &cycle,
         ..RunFile::default()
     }
     .write(dir.path(), &out);
-    // `finish` kills the run and fails after TIMEOUT (30 s): the watchdog allows 0.2 s.
+    // `finish` kills the run and fails after TIMEOUT (30 s).
     let run = run_file(dir.path(), &file);
     run.expect_code(1).expect_no_panic();
     let last = run.last_stderr_line();
-    for part in ["watchdog", "optimizer makeOptStep", "step 49"] {
+    for part in ["watchdog", &format!("{role} {function}"), "step 49"] {
         assert!(
             last.contains(part),
             "stderr's last line lacks {part:?}\n{}",
             run.show()
         );
     }
-    // A generous lower bound: the watchdog waits 200 periods (0.2 s) without progress.
-    assert!(
-        run.elapsed >= Duration::from_millis(200),
-        "the watchdog fired after {:?}, before 200 periods",
-        run.elapsed
-    );
-
     expect_steps_on_disk(&out, 49);
     let r = report(&out);
     assert_eq!(r.member("stop_reason").str(), "watchdog", "{r:#}");
     assert_eq!(r["last_step"].as_u64(), Some(48), "last_step");
     let detail = r.member("stop_detail").str();
     assert!(
-        detail.contains("makeOptStep") && detail.contains("step 49"),
+        detail.contains(function) && detail.contains("step 49"),
         "stop_detail does not name the hung call: {detail}"
+    );
+    run.elapsed
+}
+
+#[test]
+fn hung_optimizer_is_stopped_by_the_watchdog_with_steps_0_to_48_on_disk() {
+    let elapsed = hang_in_run("makeOptStep@49=hang", "optimizer", "makeOptStep", 200);
+    // A generous lower bound: the watchdog waits 200 periods (0.2 s) without progress.
+    assert!(
+        elapsed >= Duration::from_millis(200),
+        "the watchdog fired after {elapsed:?}, before 200 periods",
     );
 }
 
@@ -968,4 +989,141 @@ fn safe_stop_after_the_plant_refused_controls_applies_the_last_accepted_ones() {
     // makeSimStep call 21 is cycle step 20 (call 0 is the setup sample).
     let (r, rows, _dir) = safe_stop_run("safe-sim-refused", "makeSimStep@21=rc:5", "");
     expect_trace_u(safe_input(&r), &rows, 19);
+}
+
+// ---------------------------------------------------------------------------------------
+// A plugin writes where it must not: guard zones and const inputs
+// ---------------------------------------------------------------------------------------
+
+/// Runs 100 steps with `fault`; expects exit 1, stop reason "overwrite" with `detail`, the
+/// same sentence on stderr, and steps 0..`step`-1 in every log (the step that wrote is not
+/// logged). Returns the trace rows.
+fn overwrite_run(tag: &str, fault: &str, cycle: &str, detail: &str, step: usize) -> Vec<Vec<f64>> {
+    let dir = TempDir::new(tag);
+    let out = dir.join("out");
+    let file = RunFile {
+        fault: Some(fault),
+        cycle,
+        ..RunFile::default()
+    }
+    .write(dir.path(), &out);
+    let run = run_file(dir.path(), &file);
+    run.expect_code(1).expect_no_panic().expect_stderr(detail);
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "overwrite", "{fault}: {r:#}");
+    assert_eq!(r.member("stop_detail").str(), detail, "{fault}");
+    expect_steps_on_disk(&out, step)
+        .into_iter()
+        .map(|(_, v)| v)
+        .collect()
+}
+
+#[test]
+fn an_optimizer_writing_past_ucur_stops_the_run_at_that_step_unlogged() {
+    // The case: 8 doubles past ucur. Without guard zones they land in the
+    // neighbouring vector and every row shows it; here the step stops the run.
+    overwrite_run(
+        "past-ucur-0",
+        "makeOptStep@0=past:8",
+        "",
+        "optimizer makeOptStep wrote past the end of ucur (nu = 1) at step 0 (8 or more values)",
+        0,
+    );
+    let rows = overwrite_run(
+        "past-ucur-20",
+        "makeOptStep@20=past:8",
+        "",
+        "optimizer makeOptStep wrote past the end of ucur (nu = 1) at step 20 (8 or more values)",
+        20,
+    );
+    assert!(
+        rows.iter().flatten().all(|v| *v != 7777.0),
+        "a row holds the plugin's stray value: {rows:?}"
+    );
+}
+
+#[test]
+fn writes_past_the_plant_and_query_vectors_are_caught() {
+    // makeSimStep call k + 1 is cycle step k; getTrueStates and getOptStepDetails call k is
+    // step k.
+    overwrite_run(
+        "past-meascur",
+        "makeSimStep@11=past:2",
+        "",
+        "simulation makeSimStep wrote past the end of meascur (ny = 2) at step 10 (2 values)",
+        10,
+    );
+    overwrite_run(
+        "past-xtrue",
+        "getTrueStates@3=past:1",
+        "",
+        "simulation getTrueStates wrote past the end of xtrue (nx = 2) at step 3 (1 value)",
+        3,
+    );
+    overwrite_run(
+        "past-details",
+        "getOptStepDetails@7=past:1",
+        "details_horizon = 3\n",
+        "optimizer getOptStepDetails wrote past the end of uPredict (predHor * nu = 3) at step 7 (1 value)",
+        7,
+    );
+}
+
+#[test]
+fn an_observer_writing_into_its_const_ycur_stops_the_run() {
+    overwrite_run(
+        "const-ycur",
+        "makeObsStep@5=input:0",
+        "",
+        "observer makeObsStep wrote to its const input ycur (ny = 2) at step 5, element 0",
+        5,
+    );
+}
+
+#[test]
+fn a_write_past_the_end_during_setup_is_a_setup_error() {
+    // makeSimStep call 0 is the setup's first sample.
+    let dir = TempDir::new("past-setup");
+    let out = dir.join("out");
+    let file = RunFile {
+        fault: Some("makeSimStep@0=past:3"),
+        ..RunFile::default()
+    }
+    .write(dir.path(), &out);
+    let run = run_file(dir.path(), &file);
+    run.expect_code(1)
+        .expect_no_panic()
+        .expect_stderr("makeSimStep wrote 3 values past the end of meascur (ny = 2)");
+    assert!(run.stderr.lines().count() == 1, "{}", run.show());
+}
+
+// ---------------------------------------------------------------------------------------
+// The optional queries are in flight like the step calls
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn a_hang_in_get_true_states_is_stopped_by_the_watchdog_naming_it() {
+    hang_in_run("getTrueStates@49=hang", "simulation", "getTrueStates", 50);
+    hang_in_run(
+        "getTrueParameters@49=hang",
+        "simulation",
+        "getTrueParameters",
+        50,
+    );
+}
+
+#[test]
+fn a_segfault_in_get_true_states_or_get_opt_step_details_names_it() {
+    let (sig, name, kind) = CRASHES[0];
+    crash_in_run("getTrueStates", "simulation", 49, kind, sig, name);
+    let details = "details_horizon = 2\n";
+    crash_in_run_with(
+        "getOptStepDetails",
+        "optimizer",
+        49,
+        kind,
+        sig,
+        name,
+        details,
+    );
 }
