@@ -1091,7 +1091,8 @@ fn a_write_past_the_end_during_setup_is_a_setup_error() {
     }
     .write(dir.path(), &out);
     let run = run_file(dir.path(), &file);
-    run.expect_code(1)
+    // A setup error: the run never started (exit 2).
+    run.expect_code(2)
         .expect_no_panic()
         .expect_stderr("makeSimStep wrote 3 values past the end of meascur (ny = 2)");
     assert!(run.stderr.lines().count() == 1, "{}", run.show());
