@@ -29,6 +29,10 @@
  *              | "abort"           abort()
  *              | "hang"            for (;;) pause();
  *              | "sleep:" US       sleep US microseconds, then run normally
+ *              | "print"           print the call's input to stderr, then run normally:
+ *                                  EMB_FAULT: makeSimStep call 21: ucur = 0.25
+ *                                  (xcur for makeOptStep, ycur for makeObsStep, ucur
+ *                                  for makeSimStep; each value with %.17g)
  *              | "past:" N         run normally, then write N values past the end of
  *                                  the output (1 <= N <= 64)
  *              | "input:" IDX      run normally, then write into element IDX of the
@@ -39,8 +43,7 @@
  *
  * At most DI_FAULT_MAX_ENTRIES entries. A value that does not follow the
  * grammar (also an IDX outside the function's output) is ignored as a whole
- * (nan/inf/input need a step function; the queries' outputs are their first vector:
- * xtrue, ptrue, uPredict, uPast), and the library prints one line to stderr:
+ * and the library prints one line to stderr:
  *     EMB_FAULT: cannot parse '<value>'
  *
  * SPDX-License-Identifier: MIT
@@ -90,6 +93,7 @@ enum di_fault_kind {
     DI_FK_ABORT,
     DI_FK_HANG,
     DI_FK_SLEEP,
+    DI_FK_PRINT,
     DI_FK_PAST,
     DI_FK_INPUT,
     DI_FK_MUNLOCKALL,
@@ -116,11 +120,14 @@ struct di_fault_hit {
 };
 
 static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {
-    "makeOptStep",   "makeObsStep",       "makeSimStep",      "getTrueStates",
+    "makeOptStep",       "makeObsStep",       "makeSimStep",      "getTrueStates",
     "getTrueParameters", "getOptStepDetails", "getObsStepDetails"};
 /* Length of the output array that nan:/inf: may write: ucur, xcur, meascur (0: none). */
 static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2, 0, 0, 0, 0};
-/* Length of the const input that input: may write: xcur, ycur, ucur (0: none). */
+/* The const input that print shows and input: writes, and its length: xcur, ycur, ucur
+ * (the queries have none). */
+static const char *const di_fault_in_names[DI_FAULT_NFUNC] = {"xcur", "ycur", "ucur", "-",
+                                                              "-",    "-",    "-"};
 static const unsigned long di_fault_in_len[DI_FAULT_NFUNC] = {2, 2, 1, 0, 0, 0, 0};
 
 static struct di_fault_entry di_fault_entries[DI_FAULT_MAX_ENTRIES];
@@ -212,30 +219,6 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
         e->arg = (long)v;
         return r;
     }
-    if (di_fault_word(s, "past:", &r)) {
-        e->kind = DI_FK_PAST;
-        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
-        if (r == NULL || v == 0 || v > DI_FAULT_PAST_MAX)
-            return NULL;
-        e->arg = (long)v;
-        return r;
-    }
-    if (di_fault_word(s, "input:", &r)) {
-        e->kind = DI_FK_INPUT;
-        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
-        if (r == NULL || v >= di_fault_in_len[e->func])
-            return NULL;
-        e->arg = (long)v;
-        return r;
-    }
-    if (di_fault_word(s, "munlockall", &r)) {
-        e->kind = DI_FK_MUNLOCKALL;
-        return r;
-    }
-    if (di_fault_word(s, "sched_other", &r)) {
-        e->kind = DI_FK_SCHED_OTHER;
-        return r;
-    }
     if (di_fault_word(s, "sleep:", &r)) {
         e->kind = DI_FK_SLEEP;
         r = di_fault_parse_ulong(r, (unsigned long)LONG_MAX, &v);
@@ -262,6 +245,34 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
     }
     if (di_fault_word(s, "hang", &r)) {
         e->kind = DI_FK_HANG;
+        return r;
+    }
+    if (di_fault_word(s, "past:", &r)) {
+        e->kind = DI_FK_PAST;
+        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
+        if (r == NULL || v == 0 || v > DI_FAULT_PAST_MAX)
+            return NULL;
+        e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "input:", &r)) {
+        e->kind = DI_FK_INPUT;
+        r = di_fault_parse_ulong(r, ULONG_MAX, &v);
+        if (r == NULL || v >= di_fault_in_len[e->func])
+            return NULL;
+        e->arg = (long)v;
+        return r;
+    }
+    if (di_fault_word(s, "munlockall", &r)) {
+        e->kind = DI_FK_MUNLOCKALL;
+        return r;
+    }
+    if (di_fault_word(s, "sched_other", &r)) {
+        e->kind = DI_FK_SCHED_OTHER;
+        return r;
+    }
+    if (di_fault_word(s, "print", &r)) {
+        e->kind = DI_FK_PRINT;
         return r;
     }
     return NULL;
@@ -318,15 +329,27 @@ static void di_fault_segv(void)
     raise(SIGSEGV); /* only reached if the store did not fault */
 }
 
+/* Prints the call's input (di_fault_in_names) to stderr in one line. */
+static void di_fault_print(int func, unsigned long call, const double in[])
+{
+    unsigned long i;
+    fprintf(stderr, "EMB_FAULT: %s call %lu: %s =", di_fault_func_names[func], call,
+            di_fault_in_names[func]);
+    for (i = 0; in != NULL && i < di_fault_in_len[func]; i++)
+        fprintf(stderr, " %.17g", in[i]);
+    fprintf(stderr, "%s\n", in == NULL ? " NULL" : "");
+}
+
 /*
- * Called first thing by a step function. Counts the call, then applies the
- * entries that match it, in the order written: sleep waits and goes on;
+ * Called first thing by a step function with its input (di_fault_in_names,
+ * for print). Counts the call, then applies the
+ * entries that match it, in the order written: sleep and print go on;
  * segv/bus/fpe/abort/hang do not come back (unless a signal handler
  * returns); rc fills hit->rc and returns 1, and the caller must return that
  * code at once without changing any state; nan/inf are recorded in hit for
  * di_fault_poison. Returns 0 if the step must run normally.
  */
-static int di_fault_enter(int func, struct di_fault_hit *hit)
+static int di_fault_enter(int func, const double in[], struct di_fault_hit *hit)
 {
     unsigned long call;
     unsigned k;
@@ -372,6 +395,9 @@ static int di_fault_enter(int func, struct di_fault_hit *hit)
                 pause();
         case DI_FK_SLEEP:
             di_fault_sleep_us(e->arg);
+            break;
+        case DI_FK_PRINT:
+            di_fault_print(func, call, in);
             break;
         case DI_FK_PAST:
             hit->past = (unsigned long)e->arg;

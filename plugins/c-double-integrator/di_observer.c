@@ -166,7 +166,7 @@ int makeObsStep(emb_observer obs, emb_obs_context obs_context, const double ucur
     emb_size_type i;
 
     (void)xprev; /* a pass-through has no memory */
-    if (di_fault_enter(DI_FAULT_OBS, &hit))
+    if (di_fault_enter(DI_FAULT_OBS, ycur, &hit))
         return hit.rc;
     if (ucur == NULL || ycur == NULL || xcur == NULL)
         return DI_ERR_NULL;
@@ -195,7 +195,7 @@ int getObsStepDetails(emb_observer obs, emb_obs_context obs_context, emb_size_ty
     const struct di_obs_context *c = obs_context;
     struct di_fault_hit hit;
     (void)obs;
-    if (di_fault_enter(DI_FAULT_OBS_DETAILS, &hit))
+    if (di_fault_enter(DI_FAULT_OBS_DETAILS, NULL, &hit))
         return hit.rc;
     if (actHor == NULL)
         return DI_ERR_NULL;

@@ -174,7 +174,7 @@ int makeOptStep(emb_optimizer optim, emb_opt_context opt_context, const double x
     struct di_fault_hit hit;
 
     (void)uprev; /* a static feedback does not need the previous controls */
-    if (di_fault_enter(DI_FAULT_OPT, &hit))
+    if (di_fault_enter(DI_FAULT_OPT, xcur, &hit))
         return hit.rc;
     if (o == NULL)
         return DI_ERR_HANDLE;
@@ -199,7 +199,7 @@ int getOptStepDetails(emb_optimizer optim, emb_opt_context opt_context, emb_size
     const struct di_opt_context *c = opt_context;
     struct di_fault_hit hit;
     (void)optim;
-    if (di_fault_enter(DI_FAULT_OPT_DETAILS, &hit))
+    if (di_fault_enter(DI_FAULT_OPT_DETAILS, NULL, &hit))
         return hit.rc;
     if (actHor == NULL)
         return DI_ERR_NULL;

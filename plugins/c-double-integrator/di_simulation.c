@@ -65,7 +65,7 @@ int makeSimStep(emb_simapp simapp, const double ucur[], double meascur[], double
     const double dt = DI_DT;
     double a;
 
-    if (di_fault_enter(DI_FAULT_SIM, &hit))
+    if (di_fault_enter(DI_FAULT_SIM, ucur, &hit))
         return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;
@@ -100,7 +100,7 @@ int getTrueStates(emb_simapp simapp, double xtrue[])
 {
     const struct di_simapp *s = simapp;
     struct di_fault_hit hit;
-    if (di_fault_enter(DI_FAULT_TRUE_STATES, &hit))
+    if (di_fault_enter(DI_FAULT_TRUE_STATES, NULL, &hit))
         return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;
@@ -116,7 +116,7 @@ int getTrueParameters(emb_simapp simapp, double ptrue[])
 {
     const struct di_simapp *s = simapp;
     struct di_fault_hit hit;
-    if (di_fault_enter(DI_FAULT_TRUE_PARAMETERS, &hit))
+    if (di_fault_enter(DI_FAULT_TRUE_PARAMETERS, NULL, &hit))
         return hit.rc;
     if (s == NULL)
         return DI_ERR_HANDLE;
