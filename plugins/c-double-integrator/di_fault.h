@@ -15,7 +15,7 @@
  *
  *   EMB_FAULT := ENTRY { "," ENTRY }        (spaces around an ENTRY allowed)
  *   ENTRY     := FUNC "@" WHEN "=" KIND
- *   FUNC      := "makeOptStep" | "makeObsStep" | "makeSimStep"
+ *   FUNC      := "makeOptStep" | "makeObsStep" | "makeSimStep" | "initSimApp"
  *              | "getTrueStates" | "getTrueParameters"
  *              | "getOptStepDetails" | "getObsStepDetails"
  *   WHEN      := N                 the call with 0-based index N
@@ -40,6 +40,9 @@
  *              | "munlockall"      munlockall(), then run normally
  *              | "sched_other"     switch the calling thread to SCHED_OTHER, then run
  *                                  normally
+ *              | "exit:" CODE      exit(CODE) (runs the process's exit handlers)
+ *              | "raise:term"      raise(SIGTERM) on the calling thread, then run normally
+ *              | "kill:term"       kill(getpid(), SIGTERM), then run normally
  *
  * At most DI_FAULT_MAX_ENTRIES entries. A value that does not follow the
  * grammar (also an IDX outside the function's output) is ignored as a whole
@@ -70,11 +73,12 @@ enum di_fault_func {
     DI_FAULT_OPT = 0,
     DI_FAULT_OBS = 1,
     DI_FAULT_SIM = 2,
-    DI_FAULT_TRUE_STATES = 3,
-    DI_FAULT_TRUE_PARAMETERS = 4,
-    DI_FAULT_OPT_DETAILS = 5,
-    DI_FAULT_OBS_DETAILS = 6,
-    DI_FAULT_NFUNC = 7
+    DI_FAULT_INIT_SIM = 3,
+    DI_FAULT_TRUE_STATES = 4,
+    DI_FAULT_TRUE_PARAMETERS = 5,
+    DI_FAULT_OPT_DETAILS = 6,
+    DI_FAULT_OBS_DETAILS = 7,
+    DI_FAULT_NFUNC = 8
 };
 
 /* The most values past:N writes. */
@@ -97,7 +101,10 @@ enum di_fault_kind {
     DI_FK_PAST,
     DI_FK_INPUT,
     DI_FK_MUNLOCKALL,
-    DI_FK_SCHED_OTHER
+    DI_FK_SCHED_OTHER,
+    DI_FK_EXIT,
+    DI_FK_RAISE_TERM,
+    DI_FK_KILL_TERM
 };
 
 struct di_fault_entry {
@@ -120,15 +127,15 @@ struct di_fault_hit {
 };
 
 static const char *const di_fault_func_names[DI_FAULT_NFUNC] = {
-    "makeOptStep",       "makeObsStep",       "makeSimStep",      "getTrueStates",
-    "getTrueParameters", "getOptStepDetails", "getObsStepDetails"};
+    "makeOptStep",   "makeObsStep",       "makeSimStep",       "initSimApp",
+    "getTrueStates", "getTrueParameters", "getOptStepDetails", "getObsStepDetails"};
 /* Length of the output array that nan:/inf: may write: ucur, xcur, meascur (0: none). */
-static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2, 0, 0, 0, 0};
+static const unsigned long di_fault_out_len[DI_FAULT_NFUNC] = {1, 2, 2, 0, 0, 0, 0, 0};
 /* The const input that print shows and input: writes, and its length: xcur, ycur, ucur
- * (the queries have none). */
-static const char *const di_fault_in_names[DI_FAULT_NFUNC] = {"xcur", "ycur", "ucur", "-",
-                                                              "-",    "-",    "-"};
-static const unsigned long di_fault_in_len[DI_FAULT_NFUNC] = {2, 2, 1, 0, 0, 0, 0};
+ * (initSimApp and the queries have none). */
+static const char *const di_fault_in_names[DI_FAULT_NFUNC] = {
+    "xcur", "ycur", "ucur", "nothing", "nothing", "nothing", "nothing", "nothing"};
+static const unsigned long di_fault_in_len[DI_FAULT_NFUNC] = {2, 2, 1, 0, 0, 0, 0, 0};
 
 static struct di_fault_entry di_fault_entries[DI_FAULT_MAX_ENTRIES];
 static unsigned di_fault_nentries;
@@ -198,9 +205,9 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
     s++;
 
     e->arg = 0;
-    if (di_fault_word(s, "rc:", &r)) {
+    if (di_fault_word(s, "rc:", &r) || di_fault_word(s, "exit:", &r)) {
         int negative = 0;
-        e->kind = DI_FK_RC;
+        e->kind = s[0] == 'r' ? DI_FK_RC : DI_FK_EXIT;
         if (*r == '-' || *r == '+') {
             negative = *r == '-';
             r++;
@@ -273,6 +280,14 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
     }
     if (di_fault_word(s, "print", &r)) {
         e->kind = DI_FK_PRINT;
+        return r;
+    }
+    if (di_fault_word(s, "raise:term", &r)) {
+        e->kind = DI_FK_RAISE_TERM;
+        return r;
+    }
+    if (di_fault_word(s, "kill:term", &r)) {
+        e->kind = DI_FK_KILL_TERM;
         return r;
     }
     return NULL;
@@ -414,6 +429,14 @@ static int di_fault_enter(int func, const double in[], struct di_fault_hit *hit)
             sched_setscheduler(0, SCHED_OTHER, &sp); /* 0: the calling thread */
             break;
         }
+        case DI_FK_EXIT:
+            exit((int)e->arg);
+        case DI_FK_RAISE_TERM:
+            raise(SIGTERM);
+            break;
+        case DI_FK_KILL_TERM:
+            kill(getpid(), SIGTERM);
+            break;
         default:
             break;
         }

@@ -258,8 +258,11 @@ pub struct Status {
     pub max_latency_ns: AtomicU64,
     /// The plugin function in flight: 0 none, else its [`PluginFn::code`].
     pub in_flight: AtomicU8,
-    /// The step of the call in flight.
+    /// The step of the call in flight (of the last call after it returned).
     pub in_flight_step: AtomicU64,
+    /// The [`PluginFn::code`] of the last plugin function started, kept after it returned (0
+    /// before the first): whom to blame for a signal this process sent itself.
+    pub last_call: AtomicU8,
     /// CLOCK_MONOTONIC time at which the call in flight started.
     pub in_flight_since_ns: AtomicU64,
     /// The RT thread's kernel thread id (0 until the loop starts).
@@ -278,6 +281,7 @@ impl Default for Status {
             max_latency_ns: AtomicU64::new(0),
             in_flight: AtomicU8::new(0),
             in_flight_step: AtomicU64::new(0),
+            last_call: AtomicU8::new(0),
             in_flight_since_ns: AtomicU64::new(0),
             rt_tid: AtomicI64::new(0),
         }
@@ -292,10 +296,10 @@ impl Status {
     }
 
     /// Publishes `function` as in flight at `step` since `since_ns`, for the watchdog and the
-    /// flight recorder.
+    /// flight recorder, and as the last function started.
     ///
     /// # Real-time
-    /// Three atomic stores; no allocation, lock or I/O.
+    /// Four atomic stores; no allocation, lock or I/O.
     #[inline]
     pub fn enter(&self, function: PluginFn, step: u64, since_ns: u64) {
         self.in_flight_step.store(step, Relaxed);
@@ -303,6 +307,7 @@ impl Status {
         // Release: whoever sees the function in flight also sees its step and start time.
         self.in_flight
             .store(function.code(), std::sync::atomic::Ordering::Release);
+        self.last_call.store(function.code(), Relaxed);
     }
 
     /// No plugin function is in flight any more.
@@ -312,6 +317,14 @@ impl Status {
     #[inline]
     pub fn leave(&self) {
         self.in_flight.store(0, Relaxed);
+    }
+
+    /// The plugin function in flight, or else the last one started, with its step.
+    pub fn in_flight_or_last(&self) -> Option<(PluginFn, u64)> {
+        self.in_flight().or_else(|| {
+            let c = self.last_call.load(std::sync::atomic::Ordering::Acquire);
+            PluginFn::from_code(c).map(|f| (f, self.in_flight_step.load(Relaxed)))
+        })
     }
 }
 

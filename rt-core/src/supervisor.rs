@@ -584,7 +584,10 @@ impl Supervisor {
         );
         let sim = (Role::Simulation, self.libraries.paths.simulation.clone());
         let b = &mut self.buffers;
+        let libs = &self.libraries;
+        let call = libs.optimizer_model.library().calling("getInitialInputs");
         let rc = self.optimizer_model.initial_inputs(&mut b.u);
+        drop(call);
         let u0 = [(args::INIT_U0, &b.u)];
         setup_call(&model, "getInitialInputs", rc, &u0, &u0)?;
         b.u_prev.copy_from_slice(&b.u);
@@ -592,7 +595,9 @@ impl Supervisor {
             InitialMeasurement::SimStep => {
                 let mut shadow = guard::InputShadow::new(b.u.len());
                 shadow.save(&[&b.u]);
+                let call = libs.simulation.library().calling("makeSimStep");
                 let rc = self.simulation.step(&b.u, &mut b.y, &mut b.p);
+                drop(call);
                 let written = shadow.compare(&[args::SIM_U], &[&b.u]);
                 let out = [
                     (args::SIM_U, &b.u),
@@ -610,7 +615,9 @@ impl Supervisor {
         }
         let mut shadow = guard::InputShadow::new(b.u.len() + b.y.len());
         shadow.save(&[&b.u, &b.y]);
+        let call = libs.optimizer_model.library().calling("getInitialState");
         let rc = self.optimizer_model.initial_state(&b.u, &b.y, &mut b.x);
+        drop(call);
         let written = shadow.compare(&[args::INIT_U, args::INIT_Y], &[&b.u, &b.y]);
         written.map_err(|v| overwrite(&model, "getInitialState", v))?;
         let x0 = [
