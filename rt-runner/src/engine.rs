@@ -174,7 +174,7 @@ pub struct Outcome {
 pub struct SelfSignal {
     /// The call in flight when the signal arrived, else the last call started before it,
     /// with its step (`None` before the first step call).
-    pub call: Option<(rt_core::ring::Call, u64)>,
+    pub call: Option<(rt_core::ring::PluginFn, u64)>,
     /// Whether `call` was still in flight when the signal arrived (else it had returned, and
     /// the signal came from it or from plugin code that ran before it).
     pub in_flight: bool,

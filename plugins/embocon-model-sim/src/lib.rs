@@ -36,6 +36,7 @@ use std::sync::Arc;
 
 use embocon_ode::{Dopri5, Error, System};
 use embocon_sdk::{ErrorCode, SimDims, Simulation};
+use rt_core::guard::Guarded;
 use rt_core::plugin::{Model, ModelApi, NameKind, Role};
 use serde::Deserialize;
 
@@ -54,10 +55,13 @@ struct File {
     initial_state: Option<Vec<f64>>,
 }
 
-/// The model's equations with the inputs held, for the integrator.
+/// The model's equations with the inputs held, for the integrator. The model gets its
+/// vectors with guard zones (`rt_core::guard`), copied from and to the integrator's.
 struct Held<'a> {
     model: &'a Model,
-    u: &'a [f64],
+    u: &'a Guarded,
+    x: &'a mut Guarded,
+    dx: &'a mut Guarded,
 }
 
 impl System for Held<'_> {
@@ -65,7 +69,12 @@ impl System for Held<'_> {
 
     fn derivatives(&mut self, _t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), i32> {
         let mut objective = 0.0;
-        match self.model.derivatives(x, self.u, dx, &mut objective) {
+        self.x.copy_from_slice(x);
+        let r = self
+            .model
+            .derivatives(self.x, self.u, self.dx, &mut objective);
+        dx.copy_from_slice(self.dx);
+        match r {
             Ok(0) => Ok(()),
             Ok(rc) => Err(rc),
             Err(_) => Err(-1),
@@ -92,6 +101,10 @@ pub struct ModelSim {
     p: Vec<f64>,
     outputs: Vec<usize>,
     nu: usize,
+    /// The vectors handed to `getDerivatives`.
+    gu: Guarded,
+    gx: Guarded,
+    gdx: Guarded,
 }
 
 fn err(path: &Path, why: impl std::fmt::Display) -> String {
@@ -125,7 +138,7 @@ impl ModelSim {
         let api: Arc<ModelApi> = ModelApi::load(Role::Model, &lib).map_err(|e| err(path, e))?;
         let model = Model::create(&api);
         let c = model.counts();
-        let mut algebraic = vec![0; c.states];
+        let mut algebraic = Guarded::zeros(c.states);
         if let Ok(0) = model.state_type(&mut algebraic) {
             let names: Vec<String> = (0..c.states)
                 .filter(|&i| algebraic[i] != 0)
@@ -171,7 +184,7 @@ impl ModelSim {
         }
         let p: Vec<f64> = pnames.iter().map(|n| f.parameters[n]).collect();
         if c.parameters > 0 {
-            match model.set_parameter(&p) {
+            match model.set_parameter(&Guarded::from_slice(&p)) {
                 Ok(0) => {}
                 Ok(rc) => return Err(err(path, format!("setParameter returned {rc}"))),
                 Err(e) => return Err(err(path, format!("{e:?}"))),
@@ -226,9 +239,9 @@ impl ModelSim {
                 ))
             }
             None => {
-                let mut u0 = vec![0.0; c.inputs];
-                let mut x0 = vec![0.0; c.states];
-                let y0 = vec![0.0; c.outputs];
+                let mut u0 = Guarded::zeros(c.inputs);
+                let mut x0 = Guarded::zeros(c.states);
+                let y0 = Guarded::zeros(c.outputs);
                 let rc = model.initial_inputs(&mut u0);
                 let rc = if rc == 0 {
                     model.initial_state(&u0, &y0, &mut x0)
@@ -241,17 +254,17 @@ impl ModelSim {
                         format!("getInitialInputs/getInitialState returned {rc}"),
                     ));
                 }
-                x0
+                x0.to_vec()
             }
         };
-        let mut dx = vec![0.0; c.states];
+        let mut dx = Guarded::zeros(c.states);
         let mut objective = 0.0;
         let u0 = {
-            let mut u0 = vec![0.0; c.inputs];
+            let mut u0 = Guarded::zeros(c.inputs);
             model.initial_inputs(&mut u0);
             u0
         };
-        match model.derivatives(&x0, &u0, &mut dx, &mut objective) {
+        match model.derivatives(&Guarded::from_slice(&x0), &u0, &mut dx, &mut objective) {
             Ok(0) => {}
             Ok(rc) => {
                 return Err(err(
@@ -277,6 +290,9 @@ impl ModelSim {
             p,
             outputs,
             nu: c.inputs,
+            gu: Guarded::zeros(c.inputs),
+            gx: Guarded::zeros(c.states),
+            gdx: Guarded::zeros(c.states),
         })
     }
 
@@ -288,9 +304,13 @@ impl ModelSim {
     pub fn advance(&mut self, u: &[f64]) -> Result<(), ErrorCode> {
         let mut t = self.k as f64 * self.h;
         let t1 = (self.k + 1) as f64 * self.h;
+        let n = u.len().min(self.gu.len());
+        self.gu[..n].copy_from_slice(&u[..n]);
         let mut sys = Held {
             model: &self.model,
-            u,
+            u: &self.gu,
+            x: &mut self.gx,
+            dx: &mut self.gdx,
         };
         match self.ode.advance(&mut sys, &mut t, &mut self.x, t1) {
             Ok(_) => {
