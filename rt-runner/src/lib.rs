@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod commands;
 pub mod config;
 pub mod console;
 pub mod engine;
@@ -14,6 +15,7 @@ pub mod gfmt;
 pub mod host;
 pub mod logger;
 pub mod plots;
+pub mod readiness;
 pub mod report;
 pub mod report_cmd;
 pub mod run;

@@ -30,6 +30,8 @@ enum Command {
     Check(rt_runner::check::CheckArgs),
     /// Wake-up latency of the executive's own cycle, with cyclictest's options and output.
     Bench(rt_runner::bench::BenchArgs),
+    /// Is this machine ready for a control cycle? One line per check, the fix, a verdict.
+    Doctor(rt_runner::commands::doctor::DoctorArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -125,6 +127,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Report(a) => rt_runner::report_cmd::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
+                Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
             }
         }
     }
