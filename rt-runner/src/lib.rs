@@ -20,3 +20,4 @@ pub mod report;
 pub mod report_cmd;
 pub mod run;
 pub mod trace;
+pub mod untrusted;

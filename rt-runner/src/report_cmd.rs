@@ -228,6 +228,14 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
         let line = line.map_err(|e| unreadable(path, e))?;
         let line = line.trim_end_matches('\r');
         if let Some(k) = keys.iter().position(|k| line.starts_with(k)) {
+            if t.is_some() {
+                // the columns are fixed by the #step line
+                return Err(bad(
+                    path,
+                    n,
+                    format!("a count after the #step line: {}", snippet(line)),
+                ));
+            }
             let v = line[keys[k].len()..].trim();
             counts[k] = Some(
                 v.parse()
@@ -248,7 +256,8 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
                     "#step line before the '# number of states/outputs/inputs/parameters' lines",
                 ));
             };
-            if all.len() != nx + ny + nu + np {
+            let columns = [ny, nu, np].iter().try_fold(nx, |a, b| a.checked_add(*b));
+            if columns != Some(all.len()) {
                 return Err(bad(
                     path,
                     n,
@@ -481,6 +490,9 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         )*};
     }
     keep!(
+        run_file,
+        start_time,
+        culprit,
         order,
         overrun,
         ring_dropped,
@@ -624,7 +636,7 @@ pub fn html(dir: &Path, r: &Report) -> String {
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>rt-runner run {}</title>\n<style>\n{CSS}\n</style>\n</head>\n<body>\n",
         esc(&name)
     );
-    let normal = matches!(r.stop_reason.as_str(), "steps" | "duration" | "signal");
+    let normal = report::is_normal_stop(&r.stop_reason);
     let _ = write!(
         h,
         "<h1>Run <code>{}</code></h1>\n<p class=\"sub\">{} cycles, {}, order {}. Stop: <span class=\"{}\">{}</span></p>\n",
