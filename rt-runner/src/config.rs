@@ -42,6 +42,8 @@ struct RawFile {
     scenario: RawScenario,
     #[serde(default)]
     safety: RawSafety,
+    #[serde(default)]
+    kpi: RawKpi,
 }
 
 #[derive(Debug, Deserialize)]
@@ -59,6 +61,7 @@ struct RawPlugins {
 #[serde(deny_unknown_fields)]
 struct RawCycle {
     period_us: Option<Spanned<i64>>,
+    sample_time_s: Option<Spanned<f64>>,
     steps: Option<Spanned<i64>>,
     duration_s: Option<Spanned<f64>>,
     order: Option<Spanned<String>>,
@@ -89,6 +92,7 @@ struct RawOutput {
     meas: Option<bool>,
     timing: Option<bool>,
     truth: Option<bool>,
+    trace_csv: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -122,6 +126,30 @@ struct RawScenario {
     seed: Option<Spanned<i64>>,
     #[serde(default)]
     noise_std: BTreeMap<String, Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawKpi {
+    #[serde(default)]
+    track: Vec<Spanned<RawTrack>>,
+    #[serde(default)]
+    input_bounds: BTreeMap<String, Spanned<Vec<f64>>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTrack {
+    signal: Spanned<String>,
+    reference: Spanned<RawReference>,
+    band: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawReference {
+    Value(f64),
+    Name(String),
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -177,6 +205,55 @@ pub struct Scenario {
     pub noise_std: Vec<NamedValue>,
 }
 
+/// What a tracked signal should follow: `reference` of a `[[kpi.track]]` table.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reference {
+    /// A constant (`reference = 1.0`).
+    Value(f64),
+    /// The value of an optimizer parameter that the run file sets in `[optimizer]
+    /// parameters` (`reference = "optimizer.setpoint_cart_pos"`): the interfaces have no
+    /// getter, so only a value the run file sets is known.
+    OptimizerParameter(String),
+}
+
+/// One `[[kpi.track]]` table: a signal that should follow a reference, within a band.
+/// Resolved against the plugins' names at setup by [`crate::kpi::resolve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    /// A state, output or input name as the optimizer's model gives it, or a `trace.csv`
+    /// column (`x.cart_pos`, `y.cart_pos_meas`, `u.u_cart`).
+    pub signal: String,
+    /// What the signal should follow.
+    pub reference: Reference,
+    /// The tolerance: the signal is within the band when `|signal - reference| <= band`.
+    pub band: Option<f64>,
+    /// The line of the table in the run file, for messages.
+    pub line: usize,
+}
+
+/// One entry of `[kpi] input_bounds`: the range an input should stay in.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputBound {
+    /// The input's name (or its `trace.csv` column, `u.<name>`).
+    pub input: String,
+    /// The lower bound.
+    pub lower: f64,
+    /// The upper bound (`>= lower`).
+    pub upper: f64,
+    /// The line in the run file.
+    pub line: usize,
+}
+
+/// The `[kpi]` section: what the run should achieve. The plots draw it; KPIs are computed
+/// from it and `trace.csv`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Kpi {
+    /// `[[kpi.track]]` tables, in file order.
+    pub tracks: Vec<Track>,
+    /// `input_bounds`, by input name.
+    pub input_bounds: Vec<InputBound>,
+}
+
 /// A validated run file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunConfig {
@@ -189,6 +266,12 @@ pub struct RunConfig {
     pub plugins: rt_core::supervisor::PluginPaths,
     /// The period in ns (0 = free-run).
     pub period_ns: u64,
+    /// The plugins' sample period in seconds (`[cycle] sample_time_s`): the simulated time
+    /// of one step, `t_s = step * sample_time_s`. It defaults to the run file's period when
+    /// that is not 0; `--period-us` never changes it (the plugins' own step stays what they
+    /// were built for). `None` in a free-run that does not set it: the time is then unknown,
+    /// and what would be in seconds is by step.
+    pub sample_time_s: Option<f64>,
     /// Steps to run.
     pub steps: Option<u64>,
     /// Duration to run.
@@ -228,6 +311,8 @@ pub struct RunConfig {
     pub timing: bool,
     /// Write `truth.csv`.
     pub truth: bool,
+    /// Write `trace.csv`.
+    pub trace_csv: bool,
     /// Optimizer settings.
     pub optimizer: EstimatorParams,
     /// Observer settings.
@@ -238,6 +323,8 @@ pub struct RunConfig {
     pub safe_input: Option<Vec<f64>>,
     /// The line of `safety.safe_input` in the run file, for messages.
     pub safe_input_line: usize,
+    /// References and bounds (`[kpi]`).
+    pub kpi: Kpi,
 }
 
 /// Command-line overrides of a run file.
@@ -413,14 +500,8 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     let c = &raw.cycle;
     /// Longest accepted sample period: one hour.
     const MAX_PERIOD_US: u64 = 3_600_000_000;
-    let period_ns = match (&ov.period_us, &c.period_us) {
-        (Some(p), _) if *p > MAX_PERIOD_US => {
-            return Err(ConfigError(format!(
-                "--period-us: must be at most {MAX_PERIOD_US} (one hour), got {p}"
-            )))
-        }
-        (Some(p), _) => p * 1000,
-        (None, Some(p)) => {
+    let file_period_ns = match &c.period_us {
+        Some(p) => {
             let v = cx.non_negative(p, "cycle.period_us")?;
             if v > MAX_PERIOD_US {
                 return cx.err(
@@ -431,7 +512,27 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             }
             v * 1000
         }
-        (None, None) => 1_000_000,
+        None => 1_000_000,
+    };
+    let period_ns = match ov.period_us {
+        Some(p) if p > MAX_PERIOD_US => {
+            return Err(ConfigError(format!(
+                "--period-us: must be at most {MAX_PERIOD_US} (one hour), got {p}"
+            )))
+        }
+        Some(p) => p * 1000,
+        None => file_period_ns,
+    };
+    let sample_time_s = match &c.sample_time_s {
+        Some(t) if !(*t.get_ref() > 0.0 && t.get_ref().is_finite()) => {
+            return cx.err(
+                t.span(),
+                "cycle.sample_time_s",
+                format!("must be a positive number of seconds, got {}", t.get_ref()),
+            )
+        }
+        Some(t) => Some(*t.get_ref()),
+        None => (file_period_ns > 0).then(|| file_period_ns as f64 / 1e9),
     };
     let steps = match (&ov.steps, &c.steps) {
         (Some(0), _) => return Err(ConfigError("--steps: must be at least 1".into())),
@@ -637,6 +738,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             );
         }
     }
+    let kpi = kpi(&cx, &raw.kpi)?;
     Ok(RunConfig {
         path: path.to_path_buf(),
         env: raw
@@ -650,6 +752,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             .collect(),
         plugins,
         period_ns,
+        sample_time_s,
         steps,
         duration_ns,
         order,
@@ -669,6 +772,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         meas: out.meas.unwrap_or(true),
         timing: out.timing.unwrap_or(true),
         truth: out.truth.unwrap_or(true),
+        trace_csv: out.trace_csv.unwrap_or(true),
         optimizer: est(&raw.optimizer),
         observer: est(&raw.observer),
         scenario: Scenario {
@@ -682,6 +786,84 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             .safe_input
             .as_ref()
             .map_or(0, |s| cx.line(s.span())),
+        kpi,
+    })
+}
+
+/// Validates `[kpi]`: every number finite, bands positive, bounds ordered, references a
+/// number or `"optimizer.<name>"`. Names are checked against the plugins at setup.
+fn kpi(cx: &Ctx<'_>, raw: &RawKpi) -> Result<Kpi, ConfigError> {
+    let mut tracks = Vec::new();
+    for (i, t) in raw.track.iter().enumerate() {
+        let table = t.get_ref();
+        let key = |k: &str| format!("kpi.track[{i}].{k}");
+        let reference = match table.reference.get_ref() {
+            RawReference::Value(v) if !v.is_finite() => {
+                return cx.err(table.reference.span(), &key("reference"), "must be finite")
+            }
+            RawReference::Value(v) => Reference::Value(*v),
+            RawReference::Name(s) => match s.strip_prefix("optimizer.") {
+                Some(name) if !name.is_empty() => Reference::OptimizerParameter(name.into()),
+                _ => {
+                    return cx.err(
+                        table.reference.span(),
+                        &key("reference"),
+                        format!("'{s}' is neither a number nor \"optimizer.<parameter name>\""),
+                    )
+                }
+            },
+        };
+        let band = match &table.band {
+            Some(b) if !(*b.get_ref() > 0.0 && b.get_ref().is_finite()) => {
+                return cx.err(
+                    b.span(),
+                    &key("band"),
+                    format!("must be a positive number, got {}", b.get_ref()),
+                )
+            }
+            b => b.as_ref().map(|b| *b.get_ref()),
+        };
+        tracks.push(Track {
+            signal: table.signal.get_ref().clone(),
+            reference,
+            band,
+            line: cx.line(t.span()),
+        });
+    }
+    let mut input_bounds = Vec::new();
+    for (name, b) in &raw.input_bounds {
+        let key = format!("kpi.input_bounds.{name}");
+        match b.get_ref()[..] {
+            [lo, hi] if lo.is_finite() && hi.is_finite() && lo <= hi => {
+                input_bounds.push(InputBound {
+                    input: name.clone(),
+                    lower: lo,
+                    upper: hi,
+                    line: cx.line(b.span()),
+                })
+            }
+            [lo, hi] if lo.is_finite() && hi.is_finite() => {
+                return cx.err(
+                    b.span(),
+                    &key,
+                    format!("lower bound {lo} is above upper bound {hi}"),
+                )
+            }
+            _ => {
+                return cx.err(
+                    b.span(),
+                    &key,
+                    format!(
+                        "must be [lower, upper], two finite numbers; got {:?}",
+                        b.get_ref()
+                    ),
+                )
+            }
+        }
+    }
+    Ok(Kpi {
+        tracks,
+        input_bounds,
     })
 }
 
@@ -840,6 +1022,116 @@ simulation = "libs.so"
         assert_eq!(c.out_dir, PathBuf::from("x"));
         assert_eq!(c.priority, 10);
         assert!(c.require_rt);
+    }
+
+    #[test]
+    fn sample_time_defaults_to_the_run_files_period_and_never_to_the_override() {
+        let with = |extra: &str, period_us: Option<u64>| {
+            parse(
+                Path::new("dir/run.toml"),
+                &format!("{MINIMAL}{extra}"),
+                &Overrides {
+                    period_us,
+                    ..Overrides::default()
+                },
+            )
+            .unwrap()
+        };
+        let c = with("[cycle]\nperiod_us = 20000\n", None);
+        assert_eq!(c.sample_time_s, Some(0.02));
+        let c = with("[cycle]\nperiod_us = 20000\n", Some(1000));
+        assert_eq!((c.period_ns, c.sample_time_s), (1_000_000, Some(0.02)));
+        let c = with("[cycle]\nperiod_us = 1000\nsample_time_s = 0.05\n", Some(0));
+        assert_eq!((c.period_ns, c.sample_time_s), (0, Some(0.05)));
+        // Free-run without the key: unknown; the default period (1 ms) otherwise.
+        assert_eq!(
+            with("[cycle]\nperiod_us = 0\n", Some(500)).sample_time_s,
+            None
+        );
+        assert_eq!(with("", None).sample_time_s, Some(0.001));
+        for bad in ["0", "-0.02", "nan", "inf"] {
+            let e = err_of(&format!("[cycle]\nsample_time_s = {bad}\n"));
+            assert!(
+                e.starts_with("dir/run.toml:8: cycle.sample_time_s: "),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
+    fn kpi_keys_parse() {
+        let c = p(&format!(
+            "{MINIMAL}[[kpi.track]]\nsignal = \"pos\"\nreference = 1\nband = 0.01\n[[kpi.track]]\nsignal = \"u.force\"\nreference = \"optimizer.setpoint\"\n[kpi]\ninput_bounds = {{ force = [-1, 1.5] }}\n"
+        ))
+        .unwrap();
+        assert_eq!(
+            c.kpi.tracks,
+            vec![
+                Track {
+                    signal: "pos".into(),
+                    reference: Reference::Value(1.0),
+                    band: Some(0.01),
+                    line: 7,
+                },
+                Track {
+                    signal: "u.force".into(),
+                    reference: Reference::OptimizerParameter("setpoint".into()),
+                    band: None,
+                    line: 11,
+                },
+            ]
+        );
+        assert_eq!(
+            c.kpi.input_bounds,
+            vec![InputBound {
+                input: "force".into(),
+                lower: -1.0,
+                upper: 1.5,
+                line: 15,
+            }]
+        );
+        assert!(p(MINIMAL).unwrap().kpi.tracks.is_empty());
+    }
+
+    #[test]
+    fn kpi_errors_name_key_and_line() {
+        for (extra, key, line) in [
+            (
+                "[[kpi.track]]\nsignal = \"pos\"\nreference = \"setpoint\"\n",
+                "kpi.track[0].reference",
+                9,
+            ),
+            (
+                "[[kpi.track]]\nsignal = \"pos\"\nreference = 1.0\nband = -1\n",
+                "kpi.track[0].band",
+                10,
+            ),
+            (
+                "[[kpi.track]]\nsignal = \"pos\"\nreference = 0\n[[kpi.track]]\nsignal = \"x\"\nreference = nan\n",
+                "kpi.track[1].reference",
+                12,
+            ),
+            (
+                "[kpi]\ninput_bounds = { force = [1.0, -1.0] }\n",
+                "kpi.input_bounds.force",
+                8,
+            ),
+            (
+                "[kpi]\ninput_bounds = { force = [1.0] }\n",
+                "kpi.input_bounds.force",
+                8,
+            ),
+        ] {
+            let e = err_of(extra);
+            assert!(
+                e.starts_with(&format!("dir/run.toml:{line}: {key}: ")),
+                "{extra:?} -> {e}"
+            );
+        }
+        let e = err_of("[[kpi.track]]\nsignal = \"pos\"\nreference = 1\nlimit = 2\n");
+        assert!(e.starts_with("dir/run.toml:10: unknown key 'limit'"), "{e}");
+        let e = err_of("[[kpi.track]]\nreference = 1\n");
+        assert!(e.contains("signal"), "{e}");
     }
 
     #[test]

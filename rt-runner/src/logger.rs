@@ -126,8 +126,22 @@ impl LogFile {
     }
 }
 
-/// The header line of `timing.csv`; one line per executed cycle follows. All times are
-/// CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations relative.
+/// The layout of `timing.csv`: which columns, in which order, with which meaning. Raise it
+/// with any change to [`TIMING_HEADER`] or to a column's meaning; `rt-runner report` refuses
+/// a layout it does not know.
+pub const TIMING_LAYOUT: u32 = 1;
+
+/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 1`.
+pub const TIMING_LAYOUT_PREFIX: &str = "# rt-runner timing.csv layout ";
+
+/// The lines before the first record of `timing.csv`: the layout line and the column names.
+pub fn timing_header() -> String {
+    format!("{TIMING_LAYOUT_PREFIX}{TIMING_LAYOUT}\n{TIMING_HEADER}")
+}
+
+/// The header line of `timing.csv` (after the layout line); one line per executed cycle
+/// follows. All times are CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations
+/// relative.
 pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
 
 /// Appends one `timing.csv` line.
@@ -306,6 +320,70 @@ impl Stats {
     }
 }
 
+/// One of the files in [`Outputs`]. `rt-runner run` creates them from a table of these
+/// with one header function each (`run.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputFile {
+    /// `GEMSTrace.log`.
+    Trace,
+    /// `MEAS.log`.
+    Meas,
+    /// `timing.csv`.
+    Timing,
+    /// `trace.csv`.
+    TraceCsv,
+    /// `truth.csv`.
+    Truth,
+    /// `opt_details.csv`.
+    Details,
+}
+
+impl OutputFile {
+    /// Every file, in the order they are created.
+    pub const ALL: [OutputFile; 6] = [
+        OutputFile::Trace,
+        OutputFile::Meas,
+        OutputFile::Timing,
+        OutputFile::TraceCsv,
+        OutputFile::Truth,
+        OutputFile::Details,
+    ];
+
+    /// The file name in the run folder.
+    pub fn file_name(self) -> &'static str {
+        match self {
+            OutputFile::Trace => "GEMSTrace.log",
+            OutputFile::Meas => "MEAS.log",
+            OutputFile::Timing => "timing.csv",
+            OutputFile::TraceCsv => "trace.csv",
+            OutputFile::Truth => "truth.csv",
+            OutputFile::Details => "opt_details.csv",
+        }
+    }
+}
+
+/// The header line of `truth.csv`: `step,true_<state>...,true_<parameter>...`.
+pub fn truth_header(n: &rt_core::plugin::Names) -> String {
+    let mut head = String::from("step");
+    for s in n.states.iter().chain(&n.parameters) {
+        head.push_str(",true_");
+        head.push_str(s);
+    }
+    head.push('\n');
+    head
+}
+
+/// The header line of `opt_details.csv`: `step,row,<input>...,<output>...,<state>...`.
+pub fn details_header(n: &rt_core::plugin::Names) -> String {
+    let mut head = String::from("step,row");
+    for s in n.inputs.iter().chain(&n.outputs).chain(&n.states) {
+        head.push(',');
+        head.push_str(s);
+    }
+    head.push('\n');
+    head
+}
+
 /// The output files of a run; each is optional.
 #[derive(Debug, Default)]
 pub struct Outputs {
@@ -319,14 +397,31 @@ pub struct Outputs {
     pub details: Option<LogFile>,
     /// `truth.csv`: the simulation's true states and parameters each step.
     pub truth: Option<LogFile>,
+    /// `trace.csv`: x, y, u, p at full precision, with the simulated time.
+    pub trace_csv: Option<LogFile>,
+    /// The plugins' sample period, for `trace.csv`'s `t_s` (`None`: left empty).
+    pub sample_time_s: Option<f64>,
 }
 
 impl Outputs {
+    /// The place of one file.
+    pub fn slot(&mut self, f: OutputFile) -> &mut Option<LogFile> {
+        match f {
+            OutputFile::Trace => &mut self.trace,
+            OutputFile::Meas => &mut self.meas,
+            OutputFile::Timing => &mut self.timing,
+            OutputFile::TraceCsv => &mut self.trace_csv,
+            OutputFile::Truth => &mut self.truth,
+            OutputFile::Details => &mut self.details,
+        }
+    }
+
     fn each(&mut self) -> impl Iterator<Item = &mut LogFile> {
         [
             self.trace.as_mut(),
             self.meas.as_mut(),
             self.timing.as_mut(),
+            self.trace_csv.as_mut(),
             self.details.as_mut(),
             self.truth.as_mut(),
         ]
@@ -340,6 +435,7 @@ impl Outputs {
             self.trace.as_ref(),
             self.meas.as_ref(),
             self.timing.as_ref(),
+            self.trace_csv.as_ref(),
             self.details.as_ref(),
             self.truth.as_ref(),
         ]
@@ -421,6 +517,10 @@ impl Logger {
         }
         if let Some(f) = self.outputs.timing.as_mut() {
             format_timing(f.buf(), r);
+            f.commit_step(r.step);
+        }
+        if let Some(f) = self.outputs.trace_csv.as_mut() {
+            crate::trace_csv::format_row(f.buf(), r.step, self.outputs.sample_time_s, &v);
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.details.as_mut() {
@@ -597,6 +697,10 @@ mod tests {
         assert_eq!(
             TIMING_HEADER.trim_end().split(',').count(),
             line.trim_end().split(',').count()
+        );
+        assert_eq!(
+            timing_header(),
+            format!("# rt-runner timing.csv layout {TIMING_LAYOUT}\n{TIMING_HEADER}")
         );
     }
 

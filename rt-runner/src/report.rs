@@ -11,6 +11,7 @@ use rt_core::supervisor::Supervisor;
 use serde::Serialize;
 
 use crate::engine::RtReport;
+use crate::kpi::KpiSection;
 use crate::logger::Stats;
 
 /// `{min, avg, p50, p99, p999, max}` of a histogram, in ns.
@@ -150,6 +151,12 @@ pub struct Report {
     pub steal_ns: Option<u64>,
     /// Scenario settings (noise seed and the like).
     pub scenario: BTreeMap<String, serde_json::Value>,
+    /// The plugins' sample period in seconds (`[cycle] sample_time_s`), when known.
+    #[serde(default)]
+    pub sample_time_s: Option<f64>,
+    /// The run file's references and bounds, by `trace.csv` column (`[kpi]`).
+    #[serde(default, skip_serializing_if = "KpiSection::is_empty")]
+    pub kpi: KpiSection,
 }
 
 /// The plugin entries from a supervisor.
@@ -240,6 +247,8 @@ pub fn build(summary: &RunSummary, stats: &Stats, rt: &RtReport) -> Report {
         plugins: BTreeMap::new(),
         steal_ns: None,
         scenario: BTreeMap::new(),
+        sample_time_s: None,
+        kpi: KpiSection::default(),
     }
 }
 

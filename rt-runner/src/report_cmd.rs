@@ -22,7 +22,7 @@ use serde_json::Value;
 
 use crate::engine::RtReport;
 use crate::exit::{Exit, ExitCode};
-use crate::logger::{self, Stats, TIMING_HEADER};
+use crate::logger::{self, Stats, TIMING_HEADER, TIMING_LAYOUT, TIMING_LAYOUT_PREFIX};
 use crate::plots::{self, Envelope, Named, TimingSeries, Trajectories, ENVELOPE_BUCKETS};
 use crate::report::{self, Dist, Report};
 
@@ -79,27 +79,53 @@ pub struct TimingData {
     pub nan_flagged: u64,
 }
 
-/// Reads `timing.csv`, line by line.
+/// Reads `timing.csv`, line by line: the layout line (`# rt-runner timing.csv layout N`,
+/// which must name [`TIMING_LAYOUT`]; a file without it is taken as layout 1, whose columns
+/// files had before the line was written), the column names, then the records.
 fn timing_lines(
     path: &Path,
     mut f: impl FnMut(usize, &CycleRecord) -> Result<(), Exit>,
 ) -> Result<(), Exit> {
     let mut prev: Option<u64> = None;
+    let mut header_seen = false;
     for (i, line) in open(path)?.enumerate() {
         let n = i + 1;
         let line = line.map_err(|e| unreadable(path, e))?;
         if n == 1 {
+            if let Some(v) = line.strip_prefix(TIMING_LAYOUT_PREFIX) {
+                match v.trim().parse::<u32>() {
+                    Ok(TIMING_LAYOUT) => continue,
+                    Ok(other) => {
+                        return Err(bad(
+                            path,
+                            n,
+                            format!(
+                                "timing.csv layout {other}; this rt-runner reads layout {TIMING_LAYOUT}{}",
+                                if other > TIMING_LAYOUT {
+                                    " (the file was written by a newer rt-runner)"
+                                } else {
+                                    ""
+                                }
+                            ),
+                        ))
+                    }
+                    Err(_) => return Err(bad(path, n, format!("not a layout number: {}", snippet(&line)))),
+                }
+            }
+        }
+        if !header_seen {
             if line.trim_end() != TIMING_HEADER.trim_end() {
                 return Err(bad(
                     path,
                     n,
                     format!(
-                        "not the timing.csv header (expected {}): {}",
+                        "not the timing.csv header of layout {TIMING_LAYOUT} (expected {}): {}",
                         snippet(TIMING_HEADER.trim_end()),
                         snippet(&line)
                     ),
                 ));
             }
+            header_seen = true;
             continue;
         }
         let r = logger::parse_timing(&line).ok_or_else(|| {
@@ -493,7 +519,9 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         safe_input,
         plugins,
         steal_ns,
-        scenario
+        scenario,
+        sample_time_s,
+        kpi
     );
     Ok(())
 }

@@ -20,7 +20,7 @@ use rt_core::supervisor::{InitialMeasurement, Libraries, Supervisor};
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
-use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
+use crate::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
 use crate::report;
 use crate::trace::{self, ParamLine, TraceHeader};
 
@@ -309,14 +309,84 @@ fn apply_params(
     Ok(lines)
 }
 
-fn create_log(dir: &Path, name: &str) -> Result<LogFile, Exit> {
-    let path = dir.join(name);
-    LogFile::create(&path).map_err(|e| {
-        Exit::new(
-            ExitCode::Config,
-            format!("cannot create {}: {e}", path.display()),
-        )
-    })
+/// One file of `rt-runner run`: whether the run file asks for it, and its header.
+struct OutputSpec {
+    file: OutputFile,
+    wanted: fn(&RunConfig) -> bool,
+    /// What a header is made of: the names, the date, the parameters (`GEMSTrace.log`'s).
+    header: fn(&TraceHeader<'_>) -> Vec<u8>,
+}
+
+/// The files of `rt-runner run`, in the order they are created. A new file is one more
+/// entry here, one more [`OutputFile`] and its line format in the logger.
+const OUTPUT_FILES: [OutputSpec; 6] = [
+    OutputSpec {
+        file: OutputFile::Trace,
+        wanted: |c| c.trace,
+        header: gems_trace_header,
+    },
+    OutputSpec {
+        file: OutputFile::Meas,
+        wanted: |c| c.meas,
+        header: |h| trace::version_line(h.date).into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::Timing,
+        wanted: |c| c.timing,
+        header: |_| logger::timing_header().into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::TraceCsv,
+        wanted: |c| c.trace_csv,
+        header: |h| crate::trace_csv::header(h.names),
+    },
+    OutputSpec {
+        file: OutputFile::Truth,
+        wanted: |c| c.truth,
+        header: |h| logger::truth_header(h.names).into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::Details,
+        wanted: |c| c.details_horizon > 0,
+        header: |h| logger::details_header(h.names).into_bytes(),
+    },
+];
+
+fn gems_trace_header(h: &TraceHeader<'_>) -> Vec<u8> {
+    let mut b = Vec::new();
+    trace::write_trace_header(&mut b, h).expect("writing to memory");
+    b
+}
+
+/// Creates the files the run file asks for, each with its header written at once, so that
+/// even a run that fills the disk at its first record leaves well-formed files.
+fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Outputs, Exit> {
+    let mut outputs = Outputs::default();
+    for OutputSpec {
+        file,
+        wanted,
+        header,
+    } in OUTPUT_FILES
+    {
+        if !wanted(cfg) {
+            continue;
+        }
+        let path = dir.join(file.file_name());
+        let mut f = LogFile::create(&path).map_err(|e| {
+            Exit::new(
+                ExitCode::Config,
+                format!("cannot create {}: {e}", path.display()),
+            )
+        })?;
+        f.buf().extend_from_slice(&header(h));
+        f.commit(0);
+        f.flush();
+        if let Some(e) = f.error() {
+            return Err(Exit::new(ExitCode::Config, format!("cannot write {e}")));
+        }
+        *outputs.slot(file) = Some(f);
+    }
+    Ok(outputs)
 }
 
 /// The report key and a sentence for a crash or a watchdog stop.
@@ -467,68 +537,21 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
             format!("cannot create {}: {e}", report_path.display()),
         )
     })?;
-    let mut outputs = Outputs::default();
-    if cfg.trace {
-        let mut f = create_log(dir, "GEMSTrace.log")?;
-        trace::write_trace_header(
-            f.buf(),
-            &TraceHeader {
-                date: &date,
-                names: &sup.names,
-                steps: cfg.steps.unwrap_or(0),
-                optimizer_parameters: &opt_params,
-                observer_parameters: &obs_params,
-            },
-        )
-        .expect("writing to memory");
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.trace = Some(f);
-    }
-    if cfg.meas {
-        let mut f = create_log(dir, "MEAS.log")?;
-        f.buf()
-            .extend_from_slice(trace::version_line(&date).as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.meas = Some(f);
-    }
-    if cfg.timing {
-        let mut f = create_log(dir, "timing.csv")?;
-        f.buf().extend_from_slice(TIMING_HEADER.as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.timing = Some(f);
-    }
-    if cfg.truth {
-        let mut f = create_log(dir, "truth.csv")?;
-        let n = &sup.names;
-        let mut head = String::from("step");
-        for s in &n.states {
-            head.push_str(&format!(",true_{s}"));
-        }
-        for s in &n.parameters {
-            head.push_str(&format!(",true_{s}"));
-        }
-        head.push('\n');
-        f.buf().extend_from_slice(head.as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.truth = Some(f);
-    }
-    if cfg.details_horizon > 0 {
-        let mut f = create_log(dir, "opt_details.csv")?;
-        let n = &sup.names;
-        let mut head = String::from("step,row");
-        for s in n.inputs.iter().chain(&n.outputs).chain(&n.states) {
-            head.push(',');
-            head.push_str(s);
-        }
-        head.push('\n');
-        f.buf().extend_from_slice(head.as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.details = Some(f);
+    let kpi =
+        crate::kpi::resolve(&cfg.path, &cfg.kpi, &sup.names, &opt_params).map_err(config_exit)?;
+    let headers = TraceHeader {
+        date: &date,
+        names: &sup.names,
+        steps: cfg.steps.unwrap_or(0),
+        optimizer_parameters: &opt_params,
+        observer_parameters: &obs_params,
+    };
+    let mut outputs = create_outputs(cfg, dir, &headers)?;
+    outputs.sample_time_s = cfg.sample_time_s;
+    if cfg.sample_time_s.is_none() {
+        eprintln!(
+            "rt-runner: free-run without [cycle] sample_time_s: the simulated time is unknown, so trace.csv's t_s is empty and the plots are by step"
+        );
     }
     let layout = SlotLayout {
         nx: sup.counts.states,
@@ -615,6 +638,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         rep.records_lost_reason = logger.outputs.first_error();
         rep.plugins = plugins.clone();
         rep.scenario = scenario.clone();
+        rep.sample_time_s = cfg.sample_time_s;
+        rep.kpi = kpi.clone();
         if let Ok(json) = serde_json::to_string_pretty(&rep) {
             let _ = write_report(&dir.join("report.json"), &json);
         }
@@ -684,6 +709,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         _ => None,
     };
     rep.scenario = scenario;
+    rep.sample_time_s = cfg.sample_time_s;
+    rep.kpi = kpi;
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write_report(&report_path, &json).map_err(|e| {
         Exit::new(
@@ -704,14 +731,4 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
     }
     Exit::from_stop(outcome.summary.stop)
-}
-
-/// Writes a file's header at once, so that even a run that fills the disk at its first
-/// record leaves well-formed files.
-fn write_header(f: &mut LogFile) -> Result<(), Exit> {
-    f.flush();
-    match f.error() {
-        Some(e) => Err(Exit::new(ExitCode::Config, format!("cannot write {e}"))),
-        None => Ok(()),
-    }
 }

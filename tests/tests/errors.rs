@@ -440,7 +440,8 @@ fn step_error_in_run_mode_stops_cleanly_with_steps_0_to_48_on_disk() {
         detail.contains("makeOptStep") && detail.contains("49") && detail.contains('7'),
         "{detail}"
     );
-    assert_eq!(read(&out.join("timing.csv")).lines().count(), 1 + 49);
+    // The layout line, the column names, 49 records.
+    assert_eq!(read(&out.join("timing.csv")).lines().count(), 2 + 49);
 }
 
 #[test]
@@ -685,7 +686,7 @@ fn stop_signal_mid_run(sig: libc::c_int, tag: &str) {
     assert!(timing.ends_with('\n'), "timing.csv ends mid-line");
     assert_eq!(
         timing.lines().count(),
-        1 + rows,
-        "timing.csv lines vs trace rows"
+        2 + rows,
+        "timing.csv lines (layout line, column names, records) vs trace rows"
     );
 }

@@ -36,6 +36,9 @@ const TIMING_FIELDS: usize = 17;
 /// Fields per `truth.csv` line: step, true pos, true vel, true mass.
 const TRUTH_FIELDS: usize = 4;
 
+/// Fields per `trace.csv` line: step, t_s, then the trace's values.
+const TRACE_CSV_FIELDS: usize = 2 + DI_VALUES;
+
 /// How long any single `rt-runner` run of these tests may take before it is killed.
 const TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -198,12 +201,13 @@ fn check_trace(trace: &str, trailer: bool, consecutive: bool) -> Vec<(u64, Vec<f
     rows
 }
 
-/// Checks a CSV log (`timing.csv`, `truth.csv`): it ends with a newline, its header and every
-/// line have `fields` fields, and the first column counts steps strictly upwards from 0
+/// Checks a CSV log (`timing.csv`, `truth.csv`): it ends with a newline, its header (after
+/// the comment lines that may lead, like `timing.csv`'s layout line) and every line have
+/// `fields` fields, and the first column counts steps strictly upwards from 0
 /// (consecutively when `consecutive`). Returns the number of data lines.
 fn check_csv(name: &str, text: &str, fields: usize, consecutive: bool) -> usize {
     assert!(text.ends_with('\n'), "{name} does not end with a newline");
-    let mut lines = text.lines();
+    let mut lines = text.lines().skip_while(|l| l.starts_with('#'));
     let header = lines.next().unwrap_or_else(|| panic!("{name} is empty"));
     assert_eq!(
         header.split(',').count(),
@@ -232,6 +236,18 @@ fn check_csv(name: &str, text: &str, fields: usize, consecutive: bool) -> usize 
         n += 1;
     }
     n
+}
+
+/// The CSV logs of a run with their fields per line.
+const CSV_LOGS: [(&str, usize); 3] = [
+    ("timing.csv", TIMING_FIELDS),
+    ("truth.csv", TRUTH_FIELDS),
+    ("trace.csv", TRACE_CSV_FIELDS),
+];
+
+/// [`check_csv`] on each of [`CSV_LOGS`] in `out`; returns their data lines.
+fn check_csvs(out: &Path, consecutive: bool) -> [usize; 3] {
+    CSV_LOGS.map(|(name, fields)| check_csv(name, &read(&out.join(name)), fields, consecutive))
 }
 
 /// Checks `MEAS.log`: a version line, then one complete line per call, three per step.
@@ -264,20 +280,9 @@ fn check_meas(text: &str) -> usize {
 fn expect_steps_on_disk(out: &Path, n: usize) -> Vec<(u64, Vec<f64>)> {
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), true, true);
     assert_eq!(rows.len(), n, "trace rows");
-    let timing = check_csv(
-        "timing.csv",
-        &read(&out.join("timing.csv")),
-        TIMING_FIELDS,
-        true,
-    );
-    assert_eq!(timing, n, "timing.csv data lines");
-    let truth = check_csv(
-        "truth.csv",
-        &read(&out.join("truth.csv")),
-        TRUTH_FIELDS,
-        true,
-    );
-    assert_eq!(truth, n, "truth.csv data lines");
+    for ((name, _), lines) in CSV_LOGS.iter().zip(check_csvs(out, true)) {
+        assert_eq!(lines, n, "{name} data lines");
+    }
     assert_eq!(
         check_meas(&read(&out.join("MEAS.log"))),
         n,
@@ -583,20 +588,9 @@ fn sigint_mid_run_stops_cleanly_with_complete_logs() {
         "cycles vs trace rows plus dropped records"
     );
     let n = rows.len();
-    let timing = check_csv(
-        "timing.csv",
-        &read(&out.join("timing.csv")),
-        TIMING_FIELDS,
-        dropped == 0,
-    );
-    assert_eq!(timing, n, "timing.csv vs trace rows");
-    let truth = check_csv(
-        "truth.csv",
-        &read(&out.join("truth.csv")),
-        TRUTH_FIELDS,
-        dropped == 0,
-    );
-    assert_eq!(truth, n, "truth.csv vs trace rows");
+    for ((name, _), lines) in CSV_LOGS.iter().zip(check_csvs(&out, dropped == 0)) {
+        assert_eq!(lines, n, "{name} vs trace rows");
+    }
     assert_eq!(
         check_meas(&read(&out.join("MEAS.log"))),
         n,
@@ -699,26 +693,15 @@ fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
     let dropped = r.member("ring_dropped").count();
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), false, dropped == 0);
     assert!(!rows.is_empty(), "no trace rows at all");
-    let timing = check_csv(
-        "timing.csv",
-        &read(&out.join("timing.csv")),
-        TIMING_FIELDS,
-        dropped == 0,
-    );
-    let truth = check_csv(
-        "truth.csv",
-        &read(&out.join("truth.csv")),
-        TRUTH_FIELDS,
-        dropped == 0,
-    );
+    let [timing, truth, trace_csv] = check_csvs(&out, dropped == 0);
     let meas = check_meas(&read(&out.join("MEAS.log")));
     // The report's count is the largest loss of any file: every cycle's record reached the
     // logger or was dropped at the ring, and was then either written or lost.
-    let on_disk = [rows.len(), timing, truth, meas];
+    let on_disk = [rows.len(), timing, truth, trace_csv, meas];
     for n in on_disk {
         assert!(n as u64 <= cycles, "{n} records on disk of {cycles} cycles");
     }
-    let fewest = *on_disk.iter().min().expect("four files") as u64;
+    let fewest = *on_disk.iter().min().expect("five files") as u64;
     assert_eq!(
         lost,
         cycles - fewest,

@@ -128,7 +128,8 @@ impl Row {
 /// Reads `timing.csv`, looking columns up by the names of its header line.
 fn timing(out: &Path) -> Vec<Row> {
     let text = read(&out.join("timing.csv"));
-    let mut lines = text.lines();
+    // After the layout line, `# rt-runner timing.csv layout N`.
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines
         .next()
         .expect("timing.csv header")

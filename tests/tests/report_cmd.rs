@@ -248,3 +248,29 @@ fn report_errors_are_one_line_naming_the_file_and_line() {
     let line = r.one_line_error();
     assert!(line.contains(&format!("GEMSTrace.log:{n}:")), "{line}");
 }
+
+#[test]
+fn report_checks_the_layout_line_of_timing_csv() {
+    let tmp = TempDir::new("report-layout");
+    let dir = short_run(&tmp);
+    let timing = dir.join("timing.csv");
+    let text = read(&timing);
+    let (first, rest) = text.split_once('\n').expect("two lines");
+    assert_eq!(first, "# rt-runner timing.csv layout 1");
+
+    // A layout this build does not know is refused, naming both numbers.
+    fs::write(&timing, format!("# rt-runner timing.csv layout 2\n{rest}")).unwrap();
+    let r = report(&tmp, &dir);
+    r.expect_code(2);
+    let line = r.one_line_error();
+    assert!(
+        line.contains("timing.csv:1: timing.csv layout 2; this rt-runner reads layout 1"),
+        "{line}"
+    );
+
+    // Files from before the layout line had layout 1's columns: still read.
+    fs::write(&timing, rest).unwrap();
+    report(&tmp, &dir).expect_code(0);
+    fs::write(&timing, &text).unwrap();
+    report(&tmp, &dir).expect_code(0);
+}

@@ -777,3 +777,128 @@ fn measurement_noise_reaches_the_observers_first_measurement_too() {
          (the setup sample) had no noise"
     );
 }
+
+// ---------------------------------------------------------------------------------------
+// trace.csv of the demo, read by Python's csv module.
+// ---------------------------------------------------------------------------------------
+
+/// Reads a CSV file with Python's `csv.DictReader` (no arguments) and gives back its field
+/// names and rows, each value as Python's `repr(float(v))` (`""` for an empty field).
+fn python_dict_reader(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    const SCRIPT: &str = "import csv, json, sys\n\
+        with open(sys.argv[1], newline='') as f:\n\
+        \x20   r = csv.DictReader(f)\n\
+        \x20   rows = [[repr(float(row[k])) if row[k] != '' else '' for k in r.fieldnames] for row in r]\n\
+        print(json.dumps([r.fieldnames, rows]))\n";
+    let out = std::process::Command::new("python3")
+        .args(["-c", SCRIPT, path_str(path)])
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "python3 csv.DictReader on {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("the script prints JSON")
+}
+
+#[test]
+fn the_demos_trace_csv_reads_with_pythons_csv_module_and_equals_the_gems_trace() {
+    // config/crane.toml as it is, with the plugins of this build and without privileges.
+    let dir = TempDir::new("trace-csv");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut text = read(&root.join("config/crane.toml"));
+    for (from, to) in [
+        (
+            "../target/release/",
+            format!("{}/", path_str(&common::profile_dir())),
+        ),
+        ("policy = \"fifo\"", "policy = \"other\"".into()),
+        ("priority = 80", "priority = 0".into()),
+        (
+            "lock_memory = true",
+            "lock_memory = false\ncpu_dma_latency = false".into(),
+        ),
+    ] {
+        assert!(text.contains(from), "config/crane.toml has no {from:?}");
+        text = text.replace(from, &to);
+    }
+    fs::copy(
+        root.join("config/crane-plant.conf"),
+        dir.join("crane-plant.conf"),
+    )
+    .expect("copy the plant file");
+    const STEPS: usize = 150;
+    let file = write_file(dir.path(), "crane.toml", &text);
+    let out = dir.join("out");
+    // A faster wall-clock period: the plugins' sample time (and t_s) stays 20 ms.
+    let run = rt_runner_in(
+        dir.path(),
+        &[
+            "run",
+            path_str(&file),
+            "--steps",
+            &STEPS.to_string(),
+            "--period-us",
+            "2000",
+            "--out",
+            path_str(&out),
+        ],
+        &[],
+    );
+    run.expect_code(0);
+    assert_eq!(report(&out)["sample_time_s"], 0.02);
+
+    let (names, rows) = python_dict_reader(&out.join("trace.csv"));
+    // The names of GEMSTrace.log's #step line, by group: 6 states, 3 outputs, 2 inputs, 8
+    // parameters.
+    let trace = read(&out.join("GEMSTrace.log"));
+    let step_line = trace
+        .lines()
+        .find_map(|l| l.strip_prefix("#step\t"))
+        .expect("a #step line");
+    let mut gems_names = step_line.split('\t').filter(|n| !n.is_empty());
+    let mut expected = vec!["step".to_string(), "t_s".to_string()];
+    for (prefix, count) in [("x", 6), ("y", 3), ("u", 2), ("p", 8)] {
+        expected.extend(
+            gems_names
+                .by_ref()
+                .take(count)
+                .map(|n| format!("{prefix}.{n}")),
+        );
+    }
+    assert_eq!(expected.len(), 2 + CRANE_VALUES);
+    assert_eq!(expected[2], "x.cart_pos");
+    assert_eq!(names, expected);
+    assert_eq!(rows.len(), STEPS, "trace.csv rows");
+
+    let gems = data_rows(&trace);
+    assert_eq!(gems.len(), STEPS);
+    let mut beyond_5_decimals = 0;
+    for (k, (row, gems_row)) in rows.iter().zip(&gems).enumerate() {
+        let v: Vec<f64> = row
+            .iter()
+            .map(|s| s.parse().unwrap_or_else(|_| panic!("row {k}: {s:?}")))
+            .collect();
+        assert_eq!(v[0], k as f64, "step of row {k}");
+        assert_eq!(v[1], k as f64 / 50.0, "t_s of row {k}");
+        let fields: Vec<&str> = gems_row.split('\t').collect();
+        assert_eq!(fields[0], k.to_string());
+        assert_eq!(fields.len(), 1 + CRANE_VALUES + 1, "{gems_row:?}");
+        for (j, x) in v[2..].iter().enumerate() {
+            assert_eq!(
+                common::gems_value(*x),
+                fields[1 + j],
+                "row {k}, {}: {x} rounded as GEMSTrace.log rounds",
+                names[2 + j]
+            );
+            beyond_5_decimals += usize::from(((x * 1e5).round() / 1e5) != *x);
+        }
+    }
+    // Full precision: most values are not the 5-decimal ones of GEMSTrace.log.
+    assert!(
+        beyond_5_decimals > STEPS * 10,
+        "only {beyond_5_decimals} values have more than 5 decimals"
+    );
+}
