@@ -719,7 +719,11 @@ fn a_failed_write_to_stdout_exits_1_with_one_line_and_leaves_the_run_complete() 
             "{bad:?}"
         );
         // The layout line, the column names, 50 records.
-        assert_eq!(read(&out.join("timing.csv")).lines().count(), 2 + 50, "{bad:?}");
+        assert_eq!(
+            read(&out.join("timing.csv")).lines().count(),
+            2 + 50,
+            "{bad:?}"
+        );
         assert!(out.join("report.html").is_file(), "{bad:?}: no report.html");
 
         // `rt-runner report` rebuilds everything, then fails the same way.
