@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod commands;
 pub mod config;
 pub mod console;
 pub mod engine;
@@ -15,6 +16,7 @@ pub mod host;
 pub mod kpi;
 pub mod logger;
 pub mod plots;
+pub mod readiness;
 pub mod report;
 pub mod report_cmd;
 pub mod run;
