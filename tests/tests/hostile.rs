@@ -215,7 +215,8 @@ fn plugin_exit_at_step_100(code: i32) {
         check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES),
         100
     );
-    assert_eq!(read(&out.join("timing.csv")).lines().count(), 101);
+    // The layout line, the column names, 100 records.
+    assert_eq!(read(&out.join("timing.csv")).lines().count(), 2 + 100);
     let r = report(&out);
     assert_eq!(r.member("stop_reason").str(), "plugin_exit", "{r:#}");
     assert_eq!(r.member("last_step").count(), 99, "{r:#}");
