@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use crate::engine::{self, RtFailure, RtReport};
 use crate::host::Throttling;
+use crate::kpi::KpiSection;
 use crate::logger::Stats;
 
 /// `{min, avg, p50, p99, p999, max}` of a histogram, in ns.
@@ -189,6 +190,12 @@ pub struct Report {
     pub steal_ns: Option<u64>,
     /// Scenario settings (noise seed and the like).
     pub scenario: BTreeMap<String, serde_json::Value>,
+    /// The plugins' sample period in seconds (`[cycle] sample_time_s`), when known.
+    #[serde(default)]
+    pub sample_time_s: Option<f64>,
+    /// The run file's references and bounds, by `trace.csv` column (`[kpi]`).
+    #[serde(default, skip_serializing_if = "KpiSection::is_empty")]
+    pub kpi: KpiSection,
 }
 
 /// The `stop_reason` of the report reserved when a run starts: the process ended without
@@ -217,6 +224,11 @@ pub const STOP_REASONS: &[(&str, &str, &str)] = &[
     ),
     ("error", "1", "a step function returned non-zero"),
     ("nan", "1", "a step function wrote NaN or Inf (`[cycle] nan = \"stop\"`)"),
+    (
+        "overwrite",
+        "1",
+        "a plugin function wrote past the end of a vector it was handed (its guard zone) or into a const input",
+    ),
     ("overrun", "1", "`stop-after` deadline misses in a row"),
     ("watchdog", "1", "a plugin call ran longer than the watchdog allows"),
     (
