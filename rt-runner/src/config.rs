@@ -1245,7 +1245,11 @@ simulation = "libs.so"
         let mut previous = "";
         for line in text.lines() {
             let bare = line.trim_start_matches(['#', ' ']);
-            if let Some(name) = bare.strip_prefix('[').and_then(|r| r.split_once(']')) {
+            // `[name]` or, for an array of tables, `[[name]]`.
+            if let Some(name) = bare
+                .strip_prefix('[')
+                .and_then(|r| r.trim_start_matches('[').split_once(']'))
+            {
                 table = name.0.to_string();
                 tables.entry(table.clone()).or_default();
             } else if let Some((key, _)) = bare.split_once('=') {
@@ -1278,6 +1282,8 @@ simulation = "libs.so"
             ("observer.model", "RawModelParams"),
             ("scenario", "RawScenario"),
             ("safety", "RawSafety"),
+            ("kpi", "RawKpi"),
+            ("kpi.track", "RawTrack"),
         ];
         // Every top-level table of the parser is here (env holds free keys).
         let mut top: Vec<String> = tables
@@ -1296,8 +1302,8 @@ simulation = "libs.so"
                 .get(table)
                 .unwrap_or_else(|| panic!("no [{table}] table in the example"));
             for key in parser_keys(raw) {
-                if key == "model" && raw == "RawEstimator" {
-                    continue; // the [<table>.model] table, checked on its own
+                if tables.iter().any(|(t, _)| *t == format!("{table}.{key}")) {
+                    continue; // a table of its own ([optimizer.model], [[kpi.track]])
                 }
                 match keys.iter().find(|(k, _)| *k == key) {
                     None => panic!("[{table}] {key} is not in config/double-integrator.toml"),
