@@ -533,7 +533,8 @@ fn nan_continue_counts_the_events_in_the_report() {
     assert_eq!(events, (2 + 3 * 89) as f64, "report.json nan_events");
     // timing.csv's flag 16 (NaN seen) marks exactly the steps 10 to 99.
     let timing = read(&out.join("timing.csv"));
-    let mut lines = timing.lines();
+    // After the layout line (`# rt-runner timing.csv layout N`), the column names.
+    let mut lines = timing.lines().skip_while(|l| l.starts_with('#'));
     let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
     let flags = header
         .iter()

@@ -44,7 +44,8 @@ fn run_ok(tag: &str, libs: &[PathBuf; 4], cycle: &str, env: &[(&str, &str)]) -> 
 /// `timing.csv` as one map from column name to value per line.
 fn timing(out: &Path) -> Vec<std::collections::BTreeMap<String, u64>> {
     let text = read(&out.join("timing.csv"));
-    let mut lines = text.lines();
+    // After the layout line (`# rt-runner timing.csv layout N`), the column names.
+    let mut lines = text.lines().skip_while(|l| l.starts_with('#'));
     let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
     lines
         .map(|l| {
