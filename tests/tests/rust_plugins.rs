@@ -19,10 +19,11 @@ mod common;
 
 use std::fs;
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use common::{
-    artifact, check_complete_finite_trace, data_rows, output_of, plugins_table, read, report,
-    rt_runner_command, write_file, Run, TempDir, UNPRIVILEGED,
+    artifact, check_complete_finite_trace, data_rows, output_of, output_ok, plugins_table, read,
+    report, rt_runner_command, write_file, Run, TempDir, UNPRIVILEGED,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -409,6 +410,8 @@ struct Crane {
     steps: usize,
     period_us: u64,
     details_horizon: usize,
+    /// The plant: `crane.fmu` through `libembocon_fmu.so` instead of `libcrane_sim.so`.
+    fmu: bool,
 }
 
 impl Crane {
@@ -419,6 +422,7 @@ impl Crane {
         steps: 500,
         period_us: 20_000,
         details_horizon: 0,
+        fmu: false,
     };
 
     fn noisy(self) -> Crane {
@@ -426,6 +430,11 @@ impl Crane {
             noise: true,
             ..self
         }
+    }
+
+    /// The plant is `crane.fmu` (built by `scripts/build-fmu.sh`) through the FMU adapter.
+    fn fmu(self) -> Crane {
+        Crane { fmu: true, ..self }
     }
 
     fn payload(self, payload_mass: f64) -> Crane {
@@ -464,16 +473,41 @@ impl CraneRun {
 
 /// Runs the crane with `c` in `dir` under `name`, expecting a normal end.
 fn run_crane(dir: &TempDir, name: &str, c: Crane) -> CraneRun {
-    let plant = write_file(
-        dir.path(),
-        &format!("{name}-plant.conf"),
-        &format!(
-            "# the crane plant of rust_plugins.rs: from rest at cart 0 m, cable 0.5 m\n\
-             sample_period_s = 0.02\nsubsteps = 10\npayload_mass = {:?}\n\
-             init_cart_pos = 0.0\ninit_cable_len = 0.5\n",
-            c.payload_mass
-        ),
-    );
+    let (plant, env_key) = if c.fmu {
+        let names = "\"cart_mass\", \"payload_mass\", \"winch_mass\", \"cart_damping\", \
+                     \"winch_damping\", \"swing_damping\", \"cart_gain\", \"winch_gain\"";
+        // A co-simulation FMU without derivatives in its ModelStructure: name the states.
+        let states = "\"cart_pos\", \"cart_vel\", \"cable_len\", \"cable_rate\", \"swing\", \
+                      \"swing_rate\"";
+        let file = write_file(
+            dir.path(),
+            &format!("{name}-plant.conf"),
+            &format!(
+                "# the crane plant as an FMU: from rest at cart 0 m, cable 0.5 m\n\
+                 fmu = '{}'\nstep_s = 0.02\nparameters = [{names}]\nstates = [{states}]\n[start]\n\
+                 payload_mass = {:?}\ncart_pos = 0.0\ncable_len = 0.5\n",
+                path_str(&crane_fmu()),
+                c.payload_mass
+            ),
+        );
+        (file, "EMBOCON_FMU_SIM")
+    } else {
+        let file = write_file(
+            dir.path(),
+            &format!("{name}-plant.conf"),
+            &format!(
+                "# the crane plant of rust_plugins.rs: from rest at cart 0 m, cable 0.5 m\n\
+                 sample_period_s = 0.02\nsubsteps = 10\npayload_mass = {:?}\n\
+                 init_cart_pos = 0.0\ninit_cable_len = 0.5\n",
+                c.payload_mass
+            ),
+        );
+        (file, "CRANE_SIM_CONFIG")
+    };
+    let mut libs = crane();
+    if c.fmu {
+        libs[3] = artifact("libembocon_fmu.so");
+    }
     let noise = if c.noise {
         format!(
             "noise_std = {{ cart_pos_meas = {:?}, cable_len_meas = {:?}, swing_meas = {:?} }}\n",
@@ -488,10 +522,10 @@ fn run_crane(dir: &TempDir, name: &str, c: Crane) -> CraneRun {
         String::new()
     };
     let text = format!(
-        "[env]\nCRANE_SIM_CONFIG = \"${{CONFIG_DIR}}/{name}-plant.conf\"\n{}\
+        "[env]\n{env_key} = \"${{CONFIG_DIR}}/{name}-plant.conf\"\n{}\
          [cycle]\nperiod_us = {}\nsteps = {}\n{details}{UNPRIVILEGED}\
          [scenario]\nname = \"rust_plugins.rs {name}\"\nseed = {}\n{noise}",
-        plugins_table(&crane()),
+        plugins_table(&libs),
         c.period_us,
         c.steps,
         c.seed
@@ -502,7 +536,7 @@ fn run_crane(dir: &TempDir, name: &str, c: Crane) -> CraneRun {
     assert_eq!(rep["stop_reason"], "steps", "{rep:#}");
     assert_eq!(rep["cycles"], c.steps as u64);
     assert_eq!(
-        rep["scenario"]["env"]["CRANE_SIM_CONFIG"].as_str(),
+        rep["scenario"]["env"][env_key].as_str(),
         Some(path_str(&plant)),
         "the plant file reached the plant: {rep:#}"
     );
@@ -629,6 +663,29 @@ fn check_closed_loop(r: &CraneRun, noisy: bool, exact_model: bool) {
             );
         }
     }
+}
+
+/// `target/release/crane.fmu`, built by `scripts/build-fmu.sh` (Cargo has no post-build
+/// step, so the test calls the script).
+fn crane_fmu() -> PathBuf {
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    BUILT
+        .get_or_init(|| {
+            let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+            output_ok(
+                &mut Command::new(root.join("scripts/build-fmu.sh")),
+                "scripts/build-fmu.sh",
+            );
+            root.join("target/release/crane.fmu")
+        })
+        .clone()
+}
+
+#[test]
+fn crane_closed_loop_against_crane_fmu_with_noise_and_a_heavier_payload() {
+    let dir = TempDir::new("crane-fmu");
+    let r = run_crane(&dir, "fmu", Crane::NOMINAL.noisy().payload(1.1).fmu());
+    check_closed_loop(&r, true, false);
 }
 
 #[test]
