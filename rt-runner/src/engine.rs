@@ -174,7 +174,7 @@ pub struct Outcome {
 pub struct SelfSignal {
     /// The call in flight when the signal arrived, else the last call started before it,
     /// with its step (`None` before the first step call).
-    pub call: Option<(rt_core::ring::Call, u64)>,
+    pub call: Option<(rt_core::ring::PluginFn, u64)>,
     /// Whether `call` was still in flight when the signal arrived (else it had returned, and
     /// the signal came from it or from plugin code that ran before it).
     pub in_flight: bool,
@@ -221,7 +221,7 @@ impl Drop for SetOnDrop<'_> {
 
 /// The callback of [`Emergency`]: the logger, what happened, the call in flight and its step.
 pub type AbnormalFn<'a> =
-    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::Call, u64)>) + Sync + 'a;
+    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::PluginFn, u64)>) + Sync + 'a;
 
 /// What to do when the RT thread crashes or hangs: `on_abnormal` runs on the logger thread
 /// after everything the RT thread published is written, with the call in flight; it should
