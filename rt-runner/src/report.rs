@@ -138,6 +138,9 @@ pub struct Report {
     /// When the run started (UTC, `YYYY-MM-DDTHH:MM:SSZ`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub start_time: Option<String>,
+    /// The machine and the executive that made the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub machine: Option<Machine>,
     /// Executed cycles.
     pub cycles: u64,
     /// The sample period (0 = free-run).
@@ -189,6 +192,37 @@ pub struct Report {
     pub steal_ns: Option<u64>,
     /// Scenario settings (noise seed and the like).
     pub scenario: BTreeMap<String, serde_json::Value>,
+}
+
+/// Where a run ran: the host, its kernel and the rt-runner version.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
+pub struct Machine {
+    /// The host name (`/proc/sys/kernel/hostname`).
+    pub host: String,
+    /// The kernel release and version (`uname -r`, `uname -v`).
+    pub kernel: String,
+    /// The rt-runner version.
+    pub rt_runner: String,
+}
+
+impl Machine {
+    /// This machine.
+    pub fn this() -> Self {
+        let read = |p: &str| {
+            std::fs::read_to_string(p)
+                .map(|s| s.trim().to_string())
+                .unwrap_or_else(|_| "unknown".into())
+        };
+        Machine {
+            host: read("/proc/sys/kernel/hostname"),
+            kernel: format!(
+                "{} {}",
+                read("/proc/sys/kernel/osrelease"),
+                read("/proc/sys/kernel/version")
+            ),
+            rt_runner: env!("CARGO_PKG_VERSION").to_string(),
+        }
+    }
 }
 
 /// The `stop_reason` of the report reserved when a run starts: the process ended without
@@ -337,6 +371,7 @@ pub struct Culprit {
 /// over it; `rt-runner report` rebuilds the rest from the folder's files.
 pub fn incomplete(run_file: Option<String>, start_time: &str) -> Report {
     Report {
+        machine: None,
         run_file,
         start_time: Some(start_time.to_string()),
         stop_reason: INCOMPLETE.into(),
@@ -414,6 +449,7 @@ pub fn stop_key(stop: &StopReason) -> &'static str {
 /// Builds the report from the pieces of a finished run.
 pub fn build(summary: &RunSummary, stats: &Stats, rt: &RtReport) -> Report {
     Report {
+        machine: None,
         cycles: summary.cycles,
         deadline_misses: summary.misses,
         skipped_periods: summary.skipped,
@@ -433,6 +469,32 @@ pub fn build(summary: &RunSummary, stats: &Stats, rt: &RtReport) -> Report {
 
 fn us(ns: u64) -> String {
     format!("{:.1}", ns as f64 / 1000.0)
+}
+
+impl Report {
+    /// The cycles whose records reached the logger: the samples of every distribution.
+    pub fn samples(&self) -> u64 {
+        self.cycles.saturating_sub(self.ring_dropped)
+    }
+}
+
+/// The scenario in words, when the run has one (a name, or measurement noise): its name
+/// and its seed.
+pub fn scenario_words(r: &Report) -> Option<String> {
+    let sc = &r.scenario;
+    let name = sc.get("name").and_then(|v| v.as_str());
+    let noisy = sc
+        .get("noise_std")
+        .and_then(|v| v.as_object())
+        .is_some_and(|m| !m.is_empty());
+    if name.is_none() && !noisy {
+        return None;
+    }
+    let seed = sc
+        .get("seed")
+        .map(|v| v.to_string())
+        .unwrap_or_else(|| "none".into());
+    Some(format!("{} (seed {seed})", name.unwrap_or("unnamed")))
 }
 
 /// The human summary: [`rt_banner`], then [`summary_body`].
@@ -484,8 +546,14 @@ pub fn summary_body(r: &Report) -> String {
         ));
     }
     s.push_str(&format!(
-        "{:<16}{:>10}{:>10}{:>10}{:>10}{:>10}   (us)\n",
-        "", "min", "p50", "p99", "p99.9", "max"
+        "{:<16}{:>10}{:>10}{:>10}{:>10}{:>10}   (us, {} samples)\n",
+        "",
+        "min",
+        "p50",
+        "p99",
+        "p99.9",
+        "max",
+        r.samples()
     ));
     let mut row = |name: &str, d: &Dist| {
         s.push_str(&format!(
@@ -542,7 +610,13 @@ pub fn summary_body(r: &Report) -> String {
         }
     }
     if let Some(st) = r.steal_ns {
-        s.push_str(&format!("host steal time during the run: {} us\n", us(st)));
+        s.push_str(&format!(
+            "host steal time during the run: {} ms (/proc/stat counts it in 10 ms ticks)\n",
+            st / 1_000_000
+        ));
+    }
+    if let Some(sc) = scenario_words(r) {
+        s.push_str(&format!("scenario: {sc}\n"));
     }
     if let Some(u) = &r.safe_input {
         s.push_str(&format!("safe input applied: {u:?}\n"));

@@ -492,6 +492,7 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
     keep!(
         run_file,
         start_time,
+        machine,
         culprit,
         order,
         overrun,
@@ -650,6 +651,15 @@ pub fn html(dir: &Path, r: &Report) -> String {
         esc(&r.order),
         if normal { "ok" } else { "bad" },
         esc(&r.stop_detail)
+    );
+    let _ = writeln!(
+        h,
+        "<p class=\"sub\">Run file <code>{}</code>, started {} on host <code>{}</code>, kernel {}, rt-runner {}</p>",
+        esc(r.run_file.as_deref().unwrap_or("none (GEMS's -r)")),
+        esc(r.start_time.as_deref().unwrap_or("at an unknown time")),
+        esc(r.machine.as_ref().map_or("unknown", |m| m.host.as_str())),
+        esc(r.machine.as_ref().map_or("unknown", |m| m.kernel.as_str())),
+        esc(r.machine.as_ref().map_or("unknown", |m| m.rt_runner.as_str())),
     );
     h.push_str("<div class=\"cols\">\n<table class=\"summary\">\n<tr><th colspan=\"2\">Summary</th></tr>\n");
     let mut row = |k: &str, v: String, bad: bool| {

@@ -715,10 +715,12 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         warnings: vec!["the RT thread did not return; these are the requested settings".into()],
         ..engine::RtReport::default()
     };
+    let machine = report::Machine::this();
     // What every report of this run says besides the figures.
     let identify = |rep: &mut report::Report| {
         rep.run_file = Some(cfg.path.display().to_string());
         rep.start_time = Some(started.to_string());
+        rep.machine = Some(machine.clone());
         rep.period_ns = cfg.period_ns;
         rep.order = cfg.order.name().into();
         rep.overrun = overrun_name.clone();
@@ -818,7 +820,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     }
 
     let mut text = report::rt_banner(&rep);
-    text.push_str(&format!("run folder {}\n", dir.display()));
+    text.push_str(&format!(
+        "run folder {} (open {})\n",
+        dir.display(),
+        dir.join("report.html").display()
+    ));
     text.push_str(&report::summary_body(&rep));
     // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
     let printed = console::out(&text);

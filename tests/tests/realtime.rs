@@ -1189,3 +1189,59 @@ fn cli_overrides_beat_the_run_file() {
     assert_eq!(rep.member("cycles").count(), 30);
     assert_eq!(rep.member("period_ns").count(), 500_000);
 }
+
+/// The summary names report.html, the sample count, the steal time in ms (with its 10 ms
+/// ticks) and the scenario; report.html names the run file, the start, the host, the kernel
+/// and the rt-runner version.
+#[test]
+fn the_summary_and_report_html_say_what_and_where() {
+    let _g = lock();
+    let dir = TempDir::new("realtime");
+    let toml = write_run(
+        dir.path(),
+        "period_us = 1000\nsteps = 20\n",
+        &realtime_section(80),
+    );
+    let text = read(&toml) + "[scenario]\nname = \"step test\"\nseed = 7\n";
+    fs::write(&toml, text).expect("write run file");
+    let r = run(dir.path(), &toml, &[], &[]);
+    assert_eq!(r.code, Some(0), "{}", r.show());
+    let out = dir.path().join(OUT);
+    let html_path = out.join("report.html");
+    assert!(
+        r.stdout.contains(&format!(
+            "run folder {} (open {})\n",
+            out.display(),
+            html_path.display()
+        )),
+        "{}",
+        r.stdout
+    );
+    assert!(r.stdout.contains("   (us, 20 samples)\n"), "{}", r.stdout);
+    let steal = r
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("host steal time during the run: "))
+        .unwrap_or_else(|| panic!("no steal line:\n{}", r.stdout));
+    assert!(
+        steal.ends_with(" ms (/proc/stat counts it in 10 ms ticks)"),
+        "{steal}"
+    );
+    assert!(
+        r.stdout.contains("scenario: step test (seed 7)\n"),
+        "{}",
+        r.stdout
+    );
+    let html = read(&html_path);
+    let host = read(Path::new("/proc/sys/kernel/hostname"));
+    let kernel = read(Path::new("/proc/sys/kernel/osrelease"));
+    for want in [
+        format!("Run file <code>{}</code>", toml.display()),
+        format!("on host <code>{}</code>", host.trim()),
+        format!("kernel {}", kernel.trim()),
+        format!("rt-runner {}", env!("CARGO_PKG_VERSION")),
+        " started 20".to_string(),
+    ] {
+        assert!(html.contains(&want), "{want:?} not in report.html");
+    }
+}
