@@ -12,9 +12,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::guard::Guarded;
 use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
-use rt_core::ring::Call;
+use rt_core::ring::PluginFn;
 use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
@@ -22,7 +23,7 @@ use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::console;
 use crate::engine::{self, Abnormal, Emergency, RtSettings};
 use crate::exit::{Exit, ExitCode};
-use crate::logger::{self, LogFile, Logger, Outputs, Stats, TIMING_HEADER};
+use crate::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
 use crate::report::{self, Culprit};
 use crate::trace::{self, ParamLine, TraceHeader};
 
@@ -234,6 +235,8 @@ fn apply_params(
         })
         .collect();
     let set_param = |sup: &Supervisor, v: &[f64]| {
+        let v = Guarded::from_slice(v);
+        let v = &v;
         if optimizer {
             sup.optimizer.set_parameter(v)
         } else {
@@ -275,6 +278,7 @@ fn apply_params(
         )
         .map_err(config_exit)?;
         let flags: Vec<i32> = free.iter().map(|f| i32::from(f.is_some())).collect();
+        let (full, flags) = (Guarded::from_slice(&full), Guarded::from_slice(&flags));
         let r = if optimizer {
             sup.optimizer.set_model_parameter(&full, &flags)
         } else {
@@ -344,12 +348,17 @@ fn apply_params(
                 }
             }
         }
+        // Empty bounds and covariance go as NULL, as the specification allows.
+        let opt = |v: Vec<f64>| (!v.is_empty()).then(|| Guarded::from_slice(&v));
+        let (unc, lower, upper, cov) =
+            (Guarded::from_slice(&unc), opt(lower), opt(upper), opt(cov));
+        let (lower, upper, cov) = (lower.as_ref(), upper.as_ref(), cov.as_ref());
         let r = if optimizer {
             sup.optimizer
-                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+                .set_model_parameter_uncertainty(&unc, lower, upper, cov)
         } else {
             sup.observer
-                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+                .set_model_parameter_uncertainty(&unc, lower, upper, cov)
         };
         let fname = if optimizer {
             "setOptModelParameterUncertainty"
@@ -361,24 +370,94 @@ fn apply_params(
     Ok(lines)
 }
 
-fn create_log(dir: &Path, name: &str) -> Result<LogFile, Exit> {
-    let path = dir.join(name);
-    LogFile::create(&path).map_err(|e| {
-        Exit::new(
-            ExitCode::Config,
-            format!("cannot create {}: {e}", path.display()),
-        )
-    })
+/// One file of `rt-runner run`: whether the run file asks for it, and its header.
+struct OutputSpec {
+    file: OutputFile,
+    wanted: fn(&RunConfig) -> bool,
+    /// What a header is made of: the names, the date, the parameters (`GEMSTrace.log`'s).
+    header: fn(&TraceHeader<'_>) -> Vec<u8>,
+}
+
+/// The files of `rt-runner run`, in the order they are created. A new file is one more
+/// entry here, one more [`OutputFile`] and its line format in the logger.
+const OUTPUT_FILES: [OutputSpec; 6] = [
+    OutputSpec {
+        file: OutputFile::Trace,
+        wanted: |c| c.trace,
+        header: gems_trace_header,
+    },
+    OutputSpec {
+        file: OutputFile::Meas,
+        wanted: |c| c.meas,
+        header: |h| trace::version_line(h.date).into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::Timing,
+        wanted: |c| c.timing,
+        header: |_| logger::timing_header().into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::TraceCsv,
+        wanted: |c| c.trace_csv,
+        header: |h| crate::trace_csv::header(h.names),
+    },
+    OutputSpec {
+        file: OutputFile::Truth,
+        wanted: |c| c.truth,
+        header: |h| logger::truth_header(h.names).into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::Details,
+        wanted: |c| c.details_horizon > 0,
+        header: |h| logger::details_header(h.names).into_bytes(),
+    },
+];
+
+fn gems_trace_header(h: &TraceHeader<'_>) -> Vec<u8> {
+    let mut b = Vec::new();
+    trace::write_trace_header(&mut b, h).expect("writing to memory");
+    b
+}
+
+/// Creates the files the run file asks for, each with its header written at once, so that
+/// even a run that fills the disk at its first record leaves well-formed files.
+fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Outputs, Exit> {
+    let mut outputs = Outputs::default();
+    for OutputSpec {
+        file,
+        wanted,
+        header,
+    } in OUTPUT_FILES
+    {
+        if !wanted(cfg) {
+            continue;
+        }
+        let path = dir.join(file.file_name());
+        let mut f = LogFile::create(&path).map_err(|e| {
+            Exit::new(
+                ExitCode::Config,
+                format!("cannot create {}: {e}", path.display()),
+            )
+        })?;
+        f.buf().extend_from_slice(&header(h));
+        f.commit(0);
+        f.flush();
+        if let Some(e) = f.error() {
+            return Err(Exit::new(ExitCode::Config, format!("cannot write {e}")));
+        }
+        *outputs.slot(file) = Some(f);
+    }
+    Ok(outputs)
 }
 
 /// The report key, a sentence and the culprit for a stop that the RT thread did not return
 /// from: a crash, a plugin's `exit()`, the watchdog, a second stop signal.
 pub fn abnormal_words(
     kind: Abnormal,
-    in_flight: Option<(Call, u64)>,
+    in_flight: Option<(PluginFn, u64)>,
     period_ns: u64,
 ) -> (&'static str, String, Culprit) {
-    let call = |c: Option<(Call, u64)>| match c {
+    let call = |c: Option<(PluginFn, u64)>| match c {
         Some((call, 0)) => format!(
             "{} {} at step 0; no step had completed",
             call.role(),
@@ -595,68 +674,21 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     };
     let date = trace::gems_date_today();
     let report_path = dir.join("report.json");
-    let mut outputs = Outputs::default();
-    if cfg.trace {
-        let mut f = create_log(dir, "GEMSTrace.log")?;
-        trace::write_trace_header(
-            f.buf(),
-            &TraceHeader {
-                date: &date,
-                names: &sup.names,
-                steps: cfg.steps.unwrap_or(0),
-                optimizer_parameters: &opt_params,
-                observer_parameters: &obs_params,
-            },
-        )
-        .expect("writing to memory");
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.trace = Some(f);
-    }
-    if cfg.meas {
-        let mut f = create_log(dir, "MEAS.log")?;
-        f.buf()
-            .extend_from_slice(trace::version_line(&date).as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.meas = Some(f);
-    }
-    if cfg.timing {
-        let mut f = create_log(dir, "timing.csv")?;
-        f.buf().extend_from_slice(TIMING_HEADER.as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.timing = Some(f);
-    }
-    if cfg.truth {
-        let mut f = create_log(dir, "truth.csv")?;
-        let n = &sup.names;
-        let mut head = String::from("step");
-        for s in &n.states {
-            head.push_str(&format!(",true_{s}"));
-        }
-        for s in &n.parameters {
-            head.push_str(&format!(",true_{s}"));
-        }
-        head.push('\n');
-        f.buf().extend_from_slice(head.as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.truth = Some(f);
-    }
-    if cfg.details_horizon > 0 {
-        let mut f = create_log(dir, "opt_details.csv")?;
-        let n = &sup.names;
-        let mut head = String::from("step,row");
-        for s in n.inputs.iter().chain(&n.outputs).chain(&n.states) {
-            head.push(',');
-            head.push_str(s);
-        }
-        head.push('\n');
-        f.buf().extend_from_slice(head.as_bytes());
-        f.commit(0);
-        write_header(&mut f)?;
-        outputs.details = Some(f);
+    let kpi =
+        crate::kpi::resolve(&cfg.path, &cfg.kpi, &sup.names, &opt_params).map_err(config_exit)?;
+    let headers = TraceHeader {
+        date: &date,
+        names: &sup.names,
+        steps: cfg.steps.unwrap_or(0),
+        optimizer_parameters: &opt_params,
+        observer_parameters: &obs_params,
+    };
+    let mut outputs = create_outputs(cfg, dir, &headers)?;
+    outputs.sample_time_s = cfg.sample_time_s;
+    if cfg.sample_time_s.is_none() {
+        console::err_line(
+            "rt-runner: free-run without [cycle] sample_time_s: the simulated time is unknown, so trace.csv's t_s is empty and the plots are by step",
+        );
     }
     let layout = SlotLayout {
         nx: sup.counts.states,
@@ -726,8 +758,10 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         rep.overrun = overrun_name.clone();
         rep.plugins = plugins.clone();
         rep.scenario = scenario.clone();
+        rep.sample_time_s = cfg.sample_time_s;
+        rep.kpi = kpi.clone();
     };
-    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
+    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(PluginFn, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
             f.commit(0);
@@ -854,14 +888,4 @@ pub(crate) fn safe_stop(
         ));
     }
     Some(u)
-}
-
-/// Writes a file's header at once, so that even a run that fills the disk at its first
-/// record leaves well-formed files.
-fn write_header(f: &mut LogFile) -> Result<(), Exit> {
-    f.flush();
-    match f.error() {
-        Some(e) => Err(Exit::new(ExitCode::Config, format!("cannot write {e}"))),
-        None => Ok(()),
-    }
 }

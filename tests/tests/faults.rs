@@ -36,6 +36,9 @@ const TIMING_FIELDS: usize = 17;
 /// Fields per `truth.csv` line: step, true pos, true vel, true mass.
 const TRUTH_FIELDS: usize = 4;
 
+/// Fields per `trace.csv` line: step, t_s, then the trace's values.
+const TRACE_CSV_FIELDS: usize = 2 + DI_VALUES;
+
 /// How long any single `rt-runner` run of these tests may take before it is killed.
 const TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -198,12 +201,13 @@ fn check_trace(trace: &str, trailer: bool, consecutive: bool) -> Vec<(u64, Vec<f
     rows
 }
 
-/// Checks a CSV log (`timing.csv`, `truth.csv`): it ends with a newline, its header and every
-/// line have `fields` fields, and the first column counts steps strictly upwards from 0
+/// Checks a CSV log (`timing.csv`, `truth.csv`): it ends with a newline, its header (after
+/// the comment lines that may lead, like `timing.csv`'s layout line) and every line have
+/// `fields` fields, and the first column counts steps strictly upwards from 0
 /// (consecutively when `consecutive`). Returns the number of data lines.
 fn check_csv(name: &str, text: &str, fields: usize, consecutive: bool) -> usize {
     assert!(text.ends_with('\n'), "{name} does not end with a newline");
-    let mut lines = text.lines();
+    let mut lines = text.lines().skip_while(|l| l.starts_with('#'));
     let header = lines.next().unwrap_or_else(|| panic!("{name} is empty"));
     assert_eq!(
         header.split(',').count(),
@@ -232,6 +236,18 @@ fn check_csv(name: &str, text: &str, fields: usize, consecutive: bool) -> usize 
         n += 1;
     }
     n
+}
+
+/// The CSV logs of a run with their fields per line.
+const CSV_LOGS: [(&str, usize); 3] = [
+    ("timing.csv", TIMING_FIELDS),
+    ("truth.csv", TRUTH_FIELDS),
+    ("trace.csv", TRACE_CSV_FIELDS),
+];
+
+/// [`check_csv`] on each of [`CSV_LOGS`] in `out`; returns their data lines.
+fn check_csvs(out: &Path, consecutive: bool) -> [usize; 3] {
+    CSV_LOGS.map(|(name, fields)| check_csv(name, &read(&out.join(name)), fields, consecutive))
 }
 
 /// Checks `MEAS.log`: a version line, then one complete line per call, three per step.
@@ -264,20 +280,9 @@ fn check_meas(text: &str) -> usize {
 fn expect_steps_on_disk(out: &Path, n: usize) -> Vec<(u64, Vec<f64>)> {
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), true, true);
     assert_eq!(rows.len(), n, "trace rows");
-    let timing = check_csv(
-        "timing.csv",
-        &read(&out.join("timing.csv")),
-        TIMING_FIELDS,
-        true,
-    );
-    assert_eq!(timing, n, "timing.csv data lines");
-    let truth = check_csv(
-        "truth.csv",
-        &read(&out.join("truth.csv")),
-        TRUTH_FIELDS,
-        true,
-    );
-    assert_eq!(truth, n, "truth.csv data lines");
+    for ((name, _), lines) in CSV_LOGS.iter().zip(check_csvs(out, true)) {
+        assert_eq!(lines, n, "{name} data lines");
+    }
     assert_eq!(
         check_meas(&read(&out.join("MEAS.log"))),
         n,
@@ -303,11 +308,25 @@ const CRASHES: [(i32, &str, &str); 4] = [
 /// role, the function and step 49, steps 0..48 are on disk in every log, and report.json says
 /// "crash" with last_step 48.
 fn crash_in_run(function: &str, role: &str, call: u32, kind: &str, sig: i32, name: &str) {
+    crash_in_run_with(function, role, call, kind, sig, name, "");
+}
+
+/// [`crash_in_run`] with more `[cycle]` lines.
+fn crash_in_run_with(
+    function: &str,
+    role: &str,
+    call: u32,
+    kind: &str,
+    sig: i32,
+    name: &str,
+    cycle: &str,
+) {
     let dir = TempDir::new(&format!("crash-{kind}"));
     let out = dir.join("out");
     let fault = format!("{function}@{call}={kind}");
     let file = RunFile {
         fault: Some(&fault),
+        cycle,
         ..RunFile::default()
     }
     .write(dir.path(), &out);
@@ -412,43 +431,50 @@ fn crash_in_gems_mode_keeps_steps_0_to_48() {
 // A plugin hangs: the watchdog
 // ---------------------------------------------------------------------------------------
 
-#[test]
-fn hung_optimizer_is_stopped_by_the_watchdog_with_steps_0_to_48_on_disk() {
+/// A 1 kHz run whose `role function` hangs at cycle step 49 (`fault`), with the watchdog at
+/// `periods`: exit 1, the last line of stderr and the report name the watchdog, the function
+/// and step 49, and steps 0..48 are on disk in every log. Returns how long the run took.
+fn hang_in_run(fault: &str, role: &str, function: &str, periods: u32) -> Duration {
     let dir = TempDir::new("hang");
     let out = dir.join("out");
+    let cycle = format!("watchdog_periods = {periods}\n");
     let file = RunFile {
-        fault: Some("makeOptStep@49=hang"),
+        fault: Some(fault),
         period_us: 1000,
-        cycle: "watchdog_periods = 200\n",
+        cycle: &cycle,
         ..RunFile::default()
     }
     .write(dir.path(), &out);
-    // `finish` kills the run and fails after TIMEOUT (30 s): the watchdog allows 0.2 s.
+    // `finish` kills the run and fails after TIMEOUT (30 s).
     let run = run_file(dir.path(), &file);
     run.expect_code(1).expect_no_panic();
     let last = run.last_stderr_line();
-    for part in ["watchdog", "optimizer makeOptStep", "step 49"] {
+    for part in ["watchdog", &format!("{role} {function}"), "step 49"] {
         assert!(
             last.contains(part),
             "stderr's last line lacks {part:?}\n{}",
             run.show()
         );
     }
-    // A generous lower bound: the watchdog waits 200 periods (0.2 s) without progress.
-    assert!(
-        run.elapsed >= Duration::from_millis(200),
-        "the watchdog fired after {:?}, before 200 periods",
-        run.elapsed
-    );
-
     expect_steps_on_disk(&out, 49);
     let r = report(&out);
     assert_eq!(r.member("stop_reason").str(), "watchdog", "{r:#}");
     assert_eq!(r["last_step"].as_u64(), Some(48), "last_step");
     let detail = r.member("stop_detail").str();
     assert!(
-        detail.contains("makeOptStep") && detail.contains("step 49"),
+        detail.contains(function) && detail.contains("step 49"),
         "stop_detail does not name the hung call: {detail}"
+    );
+    run.elapsed
+}
+
+#[test]
+fn hung_optimizer_is_stopped_by_the_watchdog_with_steps_0_to_48_on_disk() {
+    let elapsed = hang_in_run("makeOptStep@49=hang", "optimizer", "makeOptStep", 200);
+    // A generous lower bound: the watchdog waits 200 periods (0.2 s) without progress.
+    assert!(
+        elapsed >= Duration::from_millis(200),
+        "the watchdog fired after {elapsed:?}, before 200 periods",
     );
 }
 
@@ -583,20 +609,9 @@ fn sigint_mid_run_stops_cleanly_with_complete_logs() {
         "cycles vs trace rows plus dropped records"
     );
     let n = rows.len();
-    let timing = check_csv(
-        "timing.csv",
-        &read(&out.join("timing.csv")),
-        TIMING_FIELDS,
-        dropped == 0,
-    );
-    assert_eq!(timing, n, "timing.csv vs trace rows");
-    let truth = check_csv(
-        "truth.csv",
-        &read(&out.join("truth.csv")),
-        TRUTH_FIELDS,
-        dropped == 0,
-    );
-    assert_eq!(truth, n, "truth.csv vs trace rows");
+    for ((name, _), lines) in CSV_LOGS.iter().zip(check_csvs(&out, dropped == 0)) {
+        assert_eq!(lines, n, "{name} vs trace rows");
+    }
     assert_eq!(
         check_meas(&read(&out.join("MEAS.log"))),
         n,
@@ -699,26 +714,15 @@ fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
     let dropped = r.member("ring_dropped").count();
     let rows = check_trace(&read(&out.join("GEMSTrace.log")), false, dropped == 0);
     assert!(!rows.is_empty(), "no trace rows at all");
-    let timing = check_csv(
-        "timing.csv",
-        &read(&out.join("timing.csv")),
-        TIMING_FIELDS,
-        dropped == 0,
-    );
-    let truth = check_csv(
-        "truth.csv",
-        &read(&out.join("truth.csv")),
-        TRUTH_FIELDS,
-        dropped == 0,
-    );
+    let [timing, truth, trace_csv] = check_csvs(&out, dropped == 0);
     let meas = check_meas(&read(&out.join("MEAS.log")));
     // The report's count is the largest loss of any file: every cycle's record reached the
     // logger or was dropped at the ring, and was then either written or lost.
-    let on_disk = [rows.len(), timing, truth, meas];
+    let on_disk = [rows.len(), timing, truth, trace_csv, meas];
     for n in on_disk {
         assert!(n as u64 <= cycles, "{n} records on disk of {cycles} cycles");
     }
-    let fewest = *on_disk.iter().min().expect("four files") as u64;
+    let fewest = *on_disk.iter().min().expect("five files") as u64;
     assert_eq!(
         lost,
         cycles - fewest,
@@ -1045,5 +1049,143 @@ fn safe_stop_in_gems_mode_applies_the_last_controls_the_plant_accepted() {
             .contains(&format!("safe input applied: [{accepted:?}]")),
         "the summary does not name the safe input: {}",
         run.show()
+    );
+}
+
+// ---------------------------------------------------------------------------------------
+// A plugin writes where it must not: guard zones and const inputs
+// ---------------------------------------------------------------------------------------
+
+/// Runs 100 steps with `fault`; expects exit 1, stop reason "overwrite" with `detail`, the
+/// same sentence on stderr, and steps 0..`step`-1 in every log (the step that wrote is not
+/// logged). Returns the trace rows.
+fn overwrite_run(tag: &str, fault: &str, cycle: &str, detail: &str, step: usize) -> Vec<Vec<f64>> {
+    let dir = TempDir::new(tag);
+    let out = dir.join("out");
+    let file = RunFile {
+        fault: Some(fault),
+        cycle,
+        ..RunFile::default()
+    }
+    .write(dir.path(), &out);
+    let run = run_file(dir.path(), &file);
+    run.expect_code(1).expect_no_panic().expect_stderr(detail);
+    let r = report(&out);
+    assert_eq!(r.member("stop_reason").str(), "overwrite", "{fault}: {r:#}");
+    assert_eq!(r.member("stop_detail").str(), detail, "{fault}");
+    expect_steps_on_disk(&out, step)
+        .into_iter()
+        .map(|(_, v)| v)
+        .collect()
+}
+
+#[test]
+fn an_optimizer_writing_past_ucur_stops_the_run_at_that_step_unlogged() {
+    // The case: 8 doubles past ucur. Without guard zones they land in the
+    // neighbouring vector and every row shows it; here the step stops the run.
+    overwrite_run(
+        "past-ucur-0",
+        "makeOptStep@0=past:8",
+        "",
+        "optimizer makeOptStep wrote past the end of ucur (nu = 1) at step 0 (8 or more values)",
+        0,
+    );
+    let rows = overwrite_run(
+        "past-ucur-20",
+        "makeOptStep@20=past:8",
+        "",
+        "optimizer makeOptStep wrote past the end of ucur (nu = 1) at step 20 (8 or more values)",
+        20,
+    );
+    assert!(
+        rows.iter().flatten().all(|v| *v != 7777.0),
+        "a row holds the plugin's stray value: {rows:?}"
+    );
+}
+
+#[test]
+fn writes_past_the_plant_and_query_vectors_are_caught() {
+    // makeSimStep call k + 1 is cycle step k; getTrueStates and getOptStepDetails call k is
+    // step k.
+    overwrite_run(
+        "past-meascur",
+        "makeSimStep@11=past:2",
+        "",
+        "simulation makeSimStep wrote past the end of meascur (ny = 2) at step 10 (2 values)",
+        10,
+    );
+    overwrite_run(
+        "past-xtrue",
+        "getTrueStates@3=past:1",
+        "",
+        "simulation getTrueStates wrote past the end of xtrue (nx = 2) at step 3 (1 value)",
+        3,
+    );
+    overwrite_run(
+        "past-details",
+        "getOptStepDetails@7=past:1",
+        "details_horizon = 3\n",
+        "optimizer getOptStepDetails wrote past the end of uPredict (predHor * nu = 3) at step 7 (1 value)",
+        7,
+    );
+}
+
+#[test]
+fn an_observer_writing_into_its_const_ycur_stops_the_run() {
+    overwrite_run(
+        "const-ycur",
+        "makeObsStep@5=input:0",
+        "",
+        "observer makeObsStep wrote to its const input ycur (ny = 2) at step 5, element 0",
+        5,
+    );
+}
+
+#[test]
+fn a_write_past_the_end_during_setup_is_a_setup_error() {
+    // makeSimStep call 0 is the setup's first sample.
+    let dir = TempDir::new("past-setup");
+    let out = dir.join("out");
+    let file = RunFile {
+        fault: Some("makeSimStep@0=past:3"),
+        ..RunFile::default()
+    }
+    .write(dir.path(), &out);
+    let run = run_file(dir.path(), &file);
+    // A setup error: the run never started (exit 2).
+    run.expect_code(2)
+        .expect_no_panic()
+        .expect_stderr("makeSimStep wrote 3 values past the end of meascur (ny = 2)");
+    assert!(run.stderr.lines().count() == 1, "{}", run.show());
+}
+
+// ---------------------------------------------------------------------------------------
+// The optional queries are in flight like the step calls
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn a_hang_in_get_true_states_is_stopped_by_the_watchdog_naming_it() {
+    hang_in_run("getTrueStates@49=hang", "simulation", "getTrueStates", 50);
+    hang_in_run(
+        "getTrueParameters@49=hang",
+        "simulation",
+        "getTrueParameters",
+        50,
+    );
+}
+
+#[test]
+fn a_segfault_in_get_true_states_or_get_opt_step_details_names_it() {
+    let (sig, name, kind) = CRASHES[0];
+    crash_in_run("getTrueStates", "simulation", 49, kind, sig, name);
+    let details = "details_horizon = 2\n";
+    crash_in_run_with(
+        "getOptStepDetails",
+        "optimizer",
+        49,
+        kind,
+        sig,
+        name,
+        details,
     );
 }
