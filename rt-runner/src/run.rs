@@ -855,7 +855,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
 
     let mut text = report::rt_banner(&rep);
     text.push_str(&format!(
-        "run folder {} (open {})\n",
+        "run folder {}\nreport {}\n",
         dir.display(),
         dir.join("report.html").display()
     ));

@@ -1211,7 +1211,7 @@ fn the_summary_and_report_html_say_what_and_where() {
     let html_path = out.join("report.html");
     assert!(
         r.stdout.contains(&format!(
-            "run folder {} (open {})\n",
+            "run folder {}\nreport {}\n",
             out.display(),
             html_path.display()
         )),
