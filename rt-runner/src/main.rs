@@ -12,9 +12,21 @@ use rt_runner::gems::{self, GemsCommand};
 
 /// Real-time executive for EMBOCON plugins (Model, Optimizer, Observer, SimulationApplication).
 ///
-/// GEMS 0.32's command line also works: rt-runner -h | -r ... | -t ... (see rt-runner -h).
+/// GEMS 0.32's command line also works (below); `rt-runner -h` prints GEMS's usage.
 #[derive(Debug, Parser)]
-#[command(name = "rt-runner", version)]
+#[command(
+    name = "rt-runner",
+    version,
+    after_help = "GEMS 0.32's forms (rt-runner -h or -? prints their usage):
+  rt-runner -r model opt obs sim steps
+  rt-runner -r optmodel obsmodel opt obs sim steps
+  rt-runner -t model opt obs sim [nu ny]
+  rt-runner -t optmodel obsmodel opt obs sim [nu ny]
+  rt-runner -t 0 model | -t 1 opt | -t 2 obs | -t 3 sim nu ny
+
+At the top level -h is GEMS's usage, not a summary of this help. The help of a command:
+rt-runner help COMMAND, or rt-runner COMMAND --help."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -39,19 +51,19 @@ struct RunArgs {
     /// The run file.
     config: PathBuf,
     /// Override cycle.steps.
-    #[arg(long)]
-    steps: Option<u64>,
+    #[arg(long, allow_negative_numbers = true)]
+    steps: Option<i64>,
     /// Override cycle.period_us (0 = free-run).
-    #[arg(long)]
-    period_us: Option<u64>,
+    #[arg(long, allow_negative_numbers = true)]
+    period_us: Option<i64>,
     /// Override output.dir.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Override realtime.cpu.
-    #[arg(long)]
-    cpu: Option<usize>,
+    #[arg(long, allow_negative_numbers = true)]
+    cpu: Option<i64>,
     /// Override realtime.priority.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     priority: Option<i32>,
     /// Fail (exit 2, listing every failure) instead of warning when SCHED_FIFO, pinning or
     /// mlockall are not available.
@@ -81,6 +93,18 @@ fn main() {
             std::process::exit(1)
         }
         _ => std::process::exit(status),
+    }
+}
+
+/// A numeric override that must not be negative, refused the way a run file's key is:
+/// `--period-us: must not be negative, got -5`.
+fn non_negative(flag: &str, v: Option<i64>) -> Result<Option<u64>, Exit> {
+    match v {
+        Some(n) if n < 0 => Err(Exit::new(
+            ExitCode::Config,
+            format!("{flag}: must not be negative, got {n}"),
+        )),
+        v => Ok(v.map(|n| n as u64)),
     }
 }
 
@@ -115,10 +139,10 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Run(a) => rt_runner::run::run(
                     &a.config,
                     &Overrides {
-                        steps: a.steps,
-                        period_us: a.period_us,
+                        steps: non_negative("--steps", a.steps)?,
+                        period_us: non_negative("--period-us", a.period_us)?,
                         out: a.out,
-                        cpu: a.cpu,
+                        cpu: non_negative("--cpu", a.cpu)?.map(|c| c as usize),
                         priority: a.priority,
                         require_rt: a.require_rt,
                     },

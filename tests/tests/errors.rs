@@ -782,3 +782,57 @@ fn a_setup_call_that_fails_exits_2_naming_the_library_and_the_function() {
         );
     }
 }
+
+/// A negative override gets the run file's kind of error (naming the option and the value),
+/// not clap's tip to pass it after `--`.
+#[test]
+fn negative_overrides_name_the_option() {
+    let dir = TempDir::new("errors");
+    for (flag, value) in [("--period-us", "-5"), ("--steps", "-1"), ("--cpu", "-2")] {
+        let r = run_in(dir.path(), &["run", "no-such.toml", flag, value], &[]);
+        assert_eq!(r.code, Some(2), "{}", r.show());
+        assert_eq!(
+            r.stderr,
+            format!("rt-runner: {flag}: must not be negative, got {value}\n")
+        );
+    }
+}
+
+/// `rt-runner --help` lists every subcommand and GEMS's forms, and the help it points at
+/// exists: `rt-runner help COMMAND` and `rt-runner COMMAND --help` for each.
+#[test]
+fn the_help_lists_every_command_and_the_gems_forms() {
+    let dir = TempDir::new("errors");
+    let r = run_in(dir.path(), &["--help"], &[]);
+    assert_eq!(r.code, Some(0), "{}", r.show());
+    let commands = ["run", "report", "check", "bench", "doctor"];
+    for c in commands {
+        assert!(
+            r.stdout
+                .lines()
+                .any(|l| l.trim_start().starts_with(&format!("{c} "))),
+            "{c} not listed:\n{}",
+            r.stdout
+        );
+        for args in [vec!["help", c], vec![c, "--help"]] {
+            let h = run_in(dir.path(), &args, &[]);
+            assert_eq!(h.code, Some(0), "{args:?}: {}", h.show());
+            assert!(
+                h.stdout.contains(&format!("Usage: rt-runner {c}")),
+                "{}",
+                h.stdout
+            );
+        }
+    }
+    for form in [
+        "rt-runner -r model opt obs sim steps",
+        "rt-runner -r optmodel obsmodel opt obs sim steps",
+        "rt-runner -t model opt obs sim [nu ny]",
+        "rt-runner -t optmodel obsmodel opt obs sim [nu ny]",
+        "-t 0 model | -t 1 opt | -t 2 obs | -t 3 sim nu ny",
+    ] {
+        assert!(r.stdout.contains(form), "{form} not in:\n{}", r.stdout);
+    }
+    let gems = run_in(dir.path(), &["-h"], &[]);
+    assert_eq!(gems.code, Some(0), "the -h it points at: {}", gems.show());
+}
