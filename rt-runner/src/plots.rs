@@ -15,12 +15,16 @@
 use std::fmt;
 
 use hdrhistogram::Histogram;
+use plotters::coord::combinators::{LogCoord, WithKeyPoints};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use rt_core::ring::Call;
 
+use crate::kpi::KpiSection;
 use crate::logger::Stats;
+use crate::trace_csv;
 
 /// The file names of the plots, in the order of the report page.
 pub const FILES: [&str; 4] = [
@@ -204,6 +208,10 @@ pub struct TimingSeries {
     pub misses: Vec<(u64, f64)>,
     /// All missed cycles.
     pub miss_count: u64,
+    /// The first cycles after skipped periods: step and periods skipped before it.
+    pub skips: Vec<(u64, u32)>,
+    /// All skipped periods.
+    pub skipped_total: u64,
 }
 
 /// Missed cycles marked in the timeline at most.
@@ -219,6 +227,8 @@ impl TimingSeries {
             completion_us: Envelope::new(ENVELOPE_BUCKETS),
             misses: Vec::new(),
             miss_count: 0,
+            skips: Vec::new(),
+            skipped_total: 0,
         }
     }
 
@@ -230,6 +240,12 @@ impl TimingSeries {
             let completion = us(r.done_ns.saturating_sub(r.release_ns));
             self.latency_us.push(r.step, us(r.wake_latency_ns()));
             self.completion_us.push(r.step, completion);
+            if r.skipped_before > 0 {
+                self.skipped_total += u64::from(r.skipped_before);
+                if self.skips.len() < MISS_MARKS {
+                    self.skips.push((r.step, r.skipped_before));
+                }
+            }
             if r.missed() {
                 self.miss_count += 1;
                 if self.misses.len() < MISS_MARKS {
@@ -250,14 +266,64 @@ pub struct Named {
 }
 
 /// What the trajectory plot shows.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Trajectories {
     /// The estimated states (the observer's x).
     pub states: Vec<Named>,
     /// The simulation's true states, one per state (empty envelopes when not provided).
     pub true_states: Vec<Envelope>,
+    /// The measurements y, as the observer saw them.
+    pub outputs: Vec<Named>,
     /// The control inputs u.
     pub inputs: Vec<Named>,
+    /// Estimate minus true state per state (see `lag`); empty without `truth.csv`.
+    pub errors: Vec<Envelope>,
+    /// The plugins' sample period: the x-axis is the time when known, else the step.
+    pub sample_time_s: Option<f64>,
+    /// Steps from a row's `y` and true state to the estimate made from them: 1 in the
+    /// specification's order (the observer runs first, on the previous cycle's measurement),
+    /// 0 in `gems` and `io-first` (it runs after the plant). The measurements and true states
+    /// of step `k` are drawn at step `k + lag`, beside the estimate they lead to.
+    pub lag: u64,
+    /// References and input bounds to draw.
+    pub kpi: KpiSection,
+}
+
+/// [`Trajectories::lag`] for an order name of `report.json`.
+pub fn observer_lag(order: &str) -> u64 {
+    match order {
+        "gems" | "io-first" => 0,
+        _ => 1,
+    }
+}
+
+/// The unit a signal's name carries: `pos[m]`, `pos (m)`, or a suffix such as `_m`, `_s`,
+/// `_rad`, `_N` (SI symbols and a few common ones).
+///
+/// ```
+/// use rt_runner::plots::unit_of;
+/// assert_eq!(unit_of("cart_pos_m"), Some("m".into()));
+/// assert_eq!(unit_of("F [kN]"), Some("kN".into()));
+/// assert_eq!(unit_of("cart_pos"), None);
+/// ```
+pub fn unit_of(name: &str) -> Option<String> {
+    const SUFFIXES: [&str; 22] = [
+        "m", "mm", "cm", "km", "s", "ms", "us", "ns", "rad", "deg", "N", "kN", "Nm", "kg", "V",
+        "A", "W", "kW", "K", "Pa", "bar", "Hz",
+    ];
+    let n = name.trim();
+    for (open, close) in [('[', ']'), ('(', ')')] {
+        if let Some(rest) = n.strip_suffix(close) {
+            if let Some(i) = rest.rfind(open) {
+                let u = rest[i + 1..].trim();
+                if !u.is_empty() && i > 0 {
+                    return Some(u.to_string());
+                }
+            }
+        }
+    }
+    let (_, suffix) = n.rsplit_once('_')?;
+    SUFFIXES.contains(&suffix).then(|| suffix.to_string())
 }
 
 /// Panels of the trajectory plot at most.
@@ -314,6 +380,10 @@ enum Mark {
     Bar(RGBColor),
     /// A cross (missed cycles).
     Cross(RGBColor),
+    /// A dot (measurements).
+    Dot(RGBColor),
+    /// A triangle (skipped periods).
+    Triangle(RGBColor),
 }
 
 type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
@@ -336,6 +406,8 @@ fn legend_entry(area: &Area<'_>, x: i32, y: i32, mark: Mark, text: &str) -> Resu
             c.mix(0.75).filled(),
         ))?,
         Mark::Cross(c) => area.draw(&Cross::new((x + 12, y), 5, c.stroke_width(1)))?,
+        Mark::Dot(c) => area.draw(&Circle::new((x + 12, y), 3, c.mix(0.8).filled()))?,
+        Mark::Triangle(c) => area.draw(&TriangleMarker::new((x + 12, y), 6, c.filled()))?,
     }
     let style = TextStyle::from((FONT, 16).into_font())
         .color(&BLACK)
@@ -417,32 +489,65 @@ fn us_range<'a>(hs: impl Iterator<Item = &'a Histogram<u32>>) -> Option<(f64, f6
     (hi > 0.0).then(|| (lo / 1.3, hi * 1.3))
 }
 
-/// The percentile markers of a histogram: label, value in µs, colour.
-fn markers(h: &Histogram<u32>) -> Vec<(String, f64, RGBColor)> {
+/// The percentile markers of a histogram: label, value in µs, colour, dashed. A marker
+/// equal to the next one says so (`p99.9 5.4 ms (= max)`): the dashed line is drawn over
+/// the solid one, so both stay visible.
+fn markers(h: &Histogram<u32>) -> Vec<(String, f64, RGBColor, bool)> {
     let d = crate::report::Dist::of(h);
-    [
-        ("p50", d.p50, RGBColor(44, 160, 44)),
-        ("p99", d.p99, RGBColor(255, 127, 14)),
-        ("p99.9", d.p999, RGBColor(148, 103, 189)),
-        ("max", d.max, RGBColor(214, 39, 40)),
-    ]
-    .into_iter()
-    .map(|(n, v, c)| (format!("{n} {}", us_label(v)), v as f64 / 1000.0, c))
-    .collect()
+    let m = [
+        ("p50", d.p50, RGBColor(44, 160, 44), false),
+        ("p99", d.p99, RGBColor(255, 127, 14), true),
+        ("p99.9", d.p999, RGBColor(148, 103, 189), true),
+        ("max", d.max, RGBColor(214, 39, 40), false),
+    ];
+    m.iter()
+        .enumerate()
+        .map(|(i, &(n, v, c, dashed))| {
+            let same: Vec<&str> = m[i + 1..]
+                .iter()
+                .filter(|o| o.1 == v)
+                .map(|o| o.0)
+                .collect();
+            let mut label = format!("{n} {}", us_label(v));
+            if !same.is_empty() {
+                label.push_str(&format!(" (= {})", same.join(" = ")));
+            }
+            (label, v as f64 / 1000.0, c, dashed)
+        })
+        .collect()
 }
 
-/// Draws one histogram panel: bars with log-scaled counts on a log-scaled µs axis, and
-/// vertical lines at p50, p99, p99.9 and max, with the legend in a column on the right.
+/// Tick values for a log axis: 1, 2, 3, 5 and 7 times each power of ten in `lo..=hi`.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    let d0 = lo.log10().floor() as i32;
+    let d1 = hi.log10().ceil() as i32;
+    for d in d0..=d1 {
+        for m in [1.0, 2.0, 3.0, 5.0, 7.0] {
+            let v = m * 10f64.powi(d);
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+    }
+    out
+}
+
+/// Draws one histogram panel: bars with log-scaled counts on a log-scaled µs axis (ticks at
+/// 1, 2, 3, 5, 7 per decade), vertical lines at p50, p99, p99.9 and max, and the period when
+/// given, with the legend in a column on the right.
 fn histogram_panel(
     area: &Area<'_>,
     title: &str,
     h: &Histogram<u32>,
     x_range: (f64, f64),
     color: RGBColor,
+    period_ns: Option<u64>,
 ) -> Result<(), PlotError> {
     let (plot, side) = area.split_horizontally(WIDTH - LEGEND_WIDTH);
     let bins = log_bins(h);
     let top = bins.iter().map(|b| b.count).max().unwrap_or(1) as f64;
+    let ticks = log_ticks(x_range.0, x_range.1);
     let mut chart = ChartBuilder::on(&plot)
         .caption(title, (FONT, 22))
         .margin(12)
@@ -450,7 +555,7 @@ fn histogram_panel(
         .x_label_area_size(48)
         .y_label_area_size(72)
         .build_cartesian_2d(
-            (x_range.0..x_range.1).log_scale(),
+            (x_range.0..x_range.1).log_scale().with_key_points(ticks),
             (0.7..top * 3.0).log_scale(),
         )?;
     chart
@@ -465,7 +570,7 @@ fn histogram_panel(
                 String::new()
             }
         })
-        .label_style((FONT, 16))
+        .label_style((FONT, 14))
         .axis_desc_style((FONT, 17))
         .light_line_style(WHITE.mix(0.0))
         .bold_line_style(BLACK.mix(0.12))
@@ -477,12 +582,38 @@ fn histogram_panel(
         )
     }))?;
     let mut entries = vec![(Mark::Bar(color), format!("{} samples", h.len()))];
-    for (label, v, c) in markers(h) {
-        chart.draw_series(LineSeries::new(
-            [(v.max(x_range.0), 0.7), (v.max(x_range.0), top * 3.0)],
-            c.stroke_width(2),
+    // Drawn from max down, so that a dashed marker lies over an equal solid one.
+    let mut lines = markers(h);
+    for (_, v, c, dashed) in lines.iter().rev() {
+        let x = v.max(x_range.0);
+        let line = [(x, 0.7), (x, top * 3.0)];
+        if *dashed {
+            chart.draw_series(DashedLineSeries::new(line, 7, 5, c.stroke_width(3)))?;
+        } else {
+            // Wider than the dashed ones, so that an equal dashed marker lies inside it.
+            chart.draw_series(LineSeries::new(line, c.stroke_width(5)))?;
+        }
+    }
+    for (label, _, c, dashed) in lines.drain(..) {
+        let mark = if dashed {
+            Mark::Dashed(c, 3)
+        } else {
+            Mark::Line(c, 3)
+        };
+        entries.push((mark, label));
+    }
+    if let Some(p) = period_ns.filter(|&p| p > 0) {
+        let x = p as f64 / 1000.0;
+        chart.draw_series(DashedLineSeries::new(
+            [(x, 0.7), (x, top * 3.0)],
+            3,
+            4,
+            BLACK.stroke_width(2),
         ))?;
-        entries.push((Mark::Line(c, 2), label));
+        entries.push((
+            Mark::Dashed(BLACK, 2),
+            format!("period T = {}", us_label(p)),
+        ));
     }
     legend_column(&side, &entries)
 }
@@ -498,7 +629,9 @@ pub fn latency_svg(stats: &Stats, period_ns: u64) -> Result<String, PlotError> {
         };
         return Ok(placeholder_svg("Wake-up latency", why));
     }
-    let range = us_range(std::iter::once(h)).unwrap_or((0.001, 1.0));
+    let (lo, hi) = us_range(std::iter::once(h)).unwrap_or((0.001, 1.0));
+    // The period is on the axis, so the margin to it shows.
+    let range = (lo, hi.max(period_ns as f64 / 1000.0 * 1.3));
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (WIDTH, 520)).into_drawing_area();
@@ -506,12 +639,14 @@ pub fn latency_svg(stats: &Stats, period_ns: u64) -> Result<String, PlotError> {
         histogram_panel(
             &root,
             &format!(
-                "Wake-up latency (wake − release), period {}",
+                "Wake-up latency (wake − release): {} samples, period {}",
+                h.len(),
                 us_label(period_ns)
             ),
             h,
             range,
             COLORS[0],
+            Some(period_ns),
         )?;
         root.present()?;
     }
@@ -538,6 +673,7 @@ pub fn calls_svg(stats: &Stats) -> Result<String, PlotError> {
                 &stats.calls[*c as usize],
                 range,
                 COLORS[i],
+                None,
             )?;
         }
         root.present()?;
@@ -563,21 +699,42 @@ fn log_y_range(ranges: &[Option<(f64, f64)>], lines: &[f64]) -> (f64, f64) {
     (lo.max(1e-3) / 1.6, hi * 1.6)
 }
 
+/// How [`draw_envelope`] draws.
+#[derive(Debug, Clone, Copy)]
+enum Draw {
+    /// Polylines.
+    Line(ShapeStyle),
+    /// A dot per point.
+    Dots(RGBColor),
+}
+
+/// Draws an envelope with its x (the step) mapped by `fx`.
 fn draw_envelope<DB: DrawingBackend, CT>(
     chart: &mut ChartContext<'_, DB, CT>,
     e: &Envelope,
-    style: ShapeStyle,
+    fx: &dyn Fn(f64) -> f64,
+    how: Draw,
 ) -> Result<(), PlotError>
 where
     CT: plotters::coord::CoordTranslate<From = (f64, f64)>,
     DB::ErrorType: 'static,
 {
     for seg in e.segments() {
-        chart
-            .draw_series(LineSeries::new(seg, style))
-            .map_err(|e| PlotError(e.to_string()))?;
+        let points = seg.into_iter().map(|(x, y)| (fx(x), y));
+        match how {
+            Draw::Line(style) => chart.draw_series(LineSeries::new(points, style)),
+            Draw::Dots(c) => {
+                chart.draw_series(points.map(|p| Circle::new(p, 2, c.mix(0.55).filled())))
+            }
+        }
+        .map_err(|e| PlotError(e.to_string()))?;
     }
     Ok(())
+}
+
+/// The identity, for [`draw_envelope`] by step.
+fn by_step(step: f64) -> f64 {
+    step
 }
 
 fn width_note(width: u64) -> String {
@@ -588,9 +745,20 @@ fn width_note(width: u64) -> String {
     }
 }
 
-/// `timeline.svg`: wake-up latency, cycle duration and completion time per step on a
-/// log-scaled µs axis, with the period and the deadline as horizontal lines and the missed
-/// cycles marked. In free-run only the cycle duration, as the title says.
+/// A timeline panel's chart: steps against log-scaled µs with chosen ticks.
+type TimelineChart<'a, 'b> =
+    ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, WithKeyPoints<LogCoord<f64>>>>;
+
+/// What draws a timeline panel's series and adds their legend entries.
+type TimelineDraw<'c> =
+    dyn FnMut(&mut TimelineChart<'_, '_>, &mut Vec<(Mark, String)>) -> Result<(), PlotError> + 'c;
+
+/// `timeline.svg`, in two panels over the steps on log-scaled µs axes. Above, what the
+/// deadline is checked against: the completion time (done − release) with the deadline
+/// (release + T) as a red line, the missed cycles as crosses and the cycles after skipped
+/// periods as triangles. Below, the wake-up latency and the cycle duration (done − wake),
+/// with the period T as a dashed line: the budget one cycle's work has. In free-run only the
+/// cycle duration, as the title says.
 pub fn timeline_svg(t: &TimingSeries) -> Result<String, PlotError> {
     let Some((x0, x1)) = t.cycle_us.x_range() else {
         return Ok(placeholder_svg("Timeline", "no cycles were recorded"));
@@ -598,19 +766,12 @@ pub fn timeline_svg(t: &TimingSeries) -> Result<String, PlotError> {
     let periodic = t.period_ns > 0;
     let period_us = t.period_ns as f64 / 1000.0;
     let lines: Vec<f64> = if periodic { vec![period_us] } else { vec![] };
-    let (ylo, yhi) = log_y_range(
-        &[
-            t.latency_us.y_range(),
-            t.cycle_us.y_range(),
-            t.completion_us.y_range(),
-        ],
-        &lines,
-    );
     let title = if periodic {
         format!(
-            "Timeline: period {}, {} deadline misses{}",
+            "Timeline: period {}, {} deadline misses, {} skipped periods{}",
             us_label(t.period_ns),
             t.miss_count,
+            t.skipped_total,
             width_note(t.cycle_us.width())
         )
     } else {
@@ -620,74 +781,156 @@ pub fn timeline_svg(t: &TimingSeries) -> Result<String, PlotError> {
         )
     };
     let xr = x0 as f64..(x1 as f64).max(x0 as f64 + 1.0);
-    let grey = RGBColor(90, 90, 90);
+    let grey = RGBColor(60, 60, 60);
+    let skip_color = RGBColor(230, 120, 0);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (WIDTH, 560)).into_drawing_area();
+        let height = if periodic { 860 } else { 480 };
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
         root.fill(&WHITE)?;
-        let (plot, side) = root.split_horizontally(WIDTH - LEGEND_WIDTH);
-        let mut chart = ChartBuilder::on(&plot)
-            .caption(title, (FONT, 22))
-            .margin(12)
-            .margin_right(20)
-            .x_label_area_size(48)
-            .y_label_area_size(72)
-            .build_cartesian_2d(xr.clone(), (ylo..yhi).log_scale())?;
-        chart
-            .configure_mesh()
-            .x_desc("step")
-            .y_desc("µs (log scale)")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| fmt_num(*v))
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 17))
-            .light_line_style(WHITE.mix(0.0))
-            .bold_line_style(BLACK.mix(0.12))
-            .draw()?;
-        let mut entries = Vec::new();
-        if periodic {
-            draw_envelope(
-                &mut chart,
-                &t.completion_us,
-                COLORS[2].mix(0.8).stroke_width(1),
-            )?;
-            entries.push((
-                Mark::Line(COLORS[2], 2),
-                "completion (done − release)".to_string(),
-            ));
-            draw_envelope(&mut chart, &t.latency_us, COLORS[0].stroke_width(1))?;
-            entries.push((
-                Mark::Line(COLORS[0], 2),
-                "wake-up latency (wake − release)".to_string(),
-            ));
-        }
-        draw_envelope(&mut chart, &t.cycle_us, COLORS[1].stroke_width(1))?;
-        entries.push((
-            Mark::Line(COLORS[1], 2),
-            "cycle duration (done − wake)".to_string(),
-        ));
-        if periodic {
-            let line = [(xr.start, period_us), (xr.end, period_us)];
-            chart.draw_series(LineSeries::new(line, RED.stroke_width(3)))?;
-            chart.draw_series(DashedLineSeries::new(line, 8, 6, grey.stroke_width(2)))?;
-            entries.push((
-                Mark::Dashed(grey, 2),
-                format!("period T = {}", us_label(t.period_ns)),
-            ));
-            entries.push((
-                Mark::Line(RED, 3),
-                "deadline: done ≤ release + T".to_string(),
-            ));
-            if !t.misses.is_empty() {
-                chart.draw_series(
-                    t.misses
-                        .iter()
-                        .map(|&(s, v)| Cross::new((s as f64, v), 4, RED.stroke_width(1))),
+        let (head, body) = root.split_vertically(44);
+        head.draw(&Text::new(
+            title,
+            (WIDTH as i32 / 2, 12),
+            TextStyle::from((FONT, 22).into_font())
+                .color(&BLACK)
+                .pos(Pos::new(HPos::Center, VPos::Top)),
+        ))?;
+        let areas = if periodic {
+            body.split_evenly((2, 1))
+        } else {
+            vec![body]
+        };
+        let panel = |area: &Area<'_>,
+                     caption: &str,
+                     ranges: &[Option<(f64, f64)>],
+                     draw: &mut TimelineDraw<'_>|
+         -> Result<(), PlotError> {
+            let (plot, side) = area.split_horizontally(WIDTH - LEGEND_WIDTH);
+            let (ylo, yhi) = log_y_range(ranges, &lines);
+            let mut chart = ChartBuilder::on(&plot)
+                .caption(caption, (FONT, 18))
+                .margin(12)
+                .margin_right(20)
+                .x_label_area_size(44)
+                .y_label_area_size(72)
+                .build_cartesian_2d(
+                    xr.clone(),
+                    (ylo..yhi).log_scale().with_key_points(log_ticks(ylo, yhi)),
                 )?;
-                entries.push((Mark::Cross(RED), format!("missed: {}", t.miss_count)));
-            }
+            chart
+                .configure_mesh()
+                .x_desc("step")
+                .y_desc("µs (log scale)")
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| fmt_num(*v))
+                .label_style((FONT, 15))
+                .axis_desc_style((FONT, 16))
+                .light_line_style(WHITE.mix(0.0))
+                .bold_line_style(BLACK.mix(0.12))
+                .draw()?;
+            let mut entries = Vec::new();
+            draw(&mut chart, &mut entries)?;
+            legend_column(&side, &entries)
+        };
+        if periodic {
+            let top = log_y_range(&[t.completion_us.y_range()], &lines).1;
+            panel(
+                &areas[0],
+                "Completion against the deadline",
+                &[t.completion_us.y_range()],
+                &mut |chart, entries| {
+                    draw_envelope(
+                        chart,
+                        &t.completion_us,
+                        &by_step,
+                        Draw::Line(COLORS[2].stroke_width(1)),
+                    )?;
+                    entries.push((
+                        Mark::Line(COLORS[2], 2),
+                        "completion (done − release)".to_string(),
+                    ));
+                    chart.draw_series(LineSeries::new(
+                        [(xr.start, period_us), (xr.end, period_us)],
+                        RED.stroke_width(3),
+                    ))?;
+                    entries.push((
+                        Mark::Line(RED, 3),
+                        format!("deadline: release + {}", us_label(t.period_ns)),
+                    ));
+                    if !t.misses.is_empty() {
+                        chart.draw_series(
+                            t.misses
+                                .iter()
+                                .map(|&(s, v)| Cross::new((s as f64, v), 5, RED.stroke_width(2))),
+                        )?;
+                    }
+                    entries.push((Mark::Cross(RED), format!("missed: {}", t.miss_count)));
+                    if !t.skips.is_empty() {
+                        let y = top / 1.25;
+                        chart.draw_series(t.skips.iter().map(|&(s, _)| {
+                            TriangleMarker::new((s as f64, y), 6, skip_color.filled())
+                        }))?;
+                    }
+                    entries.push((
+                        Mark::Triangle(skip_color),
+                        format!(
+                            "skipped periods: {} (before {} cycles)",
+                            t.skipped_total,
+                            t.skips.len()
+                        ),
+                    ));
+                    Ok(())
+                },
+            )?;
         }
-        legend_column(&side, &entries)?;
+        let work = areas.last().expect("one panel at least");
+        panel(
+            work,
+            if periodic {
+                "Wake-up latency and cycle duration against the period"
+            } else {
+                "Cycle duration"
+            },
+            &[t.latency_us.y_range(), t.cycle_us.y_range()],
+            &mut |chart, entries| {
+                if periodic {
+                    draw_envelope(
+                        chart,
+                        &t.latency_us,
+                        &by_step,
+                        Draw::Line(COLORS[0].stroke_width(1)),
+                    )?;
+                    entries.push((
+                        Mark::Line(COLORS[0], 2),
+                        "wake-up latency (wake − release)".to_string(),
+                    ));
+                }
+                draw_envelope(
+                    chart,
+                    &t.cycle_us,
+                    &by_step,
+                    Draw::Line(COLORS[1].stroke_width(1)),
+                )?;
+                entries.push((
+                    Mark::Line(COLORS[1], 2),
+                    "cycle duration (done − wake)".to_string(),
+                ));
+                if periodic {
+                    chart.draw_series(DashedLineSeries::new(
+                        [(xr.start, period_us), (xr.end, period_us)],
+                        8,
+                        6,
+                        grey.stroke_width(2),
+                    ))?;
+                    entries.push((
+                        Mark::Dashed(grey, 2),
+                        format!("period T = {}", us_label(t.period_ns)),
+                    ));
+                }
+                Ok(())
+            },
+        )?;
         root.present()?;
     }
     Ok(svg)
@@ -712,14 +955,164 @@ fn lin_y_range(ranges: &[Option<(f64, f64)>]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// `trajectories.svg`: one panel per state (the estimate, and the true state where the
-/// simulation provides it) and per control input.
+/// One panel of `trajectories.svg`.
+#[derive(Debug)]
+struct Panel<'a> {
+    title: String,
+    /// The line (estimate or input) and its colour.
+    line: Option<(&'a Envelope, RGBColor)>,
+    /// The true state, drawn `lag` steps later.
+    truth: Option<&'a Envelope>,
+    /// Measurements, drawn as dots `lag` steps later.
+    dots: Vec<&'a Envelope>,
+    /// References with their bands.
+    refs: Vec<(f64, Option<f64>)>,
+    /// Input bounds.
+    bounds: Option<(f64, f64)>,
+}
+
+/// The state an output measures, by name: the longest state name that the output's name
+/// is or starts with followed by `_` (`cart_pos_meas` measures `cart_pos`).
+fn measured_state(output: &str, states: &[Named]) -> Option<usize> {
+    states
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| {
+            output == s.name
+                || output
+                    .strip_prefix(s.name.as_str())
+                    .is_some_and(|r| r.starts_with('_'))
+        })
+        .max_by_key(|(_, s)| s.name.len())
+        .map(|(i, _)| i)
+}
+
+/// The panels: one per state (estimate, true state, the measurements of it), one per output
+/// that measures no state by name, one per input; references and bounds where declared.
+fn panels(t: &Trajectories) -> Vec<Panel<'_>> {
+    let title = |kind: &str, name: &str| match unit_of(name) {
+        Some(u) => format!("{kind} {name}  [{u}]"),
+        None => format!("{kind} {name}"),
+    };
+    let mut out: Vec<Panel<'_>> = Vec::new();
+    let mut columns: Vec<(String, usize)> = Vec::new();
+    let names = |v: &[Named]| v.iter().map(|n| n.name.clone()).collect::<Vec<_>>();
+    for (i, (s, col)) in t
+        .states
+        .iter()
+        .zip(trace_csv::unique(&names(&t.states)))
+        .enumerate()
+    {
+        columns.push((format!("x.{col}"), out.len()));
+        out.push(Panel {
+            title: title("state", &s.name),
+            line: Some((&s.values, COLORS[0])),
+            truth: t.true_states.get(i).filter(|e| !e.is_empty()),
+            dots: Vec::new(),
+            refs: Vec::new(),
+            bounds: None,
+        });
+    }
+    for (o, col) in t.outputs.iter().zip(trace_csv::unique(&names(&t.outputs))) {
+        let at = match measured_state(&o.name, &t.states) {
+            Some(i) => i,
+            None => {
+                out.push(Panel {
+                    title: title("output", &o.name),
+                    line: None,
+                    truth: None,
+                    dots: Vec::new(),
+                    refs: Vec::new(),
+                    bounds: None,
+                });
+                out.len() - 1
+            }
+        };
+        out[at].dots.push(&o.values);
+        columns.push((format!("y.{col}"), at));
+    }
+    for (u, col) in t.inputs.iter().zip(trace_csv::unique(&names(&t.inputs))) {
+        let column = format!("u.{col}");
+        let bounds = t
+            .kpi
+            .input_bounds
+            .iter()
+            .find(|b| b.column == column)
+            .map(|b| (b.lower, b.upper));
+        columns.push((column, out.len()));
+        out.push(Panel {
+            title: title("input", &u.name),
+            line: Some((&u.values, COLORS[3])),
+            truth: None,
+            dots: Vec::new(),
+            refs: Vec::new(),
+            bounds,
+        });
+    }
+    for tr in &t.kpi.tracks {
+        if let Some((_, i)) = columns.iter().find(|(c, _)| *c == tr.column) {
+            out[*i].refs.push((tr.reference, tr.band));
+        }
+    }
+    out
+}
+
+/// A chart of `trajectories.svg`: `xr` in steps or seconds (`dt` known), linear y.
+fn time_chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: &str,
+    xr: std::ops::Range<f64>,
+    (ylo, yhi): (f64, f64),
+    x_desc: &str,
+    dt: Option<f64>,
+) -> Result<ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>, PlotError>
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 18))
+        .margin(8)
+        .margin_right(24)
+        .x_label_area_size(44)
+        .y_label_area_size(72)
+        .build_cartesian_2d(xr, ylo..yhi)?;
+    let tiny = (yhi - ylo) * 1e-9;
+    chart
+        .configure_mesh()
+        .x_labels(8)
+        .y_labels(6)
+        .x_desc(x_desc)
+        .x_label_formatter(&|v| {
+            if dt.is_some() {
+                fmt_num(*v)
+            } else {
+                format!("{v:.0}")
+            }
+        })
+        .y_label_formatter(&|v| {
+            if v.abs() < tiny {
+                "0".to_string()
+            } else {
+                fmt_num(*v)
+            }
+        })
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
+        .draw()?;
+    Ok(chart)
+}
+
+/// `trajectories.svg`: one panel per state (the estimate, the true state where the
+/// simulation provides it, and the measurements of that state as dots), per output that
+/// measures no state by name, and per control input; the declared references (with their
+/// bands) and input bounds; and, when `truth.csv` has the states, a panel of estimate minus
+/// truth. The x-axis is the time `step * sample_time_s`, or the step in a free-run without it.
 pub fn trajectories_svg(t: &Trajectories) -> Result<String, PlotError> {
-    let total = t.states.len() + t.inputs.len();
     let x_range = t
         .states
         .iter()
         .chain(&t.inputs)
+        .chain(&t.outputs)
         .filter_map(|n| n.values.x_range())
         .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)));
     let Some((x0, x1)) = x_range else {
@@ -728,10 +1121,16 @@ pub fn trajectories_svg(t: &Trajectories) -> Result<String, PlotError> {
             "GEMSTrace.log holds no steps",
         ));
     };
+    let mut all = panels(t);
+    let has_errors = t.errors.iter().any(|e| !e.is_empty());
+    let total = all.len() + usize::from(has_errors);
     let shown = total.min(MAX_PANELS);
     let cols = if shown > 4 { 2 } else { 1 };
     let rows = shown.div_ceil(cols);
     let has_truth = t.true_states.iter().any(|e| !e.is_empty());
+    let has_dots = all.iter().any(|p| !p.dots.is_empty());
+    let has_refs = all.iter().any(|p| !p.refs.is_empty());
+    let has_bounds = all.iter().any(|p| p.bounds.is_some());
     let width = t
         .states
         .iter()
@@ -740,90 +1139,167 @@ pub fn trajectories_svg(t: &Trajectories) -> Result<String, PlotError> {
         .max()
         .unwrap_or(1);
     let mut title = format!(
-        "Trajectories from GEMSTrace.log: {} states, {} inputs{}",
+        "Trajectories: {} states, {} outputs, {} inputs{}",
         t.states.len(),
+        t.outputs.len(),
         t.inputs.len(),
         width_note(width)
     );
     if shown < total {
-        title.push_str(&format!(", first {shown} of {total} shown"));
+        title.push_str(&format!(", first {shown} of {total} panels shown"));
     }
+    let dt = t.sample_time_s;
+    let lag = t.lag as f64;
+    let fx = move |step: f64| dt.map_or(step, |d| step * d);
+    let fx_later = move |step: f64| fx(step + lag);
+    let x_desc = if dt.is_some() {
+        "time [s]".to_string()
+    } else {
+        "step (free-run without [cycle] sample_time_s: the time is unknown)".to_string()
+    };
     let truth_color = RGBColor(170, 170, 170);
+    let ref_color = RGBColor(44, 160, 44);
+    let bound_color = RGBColor(120, 0, 0);
     let mut svg = String::new();
     {
-        let height = 80 + rows as u32 * 240;
+        let head_h = 112;
+        let height = head_h + rows as u32 * 250;
         let root = SVGBackend::with_string(&mut svg, (WIDTH, height)).into_drawing_area();
         root.fill(&WHITE)?;
-        let (head, body) = root.split_vertically(80);
+        let (head, body) = root.split_vertically(head_h);
         head.draw(&Text::new(
             title,
-            (WIDTH as i32 / 2, 12),
+            (WIDTH as i32 / 2, 10),
             TextStyle::from((FONT, 22).into_font())
                 .color(&BLACK)
                 .pos(Pos::new(HPos::Center, VPos::Top)),
         ))?;
-        let mut x = 90;
-        x = legend_entry(
-            &head,
-            x,
-            58,
-            Mark::Line(COLORS[0], 2),
-            "state estimate x (observer)",
-        )?;
-        x = legend_entry(
-            &head,
-            x,
-            58,
-            Mark::Line(truth_color, 5),
-            if has_truth {
-                "true state (truth.csv)"
-            } else {
-                "true state: not provided by the simulation"
-            },
-        )?;
-        legend_entry(&head, x, 58, Mark::Line(COLORS[3], 2), "control input u")?;
-        let panels = body.split_evenly((rows, cols));
-        let xr = x0 as f64..(x1 as f64).max(x0 as f64 + 1.0);
-        let n_states = t.states.len();
-        for (i, area) in panels.iter().enumerate().take(shown) {
-            let (named, truth, color) = if i < n_states {
-                (&t.states[i], t.true_states.get(i), COLORS[0])
-            } else {
-                (&t.inputs[i - n_states], None, COLORS[3])
-            };
-            let kind = if i < n_states { "state" } else { "input" };
-            let truth = truth.filter(|e| !e.is_empty());
-            let (ylo, yhi) =
-                lin_y_range(&[named.values.y_range(), truth.and_then(Envelope::y_range)]);
-            let tiny = (yhi - ylo) * 1e-9;
-            let y_fmt = move |v: &f64| {
-                if v.abs() < tiny {
-                    "0".to_string()
+        let mut entries: Vec<(Mark, String)> = vec![
+            (Mark::Line(COLORS[0], 2), "estimate x (observer)".into()),
+            (
+                Mark::Line(truth_color, 5),
+                if has_truth {
+                    "true state (truth.csv)".into()
                 } else {
-                    fmt_num(*v)
-                }
-            };
-            let mut chart = ChartBuilder::on(area)
-                .caption(format!("{kind} {}", named.name), (FONT, 18))
-                .margin(8)
-                .margin_right(24)
-                .x_label_area_size(36)
-                .y_label_area_size(72)
-                .build_cartesian_2d(xr.clone(), ylo..yhi)?;
-            chart
-                .configure_mesh()
-                .x_labels(8)
-                .y_labels(6)
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_label_formatter(&y_fmt)
-                .label_style((FONT, 15))
-                .light_line_style(WHITE.mix(0.0))
-                .bold_line_style(BLACK.mix(0.12))
-                .draw()?;
-            if let Some(tr) = truth {
-                draw_envelope(&mut chart, tr, truth_color.stroke_width(5))?;
+                    "true state: not provided".into()
+                },
+            ),
+        ];
+        if has_dots {
+            entries.push((Mark::Dot(COLORS[1]), "measurement y".into()));
+        }
+        entries.push((Mark::Line(COLORS[3], 2), "control input u".into()));
+        if has_refs {
+            entries.push((Mark::Dashed(ref_color, 2), "reference ± band".into()));
+        }
+        if has_bounds {
+            entries.push((Mark::Dashed(bound_color, 2), "input bounds".into()));
+        }
+        let (mut x, mut y) = (24, 50);
+        for (mark, text) in &entries {
+            let next = legend_entry(&head, x, y, *mark, text)?;
+            if next > WIDTH as i32 - 260 {
+                x = 24;
+                y += 28;
+            } else {
+                x = next;
             }
-            draw_envelope(&mut chart, &named.values, color.stroke_width(2))?;
+        }
+        let areas = body.split_evenly((rows, cols));
+        let xr = fx(x0 as f64)..fx((x1 as f64).max(x0 as f64 + 1.0) + lag);
+        let mut areas = areas.iter().take(shown);
+        for p in all
+            .drain(..)
+            .take(shown - usize::from(has_errors && shown == total))
+        {
+            let Some(area) = areas.next() else { break };
+            let mut ranges = vec![
+                p.line.and_then(|(e, _)| e.y_range()),
+                p.truth.and_then(Envelope::y_range),
+            ];
+            ranges.extend(p.dots.iter().map(|e| e.y_range()));
+            for (r, band) in &p.refs {
+                let b = band.unwrap_or(0.0);
+                ranges.push(Some((r - b, r + b)));
+            }
+            if let Some((lo, hi)) = p.bounds {
+                ranges.push(Some((lo, hi)));
+            }
+            let (ylo, yhi) = lin_y_range(&ranges);
+            let mut chart = time_chart(area, &p.title, xr.clone(), (ylo, yhi), &x_desc, dt)?;
+            for (r, band) in &p.refs {
+                if let Some(b) = band {
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        [(xr.start, r - b), (xr.end, r + b)],
+                        ref_color.mix(0.15).filled(),
+                    )))?;
+                }
+            }
+            if let Some((lo, hi)) = p.bounds {
+                for v in [lo, hi] {
+                    chart.draw_series(DashedLineSeries::new(
+                        [(xr.start, v), (xr.end, v)],
+                        8,
+                        5,
+                        bound_color.stroke_width(2),
+                    ))?;
+                }
+            }
+            if let Some(tr) = p.truth {
+                draw_envelope(
+                    &mut chart,
+                    tr,
+                    &fx_later,
+                    Draw::Line(truth_color.stroke_width(5)),
+                )?;
+            }
+            for d in &p.dots {
+                draw_envelope(&mut chart, d, &fx_later, Draw::Dots(COLORS[1]))?;
+            }
+            if let Some((e, c)) = p.line {
+                draw_envelope(&mut chart, e, &fx, Draw::Line(c.stroke_width(2)))?;
+            }
+            // Over the data, so that a signal on its reference leaves it visible.
+            for (r, _) in &p.refs {
+                chart.draw_series(DashedLineSeries::new(
+                    [(xr.start, *r), (xr.end, *r)],
+                    8,
+                    5,
+                    ref_color.stroke_width(2),
+                ))?;
+            }
+        }
+        if has_errors && shown == total {
+            if let Some(area) = areas.next() {
+                let ranges: Vec<_> = t.errors.iter().map(Envelope::y_range).collect();
+                let (ylo, yhi) = lin_y_range(&ranges);
+                let mut chart = time_chart(
+                    area,
+                    "estimate − true state (each state's unit)",
+                    xr.clone(),
+                    (ylo, yhi),
+                    &x_desc,
+                    dt,
+                )?;
+                for (i, (e, s)) in t.errors.iter().zip(&t.states).enumerate() {
+                    let c = COLORS[i % COLORS.len()];
+                    draw_envelope(&mut chart, e, &fx, Draw::Line(c.stroke_width(1)))?;
+                    // The legend entry: an empty series carrying the label.
+                    chart
+                        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                        .label(s.name.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new([(x, y), (x + 18, y)], c.stroke_width(2))
+                        });
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK.mix(0.3))
+                    .label_font((FONT, 13))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()?;
+            }
         }
         root.present()?;
     }
@@ -918,5 +1394,130 @@ mod tests {
         assert_eq!(fmt_num(0.5), "0.5");
         assert_eq!(fmt_num(2.0), "2");
         assert_eq!(fmt_num(0.0), "0");
+    }
+
+    #[test]
+    fn log_axes_have_five_ticks_per_decade() {
+        let t = log_ticks(1.0, 1000.0);
+        assert_eq!(t.len(), 16, "{t:?}");
+        assert_eq!(&t[..6], &[1.0, 2.0, 3.0, 5.0, 7.0, 10.0]);
+        assert_eq!(
+            log_ticks(15.0, 600.0),
+            [20.0, 30.0, 50.0, 70.0, 100.0, 200.0, 300.0, 500.0]
+        );
+    }
+
+    #[test]
+    fn equal_percentiles_say_so_and_the_latency_title_counts_the_samples() {
+        let mut stats = Stats::new(0);
+        for step in 0..10u64 {
+            stats.add(
+                &rt_core::ring::CycleRecord {
+                    step,
+                    release_ns: step * 1_000_000,
+                    wake_ns: step * 1_000_000 + 5_000,
+                    done_ns: step * 1_000_000 + 9_000,
+                    ..Default::default()
+                },
+                Call::Obs,
+            );
+        }
+        let labels: Vec<String> = markers(&stats.wake_latency)
+            .into_iter()
+            .map(|m| m.0)
+            .collect();
+        assert_eq!(labels[2], "p99.9 5 µs (= max)");
+        assert_eq!(labels[0], "p50 5 µs (= p99 = p99.9 = max)");
+        let svg = latency_svg(&stats, 1_000_000).unwrap();
+        assert!(svg.contains("10 samples, period 1000 µs"), "title");
+        assert!(svg.contains("period T = 1000 µs"), "the period line");
+        assert!(svg.contains("(= max)"));
+    }
+
+    #[test]
+    fn the_timeline_marks_skipped_periods_and_names_period_and_deadline_apart() {
+        let mut series = TimingSeries::new(1_000_000);
+        for step in 0..20u64 {
+            series.add(&rt_core::ring::CycleRecord {
+                step,
+                release_ns: step * 1_000_000,
+                wake_ns: step * 1_000_000 + 1_000,
+                done_ns: step * 1_000_000 + if step == 7 { 2_500_000 } else { 9_000 },
+                skipped_before: if step == 8 { 2 } else { 0 },
+                flags: u8::from(step == 7),
+                ..Default::default()
+            });
+        }
+        assert_eq!(series.skips, vec![(8, 2)]);
+        let svg = timeline_svg(&series).unwrap();
+        assert!(svg.contains("skipped periods: 2 (before 1 cycles)"));
+        assert!(svg.contains("deadline: release + 1000 µs"));
+        assert!(svg.contains("period T = 1000 µs"));
+        assert!(svg.contains("<polygon"), "the skip marker");
+    }
+
+    fn named(name: &str, vals: &[f64]) -> Named {
+        let mut values = Envelope::new(64);
+        for (k, v) in vals.iter().enumerate() {
+            values.push(k as u64, *v);
+        }
+        Named {
+            name: name.into(),
+            values,
+        }
+    }
+
+    #[test]
+    fn trajectories_by_time_with_measurements_references_bounds_and_errors() {
+        let mut t = Trajectories {
+            states: vec![
+                named("pos", &[0.0, 0.5, 0.9]),
+                named("pos_rate", &[1.0, 1.0, 0.5]),
+            ],
+            outputs: vec![
+                named("pos_meas", &[0.1, 0.4, 1.0]),
+                named("force_m", &[1.0, 2.0]),
+            ],
+            inputs: vec![named("u", &[1.0, 0.0, -1.0])],
+            sample_time_s: Some(0.5),
+            lag: 1,
+            ..Trajectories::default()
+        };
+        t.kpi.tracks.push(crate::kpi::TrackedSignal {
+            column: "x.pos".into(),
+            reference: 1.0,
+            reference_from: None,
+            band: Some(0.1),
+        });
+        t.kpi.input_bounds.push(crate::kpi::InputBounds {
+            column: "u.u".into(),
+            lower: -1.0,
+            upper: 1.0,
+        });
+        assert_eq!(measured_state("pos_meas", &t.states), Some(0));
+        assert_eq!(measured_state("force_m", &t.states), None);
+        let p = panels(&t);
+        assert_eq!(p.len(), 4, "pos, pos_rate, force_m, u");
+        assert_eq!(p[0].dots.len(), 1);
+        assert_eq!(p[0].refs, vec![(1.0, Some(0.1))]);
+        assert_eq!(p[2].title, "output force_m  [m]");
+        assert_eq!(p[3].bounds, Some((-1.0, 1.0)));
+        let svg = trajectories_svg(&t).unwrap();
+        for text in [
+            "time [s]",
+            "measurement y",
+            "reference ± band",
+            "input bounds",
+        ] {
+            assert!(svg.contains(text), "{text}");
+        }
+        assert!(!svg.contains("estimate − true state"));
+        let mut e = Envelope::new(8);
+        e.push(1, 0.01);
+        t.errors = vec![e, Envelope::new(8)];
+        t.sample_time_s = None;
+        let svg = trajectories_svg(&t).unwrap();
+        assert!(svg.contains("estimate − true state"));
+        assert!(svg.contains("step (free-run without [cycle] sample_time_s"));
     }
 }

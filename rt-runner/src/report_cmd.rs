@@ -228,7 +228,15 @@ pub struct TraceData {
     pub parameters: Vec<String>,
     /// The states' and inputs' series.
     pub trajectories: Trajectories,
+    /// The state estimates per step, `states.len()` values a step, for the estimate-minus-
+    /// truth panel; kept for the first [`ESTIMATES_KEPT`] values only.
+    pub estimates: Vec<f64>,
+    /// The steps of `estimates`.
+    pub estimate_steps: Vec<u64>,
 }
+
+/// State values kept from `GEMSTrace.log` for the estimate-minus-truth panel (32 MB).
+pub const ESTIMATES_KEPT: usize = 4 << 20;
 
 /// Parses a GEMS value (`%g` output, also `nan`, `-nan`, `inf`).
 fn parse_value(s: &str) -> Option<f64> {
@@ -249,6 +257,8 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
     ];
     let mut names: Option<Vec<String>> = None;
     let mut t: Option<Trajectories> = None;
+    let mut estimates = Vec::new();
+    let mut estimate_steps = Vec::new();
     for (i, line) in open(path)?.enumerate() {
         let n = i + 1;
         let line = line.map_err(|e| unreadable(path, e))?;
@@ -301,7 +311,9 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
             t = Some(Trajectories {
                 states: all[..nx].iter().map(env).collect(),
                 true_states: (0..nx).map(|_| Envelope::new(ENVELOPE_BUCKETS)).collect(),
+                outputs: all[nx..nx + ny].iter().map(env).collect(),
                 inputs: all[nx + ny..nx + ny + nu].iter().map(env).collect(),
+                ..Trajectories::default()
             });
             names = Some(all);
             continue;
@@ -336,12 +348,21 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
         }
         let nx = t.states.len();
         let ny = counts[1].unwrap_or(0);
+        let keep = estimates.len() + nx <= ESTIMATES_KEPT;
+        if keep {
+            estimate_steps.push(step);
+        }
         for (j, s) in vals.iter().enumerate() {
             let v = parse_value(s)
                 .ok_or_else(|| bad(path, n, format!("not a number: {}", snippet(s))))?;
             if j < nx {
                 t.states[j].values.push(step, v);
-            } else if j >= nx + ny && j < nx + ny + t.inputs.len() {
+                if keep {
+                    estimates.push(v);
+                }
+            } else if j < nx + ny {
+                t.outputs[j - nx].values.push(step, v);
+            } else if j < nx + ny + t.inputs.len() {
                 t.inputs[j - nx - ny].values.push(step, v);
             }
         }
@@ -359,12 +380,18 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
         inputs: all[nx + ny..nx + ny + nu].to_vec(),
         parameters: all[nx + ny + nu..].to_vec(),
         trajectories: t,
+        estimates,
+        estimate_steps,
     })
 }
 
-/// Reads the true states of `truth.csv` into the trace's `true_states`.
+/// Reads the true states of `truth.csv` into the trace's `true_states`, and the estimate
+/// minus the true state into its `errors`: the estimate of step `k + lag` against the true
+/// state of step `k` (`trajectories.lag`, see [`Trajectories`]).
 pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
     let nx = trace.states.len();
+    let lag = trace.trajectories.lag;
+    trace.trajectories.errors = (0..nx).map(|_| Envelope::new(ENVELOPE_BUCKETS)).collect();
     let columns = 1 + nx + trace.parameters.len();
     for (i, line) in open(path)?.enumerate() {
         let n = i + 1;
@@ -397,6 +424,10 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
             let v = parse_value(s)
                 .ok_or_else(|| bad(path, n, format!("not a number: {}", snippet(s))))?;
             trace.trajectories.true_states[j].push(step, v);
+            if let Ok(i) = trace.estimate_steps.binary_search(&(step + lag)) {
+                let x = trace.estimates[i * nx + j];
+                trace.trajectories.errors[j].push(step + lag, x - v);
+            }
         }
     }
     Ok(())
@@ -470,6 +501,10 @@ fn write_figures_with(dir: &Path, rep: &Report, timing: Option<&TimingData>) -> 
     let trace_path = dir.join("GEMSTrace.log");
     let trajectories = if trace_path.is_file() {
         let mut trace = read_trace(&trace_path)?;
+        let t = &mut trace.trajectories;
+        t.sample_time_s = rep.sample_time_s;
+        t.lag = plots::observer_lag(&rep.order);
+        t.kpi = rep.kpi.clone();
         let truth_path = dir.join("truth.csv");
         if truth_path.is_file() {
             read_truth(&truth_path, &mut trace)?;

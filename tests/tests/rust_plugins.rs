@@ -917,6 +917,17 @@ fn the_demos_trace_csv_reads_with_pythons_csv_module_and_equals_the_gems_trace()
             beyond_5_decimals += usize::from(((x * 1e5).round() / 1e5) != *x);
         }
     }
+    // The plots draw the run file's time, references and bounds, and the estimate's error.
+    let svg = read(&out.join("trajectories.svg"));
+    for text in [
+        "time [s]",
+        "measurement y",
+        "reference ± band",
+        "input bounds",
+        "estimate − true state",
+    ] {
+        assert!(svg.contains(text), "trajectories.svg has no {text:?}");
+    }
     // Full precision: most values are not the 5-decimal ones of GEMSTrace.log.
     assert!(
         beyond_5_decimals > STEPS * 10,
