@@ -224,6 +224,11 @@ pub const STOP_REASONS: &[(&str, &str, &str)] = &[
     ),
     ("error", "1", "a step function returned non-zero"),
     ("nan", "1", "a step function wrote NaN or Inf (`[cycle] nan = \"stop\"`)"),
+    (
+        "overwrite",
+        "1",
+        "a plugin function wrote past the end of a vector it was handed (its guard zone) or into a const input",
+    ),
     ("overrun", "1", "`stop-after` deadline misses in a row"),
     ("watchdog", "1", "a plugin call ran longer than the watchdog allows"),
     (
