@@ -576,7 +576,12 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         &rt,
         &mut logger,
         &status,
-        false,
+        // Stdout is cyclictest's: the live status line goes to stderr.
+        if crate::logger::live_to_stderr_wanted() {
+            crate::logger::LiveTo::Stderr
+        } else {
+            crate::logger::LiveTo::Off
+        },
         &Emergency {
             watchdog_ns: None,
             on_abnormal: &on_abnormal,
@@ -615,6 +620,11 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         write_json(path, &text)?;
     }
 
+    // Stdout stays cyclictest's; what cyclictest has no line for goes to stderr.
+    crate::console::err_line(&format!(
+        "rt-runner: bench: {} skipped periods, {} deadline misses",
+        outcome.summary.skipped, outcome.summary.misses
+    ));
     let mut out = String::new();
     if outcome.rt.dma_latency_held {
         out.push_str("# /dev/cpu_dma_latency set to 0us\n");

@@ -255,7 +255,7 @@ pub fn execute(
     rt: &RtSettings,
     logger: &mut Logger,
     status: &Status,
-    live: bool,
+    live: logger::LiveTo,
     emergency: &Emergency<'_>,
     noise: Option<cycle::Noise>,
 ) -> Result<Outcome, EngineError> {
@@ -320,6 +320,12 @@ pub fn execute(
         .and_then(|rtc| os::allowed_cpus().into_iter().find(|&c| c != rtc));
     report.logger_cpu = logger_cpu;
 
+    let live = logger::Live {
+        to: live,
+        total: cfg
+            .steps
+            .or_else(|| cfg.duration_ns.and_then(|d| d.checked_div(cfg.period_ns))),
+    };
     let rt_done = AtomicBool::new(false);
     let abandon = AtomicBool::new(false);
     let forced = AtomicBool::new(false);
@@ -338,7 +344,7 @@ pub fn execute(
                 if let Some(cpu) = logger_cpu {
                     let _ = os::pin_current_thread(cpu);
                 }
-                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, live);
+                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, &live);
                 if end == logger::DrainEnd::Abnormal {
                     let kind = match os::crash::signal() {
                         Some(signal) => Abnormal::Crash { signal },

@@ -286,7 +286,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         &RtSettings::none(),
         &mut logger,
         &status,
-        false,
+        crate::logger::LiveTo::Off,
         &emergency,
         None,
     )

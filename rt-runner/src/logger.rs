@@ -665,8 +665,9 @@ pub fn drain(
     status: &Status,
     rt_done: &AtomicBool,
     abandon: &AtomicBool,
-    live: bool,
+    live: &Live,
 ) -> DrainEnd {
+    let started = Instant::now();
     let mut last_status = Instant::now();
     let mut last_flush = Instant::now();
     let mut shown = false;
@@ -679,15 +680,15 @@ pub fn drain(
             logger.handle(&e);
             ring.recycle(e.data);
             n += 1;
-            if n % 4096 == 0 && live && last_status.elapsed() >= Duration::from_millis(250) {
+            if n % 4096 == 0 && live.on() && last_status.elapsed() >= Duration::from_millis(250) {
                 break;
             }
         }
         if logger.outputs.first_error().is_some() {
             status.stop.store(true, Relaxed);
         }
-        if live && last_status.elapsed() >= Duration::from_millis(250) {
-            show_status(status, ring);
+        if live.on() && last_status.elapsed() >= Duration::from_millis(250) {
+            show_status(status, ring, live, started);
             shown = true;
             last_status = Instant::now();
         }
@@ -708,32 +709,111 @@ pub fn drain(
         }
     };
     if shown {
-        let mut out = io::stdout();
-        let _ = write!(out, "\r\x1b[2K");
-        let _ = out.flush();
+        live_write(live, "\r\x1b[2K");
     }
     end
 }
 
-fn show_status(status: &Status, ring: &LogEnd<'_>) {
-    let mut out = io::stdout();
-    let _ = write!(
-        out,
-        "\r\x1b[2Kcycles {}  misses {}  skipped {}  dropped {}  max latency {:.1} us  ring {}/{}",
-        status.cycles.load(Relaxed),
-        status.misses.load(Relaxed),
-        status.skipped.load(Relaxed),
-        status.dropped.load(Relaxed),
-        status.max_latency_ns.load(Relaxed) as f64 / 1000.0,
-        ring.pending(),
-        ring.slots()
-    );
-    let _ = out.flush();
+/// Where the live status line goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LiveTo {
+    /// Nowhere.
+    Off,
+    /// Standard output (`run`).
+    Stdout,
+    /// Standard error (`bench`, whose stdout is cyclictest's).
+    Stderr,
 }
 
-/// Whether the live status line should be shown.
+/// The live status line: where it goes and how many cycles the run will have, for
+/// `cycles N/TOTAL` and the ETA.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Live {
+    /// Where.
+    pub to: LiveTo,
+    /// The run's cycles, when known (steps, or a duration over the period).
+    pub total: Option<u64>,
+}
+
+impl Live {
+    /// No status line.
+    pub const OFF: Live = Live {
+        to: LiveTo::Off,
+        total: None,
+    };
+
+    fn on(&self) -> bool {
+        self.to != LiveTo::Off
+    }
+}
+
+/// The text of the live status line after `elapsed` of the run:
+/// `cycles 120/500  ETA 7.6 s  misses 0 ...`; the ETA from the pace so far.
+pub fn status_text(
+    cycles: u64,
+    total: Option<u64>,
+    elapsed: Duration,
+    rest: std::fmt::Arguments<'_>,
+) -> String {
+    let (count, eta) = match total {
+        Some(t) => {
+            let eta = if cycles > 0 {
+                let left = t.saturating_sub(cycles) as f64;
+                format!(
+                    "  ETA {:.1} s",
+                    elapsed.as_secs_f64() * left / cycles as f64
+                )
+            } else {
+                String::new()
+            };
+            (format!("{cycles}/{t}"), eta)
+        }
+        None => (cycles.to_string(), String::new()),
+    };
+    format!("cycles {count}{eta}  {rest}")
+}
+
+fn show_status(status: &Status, ring: &LogEnd<'_>, live: &Live, started: Instant) {
+    let text = status_text(
+        status.cycles.load(Relaxed),
+        live.total,
+        started.elapsed(),
+        format_args!(
+            "misses {}  skipped {}  dropped {}  max latency {:.1} us  ring {}/{}",
+            status.misses.load(Relaxed),
+            status.skipped.load(Relaxed),
+            status.dropped.load(Relaxed),
+            status.max_latency_ns.load(Relaxed) as f64 / 1000.0,
+            ring.pending(),
+            ring.slots()
+        ),
+    );
+    let line = format!("\r\x1b[2K{text}");
+    live_write(live, &line);
+}
+
+fn live_write(live: &Live, text: &str) {
+    let _ = match live.to {
+        LiveTo::Off => Ok(()),
+        LiveTo::Stdout => {
+            let mut o = io::stdout();
+            o.write_all(text.as_bytes()).and_then(|()| o.flush())
+        }
+        LiveTo::Stderr => {
+            let mut e = io::stderr();
+            e.write_all(text.as_bytes()).and_then(|()| e.flush())
+        }
+    };
+}
+
+/// Whether the live status line should be shown: on stdout when it is a terminal.
 pub fn live_status_wanted() -> bool {
     io::stdout().is_terminal()
+}
+
+/// Where `bench`'s live status line goes: stderr, when it is a terminal.
+pub fn live_to_stderr_wanted() -> bool {
+    io::stderr().is_terminal()
 }
 
 #[cfg(test)]
@@ -857,5 +937,20 @@ mod tests {
         let mut b = BusyWindow::new(0);
         b.add(0, 0, 5 * MS);
         assert_eq!(b.max_ns(), 0);
+    }
+
+    #[test]
+    fn the_status_line_counts_to_the_total_with_an_eta() {
+        let t = status_text(
+            100,
+            Some(500),
+            Duration::from_secs(2),
+            format_args!("misses 0"),
+        );
+        assert_eq!(t, "cycles 100/500  ETA 8.0 s  misses 0");
+        let t = status_text(0, Some(500), Duration::from_secs(0), format_args!("x"));
+        assert_eq!(t, "cycles 0/500  x");
+        let t = status_text(42, None, Duration::from_secs(1), format_args!("x"));
+        assert_eq!(t, "cycles 42  x");
     }
 }

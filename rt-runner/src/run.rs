@@ -806,7 +806,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         &rt,
         &mut logger,
         &status,
-        logger::live_status_wanted(),
+        if logger::live_status_wanted() {
+            logger::LiveTo::Stdout
+        } else {
+            logger::LiveTo::Off
+        },
         &Emergency {
             watchdog_ns,
             on_abnormal: &on_abnormal,

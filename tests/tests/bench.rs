@@ -42,12 +42,20 @@ fn cyclictest(args: &[&str]) -> Option<Output> {
     }
 }
 
-/// stderr is empty or one `rt-runner: warning:` line (RT throttling as root, the SCHED_OTHER
-/// fallback and the rest without privileges).
+/// stderr is at most one `rt-runner: warning:` line (RT throttling as root, the SCHED_OTHER
+/// fallback and the rest without privileges), then the line of the skipped periods and the
+/// deadline misses, which cyclictest's output has no place for.
 fn assert_one_warning_at_most(out: &Output) {
     let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().collect();
-    assert!(lines.len() <= 1, "more than one line on stderr:\n{err}");
+    let mut lines: Vec<&str> = err.lines().collect();
+    let counts = lines.pop().unwrap_or_default();
+    assert!(
+        counts.starts_with("rt-runner: bench: ")
+            && counts.contains(" skipped periods, ")
+            && counts.ends_with(" deadline misses"),
+        "the last line on stderr should count the skipped periods and the misses:\n{err}"
+    );
+    assert!(lines.len() <= 1, "more than one warning on stderr:\n{err}");
     for l in lines {
         assert!(l.starts_with("rt-runner: warning: "), "{l}");
     }
@@ -455,7 +463,18 @@ fn runs_without_privileges_with_one_warning() {
     assert_eq!(p.summaries.len(), 1);
     assert_eq!(p.summaries[0][4], 200);
     if root || p.summaries[0][2] == 0 {
-        assert_eq!(err.lines().count(), 1, "one warning line:\n{err}");
+        assert_eq!(
+            err.lines().count(),
+            2,
+            "one warning line and the counts:\n{err}"
+        );
+        let counts = err.lines().nth(1).unwrap_or_default();
+        assert!(
+            counts.starts_with("rt-runner: bench: ")
+                && counts.contains(" skipped periods, ")
+                && counts.ends_with(" deadline misses"),
+            "{err}"
+        );
         assert!(
             err.starts_with("rt-runner: warning: ") && err.contains("SCHED_OTHER"),
             "{err}"
