@@ -121,6 +121,11 @@ fn main() {
             sources: &["tests/c/zero_io.c"],
             link: vec![],
         },
+        Lib {
+            name: "libodd_model.so",
+            sources: &["tests/c/odd_model.c"],
+            link: vec![],
+        },
     ];
 
     for header in HEADERS {

@@ -595,8 +595,11 @@ fn cycle(
             violation,
         })?;
         if call == Call::Sim && code == 0 {
-            // The plant accepted these controls: the default safe input from now on.
-            scratch.u_applied.copy_from_slice(&b.u);
+            // The plant accepted these controls: the default safe input from now on, unless
+            // one is NaN or infinite (nan = "continue"): a safe input never is.
+            if first_non_finite(&b.u).is_none() {
+                scratch.u_applied.copy_from_slice(&b.u);
+            }
             if let Some(noise) = scratch.noise.as_mut() {
                 noise.apply(&mut b.y);
             }

@@ -498,6 +498,19 @@ pub enum NameKind {
 }
 
 impl NameKind {
+    /// The kind's name in `report.json`: `state`, `output`, `input`, `parameter`,
+    /// `optimizer_parameter`, `observer_parameter`.
+    pub fn key(self) -> &'static str {
+        match self {
+            NameKind::Parameter => "parameter",
+            NameKind::State => "state",
+            NameKind::Input => "input",
+            NameKind::Output => "output",
+            NameKind::OptimizerParameter => "optimizer_parameter",
+            NameKind::ObserverParameter => "observer_parameter",
+        }
+    }
+
     /// GEMS's default name for element `idx`.
     pub fn default_name(self, idx: usize) -> String {
         let prefix = match self {
@@ -554,30 +567,24 @@ fn raw_name(f: NameFn, handle: Handle, idx: usize, maxlen: usize) -> RawName {
     }
 }
 
-/// Reads one name, falling back to GEMS's default when the call is missing, fails or gives an
-/// empty string. Retries once with a larger buffer when `reqlen` says the name was truncated.
-fn read_name(f: Option<NameFn>, handle: Handle, kind: NameKind, idx: usize) -> String {
-    let Some(f) = f else {
-        return kind.default_name(idx);
-    };
+/// Reads one name as the plugin wrote it: the bytes before the NUL, or `None` when the call is
+/// missing, fails or writes past `maxlen`. Retries once with a larger buffer when `reqlen`
+/// says the name was truncated. The bytes are raw: setup sanitizes them
+/// ([`crate::supervisor::sanitize_name`]).
+fn read_name(f: Option<NameFn>, handle: Handle, idx: usize) -> Option<Vec<u8>> {
+    let f = f?;
     let mut maxlen = 256;
     for _ in 0..2 {
         let r = raw_name(f, handle, idx, maxlen);
         if r.rc != 0 || r.overran {
-            break;
+            return None;
         }
         match r.reqlen {
             Some(n) if n > maxlen && n <= 1 << 16 => maxlen = n,
-            _ => {
-                let s = String::from_utf8_lossy(&r.text).trim().to_string();
-                if s.is_empty() {
-                    break;
-                }
-                return s;
-            }
+            _ => return Some(r.text),
         }
     }
-    kind.default_name(idx)
+    None
 }
 
 /// An optimizer or observer context that is not current, made by
@@ -684,9 +691,15 @@ impl Model {
         count(self.api.library(), function, f, self.handle)
     }
 
-    /// One name, with GEMS's default on failure (`OptimizerParameter`/`ObserverParameter`
-    /// kinds do not exist on a model and give the default).
+    /// One name as setup makes it ([`crate::supervisor::sanitize_name`]), GEMS's default
+    /// when the plugin gives none.
     pub fn name(&self, kind: NameKind, idx: usize) -> String {
+        crate::supervisor::name_or_default(kind, idx, self.name_bytes(kind, idx).as_deref())
+    }
+
+    /// One name's bytes as the plugin wrote them; `None` when its name function is absent or
+    /// fails (`OptimizerParameter`/`ObserverParameter` kinds do not exist on a model).
+    pub fn name_bytes(&self, kind: NameKind, idx: usize) -> Option<Vec<u8>> {
         let f = match kind {
             NameKind::Parameter => self.api.parameter_name,
             NameKind::State => self.api.state_name,
@@ -694,7 +707,7 @@ impl Model {
             NameKind::Output => self.api.output_name,
             _ => None,
         };
-        read_name(f, self.handle, kind, idx)
+        read_name(f, self.handle, idx)
     }
 
     /// The raw name function of `kind`, for the connection test.
@@ -783,7 +796,19 @@ impl Drop for Model {
     }
 }
 
-/// The names of all columns, read once at setup.
+/// A name that setup had to change to make it safe for every file: the plugin's bytes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChangedName {
+    /// What it names.
+    pub kind: NameKind,
+    /// The element.
+    pub index: usize,
+    /// The bytes the plugin wrote (before the NUL).
+    pub raw: Vec<u8>,
+}
+
+/// The names of all columns, read once at setup and sanitized there: the name every file,
+/// run-file key, KPI and plot uses.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Names {
     /// State names.
@@ -798,6 +823,22 @@ pub struct Names {
     pub optimizer_parameters: Vec<String>,
     /// Observer parameter names.
     pub observer_parameters: Vec<String>,
+    /// The names that were changed, with the plugin's bytes.
+    pub changed: Vec<ChangedName>,
+}
+
+impl Names {
+    /// The names of `kind`.
+    pub fn of(&self, kind: NameKind) -> &[String] {
+        match kind {
+            NameKind::State => &self.states,
+            NameKind::Output => &self.outputs,
+            NameKind::Input => &self.inputs,
+            NameKind::Parameter => &self.parameters,
+            NameKind::OptimizerParameter => &self.optimizer_parameters,
+            NameKind::ObserverParameter => &self.observer_parameters,
+        }
+    }
 }
 
 /// Generates the safe wrapper of an optimizer or an observer: the two interfaces have the
@@ -940,9 +981,16 @@ macro_rules! estimator {
                 .map(NameFnRef)
             }
 
-            /// One name with GEMS's default on failure.
+            /// One name as setup makes it ([`crate::supervisor::sanitize_name`]), GEMS's
+            /// default when the plugin gives none.
             pub fn name(&self, kind: NameKind, idx: usize) -> String {
-                read_name(self.name_fn(kind).map(|f| f.0), self.handle, kind, idx)
+                crate::supervisor::name_or_default(kind, idx, self.name_bytes(kind, idx).as_deref())
+            }
+
+            /// One name's bytes as the plugin wrote them; `None` when its name function is
+            /// absent or fails.
+            pub fn name_bytes(&self, kind: NameKind, idx: usize) -> Option<Vec<u8>> {
+                read_name(self.name_fn(kind).map(|f| f.0), self.handle, idx)
             }
 
             /// The model state types; `is_algebraic` holds nx values.

@@ -8,8 +8,8 @@ use std::sync::Arc;
 
 use crate::guard::{self, Arg, Guarded, Violation};
 use crate::plugin::{
-    LoadError, Model, ModelApi, ModelCounts, NameKind, Names, Observer, ObserverApi, Optimizer,
-    OptimizerApi, Role, Simulation, SimulationApi,
+    ChangedName, LoadError, Model, ModelApi, ModelCounts, NameKind, Names, Observer, ObserverApi,
+    Optimizer, OptimizerApi, Role, Simulation, SimulationApi,
 };
 
 /// Counts above this are refused as absurd (a plugin returning garbage or -1 as unsigned).
@@ -437,22 +437,25 @@ impl Supervisor {
         let bm_counts = observer_model.counts();
         check_model_absurd(model_role(false), &p.observer_model, bm_counts, MODEL_FNS)?;
 
-        let names = Names {
-            states: (0..om_counts.states)
-                .map(|i| optimizer_model.name(NameKind::State, i))
-                .collect(),
-            outputs: (0..om_counts.outputs)
-                .map(|i| optimizer_model.name(NameKind::Output, i))
-                .collect(),
-            inputs: (0..om_counts.inputs)
-                .map(|i| optimizer_model.name(NameKind::Input, i))
-                .collect(),
-            parameters: (0..om_counts.parameters)
-                .map(|i| optimizer_model.name(NameKind::Parameter, i))
-                .collect(),
-            optimizer_parameters: Vec::new(),
-            observer_parameters: Vec::new(),
+        let mut names = Names::default();
+        let mut changed = Vec::new();
+        let mut read = |kind, n, bytes: &dyn Fn(usize) -> Option<Vec<u8>>| -> Vec<String> {
+            (0..n)
+                .map(|i| sanitize_into(kind, i, bytes(i), &mut changed))
+                .collect()
         };
+        names.states = read(NameKind::State, om_counts.states, &|i| {
+            optimizer_model.name_bytes(NameKind::State, i)
+        });
+        names.outputs = read(NameKind::Output, om_counts.outputs, &|i| {
+            optimizer_model.name_bytes(NameKind::Output, i)
+        });
+        names.inputs = read(NameKind::Input, om_counts.inputs, &|i| {
+            optimizer_model.name_bytes(NameKind::Input, i)
+        });
+        names.parameters = read(NameKind::Parameter, om_counts.parameters, &|i| {
+            optimizer_model.name_bytes(NameKind::Parameter, i)
+        });
 
         let optimizer = Optimizer::create(&libraries.optimizer, &mut optimizer_model);
         let observer = Observer::create(&libraries.observer, &mut observer_model);
@@ -532,13 +535,15 @@ impl Supervisor {
             "getObsParameterCount",
             observer_parameters,
         )?;
-        let mut names = names;
+        let kind = NameKind::OptimizerParameter;
         names.optimizer_parameters = (0..optimizer_parameters)
-            .map(|i| optimizer.name(NameKind::OptimizerParameter, i))
+            .map(|i| sanitize_into(kind, i, optimizer.name_bytes(kind, i), &mut changed))
             .collect();
+        let kind = NameKind::ObserverParameter;
         names.observer_parameters = (0..observer_parameters)
-            .map(|i| observer.name(NameKind::ObserverParameter, i))
+            .map(|i| sanitize_into(kind, i, observer.name_bytes(kind, i), &mut changed))
             .collect();
+        names.changed = changed;
 
         Ok(Supervisor {
             optimizer,
@@ -639,6 +644,51 @@ impl Supervisor {
         b.safe_u[..n].copy_from_slice(&u[..n]);
         self.simulation.step(&b.safe_u, &mut b.y, &mut b.p)
     }
+}
+
+/// A plugin's name made safe for every file it goes to, once, at setup: invalid UTF-8 is
+/// replaced (U+FFFD), surrounding whitespace trimmed, and control characters (tab, newline,
+/// CR, the other C0 and C1 codes, and the Unicode line and paragraph separators) become `_`.
+/// `"` and `,` stay: CSV writers quote them. An empty result is `None` (the caller falls back
+/// to GEMS's default name).
+pub fn sanitize_name(raw: &[u8]) -> Option<String> {
+    let text = String::from_utf8_lossy(raw);
+    let clean: String = text
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_control() || c == '\u{2028}' || c == '\u{2029}' {
+                '_'
+            } else {
+                c
+            }
+        })
+        .collect();
+    (!clean.is_empty()).then_some(clean)
+}
+
+/// The name of element `index` of `kind` from the plugin's `raw` bytes, sanitized; GEMS's
+/// default when they are absent or empty.
+pub fn name_or_default(kind: NameKind, index: usize, raw: Option<&[u8]>) -> String {
+    raw.and_then(sanitize_name)
+        .unwrap_or_else(|| kind.default_name(index))
+}
+
+/// [`name_or_default`], recording in `changed` a name that differs from the plugin's bytes.
+fn sanitize_into(
+    kind: NameKind,
+    index: usize,
+    raw: Option<Vec<u8>>,
+    changed: &mut Vec<ChangedName>,
+) -> String {
+    let Some(raw) = raw else {
+        return kind.default_name(index);
+    };
+    let name = name_or_default(kind, index, Some(&raw));
+    if name.as_bytes() != raw.as_slice() && !raw.is_empty() {
+        changed.push(ChangedName { kind, index, raw });
+    }
+    name
 }
 
 fn overwrite(who: &(Role, PathBuf), function: &'static str, violation: Violation) -> SetupError {

@@ -746,6 +746,15 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         }
     }
     let kpi = kpi(&cx, &raw.kpi)?;
+    if let Some(s) = &raw.safety.safe_input {
+        if let Some((i, v)) = s.get_ref().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return cx.err(
+                s.span(),
+                "safety.safe_input",
+                format!("element {i} is {v}, not a finite number: the plant would get it"),
+            );
+        }
+    }
     Ok(RunConfig {
         path: path.to_path_buf(),
         env: raw

@@ -8,6 +8,7 @@ pub mod check;
 pub mod commands;
 pub mod config;
 pub mod console;
+pub mod csvfmt;
 pub mod engine;
 pub mod exit;
 pub mod gems;

@@ -429,24 +429,22 @@ impl OutputFile {
 
 /// The header line of `truth.csv`: `step,true_<state>...,true_<parameter>...`.
 pub fn truth_header(n: &rt_core::plugin::Names) -> String {
-    let mut head = String::from("step");
-    for s in n.states.iter().chain(&n.parameters) {
-        head.push_str(",true_");
-        head.push_str(s);
-    }
-    head.push('\n');
-    head
+    let true_names = n
+        .states
+        .iter()
+        .chain(&n.parameters)
+        .map(|s| format!("true_{s}"));
+    crate::csvfmt::line(std::iter::once("step".to_string()).chain(true_names))
 }
 
 /// The header line of `opt_details.csv`: `step,row,<input>...,<output>...,<state>...`.
 pub fn details_header(n: &rt_core::plugin::Names) -> String {
-    let mut head = String::from("step,row");
-    for s in n.inputs.iter().chain(&n.outputs).chain(&n.states) {
-        head.push(',');
-        head.push_str(s);
-    }
-    head.push('\n');
-    head
+    let columns = n.inputs.iter().chain(&n.outputs).chain(&n.states);
+    crate::csvfmt::line(
+        ["step", "row"]
+            .into_iter()
+            .chain(columns.map(String::as_str)),
+    )
 }
 
 /// The output files of a run; each is optional.

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use hdrhistogram::Histogram;
 use rt_core::cycle::{RunSummary, StopReason};
-use rt_core::plugin::Role;
+use rt_core::plugin::{Names, Role};
 use rt_core::ring::Call;
 use rt_core::supervisor::Supervisor;
 use serde::Serialize;
@@ -196,6 +196,10 @@ pub struct Report {
     /// The run file's references and bounds, by `trace.csv` column (`[kpi]`).
     #[serde(default, skip_serializing_if = "KpiSection::is_empty")]
     pub kpi: KpiSection,
+    /// The plugin names that setup had to change (control characters, invalid UTF-8), with
+    /// the plugin's bytes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sanitized_names: Vec<SanitizedName>,
 }
 
 /// The `stop_reason` of the report reserved when a run starts: the process ended without
@@ -359,6 +363,33 @@ pub fn incomplete(run_file: Option<String>, start_time: &str) -> Report {
         },
         ..Report::default()
     }
+}
+
+/// A name setup changed: what it names, the name every file uses, and the plugin's bytes.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq, Eq)]
+pub struct SanitizedName {
+    /// `state`, `output`, `input`, `parameter`, `optimizer_parameter`, `observer_parameter`.
+    pub kind: String,
+    /// The element.
+    pub index: usize,
+    /// The name every file uses.
+    pub name: String,
+    /// The bytes the plugin wrote, as lowercase hex.
+    pub name_bytes_hex: String,
+}
+
+/// The changed names of `names`, for the report.
+pub fn sanitized_names(names: &Names) -> Vec<SanitizedName> {
+    names
+        .changed
+        .iter()
+        .map(|c| SanitizedName {
+            kind: c.kind.key().to_string(),
+            index: c.index,
+            name: names.of(c.kind).get(c.index).cloned().unwrap_or_default(),
+            name_bytes_hex: c.raw.iter().map(|b| format!("{b:02x}")).collect(),
+        })
+        .collect()
 }
 
 /// The plugin entries from a supervisor.

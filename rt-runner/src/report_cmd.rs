@@ -369,7 +369,17 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
     for (i, line) in open(path)?.enumerate() {
         let n = i + 1;
         let line = line.map_err(|e| unreadable(path, e))?;
-        let fields: Vec<&str> = line.split(',').collect();
+        // The header's names may be quoted (RFC 4180); the data lines are numbers.
+        let header = if n == 1 {
+            crate::csvfmt::fields(&line)
+        } else {
+            Vec::new()
+        };
+        let fields: Vec<&str> = if n == 1 {
+            header.iter().map(String::as_str).collect()
+        } else {
+            line.split(',').collect()
+        };
         if fields.len() != columns {
             return Err(bad(
                 path,

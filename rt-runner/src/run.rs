@@ -715,6 +715,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     let status = Status::default();
     let steal0 = report::steal_ns_now();
     let plugins = report::plugin_entries(&sup);
+    let sanitized = report::sanitized_names(&sup.names);
     let noise_json: BTreeMap<String, f64> = sup
         .names
         .outputs
@@ -755,6 +756,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         rep.order = cfg.order.name().into();
         rep.overrun = overrun_name.clone();
         rep.plugins = plugins.clone();
+        rep.sanitized_names = sanitized.clone();
         rep.scenario = scenario.clone();
         rep.sample_time_s = cfg.sample_time_s;
         rep.kpi = kpi.clone();

@@ -208,6 +208,7 @@ mod tests {
             parameters: vec!["mass".into()],
             optimizer_parameters: vec!["kp".into(), "kd".into()],
             observer_parameters: vec![],
+            changed: vec![],
         }
     }
 

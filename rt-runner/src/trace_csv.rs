@@ -78,13 +78,9 @@ pub fn columns(names: &Names) -> Vec<String> {
 
 /// The header row of `trace.csv`, quoted where RFC 4180 needs it.
 pub fn header(names: &Names) -> Vec<u8> {
-    let mut w = csv::WriterBuilder::new()
-        .terminator(csv::Terminator::Any(b'\n'))
-        .from_writer(Vec::new());
     let mut row = vec!["step".to_string(), "t_s".to_string()];
     row.extend(columns(names));
-    w.write_record(&row).expect("writing to memory");
-    w.into_inner().expect("writing to memory")
+    crate::csvfmt::line(row).into_bytes()
 }
 
 /// The simulated time of `step`: `step * sample_time_s`, computed as `step / rate` when the

@@ -60,6 +60,8 @@ struct RunFile<'a> {
     policy: &'a str,
     /// Tables after `[output]` (for example `[safety]`).
     extra: &'a str,
+    /// The model library instead of the double integrator's.
+    model: Option<PathBuf>,
 }
 
 impl Default for RunFile<'_> {
@@ -71,6 +73,7 @@ impl Default for RunFile<'_> {
             cycle: "",
             policy: "other",
             extra: "",
+            model: None,
         }
     }
 }
@@ -82,7 +85,11 @@ impl RunFile<'_> {
         if let Some(f) = self.fault {
             text.push_str(&format!("[env]\nEMB_FAULT = \"{f}\"\n\n"));
         }
-        text.push_str(&plugins_table(&di()));
+        let mut libs = di();
+        if let Some(m) = &self.model {
+            libs[0] = m.clone();
+        }
+        text.push_str(&plugins_table(&libs));
         text.push('\n');
         text.push_str(&format!(
             "[cycle]\nperiod_us = {}\nsteps = {}\n{}\n",
@@ -1188,4 +1195,168 @@ fn a_segfault_in_get_true_states_or_get_opt_step_details_names_it() {
         name,
         details,
     );
+}
+
+// ---------------------------------------------------------------------------------------
+// Names with control characters, quotes, commas and invalid UTF-8
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn odd_names_are_sanitized_once_and_used_everywhere() {
+    let dir = TempDir::new("odd-names");
+    let out = dir.join("out");
+    // The parameter's sanitized name is the run-file key; its raw name has a tab.
+    let file = RunFile {
+        fault: None,
+        steps: 5,
+        cycle: "details_horizon = 1\n",
+        model: Some(common::plugin("libodd_model.so")),
+        extra: "[optimizer.model]\nparameters = { \"mass_(kg)\" = 1.0 }\n",
+        ..RunFile::default()
+    }
+    .write(dir.path(), &out);
+    let mut c = command(dir.path());
+    c.env("ODD_MODEL", "names");
+    let run = spawn(c, &[Path::new("run"), &file], Capture::Pipes).finish(TIMEOUT);
+    run.expect_code(0).expect_no_panic();
+
+    // One #step line: control characters became '_', invalid UTF-8 U+FFFD.
+    let trace = read(&out.join("GEMSTrace.log"));
+    let header = "#step\tpos_m\tvel_m/s\tpos \"meas\"\ty,1\tforce\u{fffd}\tmass_(kg)\t";
+    assert!(
+        trace.lines().any(|l| l == header),
+        "no #step line {header:?} in\n{trace}"
+    );
+    assert_eq!(check_trace(&trace, true, true).len(), 5);
+    // CSV headers quote per RFC 4180 where needed.
+    let truth = read(&out.join("truth.csv"));
+    assert_eq!(
+        truth.lines().next(),
+        Some("step,true_pos_m,true_vel_m/s,true_mass_(kg)")
+    );
+    let details = read(&out.join("opt_details.csv"));
+    assert_eq!(
+        details.lines().next(),
+        Some("step,row,force\u{fffd},\"pos \"\"meas\"\"\",\"y,1\",pos_m,vel_m/s"),
+        "{details}"
+    );
+    // report.json keeps the raw bytes of the changed names, and only of those.
+    let r = report(&out);
+    let changed: Vec<(String, u64, String, String)> = r["sanitized_names"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no sanitized_names: {r:#}"))
+        .iter()
+        .map(|e| {
+            (
+                e.member("kind").str().to_string(),
+                e["index"].as_u64().expect("an index"),
+                e.member("name").str().to_string(),
+                e.member("name_bytes_hex").str().to_string(),
+            )
+        })
+        .collect();
+    let want = [
+        ("state", 0, "pos_m", "706f73096d"),
+        ("state", 1, "vel_m/s", "76656c0a6d2f73"),
+        ("input", 0, "force\u{fffd}", "666f726365ff"),
+        ("parameter", 0, "mass_(kg)", "6d61737309286b6729"),
+    ];
+    let want: Vec<(String, u64, String, String)> = want
+        .iter()
+        .map(|(k, i, n, h)| (k.to_string(), *i, n.to_string(), h.to_string()))
+        .collect();
+    assert_eq!(changed, want);
+    // The run's own report command reads the files back.
+    let again = spawn(
+        command(dir.path()),
+        &[Path::new("report"), &out],
+        Capture::Pipes,
+    )
+    .finish(TIMEOUT);
+    again.expect_code(0).expect_no_panic();
+}
+
+// ---------------------------------------------------------------------------------------
+// Non-finite values at setup and in the safe input
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn a_non_finite_safe_input_in_the_run_file_is_refused_with_its_line() {
+    for v in ["nan", "inf", "-inf"] {
+        let dir = TempDir::new("safe-nan");
+        let out = dir.join("out");
+        let extra = format!("[safety]\nsafe_input = [{v}]\n");
+        let file = RunFile {
+            extra: &extra,
+            ..RunFile::default()
+        }
+        .write(dir.path(), &out);
+        let line = common::line_of(&read(&file), "safe_input");
+        let run = run_file(dir.path(), &file);
+        run.expect_code(2).expect_no_panic();
+        let want = format!(":{line}: safety.safe_input: element 0 is ");
+        assert!(run.one_line_error().contains(&want), "{v}: {}", run.show());
+        assert!(
+            run.one_line_error().contains("not a finite number"),
+            "{}",
+            run.show()
+        );
+    }
+}
+
+#[test]
+fn non_finite_u0_x0_or_first_sample_fail_setup_naming_the_function_and_element() {
+    for (odd, fault, want) in [
+        (
+            "nan_u0",
+            None,
+            "getInitialInputs gave u0[0] = NaN, not a finite number",
+        ),
+        (
+            "inf_x0",
+            None,
+            "getInitialState gave x0[1] = inf, not a finite number",
+        ),
+        (
+            "",
+            Some("makeSimStep@0=nan:1"),
+            "makeSimStep gave meascur[1] = NaN, not a finite number",
+        ),
+    ] {
+        let dir = TempDir::new("setup-nan");
+        let out = dir.join("out");
+        let file = RunFile {
+            fault,
+            model: Some(common::plugin("libodd_model.so")),
+            ..RunFile::default()
+        }
+        .write(dir.path(), &out);
+        let mut c = command(dir.path());
+        c.env("ODD_MODEL", odd);
+        let run = spawn(c, &[Path::new("run"), &file], Capture::Pipes).finish(TIMEOUT);
+        run.expect_code(2).expect_no_panic();
+        assert!(run.one_line_error().contains(want), "{odd}: {}", run.show());
+    }
+}
+
+#[test]
+fn the_default_safe_input_is_never_non_finite() {
+    // nan = "continue": step 19's controls are NaN and the plant accepts them; step 20's
+    // optimizer fails. The default safe input is the last finite controls the plant
+    // accepted, step 18's.
+    let dir = TempDir::new("safe-finite");
+    let out = dir.join("out");
+    let file = RunFile {
+        fault: Some("makeOptStep@19=nan:0,makeOptStep@20=rc:5"),
+        cycle: "nan = \"continue\"\n",
+        ..RunFile::default()
+    }
+    .write(dir.path(), &out);
+    let run = run_file(dir.path(), &file);
+    run.expect_code(1).expect_no_panic();
+    let r = report(&out);
+    let rows = expect_steps_on_disk(&out, 20);
+    let safe = safe_input(&r);
+    assert!(safe.is_finite(), "safe input {safe}: {r:#}");
+    expect_trace_u(safe, &rows, 18);
 }

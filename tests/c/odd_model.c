@@ -1,0 +1,137 @@
+/*
+ * odd_model.c - a double-integrator-shaped model (nx 2, nu 1, ny 2, np 1) whose names and
+ * initial values a test chooses through the environment variable ODD_MODEL, a list of
+ * words read at each call:
+ *
+ *   names    names a careless plugin gives: a tab ("pos\tm"), a newline ("vel\nm/s"),
+ *            a quote ("pos \"meas\""), a comma ("y,1"), invalid UTF-8 ("force\xff") and
+ *            a tab in the parameter ("mass\t(kg)"); otherwise the double integrator's
+ *   nan_u0   getInitialInputs writes NaN into u0[0]
+ *   inf_x0   getInitialState writes +Inf into x0[1]
+ *
+ * Everything else is the double integrator's model: u0 = [0], x0 = [1, 0].
+ *
+ * SPDX-License-Identifier: MIT
+ */
+#define _POSIX_C_SOURCE 200809L
+
+#include "EMBOCON_DataTypes.h"
+#include "EMBOCON_ModelInterface.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define DI_NX 2
+#define DI_NU 1
+#define DI_NY 2
+#define DI_NP 1
+#define DI_OK 0
+#define DI_ERR_INDEX 3
+
+static const char *const odd_parameter_names[2][DI_NP] = {{"mass"}, {"mass\t(kg)"}};
+static const char *const odd_state_names[2][DI_NX] = {{"pos", "vel"}, {"pos\tm", "vel\nm/s"}};
+static const char *const odd_input_names[2][DI_NU] = {{"force"}, {"force\xff"}};
+static const char *const odd_output_names[2][DI_NY] = {{"pos_meas", "vel_meas"},
+                                                       {"pos \"meas\"", "y,1"}};
+
+/* 1 if ODD_MODEL holds `word`. */
+static int odd(const char *word)
+{
+    const char *v = getenv("ODD_MODEL");
+    return v != NULL && strstr(v, word) != NULL;
+}
+
+emb_model createModel(void)
+{
+    return NULL;
+}
+
+void freeModel(emb_model model)
+{
+    (void)model;
+}
+
+emb_size_type getParameterCount(emb_model model)
+{
+    (void)model;
+    return DI_NP;
+}
+
+emb_size_type getStateCount(emb_model model)
+{
+    (void)model;
+    return DI_NX;
+}
+
+emb_size_type getInputCount(emb_model model)
+{
+    (void)model;
+    return DI_NU;
+}
+
+emb_size_type getOutputCount(emb_model model)
+{
+    (void)model;
+    return DI_NY;
+}
+
+int getInitialInputs(emb_model model, double u0[])
+{
+    (void)model;
+    u0[0] = odd("nan_u0") ? NAN : 0.0;
+    return DI_OK;
+}
+
+int getInitialState(emb_model model, const double u[], const double y[], double x0[])
+{
+    (void)model;
+    (void)u;
+    (void)y;
+    x0[0] = 1.0;
+    x0[1] = odd("inf_x0") ? INFINITY : 0.0;
+    return DI_OK;
+}
+
+/* Writes names[idx] as specification 5.2 says. */
+static int odd_name(const char *const *names, int n, int idx, char out[], size_t maxlen,
+                    size_t *reqlen)
+{
+    size_t len;
+    if (idx < 0 || idx >= n)
+        return DI_ERR_INDEX;
+    len = strlen(names[idx]);
+    if (reqlen != NULL)
+        *reqlen = len + 1;
+    if (maxlen == 0)
+        return DI_OK;
+    if (len >= maxlen)
+        len = maxlen - 1;
+    memcpy(out, names[idx], len);
+    out[len] = '\0';
+    return DI_OK;
+}
+
+int getParameterName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
+{
+    (void)model;
+    return odd_name(odd_parameter_names[odd("names")], DI_NP, idx, name, maxlen, reqlen);
+}
+
+int getStateName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
+{
+    (void)model;
+    return odd_name(odd_state_names[odd("names")], DI_NX, idx, name, maxlen, reqlen);
+}
+
+int getInputName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
+{
+    (void)model;
+    return odd_name(odd_input_names[odd("names")], DI_NU, idx, name, maxlen, reqlen);
+}
+
+int getOutputName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
+{
+    (void)model;
+    return odd_name(odd_output_names[odd("names")], DI_NY, idx, name, maxlen, reqlen);
+}
