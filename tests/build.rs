@@ -126,6 +126,11 @@ fn main() {
             sources: &["tests/c/bare_di.c"],
             link: vec![],
         },
+        Lib {
+            name: "libodd_model.so",
+            sources: &["tests/c/odd_model.c"],
+            link: vec![],
+        },
     ];
 
     for header in HEADERS {
