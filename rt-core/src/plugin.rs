@@ -150,14 +150,16 @@ impl LoadedLibrary {
             path: path.to_path_buf(),
             reason,
         };
-        if path.is_dir() {
-            return Err(open_err("is a directory".into()));
-        }
         let lookup = if !path.as_os_str().as_encoded_bytes().contains(&b'/') && path.exists() {
             Path::new(".").join(path)
         } else {
             path.to_path_buf()
         };
+        // A path (not a bare name for dlopen's own search) must be a regular file: dlopen of
+        // a FIFO blocks forever, and a device or a socket is never a library.
+        if lookup.as_os_str().as_encoded_bytes().contains(&b'/') {
+            regular_file(&lookup).map_err(open_err)?;
+        }
         let _constructors =
             crash::plugin_call(crash::Phase::Loading, role.name(), path, "its constructor");
         // SAFETY: dlopen runs the library's constructors; loading third-party plugin code is
@@ -204,6 +206,46 @@ impl LoadedLibrary {
             }
             Some(std::mem::transmute_copy::<*mut c_void, T>(&raw))
         }
+    }
+}
+
+/// Checks that `path` is a regular file without blocking: `open(O_RDONLY | O_NONBLOCK)` (a
+/// FIFO with no writer opens at once), then `fstat` on what was opened. The reason names
+/// what the path is instead.
+fn regular_file(path: &Path) -> Result<(), String> {
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let kind = |t: std::fs::FileType| {
+        if t.is_dir() {
+            "a directory"
+        } else if t.is_fifo() {
+            "a FIFO"
+        } else if t.is_socket() {
+            "a socket"
+        } else if t.is_char_device() {
+            "a character device"
+        } else if t.is_block_device() {
+            "a block device"
+        } else {
+            "of another type"
+        }
+    };
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path);
+    let meta = match file {
+        Ok(f) => f.metadata(),
+        // A socket cannot be opened (ENXIO); say what it is if it can be told.
+        Err(e) => match std::fs::metadata(path) {
+            Ok(m) if !m.is_file() => Ok(m),
+            _ => return Err(e.to_string()),
+        },
+    }
+    .map_err(|e| e.to_string())?;
+    if meta.is_file() {
+        Ok(())
+    } else {
+        Err(format!("is {}, not a regular file", kind(meta.file_type())))
     }
 }
 

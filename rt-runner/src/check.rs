@@ -154,6 +154,17 @@ pub fn check_main(args: &CheckArgs) -> Result<String, Exit> {
         }),
         _ => None,
     };
+    for (flag, n) in [("--nu", args.nu), ("--ny", args.ny)] {
+        if let Some(n) = n.filter(|&n| n > rt_core::supervisor::MAX_COUNT) {
+            return Err(Exit::new(
+                ExitCode::Usage,
+                format!(
+                    "{flag} must be a whole number from 0 to {}, got {n}",
+                    rt_core::supervisor::MAX_COUNT
+                ),
+            ));
+        }
+    }
     let plan = Plan {
         targets,
         sizes: args.nu.zip(args.ny),

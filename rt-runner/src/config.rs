@@ -333,22 +333,63 @@ impl Ctx<'_> {
     }
 }
 
-/// One line for a TOML parse error: `file:line: key 'k': message`.
+/// Text from the user for a message, in single quotes: control characters (a CR, a tab, a
+/// NUL) escaped, so that the message stays one line of printable text; at most 60
+/// characters, then `...`.
+pub fn quoted(s: &str) -> String {
+    let mut q: String = s
+        .chars()
+        .take(60)
+        .collect::<String>()
+        .escape_debug()
+        .collect();
+    if s.chars().count() > 60 {
+        q.push_str("...");
+    }
+    format!("'{q}'")
+}
+
+/// `s` with its control characters escaped (`\r`, `\t`, `\u{0}`): printable, one line.
+pub fn printable(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_debug().collect()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+/// One line for a TOML parse error: `file:line: key 'k': message`. The key is named only
+/// when the error's line is a `key = value` line (never a comment or a blank line), and a
+/// missing field, which belongs to no line, names none.
 fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> ConfigError {
-    let msg = e.message().replace('\n', " ");
+    let msg = printable(&e.message().replace('\n', " "));
     match e.span() {
+        Some(_) if msg.starts_with("missing field") => {
+            ConfigError(format!("{}: {msg}", path.display()))
+        }
         Some(span) => {
             let line_no = text[..span.start.min(text.len())]
                 .bytes()
                 .filter(|&b| b == b'\n')
                 .count()
                 + 1;
-            let line = text.lines().nth(line_no - 1).unwrap_or("");
-            let key = line
-                .split('=')
-                .next()
-                .map(|k| k.trim().trim_matches(|c| c == '[' || c == ']'))
-                .filter(|k| !k.is_empty());
+            let line = text.lines().nth(line_no - 1).unwrap_or("").trim_start();
+            let key = (!line.starts_with('#'))
+                .then(|| {
+                    if line.starts_with('[') {
+                        Some(line)
+                    } else {
+                        line.split_once('=').map(|(k, _)| k)
+                    }
+                })
+                .flatten()
+                .map(|k| k.trim().trim_matches(|c| c == '[' || c == ']').trim())
+                .filter(|k| !k.is_empty())
+                .map(printable);
             match key {
                 Some(k) if msg.contains("unknown field") => ConfigError(format!(
                     "{}:{line_no}: unknown key '{k}': {msg}",
@@ -644,6 +685,22 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             );
         }
     }
+    for (k, v) in &raw.env {
+        let key = format!("env.{}", quoted(k));
+        if k.is_empty() {
+            return cx.err(v.span(), "env", "a variable name must not be empty");
+        }
+        if k.contains(['=', '\0']) {
+            return cx.err(
+                v.span(),
+                &key,
+                "a variable name must not contain '=' or a NUL byte",
+            );
+        }
+        if v.get_ref().contains('\0') {
+            return cx.err(v.span(), &key, "the value must not contain a NUL byte");
+        }
+    }
     Ok(RunConfig {
         path: path.to_path_buf(),
         env: raw
@@ -813,6 +870,44 @@ simulation = "libs.so"
                 "{extra:?} -> {e}"
             );
         }
+    }
+
+    #[test]
+    fn bad_env_names_and_values_are_run_file_errors_with_the_line() {
+        for (table, want) in [
+            (
+                "[env]\n\"\" = \"x\"\n",
+                "dir/run.toml:2: env: a variable name must not be empty",
+            ),
+            (
+                "[env]\n\"A=B\" = \"x\"\n",
+                "dir/run.toml:2: env.'A=B': a variable name must not contain '='",
+            ),
+            (
+                "[env]\nA = \"x\\u0000y\"\n",
+                "dir/run.toml:2: env.'A': the value must not contain a NUL byte",
+            ),
+            (
+                "[env]\n\"A\\u0000\" = \"x\"\n",
+                "dir/run.toml:2: env.'A\\0': a variable name must not contain",
+            ),
+        ] {
+            let e = p(&format!("{table}{MINIMAL}")).unwrap_err().0;
+            assert!(e.starts_with(want), "{table:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_truncated_file_names_no_comment_as_a_key() {
+        let e = p("# A periodic real-time run\n[cycle]\nsteps = 3\n")
+            .unwrap_err()
+            .0;
+        assert_eq!(e, "dir/run.toml: missing field `plugins`");
+        let e = p(&format!("{MINIMAL}[cycle]\nst\reps = 3\n"))
+            .unwrap_err()
+            .0;
+        assert!(!e.contains('\r'), "{e:?}");
+        assert!(e.chars().all(|c| !c.is_control()), "{e:?}");
     }
 
     #[test]

@@ -69,9 +69,19 @@ fn usage_error(msg: &str) -> Exit {
     Exit::new(ExitCode::Usage, format!("{msg}\n{USAGE}"))
 }
 
-fn parse_count(s: &str, what: &str) -> Result<u64, Exit> {
-    s.parse::<u64>()
-        .map_err(|_| usage_error(&format!("{what} must be a non-negative integer, got '{s}'")))
+/// Parses a count argument in `min..=max`; anything else (`-1`, `0` below `min`, `x`, too
+/// large) is one line with one wording, quoting only printable text.
+fn parse_count(s: &str, what: &str, min: u64, max: u64) -> Result<u64, Exit> {
+    match s.parse::<u64>() {
+        Ok(n) if (min..=max).contains(&n) => Ok(n),
+        _ => Err(Exit::new(
+            ExitCode::Usage,
+            format!(
+                "{what} must be a whole number from {min} to {max}, got {}",
+                crate::config::quoted(s)
+            ),
+        )),
+    }
 }
 
 /// Parses GEMS's forms; `args` excludes the program name.
@@ -81,14 +91,7 @@ pub fn parse(args: &[String]) -> Result<GemsCommand, Exit> {
         Some("-h") | Some("-?") if args.len() == 1 => Ok(GemsCommand::Help),
         Some("-r") => {
             let a = &args[1..];
-            let steps = |s: &String| {
-                let n = parse_count(s, "STEPS")?;
-                if n == 0 {
-                    Err(usage_error("STEPS must be at least 1"))
-                } else {
-                    Ok(n)
-                }
-            };
+            let steps = |s: &String| parse_count(s, "STEPS", 1, u64::MAX);
             match a.len() {
                 5 => Ok(GemsCommand::Run {
                     paths: PluginPaths::single(&p(&a[0]), &p(&a[1]), &p(&a[2]), &p(&a[3])),
@@ -112,9 +115,10 @@ pub fn parse(args: &[String]) -> Result<GemsCommand, Exit> {
         Some("-t") => {
             let a = &args[1..];
             let sizes = |nu: &String, ny: &String| -> Result<Option<(usize, usize)>, Exit> {
+                let max = rt_core::supervisor::MAX_COUNT as u64;
                 Ok(Some((
-                    parse_count(nu, "NU")? as usize,
-                    parse_count(ny, "NY")? as usize,
+                    parse_count(nu, "NU", 0, max)? as usize,
+                    parse_count(ny, "NY", 0, max)? as usize,
                 )))
             };
             let single = a.first().and_then(|s| match s.as_str() {

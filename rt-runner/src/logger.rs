@@ -110,6 +110,22 @@ impl LogFile {
         self.buf.clear();
     }
 
+    /// `fdatasync`: what was written reaches the disk. A failure is kept like a write
+    /// error (the records may not be on disk).
+    pub fn sync(&mut self) {
+        if self.error.is_some() {
+            return;
+        }
+        if let Err(e) = self.file.sync_data() {
+            self.error = Some(format!("{}: fdatasync: {e}", self.path.display()));
+        }
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// The first write error, if any.
     pub fn error(&self) -> Option<&str> {
         self.error.as_deref()
@@ -438,11 +454,44 @@ impl Outputs {
             .and_then(|v| v.into_iter().min())
     }
 
-    /// Writes what every file has buffered at the end of a run. The data is then in the
-    /// kernel's page cache, where a crash of this process cannot lose it; like GEMS, the
-    /// files are not fsync'ed.
-    pub fn finish(&mut self) {
+    /// Makes the logs durable at the end of a run (also before the flight recorder says
+    /// "steps 0-N are on disk"): writes what every file has buffered, `fdatasync`s each file,
+    /// then `fsync`s the run folder and its parent, so that the new directory entries
+    /// survive a power loss too. Returns how long the syncs took.
+    pub fn finish(&mut self) -> Duration {
         self.flush();
+        let start = Instant::now();
+        let mut dirs: Vec<PathBuf> = Vec::new();
+        for f in self.each() {
+            f.sync();
+            if let Some(d) = f.path().parent() {
+                if !dirs.iter().any(|x| x == d) {
+                    dirs.push(d.to_path_buf());
+                }
+            }
+        }
+        for d in dirs {
+            sync_dir(&d);
+            if let Some(parent) = d.parent() {
+                sync_dir(if parent.as_os_str().is_empty() {
+                    Path::new(".")
+                } else {
+                    parent
+                });
+            }
+        }
+        start.elapsed()
+    }
+}
+
+/// `fsync` of a folder, for its directory entries; best effort (some file systems refuse).
+pub fn sync_dir(dir: &Path) {
+    if let Ok(d) = File::open(if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    }) {
+        let _ = d.sync_all();
     }
 }
 

@@ -185,6 +185,10 @@ pub struct Report {
     pub safe_input: Option<Vec<f64>>,
     /// Plugins by role.
     pub plugins: BTreeMap<String, PluginEntry>,
+    /// How long making the logs durable took at the end of the run: `fdatasync` of every
+    /// log, `fsync` of the run folder and its parent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sync_ns: Option<u64>,
     /// Host steal time during the run, from `/proc/stat`.
     pub steal_ns: Option<u64>,
     /// Scenario settings (noise seed and the like).
@@ -540,6 +544,12 @@ pub fn summary_body(r: &Report) -> String {
                 t.runtime_ns() as f64 / 1e9
             ));
         }
+    }
+    if let Some(ns) = r.sync_ns {
+        s.push_str(&format!(
+            "logs synced to disk (fdatasync, folder fsync) in {:.2} ms\n",
+            ns as f64 / 1e6
+        ));
     }
     if let Some(st) = r.steal_ns {
         s.push_str(&format!("host steal time during the run: {} us\n", us(st)));

@@ -496,6 +496,7 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         safe_input,
         plugins,
         steal_ns,
+        sync_ns,
         scenario
     );
     Ok(())

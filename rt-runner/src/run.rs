@@ -136,7 +136,7 @@ pub fn write_report(path: &Path, json: &str) -> std::io::Result<()> {
     f.write_all(json.as_bytes())?;
     f.write_all(b"\n")?;
     f.set_len(json.len() as u64 + 1)?;
-    Ok(())
+    f.sync_data()
 }
 
 fn config_exit(e: ConfigError) -> Exit {
@@ -785,11 +785,12 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
         f.commit(0);
     }
-    logger.outputs.finish();
+    let synced = logger.outputs.finish();
 
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
     report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
     identify(&mut rep);
+    rep.sync_ns = Some(synced.as_nanos() as u64);
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
     if rep.records_lost_reason.is_some() {

@@ -402,3 +402,223 @@ fn sigterm_a_plugin_sends_its_own_process_blames_the_plugin() {
     let rows = check_complete_trace(&read(&out.join("GEMSTrace.log")), DI_VALUES);
     assert!((21..1000).contains(&rows), "{rows} rows");
 }
+
+// ---------------------------------------------------------------------------------------
+// Bad input is one line, never a panic or a hang (items 14, 17, 18, 19)
+// ---------------------------------------------------------------------------------------
+
+/// `[env]` with an empty key, a key with `=` or a value with NUL is a run-file error with
+/// the line (it panicked in `set_var`), before any folder is made.
+#[test]
+fn bad_env_entries_are_run_file_errors() {
+    for (entry, want) in [
+        ("\"\" = \"x\"", "env: a variable name must not be empty"),
+        (
+            "\"A=B\" = \"x\"",
+            "env.'A=B': a variable name must not contain '='",
+        ),
+        (
+            "A = \"x\\u0000y\"",
+            "env.'A': the value must not contain a NUL byte",
+        ),
+    ] {
+        let dir = TempDir::new("bad-env");
+        let out = dir.join("out");
+        let file = di_run_file(dir.path(), entry, 10, &out, "");
+        let run = run_file(dir.path(), &file);
+        run.expect_code(2);
+        let err = run.one_line_error();
+        assert!(
+            err.contains(&format!("run.toml:2: {want}")),
+            "{entry}: {err}"
+        );
+        assert!(!out.exists(), "{entry}: a folder was made");
+    }
+}
+
+/// A library path that is a FIFO, a character device, a socket or a directory is refused
+/// at once, naming what it is (a FIFO hung in `dlopen`); a bare name still goes to
+/// dlopen's own search.
+#[test]
+fn library_paths_that_are_not_regular_files_are_refused() {
+    let dir = TempDir::new("not-regular");
+    let fifo = dir.join("fifo.so");
+    let c = std::ffi::CString::new(fifo.display().to_string()).unwrap();
+    // SAFETY: `c` is a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let sock = dir.join("sock.so");
+    let _listener = std::os::unix::net::UnixListener::bind(&sock).unwrap();
+    let folder = dir.join("folder.so");
+    std::fs::create_dir(&folder).unwrap();
+    for (path, what) in [
+        (fifo, "a FIFO"),
+        (PathBuf::from("/dev/zero"), "a character device"),
+        (sock, "a socket"),
+        (folder, "a directory"),
+    ] {
+        let out = dir.join("out");
+        let text = read(&di_run_file(dir.path(), "", 10, &out, "")).replacen(
+            &toml_str(&di()[3]),
+            &toml_str(&path),
+            1,
+        );
+        let file = write_file(dir.path(), "run.toml", &text);
+        let run = run_file(dir.path(), &file);
+        run.expect_code(2);
+        let err = run.one_line_error();
+        assert!(
+            err.contains(&format!(
+                "cannot load simulation library {}: is {what}, not a regular file",
+                path.display()
+            )),
+            "{err}"
+        );
+        assert!(run.elapsed < TIMEOUT, "{}", run.show());
+    }
+    // A bare name that is no file here is looked up by dlopen, as GEMS does: libm.so.6 is
+    // a system library (it loads, then lacks the model functions).
+    let bare: Vec<std::ffi::OsString> = [
+        "-r",
+        "libm.so.6",
+        "libm.so.6",
+        "libm.so.6",
+        "libm.so.6",
+        "1",
+    ]
+    .iter()
+    .map(Into::into)
+    .collect();
+    let run = common::run_in(dir.path(), &bare, &[]);
+    run.expect_code(2);
+    assert_eq!(
+        run.one_line_error(),
+        "rt-runner: cannot load model library libm.so.6: required function createModel is missing"
+    );
+}
+
+/// `-t 3 LIB NU NY` with an absurd NU is one line naming the bound (the executive allocated
+/// 800 GB and blamed the plugin), and STEPS of `-r` has one wording for `-1` and `0`.
+#[test]
+fn absurd_sizes_and_steps_are_one_line_with_one_wording() {
+    let dir = TempDir::new("absurd-sizes");
+    let sim = di()[3].clone().into_os_string();
+    let run = common::run_in(
+        dir.path(),
+        &[
+            "-t".into(),
+            "3".into(),
+            sim.clone(),
+            "99999999999".into(),
+            "2".into(),
+        ],
+        &[],
+    );
+    run.expect_code(2);
+    assert_eq!(
+        run.one_line_error(),
+        "rt-runner: NU must be a whole number from 0 to 1000000, got '99999999999'"
+    );
+    assert!(!run.stdout.contains("crashed"), "{}", run.show());
+    let run = common::run_in(
+        dir.path(),
+        &[
+            "check".into(),
+            "--simulation".into(),
+            sim,
+            "--nu".into(),
+            "99999999999".into(),
+            "--ny".into(),
+            "2".into(),
+        ],
+        &[],
+    );
+    run.expect_code(2);
+    assert!(run
+        .one_line_error()
+        .contains("--nu must be a whole number from 0 to 1000000"));
+    let [m, o, b, s] = di();
+    for steps in ["-1", "0", "x\r"] {
+        let args = [
+            "-r".into(),
+            m.clone().into_os_string(),
+            o.clone().into_os_string(),
+            b.clone().into_os_string(),
+            s.clone().into_os_string(),
+            steps.into(),
+        ];
+        let run = common::run_in(dir.path(), &args, &[]);
+        run.expect_code(2);
+        let err = run.one_line_error();
+        let shown = steps.replace('\r', "\\r");
+        assert!(
+            err.starts_with(&format!(
+                "rt-runner: STEPS must be a whole number from 1 to"
+            )) && err.ends_with(&format!("got '{shown}'")),
+            "{steps:?}: {err:?}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Durability (item 4)
+// ---------------------------------------------------------------------------------------
+
+/// Before the flight recorder's last line says "steps 0-48 are on disk", every log was
+/// `fdatasync`ed and the run folder and its parent `fsync`ed: seen with strace, in order.
+#[test]
+fn logs_are_synced_before_the_last_line_says_they_are_on_disk() {
+    let Ok(strace) = which("strace") else {
+        eprintln!("skipped: needs strace");
+        return;
+    };
+    let dir = TempDir::new("durable");
+    let out = dir.join("out");
+    let file = di_run_file(dir.path(), &fault("makeObsStep@49=segv"), 100, &out, "");
+    let log = dir.join("strace.txt");
+    let mut c = std::process::Command::new(strace);
+    c.current_dir(dir.path())
+        .args([
+            "-f",
+            "-qq",
+            "-s",
+            "300",
+            "-e",
+            "trace=fdatasync,fsync,write",
+            "-o",
+        ])
+        .arg(&log)
+        .arg(common::rt_runner())
+        .arg("run")
+        .arg(&file)
+        .env_remove("EMB_FAULT");
+    let out_run = c.output().expect("strace runs");
+    assert!(!out_run.status.success());
+    let text = read(&log);
+    let lines: Vec<&str> = text.lines().collect();
+    let last = lines
+        .iter()
+        .position(|l| l.contains("write(2, \"rt-runner: crash: SIGSEGV in observer makeObsStep at step 49; steps 0-48 are on disk"))
+        .unwrap_or_else(|| panic!("no last line in the trace:\n{text}"));
+    let before = &lines[..last];
+    let datasyncs = before.iter().filter(|l| l.contains("fdatasync(")).count();
+    let fsyncs = before.iter().filter(|l| l.contains(" fsync(")).count();
+    assert!(
+        datasyncs >= 4,
+        "{datasyncs} fdatasync calls before the last line:\n{text}"
+    );
+    assert!(
+        fsyncs >= 2,
+        "{fsyncs} fsync calls before the last line:\n{text}"
+    );
+}
+
+/// The first `name` on `PATH`.
+fn which(name: &str) -> Result<PathBuf, ()> {
+    std::env::var_os("PATH")
+        .and_then(|p| {
+            std::env::split_paths(&p)
+                .map(|d| d.join(name))
+                .find(|f| f.is_file())
+        })
+        .ok_or(())
+}
