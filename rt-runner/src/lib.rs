@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod commands;
 pub mod config;
 pub mod console;
 pub mod engine;
@@ -12,9 +13,13 @@ pub mod exit;
 pub mod gems;
 pub mod gfmt;
 pub mod host;
+pub mod kpi;
 pub mod logger;
 pub mod plots;
+pub mod readiness;
 pub mod report;
 pub mod report_cmd;
 pub mod run;
 pub mod trace;
+pub mod trace_csv;
+pub mod untrusted;

@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use crate::engine::{self, RtFailure, RtReport};
 use crate::host::Throttling;
+use crate::kpi::KpiSection;
 use crate::logger::Stats;
 
 /// `{min, avg, p50, p99, p999, max}` of a histogram, in ns.
@@ -193,6 +194,12 @@ pub struct Report {
     pub steal_ns: Option<u64>,
     /// Scenario settings (noise seed and the like).
     pub scenario: BTreeMap<String, serde_json::Value>,
+    /// The plugins' sample period in seconds (`[cycle] sample_time_s`), when known.
+    #[serde(default)]
+    pub sample_time_s: Option<f64>,
+    /// The run file's references and bounds, by `trace.csv` column (`[kpi]`).
+    #[serde(default, skip_serializing_if = "KpiSection::is_empty")]
+    pub kpi: KpiSection,
 }
 
 /// The `stop_reason` of the report reserved when a run starts: the process ended without

@@ -22,7 +22,7 @@ use serde_json::Value;
 
 use crate::engine::RtReport;
 use crate::exit::{Exit, ExitCode};
-use crate::logger::{self, Stats, TIMING_HEADER};
+use crate::logger::{self, Stats, TIMING_HEADER, TIMING_LAYOUT, TIMING_LAYOUT_PREFIX};
 use crate::plots::{self, Envelope, Named, TimingSeries, Trajectories, ENVELOPE_BUCKETS};
 use crate::report::{self, Dist, Report};
 
@@ -79,27 +79,53 @@ pub struct TimingData {
     pub nan_flagged: u64,
 }
 
-/// Reads `timing.csv`, line by line.
+/// Reads `timing.csv`, line by line: the layout line (`# rt-runner timing.csv layout N`,
+/// which must name [`TIMING_LAYOUT`]; a file without it is taken as layout 1, whose columns
+/// files had before the line was written), the column names, then the records.
 fn timing_lines(
     path: &Path,
     mut f: impl FnMut(usize, &CycleRecord) -> Result<(), Exit>,
 ) -> Result<(), Exit> {
     let mut prev: Option<u64> = None;
+    let mut header_seen = false;
     for (i, line) in open(path)?.enumerate() {
         let n = i + 1;
         let line = line.map_err(|e| unreadable(path, e))?;
         if n == 1 {
+            if let Some(v) = line.strip_prefix(TIMING_LAYOUT_PREFIX) {
+                match v.trim().parse::<u32>() {
+                    Ok(TIMING_LAYOUT) => continue,
+                    Ok(other) => {
+                        return Err(bad(
+                            path,
+                            n,
+                            format!(
+                                "timing.csv layout {other}; this rt-runner reads layout {TIMING_LAYOUT}{}",
+                                if other > TIMING_LAYOUT {
+                                    " (the file was written by a newer rt-runner)"
+                                } else {
+                                    ""
+                                }
+                            ),
+                        ))
+                    }
+                    Err(_) => return Err(bad(path, n, format!("not a layout number: {}", snippet(&line)))),
+                }
+            }
+        }
+        if !header_seen {
             if line.trim_end() != TIMING_HEADER.trim_end() {
                 return Err(bad(
                     path,
                     n,
                     format!(
-                        "not the timing.csv header (expected {}): {}",
+                        "not the timing.csv header of layout {TIMING_LAYOUT} (expected {}): {}",
                         snippet(TIMING_HEADER.trim_end()),
                         snippet(&line)
                     ),
                 ));
             }
+            header_seen = true;
             continue;
         }
         let r = logger::parse_timing(&line).ok_or_else(|| {
@@ -228,6 +254,14 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
         let line = line.map_err(|e| unreadable(path, e))?;
         let line = line.trim_end_matches('\r');
         if let Some(k) = keys.iter().position(|k| line.starts_with(k)) {
+            if t.is_some() {
+                // the columns are fixed by the #step line
+                return Err(bad(
+                    path,
+                    n,
+                    format!("a count after the #step line: {}", snippet(line)),
+                ));
+            }
             let v = line[keys[k].len()..].trim();
             counts[k] = Some(
                 v.parse()
@@ -248,7 +282,8 @@ pub fn read_trace(path: &Path) -> Result<TraceData, Exit> {
                     "#step line before the '# number of states/outputs/inputs/parameters' lines",
                 ));
             };
-            if all.len() != nx + ny + nu + np {
+            let columns = [ny, nu, np].iter().try_fold(nx, |a, b| a.checked_add(*b));
+            if columns != Some(all.len()) {
                 return Err(bad(
                     path,
                     n,
@@ -497,7 +532,9 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         plugins,
         steal_ns,
         sync_ns,
-        scenario
+        scenario,
+        sample_time_s,
+        kpi
     );
     Ok(())
 }
