@@ -552,9 +552,8 @@ fn absurd_sizes_and_steps_are_one_line_with_one_wording() {
         let err = run.one_line_error();
         let shown = steps.replace('\r', "\\r");
         assert!(
-            err.starts_with(&format!(
-                "rt-runner: STEPS must be a whole number from 1 to"
-            )) && err.ends_with(&format!("got '{shown}'")),
+            err.starts_with("rt-runner: STEPS must be a whole number from 1 to")
+                && err.ends_with(&format!("got '{shown}'")),
             "{steps:?}: {err:?}"
         );
     }
