@@ -70,17 +70,14 @@ fn usage_error(msg: &str) -> Exit {
 }
 
 /// Parses a count argument in `min..=max`; anything else (`-1`, `0` below `min`, `x`, too
-/// large) is one line with one wording, quoting only printable text.
+/// large) is a usage error whose first line has one wording, quoting only printable text.
 fn parse_count(s: &str, what: &str, min: u64, max: u64) -> Result<u64, Exit> {
     match s.parse::<u64>() {
         Ok(n) if (min..=max).contains(&n) => Ok(n),
-        _ => Err(Exit::new(
-            ExitCode::Usage,
-            format!(
-                "{what} must be a whole number from {min} to {max}, got {}",
-                crate::config::quoted(s)
-            ),
-        )),
+        _ => Err(usage_error(&format!(
+            "{what} must be a whole number from {min} to {max}, got {}",
+            crate::config::quoted(s)
+        ))),
     }
 }
 

@@ -497,8 +497,9 @@ fn library_paths_that_are_not_regular_files_are_refused() {
     );
 }
 
-/// `-t 3 LIB NU NY` with an absurd NU is one line naming the bound (the executive allocated
-/// 800 GB and blamed the plugin), and STEPS of `-r` has one wording for `-1` and `0`.
+/// `-t 3 LIB NU NY` with an absurd NU is a usage error whose first line names the bound (the
+/// executive allocated 800 GB and blamed the plugin), and STEPS of `-r` has one wording for
+/// `-1` and `0`; `check --nu` is one line.
 #[test]
 fn absurd_sizes_and_steps_are_one_line_with_one_wording() {
     let dir = TempDir::new("absurd-sizes");
@@ -514,10 +515,12 @@ fn absurd_sizes_and_steps_are_one_line_with_one_wording() {
         ],
         &[],
     );
-    run.expect_code(2);
+    run.expect_code(2).expect_no_panic();
     assert_eq!(
-        run.one_line_error(),
-        "rt-runner: NU must be a whole number from 0 to 1000000, got '99999999999'"
+        run.stderr.lines().next().unwrap_or(""),
+        "rt-runner: NU must be a whole number from 0 to 1000000, got '99999999999'",
+        "{}",
+        run.show()
     );
     assert!(!run.stdout.contains("crashed"), "{}", run.show());
     let run = common::run_in(
@@ -548,8 +551,8 @@ fn absurd_sizes_and_steps_are_one_line_with_one_wording() {
             steps.into(),
         ];
         let run = common::run_in(dir.path(), &args, &[]);
-        run.expect_code(2);
-        let err = run.one_line_error();
+        run.expect_code(2).expect_no_panic();
+        let err = run.stderr.lines().next().unwrap_or("");
         let shown = steps.replace('\r', "\\r");
         assert!(
             err.starts_with("rt-runner: STEPS must be a whole number from 1 to")
