@@ -12,9 +12,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::guard::Guarded;
 use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
-use rt_core::ring::Call;
+use rt_core::ring::PluginFn;
 use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
@@ -234,6 +235,8 @@ fn apply_params(
         })
         .collect();
     let set_param = |sup: &Supervisor, v: &[f64]| {
+        let v = Guarded::from_slice(v);
+        let v = &v;
         if optimizer {
             sup.optimizer.set_parameter(v)
         } else {
@@ -275,6 +278,7 @@ fn apply_params(
         )
         .map_err(config_exit)?;
         let flags: Vec<i32> = free.iter().map(|f| i32::from(f.is_some())).collect();
+        let (full, flags) = (Guarded::from_slice(&full), Guarded::from_slice(&flags));
         let r = if optimizer {
             sup.optimizer.set_model_parameter(&full, &flags)
         } else {
@@ -344,12 +348,17 @@ fn apply_params(
                 }
             }
         }
+        // Empty bounds and covariance go as NULL, as the specification allows.
+        let opt = |v: Vec<f64>| (!v.is_empty()).then(|| Guarded::from_slice(&v));
+        let (unc, lower, upper, cov) =
+            (Guarded::from_slice(&unc), opt(lower), opt(upper), opt(cov));
+        let (lower, upper, cov) = (lower.as_ref(), upper.as_ref(), cov.as_ref());
         let r = if optimizer {
             sup.optimizer
-                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+                .set_model_parameter_uncertainty(&unc, lower, upper, cov)
         } else {
             sup.observer
-                .set_model_parameter_uncertainty(&unc, &lower, &upper, &cov)
+                .set_model_parameter_uncertainty(&unc, lower, upper, cov)
         };
         let fname = if optimizer {
             "setOptModelParameterUncertainty"
@@ -445,10 +454,10 @@ fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Ou
 /// from: a crash, a plugin's `exit()`, the watchdog, a second stop signal.
 pub fn abnormal_words(
     kind: Abnormal,
-    in_flight: Option<(Call, u64)>,
+    in_flight: Option<(PluginFn, u64)>,
     period_ns: u64,
 ) -> (&'static str, String, Culprit) {
-    let call = |c: Option<(Call, u64)>| match c {
+    let call = |c: Option<(PluginFn, u64)>| match c {
         Some((call, 0)) => format!(
             "{} {} at step 0; no step had completed",
             call.role(),
@@ -738,10 +747,12 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         warnings: vec!["the RT thread did not return; these are the requested settings".into()],
         ..engine::RtReport::default()
     };
+    let machine = report::Machine::this();
     // What every report of this run says besides the figures.
     let identify = |rep: &mut report::Report| {
         rep.run_file = Some(cfg.path.display().to_string());
         rep.start_time = Some(started.to_string());
+        rep.machine = Some(machine.clone());
         rep.period_ns = cfg.period_ns;
         rep.order = cfg.order.name().into();
         rep.overrun = overrun_name.clone();
@@ -750,7 +761,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         rep.sample_time_s = cfg.sample_time_s;
         rep.kpi = kpi.clone();
     };
-    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
+    let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(PluginFn, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
             trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
             f.commit(0);
@@ -844,7 +855,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     }
 
     let mut text = report::rt_banner(&rep);
-    text.push_str(&format!("run folder {}\n", dir.display()));
+    text.push_str(&format!(
+        "run folder {}\nreport {}\n",
+        dir.display(),
+        dir.join("report.html").display()
+    ));
     text.push_str(&report::summary_body(&rep));
     // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
     let printed = console::out(&text);
