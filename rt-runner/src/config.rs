@@ -79,6 +79,7 @@ struct RawRealtime {
     lock_memory: Option<bool>,
     require_rt: Option<bool>,
     cpu_dma_latency: Option<bool>,
+    pin: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -89,6 +90,7 @@ struct RawOutput {
     meas: Option<bool>,
     timing: Option<bool>,
     truth: Option<bool>,
+    plots: Option<bool>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -210,7 +212,7 @@ pub struct RunConfig {
     pub policy: Policy,
     /// RT priority.
     pub priority: i32,
-    /// RT CPU.
+    /// RT CPU (`None`: `[realtime] pin = false`, the thread is not pinned).
     pub cpu: Option<usize>,
     /// Lock memory.
     pub lock_memory: bool,
@@ -228,6 +230,9 @@ pub struct RunConfig {
     pub timing: bool,
     /// Write `truth.csv`.
     pub truth: bool,
+    /// Draw the plots and `report.html` after the run (`[output] plots`, default true;
+    /// campaigns turn it off).
+    pub plots: bool,
     /// Optimizer settings.
     pub optimizer: EstimatorParams,
     /// Observer settings.
@@ -592,6 +597,15 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         }
         (None, None) => Some(ncpu - 1),
     };
+    let cpu = match r.pin {
+        Some(false) if ov.cpu.is_none() => {
+            if let Some(c) = &r.cpu {
+                return cx.err(c.span(), "realtime.cpu", "conflicts with pin = false");
+            }
+            None
+        }
+        _ => cpu,
+    };
 
     let out = &raw.output;
     let out_dir = match (&ov.out, &out.dir) {
@@ -669,6 +683,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         meas: out.meas.unwrap_or(true),
         timing: out.timing.unwrap_or(true),
         truth: out.truth.unwrap_or(true),
+        plots: out.plots.unwrap_or(true),
         optimizer: est(&raw.optimizer),
         observer: est(&raw.observer),
         scenario: Scenario {
@@ -806,6 +821,22 @@ simulation = "libs.so"
                 "{extra:?} -> {e}"
             );
         }
+    }
+
+    #[test]
+    fn pin_false_leaves_the_thread_unpinned_and_plots_can_be_off() {
+        let c = p(&format!(
+            "{MINIMAL}[realtime]\npin = false\n[output]\nplots = false\n"
+        ))
+        .unwrap();
+        assert_eq!((c.cpu, c.plots), (None, false));
+        let c = p(MINIMAL).unwrap();
+        assert!(c.cpu.is_some() && c.plots);
+        let e = err_of("[realtime]\npin = false\ncpu = 0\n");
+        assert!(
+            e.starts_with("dir/run.toml:9: realtime.cpu: conflicts"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,10 +1,12 @@
 //! The `rt-runner` binary: GEMS's command line (`-h`, `-?`, `-r`, `-t`) and the subcommands
-//! `run` and `check`.
+//! (`run`, `report`, `check`, `bench`; the offline `campaign` and `db` in `commands/`).
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+
+mod commands;
 use rt_runner::config::Overrides;
 use rt_runner::console;
 use rt_runner::exit::{Exit, ExitCode};
@@ -30,6 +32,10 @@ enum Command {
     Check(rt_runner::check::CheckArgs),
     /// Wake-up latency of the executive's own cycle, with cyclictest's options and output.
     Bench(rt_runner::bench::BenchArgs),
+    /// Run a campaign: a base run file x plugin sets x scenarios x seeds, into a results database.
+    Campaign(commands::campaign::Args),
+    /// The results database (import run folders).
+    Db(commands::db::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -124,6 +130,8 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Report(a) => rt_runner::report_cmd::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
+                Command::Campaign(a) => commands::campaign::main(&a, argv),
+                Command::Db(a) => commands::db::main(&a),
             }
         }
     }

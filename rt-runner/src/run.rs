@@ -706,8 +706,10 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String]) -> Result<String, Exit> 
         )
     })?;
     // The plots and report.html, from the files just written (report_cmd.rs).
-    if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
-        console::warning(&format!("no plots: {}", e.message));
+    if cfg.plots {
+        if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
+            console::warning(&format!("no plots: {}", e.message));
+        }
     }
 
     let mut text = format!("run folder {}\n", dir.display());

@@ -1,0 +1,358 @@
+//! `rt-runner campaign`, `db import` and `compare` from the outside, with the C
+//! double-integrator plugins: 2 sets × 2 scenarios × 3 seeds in free-run at two jobs, resuming,
+//! Ctrl-C, `kill -9` and errors that name the campaign file's lines.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use common::*;
+
+const TIMEOUT: Duration = Duration::from_secs(300);
+
+/// A base run file of the double integrator and a 2 × 2 × 3 campaign on it, in `dir`.
+fn write_campaign(dir: &Path, steps: u64, extra_scenario: &str) -> PathBuf {
+    write_file(
+        dir,
+        "base.toml",
+        &format!(
+            "{}[cycle]\nperiod_us = 1000\nsteps = {steps}\n[realtime]\npolicy = \"fifo\"\npriority = 80\n[optimizer]\nparameters = {{ kp = 2.0, kd = 3.0 }}\n",
+            plugins_table(&di())
+        ),
+    );
+    write_file(
+        dir,
+        "campaign.toml",
+        &format!(
+            "[campaign]\nname = \"di\"\nbase = \"base.toml\"\nseeds = [1, 2, 3]\nmode = \"free-run\"\njobs = 2\n\
+             [[set]]\nname = \"soft\"\n\
+             [[set]]\nname = \"stiff\"\noptimizer = {{ parameters = {{ kp = 6.0 }} }}\n\
+             [[scenario]]\nname = \"nominal\"\n\
+             [[scenario]]\nname = \"noisy\"\nscenario = {{ noise_std = {{ pos_meas = 0.01 }} }}\n{extra_scenario}"
+        ),
+    )
+}
+
+fn db_of(out: &Path) -> rusqlite::Connection {
+    rusqlite::Connection::open(out.join("results.sqlite")).expect("the database opens")
+}
+
+fn count(c: &rusqlite::Connection, sql: &str) -> i64 {
+    c.query_row(sql, [], |r| r.get(0))
+        .unwrap_or_else(|e| panic!("{sql}: {e}"))
+}
+
+fn campaign(dir: &Path, out: &Path, extra: &[&str]) -> Run {
+    let mut args: Vec<String> = vec![
+        "campaign".into(),
+        dir.join("campaign.toml").display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    output_of(command(dir), &args)
+}
+
+#[test]
+fn campaign_runs_the_product_into_the_database_and_resumes() {
+    let t = TempDir::new("campaign");
+    write_campaign(t.path(), 300, "");
+    let out = t.join("out");
+    let run = campaign(t.path(), &out, &[]);
+    run.expect_code(0).expect_no_panic();
+    assert!(
+        run.stdout.contains("12 runs: 12 completed now"),
+        "{}",
+        run.show()
+    );
+    let db = db_of(&out);
+    assert_eq!(
+        count(&db, "SELECT count(*) FROM runs WHERE status = 'completed'"),
+        12
+    );
+    assert_eq!(
+        count(
+            &db,
+            "SELECT count(DISTINCT set_name || scenario || seed) FROM runs"
+        ),
+        12
+    );
+    let v: i64 = db
+        .pragma_query_value(None, "user_version", |r| r.get(0))
+        .unwrap();
+    assert_eq!(v, 1);
+    // Every run folder holds its expanded run file, which runs alone.
+    let one = out.join("runs/stiff__noisy__seed2");
+    let text = read(&one.join("run.toml"));
+    assert!(
+        text.contains("kp = 6.0") && text.contains("seed = 2"),
+        "{text}"
+    );
+    assert_eq!(report(&one)["stop_reason"], "steps");
+    assert!(
+        !one.join("report.html").exists(),
+        "plots are off in campaigns"
+    );
+    let again = output_of(
+        command(t.path()),
+        &["run", one.join("run.toml").to_str().unwrap()],
+    );
+    again.expect_code(0);
+    assert!(
+        out.join("runs/stiff__noisy__seed2.1").is_dir(),
+        "{}",
+        again.show()
+    );
+    // Seeded runs are deterministic: the repeat's trace equals the campaign's.
+    assert_eq!(
+        read(&one.join("GEMSTrace.log")).lines().nth(12),
+        read(&out.join("runs/stiff__noisy__seed2.1/GEMSTrace.log"))
+            .lines()
+            .nth(12)
+    );
+    // A second invocation runs nothing.
+    let second = campaign(t.path(), &out, &[]);
+    second.expect_code(0);
+    assert!(
+        second
+            .stdout
+            .contains("0 completed now, 12 already completed"),
+        "{}",
+        second.show()
+    );
+}
+
+#[test]
+fn failed_runs_are_kept_and_retried_only_when_asked() {
+    let t = TempDir::new("campaign-fail");
+    // The DI optimizer fails at step 5 in this scenario (its fault injection).
+    write_campaign(
+        t.path(),
+        50,
+        "[[scenario]]\nname = \"broken\"\nenv = { EMB_FAULT = \"makeOptStep@5=rc:7\" }\n",
+    );
+    let out = t.join("out");
+    let run = campaign(t.path(), &out, &["--jobs", "1"]);
+    run.expect_code(1);
+    assert!(run.stdout.contains("12 completed now"), "{}", run.show());
+    assert!(run.stdout.contains("6 failed now"), "{}", run.show());
+    let db = db_of(&out);
+    assert_eq!(
+        count(
+            &db,
+            "SELECT count(*) FROM runs WHERE status = 'failed' AND scenario = 'broken' AND stop_reason = 'error'"
+        ),
+        6
+    );
+    let again = campaign(t.path(), &out, &[]);
+    again.expect_code(0);
+    assert!(
+        again.stdout.contains("6 failed before (not retried)"),
+        "{}",
+        again.show()
+    );
+    let retry = campaign(t.path(), &out, &["--retry-failed"]);
+    retry.expect_code(1);
+    assert!(retry.stdout.contains("6 failed now"), "{}", retry.show());
+    // The earlier attempts' folders are kept.
+    assert!(out.join("attempts/soft__broken__seed1.1").is_dir());
+}
+
+#[test]
+fn errors_name_the_campaign_file_and_line_not_the_generated_file() {
+    let t = TempDir::new("campaign-errors");
+    let file = write_campaign(
+        t.path(),
+        50,
+        "[[scenario]]\nname = \"bad\"\ncycle = { order = \"sideways\" }\n",
+    );
+    let out = t.join("out");
+    let run = campaign(t.path(), &out, &[]);
+    run.expect_code(2);
+    let line = run.one_line_error();
+    let text = read(&file);
+    let want = format!(
+        "{}:{}: cycle.order",
+        file.display(),
+        line_of(&text, "cycle = { order")
+    );
+    assert!(line.contains(&want), "{line} (want {want})");
+    assert!(!line.contains("/plan/"), "{line}");
+    // Nothing ran.
+    assert!(!out.join("runs").exists());
+    // A key of the base file names the base file.
+    let base = read(&t.join("base.toml")).replace("steps = 50", "steps = -1");
+    write_file(t.path(), "base.toml", &base);
+    let run = campaign(t.path(), &t.join("out2"), &[]);
+    run.expect_code(2);
+    let want = format!(
+        "{}:{}: cycle.steps",
+        t.join("base.toml").display(),
+        line_of(&base, "steps = -1")
+    );
+    assert!(run.one_line_error().contains(&want), "{}", run.show());
+}
+
+/// Waits until the database holds at least `n` runs.
+fn wait_for_runs(out: &Path, n: i64) {
+    let start = std::time::Instant::now();
+    loop {
+        if out.join("results.sqlite").exists() {
+            if let Ok(c) = rusqlite::Connection::open(out.join("results.sqlite")) {
+                if c.query_row("SELECT count(*) FROM runs", [], |r| r.get::<_, i64>(0))
+                    .is_ok_and(|k| k >= n)
+                {
+                    return;
+                }
+            }
+        }
+        assert!(start.elapsed() < TIMEOUT, "no run finished in time");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn ctrl_c_marks_the_runs_in_flight_interrupted_and_a_rerun_completes_them() {
+    let t = TempDir::new("campaign-int");
+    write_campaign(t.path(), 20_000, "");
+    let out = t.join("out");
+    let args = [
+        "campaign".to_string(),
+        t.join("campaign.toml").display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    let mut c = spawn(command(t.path()), &args, Capture::Pipes);
+    c.wait_until(TIMEOUT, |_| {
+        out.join("results.sqlite").exists() && out.join("plan").is_dir()
+    });
+    wait_for_runs(&out, 1);
+    c.signal(libc::SIGINT);
+    let run = c.finish(TIMEOUT);
+    run.expect_code(130).expect_no_panic();
+    assert!(run.stdout.contains("resume with:"), "{}", run.show());
+    let db = db_of(&out);
+    let interrupted = count(
+        &db,
+        "SELECT count(*) FROM runs WHERE status = 'interrupted'",
+    );
+    assert!(interrupted >= 1, "{}", run.show());
+    assert_eq!(
+        count(
+            &db,
+            "SELECT count(*) FROM runs WHERE status = 'interrupted' \
+             AND stop_reason NOT IN ('signal', 'missing-report', 'incomplete')"
+        ),
+        0,
+        "interrupted runs stopped at a cycle boundary, or before they started their report"
+    );
+    drop(db);
+    let rest = campaign(t.path(), &out, &[]);
+    rest.expect_code(0);
+    assert_eq!(
+        count(
+            &db_of(&out),
+            "SELECT count(*) FROM runs WHERE status = 'completed'"
+        ),
+        12
+    );
+}
+
+#[test]
+fn kill_9_leaves_a_database_that_opens_and_a_rerun_completes() {
+    let t = TempDir::new("campaign-kill");
+    write_campaign(t.path(), 20_000, "");
+    let out = t.join("out");
+    let args = [
+        "campaign".to_string(),
+        t.join("campaign.toml").display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    let mut c = spawn(command(t.path()), &args, Capture::Pipes);
+    c.wait_until(TIMEOUT, |_| out.join("results.sqlite").exists());
+    wait_for_runs(&out, 2);
+    c.signal(libc::SIGKILL);
+    let run = c.finish(TIMEOUT);
+    run.expect_signal(libc::SIGKILL);
+    let db = db_of(&out);
+    let ok: String = db
+        .query_row("PRAGMA integrity_check", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(ok, "ok");
+    let done = count(&db, "SELECT count(*) FROM runs WHERE status = 'completed'");
+    assert!(
+        (2..12).contains(&done),
+        "{done} runs completed before the kill"
+    );
+    drop(db);
+    // The children of the killed campaign end on their own (they are in their own process
+    // groups); the rerun moves their folders aside and runs them again.
+    let rest = campaign(t.path(), &out, &[]);
+    rest.expect_code(0);
+    assert!(
+        rest.stdout.contains(&format!("{done} already completed")),
+        "{}",
+        rest.show()
+    );
+    assert_eq!(
+        count(
+            &db_of(&out),
+            "SELECT count(*) FROM runs WHERE status = 'completed'"
+        ),
+        12
+    );
+}
+
+#[test]
+fn db_import_adds_a_run_made_outside_a_campaign() {
+    let t = TempDir::new("db-import");
+    let cfg = write_file(
+        t.path(),
+        "run.toml",
+        &format!(
+            "{}{UNPRIVILEGED}[cycle]\nperiod_us = 0\nsteps = 100\n[output]\ndir = {}\nplots = false\n",
+            plugins_table(&di()),
+            toml_str(&t.join("one"))
+        ),
+    );
+    output_of(command(t.path()), &["run", cfg.to_str().unwrap()]).expect_code(0);
+    let dbf = t.join("x.sqlite");
+    let run = output_of(
+        command(t.path()),
+        &[
+            "db",
+            "import",
+            t.join("one").to_str().unwrap(),
+            "--db",
+            dbf.to_str().unwrap(),
+        ],
+    );
+    run.expect_code(0);
+    let db = rusqlite::Connection::open(&dbf).unwrap();
+    assert_eq!(
+        count(
+            &db,
+            "SELECT count(*) FROM runs WHERE status = 'completed' AND campaign IS NULL"
+        ),
+        1
+    );
+    assert_eq!(count(&db, "SELECT count(*) FROM calls"), 3);
+    let bad = output_of(
+        command(t.path()),
+        &[
+            "db",
+            "import",
+            t.path().to_str().unwrap(),
+            "--db",
+            dbf.to_str().unwrap(),
+        ],
+    );
+    bad.expect_code(2);
+    assert!(
+        bad.one_line_error().contains("no report.json"),
+        "{}",
+        bad.show()
+    );
+}
