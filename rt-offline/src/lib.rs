@@ -4,7 +4,7 @@
 //!
 //! Nothing here runs on, or is linked into, the real-time path: `rt-runner`'s binary
 //! dispatches its `campaign`, `compare` and `db` subcommands to this crate, and a run calls
-//! [`kpi`] only after its cycle has ended, from the files it wrote.
+//! its KPIs only after its cycle has ended, from the files it wrote.
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 

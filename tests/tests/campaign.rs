@@ -228,6 +228,13 @@ fn ctrl_c_marks_the_runs_in_flight_interrupted_and_a_rerun_completes_them() {
         out.join("results.sqlite").exists() && out.join("plan").is_dir()
     });
     wait_for_runs(&out, 1);
+    // A run in flight has its console log in plan/ (moved into its folder when it ends).
+    c.wait_until(TIMEOUT, |_| {
+        std::fs::read_dir(out.join("plan")).is_ok_and(|d| {
+            d.flatten()
+                .any(|e| e.path().extension().is_some_and(|x| x == "log"))
+        })
+    });
     c.signal(libc::SIGINT);
     let run = c.finish(TIMEOUT);
     run.expect_code(130).expect_no_panic();
