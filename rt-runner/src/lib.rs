@@ -18,3 +18,4 @@ pub mod report;
 pub mod report_cmd;
 pub mod run;
 pub mod trace;
+pub mod untrusted;
