@@ -5,8 +5,6 @@
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
-
-mod commands;
 use rt_runner::config::Overrides;
 use rt_runner::console;
 use rt_runner::exit::{Exit, ExitCode};
@@ -33,9 +31,11 @@ enum Command {
     /// Wake-up latency of the executive's own cycle, with cyclictest's options and output.
     Bench(rt_runner::bench::BenchArgs),
     /// Run a campaign: a base run file x plugin sets x scenarios x seeds, into a results database.
-    Campaign(commands::campaign::Args),
+    Campaign(rt_runner::commands::campaign::Args),
     /// The results database (import run folders).
-    Db(commands::db::Args),
+    Db(rt_runner::commands::db::Args),
+    /// Is this machine ready for a control cycle? One line per check, the fix, a verdict.
+    Doctor(rt_runner::commands::doctor::DoctorArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -131,8 +131,9 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Report(a) => rt_runner::report_cmd::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
-                Command::Campaign(a) => commands::campaign::main(&a, argv),
-                Command::Db(a) => commands::db::main(&a),
+                Command::Campaign(a) => rt_runner::commands::campaign::main(&a, argv),
+                Command::Db(a) => rt_runner::commands::db::main(&a),
+                Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
             }
         }
     }

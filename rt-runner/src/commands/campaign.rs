@@ -2,9 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
-use rt_runner::config::{self, Overrides};
-use rt_runner::console;
-use rt_runner::exit::{Exit, ExitCode};
+use crate::config::{self, Overrides};
+use crate::console;
+use crate::exit::{Exit, ExitCode};
 
 /// Run a campaign: a base run file × plugin sets × scenarios × seeds.
 #[derive(Debug, clap::Args)]

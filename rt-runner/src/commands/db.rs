@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use rt_runner::exit::{Exit, ExitCode};
+use crate::exit::{Exit, ExitCode};
 
 /// The results database.
 #[derive(Debug, clap::Args)]

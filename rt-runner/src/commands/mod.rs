@@ -1,5 +1,7 @@
-//! The offline subcommands, one small module each: they parse their arguments and call into
-//! the `rt-offline` crate, where the work lives.
+//! One module per subcommand: each parses its arguments and calls into the library modules
+//! (or, for the offline subcommands `campaign` and `db`, the `rt-offline` crate) that do the
+//! work.
 
 pub mod campaign;
 pub mod db;
+pub mod doctor;
