@@ -28,17 +28,7 @@ use std::rc::Rc;
 use sha2::{Digest, Sha256};
 use toml::Value;
 
-/// A campaign error: one line naming the file and the line of the key.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct CampaignError(pub String);
-
-impl fmt::Display for CampaignError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for CampaignError {}
+pub use crate::Error as CampaignError;
 
 /// Where a value was written: a file and a 1-based line.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -687,7 +677,7 @@ impl Campaign {
                 }
                 _ => None,
             };
-            if let (Some((us, o)), true) = (period, SAMPLE_TIME_KEY) {
+            if let Some((us, o)) = period {
                 set_leaf(
                     &mut tree,
                     &["cycle", "sample_time_s"],
@@ -760,9 +750,6 @@ impl Campaign {
         }
     }
 }
-
-/// Whether the run file knows `[cycle] sample_time_s` (it does once simulated time exists).
-const SAMPLE_TIME_KEY: bool = false;
 
 /// SHA-256 of bytes, lower-case hex: the run-file hash.
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -839,6 +826,7 @@ mod tests {
         assert_eq!(v["scenario"]["noise_std"]["y"].as_float(), Some(0.005));
         // Free-run: period 0, SCHED_OTHER, unpinned, unlocked.
         assert_eq!(v["cycle"]["period_us"].as_integer(), Some(0));
+        assert_eq!(v["cycle"]["sample_time_s"].as_float(), Some(0.02));
         assert_eq!(v["cycle"]["steps"].as_integer(), Some(500));
         assert_eq!(v["realtime"]["policy"].as_str(), Some("other"));
         assert_eq!(v["realtime"]["lock_memory"].as_bool(), Some(false));

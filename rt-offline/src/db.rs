@@ -55,17 +55,7 @@ CREATE TABLE calls(
 CREATE INDEX runs_by_campaign ON runs(campaign, set_name, scenario);
 ";
 
-/// A database error: one line naming the file.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct DbError(pub String);
-
-impl std::fmt::Display for DbError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for DbError {}
+pub use crate::Error as DbError;
 
 /// A run's status in the database.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

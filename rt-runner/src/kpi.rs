@@ -13,8 +13,9 @@
 //! ```
 //!
 //! [`resolve`] checks it at setup, before the first step, and gives a [`KpiSection`], which
-//! `report.json` keeps as `kpi` (so `rt-runner report` and later tools need no run file).
-//! The plots draw it; KPIs are computed from it and `trace.csv`.
+//! `report.json` keeps as `kpi_spec` (so `rt-runner report` and later tools need no run
+//! file). The plots draw it; the control KPIs (`report.json`'s `kpi`) are computed from it,
+//! `trace.csv` and `truth.csv` by [`control_kpis`], after the run.
 
 use std::path::Path;
 
@@ -173,6 +174,41 @@ pub fn resolve(
         });
     }
     Ok(out)
+}
+
+/// The control KPIs of a finished run folder from its `trace.csv` and `truth.csv`, with the
+/// report's `kpi_spec` and `sample_time_s` (see `rt_offline::kpi` for the definitions).
+/// Runs after the cycle, never on the RT thread.
+pub fn control_kpis(
+    dir: &Path,
+    rep: &crate::report::Report,
+) -> Result<rt_offline::kpi::Kpis, rt_offline::kpi::KpiError> {
+    use rt_offline::kpi;
+    let spec = kpi::Spec {
+        tracks: rep
+            .kpi_spec
+            .tracks
+            .iter()
+            .map(|t| kpi::Track {
+                column: t.column.clone(),
+                reference: t.reference,
+                band: t.band,
+                changes: Vec::new(),
+            })
+            .collect(),
+        bounds: rep
+            .kpi_spec
+            .input_bounds
+            .iter()
+            .map(|b| kpi::Bound {
+                column: b.column.clone(),
+                lower: b.lower,
+                upper: b.upper,
+            })
+            .collect(),
+        sample_time_s: rep.sample_time_s,
+    };
+    Ok(kpi::compute(&kpi::read_run(dir)?, &spec))
 }
 
 #[cfg(test)]

@@ -195,7 +195,11 @@ pub struct Report {
     pub sample_time_s: Option<f64>,
     /// The run file's references and bounds, by `trace.csv` column (`[kpi]`).
     #[serde(default, skip_serializing_if = "KpiSection::is_empty")]
-    pub kpi: KpiSection,
+    pub kpi_spec: KpiSection,
+    /// The control KPIs, computed from the run's files after the run (`rt_offline::kpi`):
+    /// a flat map, lower is better; null where a KPI has no value (never settled).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub kpi: BTreeMap<String, Option<f64>>,
 }
 
 /// The `stop_reason` of the report reserved when a run starts: the process ended without

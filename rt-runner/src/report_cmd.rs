@@ -533,7 +533,7 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         steal_ns,
         scenario,
         sample_time_s,
-        kpi
+        kpi_spec
     );
     Ok(())
 }
@@ -600,6 +600,10 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
     rep.rt.policy = "unknown".into();
     if let Some(old) = &old {
         keep_from(old, &mut rep, &json_path)?;
+    }
+    if dir.join("trace.csv").is_file() {
+        rep.kpi =
+            crate::kpi::control_kpis(dir, &rep).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     }
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write(dir, "report.json", &(json + "\n"))?;

@@ -748,7 +748,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         rep.plugins = plugins.clone();
         rep.scenario = scenario.clone();
         rep.sample_time_s = cfg.sample_time_s;
-        rep.kpi = kpi.clone();
+        rep.kpi_spec = kpi.clone();
     };
     let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(Call, u64)>| {
         if let Some(f) = logger.outputs.trace.as_mut() {
@@ -830,6 +830,13 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
         _ => None,
     };
+    // The control KPIs, from the files just written (off the RT thread, which has ended).
+    if cfg.trace_csv && rep.records_lost_reason.is_none() {
+        match crate::kpi::control_kpis(dir, &rep) {
+            Ok(k) => rep.kpi = k,
+            Err(e) => console::warning(&format!("no KPIs: {e}")),
+        }
+    }
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write_report(&report_path, &json).map_err(|e| {
         Exit::new(

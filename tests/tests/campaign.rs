@@ -82,6 +82,15 @@ fn campaign_runs_the_product_into_the_database_and_resumes() {
         .pragma_query_value(None, "user_version", |r| r.get(0))
         .unwrap();
     assert_eq!(v, 1);
+    // Every run has its control KPIs and its per-call timing.
+    assert_eq!(
+        count(
+            &db,
+            "SELECT count(DISTINCT run_id) FROM kpis WHERE name = 'effort.force'"
+        ),
+        12
+    );
+    assert_eq!(count(&db, "SELECT count(*) FROM calls"), 36);
     // Every run folder holds its expanded run file, which runs alone.
     let one = out.join("runs/stiff__noisy__seed2");
     let text = read(&one.join("run.toml"));

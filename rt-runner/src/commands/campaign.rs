@@ -11,10 +11,10 @@ use crate::exit::{Exit, ExitCode};
 pub struct Args {
     /// The campaign file.
     file: PathBuf,
-    /// Parallel free-run runs (default: the campaign file's jobs; realtime runs one at a time).
+    /// Parallel free-run runs (default: the campaign file's `jobs`; realtime runs one at a time).
     #[arg(long)]
     jobs: Option<usize>,
-    /// The campaign folder (default: runs/campaigns/<name>).
+    /// The campaign folder (default: `runs/campaigns/<name>`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Run the runs that failed before again.

@@ -1,0 +1,471 @@
+//! Control KPIs of a finished run, computed from its files (`trace.csv`, `truth.csv`), never
+//! on the RT thread. Lower is better for every one of them.
+//!
+//! With `T` = `sample_time_s` and `t_k = k·T`, the error of a tracked signal is
+//! `e_k = s_k − r_k`, where `s_k` is the true state when `truth.csv` has it (else the
+//! estimate, the output or the input in `trace.csv`) and `r_k` the reference in force at step
+//! `k` (the declared reference, changed by setpoint events):
+//!
+//! | KPI | definition |
+//! |---|---|
+//! | `track.<signal>.iae` | `Σ |e_k|·T` |
+//! | `track.<signal>.ise` | `Σ e_k²·T` |
+//! | `track.<signal>.itae` | `Σ t_k·|e_k|·T` |
+//! | `track.<signal>.max_abs_error` | `max |e_k|` |
+//! | `track.<signal>.settling_time_s` | from the last reference change (or the start) to the last entry into the band `|e| ≤ band`; null if the last sample is outside it (or no band) |
+//! | `track.<signal>.overshoot` | after the last reference change, the largest excursion beyond the reference in the step's direction, as a fraction of the step's size (from the signal's value at the change); 0 when none; null for a step no larger than the band (a regulated signal) |
+//! | `est_rms.<state>`, `est_max.<state>` | RMS and maximum of estimate − truth, when `truth.csv` has the state |
+//! | `effort.<input>` | `Σ u_k²·T` |
+//! | `bound_violations.<input>` | samples outside the declared bounds |
+//!
+//! Without a sample time the sums use `T = 1` (per step) and the KPIs in seconds are null.
+//!
+//! ```
+//! use rt_offline::kpi::{compute, Signals, Spec, Track};
+//! let sig = Signals::from_columns(
+//!     vec![0, 1, 2, 3],
+//!     vec![("x.pos".into(), vec![0.0, 0.5, 1.0, 1.0])],
+//!     None,
+//! );
+//! let spec = Spec {
+//!     tracks: vec![Track { column: "x.pos".into(), reference: 1.0, band: Some(0.01), changes: vec![] }],
+//!     bounds: vec![],
+//!     sample_time_s: Some(0.5),
+//! };
+//! let k = compute(&sig, &spec);
+//! assert_eq!(k["track.pos.iae"], Some(0.75)); // (1 + 0.5) · 0.5
+//! assert_eq!(k["track.pos.settling_time_s"], Some(1.0));
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub use crate::Error as KpiError;
+
+/// A tracked signal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    /// Its `trace.csv` column (`x.cart_pos`, `y.<output>`, `u.<input>`).
+    pub column: String,
+    /// The reference from the first step.
+    pub reference: f64,
+    /// The band for the settling time.
+    pub band: Option<f64>,
+    /// Reference changes `(step, new reference)` in step order (setpoint events).
+    pub changes: Vec<(u64, f64)>,
+}
+
+/// An input's declared bounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bound {
+    /// Its `trace.csv` column, `u.<input>`.
+    pub column: String,
+    /// Lower bound.
+    pub lower: f64,
+    /// Upper bound.
+    pub upper: f64,
+}
+
+/// What the run should achieve, and its sample time.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Spec {
+    /// Tracked signals.
+    pub tracks: Vec<Track>,
+    /// Input bounds.
+    pub bounds: Vec<Bound>,
+    /// `[cycle] sample_time_s`.
+    pub sample_time_s: Option<f64>,
+}
+
+/// The KPIs by name; `None` is JSON null.
+pub type Kpis = BTreeMap<String, Option<f64>>;
+
+/// A run's signals: `trace.csv`'s columns and the true states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Signals {
+    steps: Vec<u64>,
+    columns: Vec<(String, Vec<f64>)>,
+    /// Per state (in `x.` column order), the true value at each row (NaN where unknown).
+    truth: Option<Vec<Vec<f64>>>,
+}
+
+fn strip(column: &str) -> &str {
+    column.split_once('.').map_or(column, |(_, n)| n)
+}
+
+impl Signals {
+    /// From columns of equal length (`x.<state>`, `y.<output>`, `u.<input>`, `p.<parameter>`)
+    /// and, optionally, the true states in `x.` column order.
+    pub fn from_columns(
+        steps: Vec<u64>,
+        columns: Vec<(String, Vec<f64>)>,
+        truth: Option<Vec<Vec<f64>>>,
+    ) -> Signals {
+        Signals {
+            steps,
+            columns,
+            truth,
+        }
+    }
+
+    fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
+    }
+
+    fn states(&self) -> impl Iterator<Item = &(String, Vec<f64>)> {
+        self.columns.iter().filter(|(n, _)| n.starts_with("x."))
+    }
+
+    /// The true values of the state in column `name`, when every row has one.
+    fn truth_of(&self, name: &str) -> Option<&[f64]> {
+        let i = self.states().position(|(n, _)| n == name)?;
+        let t = self.truth.as_ref()?.get(i)?;
+        (!t.is_empty() && t.iter().all(|v| v.is_finite())).then_some(t.as_slice())
+    }
+}
+
+fn csv_err(path: &Path, e: csv::Error) -> KpiError {
+    let line = e.position().map_or(0, |p| p.line());
+    KpiError(format!("{}:{line}: {e}", path.display()))
+}
+
+fn number(path: &Path, line: u64, s: &str) -> Result<f64, KpiError> {
+    if s.is_empty() {
+        return Ok(f64::NAN);
+    }
+    s.parse::<f64>()
+        .map_err(|_| KpiError(format!("{}:{line}: not a number: {s:?}", path.display())))
+}
+
+/// Reads `trace.csv` and, when present, `truth.csv` of a run folder.
+pub fn read_run(dir: &Path) -> Result<Signals, KpiError> {
+    let trace = dir.join("trace.csv");
+    let mut r = csv::Reader::from_path(&trace).map_err(|e| csv_err(&trace, e))?;
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| csv_err(&trace, e))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    if header.first().map(String::as_str) != Some("step") {
+        return Err(KpiError(format!(
+            "{}:1: the header does not start with 'step'",
+            trace.display()
+        )));
+    }
+    let first_value = if header.get(1).map(String::as_str) == Some("t_s") {
+        2
+    } else {
+        1
+    };
+    let mut steps = Vec::new();
+    let mut columns: Vec<(String, Vec<f64>)> = header[first_value..]
+        .iter()
+        .map(|n| (n.clone(), Vec::new()))
+        .collect();
+    for rec in r.records() {
+        let rec = rec.map_err(|e| csv_err(&trace, e))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let step = rec[0].parse::<u64>().map_err(|_| {
+            KpiError(format!(
+                "{}:{line}: no step number: {:?}",
+                trace.display(),
+                &rec[0]
+            ))
+        })?;
+        steps.push(step);
+        for (c, s) in columns.iter_mut().zip(rec.iter().skip(first_value)) {
+            c.1.push(number(&trace, line, s)?);
+        }
+    }
+    let nx = columns.iter().filter(|(n, _)| n.starts_with("x.")).count();
+    let truth_path = dir.join("truth.csv");
+    let truth = if truth_path.is_file() {
+        let mut r = csv::Reader::from_path(&truth_path).map_err(|e| csv_err(&truth_path, e))?;
+        let mut by_step: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+        for rec in r.records() {
+            let rec = rec.map_err(|e| csv_err(&truth_path, e))?;
+            let line = rec.position().map_or(0, |p| p.line());
+            let Ok(step) = rec[0].parse::<u64>() else {
+                return Err(KpiError(format!(
+                    "{}:{line}: no step number",
+                    truth_path.display()
+                )));
+            };
+            let mut v = Vec::with_capacity(nx);
+            for s in rec.iter().skip(1).take(nx) {
+                v.push(number(&truth_path, line, s)?);
+            }
+            by_step.insert(step, v);
+        }
+        let per_state = (0..nx)
+            .map(|i| {
+                steps
+                    .iter()
+                    .map(|s| {
+                        by_step
+                            .get(s)
+                            .and_then(|v| v.get(i))
+                            .copied()
+                            .unwrap_or(f64::NAN)
+                    })
+                    .collect()
+            })
+            .collect();
+        Some(per_state)
+    } else {
+        None
+    };
+    Ok(Signals {
+        steps,
+        columns,
+        truth,
+    })
+}
+
+/// The KPIs of a run's signals (see the module docs).
+pub fn compute(sig: &Signals, spec: &Spec) -> Kpis {
+    let mut k = Kpis::new();
+    let dt = spec.sample_time_s.unwrap_or(1.0);
+    let seconds = spec.sample_time_s.is_some();
+    let t_of = |i: usize| sig.steps[i] as f64 * dt;
+    for tr in &spec.tracks {
+        let name = strip(&tr.column);
+        let Some(s) = sig.truth_of(&tr.column).or_else(|| sig.column(&tr.column)) else {
+            continue;
+        };
+        let mut reference = tr.reference;
+        let mut changes = tr.changes.iter().peekable();
+        let mut e = Vec::with_capacity(s.len());
+        // The last reference change: the row it applies from, the step's size.
+        let mut last_change = (0usize, tr.reference - s.first().copied().unwrap_or(0.0));
+        for (i, &v) in s.iter().enumerate() {
+            while let Some(&&(step, r)) = changes.peek() {
+                if step > sig.steps[i] {
+                    break;
+                }
+                last_change = (i, r - reference);
+                reference = r;
+                changes.next();
+            }
+            e.push(v - reference);
+        }
+        let p = |m: &str| format!("track.{name}.{m}");
+        k.insert(p("iae"), Some(e.iter().map(|x| x.abs()).sum::<f64>() * dt));
+        k.insert(p("ise"), Some(e.iter().map(|x| x * x).sum::<f64>() * dt));
+        k.insert(
+            p("itae"),
+            seconds.then(|| {
+                e.iter()
+                    .enumerate()
+                    .map(|(i, x)| t_of(i) * x.abs())
+                    .sum::<f64>()
+                    * dt
+            }),
+        );
+        k.insert(
+            p("max_abs_error"),
+            e.iter()
+                .map(|x| x.abs())
+                .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
+        );
+        let (c, step) = last_change;
+        let after = &e[c.min(e.len())..];
+        let settling = match (tr.band, after.last()) {
+            (Some(band), Some(last)) if last.abs() <= band && seconds => {
+                // The last entry into the band: the first row of the final run inside it.
+                let outside = after.iter().rposition(|x| x.abs() > band);
+                let entry = outside.map_or(0, |j| j + 1);
+                Some(t_of(c + entry) - t_of(c))
+            }
+            _ => None,
+        };
+        k.insert(p("settling_time_s"), settling);
+        // A step no larger than the band (a signal regulated at its start) has no overshoot.
+        let overshoot = (step.abs() > tr.band.unwrap_or(0.0) && step != 0.0).then(|| {
+            let beyond = after
+                .iter()
+                .map(|x| x * step.signum())
+                .fold(0.0f64, f64::max);
+            beyond / step.abs()
+        });
+        k.insert(p("overshoot"), overshoot);
+    }
+    for (col, est) in sig.states() {
+        if let Some(truth) = sig.truth_of(col) {
+            let n = est.len().min(truth.len());
+            if n == 0 {
+                continue;
+            }
+            let d: Vec<f64> = (0..n).map(|i| est[i] - truth[i]).collect();
+            let name = strip(col);
+            k.insert(
+                format!("est_rms.{name}"),
+                Some((d.iter().map(|x| x * x).sum::<f64>() / n as f64).sqrt()),
+            );
+            k.insert(
+                format!("est_max.{name}"),
+                Some(d.iter().map(|x| x.abs()).fold(0.0, f64::max)),
+            );
+        }
+    }
+    for (col, u) in sig.columns.iter().filter(|(n, _)| n.starts_with("u.")) {
+        k.insert(
+            format!("effort.{}", strip(col)),
+            Some(u.iter().map(|x| x * x).sum::<f64>() * dt),
+        );
+    }
+    for b in &spec.bounds {
+        if let Some(u) = sig.column(&b.column) {
+            let n = u
+                .iter()
+                .filter(|&&x| !(b.lower..=b.upper).contains(&x))
+                .count();
+            k.insert(
+                format!("bound_violations.{}", strip(&b.column)),
+                Some(n as f64),
+            );
+        }
+    }
+    k
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: Option<f64>, b: f64) -> bool {
+        a.is_some_and(|a| (a - b).abs() < 1e-12)
+    }
+
+    fn track(reference: f64, band: Option<f64>, changes: Vec<(u64, f64)>) -> Spec {
+        Spec {
+            tracks: vec![Track {
+                column: "x.pos".into(),
+                reference,
+                band,
+                changes,
+            }],
+            bounds: vec![],
+            sample_time_s: Some(0.1),
+        }
+    }
+
+    fn sig(pos: &[f64]) -> Signals {
+        Signals::from_columns(
+            (0..pos.len() as u64).collect(),
+            vec![("x.pos".into(), pos.to_vec())],
+            None,
+        )
+    }
+
+    #[test]
+    fn integrals_of_the_error_by_hand() {
+        // e = [-1, -0.5, 0.2, 0, 0] with T = 0.1, t = [0, .1, .2, .3, .4].
+        let k = compute(
+            &sig(&[0.0, 0.5, 1.2, 1.0, 1.0]),
+            &track(1.0, Some(0.05), vec![]),
+        );
+        assert!(close(k["track.pos.iae"], (1.0 + 0.5 + 0.2) * 0.1));
+        assert!(close(k["track.pos.ise"], (1.0 + 0.25 + 0.04) * 0.1));
+        assert!(close(k["track.pos.itae"], (0.1 * 0.5 + 0.2 * 0.2) * 0.1));
+        assert!(close(k["track.pos.max_abs_error"], 1.0));
+        // Enters the band for good at t = 0.3.
+        assert!(close(k["track.pos.settling_time_s"], 0.3));
+        // Step 0 -> 1 from the signal's start; 0.2 beyond it.
+        assert!(close(k["track.pos.overshoot"], 0.2));
+    }
+
+    #[test]
+    fn settling_is_null_when_the_end_is_outside_the_band_and_counts_the_last_entry() {
+        let k = compute(&sig(&[0.0, 1.0, 1.0, 0.5]), &track(1.0, Some(0.05), vec![]));
+        assert_eq!(k["track.pos.settling_time_s"], None);
+        // Inside, out, inside again: the last entry (t = 0.4) counts.
+        let k = compute(
+            &sig(&[0.0, 1.0, 0.5, 0.9, 1.0, 1.0]),
+            &track(1.0, Some(0.05), vec![]),
+        );
+        assert!(close(k["track.pos.settling_time_s"], 0.4));
+        // No band, no settling time; no sample time, no seconds.
+        let k = compute(&sig(&[0.0, 1.0]), &track(1.0, None, vec![]));
+        assert_eq!(k["track.pos.settling_time_s"], None);
+        // Regulated at its reference from the start: no step, no overshoot.
+        let k = compute(&sig(&[0.01, 0.3, 0.0]), &track(0.0, Some(0.05), vec![]));
+        assert_eq!(k["track.pos.overshoot"], None);
+        let mut s = track(1.0, Some(0.05), vec![]);
+        s.sample_time_s = None;
+        let k = compute(&sig(&[0.0, 0.5, 1.0]), &s);
+        assert_eq!(
+            (k["track.pos.settling_time_s"], k["track.pos.itae"]),
+            (None, None)
+        );
+        assert!(close(k["track.pos.iae"], 1.5));
+    }
+
+    #[test]
+    fn a_reference_change_restarts_settling_and_overshoot() {
+        // At rest on 1.0, then the reference steps down to 0.5 at step 3: the step is -0.5,
+        // the signal undershoots to 0.4 (0.1 beyond, 20 %), settles at step 6 (t 0.3 after).
+        let pos = [1.0, 1.0, 1.0, 1.0, 0.7, 0.4, 0.5, 0.5];
+        let k = compute(&sig(&pos), &track(1.0, Some(0.01), vec![(3, 0.5)]));
+        assert!(close(k["track.pos.overshoot"], 0.2));
+        assert!(close(k["track.pos.settling_time_s"], 0.3));
+        // e = [0, 0, 0, 0.5, 0.2, -0.1, 0, 0]
+        assert!(close(k["track.pos.iae"], 0.8 * 0.1));
+        assert!(close(k["track.pos.max_abs_error"], 0.5));
+    }
+
+    #[test]
+    fn truth_replaces_the_estimate_and_gives_estimation_errors() {
+        let s = Signals::from_columns(
+            vec![0, 1, 2, 3],
+            vec![
+                ("x.pos".into(), vec![0.0, 1.0, 1.0, 1.0]),
+                ("u.force".into(), vec![1.0, -2.0, 0.5, 3.0]),
+            ],
+            Some(vec![vec![0.0, 0.7, 1.0, 1.4]]),
+        );
+        let mut spec = track(1.0, None, vec![]);
+        spec.bounds.push(Bound {
+            column: "u.force".into(),
+            lower: -1.0,
+            upper: 1.0,
+        });
+        let k = compute(&s, &spec);
+        // e from truth: [-1, -0.3, 0, 0.4]
+        assert!(close(k["track.pos.iae"], 1.7 * 0.1));
+        // estimate - truth = [0, 0.3, 0, -0.4]
+        assert!(close(k["est_rms.pos"], (0.25f64 / 4.0).sqrt()));
+        assert!(close(k["est_max.pos"], 0.4));
+        assert!(close(k["effort.force"], (1.0 + 4.0 + 0.25 + 9.0) * 0.1));
+        assert_eq!(k["bound_violations.force"], Some(2.0));
+    }
+
+    #[test]
+    fn reads_trace_and_truth_files() {
+        let d = std::env::temp_dir().join(format!("rt-offline-kpi-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(
+            d.join("trace.csv"),
+            "step,t_s,x.pos,\"x.a,b\",y.pos_meas,u.force,p.mass\n0,0,0,1,0,1,1\n1,0.1,0.5,1,0.5,NaN,1\n",
+        )
+        .unwrap();
+        std::fs::write(
+            d.join("truth.csv"),
+            "step,true_pos,true_a,true_mass\n0,0.1,1,\n1,0.4,1,\n",
+        )
+        .unwrap();
+        let s = read_run(&d).unwrap();
+        assert_eq!(s.steps, vec![0, 1]);
+        assert_eq!(s.column("x.a,b"), Some(&[1.0, 1.0][..]));
+        assert_eq!(s.truth_of("x.pos"), Some(&[0.1, 0.4][..]));
+        assert!(s.column("u.force").unwrap()[1].is_nan());
+        std::fs::write(d.join("trace.csv"), "step,t_s,x.pos\n0,0,zz\n").unwrap();
+        let e = read_run(&d).unwrap_err().0;
+        assert!(e.ends_with("trace.csv:2: not a number: \"zz\""), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
