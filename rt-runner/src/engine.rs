@@ -174,7 +174,7 @@ pub struct Outcome {
 pub struct SelfSignal {
     /// The call in flight when the signal arrived, else the last call started before it,
     /// with its step (`None` before the first step call).
-    pub call: Option<(rt_core::ring::Call, u64)>,
+    pub call: Option<(rt_core::ring::PluginFn, u64)>,
     /// Whether `call` was still in flight when the signal arrived (else it had returned, and
     /// the signal came from it or from plugin code that ran before it).
     pub in_flight: bool,
@@ -221,7 +221,7 @@ impl Drop for SetOnDrop<'_> {
 
 /// The callback of [`Emergency`]: the logger, what happened, the call in flight and its step.
 pub type AbnormalFn<'a> =
-    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::Call, u64)>) + Sync + 'a;
+    dyn Fn(&mut Logger, Abnormal, Option<(rt_core::ring::PluginFn, u64)>) + Sync + 'a;
 
 /// What to do when the RT thread crashes or hangs: `on_abnormal` runs on the logger thread
 /// after everything the RT thread published is written, with the call in flight; it should
@@ -255,7 +255,7 @@ pub fn execute(
     rt: &RtSettings,
     logger: &mut Logger,
     status: &Status,
-    live: bool,
+    live: logger::LiveTo,
     emergency: &Emergency<'_>,
     noise: Option<cycle::Noise>,
 ) -> Result<Outcome, EngineError> {
@@ -320,6 +320,12 @@ pub fn execute(
         .and_then(|rtc| os::allowed_cpus().into_iter().find(|&c| c != rtc));
     report.logger_cpu = logger_cpu;
 
+    let live = logger::Live {
+        to: live,
+        total: cfg
+            .steps
+            .or_else(|| cfg.duration_ns.and_then(|d| d.checked_div(cfg.period_ns))),
+    };
     let rt_done = AtomicBool::new(false);
     let abandon = AtomicBool::new(false);
     let forced = AtomicBool::new(false);
@@ -338,7 +344,7 @@ pub fn execute(
                 if let Some(cpu) = logger_cpu {
                     let _ = os::pin_current_thread(cpu);
                 }
-                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, live);
+                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, &live);
                 if end == logger::DrainEnd::Abnormal {
                     let kind = match os::crash::signal() {
                         Some(signal) => Abnormal::Crash { signal },

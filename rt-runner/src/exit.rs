@@ -60,7 +60,8 @@ impl fmt::Display for Exit {
 impl From<rt_core::supervisor::SetupError> for Exit {
     /// Every setup error is status 2, like load and count errors: a setup function that
     /// fails (a create function returning an error, `initSimApp`'s first sample refused, a
-    /// parameter the plugin rejects) means the run never started.
+    /// parameter the plugin rejects, a write past an end, a NaN in u0, the first sample or
+    /// x0) means the run never started.
     fn from(e: rt_core::supervisor::SetupError) -> Self {
         Exit::new(ExitCode::Config, e.to_string())
     }
