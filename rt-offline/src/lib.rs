@@ -22,6 +22,7 @@ impl std::fmt::Display for Error {
 impl std::error::Error for Error {}
 
 pub mod campaign;
+pub mod compare;
 pub mod db;
 pub mod exec;
 pub mod kpi;

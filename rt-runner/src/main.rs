@@ -46,6 +46,8 @@ enum Command {
     Campaign(rt_runner::commands::campaign::Args),
     /// The results database (import run folders).
     Db(rt_runner::commands::db::Args),
+    /// Compare the sets of a campaign: control KPIs by set x scenario, and compare.html.
+    Compare(rt_runner::commands::compare::Args),
     /// Is this machine ready for a control cycle? One line per check, the fix, a verdict.
     Doctor(rt_runner::commands::doctor::DoctorArgs),
 }
@@ -157,6 +159,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
                 Command::Campaign(a) => rt_runner::commands::campaign::main(&a, argv),
                 Command::Db(a) => rt_runner::commands::db::main(&a),
+                Command::Compare(a) => rt_runner::commands::compare::main(&a),
                 Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
             }
         }

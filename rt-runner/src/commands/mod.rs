@@ -3,5 +3,6 @@
 //! work.
 
 pub mod campaign;
+pub mod compare;
 pub mod db;
 pub mod doctor;

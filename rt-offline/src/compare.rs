@@ -1,0 +1,406 @@
+//! Comparing sets: the control KPIs of the completed runs by set × scenario, with the median
+//! and the min–max over the seeds, the best set per KPI (lowest median: lower is better for
+//! every KPI), and, with three or more seeds, a flag where the best set's min–max range
+//! overlaps another set's (the difference is then not significant).
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use rusqlite::params;
+
+use crate::db::Db;
+use crate::Error;
+
+/// Median, minimum and maximum of a KPI over a cell's runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stat {
+    /// Median.
+    pub median: f64,
+    /// Minimum.
+    pub min: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Stat {
+    /// Of values (none: `None`).
+    pub fn of(values: &[f64]) -> Option<Stat> {
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+        if v.is_empty() {
+            return None;
+        }
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            (v[n / 2 - 1] + v[n / 2]) / 2.0
+        };
+        Some(Stat {
+            median,
+            min: v[0],
+            max: v[n - 1],
+        })
+    }
+
+    fn overlaps(&self, o: &Stat) -> bool {
+        self.min <= o.max && o.min <= self.max
+    }
+}
+
+/// One set × scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Cell {
+    /// The set.
+    pub set: String,
+    /// The scenario.
+    pub scenario: String,
+    /// Completed runs.
+    pub runs: usize,
+    /// KPI statistics by name (`None`: no run had a value).
+    pub kpis: BTreeMap<String, Option<Stat>>,
+}
+
+/// The comparison.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Comparison {
+    /// Cells in set, scenario order.
+    pub cells: Vec<Cell>,
+    /// Every KPI name.
+    pub kpi_names: Vec<String>,
+    /// `(scenario, kpi)` -> the best set.
+    pub best: BTreeMap<(String, String), String>,
+    /// `(scenario, kpi)` where the best set's range overlaps another's (three or more seeds).
+    pub not_significant: BTreeSet<(String, String)>,
+}
+
+/// Reads the completed runs of the database (of one campaign, when given) and compares.
+pub fn load(db: &Db, campaign: Option<&str>) -> Result<Comparison, Error> {
+    let e = |e: rusqlite::Error| Error(format!("{}: {e}", db.path().display()));
+    let mut values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
+    let mut runs: BTreeMap<(String, String), usize> = BTreeMap::new();
+    let filter = "status = 'completed' AND (?1 IS NULL OR campaign = ?1)";
+    let mut q = db
+        .conn()
+        .prepare(&format!(
+            "SELECT coalesce(set_name, '-'), coalesce(scenario, '-'), count(*) FROM runs WHERE {filter} GROUP BY 1, 2"
+        ))
+        .map_err(e)?;
+    let rows = q
+        .query_map(params![campaign], |r| {
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, i64>(2)?,
+            ))
+        })
+        .map_err(e)?;
+    for row in rows {
+        let (s, sc, n) = row.map_err(e)?;
+        runs.insert((s.clone(), sc.clone()), n as usize);
+        values.entry((s, sc)).or_default();
+    }
+    let mut q = db
+        .conn()
+        .prepare(&format!(
+            "SELECT coalesce(r.set_name, '-'), coalesce(r.scenario, '-'), k.name, k.value
+             FROM runs r JOIN kpis k ON k.run_id = r.id WHERE {filter}"
+        ))
+        .map_err(e)?;
+    let rows = q
+        .query_map(params![campaign], |r| {
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                r.get::<_, Option<f64>>(3)?,
+            ))
+        })
+        .map_err(e)?;
+    let mut names = BTreeSet::new();
+    for row in rows {
+        let (s, sc, name, v) = row.map_err(e)?;
+        names.insert(name.clone());
+        values
+            .entry((s, sc))
+            .or_default()
+            .entry(name)
+            .or_default()
+            .push(v.unwrap_or(f64::NAN));
+    }
+    Ok(compare(values, runs, names.into_iter().collect()))
+}
+
+fn compare(
+    values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>>,
+    runs: BTreeMap<(String, String), usize>,
+    kpi_names: Vec<String>,
+) -> Comparison {
+    let cells: Vec<Cell> = values
+        .into_iter()
+        .map(|((set, scenario), m)| Cell {
+            runs: runs
+                .get(&(set.clone(), scenario.clone()))
+                .copied()
+                .unwrap_or(0),
+            kpis: kpi_names
+                .iter()
+                .map(|k| (k.clone(), m.get(k).and_then(|v| Stat::of(v))))
+                .collect(),
+            set,
+            scenario,
+        })
+        .collect();
+    let mut best = BTreeMap::new();
+    let mut not_significant = BTreeSet::new();
+    let scenarios: BTreeSet<&String> = cells.iter().map(|c| &c.scenario).collect();
+    for sc in scenarios {
+        let here: Vec<&Cell> = cells.iter().filter(|c| &c.scenario == sc).collect();
+        let seeded = here.iter().all(|c| c.runs >= 3);
+        for k in &kpi_names {
+            let stats: Vec<(&Cell, Stat)> = here
+                .iter()
+                .filter_map(|c| c.kpis.get(k).copied().flatten().map(|s| (*c, s)))
+                .collect();
+            if stats.len() < 2 {
+                continue;
+            }
+            let (b, bs) = stats
+                .iter()
+                .min_by(|a, b| a.1.median.total_cmp(&b.1.median))
+                .expect("two or more");
+            best.insert((sc.clone(), k.clone()), b.set.clone());
+            if seeded && stats.iter().any(|(c, s)| c.set != b.set && s.overlaps(bs)) {
+                not_significant.insert((sc.clone(), k.clone()));
+            }
+        }
+    }
+    Comparison {
+        cells,
+        kpi_names,
+        best,
+        not_significant,
+    }
+}
+
+/// A number for a table: 4 significant digits.
+pub fn num(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-3..1e5).contains(&a) {
+        let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+        format!("{v:.decimals$}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
+impl Comparison {
+    fn sets(&self) -> Vec<&str> {
+        let s: BTreeSet<&str> = self.cells.iter().map(|c| c.set.as_str()).collect();
+        s.into_iter().collect()
+    }
+
+    fn scenarios(&self) -> Vec<&str> {
+        let s: BTreeSet<&str> = self.cells.iter().map(|c| c.scenario.as_str()).collect();
+        s.into_iter().collect()
+    }
+
+    fn cell(&self, set: &str, scenario: &str) -> Option<&Cell> {
+        self.cells
+            .iter()
+            .find(|c| c.set == set && c.scenario == scenario)
+    }
+
+    /// One table per scenario: a row per KPI, a column per set, `median [min–max]`; `*` marks
+    /// the best set, `~` a difference that is not significant. `markdown` gives Markdown.
+    pub fn table(&self, markdown: bool) -> String {
+        let mut out = String::new();
+        let sets = self.sets();
+        for sc in self.scenarios() {
+            let mut rows: Vec<Vec<String>> = Vec::new();
+            let mut head = vec!["kpi".to_string()];
+            for s in &sets {
+                let n = self.cell(s, sc).map_or(0, |c| c.runs);
+                head.push(format!("{s} (n={n})"));
+            }
+            rows.push(head);
+            for k in &self.kpi_names {
+                let mut row = vec![k.clone()];
+                let key = (sc.to_string(), k.clone());
+                for s in &sets {
+                    let stat = self
+                        .cell(s, sc)
+                        .and_then(|c| c.kpis.get(k).copied().flatten());
+                    let mut text = match stat {
+                        None => "-".to_string(),
+                        Some(st) if st.min == st.max => num(st.median),
+                        Some(st) => format!("{} [{}–{}]", num(st.median), num(st.min), num(st.max)),
+                    };
+                    if self.best.get(&key).is_some_and(|b| b == s) {
+                        text.push_str(if self.not_significant.contains(&key) {
+                            " *~"
+                        } else {
+                            " *"
+                        });
+                    }
+                    row.push(text);
+                }
+                rows.push(row);
+            }
+            if markdown {
+                out.push_str(&format!("### scenario {sc}\n\n"));
+                for (i, r) in rows.iter().enumerate() {
+                    out.push_str(&format!("| {} |\n", r.join(" | ")));
+                    if i == 0 {
+                        out.push_str(&format!("|{}\n", "---|".repeat(r.len())));
+                    }
+                }
+                out.push('\n');
+            } else {
+                out.push_str(&format!("scenario {sc}\n"));
+                let widths: Vec<usize> = (0..rows[0].len())
+                    .map(|j| rows.iter().map(|r| r[j].chars().count()).max().unwrap_or(0))
+                    .collect();
+                for r in &rows {
+                    let line: Vec<String> = r
+                        .iter()
+                        .zip(&widths)
+                        .map(|(c, w)| format!("{c:<w$}"))
+                        .collect();
+                    out.push_str(line.join("  ").trim_end());
+                    out.push('\n');
+                }
+                out.push('\n');
+            }
+        }
+        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (min–max ranges overlap, 3+ seeds)\n");
+        out
+    }
+
+    /// CSV: one row per set × scenario: `set`, `scenario`, `runs`, then `<kpi>.median`,
+    /// `<kpi>.min`, `<kpi>.max` (empty where there is no value).
+    pub fn csv(&self) -> String {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let mut head = vec!["set".to_string(), "scenario".into(), "runs".into()];
+        for k in &self.kpi_names {
+            for s in ["median", "min", "max"] {
+                head.push(format!("{k}.{s}"));
+            }
+        }
+        w.write_record(&head).expect("writing to memory");
+        for c in &self.cells {
+            let mut row = vec![c.set.clone(), c.scenario.clone(), c.runs.to_string()];
+            for k in &self.kpi_names {
+                match c.kpis.get(k).copied().flatten() {
+                    Some(s) => row.extend([s.median, s.min, s.max].iter().map(|v| v.to_string())),
+                    None => row.extend(["", "", ""].map(String::from)),
+                }
+            }
+            w.write_record(&row).expect("writing to memory");
+        }
+        String::from_utf8(w.into_inner().expect("flushing to memory")).expect("CSV of UTF-8")
+    }
+
+    /// JSON: `cells` (set, scenario, runs, kpis by name with median/min/max), `best` and
+    /// `not_significant` by scenario and KPI.
+    pub fn json(&self) -> serde_json::Value {
+        use serde_json::json;
+        let cells: Vec<_> = self
+            .cells
+            .iter()
+            .map(|c| {
+                let k: serde_json::Map<String, serde_json::Value> = c
+                    .kpis
+                    .iter()
+                    .map(|(n, s)| {
+                        (
+                            n.clone(),
+                            s.map_or(
+                                serde_json::Value::Null,
+                                |s| json!({"median": s.median, "min": s.min, "max": s.max}),
+                            ),
+                        )
+                    })
+                    .collect();
+                json!({"set": c.set, "scenario": c.scenario, "runs": c.runs, "kpis": k})
+            })
+            .collect();
+        let mut best = serde_json::Map::new();
+        for ((sc, k), s) in &self.best {
+            let e = best
+                .entry(sc.clone())
+                .or_insert_with(|| json!({}))
+                .as_object_mut()
+                .expect("an object");
+            e.insert(
+                k.clone(),
+                json!({"set": s, "significant": !self.not_significant.contains(&(sc.clone(), k.clone()))}),
+            );
+        }
+        json!({"cells": cells, "best": best})
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cmp(data: &[(&str, &str, &[f64])]) -> Comparison {
+        let mut values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
+        let mut runs = BTreeMap::new();
+        for (set, sc, v) in data {
+            values
+                .entry((set.to_string(), sc.to_string()))
+                .or_default()
+                .insert("track.x.iae".into(), v.to_vec());
+            runs.insert((set.to_string(), sc.to_string()), v.len());
+        }
+        compare(values, runs, vec!["track.x.iae".into()])
+    }
+
+    #[test]
+    fn median_min_max_best_and_significance() {
+        assert_eq!(
+            Stat::of(&[3.0, 1.0, 2.0, 10.0]),
+            Some(Stat {
+                median: 2.5,
+                min: 1.0,
+                max: 10.0
+            })
+        );
+        assert_eq!(Stat::of(&[f64::NAN]), None);
+        // a: [1, 2, 3], b: [5, 6, 7]: a best, ranges apart: significant.
+        let c = cmp(&[("a", "n", &[1.0, 2.0, 3.0]), ("b", "n", &[5.0, 6.0, 7.0])]);
+        let key = ("n".to_string(), "track.x.iae".to_string());
+        assert_eq!(c.best[&key], "a");
+        assert!(!c.not_significant.contains(&key));
+        // b: [2.5, 6, 7] overlaps a's [1, 3]: not significant.
+        let c = cmp(&[("a", "n", &[1.0, 2.0, 3.0]), ("b", "n", &[2.5, 6.0, 7.0])]);
+        assert!(c.not_significant.contains(&key));
+        // Two seeds: no significance claim either way.
+        let c = cmp(&[("a", "n", &[1.0, 3.0]), ("b", "n", &[2.5, 7.0])]);
+        assert!(!c.not_significant.contains(&key));
+        let t = c.table(false);
+        assert!(t.contains("2.000 [1.000–3.000] *"), "{t}");
+    }
+
+    #[test]
+    fn csv_has_one_row_per_set_and_scenario() {
+        let c = cmp(&[
+            ("a", "n", &[1.0, 2.0, 3.0]),
+            ("b", "n", &[5.0, 6.0, 7.0]),
+            ("a", "h", &[1.0]),
+            ("b", "h", &[2.0]),
+        ]);
+        let text = c.csv();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "set,scenario,runs,track.x.iae.median,track.x.iae.min,track.x.iae.max"
+        );
+        assert_eq!(lines.len(), 5);
+        assert!(lines.contains(&"b,n,3,6,5,7"), "{text}");
+    }
+}
