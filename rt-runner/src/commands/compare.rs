@@ -143,6 +143,9 @@ fn tracked(dir: &Path) -> Vec<(String, Vec<(f64, f64)>)> {
 
 type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// Named series of `(t, value)` points.
+type Series = Vec<(String, Vec<(f64, f64)>)>;
+
 fn overlay_svg(title: &str, series: &[(String, Vec<(f64, f64)>)]) -> DrawResult<String> {
     let mut svg = String::new();
     {
@@ -267,7 +270,7 @@ fn html(db: &Db, c: &Comparison) -> DrawResult<String> {
             escape(sc)
         ));
         let dirs = run_dirs(db, sc)?;
-        let per_set: Vec<(String, Vec<(String, Vec<(f64, f64)>)>)> =
+        let per_set: Vec<(String, Series)> =
             dirs.iter().map(|(s, d)| (s.clone(), tracked(d))).collect();
         let columns: Vec<String> = per_set
             .first()
