@@ -231,6 +231,9 @@ fn ctrl_c_marks_the_runs_in_flight_interrupted_and_a_rerun_completes_them() {
         t.join("campaign.toml").display().to_string(),
         "--out".into(),
         out.display().to_string(),
+        // One at a time: a run is always in flight once the first has finished.
+        "--jobs".into(),
+        "1".into(),
     ];
     let mut c = spawn(command(t.path()), &args, Capture::Pipes);
     c.wait_until(TIMEOUT, |_| {
