@@ -1,5 +1,5 @@
 //! The `rt-runner` binary: GEMS's command line (`-h`, `-?`, `-r`, `-t`) and the subcommands
-//! `run` and `check`.
+//! (`run`, `report`, `check`, `bench`; the offline `campaign` and `db` in `commands/`).
 #![forbid(unsafe_code)]
 
 use std::path::PathBuf;
@@ -42,6 +42,12 @@ enum Command {
     Check(rt_runner::check::CheckArgs),
     /// Wake-up latency of the executive's own cycle, with cyclictest's options and output.
     Bench(rt_runner::bench::BenchArgs),
+    /// Run a campaign: a base run file x plugin sets x scenarios x seeds, into a results database.
+    Campaign(rt_runner::commands::campaign::Args),
+    /// The results database (import run folders).
+    Db(rt_runner::commands::db::Args),
+    /// Compare the sets of a campaign: control KPIs by set x scenario, and compare.html.
+    Compare(rt_runner::commands::compare::Args),
     /// Is this machine ready for a control cycle? One line per check, the fix, a verdict.
     Doctor(rt_runner::commands::doctor::DoctorArgs),
 }
@@ -151,6 +157,9 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Report(a) => rt_runner::report_cmd::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
+                Command::Campaign(a) => rt_runner::commands::campaign::main(&a, argv),
+                Command::Db(a) => rt_runner::commands::db::main(&a),
+                Command::Compare(a) => rt_runner::commands::compare::main(&a),
                 Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
             }
         }

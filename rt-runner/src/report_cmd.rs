@@ -514,7 +514,7 @@ fn write_figures_with(dir: &Path, rep: &Report, timing: Option<&TimingData>) -> 
         let t = &mut trace.trajectories;
         t.sample_time_s = rep.sample_time_s;
         t.lag = plots::observer_lag(&rep.order);
-        t.kpi = rep.kpi.clone();
+        t.kpi = rep.kpi_spec.clone();
         let truth_path = dir.join("truth.csv");
         if truth_path.is_file() {
             read_truth(&truth_path, &mut trace)?;
@@ -580,7 +580,7 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         sync_ns,
         scenario,
         sample_time_s,
-        kpi
+        kpi_spec
     );
     Ok(())
 }
@@ -647,6 +647,10 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
     rep.rt.policy = "unknown".into();
     if let Some(old) = &old {
         keep_from(old, &mut rep, &json_path)?;
+    }
+    if dir.join("trace.csv").is_file() {
+        rep.kpi =
+            crate::kpi::control_kpis(dir, &rep).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     }
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write(dir, "report.json", &(json + "\n"))?;
