@@ -7,8 +7,9 @@ use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, AtomicU8, Ordering::Re
 
 use crate::guard::{self, Guarded, InputShadow, Violation};
 use crate::os;
+use crate::rates::MultiRate;
 use crate::ring::{flags, Call, CycleRecord, PluginFn, RtEnd, SlotLayout};
-use crate::supervisor::{args, Buffers, Supervisor};
+use crate::supervisor::{args, Buffers, Parts, Supervisor};
 
 /// The order of the three calls in a cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -391,6 +392,8 @@ pub struct CycleScratch {
     pub noise: Option<Noise>,
     /// The controls last applied to the plant by a successful `makeSimStep`.
     pub u_applied: Vec<f64>,
+    /// The slower rates, if the run has any ([`crate::rates`]).
+    pub rates: Option<MultiRate>,
     /// Copies of the call's const inputs, compared after the call.
     shadow: InputShadow,
     details_u: Guarded,
@@ -405,6 +408,7 @@ impl CycleScratch {
         CycleScratch {
             noise: None,
             u_applied: sup.buffers.u.to_vec(),
+            rates: None,
             // The longest const inputs of one call: makeObsStep's ucur, ycur and xprev.
             shadow: InputShadow::new(c.inputs + c.outputs + c.states),
             details_u: Guarded::zeros(details_horizon * c.inputs),
@@ -426,9 +430,24 @@ impl CycleScratch {
 /// vDSO: five reads per cycle, one more when the optional queries run (true values, step
 /// details) and one after a missed deadline under skip and stop-after; `gettid` once before
 /// the loop; plus six `CLOCK_THREAD_CPUTIME_ID` system calls when CPU
-/// timing is on.
+/// timing is on. With slower rates, what [`MultiRate::before`] adds.
 pub fn run(
     sup: &mut Supervisor,
+    scratch: &mut CycleScratch,
+    cfg: &LoopConfig,
+    ring: &mut RtEnd<'_>,
+    status: &Status,
+) -> RunSummary {
+    run_parts(&mut sup.parts(), scratch, cfg, ring, status)
+}
+
+/// [`run`] on the parts of the supervisor that stay on this thread: without the optimizer
+/// or the observer when a slower rate runs it on a thread of its own.
+///
+/// # Real-time
+/// As [`run`].
+pub fn run_parts(
+    sup: &mut Parts<'_>,
     scratch: &mut CycleScratch,
     cfg: &LoopConfig,
     ring: &mut RtEnd<'_>,
@@ -562,23 +581,42 @@ pub fn run(
 /// the preallocated buffers and the guard-zone scans; no allocation, lock or I/O.
 #[inline]
 fn cycle(
-    sup: &mut Supervisor,
+    sup: &mut Parts<'_>,
     scratch: &mut CycleScratch,
     cfg: &LoopConfig,
     rec: &mut CycleRecord,
     status: &Status,
 ) -> Result<(), StopReason> {
     let mut t = rec.wake_ns;
+    if let Some(r) = scratch.rates.as_mut() {
+        r.collect(rec);
+    }
     for call in cfg.order.calls() {
-        let b = &mut sup.buffers;
+        if let Some(r) = scratch.rates.as_mut() {
+            // A slower rate: its results due at this tick, its launch at its tick.
+            let (o, b) = (sup.optimizer.as_deref_mut(), sup.observer.as_deref_mut());
+            if r.before(call, rec, &mut t, sup.buffers, o, b, cfg, status)? {
+                continue;
+            }
+        }
+        let b = &mut *sup.buffers;
         status.enter(call.into(), rec.step, t);
         // The copy of the const inputs is counted in the call's duration (a few ns).
         save_inputs(call, b, &mut scratch.shadow);
         let cpu0 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
-        let code = match call {
-            Call::Obs => sup.observer.step(&b.u, &b.y, &b.x_prev, &mut b.x),
-            Call::Opt => sup.optimizer.step(&b.x, &b.u_prev, &mut b.u),
-            Call::Sim => sup.simulation.step(&b.u, &mut b.y, &mut b.p),
+        let code = match (
+            call,
+            sup.optimizer.as_deref_mut(),
+            sup.observer.as_deref_mut(),
+        ) {
+            (Call::Obs, _, Some(obs)) => obs.step(&b.u, &b.y, &b.x_prev, &mut b.x),
+            (Call::Opt, Some(opt), _) => opt.step(&b.x, &b.u_prev, &mut b.u),
+            (Call::Sim, _, _) => sup.simulation.step(&b.u, &mut b.y, &mut b.p),
+            // On a thread of its own: handled by the rates above.
+            _ => {
+                status.leave();
+                continue;
+            }
         };
         let cpu1 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
         let end = os::monotonic_ns();
@@ -638,7 +676,7 @@ fn cycle(
     // like a step call (the watchdog and the flight recorder name it), timed from the end
     // of the last step call.
     if cfg.true_values || cfg.details_horizon > 0 {
-        let b = &mut sup.buffers;
+        let b = &mut *sup.buffers;
         let step = rec.step;
         let stop = |function| {
             move |violation| StopReason::Overwrite {
@@ -673,7 +711,7 @@ fn cycle(
     }
 
     // The executive's bookkeeping: the vectors the next cycle reads as "previous".
-    let b = &mut sup.buffers;
+    let b = &mut *sup.buffers;
     b.x_prev.copy_from_slice(&b.x);
     b.u_prev.copy_from_slice(&b.u);
     Ok(())
@@ -757,12 +795,16 @@ fn longest_call(rec: &CycleRecord) -> Call {
 /// # Real-time
 /// One plugin call, three guard-zone scans and a flag; no allocation, lock or I/O.
 fn copy_details(
-    sup: &mut Supervisor,
+    sup: &mut Parts<'_>,
     s: &mut CycleScratch,
     horizon: usize,
     rec: &mut CycleRecord,
 ) -> Result<(), Violation> {
-    let r = sup.optimizer.step_details(
+    // A slower optimizer on its own thread has no details here (the run file refuses both).
+    let Some(optimizer) = sup.optimizer.as_deref_mut() else {
+        return Ok(());
+    };
+    let r = optimizer.step_details(
         horizon,
         &mut s.details_u,
         &mut s.details_y,
@@ -787,7 +829,7 @@ fn copy_details(
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn publish(
-    sup: &Supervisor,
+    sup: &Parts<'_>,
     scratch: &CycleScratch,
     layout: SlotLayout,
     rec: &mut CycleRecord,
@@ -820,7 +862,7 @@ fn publish(
         status.dropped.store(totals.dropped, Relaxed);
         return;
     };
-    let b = &sup.buffers;
+    let b = &*sup.buffers;
     let v = layout.split_mut(&mut slot);
     v.x.copy_from_slice(&b.x);
     v.y.copy_from_slice(&b.y);

@@ -5,6 +5,8 @@
 //! - [`supervisor`]: setup per specification chapter 6: instances, count checks, names,
 //!   buffers, initial state.
 //! - [`cycle`]: the RT path, readable top to bottom.
+//! - [`rates`]: multi-rate cycles: a slower optimizer or observer, inline or on its own
+//!   thread, and the lock-free hand-over between the rates.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
 //! - [`ring`]: the lock-free record ring from the RT thread to the logger.
 //! - [`os`]: clocks, sleeps, scheduling, affinity, memory locking, signal masks.
@@ -30,5 +32,6 @@ pub mod cycle;
 pub mod guard;
 pub mod os;
 pub mod plugin;
+pub mod rates;
 pub mod ring;
 pub mod supervisor;

@@ -75,6 +75,49 @@ pub fn sleep_for_ns(ns: u64) {
     unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, 0, &ts, std::ptr::null_mut()) };
 }
 
+/// Waits while `word` holds `expected` (`FUTEX_WAIT`, private), at most `timeout_ns`; returns
+/// at once when it holds another value. Wakes may be spurious: the caller re-checks.
+///
+/// # Real-time
+/// One `futex` system call, which blocks the calling thread (only a slower rate's thread
+/// waiting for work, or a free-running base thread waiting for a slow result, calls it); no
+/// allocation, lock or I/O.
+#[inline]
+pub fn futex_wait(word: &std::sync::atomic::AtomicU32, expected: u32, timeout_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: `word` is a valid, aligned 32-bit atomic that outlives the call; `ts` is a
+    // valid relative timeout; the other arguments are unused by FUTEX_WAIT.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT | libc::FUTEX_PRIVATE_FLAG,
+            expected,
+            &ts as *const libc::timespec,
+        )
+    };
+}
+
+/// Wakes every thread waiting on `word` in [`futex_wait`] (`FUTEX_WAKE`, private).
+///
+/// # Real-time
+/// One `futex` system call that never blocks; no allocation, lock or I/O.
+#[inline]
+pub fn futex_wake(word: &std::sync::atomic::AtomicU32) {
+    // SAFETY: `word` is a valid, aligned 32-bit atomic; FUTEX_WAKE only reads its address.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAKE | libc::FUTEX_PRIVATE_FLAG,
+            i32::MAX,
+        )
+    };
+}
+
 /// Ends the process at once with `code` (`_exit`): no exit handlers, no C++ static
 /// destructors, no stdio flush. For abandoning a run whose RT thread is still inside plugin
 /// code, after the logs are written.
@@ -601,11 +644,12 @@ pub mod crash {
             buf: [0; 512],
             len: 0,
         };
-        let on_rt = RT_TID.load(Ordering::Acquire) == super::gettid();
-        let run = STATUS.load(Ordering::Acquire);
-        // SAFETY: STATUS points to the run's Status while the handlers are installed.
+        let run = this_threads_status();
+        let on_rt = !run.is_null();
+        // SAFETY: the pointer is one of the run's statuses while the handlers are installed.
         let in_flight = unsafe { run.as_ref() }.and_then(|s| s.in_flight());
         if let (true, Some((call, step))) = (on_rt, in_flight) {
+            FAULT_TID.store(super::gettid(), Ordering::Release);
             EXIT_STATUS.store(status, Ordering::Release);
             wait_for_logger();
             let _ = write!(
@@ -657,6 +701,48 @@ pub mod crash {
     static SIGNAL: AtomicI32 = AtomicI32::new(0);
     static FLUSHED: AtomicBool = AtomicBool::new(false);
     static RT_TID: AtomicI32 = AtomicI32::new(0);
+    /// The threads of the slower rates (`preemptive`), and their statuses.
+    static SLOW_TIDS: [AtomicI32; 2] = [AtomicI32::new(0), AtomicI32::new(0)];
+    static SLOW_STATUS: [AtomicPtr<Status>; 2] = [
+        AtomicPtr::new(std::ptr::null_mut()),
+        AtomicPtr::new(std::ptr::null_mut()),
+    ];
+    /// The thread that raised the fault signal or called `exit()` (0: none).
+    static FAULT_TID: AtomicI32 = AtomicI32::new(0);
+
+    /// The status of the calling thread when it is one of the run's RT threads (the base
+    /// rate's or a slower rate's), else NULL. Async-signal-safe.
+    fn this_threads_status() -> *mut Status {
+        let tid = super::gettid();
+        if RT_TID.load(Ordering::Acquire) == tid {
+            return STATUS.load(Ordering::Acquire);
+        }
+        for (t, s) in SLOW_TIDS.iter().zip(&SLOW_STATUS) {
+            if t.load(Ordering::Acquire) == tid {
+                return s.load(Ordering::Acquire);
+            }
+        }
+        std::ptr::null_mut()
+    }
+
+    /// The kernel thread id of the RT thread (base or slower rate) that raised the fault
+    /// signal or called `exit()`, if one did.
+    pub fn fault_tid() -> Option<i32> {
+        match FAULT_TID.load(Ordering::Acquire) {
+            0 => None,
+            t => Some(t),
+        }
+    }
+
+    /// Marks the calling thread as the thread of a slower rate (`slot` 0 or 1), publishing
+    /// into `status`, and gives it an alternate signal stack like [`arm_current_thread`].
+    /// `status` must stay alive until [`disarm`] is called.
+    pub fn arm_slow_thread(slot: usize, status: &Status) {
+        let slot = slot.min(SLOW_TIDS.len() - 1);
+        SLOW_STATUS[slot].store(status as *const Status as *mut Status, Ordering::Release);
+        SLOW_TIDS[slot].store(super::gettid(), Ordering::Release);
+        alternate_stack();
+    }
     static FLUSH_WAIT_MS: AtomicI32 = AtomicI32::new(10_000);
 
     /// The signals the flight recorder handles.
@@ -673,6 +759,7 @@ pub mod crash {
     pub fn install(status: &Status) {
         STATUS.store(status as *const Status as *mut Status, Ordering::Release);
         SIGNAL.store(0, Ordering::Release);
+        FAULT_TID.store(0, Ordering::Release);
         EXIT_STATUS.store(NO_EXIT, Ordering::Release);
         FLUSHED.store(false, Ordering::Release);
         install_actions();
@@ -712,6 +799,11 @@ pub mod crash {
     /// loop (it allocates the stack once).
     pub fn arm_current_thread() {
         RT_TID.store(super::gettid(), Ordering::Release);
+        alternate_stack();
+    }
+
+    /// Gives the calling thread an alternate signal stack (allocated once per thread).
+    fn alternate_stack() {
         const SIZE: usize = 256 * 1024;
         let stack = Box::leak(vec![0u8; SIZE].into_boxed_slice());
         let ss = libc::stack_t {
@@ -740,6 +832,10 @@ pub mod crash {
         }
         RT_TID.store(0, Ordering::Release);
         STATUS.store(std::ptr::null_mut(), Ordering::Release);
+        for (t, s) in SLOW_TIDS.iter().zip(&SLOW_STATUS) {
+            t.store(0, Ordering::Release);
+            s.store(std::ptr::null_mut(), Ordering::Release);
+        }
     }
 
     /// The fault signal raised on the RT thread, if any.
@@ -799,14 +895,15 @@ pub mod crash {
             buf: [0; 512],
             len: 0,
         };
-        let on_rt = RT_TID.load(Ordering::Acquire) == super::gettid();
+        let status = this_threads_status();
+        let on_rt = !status.is_null();
         let first = SIGNAL
             .compare_exchange(0, sig, Ordering::AcqRel, Ordering::Acquire)
             .is_ok();
         if on_rt && first {
+            FAULT_TID.store(super::gettid(), Ordering::Release);
             wait_for_logger();
-            let status = STATUS.load(Ordering::Acquire);
-            // SAFETY: STATUS points to the run's Status while the handlers are installed.
+            // SAFETY: the pointer is one of the run's statuses while the handlers are installed.
             let in_flight = unsafe { status.as_ref() }.and_then(|s| s.in_flight());
             let _ = match in_flight {
                 Some((call, step)) => {

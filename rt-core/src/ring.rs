@@ -13,7 +13,7 @@
 //!
 //! Capacity: [`RING_CAPACITY`] = 4096 entries per queue (heapless holds N-1 = 4095). At 10 kHz
 //! this absorbs 0.4 s of logger stall (a slow disk, page-cache writeback) before anything is
-//! dropped; the records take 4095 × 128 bytes, the slots 4095 × their stride in doubles,
+//! dropped; the records take 4095 × 248 bytes, the slots 4095 × their stride in doubles,
 //! capped by [`SLAB_BYTES_MAX`] (fewer slots for very large models).
 //!
 //! Both queues are wait-free per operation.
@@ -155,6 +155,68 @@ pub mod flags {
     pub const OPT_DETAILS: u8 = 8;
     /// A NaN or Inf was seen in this cycle and the run continued (nan policy "continue").
     pub const NAN: u8 = 16;
+    /// `makeOptStep` did not run in this cycle (a slower rate: not its tick, or it runs on
+    /// its own thread); its `call_*` fields are 0.
+    pub const OPT_NOT_RUN: u8 = 32;
+    /// `makeObsStep` did not run in this cycle (a slower rate); its `call_*` fields are 0.
+    pub const OBS_NOT_RUN: u8 = 64;
+
+    /// The "did not run in this cycle" flag of `call` (0 for the simulation, which always
+    /// runs).
+    ///
+    /// # Real-time
+    /// Arithmetic only.
+    #[inline]
+    pub fn not_run(call: super::Call) -> u8 {
+        match call {
+            super::Call::Opt => OPT_NOT_RUN,
+            super::Call::Obs => OBS_NOT_RUN,
+            super::Call::Sim => 0,
+        }
+    }
+}
+
+/// Flags of a [`SlowRecord`].
+pub mod slow_flags {
+    /// The record holds a slow call (else it is empty).
+    pub const PRESENT: u8 = 1;
+    /// Its result was ready by its deadline, the release of tick `tick + divisor`.
+    pub const READY: u8 = 2;
+    /// It ran on its own thread (`preemptive`); else inside the base cycle (`inline`).
+    pub const THREAD: u8 = 4;
+}
+
+/// One call of a slower rate, carried in the [`CycleRecord`] of the base tick at which the
+/// base thread first saw it complete. Every `*_ns` is CLOCK_MONOTONIC nanoseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct SlowRecord {
+    /// The base tick (step) whose inputs it computed from.
+    pub tick: u64,
+    /// When the call started.
+    pub start_ns: u64,
+    /// Its duration.
+    pub call_ns: u64,
+    /// Its thread CPU time (0 unless CPU timing is on).
+    pub cpu_ns: u64,
+    /// When its result was handed over.
+    pub done_ns: u64,
+    /// When its result was due: the release of tick `tick + divisor` (0 in free-run).
+    pub deadline_ns: u64,
+    /// [`slow_flags`] bits.
+    pub flags: u8,
+}
+
+impl SlowRecord {
+    /// Whether the record holds a call.
+    pub fn present(&self) -> bool {
+        self.flags & slow_flags::PRESENT != 0
+    }
+
+    /// Whether its result was ready in time.
+    pub fn ready(&self) -> bool {
+        self.flags & slow_flags::READY != 0
+    }
 }
 
 /// The timing of one executed cycle. Every `*_ns` is CLOCK_MONOTONIC nanoseconds.
@@ -185,6 +247,9 @@ pub struct CycleRecord {
     pub skipped_before: u32,
     /// [`flags`] bits.
     pub flags: u8,
+    /// The calls of slower rates that completed since the previous cycle, indexed by
+    /// [`Call`] (`Obs`, `Opt`; the simulation always runs at the base rate).
+    pub slow: [SlowRecord; 2],
 }
 
 impl CycleRecord {

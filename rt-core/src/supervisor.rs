@@ -331,6 +331,21 @@ pub mod args {
     pub const INIT_X0: Arg = Arg::new("x0", "nx");
 }
 
+/// What the base cycle works on: the simulation, the cycle's vectors, and the optimizer and
+/// the observer unless they run on a thread of their own (a slower rate in `preemptive`
+/// mode, [`crate::rates`]).
+#[derive(Debug)]
+pub struct Parts<'a> {
+    /// The optimizer, `None` when it runs on its own thread.
+    pub optimizer: Option<&'a mut Optimizer>,
+    /// The observer, `None` when it runs on its own thread.
+    pub observer: Option<&'a mut Observer>,
+    /// The simulation or application.
+    pub simulation: &'a mut Simulation,
+    /// The cycle's vectors.
+    pub buffers: &'a mut Buffers,
+}
+
 /// Every plugin instance of a run, its counts and names, and the cycle's buffers.
 ///
 /// Dropping it frees in order: optimizer (context first; it frees its model), observer, then
@@ -558,6 +573,48 @@ impl Supervisor {
             buffers: Buffers::new(oc),
             libraries,
         })
+    }
+
+    /// Every part of the base cycle, the optimizer and the observer included.
+    pub fn parts(&mut self) -> Parts<'_> {
+        Parts {
+            optimizer: Some(&mut self.optimizer),
+            observer: Some(&mut self.observer),
+            simulation: &mut self.simulation,
+            buffers: &mut self.buffers,
+        }
+    }
+
+    /// The parts of the base cycle without the calls in `away` (they run on threads of their
+    /// own), and those calls' plugins: the optimizer, the observer.
+    pub fn split(
+        &mut self,
+        away: &[crate::ring::Call],
+    ) -> (Parts<'_>, Option<&mut Optimizer>, Option<&mut Observer>) {
+        use crate::ring::Call;
+        let opt_away = away.contains(&Call::Opt);
+        let obs_away = away.contains(&Call::Obs);
+        let (o, b) = (&mut self.optimizer, &mut self.observer);
+        let (opt_here, opt_there) = if opt_away {
+            (None, Some(o))
+        } else {
+            (Some(o), None)
+        };
+        let (obs_here, obs_there) = if obs_away {
+            (None, Some(b))
+        } else {
+            (Some(b), None)
+        };
+        (
+            Parts {
+                optimizer: opt_here,
+                observer: obs_here,
+                simulation: &mut self.simulation,
+                buffers: &mut self.buffers,
+            },
+            opt_there,
+            obs_there,
+        )
     }
 
     /// The role of the optimizer's model library: `model` in single-model mode.

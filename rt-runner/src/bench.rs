@@ -564,6 +564,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         lock_memory: false,
         require_rt: false,
         hold_dma_latency,
+        rates: rt_core::rates::Rates::default(),
     };
     let status = Status::default();
     let start = SystemTime::now();

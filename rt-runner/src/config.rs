@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use rt_core::cycle::{NanPolicy, Order, Overrun};
 use rt_core::os::Policy;
+use rt_core::rates::{RateMode, Rates};
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -32,6 +33,7 @@ struct RawFile {
     cycle: RawCycle,
     #[serde(default)]
     realtime: RawRealtime,
+    rates: Option<RawRates>,
     #[serde(default)]
     output: RawOutput,
     #[serde(default)]
@@ -71,6 +73,14 @@ struct RawCycle {
     cpu_time: Option<bool>,
     watchdog_periods: Option<Spanned<i64>>,
     details_horizon: Option<Spanned<i64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRates {
+    optimizer: Option<Spanned<i64>>,
+    observer: Option<Spanned<i64>>,
+    mode: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -293,8 +303,10 @@ pub struct RunConfig {
     pub details_horizon: usize,
     /// RT policy.
     pub policy: Policy,
-    /// RT priority.
+    /// RT priority (of the base rate; slower rates run below it).
     pub priority: i32,
+    /// The rates (`[rates]`; without it every call runs at the base rate).
+    pub rates: Rates,
     /// RT CPU (`None`: `[realtime] pin = false`, the thread is not pinned).
     pub cpu: Option<usize>,
     /// Lock memory.
@@ -712,6 +724,8 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             }
         }
     };
+    let rates = rates(&cx, raw.rates.as_ref(), details_horizon, &c.details_horizon)?;
+    check_priority_room(&cx, &rates, policy, priority, ov.priority, &r.priority)?;
     let ncpu = rt_core::os::configured_cpus();
     let cpu = match (ov.cpu, &r.cpu) {
         (Some(c), _) => {
@@ -850,6 +864,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         details_horizon,
         policy,
         priority,
+        rates,
         cpu,
         lock_memory: r.lock_memory.unwrap_or(true),
         require_rt: ov.require_rt || r.require_rt.unwrap_or(false),
@@ -876,6 +891,91 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             .map_or(0, |s| cx.line(s.span())),
         kpi,
     })
+}
+
+/// Longest accepted divisor of a rate.
+const MAX_DIVISOR: u64 = 1_000_000;
+
+/// Validates `[rates]`: each divisor a whole number from 1 to [`MAX_DIVISOR`], the mode one of
+/// the two; no optimizer step details with a slower optimizer.
+fn rates(
+    cx: &Ctx<'_>,
+    raw: Option<&RawRates>,
+    details_horizon: usize,
+    details_key: &Option<Spanned<i64>>,
+) -> Result<Rates, ConfigError> {
+    let Some(r) = raw else {
+        return Ok(Rates::default());
+    };
+    let divisor = |v: &Option<Spanned<i64>>, key: &str| -> Result<u32, ConfigError> {
+        let Some(v) = v else { return Ok(1) };
+        let n = *v.get_ref();
+        if n < 1 || n as u64 > MAX_DIVISOR {
+            return cx.err(
+                v.span(),
+                key,
+                format!("must be a whole number of base periods from 1 to {MAX_DIVISOR}, got {n}"),
+            );
+        }
+        Ok(n as u32)
+    };
+    let rates = Rates {
+        optimizer: divisor(&r.optimizer, "rates.optimizer")?,
+        observer: divisor(&r.observer, "rates.observer")?,
+        mode: cx.enum_value(
+            &r.mode,
+            "rates.mode",
+            &[
+                ("preemptive", RateMode::Preemptive),
+                ("inline", RateMode::Inline),
+            ],
+            RateMode::Preemptive,
+        )?,
+    };
+    if let (true, Some(h)) = (rates.optimizer > 1 && details_horizon > 0, details_key) {
+        return cx.err(
+            h.span(),
+            "cycle.details_horizon",
+            format!(
+                "not available with a slower optimizer (rates.optimizer = {})",
+                rates.optimizer
+            ),
+        );
+    }
+    Ok(rates)
+}
+
+/// In `preemptive` mode each slower rate runs one priority below the next faster one: the
+/// base priority must leave room for them above 0.
+fn check_priority_room(
+    cx: &Ctx<'_>,
+    rates: &Rates,
+    policy: Policy,
+    priority: i32,
+    from_command_line: Option<i32>,
+    key: &Option<Spanned<i64>>,
+) -> Result<(), ConfigError> {
+    let below = rates.slower_divisors().len() as i32;
+    if policy == Policy::Other || rates.mode != RateMode::Preemptive || priority > below {
+        return Ok(());
+    }
+    let msg = format!(
+        "{priority} leaves no room for the {below} slower rate{} below it (preemptive mode runs each slower rate one priority lower); use at least {}",
+        if below == 1 { "" } else { "s" },
+        below + 1
+    );
+    match (from_command_line, key) {
+        (Some(_), _) | (None, None) => Err(ConfigError(format!(
+            "{}: {}: {msg}",
+            cx.path.display(),
+            if from_command_line.is_some() {
+                "--priority"
+            } else {
+                "realtime.priority"
+            }
+        ))),
+        (None, Some(p)) => cx.err(p.span(), "realtime.priority", msg),
+    }
 }
 
 /// Validates `[kpi]`: every number finite, bands positive, bounds ordered, references a
@@ -1076,6 +1176,68 @@ simulation = "libs.so"
                 "{extra:?} -> {e}"
             );
         }
+    }
+
+    #[test]
+    fn rates_parse_and_bad_rates_name_the_key_and_line() {
+        let c = p(MINIMAL).unwrap();
+        assert_eq!(c.rates, Rates::default());
+        let c = p(&format!(
+            "{MINIMAL}[rates]\noptimizer = 10\nobserver = 1\nmode = \"inline\"\n"
+        ))
+        .unwrap();
+        assert_eq!(
+            c.rates,
+            Rates {
+                optimizer: 10,
+                observer: 1,
+                mode: RateMode::Inline
+            }
+        );
+        for (extra, want) in [
+            ("[rates]\noptimizer = 0\n", "dir/run.toml:8: rates.optimizer: must be a whole number"),
+            ("[rates]\nobserver = -3\n", "dir/run.toml:8: rates.observer: must be a whole number"),
+            ("[rates]\nmode = \"fast\"\n", "dir/run.toml:8: rates.mode: 'fast' is not one of"),
+            ("[rates]\nspeed = 2\n", "dir/run.toml:8: unknown key 'speed'"),
+            (
+                "[realtime]\npriority = 1\n[rates]\noptimizer = 10\n",
+                "dir/run.toml:8: realtime.priority: 1 leaves no room for the 1 slower rate below it",
+            ),
+            (
+                "[realtime]\npriority = 2\n[rates]\noptimizer = 10\nobserver = 2\n",
+                "dir/run.toml:8: realtime.priority: 2 leaves no room for the 2 slower rates",
+            ),
+            (
+                "[cycle]\ndetails_horizon = 3\n[rates]\noptimizer = 10\n",
+                "dir/run.toml:8: cycle.details_horizon: not available with a slower optimizer",
+            ),
+        ] {
+            let e = err_of(extra);
+            assert!(e.starts_with(want), "{extra:?}: {e}");
+        }
+        // Room enough, or no threads: accepted.
+        for ok in [
+            "[realtime]\npriority = 2\n[rates]\noptimizer = 10\n",
+            "[realtime]\npriority = 1\n[rates]\noptimizer = 10\nmode = \"inline\"\n",
+            "[realtime]\npriority = 1\n[rates]\noptimizer = 1\n",
+        ] {
+            p(&format!("{MINIMAL}{ok}")).unwrap_or_else(|e| panic!("{ok:?}: {e}"));
+        }
+        let ov = Overrides {
+            priority: Some(1),
+            ..Overrides::default()
+        };
+        let e = parse(
+            Path::new("dir/run.toml"),
+            &format!("{MINIMAL}[rates]\noptimizer = 10\n"),
+            &ov,
+        )
+        .unwrap_err()
+        .0;
+        assert!(
+            e.starts_with("dir/run.toml: --priority: 1 leaves no room"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -4,13 +4,15 @@
 
 use std::fs::File;
 use std::io::Write;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use nix::sys::signal::Signal;
-use rt_core::cycle::{self, CycleScratch, LoopConfig, RunSummary, Status};
+use rt_core::cycle::{self, CycleScratch, LoopConfig, RunSummary, Status, StopReason};
 use rt_core::os::{self, Policy};
-use rt_core::ring::{Ring, SlotLayout, RING_CAPACITY};
+use rt_core::rates::{self, Handover, MultiRate, RateTotals, Rates, SlowPlugin, SlowThread};
+use rt_core::ring::{Call, Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::Supervisor;
 
 use crate::host::{self, Host, Throttling};
@@ -31,6 +33,9 @@ pub struct RtSettings {
     pub require_rt: bool,
     /// Hold `/dev/cpu_dma_latency` at 0 during the run.
     pub hold_dma_latency: bool,
+    /// The rates: in `preemptive` mode each slower one gets a thread of its own, on the same
+    /// CPU, one priority below the next faster rate.
+    pub rates: Rates,
 }
 
 impl RtSettings {
@@ -43,8 +48,50 @@ impl RtSettings {
             lock_memory: false,
             require_rt: false,
             hold_dma_latency: false,
+            rates: Rates::default(),
         }
     }
+
+    /// The settings of the thread of a slower rate that runs `call`: the same policy and CPU,
+    /// the priority lowered by the rate's place below the base rate.
+    fn for_slow(&self, call: Call) -> RtSettings {
+        RtSettings {
+            priority: if self.policy == Policy::Other {
+                0
+            } else {
+                (self.priority - self.rates.priority_below_base(call)).max(1)
+            },
+            ..self.clone()
+        }
+    }
+}
+
+/// One slower rate of a finished run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RateOutcome {
+    /// The call at that rate.
+    pub call: Call,
+    /// Its divisor.
+    pub divisor: u64,
+    /// Its counts.
+    pub totals: RateTotals,
+    /// Its thread (`preemptive`): name, policy, priority, CPU, thread id.
+    pub thread: Option<ThreadReport>,
+}
+
+/// What one RT thread ran under.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ThreadReport {
+    /// The thread's name (`rt-cycle`, `rt-rate-10`).
+    pub name: String,
+    /// Its kernel thread id.
+    pub tid: i64,
+    /// Its policy (`fifo`, `rr`, `other`).
+    pub policy: String,
+    /// Its priority.
+    pub priority: i32,
+    /// The CPU it was pinned to.
+    pub cpu: Option<usize>,
 }
 
 /// What the run actually got, for the report.
@@ -167,6 +214,8 @@ pub struct Outcome {
     pub self_signal: Option<SelfSignal>,
     /// The controls the plant last accepted (a successful `makeSimStep`), for a safe stop.
     pub u_applied: Vec<f64>,
+    /// The slower rates, if the run has any.
+    pub rates: Vec<RateOutcome>,
 }
 
 /// A stop signal that this process sent itself (`kill(getpid(), SIGTERM)` in a plugin).
@@ -280,6 +329,22 @@ pub fn execute(
     let mut ring = Ring::new(layout, RING_CAPACITY - 1);
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
     scratch.noise = noise;
+    // The slower rates: their state on the base thread, and in preemptive mode their threads.
+    let slow_threads = if rt.rates.is_multi() {
+        let (m, threads) = MultiRate::new(rt.rates, sup.counts);
+        scratch.rates = Some(m);
+        threads
+    } else {
+        Vec::new()
+    };
+    let handovers: Vec<Arc<Handover>> = slow_threads.iter().map(|t| t.handover.clone()).collect();
+    let away: Vec<Call> = handovers.iter().map(|h| h.call()).collect();
+    // Every RT thread's status: the base rate's first, then each slower rate's thread.
+    let watched: Vec<&Status> = std::iter::once(status)
+        .chain(handovers.iter().map(|h| &h.status))
+        .collect();
+    // The index in `watched` of the thread the watchdog abandoned.
+    let culprit = AtomicUsize::new(0);
 
     let system = Host::system();
     // What the main thread asks for; the RT thread adds its own (policy, pinning).
@@ -337,7 +402,8 @@ pub fn execute(
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Vec<RtFailure>>(1);
     let main_failures = &failures;
 
-    let rt_result = std::thread::scope(|s| {
+    let (mut parts, opt_away, obs_away) = sup.split(&away);
+    let (rt_result, slow_results) = std::thread::scope(|s| {
         let logger_thread = std::thread::Builder::new()
             .name("logger".into())
             .spawn_scoped(s, || {
@@ -346,6 +412,15 @@ pub fn execute(
                 }
                 let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, &live);
                 if end == logger::DrainEnd::Abnormal {
+                    // The thread that crashed, called exit() or was stuck.
+                    let who = os::crash::fault_tid()
+                        .and_then(|tid| {
+                            watched
+                                .iter()
+                                .find(|w| w.rt_tid.load(Ordering::Relaxed) == i64::from(tid))
+                        })
+                        .copied()
+                        .unwrap_or(watched[culprit.load(Ordering::Acquire).min(watched.len() - 1)]);
                     let kind = match os::crash::signal() {
                         Some(signal) => Abnormal::Crash { signal },
                         None if os::crash::plugin_exit_status().is_some() => Abnormal::PluginExit {
@@ -354,14 +429,37 @@ pub fn execute(
                         None if forced.load(Ordering::Acquire) => Abnormal::Forced,
                         None => Abnormal::Watchdog {
                             stuck_ns: os::monotonic_ns()
-                                .saturating_sub(status.in_flight_since_ns.load(Ordering::Relaxed)),
+                                .saturating_sub(who.in_flight_since_ns.load(Ordering::Relaxed)),
                         },
                     };
-                    (emergency.on_abnormal)(logger, kind, status.in_flight());
+                    (emergency.on_abnormal)(logger, kind, who.in_flight());
                     os::crash::mark_flushed();
                 }
             })
             .expect("spawn logger thread");
+        let (slow_ready_tx, slow_ready_rx) = std::sync::mpsc::channel::<()>();
+        let (mut opt_away, mut obs_away) = (opt_away, obs_away);
+        let mut slow_handles = Vec::new();
+        for (slot, t) in slow_threads.into_iter().enumerate() {
+            let call = t.handover.call();
+            let plugin = match call {
+                Call::Opt => opt_away.take().map(SlowPlugin::Optimizer),
+                _ => obs_away.take().map(SlowPlugin::Observer),
+            };
+            let Some(plugin) = plugin else { continue };
+            let settings = rt.for_slow(call);
+            let ready = slow_ready_tx.clone();
+            let name = format!("rt-rate-{}", t.handover.divisor());
+            let handle = std::thread::Builder::new()
+                .name(name.clone())
+                .stack_size(16 << 20)
+                .spawn_scoped(s, move || {
+                    slow_thread(t, slot, plugin, &settings, name, cfg, ready)
+                })
+                .expect("spawn a slower rate's thread");
+            slow_handles.push(handle);
+        }
+        drop(slow_ready_tx);
         let rt_thread = std::thread::Builder::new()
             .name("rt-cycle".into())
             .stack_size(16 << 20)
@@ -383,9 +481,14 @@ pub fn execute(
                         )));
                     }
                 }
+                // The slower rates' threads are prepared before the first cycle.
+                let slow_ready_rx = slow_ready_rx;
+                while slow_ready_rx.recv().is_ok() {}
                 let _ = ready_tx.send(rep.failures.clone());
                 let start = thread_switches();
-                let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
+                let stop_slow = StopOnDrop(&handovers);
+                let summary = cycle::run_parts(&mut parts, &mut scratch, cfg, &mut rt_end, status);
+                drop(stop_slow);
                 rep.pending_signals = os::thread_pending_signals();
                 let end = thread_switches();
                 if let (Some(a), Some(b)) = (start, end) {
@@ -411,7 +514,10 @@ pub fn execute(
                 crate::console::warning(&line);
             }
         }
-        while !rt_thread.is_finished() {
+        let all_finished = |rt: &std::thread::ScopedJoinHandle<'_, _>| {
+            rt.is_finished() && slow_handles.iter().all(|h| h.is_finished())
+        };
+        while !all_finished(&rt_thread) {
             if let Some(rx) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
                 if signal.is_some() && !rt_thread.is_finished() {
                     // A second stop signal: the run did not reach a cycle boundary.
@@ -430,12 +536,16 @@ pub fn execute(
                 status.stop.store(true, Ordering::Relaxed);
             }
             if let Some(limit) = emergency.watchdog_ns {
-                let since = status.in_flight_since_ns.load(Ordering::Acquire);
-                let stuck = status.in_flight().is_some()
-                    && os::monotonic_ns().saturating_sub(since) > limit
-                    && status.in_flight_since_ns.load(Ordering::Acquire) == since;
+                // Every RT thread, in base periods: the base rate's and each slower rate's.
+                let stuck = watched.iter().position(|w| {
+                    let since = w.in_flight_since_ns.load(Ordering::Acquire);
+                    w.in_flight().is_some()
+                        && os::monotonic_ns().saturating_sub(since) > limit
+                        && w.in_flight_since_ns.load(Ordering::Acquire) == since
+                });
                 // A crash being written out is the fault handler's to report.
-                if stuck && !os::crash::abnormal() {
+                if let (Some(i), false) = (stuck, os::crash::abnormal()) {
+                    culprit.store(i, Ordering::Release);
                     abandon_now(logger_thread);
                 }
             }
@@ -446,13 +556,25 @@ pub fn execute(
                 EngineError("the RT thread panicked; the logs hold every completed step".into())
             })
             .and_then(|r| r);
-        logger_thread
-            .join()
-            .map_err(|_| EngineError("the logger thread panicked".into()))?;
-        r
+        let slow: Vec<(Option<StopReason>, ThreadReport)> = slow_handles
+            .into_iter()
+            .filter_map(|h| h.join().ok())
+            .collect();
+        if logger_thread.join().is_err() {
+            return (Err(EngineError("the logger thread panicked".into())), slow);
+        }
+        (r, slow)
     });
     os::crash::disarm();
-    let (summary, rt_rep) = rt_result?;
+    let (mut summary, rt_rep) = rt_result?;
+    let rates = rate_outcomes(&scratch, &handovers, &slow_results);
+    if let Some(call) = scratch.rates.as_ref().and_then(MultiRate::failed) {
+        // A slower rate's call failed on its thread: its own words for the stop.
+        let i = handovers.iter().position(|h| h.call() == call);
+        if let Some(reason) = i.and_then(|i| slow_results.get(i)).and_then(|r| r.0) {
+            summary.stop = reason;
+        }
+    }
     report.policy = rt_rep.policy;
     report.priority = rt_rep.priority;
     report.cpu = rt_rep.cpu;
@@ -492,7 +614,71 @@ pub fn execute(
         signal,
         self_signal,
         u_applied: scratch.u_applied.clone(),
+        rates,
     })
+}
+
+/// Tells the slower rates' threads to end when dropped (however the base loop ends).
+struct StopOnDrop<'a>(&'a [Arc<Handover>]);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        for h in self.0 {
+            h.request_stop();
+        }
+    }
+}
+
+/// The body of a slower rate's thread: marks it for the flight recorder, pins it and sets
+/// its policy like the base thread (one priority lower per rate), says it is ready, then runs
+/// [`rates::run_slow`] until the base thread is done.
+fn slow_thread(
+    t: SlowThread,
+    slot: usize,
+    plugin: SlowPlugin<'_>,
+    settings: &RtSettings,
+    name: String,
+    cfg: &LoopConfig,
+    ready: std::sync::mpsc::Sender<()>,
+) -> (Option<StopReason>, ThreadReport) {
+    let SlowThread { handover, mut work } = t;
+    os::crash::arm_slow_thread(slot, &handover.status);
+    let rep = prepare_rt_thread(settings);
+    let _ = ready.send(());
+    drop(ready);
+    let stop = rates::run_slow(plugin, &mut work, &handover, cfg);
+    let report = ThreadReport {
+        name,
+        tid: handover.status.rt_tid.load(Ordering::Relaxed),
+        policy: rep.policy,
+        priority: rep.priority,
+        cpu: rep.cpu,
+    };
+    (stop, report)
+}
+
+/// The slower rates of a finished run: their counts from the base thread, their threads.
+fn rate_outcomes(
+    scratch: &CycleScratch,
+    handovers: &[Arc<Handover>],
+    threads: &[(Option<StopReason>, ThreadReport)],
+) -> Vec<RateOutcome> {
+    let Some(m) = scratch.rates.as_ref() else {
+        return Vec::new();
+    };
+    let r = m.rates();
+    r.slow_calls()
+        .map(|call| RateOutcome {
+            call,
+            divisor: r.divisor(call),
+            totals: m.totals(call).unwrap_or_default(),
+            thread: handovers
+                .iter()
+                .position(|h| h.call() == call)
+                .and_then(|i| threads.get(i))
+                .map(|t| t.1.clone()),
+        })
+        .collect()
 }
 
 /// Prints a warning once, when it happens, and keeps it for the report.

@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use rt_core::cycle::Status;
-use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
+use rt_core::ring::{
+    flags, slow_flags, Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView, SlowRecord,
+};
 
 use crate::trace;
 
@@ -212,7 +214,57 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         call_cpu_ns: [v[12], v[13], v[14]],
         skipped_before: v[15] as u32,
         flags: v[16] as u8,
+        ..CycleRecord::default()
     })
+}
+
+/// The layout of `timing_rate<N>.csv` (one file per slower rate): raise it with any change to
+/// [`TIMING_RATE_HEADER`] or to a column's meaning.
+pub const TIMING_RATE_LAYOUT: u32 = 1;
+
+/// The first line of `timing_rate<N>.csv`, naming its layout.
+pub const TIMING_RATE_LAYOUT_PREFIX: &str = "# rt-runner timing_rate.csv layout ";
+
+/// The column names of `timing_rate<N>.csv`; one line per slow call follows, in the order the
+/// base rate saw them complete. `tick` is the base tick whose inputs the call computed from,
+/// `function` the C function, `start_ns` and `done_ns` (the hand-over of the result) are
+/// absolute CLOCK_MONOTONIC times, `call_ns` and `cpu_ns` durations, `deadline_ns` the release
+/// of tick `tick + N` (0 in free-run), `ready` 1 when the result was there by then.
+pub const TIMING_RATE_HEADER: &str =
+    "tick,function,start_ns,call_ns,cpu_ns,done_ns,deadline_ns,ready\n";
+
+/// The lines before the first record of `timing_rate<N>.csv`.
+pub fn timing_rate_header() -> String {
+    format!("{TIMING_RATE_LAYOUT_PREFIX}{TIMING_RATE_LAYOUT}\n{TIMING_RATE_HEADER}")
+}
+
+/// The file name of a slower rate's timing: `timing_rate10.csv` for divisor 10.
+pub fn timing_rate_name(divisor: u64) -> String {
+    format!("timing_rate{divisor}.csv")
+}
+
+/// Appends one `timing_rate<N>.csv` line.
+pub fn format_timing_rate(buf: &mut Vec<u8>, call: Call, s: &SlowRecord) {
+    let mut it = itoa::Buffer::new();
+    buf.extend_from_slice(it.format(s.tick).as_bytes());
+    buf.push(b',');
+    buf.extend_from_slice(call.function().as_bytes());
+    for f in [s.start_ns, s.call_ns, s.cpu_ns, s.done_ns, s.deadline_ns] {
+        buf.push(b',');
+        buf.extend_from_slice(it.format(f).as_bytes());
+    }
+    buf.extend_from_slice(if s.ready() { b",1\n" } else { b",0\n" });
+}
+
+/// The figures of one slower call, from its [`SlowRecord`]s.
+#[derive(Debug, Clone)]
+pub struct SlowStats {
+    /// The call's duration.
+    pub call_ns: Histogram<u32>,
+    /// Calls seen.
+    pub records: u64,
+    /// Calls whose result was not ready by its deadline.
+    pub late: u64,
 }
 
 /// Latency and duration histograms, built on the logger thread from the records.
@@ -259,6 +311,8 @@ pub struct Stats {
     pub periodic: bool,
     /// The RT thread's busiest RT throttling period.
     pub busy: BusyWindow,
+    /// The slower calls' figures, indexed by [`Call`] (`Obs`, `Opt`).
+    pub slow: [SlowStats; 2],
 }
 
 /// The most time the RT thread ran (did not sleep) within any window of `window_ns`: with
@@ -352,6 +406,11 @@ impl Stats {
             max_latency_ns: 0,
             periodic: true,
             busy: BusyWindow::new(1_000_000_000),
+            slow: [0, 1].map(|_| SlowStats {
+                call_ns: histogram(),
+                records: 0,
+                late: 0,
+            }),
         }
     }
 
@@ -366,7 +425,23 @@ impl Stats {
     /// Adds one record.
     pub fn add(&mut self, r: &CycleRecord, first_call: Call) {
         for c in Call::ALL {
-            self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
+            if r.flags & flags::not_run(c) == 0 {
+                self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
+            }
+        }
+        for c in [Call::Obs, Call::Opt] {
+            let s = &r.slow[c as usize];
+            if !s.present() {
+                continue;
+            }
+            if s.flags & slow_flags::THREAD != 0 {
+                // On its own thread: not among the cycle's calls, counted here.
+                self.calls[c as usize].saturating_record(s.call_ns.max(1));
+            }
+            let st = &mut self.slow[c as usize];
+            st.call_ns.saturating_record(s.call_ns.max(1));
+            st.records += 1;
+            st.late += u64::from(!s.ready());
         }
         self.records += 1;
         if !self.periodic {
@@ -376,11 +451,19 @@ impl Stats {
         self.overhead.saturating_record(r.overhead_ns().max(1));
         let lat = r.wake_latency_ns();
         self.wake_latency.saturating_record(lat.max(1));
-        self.first_call_offset.saturating_record(
+        // The first call that ran (with slower rates, the first in the order may not have).
+        let first = if r.flags & flags::not_run(first_call) == 0 {
             r.call_start_ns[first_call as usize]
-                .saturating_sub(r.release_ns)
-                .max(1),
-        );
+        } else {
+            Call::ALL
+                .iter()
+                .filter(|&&c| r.flags & flags::not_run(c) == 0)
+                .map(|&c| r.call_start_ns[c as usize])
+                .min()
+                .unwrap_or(r.wake_ns)
+        };
+        self.first_call_offset
+            .saturating_record(first.saturating_sub(r.release_ns).max(1));
         self.busy.add(r.release_ns, r.wake_ns, r.done_ns);
         self.misses += u64::from(r.missed());
         self.skipped += u64::from(r.skipped_before);
@@ -480,6 +563,19 @@ pub struct Outputs {
     pub trace_csv: Option<LogFile>,
     /// The plugins' sample period, for `trace.csv`'s `t_s` (`None`: left empty).
     pub sample_time_s: Option<f64>,
+    /// `timing_rate<N>.csv`, one per slower rate.
+    pub rates: Vec<RateFile>,
+}
+
+/// The timing file of one slower rate.
+#[derive(Debug)]
+pub struct RateFile {
+    /// The rate's divisor.
+    pub divisor: u64,
+    /// The calls at that rate.
+    pub calls: Vec<Call>,
+    /// `timing_rate<N>.csv`.
+    pub file: LogFile,
 }
 
 impl Outputs {
@@ -506,6 +602,7 @@ impl Outputs {
         ]
         .into_iter()
         .flatten()
+        .chain(self.rates.iter_mut().map(|r| &mut r.file))
     }
 
     /// The files that are written.
@@ -520,6 +617,7 @@ impl Outputs {
         ]
         .into_iter()
         .flatten()
+        .chain(self.rates.iter().map(|r| &r.file))
     }
 
     /// The first write error of any file.
@@ -644,6 +742,16 @@ impl Logger {
         if let Some(f) = self.outputs.truth.as_mut() {
             format_truth(f.buf(), r, &v);
             f.commit_step(r.step);
+        }
+        for rf in &mut self.outputs.rates {
+            for &c in &rf.calls {
+                let s = &r.slow[c as usize];
+                if s.present() {
+                    format_timing_rate(rf.file.buf(), c, s);
+                }
+            }
+            // One commit per base tick, lines or not, like opt_details.csv.
+            rf.file.commit_step(r.step);
         }
         self.last_step = Some(r.step);
     }
@@ -881,6 +989,7 @@ mod tests {
             call_cpu_ns: [1, 2, 3],
             skipped_before: 2,
             flags: 1,
+            ..CycleRecord::default()
         };
         let mut buf = Vec::new();
         format_timing(&mut buf, &r);

@@ -211,6 +211,162 @@ pub struct Report {
     /// the plugin's bytes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub sanitized_names: Vec<SanitizedName>,
+    /// How the slower rates ran (`preemptive`, `inline`); absent without `[rates]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_mode: Option<String>,
+    /// One entry per rate, the base rate first; empty without slower rates. The top-level
+    /// `deadline_misses` and `skipped_periods` are the base rate's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rates: Vec<RateEntry>,
+}
+
+/// One rate of a multi-rate run, in `report.json`'s `rates`.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
+pub struct RateEntry {
+    /// Base periods per period of this rate (1 for the base rate).
+    pub divisor: u64,
+    /// This rate's period (0 = free-run).
+    pub period_ns: u64,
+    /// The C functions at this rate.
+    pub calls: Vec<String>,
+    /// Deadline misses: for a slower rate, results not ready at tick k+N.
+    pub deadline_misses: u64,
+    /// Skipped periods: for a slower rate, slow ticks that launched nothing because the
+    /// previous call still ran.
+    pub skipped_periods: u64,
+    /// Ticks of this rate that ran (cycles for the base rate, calls launched for a slower
+    /// one).
+    pub ticks: u64,
+    /// Per call: the duration.
+    pub call_ns: BTreeMap<String, Dist>,
+    /// The thread this rate ran on, when it had one of its own (the base rate: `rt-cycle`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thread: Option<ThreadEntry>,
+}
+
+/// An RT thread of a multi-rate run.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq, Eq)]
+pub struct ThreadEntry {
+    /// `rt-cycle`, `rt-rate-<N>`.
+    pub name: String,
+    /// The kernel thread id.
+    pub tid: i64,
+    /// `fifo`, `rr`, `other`.
+    pub policy: String,
+    /// The priority.
+    pub priority: i32,
+    /// The CPU it was pinned to.
+    pub cpu: Option<usize>,
+}
+
+impl From<&engine::ThreadReport> for ThreadEntry {
+    fn from(t: &engine::ThreadReport) -> Self {
+        ThreadEntry {
+            name: t.name.clone(),
+            tid: t.tid,
+            policy: t.policy.clone(),
+            priority: t.priority,
+            cpu: t.cpu,
+        }
+    }
+}
+
+/// The `rates` of a multi-rate run: the base rate (its calls, misses and thread from `r`),
+/// then each slower rate, fastest first, with its calls' figures from `stats`.
+pub fn rate_entries(
+    r: &Report,
+    rates: &rt_core::rates::Rates,
+    outcomes: &[engine::RateOutcome],
+    stats: &Stats,
+    base_tid: i64,
+) -> Vec<RateEntry> {
+    if !rates.is_multi() {
+        return Vec::new();
+    }
+    let base_calls: Vec<&str> = [Call::Obs, Call::Opt, Call::Sim]
+        .into_iter()
+        .filter(|&c| rates.divisor(c) == 1)
+        .map(Call::function)
+        .collect();
+    let mut v = vec![RateEntry {
+        divisor: 1,
+        period_ns: r.period_ns,
+        calls: base_calls.iter().map(|f| f.to_string()).collect(),
+        deadline_misses: r.deadline_misses,
+        skipped_periods: r.skipped_periods,
+        ticks: r.cycles,
+        call_ns: base_calls
+            .iter()
+            .filter_map(|f| r.calls.get(*f).map(|d| (f.to_string(), *d)))
+            .collect(),
+        thread: Some(ThreadEntry {
+            name: "rt-cycle".into(),
+            tid: base_tid,
+            policy: r.rt.policy.clone(),
+            priority: r.rt.priority,
+            cpu: r.rt.cpu,
+        }),
+    }];
+    for divisor in rates.slower_divisors() {
+        let at: Vec<&engine::RateOutcome> =
+            outcomes.iter().filter(|o| o.divisor == divisor).collect();
+        v.push(RateEntry {
+            divisor,
+            period_ns: r.period_ns * divisor,
+            calls: at.iter().map(|o| o.call.function().to_string()).collect(),
+            deadline_misses: at.iter().map(|o| o.totals.misses).sum(),
+            skipped_periods: at.iter().map(|o| o.totals.skipped).sum(),
+            ticks: at.iter().map(|o| o.totals.calls).sum(),
+            call_ns: at
+                .iter()
+                .map(|o| {
+                    let h = &stats.slow[o.call as usize].call_ns;
+                    (o.call.function().to_string(), Dist::of(h))
+                })
+                .collect(),
+            thread: at
+                .iter()
+                .find_map(|o| o.thread.as_ref())
+                .map(ThreadEntry::from),
+        });
+    }
+    v
+}
+
+/// One summary line per rate: `rate 1/10 (10000.0 us) makeOptStep: deadline misses 0,
+/// skipped periods 0, 100 calls, p99 2345.6 us, thread rt-rate-10 fifo 79 cpu 1`.
+fn rate_lines(r: &Report) -> String {
+    let mut s = String::new();
+    for e in &r.rates {
+        let period = if e.period_ns == 0 {
+            "free-run".to_string()
+        } else {
+            format!("{} us", us(e.period_ns))
+        };
+        let p99 = e
+            .call_ns
+            .iter()
+            .map(|(f, d)| format!(", {f} p99 {} us", us(d.p99)))
+            .collect::<String>();
+        let thread = e.thread.as_ref().map_or(String::new(), |t| {
+            format!(
+                ", thread {} {} {} cpu {}",
+                t.name,
+                t.policy,
+                t.priority,
+                t.cpu.map_or("any".into(), |c| c.to_string())
+            )
+        });
+        s.push_str(&format!(
+            "rate 1/{} ({period}) {}: deadline misses {}, skipped periods {}, {} ticks{p99}{thread}\n",
+            e.divisor,
+            e.calls.join(" "),
+            e.deadline_misses,
+            e.skipped_periods,
+            e.ticks,
+        ));
+    }
+    s
 }
 
 /// Where a run ran: the host, its kernel and the rt-runner version.
@@ -582,6 +738,13 @@ pub fn summary_body(r: &Report) -> String {
             "deadline misses {}  skipped periods {}  ring dropped {}\n",
             r.deadline_misses, r.skipped_periods, r.ring_dropped
         ));
+    }
+    if !r.rates.is_empty() {
+        s.push_str(&format!(
+            "rates ({}):\n",
+            r.rate_mode.as_deref().unwrap_or("preemptive")
+        ));
+        s.push_str(&rate_lines(r));
     }
     if r.records_lost > 0 {
         s.push_str(&format!(

@@ -429,25 +429,43 @@ fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Ou
         header,
     } in OUTPUT_FILES
     {
-        if !wanted(cfg) {
-            continue;
+        if wanted(cfg) {
+            *outputs.slot(file) = Some(create_output(&dir.join(file.file_name()), &header(h))?);
         }
-        let path = dir.join(file.file_name());
-        let mut f = LogFile::create(&path).map_err(|e| {
-            Exit::new(
-                ExitCode::Config,
-                format!("cannot create {}: {e}", path.display()),
-            )
-        })?;
-        f.buf().extend_from_slice(&header(h));
-        f.commit(0);
-        f.flush();
-        if let Some(e) = f.error() {
-            return Err(Exit::new(ExitCode::Config, format!("cannot write {e}")));
+    }
+    // One timing_rate<N>.csv per slower rate, beside timing.csv.
+    if cfg.timing {
+        for divisor in cfg.rates.slower_divisors() {
+            let path = dir.join(logger::timing_rate_name(divisor));
+            outputs.rates.push(logger::RateFile {
+                divisor,
+                calls: cfg
+                    .rates
+                    .slow_calls()
+                    .filter(|&c| cfg.rates.divisor(c) == divisor)
+                    .collect(),
+                file: create_output(&path, logger::timing_rate_header().as_bytes())?,
+            });
         }
-        *outputs.slot(file) = Some(f);
     }
     Ok(outputs)
+}
+
+/// Creates one output file and writes its header.
+fn create_output(path: &Path, header: &[u8]) -> Result<LogFile, Exit> {
+    let mut f = LogFile::create(path).map_err(|e| {
+        Exit::new(
+            ExitCode::Config,
+            format!("cannot create {}: {e}", path.display()),
+        )
+    })?;
+    f.buf().extend_from_slice(header);
+    f.commit(0);
+    f.flush();
+    if let Some(e) = f.error() {
+        return Err(Exit::new(ExitCode::Config, format!("cannot write {e}")));
+    }
+    Ok(f)
 }
 
 /// The report key, a sentence and the culprit for a stop that the RT thread did not return
@@ -711,6 +729,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         lock_memory: cfg.lock_memory,
         require_rt: cfg.require_rt,
         hold_dma_latency: cfg.cpu_dma_latency,
+        rates: cfg.rates,
     };
     let status = Status::default();
     let steal0 = report::steal_ns_now();
@@ -844,6 +863,16 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     }
     rep.last_step = logger.last_step_on_disk();
     rep.safe_input = safe_input;
+    if cfg.rates.is_multi() {
+        rep.rate_mode = Some(cfg.rates.mode.name().into());
+        rep.rates = report::rate_entries(
+            &rep,
+            &cfg.rates,
+            &outcome.rates,
+            &logger.stats,
+            outcome.rt.rt_tid,
+        );
+    }
     rep.steal_ns = match (steal0, steal1) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
         _ => None,

@@ -178,11 +178,33 @@ pub fn meas_label(call: Call) -> &'static str {
 /// Appends the three MEAS.log lines of a cycle, in execution order:
 /// `<label>\twith measure CPU time:\t<ns>\tns`.
 pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord) {
-    let mut itoa = itoa::Buffer::new();
+    use rt_core::ring::{flags, slow_flags};
+    // The calls that completed in this cycle, in the order they completed: the cycle's own
+    // (those that ran), and the calls of slower rates that finished on their own threads
+    // since the last cycle, each before the first call of the cycle that ended after it.
+    let mut lines = [(0u64, Call::Obs, 0u64); 5];
+    let mut n = 0;
     for call in order {
+        if rec.flags & flags::not_run(call) == 0 {
+            let i = call as usize;
+            lines[n] = (rec.call_start_ns[i] + rec.call_ns[i], call, rec.call_ns[i]);
+            n += 1;
+        }
+    }
+    for call in [Call::Obs, Call::Opt] {
+        let s = &rec.slow[call as usize];
+        if s.present() && s.flags & slow_flags::THREAD != 0 {
+            let at = lines[..n].iter().position(|l| l.0 > s.done_ns).unwrap_or(n);
+            lines.copy_within(at..n, at + 1);
+            lines[at] = (s.done_ns, call, s.call_ns);
+            n += 1;
+        }
+    }
+    let mut itoa = itoa::Buffer::new();
+    for &(_, call, ns) in &lines[..n] {
         buf.extend_from_slice(meas_label(call).as_bytes());
         buf.extend_from_slice(b"\twith measure CPU time:\t");
-        buf.extend_from_slice(itoa.format(rec.call_ns[call as usize]).as_bytes());
+        buf.extend_from_slice(itoa.format(ns).as_bytes());
         buf.extend_from_slice(b"\tns\n");
     }
 }
