@@ -7,7 +7,7 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use rt_runner::gfmt::{gems_round, write_g, write_gems_value, write_u64};
+use rt_runner::logs::gfmt::{gems_round, write_g, write_gems_value, write_u64};
 
 const ROWS: usize = 1_000_000;
 const COLS: usize = 6;

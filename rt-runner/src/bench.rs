@@ -23,11 +23,11 @@ use rt_core::os::{self, Policy};
 use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
 
+use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, Overrides};
-use crate::engine::{self, Emergency, RtSettings};
-use crate::exit::{Exit, ExitCode};
-use crate::logger::{Logger, Outputs, Stats};
+use crate::logs::logger::{Logger, Outputs, Stats};
 use crate::report::{self, Dist};
+use crate::run::engine::{self, Emergency, RtSettings};
 
 /// The built-in no-op plugins: `c/trivial.c` compiled by the build script into one shared
 /// library that implements all four interfaces with a few arithmetic operations each.
@@ -292,7 +292,7 @@ fn rfc2822_utc(t: SystemTime) -> String {
     ];
     let secs = t.duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
     let (days, rem) = (secs / 86_400, secs % 86_400);
-    let (y, m, d) = crate::trace::civil_from_days(days as i64);
+    let (y, m, d) = crate::logs::trace::civil_from_days(days as i64);
     format!(
         "{}, {d:02} {} {y} {:02}:{:02}:{:02} +0000",
         DAYS[(days % 7) as usize],
@@ -554,7 +554,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         }
     }
     if !warnings.is_empty() {
-        crate::console::warning(&warnings.join("; "));
+        crate::cli::console::warning(&warnings.join("; "));
     }
     let rt = RtSettings {
         policy: if fifo { Policy::Fifo } else { Policy::Other },
@@ -577,10 +577,10 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
         &mut logger,
         &status,
         // Stdout is cyclictest's: the live status line goes to stderr.
-        if crate::logger::live_to_stderr_wanted() {
-            crate::logger::LiveTo::Stderr
+        if crate::logs::logger::live_to_stderr_wanted() {
+            crate::logs::logger::LiveTo::Stderr
         } else {
-            crate::logger::LiveTo::Off
+            crate::logs::logger::LiveTo::Off
         },
         &Emergency {
             watchdog_ns: None,
@@ -621,7 +621,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
     }
 
     // Stdout stays cyclictest's; what cyclictest has no line for goes to stderr.
-    crate::console::err_line(&format!(
+    crate::cli::console::err_line(&format!(
         "rt-runner: bench: {} skipped periods, {} deadline misses",
         outcome.summary.skipped, outcome.summary.misses
     ));
@@ -654,7 +654,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
     if normal {
         Ok(out)
     } else {
-        crate::console::out(&out)?;
+        crate::cli::console::out(&out)?;
         Err(Exit::new(
             ExitCode::Failed,
             format!("stopped: {}", outcome.summary.stop),

@@ -219,7 +219,7 @@ pub enum Reference {
 }
 
 /// One `[[kpi.track]]` table: a signal that should follow a reference, within a band.
-/// Resolved against the plugins' names at setup by [`crate::kpi::resolve`].
+/// Resolved against the plugins' names at setup by [`crate::report::kpi::resolve`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Track {
     /// A state, output or input name as the optimizer's model gives it, or a `trace.csv`

@@ -5,22 +5,10 @@
 
 pub mod bench;
 pub mod check;
+pub mod cli;
 pub mod commands;
 pub mod config;
-pub mod console;
-pub mod csvfmt;
-pub mod engine;
-pub mod exit;
-pub mod gems;
-pub mod gfmt;
-pub mod host;
-pub mod kpi;
-pub mod logger;
-pub mod plots;
-pub mod readiness;
+pub mod logs;
 pub mod report;
-pub mod report_cmd;
 pub mod run;
-pub mod trace;
-pub mod trace_csv;
 pub mod untrusted;

@@ -5,10 +5,10 @@
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+use rt_runner::cli::console;
+use rt_runner::cli::exit::{Exit, ExitCode};
+use rt_runner::cli::gems::{self, GemsCommand};
 use rt_runner::config::Overrides;
-use rt_runner::console;
-use rt_runner::exit::{Exit, ExitCode};
-use rt_runner::gems::{self, GemsCommand};
 
 /// Real-time executive for EMBOCON plugins (Model, Optimizer, Observer, SimulationApplication).
 ///
@@ -37,7 +37,7 @@ enum Command {
     /// Run a periodic, real-time run from a TOML run file (see config/*.toml).
     Run(RunArgs),
     /// Rebuild report.json, the summary, the plots and report.html from a run folder.
-    Report(rt_runner::report_cmd::ReportArgs),
+    Report(rt_runner::report::command::ReportArgs),
     /// Connection test: call every function of the given libraries (GEMS's -t).
     Check(rt_runner::check::CheckArgs),
     /// Wake-up latency of the executive's own cycle, with cyclictest's options and output.
@@ -154,7 +154,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                     },
                     argv,
                 ),
-                Command::Report(a) => rt_runner::report_cmd::main(&a),
+                Command::Report(a) => rt_runner::report::command::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
                 Command::Campaign(a) => rt_runner::commands::campaign::main(&a, argv),

@@ -10,7 +10,7 @@ use std::path::Path;
 use rt_core::ring::Call;
 
 use crate::config::{self, Overrides};
-use crate::report_cmd;
+use crate::report::command;
 
 /// A file of a run folder that `rt-runner report` reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -73,13 +73,13 @@ pub fn run_folder_file(kind: RunFile, data: &[u8], scratch: &Path) -> bool {
     let path = scratch.join(kind.file_name());
     std::fs::write(&path, data).expect("the scratch folder is writable");
     match kind {
-        RunFile::GemsTrace => report_cmd::read_trace(&path).is_ok(),
-        RunFile::Timing => report_cmd::read_timing(&path, None, Call::Obs).is_ok(),
+        RunFile::GemsTrace => command::read_trace(&path).is_ok(),
+        RunFile::Timing => command::read_timing(&path, None, Call::Obs).is_ok(),
         RunFile::Truth => {
             let base = scratch.join("base-GEMSTrace.log");
             std::fs::write(&base, BASE_TRACE).expect("the scratch folder is writable");
-            let mut trace = report_cmd::read_trace(&base).expect("the base trace is valid");
-            report_cmd::read_truth(&path, &mut trace).is_ok()
+            let mut trace = command::read_trace(&base).expect("the base trace is valid");
+            command::read_truth(&path, &mut trace).is_ok()
         }
     }
 }

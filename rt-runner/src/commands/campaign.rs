@@ -2,9 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::cli::console;
+use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, Overrides};
-use crate::console;
-use crate::exit::{Exit, ExitCode};
 
 /// Run a campaign: a base run file × plugin sets × scenarios × seeds.
 #[derive(Debug, clap::Args)]

@@ -10,7 +10,7 @@ use plotters::prelude::*;
 use rt_offline::compare::Comparison;
 use rt_offline::db::Db;
 
-use crate::exit::{Exit, ExitCode};
+use crate::cli::exit::{Exit, ExitCode};
 
 /// Compare the sets of a campaign.
 #[derive(Debug, clap::Args)]

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::exit::{Exit, ExitCode};
+use crate::cli::exit::{Exit, ExitCode};
 
 /// The results database.
 #[derive(Debug, clap::Args)]

@@ -1,13 +1,13 @@
 //! `rt-runner doctor [--cpu N] [--json]`: is this target ready for a control cycle, and what
-//! to change. The checks are [`crate::readiness`]; this module parses the arguments and
+//! to change. The checks are [`crate::check::readiness`]; this module parses the arguments and
 //! prints one line per check and the verdict, or the same fields as JSON.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use crate::exit::{Exit, ExitCode};
-use crate::host::Host;
-use crate::readiness::{self, Options, Readiness, Status};
+use crate::check::readiness::{self, Options, Readiness, Status};
+use crate::cli::exit::{Exit, ExitCode};
+use crate::run::host::Host;
 
 /// The arguments of `rt-runner doctor`.
 #[derive(Debug, Clone, clap::Args)]
@@ -50,7 +50,7 @@ pub fn main(a: &DoctorArgs) -> Result<String, Exit> {
     };
     if r.verdict.status == Status::Fail {
         // The report is the output; the status says "not ready".
-        crate::console::out(&text)?;
+        crate::cli::console::out(&text)?;
         return Err(Exit::new(
             ExitCode::Failed,
             format!(

@@ -23,8 +23,8 @@ use rt_core::plugin::Names;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, Kpi, Reference};
-use crate::trace::ParamLine;
-use crate::trace_csv::{self, GROUPS};
+use crate::logs::trace::ParamLine;
+use crate::logs::trace_csv::{self, GROUPS};
 
 /// A tracked signal, resolved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -14,7 +14,7 @@ use std::io::{self, Write};
 use rt_core::plugin::Names;
 use rt_core::ring::{Call, CycleRecord, SlotView};
 
-use crate::gfmt::write_gems_value;
+use crate::logs::gfmt::write_gems_value;
 
 /// The format version written in the first line of both files.
 pub const GEMS_FORMAT_VERSION: &str = "0.32";

@@ -17,7 +17,7 @@ use hdrhistogram::Histogram;
 use rt_core::cycle::Status;
 use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
 
-use crate::trace;
+use crate::logs::trace;
 
 /// Chunk size of the file writes.
 const CHUNK: usize = 256 << 10;
@@ -402,7 +402,7 @@ impl Stats {
 }
 
 /// One of the files in [`Outputs`]. `rt-runner run` creates them from a table of these
-/// with one header function each (`run.rs`).
+/// with one header function each (`run/mod.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OutputFile {
     /// `GEMSTrace.log`.
@@ -450,13 +450,13 @@ pub fn truth_header(n: &rt_core::plugin::Names) -> String {
         .iter()
         .chain(&n.parameters)
         .map(|s| format!("true_{s}"));
-    crate::csvfmt::line(std::iter::once("step".to_string()).chain(true_names))
+    crate::logs::csvfmt::line(std::iter::once("step".to_string()).chain(true_names))
 }
 
 /// The header line of `opt_details.csv`: `step,row,<input>...,<output>...,<state>...`.
 pub fn details_header(n: &rt_core::plugin::Names) -> String {
     let columns = n.inputs.iter().chain(&n.outputs).chain(&n.states);
-    crate::csvfmt::line(
+    crate::logs::csvfmt::line(
         ["step", "row"]
             .into_iter()
             .chain(columns.map(String::as_str)),
@@ -632,7 +632,7 @@ impl Logger {
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.trace_csv.as_mut() {
-            crate::trace_csv::format_row(f.buf(), r.step, self.outputs.sample_time_s, &v);
+            crate::logs::trace_csv::format_row(f.buf(), r.step, self.outputs.sample_time_s, &v);
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.details.as_mut() {

@@ -8,7 +8,7 @@
 /// One CSV line of `fields`, quoted where needed, ending in `\n`.
 ///
 /// ```
-/// assert_eq!(rt_runner::csvfmt::line(["step", "A[1,2]", "say \"hi\""]), "step,\"A[1,2]\",\"say \"\"hi\"\"\"\n");
+/// assert_eq!(rt_runner::logs::csvfmt::line(["step", "A[1,2]", "say \"hi\""]), "step,\"A[1,2]\",\"say \"\"hi\"\"\"\n");
 /// ```
 pub fn line<I>(fields: I) -> String
 where

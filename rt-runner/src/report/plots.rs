@@ -22,9 +22,9 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use rt_core::ring::Call;
 
-use crate::kpi::KpiSection;
-use crate::logger::Stats;
-use crate::trace_csv;
+use crate::logs::logger::Stats;
+use crate::logs::trace_csv;
+use crate::report::kpi::KpiSection;
 
 /// The file names of the plots, in the order of the report page.
 pub const FILES: [&str; 4] = [
@@ -69,7 +69,7 @@ impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for PlotE
 /// Non-finite values are left out (a gap in the line).
 ///
 /// ```
-/// use rt_runner::plots::Envelope;
+/// use rt_runner::report::plots::Envelope;
 /// let mut e = Envelope::new(4);
 /// for step in 0..10 {
 ///     e.push(step, step as f64);
@@ -301,7 +301,7 @@ pub fn observer_lag(order: &str) -> u64 {
 /// `_rad`, `_N` (SI symbols and a few common ones).
 ///
 /// ```
-/// use rt_runner::plots::unit_of;
+/// use rt_runner::report::plots::unit_of;
 /// assert_eq!(unit_of("cart_pos_m"), Some("m".into()));
 /// assert_eq!(unit_of("F [kN]"), Some("kN".into()));
 /// assert_eq!(unit_of("cart_pos"), None);
@@ -1483,13 +1483,13 @@ mod tests {
             lag: 1,
             ..Trajectories::default()
         };
-        t.kpi.tracks.push(crate::kpi::TrackedSignal {
+        t.kpi.tracks.push(crate::report::kpi::TrackedSignal {
             column: "x.pos".into(),
             reference: 1.0,
             reference_from: None,
             band: Some(0.1),
         });
-        t.kpi.input_bounds.push(crate::kpi::InputBounds {
+        t.kpi.input_bounds.push(crate::report::kpi::InputBounds {
             column: "u.u".into(),
             lower: -1.0,
             upper: 1.0,

@@ -1,6 +1,10 @@
 //! The run report: `report.json` in the run folder and the human summary on stdout.
 //! Every `*_ns` figure is CLOCK_MONOTONIC nanoseconds.
 
+pub mod command;
+pub mod kpi;
+pub mod plots;
+
 use std::collections::BTreeMap;
 
 use hdrhistogram::Histogram;
@@ -10,10 +14,10 @@ use rt_core::ring::Call;
 use rt_core::supervisor::Supervisor;
 use serde::Serialize;
 
-use crate::engine::{self, RtFailure, RtReport};
-use crate::host::Throttling;
-use crate::kpi::KpiSection;
-use crate::logger::Stats;
+use crate::logs::logger::Stats;
+use crate::report::kpi::KpiSection;
+use crate::run::engine::{self, RtFailure, RtReport};
+use crate::run::host::Throttling;
 
 /// `{min, avg, p50, p99, p999, max}` of a histogram, in ns.
 #[derive(Debug, Clone, Copy, Default, Serialize, serde::Deserialize, PartialEq)]
@@ -318,7 +322,7 @@ pub fn is_normal_stop(stop_reason: &str) -> bool {
 pub fn name_signal_stop(
     rep: &mut Report,
     signal: Option<nix::sys::signal::Signal>,
-    self_signal: Option<crate::engine::SelfSignal>,
+    self_signal: Option<crate::run::engine::SelfSignal>,
 ) {
     let Some(sig) = signal.filter(|_| rep.stop_reason == "signal") else {
         return;

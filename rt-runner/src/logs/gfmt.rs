@@ -44,7 +44,7 @@
 //! # Example
 //!
 //! ```
-//! use rt_runner::gfmt::{write_g, write_gems_value};
+//! use rt_runner::logs::gfmt::{write_g, write_gems_value};
 //!
 //! let mut line = Vec::new();
 //! for v in [0.999_114, -1.881_006, 9.4e-5, -2.0, 1.5e6] {
@@ -88,7 +88,7 @@ const MANTISSA_MASK: u64 = (1 << 52) - 1;
 /// operations in the same order as the C code (Rust never contracts them into an FMA).
 ///
 /// ```
-/// use rt_runner::gfmt::gems_round;
+/// use rt_runner::logs::gfmt::gems_round;
 /// assert_eq!(gems_round(0.999_114), 0.99911);
 /// assert_eq!(gems_round(-1.881_006), -1.88101);
 /// assert_eq!(gems_round(-0.000_004), 0.0);
@@ -103,7 +103,7 @@ pub fn gems_round(v: f64) -> f64 {
 /// default C++ `ostream` prints), for every `f64`.
 ///
 /// ```
-/// use rt_runner::gfmt::write_g;
+/// use rt_runner::logs::gfmt::write_g;
 /// let mut out = Vec::new();
 /// for r in [1e-5, 0.0001, 123456.5, 999999.5, 1e15, f64::NEG_INFINITY] {
 ///     write_g(&mut out, r);
@@ -168,7 +168,7 @@ pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
 /// step numbers and `MEAS.log` durations.
 ///
 /// ```
-/// use rt_runner::gfmt::write_u64;
+/// use rt_runner::logs::gfmt::write_u64;
 /// let mut out = Vec::new();
 /// write_u64(&mut out, 1567);
 /// assert_eq!(out, b"1567");

@@ -34,6 +34,8 @@
 //! the rule checks are reported and counted but do not change the status: the executive
 //! copes with them (default names, skipped calls).
 
+pub mod readiness;
+
 use std::ffi::{c_int, OsString};
 use std::fmt::Write as _;
 use std::io::{self, BufRead, BufReader, Write};
@@ -50,8 +52,8 @@ use rt_core::plugin::{
 };
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor, MAX_COUNT};
 
-use crate::exit::{Exit, ExitCode};
-use crate::gems::GemsCommand;
+use crate::cli::exit::{Exit, ExitCode};
+use crate::cli::gems::GemsCommand;
 
 /// The hidden first argument that makes `rt-runner` a connection-test worker.
 pub const WORKER_ARG: &str = "--check-worker";
@@ -234,7 +236,7 @@ pub fn gems_main(cmd: &GemsCommand) -> Result<String, Exit> {
                 1 => Role::Optimizer,
                 2 => Role::Observer,
                 3 => Role::Simulation,
-                _ => return Err(Exit::new(ExitCode::Usage, crate::gems::USAGE)),
+                _ => return Err(Exit::new(ExitCode::Usage, crate::cli::gems::USAGE)),
             };
             Plan {
                 targets: vec![Target::new(role, path, None)],
@@ -243,7 +245,7 @@ pub fn gems_main(cmd: &GemsCommand) -> Result<String, Exit> {
                 timeout,
             }
         }
-        _ => return Err(Exit::new(ExitCode::Usage, crate::gems::USAGE)),
+        _ => return Err(Exit::new(ExitCode::Usage, crate::cli::gems::USAGE)),
     };
     run_plan_stdout(&plan)
 }
@@ -646,7 +648,7 @@ impl<'a> Render<'a> {
     fn line(&mut self, line: &str) -> io::Result<()> {
         let Some(rest) = line.strip_prefix(TAG) else {
             // The plugin's own output: keep stdout for the test's lines.
-            crate::console::err_line(&format!("{} plugin output: {line}", self.who()));
+            crate::cli::console::err_line(&format!("{} plugin output: {line}", self.who()));
             return Ok(());
         };
         let mut f = rest.split('\t');
@@ -720,9 +722,10 @@ impl<'a> Render<'a> {
                 self.out.flush()?;
             }
             ("end", _, _) => self.ended = true,
-            _ => {
-                crate::console::err_line(&format!("{} worker: unknown event '{line}'", self.who()))
-            }
+            _ => crate::cli::console::err_line(&format!(
+                "{} worker: unknown event '{line}'",
+                self.who()
+            )),
         }
         Ok(())
     }

@@ -12,7 +12,7 @@ use std::time::Duration;
 use serde::Serialize;
 use serde_json::{json, Value};
 
-use crate::host::{self, Host, Limit, CAP_IPC_LOCK, CAP_SYS_NICE};
+use crate::run::host::{self, Host, Limit, CAP_IPC_LOCK, CAP_SYS_NICE};
 
 /// The outcome of one check.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]

@@ -6,6 +6,9 @@
 //! lock memory and start the RT and logger threads. After the run: a safe input on an
 //! abnormal stop, `report.json`, the summary.
 
+pub mod engine;
+pub mod host;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -19,13 +22,13 @@ use rt_core::ring::PluginFn;
 use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
+use self::engine::{Abnormal, Emergency, RtSettings};
+use crate::cli::console;
+use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
-use crate::console;
-use crate::engine::{self, Abnormal, Emergency, RtSettings};
-use crate::exit::{Exit, ExitCode};
-use crate::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
+use crate::logs::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
+use crate::logs::trace::{self, ParamLine, TraceHeader};
 use crate::report::{self, Culprit};
-use crate::trace::{self, ParamLine, TraceHeader};
 
 /// Claims the output folder: `dir` if it can be created (or is an existing empty folder),
 /// else the first free `dir.1`, `dir.2`, ... A previous run is never overwritten, and two
@@ -399,7 +402,7 @@ const OUTPUT_FILES: [OutputSpec; 6] = [
     OutputSpec {
         file: OutputFile::TraceCsv,
         wanted: |c| c.trace_csv,
-        header: |h| crate::trace_csv::header(h.names),
+        header: |h| crate::logs::trace_csv::header(h.names),
     },
     OutputSpec {
         file: OutputFile::Truth,
@@ -674,8 +677,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     };
     let date = trace::gems_date_today();
     let report_path = dir.join("report.json");
-    let kpi =
-        crate::kpi::resolve(&cfg.path, &cfg.kpi, &sup.names, &opt_params).map_err(config_exit)?;
+    let kpi = crate::report::kpi::resolve(&cfg.path, &cfg.kpi, &sup.names, &opt_params)
+        .map_err(config_exit)?;
     let headers = TraceHeader {
         date: &date,
         names: &sup.names,
@@ -850,7 +853,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     };
     // The control KPIs, from the files just written (off the RT thread, which has ended).
     if cfg.trace_csv && rep.records_lost_reason.is_none() {
-        match crate::kpi::control_kpis(dir, &rep) {
+        match crate::report::kpi::control_kpis(dir, &rep) {
             Ok(k) => rep.kpi = k,
             Err(e) => console::warning(&format!("no KPIs: {e}")),
         }
@@ -862,9 +865,9 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             format!("cannot write {}: {e}", report_path.display()),
         )
     })?;
-    // The plots and report.html, from the files just written (report_cmd.rs).
+    // The plots and report.html, from the files just written (report/command.rs).
     if cfg.plots {
-        if let Err(e) = crate::report_cmd::write_figures(dir, &rep) {
+        if let Err(e) = crate::report::command::write_figures(dir, &rep) {
             console::warning(&format!("no plots: {}", e.message));
         }
     }

@@ -4,7 +4,7 @@
 //! `report.json` is rebuilt from `timing.csv` with the same statistics code the logger uses
 //! ([`Stats`], [`report::build`]); what cannot be rebuilt from the files (the plugins, the RT
 //! settings, the stop reason, the scenario, the order and the overrun policy) is kept from
-//! the existing `report.json` when there is one. The plots (see [`crate::plots`]) come from
+//! the existing `report.json` when there is one. The plots (see [`crate::report::plots`]) come from
 //! `timing.csv`, `GEMSTrace.log` and `truth.csv`; `report.html` shows the summary table and
 //! the plots on one page.
 //!
@@ -20,11 +20,11 @@ use rt_core::cycle::{Order, RunSummary, StopReason};
 use rt_core::ring::{Call, CycleRecord};
 use serde_json::Value;
 
-use crate::engine::RtReport;
-use crate::exit::{Exit, ExitCode};
-use crate::logger::{self, Stats, TIMING_HEADER, TIMING_LAYOUT, TIMING_LAYOUT_PREFIX};
-use crate::plots::{self, Envelope, Named, TimingSeries, Trajectories, ENVELOPE_BUCKETS};
+use crate::cli::exit::{Exit, ExitCode};
+use crate::logs::logger::{self, Stats, TIMING_HEADER, TIMING_LAYOUT, TIMING_LAYOUT_PREFIX};
+use crate::report::plots::{self, Envelope, Named, TimingSeries, Trajectories, ENVELOPE_BUCKETS};
 use crate::report::{self, Dist, Report};
+use crate::run::engine::RtReport;
 
 /// `rt-runner report RUN_DIR`.
 #[derive(Debug, Clone, clap::Args)]
@@ -398,7 +398,7 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
         let line = line.map_err(|e| unreadable(path, e))?;
         // The header's names may be quoted (RFC 4180); the data lines are numbers.
         let header = if n == 1 {
-            crate::csvfmt::fields(&line)
+            crate::logs::csvfmt::fields(&line)
         } else {
             Vec::new()
         };
@@ -649,8 +649,8 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
         keep_from(old, &mut rep, &json_path)?;
     }
     if dir.join("trace.csv").is_file() {
-        rep.kpi =
-            crate::kpi::control_kpis(dir, &rep).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
+        rep.kpi = crate::report::kpi::control_kpis(dir, &rep)
+            .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     }
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write(dir, "report.json", &(json + "\n"))?;

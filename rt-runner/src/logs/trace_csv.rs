@@ -33,7 +33,7 @@ pub const GROUPS: [&str; 4] = ["x", "y", "u", "p"];
 ///
 /// ```
 /// let names = ["a", "b", "a", "a#2", "a"].map(String::from);
-/// assert_eq!(rt_runner::trace_csv::unique(&names), ["a", "b", "a#3", "a#2", "a#4"]);
+/// assert_eq!(rt_runner::logs::trace_csv::unique(&names), ["a", "b", "a#3", "a#2", "a#4"]);
 /// ```
 pub fn unique(names: &[String]) -> Vec<String> {
     let given: HashSet<&str> = names.iter().map(String::as_str).collect();
@@ -80,7 +80,7 @@ pub fn columns(names: &Names) -> Vec<String> {
 pub fn header(names: &Names) -> Vec<u8> {
     let mut row = vec!["step".to_string(), "t_s".to_string()];
     row.extend(columns(names));
-    crate::csvfmt::line(row).into_bytes()
+    crate::logs::csvfmt::line(row).into_bytes()
 }
 
 /// The simulated time of `step`: `step * sample_time_s`, computed as `step / rate` when the
@@ -88,8 +88,8 @@ pub fn header(names: &Names) -> Vec<u8> {
 /// `0.06` (not `0.06000000000000001`).
 ///
 /// ```
-/// assert_eq!(rt_runner::trace_csv::step_time_s(3, 0.02), 0.06);
-/// assert_eq!(rt_runner::trace_csv::step_time_s(4, 0.3), 4.0 * 0.3);
+/// assert_eq!(rt_runner::logs::trace_csv::step_time_s(3, 0.02), 0.06);
+/// assert_eq!(rt_runner::logs::trace_csv::step_time_s(4, 0.3), 4.0 * 0.3);
 /// ```
 pub fn step_time_s(step: u64, sample_time_s: f64) -> f64 {
     let rate = 1.0 / sample_time_s;

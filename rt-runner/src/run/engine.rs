@@ -13,8 +13,8 @@ use rt_core::os::{self, Policy};
 use rt_core::ring::{Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::Supervisor;
 
-use crate::host::{self, Host, Throttling};
-use crate::logger::{self, Logger};
+use crate::logs::logger::{self, Logger};
+use crate::run::host::{self, Host, Throttling};
 
 /// The real-time settings of a run.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -408,7 +408,7 @@ pub fn execute(
         if let Ok(rt_failures) = ready_rx.recv() {
             let all: Vec<RtFailure> = main_failures.iter().chain(&rt_failures).cloned().collect();
             if let Some(line) = start_warning(&all) {
-                crate::console::warning(&line);
+                crate::cli::console::warning(&line);
             }
         }
         while !rt_thread.is_finished() {
@@ -497,7 +497,7 @@ pub fn execute(
 
 /// Prints a warning once, when it happens, and keeps it for the report.
 fn warn(report: &mut RtReport, msg: String) {
-    crate::console::warning(&msg);
+    crate::cli::console::warning(&msg);
     report.warnings.push(msg);
 }
 
