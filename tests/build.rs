@@ -12,7 +12,7 @@ use std::process::Command;
 struct Lib {
     name: &'static str,
     sources: &'static [&'static str],
-    /// Arguments after the sources (libraries to link against).
+    /// Arguments after the sources (`-D` defines, libraries to link against).
     link: Vec<String>,
 }
 
@@ -130,6 +130,17 @@ fn main() {
             name: "libodd_model.so",
             sources: &["tests/c/odd_model.c"],
             link: vec![],
+        },
+        // One source, two libraries: each one's model instances carry its own masses.
+        Lib {
+            name: "libtagged_a.so",
+            sources: &["tests/c/tagged_di.c"],
+            link: vec!["-DTAGGED_MASS=2".to_string()],
+        },
+        Lib {
+            name: "libtagged_b.so",
+            sources: &["tests/c/tagged_di.c"],
+            link: vec!["-DTAGGED_MASS=3".to_string()],
         },
     ];
 

@@ -244,6 +244,64 @@ fn two_model_mode_with_two_model_libraries() {
     assert_rows(&rows, &expected_500());
 }
 
+/// The (force, vel) columns of every row of a `-r` run of `libs` with the tagged plugins
+/// (`tests/c/tagged_di.c`): the mass of the optimizer's model instance and the mass of the
+/// observer's, each read by that plugin through the model handle it was given.
+fn tagged_masses(libs: &[&str], tag: &str) -> (f64, f64) {
+    let paths: Vec<PathBuf> = libs.iter().map(|l| plugin(l)).collect();
+    let (dir, run, _, _) = gems_run(&paths, "20", tag);
+    run.expect_code(0).expect_no_panic();
+    let trace = read(&dir.join("GEMSTrace.log"));
+    let rows = data_rows(&trace);
+    assert_eq!(rows.len(), 20, "rows of\n{trace}");
+    let column = |row: &str, i: usize| -> f64 {
+        let v = row
+            .split('\t')
+            .nth(i)
+            .unwrap_or_else(|| panic!("column {i} of {row:?}"));
+        v.parse()
+            .unwrap_or_else(|e| panic!("column {i} of {row:?}: {e}"))
+    };
+    let first = (column(rows[0], 5), column(rows[0], 2));
+    for row in &rows {
+        assert_eq!((column(row, 5), column(row, 2)), first, "row {row:?}");
+    }
+    first
+}
+
+#[test]
+fn two_model_mode_gives_each_role_the_instance_of_its_own_model_library() {
+    // libtagged_a.so's first instance has mass 2, libtagged_b.so's 3: force is the
+    // optimizer's model mass, vel the observer's.
+    let sim = "libdi_sim.so";
+    let (a, b) = ("libtagged_a.so", "libtagged_b.so");
+    assert_eq!(tagged_masses(&[a, b, a, a, sim], "tagged-ab"), (2.0, 3.0));
+    assert_eq!(tagged_masses(&[b, a, a, a, sim], "tagged-ba"), (3.0, 2.0));
+    // The roles' own libraries do not matter, only the model each was given.
+    assert_eq!(tagged_masses(&[a, b, b, b, sim], "tagged-ab-b"), (2.0, 3.0));
+}
+
+#[test]
+fn one_model_library_gives_each_role_an_instance_of_its_own() {
+    // One library, two createModel calls: its instances have masses 2 and 4 (or 3 and 6),
+    // one per role, never one instance for both.
+    let sim = "libdi_sim.so";
+    for (lib, masses) in [
+        ("libtagged_a.so", [2.0, 4.0]),
+        ("libtagged_b.so", [3.0, 6.0]),
+    ] {
+        for (form, libs) in [
+            ("single", vec![lib, lib, lib, sim]),
+            ("twice", vec![lib, lib, lib, lib, sim]),
+        ] {
+            let (opt, obs) = tagged_masses(&libs, &format!("tagged-{form}"));
+            let mut got = [opt, obs];
+            got.sort_by(f64::total_cmp);
+            assert_eq!(got, masses, "{form} {lib}: optimizer {opt}, observer {obs}");
+        }
+    }
+}
+
 /// Asserts a usage error: exit 2, the usage text on stderr, nothing on stdout, no logs.
 fn assert_usage_error(args: &[OsString]) {
     let dir = TempDir::new("usage");
