@@ -27,10 +27,11 @@
 
 #include <stdlib.h>
 
-#include "di_common.h"
+#include "../../plugins/c-double-integrator/di_common.h" /* DI_NX..., di_write_name */
 
+/* The mass of this library's first model instance (build.rs sets it per library). */
 #ifndef TAGGED_MASS
-#error "define TAGGED_MASS, the mass of this library's first model instance"
+#define TAGGED_MASS 1
 #endif
 
 #define T_MAGIC 0x7a66u
