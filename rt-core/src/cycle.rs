@@ -858,6 +858,7 @@ fn publish(
     };
     let Some(mut slot) = slot else {
         finish(rec);
+        send_slow_records(scratch, ring);
         totals.dropped += 1;
         status.dropped.store(totals.dropped, Relaxed);
         return;
@@ -880,5 +881,20 @@ fn publish(
         v.details_x.copy_from_slice(&scratch.details_x);
     }
     finish(rec);
+    send_slow_records(scratch, ring);
     ring.send(*rec, slot);
+}
+
+/// Sends the records of the slower rates' calls seen complete in this cycle, before the
+/// cycle's own record.
+///
+/// # Real-time
+/// Wait-free queue operations; no allocation, lock or I/O.
+#[inline]
+fn send_slow_records(scratch: &CycleScratch, ring: &mut RtEnd<'_>) {
+    if let Some(r) = scratch.rates.as_ref() {
+        for s in r.records() {
+            ring.send_slow(*s);
+        }
+    }
 }

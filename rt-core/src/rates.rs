@@ -519,6 +519,8 @@ pub struct MultiRate {
     rates: Rates,
     sides: [Option<Side>; 2],
     failed: Option<Call>,
+    /// The records of slow calls seen complete in the current cycle, by [`Call`] index.
+    records: [SlowRecord; 2],
 }
 
 impl MultiRate {
@@ -553,6 +555,7 @@ impl MultiRate {
                 rates,
                 sides,
                 failed: None,
+                records: [SlowRecord::default(); 2],
             },
             threads,
         )
@@ -587,16 +590,27 @@ impl MultiRate {
     }
 
     /// At the start of a cycle: the records of slow calls that completed on their threads
-    /// since the last cycle go into `rec.slow`.
+    /// since the last cycle are kept for [`MultiRate::records`].
     ///
     /// # Real-time
     /// One atomic load per slower rate, a few more for a completed call; no allocation, lock
     /// or I/O.
     #[inline]
     pub fn collect(&mut self, rec: &mut CycleRecord) {
+        self.records = [SlowRecord::default(); 2];
         for side in self.sides.iter_mut().flatten() {
-            side.report_done(rec);
+            side.report_done(rec.step, &mut self.records);
         }
+    }
+
+    /// The records of the slow calls seen complete in this cycle ([`MultiRate::collect`] and
+    /// the results taken), for the ring.
+    ///
+    /// # Real-time
+    /// Arithmetic only.
+    #[inline]
+    pub fn records(&self) -> impl Iterator<Item = &SlowRecord> {
+        self.records.iter().filter(|r| r.present())
     }
 
     /// Before `call` runs in the cycle of `rec`: takes the results due at this tick (the
@@ -609,7 +623,7 @@ impl MultiRate {
     /// # Real-time
     /// Slice copies, atomic loads and stores, one non-blocking `futex` wake per launch; in
     /// free-run a `futex` wait for a result not yet ready; an inline slow call runs the
-    /// plugin ([`slow_call`]'s costs). No allocation, lock or I/O.
+    /// plugin (one plugin call, two clock reads, the guard-zone scans). No allocation, lock or I/O.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub fn before(
@@ -630,7 +644,7 @@ impl MultiRate {
         };
         for &c in takes {
             if let Some(side) = self.sides[c as usize].as_mut() {
-                if let Err(e) = side.take_due(rec, b, cfg, status) {
+                if let Err(e) = side.take_due(rec, &mut self.records, b, cfg, status) {
                     if matches!(side.exec, Exec::Thread(_)) && side_failed(side) {
                         self.failed = Some(c);
                     }
@@ -645,7 +659,7 @@ impl MultiRate {
             return Ok(false);
         };
         rec.flags |= flags::not_run(call);
-        if rec.step % side.divisor != 0 {
+        if !rec.step.is_multiple_of(side.divisor) {
             return Ok(true);
         }
         let deadline_ns = if cfg.period_ns > 0 {
@@ -679,7 +693,9 @@ impl MultiRate {
                     rec.flags |= flags::NAN;
                     status.nan_events.fetch_add(1, Relaxed);
                 }
-                rec.slow[i] = SlowRecord {
+                self.records[i] = SlowRecord {
+                    step: tick,
+                    call: call as u8,
                     tick,
                     start_ns: timed.start_ns,
                     call_ns: timed.call_ns,
@@ -743,14 +759,16 @@ fn side_failed(side: &Side) -> bool {
 /// # Real-time
 /// Atomic loads; no allocation, lock or I/O.
 #[inline]
-fn report_done(call: Call, h: &Handover, job: &mut Job, rec: &mut CycleRecord) {
+fn report_done(call: Call, h: &Handover, job: &mut Job, step: u64, out: &mut [SlowRecord; 2]) {
     if job.reported || h.done.load(Acquire) != job.seq || h.failed.load(Relaxed) {
         return;
     }
     job.reported = true;
     let done_ns = h.done_ns.load(Relaxed);
     let in_time = job.deadline_ns == 0 || done_ns <= job.deadline_ns;
-    rec.slow[call as usize] = SlowRecord {
+    out[call as usize] = SlowRecord {
+        step,
+        call: call as u8,
         tick: job.tick,
         start_ns: h.start_ns.load(Relaxed),
         call_ns: h.call_ns.load(Relaxed),
@@ -769,9 +787,9 @@ impl Side {
     /// # Real-time
     /// Atomic loads; no allocation, lock or I/O.
     #[inline]
-    fn report_done(&mut self, rec: &mut CycleRecord) {
+    fn report_done(&mut self, step: u64, out: &mut [SlowRecord; 2]) {
         if let (Exec::Thread(h), Some(job)) = (&self.exec, self.job.as_mut()) {
-            report_done(self.call, h, job, rec);
+            report_done(self.call, h, job, step, out);
         }
     }
 
@@ -786,6 +804,7 @@ impl Side {
     fn take_due(
         &mut self,
         rec: &mut CycleRecord,
+        out: &mut [SlowRecord; 2],
         b: &mut Buffers,
         cfg: &LoopConfig,
         status: &Status,
@@ -793,7 +812,7 @@ impl Side {
         let Some(mut job) = self.job else {
             return Ok(());
         };
-        if rec.step % self.divisor != 0 || job.tick >= rec.step {
+        if !rec.step.is_multiple_of(self.divisor) || job.tick >= rec.step {
             return Ok(());
         }
         let target = SlowWork::target(self.call, b);
@@ -836,7 +855,7 @@ impl Side {
                     }
                     return Ok(());
                 }
-                report_done(self.call, h, &mut job, rec);
+                report_done(self.call, h, &mut job, rec.step, out);
                 h.output.take(target);
                 if h.nan.load(Relaxed) {
                     rec.flags |= flags::NAN;

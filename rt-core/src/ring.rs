@@ -13,15 +13,21 @@
 //!
 //! Capacity: [`RING_CAPACITY`] = 4096 entries per queue (heapless holds N-1 = 4095). At 10 kHz
 //! this absorbs 0.4 s of logger stall (a slow disk, page-cache writeback) before anything is
-//! dropped; the records take 4095 × 248 bytes, the slots 4095 × their stride in doubles,
+//! dropped; the records take 4095 × 128 bytes, the slots 4095 × their stride in doubles,
 //! capped by [`SLAB_BYTES_MAX`] (fewer slots for very large models).
 //!
-//! Both queues are wait-free per operation.
+//! A third, small queue carries the [`SlowRecord`]s of slower rates ([`crate::rates`]), each
+//! sent before the cycle record it goes with; when it is full a slow record is dropped.
+//!
+//! The queues are wait-free per operation.
 
 use heapless::spsc::{Consumer, Producer, Queue};
 
 /// heapless's const capacity of each queue (holds `RING_CAPACITY - 1` entries).
 pub const RING_CAPACITY: usize = 4096;
+
+/// heapless's const capacity of the slow-record queue.
+pub const SLOW_CAPACITY: usize = 256;
 
 /// Upper bound for the memory of all slots together.
 pub const SLAB_BYTES_MAX: usize = 256 << 20;
@@ -186,11 +192,14 @@ pub mod slow_flags {
     pub const THREAD: u8 = 4;
 }
 
-/// One call of a slower rate, carried in the [`CycleRecord`] of the base tick at which the
-/// base thread first saw it complete. Every `*_ns` is CLOCK_MONOTONIC nanoseconds.
+/// One call of a slower rate, sent through the ring's small third queue just before the
+/// [`CycleRecord`] of the base tick at which the base thread first saw it complete. Every
+/// `*_ns` is CLOCK_MONOTONIC nanoseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[repr(C)]
 pub struct SlowRecord {
+    /// The step of the cycle record it goes with.
+    pub step: u64,
     /// The base tick (step) whose inputs it computed from.
     pub tick: u64,
     /// When the call started.
@@ -205,9 +214,16 @@ pub struct SlowRecord {
     pub deadline_ns: u64,
     /// [`slow_flags`] bits.
     pub flags: u8,
+    /// The call, as `Call as u8`.
+    pub call: u8,
 }
 
 impl SlowRecord {
+    /// The call.
+    pub fn call(&self) -> Call {
+        Call::from_index(self.call).unwrap_or(Call::Opt)
+    }
+
     /// Whether the record holds a call.
     pub fn present(&self) -> bool {
         self.flags & slow_flags::PRESENT != 0
@@ -247,9 +263,6 @@ pub struct CycleRecord {
     pub skipped_before: u32,
     /// [`flags`] bits.
     pub flags: u8,
-    /// The calls of slower rates that completed since the previous cycle, indexed by
-    /// [`Call`] (`Obs`, `Opt`; the simulation always runs at the base rate).
-    pub slow: [SlowRecord; 2],
 }
 
 impl CycleRecord {
@@ -397,6 +410,7 @@ pub struct Entry {
 pub struct Ring {
     filled: Queue<Entry, RING_CAPACITY>,
     free: Queue<Box<[f64]>, RING_CAPACITY>,
+    slow: Queue<SlowRecord, SLOW_CAPACITY>,
     layout: SlotLayout,
     slots: usize,
 }
@@ -422,6 +436,7 @@ impl Ring {
         let mut ring = Box::new(Ring {
             filled: Queue::new(),
             free: Queue::new(),
+            slow: Queue::new(),
             layout,
             slots,
         });
@@ -448,15 +463,18 @@ impl Ring {
     pub fn split(&mut self) -> (RtEnd<'_>, LogEnd<'_>) {
         let (fp, fc) = self.filled.split();
         let (rp, rc) = self.free.split();
+        let (sp, sc) = self.slow.split();
         (
             RtEnd {
                 filled: fp,
                 free: rc,
+                slow: sp,
                 layout: self.layout,
             },
             LogEnd {
                 filled: fc,
                 free: rp,
+                slow: sc,
                 layout: self.layout,
                 slots: self.slots,
             },
@@ -468,6 +486,7 @@ impl Ring {
 pub struct RtEnd<'a> {
     filled: Producer<'a, Entry>,
     free: Consumer<'a, Box<[f64]>>,
+    slow: Producer<'a, SlowRecord>,
     layout: SlotLayout,
 }
 
@@ -503,6 +522,16 @@ impl RtEnd<'_> {
         }
     }
 
+    /// Sends the record of a slower rate's call, before the cycle record it goes with.
+    /// Returns false (the record is dropped) when the queue is full.
+    ///
+    /// # Real-time
+    /// One wait-free enqueue; no allocation, lock or system call.
+    #[inline]
+    pub fn send_slow(&mut self, record: SlowRecord) -> bool {
+        self.slow.enqueue(record).is_ok()
+    }
+
     /// The slot layout.
     pub fn layout(&self) -> SlotLayout {
         self.layout
@@ -513,6 +542,7 @@ impl RtEnd<'_> {
 pub struct LogEnd<'a> {
     filled: Consumer<'a, Entry>,
     free: Producer<'a, Box<[f64]>>,
+    slow: Consumer<'a, SlowRecord>,
     layout: SlotLayout,
     slots: usize,
 }
@@ -529,6 +559,15 @@ impl LogEnd<'_> {
     /// Takes the next filled entry.
     pub fn receive(&mut self) -> Option<Entry> {
         self.filled.dequeue()
+    }
+
+    /// The next record of a slower rate's call that goes with a cycle record up to `step`.
+    pub fn receive_slow(&mut self, step: u64) -> Option<SlowRecord> {
+        if self.slow.peek()?.step <= step {
+            self.slow.dequeue()
+        } else {
+            None
+        }
     }
 
     /// Returns an emptied slot to the RT thread.

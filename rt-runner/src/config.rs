@@ -1572,6 +1572,7 @@ simulation = "libs.so"
             ("plugins", "RawPlugins"),
             ("cycle", "RawCycle"),
             ("realtime", "RawRealtime"),
+            ("rates", "RawRates"),
             ("output", "RawOutput"),
             ("optimizer", "RawEstimator"),
             ("observer", "RawEstimator"),

@@ -214,7 +214,6 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         call_cpu_ns: [v[12], v[13], v[14]],
         skipped_before: v[15] as u32,
         flags: v[16] as u8,
-        ..CycleRecord::default()
     })
 }
 
@@ -244,11 +243,11 @@ pub fn timing_rate_name(divisor: u64) -> String {
 }
 
 /// Appends one `timing_rate<N>.csv` line.
-pub fn format_timing_rate(buf: &mut Vec<u8>, call: Call, s: &SlowRecord) {
+pub fn format_timing_rate(buf: &mut Vec<u8>, s: &SlowRecord) {
     let mut it = itoa::Buffer::new();
     buf.extend_from_slice(it.format(s.tick).as_bytes());
     buf.push(b',');
-    buf.extend_from_slice(call.function().as_bytes());
+    buf.extend_from_slice(s.call().function().as_bytes());
     for f in [s.start_ns, s.call_ns, s.cpu_ns, s.done_ns, s.deadline_ns] {
         buf.push(b',');
         buf.extend_from_slice(it.format(f).as_bytes());
@@ -422,6 +421,19 @@ impl Stats {
         }
     }
 
+    /// Adds the record of one call of a slower rate.
+    pub fn add_slow(&mut self, s: &SlowRecord) {
+        let c = s.call();
+        if s.flags & slow_flags::THREAD != 0 {
+            // On its own thread: not among the cycle's calls, counted here.
+            self.calls[c as usize].saturating_record(s.call_ns.max(1));
+        }
+        let st = &mut self.slow[c as usize];
+        st.call_ns.saturating_record(s.call_ns.max(1));
+        st.records += 1;
+        st.late += u64::from(!s.ready());
+    }
+
     /// Adds one record.
     pub fn add(&mut self, r: &CycleRecord, first_call: Call) {
         for c in Call::ALL {
@@ -429,20 +441,7 @@ impl Stats {
                 self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
             }
         }
-        for c in [Call::Obs, Call::Opt] {
-            let s = &r.slow[c as usize];
-            if !s.present() {
-                continue;
-            }
-            if s.flags & slow_flags::THREAD != 0 {
-                // On its own thread: not among the cycle's calls, counted here.
-                self.calls[c as usize].saturating_record(s.call_ns.max(1));
-            }
-            let st = &mut self.slow[c as usize];
-            st.call_ns.saturating_record(s.call_ns.max(1));
-            st.records += 1;
-            st.late += u64::from(!s.ready());
-        }
+
         self.records += 1;
         if !self.periodic {
             return;
@@ -714,15 +713,23 @@ impl Logger {
 
     /// Handles one entry.
     pub fn handle(&mut self, e: &Entry) {
+        self.handle_with(e, &[]);
+    }
+
+    /// Handles one entry and the records of the slower rates' calls that go with it.
+    pub fn handle_with(&mut self, e: &Entry, slow: &[SlowRecord]) {
         let r = &e.record;
         let v = self.layout.split(&e.data);
         self.stats.add(r, self.order[0]);
+        for s in slow {
+            self.stats.add_slow(s);
+        }
         if let Some(f) = self.outputs.trace.as_mut() {
             trace::format_row(f.buf(), r.step, &v);
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.meas.as_mut() {
-            trace::format_meas(f.buf(), self.order, r);
+            trace::format_meas(f.buf(), self.order, r, slow);
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.timing.as_mut() {
@@ -744,11 +751,8 @@ impl Logger {
             f.commit_step(r.step);
         }
         for rf in &mut self.outputs.rates {
-            for &c in &rf.calls {
-                let s = &r.slow[c as usize];
-                if s.present() {
-                    format_timing_rate(rf.file.buf(), c, s);
-                }
+            for s in slow.iter().filter(|s| rf.calls.contains(&s.call())) {
+                format_timing_rate(rf.file.buf(), s);
             }
             // One commit per base tick, lines or not, like opt_details.csv.
             rf.file.commit_step(r.step);
@@ -832,7 +836,19 @@ pub fn drain(
             abandon.load(std::sync::atomic::Ordering::Acquire) || rt_core::os::crash::abnormal();
         let mut n = 0;
         while let Some(e) = ring.receive() {
-            logger.handle(&e);
+            // The slower rates' records sent before this one (at most two per cycle).
+            let mut slow = [SlowRecord::default(); 4];
+            let mut k = 0;
+            while k < slow.len() {
+                match ring.receive_slow(e.record.step) {
+                    Some(s) => {
+                        slow[k] = s;
+                        k += 1;
+                    }
+                    None => break,
+                }
+            }
+            logger.handle_with(&e, &slow[..k]);
             ring.recycle(e.data);
             n += 1;
             if n % 4096 == 0 && live.on() && last_status.elapsed() >= Duration::from_millis(250) {
@@ -989,7 +1005,6 @@ mod tests {
             call_cpu_ns: [1, 2, 3],
             skipped_before: 2,
             flags: 1,
-            ..CycleRecord::default()
         };
         let mut buf = Vec::new();
         format_timing(&mut buf, &r);

@@ -12,7 +12,7 @@
 use std::io::{self, Write};
 
 use rt_core::plugin::Names;
-use rt_core::ring::{Call, CycleRecord, SlotView};
+use rt_core::ring::{Call, CycleRecord, SlotView, SlowRecord};
 
 use crate::logs::gfmt::write_gems_value;
 
@@ -177,12 +177,12 @@ pub fn meas_label(call: Call) -> &'static str {
 
 /// Appends the three MEAS.log lines of a cycle, in execution order:
 /// `<label>\twith measure CPU time:\t<ns>\tns`.
-pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord) {
+pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord, slow: &[SlowRecord]) {
     use rt_core::ring::{flags, slow_flags};
     // The calls that completed in this cycle, in the order they completed: the cycle's own
     // (those that ran), and the calls of slower rates that finished on their own threads
     // since the last cycle, each before the first call of the cycle that ended after it.
-    let mut lines = [(0u64, Call::Obs, 0u64); 5];
+    let mut lines = [(0u64, Call::Obs, 0u64); 7];
     let mut n = 0;
     for call in order {
         if rec.flags & flags::not_run(call) == 0 {
@@ -191,12 +191,11 @@ pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord) {
             n += 1;
         }
     }
-    for call in [Call::Obs, Call::Opt] {
-        let s = &rec.slow[call as usize];
-        if s.present() && s.flags & slow_flags::THREAD != 0 {
+    for s in slow.iter().take(4) {
+        if s.flags & slow_flags::THREAD != 0 {
             let at = lines[..n].iter().position(|l| l.0 > s.done_ns).unwrap_or(n);
             lines.copy_within(at..n, at + 1);
-            lines[at] = (s.done_ns, call, s.call_ns);
+            lines[at] = (s.done_ns, s.call(), s.call_ns);
             n += 1;
         }
     }
@@ -303,7 +302,7 @@ mod tests {
             ..Default::default()
         };
         let mut buf = Vec::new();
-        format_meas(&mut buf, [Call::Opt, Call::Sim, Call::Obs], &rec);
+        format_meas(&mut buf, [Call::Opt, Call::Sim, Call::Obs], &rec, &[]);
         assert_eq!(
             String::from_utf8(buf).unwrap(),
             "optimizer: makeOptStep\twith measure CPU time:\t1567\tns\n\
