@@ -29,6 +29,9 @@
  *              | "abort"           abort()
  *              | "hang"            for (;;) pause();
  *              | "sleep:" US       sleep US microseconds, then run normally
+ *              | "spin:" US        busy-wait US microseconds on CLOCK_MONOTONIC (the
+ *                                  CPU stays busy: only preemption can run another
+ *                                  thread meanwhile), then run normally
  *              | "print"           print the call's input to stderr, then run normally:
  *                                  EMB_FAULT: makeSimStep call 21: ucur = 0.25
  *                                  (xcur for makeOptStep, ycur for makeObsStep, ucur
@@ -97,6 +100,7 @@ enum di_fault_kind {
     DI_FK_ABORT,
     DI_FK_HANG,
     DI_FK_SLEEP,
+    DI_FK_SPIN,
     DI_FK_PRINT,
     DI_FK_PAST,
     DI_FK_INPUT,
@@ -226,8 +230,8 @@ static const char *di_fault_parse_entry(const char *s, struct di_fault_entry *e)
         e->arg = (long)v;
         return r;
     }
-    if (di_fault_word(s, "sleep:", &r)) {
-        e->kind = DI_FK_SLEEP;
+    if (di_fault_word(s, "sleep:", &r) || di_fault_word(s, "spin:", &r)) {
+        e->kind = s[1] == 'l' ? DI_FK_SLEEP : DI_FK_SPIN;
         r = di_fault_parse_ulong(r, (unsigned long)LONG_MAX, &v);
         if (r == NULL)
             return NULL;
@@ -337,6 +341,16 @@ static void di_fault_sleep_us(long us)
         req = rem;
 }
 
+static void di_fault_spin_us(long us)
+{
+    struct timespec now;
+    struct timespec start;
+    clock_gettime(CLOCK_MONOTONIC, &start);
+    do {
+        clock_gettime(CLOCK_MONOTONIC, &now);
+    } while ((now.tv_sec - start.tv_sec) * 1000000L + (now.tv_nsec - start.tv_nsec) / 1000L < us);
+}
+
 static void di_fault_segv(void)
 {
     volatile int *volatile target = NULL;
@@ -410,6 +424,9 @@ static int di_fault_enter(int func, const double in[], struct di_fault_hit *hit)
                 pause();
         case DI_FK_SLEEP:
             di_fault_sleep_us(e->arg);
+            break;
+        case DI_FK_SPIN:
+            di_fault_spin_us(e->arg);
             break;
         case DI_FK_PRINT:
             di_fault_print(func, call, in);

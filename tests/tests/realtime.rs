@@ -24,8 +24,9 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use common::{
-    di, is_root, needs_root, plugins_table, read, report, rt_runner_command, spawn, toml_str,
-    write_file, Capture, JsonExt, PublicCopies, Run, Running, TempDir,
+    di, is_root, needs_root, plugins_table, read, report, rt_runner_command, spawn, stat_field,
+    status_value, toml_str, wait_for_thread, write_file, Capture, JsonExt, PublicCopies, Run,
+    Running, TempDir, STAT_POLICY, STAT_PROCESSOR, STAT_RT_PRIORITY,
 };
 
 /// One run at a time: every run pins its RT thread to the same CPU.
@@ -214,48 +215,6 @@ fn trace_rows(out: &Path) -> Vec<Vec<String>> {
     rows
 }
 
-/// The tids and names (`comm`) of the threads of `pid`.
-fn threads(pid: u32) -> Vec<(u32, String)> {
-    let Ok(dir) = fs::read_dir(format!("/proc/{pid}/task")) else {
-        return Vec::new();
-    };
-    dir.filter_map(|e| {
-        let tid: u32 = e.ok()?.file_name().to_str()?.parse().ok()?;
-        let comm = fs::read_to_string(format!("/proc/{pid}/task/{tid}/comm")).ok()?;
-        Some((tid, comm.trim_end().to_string()))
-    })
-    .collect()
-}
-
-/// Polls until `pid` has a thread named `name`.
-fn wait_for_thread(pid: u32, name: &str, timeout: Duration) -> Option<u32> {
-    let start = Instant::now();
-    while start.elapsed() < timeout {
-        if let Some((tid, _)) = threads(pid).into_iter().find(|(_, c)| c == name) {
-            return Some(tid);
-        }
-        thread::sleep(Duration::from_millis(5));
-    }
-    None
-}
-
-/// Field `n` (1-based, as in proc(5)) of `/proc/<pid>/task/<tid>/stat`.
-fn stat_field(pid: u32, tid: u32, n: usize) -> Option<u64> {
-    let s = fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
-    // comm (field 2) is in parentheses and may contain anything: fields 3.. follow the last ')'.
-    let rest = &s[s.rfind(')')? + 1..];
-    rest.split_whitespace().nth(n - 3)?.parse().ok()
-}
-
-/// A `Key:` line of a `/proc/.../status` file.
-fn status_value(path: &str, key: &str) -> Option<String> {
-    fs::read_to_string(path).ok()?.lines().find_map(|l| {
-        l.strip_prefix(key)
-            .and_then(|v| v.strip_prefix(':'))
-            .map(|v| v.trim().to_string())
-    })
-}
-
 /// The signals the README says the RT and logger threads block, from its sentence "The RT
 /// and logger threads block SIGINT, SIGTERM, ... and SIGALRM;" (`SIGUSR1/2` is two).
 fn readme_blocked_signals() -> Vec<(String, i32)> {
@@ -331,10 +290,6 @@ fn check_signal_mask(pid: u32, tid: u32, who: &str) -> Result<String, String> {
 
 const SCHED_OTHER: u64 = 0;
 const SCHED_FIFO: u64 = 1;
-/// proc(5): field 39 processor, 40 rt_priority, 41 policy.
-const STAT_PROCESSOR: usize = 39;
-const STAT_RT_PRIORITY: usize = 40;
-const STAT_POLICY: usize = 41;
 
 // ---------------------------------------------------------------------------------------
 // The period.

@@ -906,3 +906,56 @@ fn complete_trace(trace: &str, values: usize, finite: bool) -> usize {
     }
     rows.len()
 }
+
+// ---------------------------------------------------------------------------------------
+// Threads, from /proc
+// ---------------------------------------------------------------------------------------
+
+/// proc(5): field 39 of `stat`, the CPU the thread last ran on.
+pub const STAT_PROCESSOR: usize = 39;
+/// proc(5): field 40 of `stat`, the RT priority.
+pub const STAT_RT_PRIORITY: usize = 40;
+/// proc(5): field 41 of `stat`, the policy (1 = SCHED_FIFO).
+pub const STAT_POLICY: usize = 41;
+
+/// The tids and names (`comm`) of the threads of `pid`.
+pub fn threads(pid: u32) -> Vec<(u32, String)> {
+    let Ok(dir) = fs::read_dir(format!("/proc/{pid}/task")) else {
+        return Vec::new();
+    };
+    dir.filter_map(|e| {
+        let tid: u32 = e.ok()?.file_name().to_str()?.parse().ok()?;
+        let comm = fs::read_to_string(format!("/proc/{pid}/task/{tid}/comm")).ok()?;
+        Some((tid, comm.trim_end().to_string()))
+    })
+    .collect()
+}
+
+/// Polls until `pid` has a thread named `name`.
+pub fn wait_for_thread(pid: u32, name: &str, timeout: Duration) -> Option<u32> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if let Some((tid, _)) = threads(pid).into_iter().find(|(_, c)| c == name) {
+            return Some(tid);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+/// Field `n` (1-based, as in proc(5)) of `/proc/<pid>/task/<tid>/stat`.
+pub fn stat_field(pid: u32, tid: u32, n: usize) -> Option<u64> {
+    let s = fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
+    // comm (field 2) is in parentheses and may contain anything: fields 3.. follow the last ')'.
+    let rest = &s[s.rfind(')')? + 1..];
+    rest.split_whitespace().nth(n - 3)?.parse().ok()
+}
+
+/// A `Key:` line of a `/proc/.../status` file.
+pub fn status_value(path: &str, key: &str) -> Option<String> {
+    fs::read_to_string(path).ok()?.lines().find_map(|l| {
+        l.strip_prefix(key)
+            .and_then(|v| v.strip_prefix(':'))
+            .map(|v| v.trim().to_string())
+    })
+}

@@ -1,0 +1,376 @@
+//! Multi-rate cycles (issue 14): the rate-transition data semantics in every order, the
+//! three-way determinism (preemptive periodic, preemptive free-run, inline), a busy
+//! optimizer in both modes, and the threads' policy, priority and CPU read from /proc.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use common::{
+    di, is_root, needs_root, plugins_table, read, report, rt_runner_command, run_in, spawn,
+    stat_field, status_value, wait_for_thread, write_file, Capture, JsonExt, TempDir, STAT_POLICY,
+    STAT_RT_PRIORITY, UNPRIVILEGED,
+};
+
+/// The three orders as the run file spells them, with their calls.
+const ORDERS: [(&str, [char; 3]); 3] = [
+    ("spec", ['b', 'o', 's']),
+    ("io-first", ['s', 'b', 'o']),
+    ("gems", ['o', 's', 'b']),
+];
+
+/// The tests of this file run one at a time: as root they all run SCHED_FIFO threads on CPU
+/// 0, and the busy optimizer's spinning thread would delay the others' slower rates.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Real-time settings: SCHED_FIFO on CPU 0 as root, none otherwise.
+fn realtime() -> String {
+    if is_root() {
+        "[realtime]\npolicy = \"fifo\"\npriority = 80\ncpu = 0\ncpu_dma_latency = false\n".into()
+    } else {
+        UNPRIVILEGED.into()
+    }
+}
+
+/// A run file for the double-integrator plugins.
+fn run_file(dir: &Path, name: &str, cycle: &str, rates: &str, env: &str) -> (PathBuf, PathBuf) {
+    let out = dir.join(format!("out-{name}"));
+    let text = format!(
+        "[env]\n{env}\n{}[cycle]\n{cycle}\nsample_time_s = 0.01\n{}[rates]\n{rates}\n[output]\ndir = {}\nplots = false\n",
+        plugins_table(&di()),
+        realtime(),
+        common::toml_str(&out),
+    );
+    (write_file(dir, &format!("{name}.toml"), &text), out)
+}
+
+/// Runs `rt-runner run FILE` and returns its output folder, panicking with its output on a
+/// non-zero exit.
+fn run(dir: &Path, file: &Path, out: PathBuf) -> PathBuf {
+    let r = run_in(dir, &["run".as_ref(), file.as_os_str()], &[]);
+    assert_eq!(r.code, Some(0), "{}\n{}", r.stdout, r.stderr);
+    out
+}
+
+/// The x, y and u columns of `trace.csv`, row by row.
+fn trace_rows(out: &Path) -> Vec<[f64; 5]> {
+    read(&out.join("trace.csv"))
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').skip(2).map(|f| f.parse().unwrap()).collect();
+            [v[0], v[1], v[2], v[3], v[4]]
+        })
+        .collect()
+}
+
+/// What the double-integrator plugins (mass 1, kp 2, kd 3, dt 0.01, a pass-through observer,
+/// x0 = y0 = (1, 0), u0 = 0) give under Simulink's deterministic rate transition, computed
+/// here from the issue's rules, not from the executive: a call at divisor D > 1 runs at
+/// ticks k with k mod D = 0 and its result is visible from tick k+D until the next one;
+/// divisor 1 is visible at once. Row t: the x visible at the end of tick t, the latest y,
+/// and the u the simulation applied at tick t.
+fn reference(order: [char; 3], n_opt: usize, n_obs: usize, steps: usize) -> Vec<[f64; 5]> {
+    let (mut pos, mut vel) = (1.0f64, 0.0f64);
+    let sim = |pos: &mut f64, vel: &mut f64, u: f64| {
+        let a = u / 1.0;
+        *pos += *vel * 0.01 + 0.5 * a * 0.01 * 0.01;
+        *vel += a * 0.01;
+    };
+    sim(&mut pos, &mut vel, 0.0); // setup: the plant's first sample with u0
+    let mut y = [pos, vel];
+    let (mut opt_results, mut obs_results): (Vec<f64>, Vec<[f64; 2]>) = (vec![], vec![]);
+    let visible = |results: &[f64], d: usize, t: usize, initial: f64| -> f64 {
+        if t >= d {
+            results[t / d - 1]
+        } else {
+            initial
+        }
+    };
+    let x_at = |obs: &[[f64; 2]], t: usize, ran_this_tick: bool| -> [f64; 2] {
+        if n_obs == 1 {
+            // Visible at once: this tick's if the observer ran already, else the last one.
+            match (ran_this_tick, obs.len()) {
+                (_, 0) => [1.0, 0.0],
+                _ => obs[obs.len() - 1],
+            }
+        } else if t >= n_obs {
+            obs[t / n_obs - 1]
+        } else {
+            [1.0, 0.0]
+        }
+    };
+    let mut rows = Vec::new();
+    for t in 0..steps {
+        let mut obs_ran = false;
+        let mut u_applied = 0.0;
+        for c in order {
+            match c {
+                's' => {
+                    u_applied = visible(&opt_results, n_opt, t, 0.0);
+                    sim(&mut pos, &mut vel, u_applied);
+                    y = [pos, vel];
+                }
+                'o' => {
+                    if t % n_opt == 0 {
+                        let x = x_at(&obs_results, t, obs_ran);
+                        opt_results.push(-(2.0 * x[0] + 3.0 * x[1]));
+                    }
+                }
+                _ => {
+                    if t % n_obs == 0 {
+                        obs_results.push(y);
+                        obs_ran = true;
+                    }
+                }
+            }
+        }
+        let x = x_at(&obs_results, t, obs_ran);
+        rows.push([x[0], x[1], y[0], y[1], u_applied]);
+    }
+    rows
+}
+
+#[test]
+fn slower_rates_follow_the_rate_transition_semantics_in_every_order() {
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-semantics");
+    for (order, calls) in ORDERS {
+        for (n_opt, n_obs) in [(10, 1), (10, 3), (4, 6)] {
+            let name = format!("{order}-{n_opt}-{n_obs}");
+            let (file, out) = run_file(
+                dir.path(),
+                &name,
+                &format!("period_us = 0\nsteps = 120\norder = \"{order}\""),
+                &format!("optimizer = {n_opt}\nobserver = {n_obs}\nmode = \"inline\""),
+                "",
+            );
+            let out = run(dir.path(), &file, out);
+            let got = trace_rows(&out);
+            let want = reference(calls, n_opt, n_obs, 120);
+            assert_eq!(got.len(), 120, "{name}");
+            for (t, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g, w, "{name}: row {t} (x, y, u)");
+            }
+            // The zero-order hold is visible: u0 until tick N, then constant per slow period.
+            assert!(
+                got[..n_opt].iter().all(|r| r[4] == 0.0),
+                "{name}: u0 until N"
+            );
+            assert_ne!(got[n_opt][4], 0.0, "{name}: the first result at tick N");
+        }
+    }
+}
+
+/// The data rows of `GEMSTrace.log`.
+fn gems_rows(out: &Path) -> Vec<String> {
+    common::data_rows(&read(&out.join("GEMSTrace.log")))
+        .into_iter()
+        .map(str::to_string)
+        .collect()
+}
+
+/// The `rates` entry of divisor `d` in the report of `out`.
+fn rate(out: &Path, d: u64) -> serde_json::Value {
+    let rep = report(out);
+    rep.get("rates")
+        .and_then(|r| r.as_array())
+        .and_then(|r| {
+            r.iter()
+                .find(|e| e.get("divisor").and_then(|v| v.as_u64()) == Some(d))
+        })
+        .cloned()
+        .unwrap_or_else(|| panic!("no rate {d} in {}", out.display()))
+}
+
+#[test]
+fn preemptive_free_run_and_inline_runs_give_identical_data_rows() {
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-determinism");
+    for (order, _) in ORDERS {
+        let rates = "optimizer = 10\nobserver = 2";
+        let cycle = |period: u32| format!("period_us = {period}\nsteps = 300\norder = \"{order}\"");
+        // The property holds when no slow deadline is missed: a periodic run that missed one
+        // (a stall of 20 ms on a noisy machine) is run again, up to three times.
+        let mut periodic = None;
+        for attempt in 0..3 {
+            let (f, o) = run_file(
+                dir.path(),
+                &format!("{order}-periodic-{attempt}"),
+                &cycle(1000),
+                &format!("{rates}\nmode = \"preemptive\""),
+                "",
+            );
+            let out = run(dir.path(), &f, o);
+            let slow_misses: u64 = [2, 10]
+                .iter()
+                .map(|&d| rate(&out, d).member("deadline_misses").count())
+                .sum();
+            if slow_misses == 0 {
+                periodic = Some(out);
+                break;
+            }
+            eprintln!("{order}: {slow_misses} slow deadline misses in attempt {attempt}; again");
+        }
+        let periodic = periodic.expect("three periodic runs each missed a slow deadline");
+        let (f, o) = run_file(
+            dir.path(),
+            &format!("{order}-free"),
+            &cycle(0),
+            &format!("{rates}\nmode = \"preemptive\""),
+            "",
+        );
+        let free = run(dir.path(), &f, o);
+        let (f, o) = run_file(
+            dir.path(),
+            &format!("{order}-inline"),
+            &cycle(1000),
+            &format!("{rates}\nmode = \"inline\""),
+            "",
+        );
+        let inline = run(dir.path(), &f, o);
+        let p = gems_rows(&periodic);
+        assert_eq!(p.len(), 300, "{order}");
+        assert_eq!(p, gems_rows(&free), "{order}: preemptive 1 ms vs free-run");
+        assert_eq!(p, gems_rows(&inline), "{order}: preemptive 1 ms vs inline");
+        // Every slow call is in its rate's timing file, and each ran on its own thread.
+        assert_eq!(rate(&free, 10).member("ticks").count(), 30, "{order}");
+        assert_eq!(rate(&periodic, 2).member("ticks").count(), 150, "{order}");
+        let t10 = read(&periodic.join("timing_rate10.csv"));
+        assert!(
+            t10.starts_with("# rt-runner timing_rate.csv layout 1\ntick,function,"),
+            "{t10}"
+        );
+        assert_eq!(t10.lines().skip(2).count(), 30, "{order}: {t10}");
+        assert!(t10.lines().skip(2).all(|l| l.contains(",makeOptStep,")));
+        let meas = read(&periodic.join("MEAS.log"));
+        let opt_lines = meas.lines().filter(|l| l.contains("makeOptStep")).count();
+        assert_eq!(opt_lines, 30, "{order}: one MEAS.log line per slow call");
+    }
+}
+
+/// A run of 1000 base periods of 1 ms whose optimizer (divisor 10) busy-spins 3 ms per call.
+fn busy_run(dir: &Path, mode: &str) -> PathBuf {
+    let (f, o) = run_file(
+        dir,
+        &format!("busy-{mode}"),
+        "period_us = 1000\nsteps = 1000\noverrun = \"skip\"",
+        &format!("optimizer = 10\nmode = \"{mode}\""),
+        "EMB_FAULT = \"makeOptStep@%1=spin:3000\"",
+    );
+    run(dir, &f, o)
+}
+
+#[test]
+fn a_busy_optimizer_delays_only_an_inline_base_rate() {
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-busy");
+    // Inline: the base cycle of every slow tick runs 3 ms, so each slow tick misses.
+    let out = busy_run(dir.path(), "inline");
+    let rep = report(&out);
+    let slow = rate(&out, 10);
+    let ticks = slow.member("ticks").count();
+    assert_eq!(ticks, 100);
+    let misses = rep.member("deadline_misses").count();
+    assert!(
+        misses >= ticks,
+        "inline: {misses} base misses for {ticks} slow ticks"
+    );
+    println!("inline: {misses} base misses, {ticks} slow ticks");
+    if !needs_root() {
+        return;
+    }
+    // Preemptive: the spinning call runs at a lower priority on the same CPU, so the base
+    // rate preempts it; both rates' misses stay near zero. The bounds allow the stalls of a
+    // noisy VM (a 20 ms stall misses 20 base periods and two slow ones).
+    let out = busy_run(dir.path(), "preemptive");
+    let rep = report(&out);
+    let base = rep.member("deadline_misses").count();
+    let slow = rate(&out, 10);
+    let slow_misses = slow.member("deadline_misses").count();
+    println!(
+        "preemptive: {base} base misses of 1000, {slow_misses} slow misses of {}",
+        slow.member("ticks").count()
+    );
+    assert!(base <= 50, "preemptive: {base} base misses of 1000");
+    assert!(
+        slow_misses <= 10,
+        "preemptive: {slow_misses} slow misses of 100"
+    );
+    let thread = slow.get("thread").expect("the slow rate's thread");
+    assert_eq!(thread.member("name").str(), "rt-rate-10");
+}
+
+#[test]
+fn the_slow_thread_is_fifo_below_the_base_thread_on_the_same_cpu() {
+    if !needs_root() {
+        return;
+    }
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-proc");
+    let (f, _) = run_file(
+        dir.path(),
+        "proc",
+        "period_us = 1000\nsteps = 4000",
+        "optimizer = 10\nobserver = 5\nmode = \"preemptive\"",
+        "",
+    );
+    let mut c = rt_runner_command();
+    c.current_dir(dir.path());
+    let mut running = spawn(
+        c,
+        &["run".as_ref(), f.as_os_str()],
+        Capture::Files(dir.path().to_path_buf()),
+    );
+    let pid = running.child.id();
+    // Each thread sets its own policy right after it starts: poll until all three have.
+    let read_threads = || -> Vec<(String, Option<u64>, Option<u64>, Option<String>)> {
+        let mut seen: Vec<_> = ["rt-cycle", "rt-rate-5", "rt-rate-10"]
+            .iter()
+            .filter_map(|name| {
+                let tid = wait_for_thread(pid, name, Duration::from_secs(10))?;
+                Some((
+                    name.to_string(),
+                    stat_field(pid, tid, STAT_POLICY),
+                    stat_field(pid, tid, STAT_RT_PRIORITY),
+                    status_value(
+                        &format!("/proc/{pid}/task/{tid}/status"),
+                        "Cpus_allowed_list",
+                    ),
+                ))
+            })
+            .collect();
+        seen.sort();
+        seen
+    };
+    let start = std::time::Instant::now();
+    let mut seen = read_threads();
+    while seen.iter().any(|s| s.1 != Some(1)) && start.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(20));
+        seen = read_threads();
+    }
+    let status = running.child.wait().expect("the run ends");
+    assert!(status.success(), "{status:?}");
+    let names: Vec<&str> = seen.iter().map(|s| s.0.as_str()).collect();
+    assert_eq!(names, ["rt-cycle", "rt-rate-10", "rt-rate-5"], "{seen:?}");
+    for (name, policy, _, cpus) in &seen {
+        assert_eq!(*policy, Some(1), "{name} is not SCHED_FIFO: {seen:?}");
+        assert_eq!(
+            cpus.as_deref(),
+            Some("0"),
+            "{name} is not on the base thread's CPU: {seen:?}"
+        );
+    }
+    // Rate-monotonic: base 80, divisor 5 at 79, divisor 10 at 78.
+    let prio = |n: &str| seen.iter().find(|s| s.0 == n).and_then(|s| s.2);
+    assert_eq!(
+        (prio("rt-cycle"), prio("rt-rate-5"), prio("rt-rate-10")),
+        (Some(80), Some(79), Some(78)),
+        "{seen:?}"
+    );
+}
