@@ -306,6 +306,9 @@ fn a_busy_optimizer_delays_only_an_inline_base_rate() {
     assert_eq!(thread.member("name").str(), "rt-rate-10");
 }
 
+/// A thread's name, policy, RT priority and allowed CPUs, from /proc.
+type ThreadSeen = (String, Option<u64>, Option<u64>, Option<String>);
+
 #[test]
 fn the_slow_thread_is_fifo_below_the_base_thread_on_the_same_cpu() {
     if !needs_root() {
@@ -329,7 +332,7 @@ fn the_slow_thread_is_fifo_below_the_base_thread_on_the_same_cpu() {
     );
     let pid = running.child.id();
     // Each thread sets its own policy right after it starts: poll until all three have.
-    let read_threads = || -> Vec<(String, Option<u64>, Option<u64>, Option<String>)> {
+    let read_threads = || -> Vec<ThreadSeen> {
         let mut seen: Vec<_> = ["rt-cycle", "rt-rate-5", "rt-rate-10"]
             .iter()
             .filter_map(|name| {
