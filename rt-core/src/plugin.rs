@@ -86,6 +86,104 @@ impl fmt::Display for Role {
     }
 }
 
+/// One of the four EMBOCON interfaces a library can export.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Interface {
+    /// The Model interface (specification 5.2).
+    Model,
+    /// The Optimizer interface (specification 5.3).
+    Optimizer,
+    /// The Observer interface (specification 5.4).
+    Observer,
+    /// The SimulationApplication interface (specification 5.5).
+    Simulation,
+}
+
+impl Interface {
+    /// All four, in the specification's order.
+    pub const ALL: [Interface; 4] = [
+        Interface::Model,
+        Interface::Optimizer,
+        Interface::Observer,
+        Interface::Simulation,
+    ];
+
+    /// The interface's name in the specification (`SimulationApplication`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Interface::Model => "Model",
+            Interface::Optimizer => "Optimizer",
+            Interface::Observer => "Observer",
+            Interface::Simulation => "SimulationApplication",
+        }
+    }
+
+    /// The functions a library needs to export to be used as this interface.
+    pub fn required(self) -> &'static [&'static str] {
+        match self {
+            Interface::Model => ModelApi::REQUIRED,
+            Interface::Optimizer => OptimizerApi::REQUIRED,
+            Interface::Observer => ObserverApi::REQUIRED,
+            Interface::Simulation => SimulationApi::REQUIRED,
+        }
+    }
+}
+
+impl fmt::Display for Interface {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Role {
+    /// The interface a library in this role must export.
+    pub fn interface(self) -> Interface {
+        match self {
+            Role::Model | Role::OptimizerModel | Role::ObserverModel => Interface::Model,
+            Role::Optimizer => Interface::Optimizer,
+            Role::Observer => Interface::Observer,
+            Role::Simulation => Interface::Simulation,
+        }
+    }
+}
+
+/// Where a library's file is: the absolute path that a load error and `report.json` name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Located {
+    /// A path (with a `/`, or a bare name that exists in the current folder), made absolute
+    /// with symbolic links resolved where it exists.
+    File(PathBuf),
+    /// A bare name left to the dynamic loader's search (as in GEMS): the file it found, or
+    /// `None` when it found none (or cannot say).
+    Search(Option<PathBuf>),
+}
+
+impl Located {
+    /// The absolute path, if known.
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            Located::File(p) | Located::Search(Some(p)) => Some(p),
+            Located::Search(None) => None,
+        }
+    }
+
+    /// The absolute path, and for a bare name what it was and that the loader searched.
+    pub fn describe(&self, given: &Path) -> String {
+        match self {
+            Located::File(p) => p.display().to_string(),
+            Located::Search(Some(p)) => format!(
+                "{} ({}, from the dynamic loader's search)",
+                p.display(),
+                given.display()
+            ),
+            Located::Search(None) => format!(
+                "{} (a bare name, for the dynamic loader's search)",
+                given.display()
+            ),
+        }
+    }
+}
+
 /// Why a library could not be loaded.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum LoadError {
@@ -95,6 +193,8 @@ pub enum LoadError {
         role: Role,
         /// The path as given.
         path: PathBuf,
+        /// Where its file is.
+        located: Located,
         /// The dynamic loader's reason.
         reason: String,
     },
@@ -104,22 +204,75 @@ pub enum LoadError {
         role: Role,
         /// The path as given.
         path: PathBuf,
+        /// Where its file is.
+        located: Located,
         /// The C symbol.
         symbol: &'static str,
+        /// The interfaces the library does export completely (a library given in the wrong
+        /// role).
+        exports: Vec<Interface>,
     },
+}
+
+impl LoadError {
+    /// The library's role.
+    pub fn role(&self) -> Role {
+        match self {
+            LoadError::Open { role, .. } | LoadError::MissingSymbol { role, .. } => *role,
+        }
+    }
+
+    /// `{role} library {path}`, with the absolute path of the library's file.
+    pub fn library(&self) -> String {
+        let (role, path, located) = match self {
+            LoadError::Open {
+                role,
+                path,
+                located,
+                ..
+            }
+            | LoadError::MissingSymbol {
+                role,
+                path,
+                located,
+                ..
+            } => (role, path, located),
+        };
+        format!("{role} library {}", located.describe(path))
+    }
+}
+
+/// `it exports the Model interface instead` (a library given in the wrong role); `None`
+/// when it exports none of the four.
+pub fn exports_instead(exports: &[Interface]) -> Option<String> {
+    let names: Vec<&str> = exports.iter().map(|i| i.name()).collect();
+    match names.as_slice() {
+        [] => None,
+        [one] => Some(format!("it exports the {one} interface instead")),
+        [init @ .., last] => Some(format!(
+            "it exports the {} and {last} interfaces instead",
+            init.join(", ")
+        )),
+    }
 }
 
 impl fmt::Display for LoadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let library = self.library();
         match self {
-            LoadError::Open { role, path, reason } => {
-                write!(f, "cannot load {role} library {}: {reason}", path.display())
+            LoadError::Open { reason, .. } => write!(f, "cannot load {library}: {reason}"),
+            LoadError::MissingSymbol {
+                symbol, exports, ..
+            } => {
+                write!(
+                    f,
+                    "cannot load {library}: required function {symbol} is missing"
+                )?;
+                match exports_instead(exports) {
+                    Some(hint) => write!(f, "; {hint}"),
+                    None => Ok(()),
+                }
             }
-            LoadError::MissingSymbol { role, path, symbol } => write!(
-                f,
-                "cannot load {role} library {}: required function {symbol} is missing",
-                path.display()
-            ),
         }
     }
 }
@@ -138,6 +291,7 @@ pub enum CallError {
 pub struct LoadedLibrary {
     role: Role,
     path: PathBuf,
+    located: Located,
     _lib: Library,
 }
 
@@ -147,19 +301,31 @@ impl LoadedLibrary {
     /// A path without a slash that names an existing file is opened as `./path`, so that it
     /// is never looked up on the system library path by accident.
     pub fn open(role: Role, path: &Path) -> Result<Self, LoadError> {
-        let open_err = |reason: String| LoadError::Open {
-            role,
-            path: path.to_path_buf(),
-            reason,
-        };
         let lookup = if !path.as_os_str().as_encoded_bytes().contains(&b'/') && path.exists() {
             Path::new(".").join(path)
         } else {
             path.to_path_buf()
         };
+        let is_path = lookup.as_os_str().as_encoded_bytes().contains(&b'/');
+        // A path: the file it names. A bare name: where dlopen's own search finds it.
+        let located = if is_path {
+            Located::File(
+                std::fs::canonicalize(&lookup)
+                    .or_else(|_| std::path::absolute(&lookup))
+                    .unwrap_or_else(|_| lookup.clone()),
+            )
+        } else {
+            Located::Search(None)
+        };
+        let open_err = |reason: String| LoadError::Open {
+            role,
+            path: path.to_path_buf(),
+            located: located.clone(),
+            reason,
+        };
         // A path (not a bare name for dlopen's own search) must be a regular file: dlopen of
         // a FIFO blocks forever, and a device or a socket is never a library.
-        if lookup.as_os_str().as_encoded_bytes().contains(&b'/') {
+        if is_path {
             regular_file(&lookup).map_err(open_err)?;
         }
         let _constructors =
@@ -168,9 +334,20 @@ impl LoadedLibrary {
         // the purpose of this executive and happens during setup, before any RT priority.
         let lib = unsafe { Library::open(Some(&lookup), RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE) }
             .map_err(|e| open_err(loader_reason(&e, &lookup)))?;
+        let (lib, located) = match located {
+            Located::Search(None) => {
+                let raw = lib.into_raw();
+                let found = loaded_file(raw);
+                // SAFETY: `raw` is the handle that `into_raw` just took out of a Library;
+                // nothing else owns it.
+                (unsafe { Library::from_raw(raw) }, Located::Search(found))
+            }
+            file => (lib, file),
+        };
         Ok(LoadedLibrary {
             role,
             path: path.to_path_buf(),
+            located,
             _lib: lib,
         })
     }
@@ -178,6 +355,23 @@ impl LoadedLibrary {
     /// The path as given by the user.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Where the library's file is.
+    pub fn located(&self) -> &Located {
+        &self.located
+    }
+
+    /// The interfaces whose required functions the library all exports.
+    pub fn interfaces(&self) -> Vec<Interface> {
+        Interface::ALL
+            .into_iter()
+            .filter(|i| {
+                i.required()
+                    .iter()
+                    .all(|name| self.symbol::<*mut c_void>(name).is_some())
+            })
+            .collect()
     }
 
     /// Marks a setup call of `function` in this library as in flight until the guard is
@@ -208,6 +402,48 @@ impl LoadedLibrary {
             }
             Some(std::mem::transmute_copy::<*mut c_void, T>(&raw))
         }
+    }
+}
+
+/// The file the dynamic loader opened for `handle` (`l_name` of its `link_map`), where glibc
+/// can say.
+fn loaded_file(handle: *mut c_void) -> Option<PathBuf> {
+    #[cfg(target_env = "gnu")]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        /// The first two fields of glibc's `struct link_map` (`<link.h>`), which are public.
+        #[repr(C)]
+        struct LinkMapHead {
+            l_addr: usize,
+            l_name: *const c_char,
+        }
+        let mut map: *const LinkMapHead = std::ptr::null();
+        // SAFETY: `handle` is a live dlopen handle; RTLD_DI_LINKMAP stores a `struct
+        // link_map *` into the pointer it is given, which is `map`.
+        let rc = unsafe {
+            libc::dlinfo(
+                handle,
+                libc::RTLD_DI_LINKMAP,
+                (&mut map as *mut *const LinkMapHead).cast(),
+            )
+        };
+        if rc != 0 || map.is_null() {
+            return None;
+        }
+        // SAFETY: `map` points at the loader's link_map for this handle, which lives as long
+        // as the library (RTLD_NODELETE: for the process); its head is the layout above.
+        let name = unsafe { (*map).l_name };
+        if name.is_null() {
+            return None;
+        }
+        // SAFETY: l_name is a NUL-terminated string owned by the loader, as long-lived.
+        let bytes = unsafe { std::ffi::CStr::from_ptr(name) }.to_bytes();
+        (!bytes.is_empty()).then(|| PathBuf::from(std::ffi::OsStr::from_bytes(bytes)))
+    }
+    #[cfg(not(target_env = "gnu"))]
+    {
+        let _ = handle;
+        None
     }
 }
 
@@ -293,7 +529,9 @@ macro_rules! api_table {
                     let $rf = lib.symbol::<$rty>($rsym).ok_or_else(|| LoadError::MissingSymbol {
                         role: lib.role(),
                         path: lib.path().to_path_buf(),
+                        located: lib.located().clone(),
                         symbol: $rsym,
+                        exports: lib.interfaces(),
                     })?;
                 )*
                 $(

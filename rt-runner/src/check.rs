@@ -45,8 +45,9 @@ use std::time::{Duration, Instant};
 
 use rt_core::guard::{self, Arg, Guarded};
 use rt_core::plugin::{
-    CallError, Context, Handle, LoadError, LoadedLibrary, Model, ModelApi, NameFnRef, NameKind,
-    Observer, ObserverApi, Optimizer, OptimizerApi, Role, Simulation, SimulationApi,
+    exports_instead, CallError, Context, Handle, LoadError, LoadedLibrary, Model, ModelApi,
+    NameFnRef, NameKind, Observer, ObserverApi, Optimizer, OptimizerApi, Role, Simulation,
+    SimulationApi,
 };
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor, MAX_COUNT};
 
@@ -1832,10 +1833,15 @@ fn prepare_model(w: &mut Worker, role: Role, path: &Path, user: &str) -> Option<
 /// A load error in words without the word the absent-function lines own.
 fn load_error_text(e: &LoadError) -> String {
     match e {
-        LoadError::MissingSymbol { role, path, symbol } => format!(
-            "{role} library {}: the required function {symbol} is absent",
-            path.display()
-        ),
+        LoadError::MissingSymbol {
+            symbol, exports, ..
+        } => {
+            let hint = exports_instead(exports).map_or(String::new(), |h| format!("; {h}"));
+            format!(
+                "{}: the required function {symbol} is absent{hint}",
+                e.library()
+            )
+        }
         other => other.to_string(),
     }
 }

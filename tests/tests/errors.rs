@@ -202,6 +202,98 @@ fn missing_required_symbol_names_symbol_and_library() {
     assert!(!out.exists(), "the run folder was left behind");
 }
 
+/// A load error names the absolute path of the file, with symbolic links resolved, for a
+/// relative path given on the command line; a path that does not exist is made absolute.
+#[test]
+fn load_errors_name_the_resolved_absolute_path() {
+    let dir = TempDir::new("load-abs");
+    fs::create_dir(dir.join("sub")).expect("create sub/");
+    let model = plugin("libdi_model.so");
+    std::os::unix::fs::symlink(&model, dir.join("sub/link.so")).expect("symlink");
+    let real = fs::canonicalize(&model).expect("the model library");
+    let cwd = dir.path();
+    let mut libs = di().to_vec();
+    libs[1] = PathBuf::from("sub/link.so");
+    let run = run_in(cwd, &gems_args(&libs, "3"), &[]);
+    run.expect_code(2).expect_no_panic();
+    assert_eq!(
+        run.one_line_error(),
+        format!(
+            "rt-runner: cannot load optimizer library {}: required function createOptimizer is \
+             missing; it exports the Model interface instead",
+            real.display()
+        )
+    );
+    let mut libs = di().to_vec();
+    libs[3] = PathBuf::from("sub/../nowhere/libsim.so");
+    let run = run_in(cwd, &gems_args(&libs, "3"), &[]);
+    run.expect_code(2).expect_no_panic();
+    let want = format!(
+        "rt-runner: cannot load simulation library {}: ",
+        cwd.join("sub/../nowhere/libsim.so").display()
+    );
+    let err = run.one_line_error();
+    assert!(
+        err.starts_with(&want),
+        "{err:?} does not start with {want:?}"
+    );
+    assert!(err.contains("No such file or directory"), "{err}");
+}
+
+/// A library given in the wrong role says which EMBOCON interfaces it does export; one that
+/// exports none completely says only what is missing.
+#[test]
+fn a_library_in_the_wrong_role_names_the_interfaces_it_exports() {
+    let [model, opt, obs, sim] = di();
+    // libdi_opt.so and libdi_obs.so carry their own copy of the model functions.
+    let cases = [
+        (
+            0,
+            &sim,
+            "createModel",
+            Some("the SimulationApplication interface"),
+        ),
+        (1, &model, "createOptimizer", Some("the Model interface")),
+        (
+            2,
+            &opt,
+            "createObserver",
+            Some("the Model and Optimizer interfaces"),
+        ),
+        (
+            3,
+            &obs,
+            "createSimApp",
+            Some("the Model and Observer interfaces"),
+        ),
+        (
+            2,
+            &plugin("libmissing_required_obs.so"),
+            "makeObsStep",
+            None,
+        ),
+    ];
+    for (role, lib, symbol, exports) in cases {
+        let (_, run) = gems(&di_with(role, lib), "3", &[], "wrong-role");
+        run.expect_code(2).expect_no_panic();
+        let mut want = format!(
+            "rt-runner: cannot load {} library {}: required function {symbol} is missing",
+            ROLES[role],
+            fs::canonicalize(lib).expect("the library").display()
+        );
+        if let Some(exports) = exports {
+            want += &format!("; it exports {exports} instead");
+        }
+        assert_eq!(
+            run.one_line_error(),
+            want,
+            "{} as {}",
+            lib.display(),
+            ROLES[role]
+        );
+    }
+}
+
 #[test]
 fn missing_optional_symbols_are_listed_in_the_report() {
     let dir = TempDir::new("missing-opt");

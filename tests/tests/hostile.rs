@@ -491,10 +491,20 @@ fn library_paths_that_are_not_regular_files_are_refused() {
     .collect();
     let run = common::run_in(dir.path(), &bare, &[]);
     run.expect_code(2);
-    assert_eq!(
-        run.one_line_error(),
-        "rt-runner: cannot load model library libm.so.6: required function createModel is missing"
-    );
+    // The message names the file the loader's search found, then the name as given.
+    let err = run.one_line_error();
+    let found = err
+        .strip_prefix("rt-runner: cannot load model library ")
+        .and_then(|r| {
+            r.strip_suffix(
+                " (libm.so.6, from the dynamic loader's search): \
+                 required function createModel is missing",
+            )
+        })
+        .unwrap_or_else(|| panic!("{err}"));
+    let found = Path::new(found);
+    assert!(found.is_absolute() && found.is_file(), "{err}");
+    assert!(found.file_name().is_some_and(|n| n == "libm.so.6"), "{err}");
 }
 
 /// `-t 3 LIB NU NY` with an absurd NU is a usage error whose first line names the bound (the
