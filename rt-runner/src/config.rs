@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use rt_core::cycle::{NanPolicy, Order, Overrun};
 use rt_core::os::Policy;
+use rt_core::plugin::{LoadError, Role};
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -266,6 +267,9 @@ pub struct RunConfig {
     pub env: Vec<(String, String)>,
     /// Plugin paths, resolved relative to the run file.
     pub plugins: rt_core::supervisor::PluginPaths,
+    /// The line of the `[plugins]` key that named each role's library (`model` for
+    /// [`Role::Model`], `optimizer_model` for [`Role::OptimizerModel`], ...).
+    pub plugin_lines: Vec<(Role, usize)>,
     /// The period in ns (0 = free-run).
     pub period_ns: u64,
     /// The plugins' sample period in seconds (`[cycle] sample_time_s`): the simulated time
@@ -330,6 +334,22 @@ pub struct RunConfig {
     pub safe_input_line: usize,
     /// References and bounds (`[kpi]`).
     pub kpi: Kpi,
+}
+
+impl RunConfig {
+    /// A load error prefixed with the run file, the line and the key that named the
+    /// library: `run.toml:4: plugins.optimizer: cannot load optimizer library ...`.
+    pub fn load_error(&self, e: &LoadError) -> String {
+        let role = e.role();
+        match self.plugin_lines.iter().find(|(r, _)| *r == role) {
+            Some((_, line)) => format!(
+                "{}:{line}: plugins.{}: {e}",
+                self.path.display(),
+                role.key()
+            ),
+            None => e.to_string(),
+        }
+    }
 }
 
 /// Command-line overrides of a run file.
@@ -535,6 +555,21 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             )
         }
     };
+    let mut plugin_lines = match (&pl.model, &pl.optimizer_model, &pl.observer_model) {
+        (Some(m), _, _) => vec![(Role::Model, cx.line(m.span()))],
+        (_, Some(a), Some(b)) => vec![
+            (Role::OptimizerModel, cx.line(a.span())),
+            (Role::ObserverModel, cx.line(b.span())),
+        ],
+        _ => vec![],
+    };
+    for (role, key) in [
+        (Role::Optimizer, &pl.optimizer),
+        (Role::Observer, &pl.observer),
+        (Role::Simulation, &pl.simulation),
+    ] {
+        plugin_lines.push((role, cx.line(key.span())));
+    }
     let plugins = rt_core::supervisor::PluginPaths {
         optimizer_model: om,
         observer_model: bm,
@@ -828,6 +863,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     }
     Ok(RunConfig {
         path: path.to_path_buf(),
+        plugin_lines,
         env: raw
             .env
             .iter()

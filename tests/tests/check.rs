@@ -471,6 +471,77 @@ fn wrong_t_argument_counts_exit_2_with_usage() {
     }
 }
 
+/// GEMS's one-library forms `-t 1` and `-t 2` pass a NULL model; a plugin that needs its
+/// model fails there, and the line says how to give it one.
+#[test]
+fn an_estimator_that_needs_its_model_gets_the_hint_without_one() {
+    // The tagged plugins' steps read the model through its handle (code 7 for NULL), as the
+    // crane MPC and EKF do.
+    let tagged = plugin("libtagged_a.so");
+    let mpc = common::artifact("libcrane_mpc.so").display().to_string();
+    let ekf = common::artifact("libcrane_ekf.so").display().to_string();
+    for (t, lib, role, step) in [
+        ("1", &tagged, "optimizer", "makeOptStep"),
+        ("2", &tagged, "observer", "makeObsStep"),
+        ("1", &mpc, "optimizer", "makeOptStep"),
+        ("2", &ekf, "observer", "makeObsStep"),
+    ] {
+        let out = run(&["-t", t, lib], &[]);
+        assert_eq!(out.code, Some(1), "{}", out.show());
+        let hint = format!("(this {role} needs its model: rt-runner check --model M --{role} O)");
+        assert_eq!(
+            out.last_stderr_line(),
+            format!("rt-runner: connection test failed: {role} {lib}: {step} failed {hint}"),
+            "{}",
+            out.show()
+        );
+        assert!(out.line(&["required: "]).ends_with(&hint), "{}", out.show());
+    }
+    // With its model it passes, and there is no hint.
+    let out = run(&["check", "--model", &tagged, "--optimizer", &tagged], &[]);
+    assert_eq!(out.code, Some(0), "{}", out.show());
+    assert!(!out.stdout.contains("needs its model"), "{}", out.show());
+    // A failure that has nothing to do with a model gets no such hint.
+    let out = run(&["-t", "2", &plugin("libmissing_required_obs.so")], &[]);
+    assert_eq!(out.code, Some(1), "{}", out.show());
+    assert!(!out.stderr.contains("needs its model"), "{}", out.show());
+}
+
+/// A library given in the wrong role ("21 absent") says which interfaces it does export.
+#[test]
+fn a_library_in_the_wrong_role_says_which_interfaces_it_exports() {
+    for (t, lib, exports) in [
+        ("1", "libdi_model.so", "the Model interface"),
+        ("0", "libdi_sim.so", "the SimulationApplication interface"),
+        ("3", "libdi_opt.so", "the Model and Optimizer interfaces"),
+        ("2", "libdi_sim.so", "the SimulationApplication interface"),
+    ] {
+        let out = run(&["-t", t, &plugin(lib)], &[]);
+        assert_eq!(out.code, Some(1), "{}", out.show());
+        let hint = format!("it exports {exports} instead");
+        assert_eq!(
+            out.lines_with(&format!("**   {hint}")).len(),
+            1,
+            "{}",
+            out.show()
+        );
+        assert!(
+            out.line(&["required: "]).ends_with(&format!(" ({hint})")),
+            "{}",
+            out.show()
+        );
+        assert!(
+            out.last_stderr_line()
+                .ends_with(&format!(" absent ({hint})")),
+            "{}",
+            out.show()
+        );
+    }
+    // A library in its own role, however incomplete, gets no such line.
+    let out = run(&["-t", "2", &plugin("libmissing_required_obs.so")], &[]);
+    assert!(!out.stdout.contains("it exports"), "{}", out.show());
+}
+
 #[test]
 fn load_errors_are_failures_with_the_loader_message() {
     let out = run(&["-t", "0", &plugin("libunresolved_dep.so")], &[]);

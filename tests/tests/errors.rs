@@ -18,7 +18,8 @@ use std::time::Duration;
 use common::{
     blocks_signal, check_complete_trace, command, data_rows, di, di_gems_trajectory, gems_args,
     gems_row, line_of, output_ok, plugin, plugins_table, read, run_in, run_with_bad_stdout, spawn,
-    write_file, BadStdout, Capture, JsonExt, Run, TempDir, MINIMAL_OBS_MISSING, UNPRIVILEGED,
+    toml_str, write_file, BadStdout, Capture, JsonExt, Run, TempDir, MINIMAL_OBS_MISSING,
+    UNPRIVILEGED,
 };
 
 /// The values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
@@ -238,6 +239,79 @@ fn load_errors_name_the_resolved_absolute_path() {
         "{err:?} does not start with {want:?}"
     );
     assert!(err.contains("No such file or directory"), "{err}");
+}
+
+/// In a run file, a load error starts with the file, the line and the key that named the
+/// library, then names the library's absolute path (relative paths are the run file's).
+#[test]
+fn load_errors_in_a_run_file_name_the_key_and_its_line() {
+    let dir = TempDir::new("load-key");
+    for sub in ["conf", "lib"] {
+        fs::create_dir(dir.join(sub)).expect("create a folder");
+    }
+    let [model, opt, obs, sim] = di();
+    std::os::unix::fs::symlink(&opt, dir.join("lib/link.so")).expect("symlink");
+    let conf = dir.join("conf");
+    let two_model = |observer_model: &str, simulation: &str| {
+        format!(
+            "# Two models, and a blank line before the simulation.\n[plugins]\n\
+             optimizer_model = {}\nobserver_model = '{observer_model}'\noptimizer = {}\n\
+             observer = {}\n\nsimulation = '{simulation}'\n{}",
+            toml_str(&model),
+            toml_str(&opt),
+            toml_str(&obs),
+            periodic(10, "")
+        )
+    };
+    let sim_path = sim.display().to_string();
+    let cases =
+        [
+            (
+                two_model("nowhere/libmodel.so", &sim_path),
+                "observer_model = ",
+                "observer_model",
+                format!(
+                    "cannot load observer model library {}: ",
+                    conf.join("nowhere/libmodel.so").display()
+                ),
+            ),
+            (
+                two_model(&model.display().to_string(), "../lib/link.so"),
+                "simulation = ",
+                "simulation",
+                format!(
+                "cannot load simulation library {}: required function createSimApp is missing; \
+                 it exports the Model and Optimizer interfaces instead",
+                fs::canonicalize(&opt).expect("the optimizer library").display()
+            ),
+            ),
+            (
+                format!(
+                    "\n{}{}",
+                    plugins_table(&[sim.clone(), opt.clone(), obs, sim]),
+                    periodic(10, "")
+                ),
+                "model = ",
+                "model",
+                "cannot load model library ".to_string(),
+            ),
+        ];
+    for (text, line_start, key, head) in cases {
+        let file = write_file(&conf, "run.toml", &text);
+        let (out, run) = run_cmd(&dir, &file, &[], &[]);
+        run.expect_code(2).expect_no_panic();
+        let want = format!(
+            "rt-runner: {}:{}: plugins.{key}: {head}",
+            file.display(),
+            line_of(&text, line_start)
+        );
+        let err = run.one_line_error();
+        assert!(
+            err.starts_with(&want),
+            "{err:?}\ndoes not start with\n{want:?}"
+        );
+        assert!(!out.exists(), "a run folder was left behind");
+    }
 }
 
 /// A library given in the wrong role says which EMBOCON interfaces it does export; one that

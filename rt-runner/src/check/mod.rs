@@ -372,6 +372,7 @@ fn run_plan(plan: &Plan, exe: &Path, out: &mut dyn Write) -> io::Result<Result<S
         writeln!(out, "{STARS}")?;
         out.flush()?;
         let mut r = Render::new(out, t.role, &t.path.display().to_string());
+        r.without_model = matches!(t.role, Role::Optimizer | Role::Observer) && t.model.is_none();
         let ending = run_worker(exe, &args, plan.timeout, |line| r.line(&line))?;
         r.finish(ending)?;
         if matches!(t.role, Role::Model | Role::OptimizerModel) && model_counts.is_none() {
@@ -601,6 +602,11 @@ struct Render<'a> {
     load_failed: bool,
     fatal: Option<String>,
     counts: Option<[usize; 4]>,
+    /// An optimizer or observer tested without a model library (a NULL model).
+    without_model: bool,
+    /// What to do about the failures: the interfaces a library in the wrong role exports,
+    /// or the model an optimizer or observer needs.
+    hint: Option<String>,
 }
 
 impl<'a> Render<'a> {
@@ -632,6 +638,8 @@ impl<'a> Render<'a> {
             load_failed: false,
             fatal: None,
             counts: None,
+            without_model: false,
+            hint: None,
         }
     }
 
@@ -715,6 +723,11 @@ impl<'a> Render<'a> {
                 if let (Ok(np), Ok(nx), Some(nu), Some(ny)) = (np.parse(), nx.parse(), nu, ny) {
                     self.counts = Some([np, nx, nu, ny]);
                 }
+            }
+            ("exports", Some(text), _) => {
+                writeln!(self.out, "**   {text}")?;
+                self.out.flush()?;
+                self.hint = Some(text.to_string());
             }
             ("loaderror", Some(text), _) => {
                 self.load_failed = true;
@@ -827,6 +840,17 @@ impl<'a> Render<'a> {
         if let Some(f) = &self.fatal {
             let _ = write!(s, "; {f}");
         }
+        if let (Some(r), true) = (self.role, self.without_model) {
+            if self.required_bad.iter().any(|b| b.ends_with(" failed")) {
+                self.hint = Some(format!(
+                    "this {r} needs its model: rt-runner check --model M --{} O",
+                    r.key()
+                ));
+            }
+        }
+        if let Some(h) = &self.hint {
+            let _ = write!(s, " ({h})");
+        }
         writeln!(self.out, "{s}")?;
         self.out.flush()
     }
@@ -837,7 +861,11 @@ impl<'a> Render<'a> {
         if let Some(f) = &self.fatal {
             why.push(f.clone());
         }
-        (!why.is_empty()).then(|| format!("{}: {}", self.who(), why.join(", ")))
+        let hint = self
+            .hint
+            .as_ref()
+            .map_or(String::new(), |h| format!(" ({h})"));
+        (!why.is_empty()).then(|| format!("{}: {}{hint}", self.who(), why.join(", ")))
     }
 }
 
@@ -1155,7 +1183,16 @@ impl Worker<'_> {
     fn open(&mut self, role: Role, path: &Path) -> Option<Arc<LoadedLibrary>> {
         self.call("dlopen (the library's constructors)");
         match LoadedLibrary::open(role, path) {
-            Ok(lib) => Some(Arc::new(lib)),
+            Ok(lib) => {
+                // A library in the wrong role: say which interfaces it does export.
+                let exports = lib.interfaces();
+                if !exports.contains(&role.interface()) {
+                    if let Some(hint) = exports_instead(&exports) {
+                        self.send(&["exports", &hint]);
+                    }
+                }
+                Some(Arc::new(lib))
+            }
             Err(e) => {
                 self.send(&["loaderror", &e.to_string()]);
                 None

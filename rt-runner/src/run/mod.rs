@@ -614,8 +614,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         // Set before any library is loaded, so constructors and create functions see it.
         std::env::set_var(k, v);
     }
-    let libs =
-        Libraries::load(&cfg.plugins).map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
+    let libs = Libraries::load(&cfg.plugins)
+        .map_err(|e| Exit::new(ExitCode::Config, cfg.load_error(&e)))?;
     let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
     let opt_params = apply_params(&mut sup, cfg, true)?;
     let obs_params = apply_params(&mut sup, cfg, false)?;
