@@ -37,6 +37,7 @@ const HEADERS: &[&str] = &[
     "plugins/c-double-integrator/di_common.h",
     "plugins/c-double-integrator/di_fault.h",
     "tests/c/pass_obs.h",
+    "tests/c/const_model.h",
 ];
 
 fn main() {
@@ -258,6 +259,40 @@ const FMUS: &[Fmu] = &[
         platform: Some("x86_64-linux"),
         edits: &[],
         defines: &[],
+    },
+    Fmu {
+        name: "di2_neither",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[
+            ("<ModelExchange modelIdentifier=\"di2\"/>", ""),
+            ("<CoSimulation modelIdentifier=\"di2\" canHandleVariableCommunicationStepSize=\"true\"/>", ""),
+        ],
+        defines: &[],
+    },
+    Fmu {
+        name: "di2_time_event",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[],
+        defines: &["-DTEST_TIME_EVENT"],
+    },
+    Fmu {
+        name: "di2_step_event",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[],
+        defines: &["-DTEST_STEP_EVENT"],
+    },
+    Fmu {
+        name: "lin3_events",
+        dir: "lin3",
+        platform: Some("x86_64-linux"),
+        edits: &[
+            ("<Float64 name=\"gain\"", "<Float64 name=\"z\" valueReference=\"9\" causality=\"local\" variability=\"continuous\"/>\n    <Float64 name=\"gain\""),
+            ("<ContinuousStateDerivative valueReference=\"3\"/>", "<ContinuousStateDerivative valueReference=\"3\"/>\n    <EventIndicator valueReference=\"9\"/>"),
+        ],
+        defines: &["-DTEST_EVENTS"],
     },
     Fmu {
         name: "di2_nodostep",

@@ -11,7 +11,6 @@
  * SPDX-License-Identifier: MIT
  */
 #include "EMBOCON_DataTypes.h"
-#include "EMBOCON_ModelInterface.h"
 #include "EMBOCON_SimulationApplicationInterface.h"
 
 #include <stdlib.h>
@@ -25,29 +24,12 @@
 #define DI_DT 0.01
 
 /* Model: no data; createModel's NULL is a valid handle. */
-emb_model createModel(void) { return NULL; }
-void freeModel(emb_model model) { (void)model; }
-emb_size_type getParameterCount(emb_model model) { (void)model; return DI_NP; }
-emb_size_type getStateCount(emb_model model) { (void)model; return DI_NX; }
-emb_size_type getInputCount(emb_model model) { (void)model; return DI_NU; }
-emb_size_type getOutputCount(emb_model model) { (void)model; return DI_NY; }
-
-int getInitialInputs(emb_model model, double u0[])
-{
-    (void)model;
-    u0[0] = 0.0;
-    return 0;
-}
-
-int getInitialState(emb_model model, const double u[], const double y[], double x0[])
-{
-    (void)model;
-    (void)u;
-    (void)y; /* as the DI model: the initial state does not depend on u or y */
-    x0[0] = 1.0;
-    x0[1] = 0.0;
-    return 0;
-}
+#define MODEL_NP DI_NP
+#define MODEL_NX DI_NX
+#define MODEL_NU DI_NU
+#define MODEL_NY DI_NY
+#define MODEL_DI_START
+#include "const_model.h"
 
 /* Simulation: the DI plant. */
 struct bare_sim {

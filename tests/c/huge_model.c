@@ -5,46 +5,15 @@
  * ny = 2, np = 0). Setup must refuse such an absurd count before it
  * allocates anything from it.
  */
-#include "EMBOCON_DataTypes.h"
-#include "EMBOCON_ModelInterface.h"
-
 #include <stdio.h>
 
 #define HUGE_NX 2000000u
 
-emb_model createModel(void)
-{
-    return NULL;
-}
-
-void freeModel(emb_model model)
-{
-    (void)model;
-}
-
-emb_size_type getParameterCount(emb_model model)
-{
-    (void)model;
-    return 0;
-}
-
-emb_size_type getStateCount(emb_model model)
-{
-    (void)model;
-    return HUGE_NX;
-}
-
-emb_size_type getInputCount(emb_model model)
-{
-    (void)model;
-    return 1;
-}
-
-emb_size_type getOutputCount(emb_model model)
-{
-    (void)model;
-    return 2;
-}
+#define MODEL_NP 0
+#define MODEL_NX HUGE_NX
+#define MODEL_NU 1
+#define MODEL_NY 2
+#include "const_model.h"
 
 int getStateType(emb_model model, int is_algebraic[])
 {

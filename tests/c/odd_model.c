@@ -8,6 +8,7 @@
  *            a tab in the parameter ("mass\t(kg)"); otherwise the double integrator's
  *   nan_u0   getInitialInputs writes NaN into u0[0]
  *   inf_x0   getInitialState writes +Inf into x0[1]
+ *   dae      getStateType marks vel algebraic (a semi-explicit DAE)
  *
  * Everything else is the double integrator's model: u0 = [0], x0 = [1, 0].
  *
@@ -15,19 +16,17 @@
  */
 #define _POSIX_C_SOURCE 200809L
 
-#include "EMBOCON_DataTypes.h"
-#include "EMBOCON_ModelInterface.h"
-
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-#define DI_NX 2
-#define DI_NU 1
-#define DI_NY 2
-#define DI_NP 1
-#define DI_OK 0
-#define DI_ERR_INDEX 3
+#include "di_common.h"
+
+#define MODEL_NP DI_NP
+#define MODEL_NX DI_NX
+#define MODEL_NU DI_NU
+#define MODEL_NY DI_NY
+#include "const_model.h"
 
 static const char *const odd_parameter_names[2][DI_NP] = {{"mass"}, {"mass\t(kg)"}};
 static const char *const odd_state_names[2][DI_NX] = {{"pos", "vel"}, {"pos\tm", "vel\nm/s"}};
@@ -40,40 +39,6 @@ static int odd(const char *word)
 {
     const char *v = getenv("ODD_MODEL");
     return v != NULL && strstr(v, word) != NULL;
-}
-
-emb_model createModel(void)
-{
-    return NULL;
-}
-
-void freeModel(emb_model model)
-{
-    (void)model;
-}
-
-emb_size_type getParameterCount(emb_model model)
-{
-    (void)model;
-    return DI_NP;
-}
-
-emb_size_type getStateCount(emb_model model)
-{
-    (void)model;
-    return DI_NX;
-}
-
-emb_size_type getInputCount(emb_model model)
-{
-    (void)model;
-    return DI_NU;
-}
-
-emb_size_type getOutputCount(emb_model model)
-{
-    (void)model;
-    return DI_NY;
 }
 
 int getInitialInputs(emb_model model, double u0[])
@@ -93,45 +58,34 @@ int getInitialState(emb_model model, const double u[], const double y[], double 
     return DI_OK;
 }
 
-/* Writes names[idx] as specification 5.2 says. */
-static int odd_name(const char *const *names, int n, int idx, char out[], size_t maxlen,
-                    size_t *reqlen)
+int getStateType(emb_model model, int is_algebraic[])
 {
-    size_t len;
-    if (idx < 0 || idx >= n)
-        return DI_ERR_INDEX;
-    len = strlen(names[idx]);
-    if (reqlen != NULL)
-        *reqlen = len + 1;
-    if (maxlen == 0)
-        return DI_OK;
-    if (len >= maxlen)
-        len = maxlen - 1;
-    memcpy(out, names[idx], len);
-    out[len] = '\0';
+    (void)model;
+    is_algebraic[0] = 0;
+    is_algebraic[1] = odd("dae");
     return DI_OK;
 }
 
 int getParameterName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return odd_name(odd_parameter_names[odd("names")], DI_NP, idx, name, maxlen, reqlen);
+    return di_write_name(odd_parameter_names[odd("names")], DI_NP, idx, name, maxlen, reqlen);
 }
 
 int getStateName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return odd_name(odd_state_names[odd("names")], DI_NX, idx, name, maxlen, reqlen);
+    return di_write_name(odd_state_names[odd("names")], DI_NX, idx, name, maxlen, reqlen);
 }
 
 int getInputName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return odd_name(odd_input_names[odd("names")], DI_NU, idx, name, maxlen, reqlen);
+    return di_write_name(odd_input_names[odd("names")], DI_NU, idx, name, maxlen, reqlen);
 }
 
 int getOutputName(emb_model model, int idx, char name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return odd_name(odd_output_names[odd("names")], DI_NY, idx, name, maxlen, reqlen);
+    return di_write_name(odd_output_names[odd("names")], DI_NY, idx, name, maxlen, reqlen);
 }

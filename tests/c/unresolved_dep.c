@@ -7,44 +7,16 @@
  * object file") and the executive must report it as a load error.
  */
 #include "EMBOCON_DataTypes.h"
-#include "EMBOCON_ModelInterface.h"
 
 /* Defined in libgone_dep.so (gone_dep.c). */
 int gone_dep_state_count(void);
 
-emb_model createModel(void)
-{
-    return NULL;
-}
-
-void freeModel(emb_model model)
-{
-    (void)model;
-}
-
-emb_size_type getParameterCount(emb_model model)
-{
-    (void)model;
-    return 1;
-}
-
-emb_size_type getStateCount(emb_model model)
-{
-    (void)model;
-    return (emb_size_type)gone_dep_state_count();
-}
-
-emb_size_type getInputCount(emb_model model)
-{
-    (void)model;
-    return 1;
-}
-
-emb_size_type getOutputCount(emb_model model)
-{
-    (void)model;
-    return 2;
-}
+#define MODEL_NP 1
+#define MODEL_NX ((emb_size_type)gone_dep_state_count())
+#define MODEL_NU 1
+#define MODEL_NY 2
+#define MODEL_DI_START
+#include "const_model.h"
 
 int getStateType(emb_model model, int is_algebraic[])
 {
@@ -58,23 +30,6 @@ int setParameter(emb_model model, const double p[])
 {
     (void)model;
     (void)p;
-    return 0;
-}
-
-int getInitialInputs(emb_model model, double u0[])
-{
-    (void)model;
-    u0[0] = 0.0;
-    return 0;
-}
-
-int getInitialState(emb_model model, const double u[], const double y[], double x0[])
-{
-    (void)model;
-    (void)u;
-    (void)y;
-    x0[0] = 1.0;
-    x0[1] = 0.0;
     return 0;
 }
 

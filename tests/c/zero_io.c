@@ -19,13 +19,14 @@
  * the same way; Z_MODEL_VIEW writes those functions once for both.
  */
 #include "EMBOCON_DataTypes.h"
-#include "EMBOCON_ModelInterface.h"
 #include "EMBOCON_ObserverInterface.h"
 #include "EMBOCON_OptimizerInterface.h"
 #include "EMBOCON_SimulationApplicationInterface.h"
 
 #include <stdlib.h>
 #include <string.h>
+
+#include "di_common.h" /* di_write_name */
 
 #define Z_NX 2
 #define Z_NU 1
@@ -34,24 +35,6 @@
 #define Z_DT 0.01
 
 static const char *const z_state_names[Z_NX] = {"pos", "vel"};
-
-static int z_name(const char *const names[], int count, int idx, char buf[], size_t maxlen,
-                  size_t *reqlen)
-{
-    size_t len;
-    size_t n;
-    if (idx < 0 || idx >= count)
-        return 3;
-    len = strlen(names[idx]);
-    if (reqlen != NULL)
-        *reqlen = len + 1;
-    if (maxlen == 0)
-        return 0;
-    n = len < maxlen ? len : maxlen - 1;
-    memcpy(buf, names[idx], n);
-    buf[n] = '\0';
-    return 0;
-}
 
 static void z_step(double *pos, double *vel, double u, double mass)
 {
@@ -64,39 +47,12 @@ static void z_step(double *pos, double *vel, double u, double mass)
 
 static double z_mass = 1.0;
 
-emb_model createModel(void)
-{
-    return NULL;
-}
-
-void freeModel(emb_model model)
-{
-    (void)model;
-}
-
-emb_size_type getParameterCount(emb_model model)
-{
-    (void)model;
-    return Z_NP;
-}
-
-emb_size_type getStateCount(emb_model model)
-{
-    (void)model;
-    return Z_NX;
-}
-
-emb_size_type getInputCount(emb_model model)
-{
-    (void)model;
-    return Z_NU;
-}
-
-emb_size_type getOutputCount(emb_model model)
-{
-    (void)model;
-    return Z_NY;
-}
+#define MODEL_NP Z_NP
+#define MODEL_NX Z_NX
+#define MODEL_NU Z_NU
+#define MODEL_NY Z_NY
+#define MODEL_DI_START
+#include "const_model.h"
 
 int getStateType(emb_model model, int is_algebraic[])
 {
@@ -115,23 +71,6 @@ int setParameter(emb_model model, const double p[])
     return 0;
 }
 
-int getInitialInputs(emb_model model, double u0[])
-{
-    (void)model;
-    u0[0] = 0.0;
-    return 0;
-}
-
-int getInitialState(emb_model model, const double u[], const double y[], double x0[])
-{
-    (void)model;
-    (void)u;
-    (void)y;
-    x0[0] = 1.0;
-    x0[1] = 0.0;
-    return 0;
-}
-
 int getDerivatives(emb_model model, const double x[], const double u[], double deriv_resid[],
                    double *objective)
 {
@@ -147,20 +86,20 @@ int getParameterName(emb_model model, int name_idx, char par_name[], size_t maxl
 {
     static const char *const names[Z_NP] = {"mass"};
     (void)model;
-    return z_name(names, Z_NP, name_idx, par_name, maxlen, reqlen);
+    return di_write_name(names, Z_NP, name_idx, par_name, maxlen, reqlen);
 }
 
 int getStateName(emb_model model, int name_idx, char x_name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return z_name(z_state_names, Z_NX, name_idx, x_name, maxlen, reqlen);
+    return di_write_name(z_state_names, Z_NX, name_idx, x_name, maxlen, reqlen);
 }
 
 int getInputName(emb_model model, int name_idx, char u_name[], size_t maxlen, size_t *reqlen)
 {
     static const char *const names[Z_NU] = {"force"};
     (void)model;
-    return z_name(names, Z_NU, name_idx, u_name, maxlen, reqlen);
+    return di_write_name(names, Z_NU, name_idx, u_name, maxlen, reqlen);
 }
 
 int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, size_t *reqlen)
@@ -349,7 +288,7 @@ int getOptParameterName(emb_optimizer optim, int name_idx, char par_name[], size
 {
     static const char *const names[2] = {"kp", "kd"};
     (void)optim;
-    return z_name(names, 2, name_idx, par_name, maxlen, reqlen);
+    return di_write_name(names, 2, name_idx, par_name, maxlen, reqlen);
 }
 
 /* ---- Observer --------------------------------------------------------- */
