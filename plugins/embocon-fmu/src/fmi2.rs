@@ -6,6 +6,7 @@ use std::ffi::{c_char, c_int, c_uint, c_void, CString};
 use std::path::Path;
 
 use crate::api::{Api, EventInfo, Fail, Res};
+use crate::call::{fmi_call, instantiate_failed, sym, Symbols};
 use crate::log::Log;
 
 type Component = *mut c_void;
@@ -92,20 +93,6 @@ struct Functions {
     get_event_indicators: Option<GetArray>,
 }
 
-/// Copies the function pointer `name` out of `lib`.
-///
-/// # Safety
-/// `T` must be the C type of the function `name` in the FMI 2.0 standard.
-unsafe fn symbol<T: Copy>(lib: &libloading::os::unix::Library, name: &str) -> Result<T, String> {
-    let c = format!("{name}\0");
-    // SAFETY: the caller guarantees `T` is the function's type; the pointer is copied out
-    // and stays valid while `lib` is loaded (the instance keeps it).
-    match unsafe { lib.get::<T>(c.as_bytes()) } {
-        Ok(s) => Ok(*s),
-        Err(_) => Err(name.to_string()),
-    }
-}
-
 /// An FMI 2.0 instance with its library.
 pub struct Instance {
     f: Functions,
@@ -117,14 +104,6 @@ pub struct Instance {
     _callbacks: Box<CallbackFunctions>,
     log: Log,
     _lib: libloading::os::unix::Library,
-}
-
-fn check(func: &'static str, status: Status) -> Res {
-    if status <= 1 {
-        Ok(())
-    } else {
-        Err(Fail { func, status })
-    }
 }
 
 fn flag(b: bool) -> Boolean {
@@ -146,58 +125,36 @@ impl Instance {
         nz: usize,
         log: Log,
     ) -> Result<Instance, String> {
-        // SAFETY: loading a library runs its constructors; an FMU's binary is trusted code
-        // the user chose to run, as every plugin is.
-        let lib = unsafe {
-            libloading::os::unix::Library::open(
-                Some(binary),
-                libc::RTLD_NOW | libc::RTLD_LOCAL | libc::RTLD_NODELETE,
-            )
-        }
-        .map_err(|e| format!("cannot load its binary: {e}"))?;
-        let mut missing = Vec::new();
-        macro_rules! req {
-            ($name:literal) => {
-                // SAFETY: the type on the left is the standard's type of this function.
-                match unsafe { symbol(&lib, $name) } {
-                    Ok(f) => Some(f),
-                    Err(n) => {
-                        missing.push(n);
-                        None
-                    }
-                }
-            };
-        }
+        let lib = crate::call::load(binary)?;
+        let mut syms = Symbols::new(&lib);
         let me = kind == Kind::ModelExchange;
         let cs = kind == Kind::CoSimulation;
-        macro_rules! role {
-            ($needed:expr, $name:literal) => {
-                if $needed {
-                    req!($name)
-                } else {
-                    None
-                }
-            };
-        }
-        let instantiate: Option<Instantiate> = req!("fmi2Instantiate");
-        let free_instance: Option<FreeInstance> = req!("fmi2FreeInstance");
-        let setup_experiment: Option<SetupExperiment> = req!("fmi2SetupExperiment");
-        let enter_init: Option<Plain> = req!("fmi2EnterInitializationMode");
-        let exit_init: Option<Plain> = req!("fmi2ExitInitializationMode");
-        let terminate: Option<Plain> = req!("fmi2Terminate");
-        let reset: Option<Plain> = req!("fmi2Reset");
-        let set_real: Option<SetReal> = req!("fmi2SetReal");
-        let get_real: Option<GetReal> = req!("fmi2GetReal");
-        let do_step: Option<DoStep> = role!(cs, "fmi2DoStep");
-        let enter_event_mode: Option<Plain> = role!(me, "fmi2EnterEventMode");
-        let new_discrete_states: Option<NewDiscreteStates> = role!(me, "fmi2NewDiscreteStates");
-        let enter_ct: Option<Plain> = role!(me, "fmi2EnterContinuousTimeMode");
-        let completed: Option<CompletedIntegratorStep> = role!(me, "fmi2CompletedIntegratorStep");
-        let set_time: Option<SetTime> = role!(me, "fmi2SetTime");
-        let set_states: Option<SetStates> = role!(me, "fmi2SetContinuousStates");
-        let get_states: Option<GetArray> = role!(me, "fmi2GetContinuousStates");
-        let get_derivatives: Option<GetArray> = role!(me, "fmi2GetDerivatives");
-        let get_indicators: Option<GetArray> = role!(me, "fmi2GetEventIndicators");
+        let instantiate: Option<Instantiate> = sym!(syms, true, "fmi2Instantiate");
+        let free_instance: Option<FreeInstance> = sym!(syms, true, "fmi2FreeInstance");
+        let setup_experiment: Option<SetupExperiment> = sym!(syms, true, "fmi2SetupExperiment");
+        let enter_init: Option<Plain> = sym!(syms, true, "fmi2EnterInitializationMode");
+        let exit_init: Option<Plain> = sym!(syms, true, "fmi2ExitInitializationMode");
+        let terminate: Option<Plain> = sym!(syms, true, "fmi2Terminate");
+        let reset: Option<Plain> = sym!(syms, true, "fmi2Reset");
+        let set_real: Option<SetReal> = sym!(syms, true, "fmi2SetReal");
+        let get_real: Option<GetReal> = sym!(syms, true, "fmi2GetReal");
+        let do_step: Option<DoStep> = sym!(syms, cs, "fmi2DoStep");
+        let enter_event_mode: Option<Plain> = sym!(syms, me, "fmi2EnterEventMode");
+        let new_discrete_states: Option<NewDiscreteStates> =
+            sym!(syms, me, "fmi2NewDiscreteStates");
+        let enter_ct: Option<Plain> = sym!(syms, me, "fmi2EnterContinuousTimeMode");
+        let completed: Option<CompletedIntegratorStep> =
+            sym!(syms, me, "fmi2CompletedIntegratorStep");
+        let set_time: Option<SetTime> = sym!(syms, me, "fmi2SetTime");
+        let set_states: Option<SetStates> = sym!(syms, me, "fmi2SetContinuousStates");
+        let get_states: Option<GetArray> = sym!(syms, me, "fmi2GetContinuousStates");
+        let get_derivatives: Option<GetArray> = sym!(syms, me, "fmi2GetDerivatives");
+        let get_indicators: Option<GetArray> = sym!(syms, me, "fmi2GetEventIndicators");
+        let role = if me {
+            "model exchange"
+        } else {
+            "co-simulation"
+        };
         let (
             Some(instantiate),
             Some(free_instance),
@@ -220,11 +177,9 @@ impl Instance {
             get_real,
         )
         else {
-            return Err(missing_line(&missing, kind));
+            return Err(syms.lacks("2.0", role));
         };
-        if !missing.is_empty() {
-            return Err(missing_line(&missing, kind));
-        }
+        syms.complete("2.0", role)?;
         let f = Functions {
             free_instance,
             setup_experiment,
@@ -274,12 +229,7 @@ impl Instance {
             )
         };
         if c.is_null() {
-            let msg = log.last();
-            return Err(if msg.is_empty() {
-                "fmi2Instantiate returned NULL".to_string()
-            } else {
-                format!("fmi2Instantiate returned NULL: {msg}")
-            });
+            return Err(instantiate_failed("fmi2Instantiate", &log));
         }
         Ok(Instance {
             f,
@@ -294,22 +244,6 @@ impl Instance {
     }
 }
 
-fn missing_line(missing: &[String], kind: Kind) -> String {
-    let role = match kind {
-        Kind::ModelExchange => "model exchange",
-        Kind::CoSimulation => "co-simulation",
-    };
-    format!(
-        "its binary lacks {}, which FMI 2.0 {role} needs",
-        missing.join(", ")
-    )
-}
-
-/// `Some(f)` or the failure "function missing" (status -1).
-fn need<T: Copy>(f: Option<T>, func: &'static str) -> Res<T> {
-    f.ok_or(Fail { func, status: -1 })
-}
-
 impl Api for Instance {
     fn log(&mut self) -> &mut Log {
         &mut self.log
@@ -317,18 +251,20 @@ impl Api for Instance {
 
     fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Res {
         debug_assert_eq!(vrs.len(), values.len());
-        // SAFETY: both arrays hold `vrs.len()` elements; `c` is live.
-        check("fmi2SetReal", unsafe {
-            (self.f.set_real)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr())
-        })
+        let n = vrs.len();
+        fmi_call!(
+            self.f.set_real,
+            "fmi2SetReal"(self.c, vrs.as_ptr(), n, values.as_ptr())
+        )
     }
 
     fn get_f64(&mut self, vrs: &[u32], values: &mut [f64]) -> Res {
         debug_assert_eq!(vrs.len(), values.len());
-        // SAFETY: as in `set_f64`, `values` writable.
-        check("fmi2GetReal", unsafe {
-            (self.f.get_real)(self.c, vrs.as_ptr(), vrs.len(), values.as_mut_ptr())
-        })
+        let n = vrs.len();
+        fmi_call!(
+            self.f.get_real,
+            "fmi2GetReal"(self.c, vrs.as_ptr(), n, values.as_mut_ptr())
+        )
     }
 
     fn set_u64(&mut self, _vrs: &[u32], _values: &[u64]) -> Res {
@@ -354,57 +290,43 @@ impl Api for Instance {
     }
 
     fn enter_initialization(&mut self, start: f64, tolerance: Option<f64>) -> Res {
-        // SAFETY: `c` is live.
-        check("fmi2SetupExperiment", unsafe {
-            (self.f.setup_experiment)(
-                self.c,
-                flag(tolerance.is_some()),
-                tolerance.unwrap_or(0.0),
-                start,
-                0,
-                0.0,
-            )
-        })?;
-        // SAFETY: `c` is live.
-        check("fmi2EnterInitializationMode", unsafe {
-            (self.f.enter_initialization_mode)(self.c)
-        })
+        let (defined, tol) = (flag(tolerance.is_some()), tolerance.unwrap_or(0.0));
+        fmi_call!(
+            self.f.setup_experiment,
+            "fmi2SetupExperiment"(self.c, defined, tol, start, 0, 0.0)
+        )?;
+        fmi_call!(
+            self.f.enter_initialization_mode,
+            "fmi2EnterInitializationMode"(self.c)
+        )
     }
 
     fn exit_initialization(&mut self) -> Res {
-        // SAFETY: `c` is live.
-        check("fmi2ExitInitializationMode", unsafe {
-            (self.f.exit_initialization_mode)(self.c)
-        })
+        fmi_call!(
+            self.f.exit_initialization_mode,
+            "fmi2ExitInitializationMode"(self.c)
+        )
     }
 
     fn reset(&mut self) -> Res {
-        // SAFETY: `c` is live.
-        check("fmi2Reset", unsafe { (self.f.reset)(self.c) })
+        fmi_call!(self.f.reset, "fmi2Reset"(self.c))
     }
 
     fn terminate(&mut self) -> Res {
-        // SAFETY: `c` is live.
-        check("fmi2Terminate", unsafe { (self.f.terminate)(self.c) })
+        fmi_call!(self.f.terminate, "fmi2Terminate"(self.c))
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Res {
-        let f = need(self.f.do_step, "fmi2DoStep")?;
-        // SAFETY: `c` is live; resolved for co-simulation.
-        check("fmi2DoStep", unsafe { f(self.c, t, h, 1) })
+        fmi_call!(optional self.f.do_step, "fmi2DoStep"(self.c, t, h, 1))
     }
 
     fn enter_event_mode(&mut self) -> Res {
-        let f = need(self.f.enter_event_mode, "fmi2EnterEventMode")?;
-        // SAFETY: `c` is live.
-        check("fmi2EnterEventMode", unsafe { f(self.c) })
+        fmi_call!(optional self.f.enter_event_mode, "fmi2EnterEventMode"(self.c))
     }
 
     fn update_discrete_states(&mut self) -> Res<EventInfo> {
-        let f = need(self.f.new_discrete_states, "fmi2NewDiscreteStates")?;
         let mut raw = RawEventInfo::default();
-        // SAFETY: `c` is live; `raw` is writable.
-        check("fmi2NewDiscreteStates", unsafe { f(self.c, &mut raw) })?;
+        fmi_call!(optional self.f.new_discrete_states, "fmi2NewDiscreteStates"(self.c, &mut raw))?;
         Ok(EventInfo {
             again: raw.new_discrete_states_needed != 0,
             terminate: raw.terminate_simulation != 0,
@@ -414,66 +336,54 @@ impl Api for Instance {
     }
 
     fn enter_continuous_time_mode(&mut self) -> Res {
-        let f = need(
-            self.f.enter_continuous_time_mode,
-            "fmi2EnterContinuousTimeMode",
-        )?;
-        // SAFETY: `c` is live.
-        check("fmi2EnterContinuousTimeMode", unsafe { f(self.c) })
+        fmi_call!(
+            optional self.f.enter_continuous_time_mode,
+            "fmi2EnterContinuousTimeMode"(self.c)
+        )
     }
 
     fn completed_integrator_step(&mut self) -> Res<(bool, bool)> {
-        let f = need(
-            self.f.completed_integrator_step,
-            "fmi2CompletedIntegratorStep",
-        )?;
         let (mut event, mut stop) = (0, 0);
-        // SAFETY: `c` is live; both flags writable.
-        check("fmi2CompletedIntegratorStep", unsafe {
-            f(self.c, 1, &mut event, &mut stop)
-        })?;
+        fmi_call!(
+            optional self.f.completed_integrator_step,
+            "fmi2CompletedIntegratorStep"(self.c, 1, &mut event, &mut stop)
+        )?;
         Ok((event != 0, stop != 0))
     }
 
     fn set_time(&mut self, t: f64) -> Res {
-        let f = need(self.f.set_time, "fmi2SetTime")?;
-        // SAFETY: `c` is live.
-        check("fmi2SetTime", unsafe { f(self.c, t) })
+        fmi_call!(optional self.f.set_time, "fmi2SetTime"(self.c, t))
     }
 
     fn set_states(&mut self, x: &[f64]) -> Res {
-        let f = need(self.f.set_continuous_states, "fmi2SetContinuousStates")?;
-        // SAFETY: `x` holds `x.len()` values.
-        check("fmi2SetContinuousStates", unsafe {
-            f(self.c, x.as_ptr(), x.len())
-        })
+        fmi_call!(
+            optional self.f.set_continuous_states,
+            "fmi2SetContinuousStates"(self.c, x.as_ptr(), x.len())
+        )
     }
 
     fn get_states(&mut self, x: &mut [f64]) -> Res {
-        let f = need(self.f.get_continuous_states, "fmi2GetContinuousStates")?;
-        // SAFETY: `x` holds `x.len()` writable values.
-        check("fmi2GetContinuousStates", unsafe {
-            f(self.c, x.as_mut_ptr(), x.len())
-        })
+        fmi_call!(
+            optional self.f.get_continuous_states,
+            "fmi2GetContinuousStates"(self.c, x.as_mut_ptr(), x.len())
+        )
     }
 
     fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
-        let f = need(self.f.get_derivatives, "fmi2GetDerivatives")?;
-        // SAFETY: `dx` holds `dx.len()` writable values.
-        check("fmi2GetDerivatives", unsafe {
-            f(self.c, dx.as_mut_ptr(), dx.len())
-        })
+        fmi_call!(
+            optional self.f.get_derivatives,
+            "fmi2GetDerivatives"(self.c, dx.as_mut_ptr(), dx.len())
+        )
     }
 
     fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
         if z.is_empty() {
             return Ok(());
         }
-        let f = need(self.f.get_event_indicators, "fmi2GetEventIndicators")?;
-        // SAFETY: `z` holds `z.len()` writable values.
-        check("fmi2GetEventIndicators", unsafe {
-            f(self.c, z.as_mut_ptr(), z.len())
-        })
+        fmi_call!(
+            optional self.f.get_event_indicators,
+            "fmi2GetEventIndicators"(self.c, z.as_mut_ptr(), z.len())
+        )
     }
 
     fn counts(&mut self) -> Res<(usize, usize)> {

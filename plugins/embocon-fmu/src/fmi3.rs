@@ -6,6 +6,7 @@ use std::ffi::{c_char, c_int, c_void, CString};
 use std::path::Path;
 
 use crate::api::{Api, EventInfo, Fail, Res};
+use crate::call::{fmi_call, instantiate_failed, sym, Symbols};
 use crate::log::Log;
 
 type Inst = *mut c_void;
@@ -106,18 +107,6 @@ pub struct Instance {
     _lib: libloading::os::unix::Library,
 }
 
-fn check(func: &'static str, status: Status) -> Res {
-    if status <= 1 {
-        Ok(())
-    } else {
-        Err(Fail { func, status })
-    }
-}
-
-fn need<T: Copy>(f: Option<T>, func: &'static str) -> Res<T> {
-    f.ok_or(Fail { func, status: -1 })
-}
-
 impl Instance {
     /// Loads `binary`, resolves every function `kind` needs and instantiates it.
     pub fn new(
@@ -128,60 +117,35 @@ impl Instance {
         resources: &Path,
         log: Log,
     ) -> Result<Instance, String> {
-        // SAFETY: loading runs the FMU's constructors: trusted code the user chose to run.
-        let lib = unsafe {
-            libloading::os::unix::Library::open(
-                Some(binary),
-                libc::RTLD_NOW | libc::RTLD_LOCAL | libc::RTLD_NODELETE,
-            )
-        }
-        .map_err(|e| format!("cannot load its binary: {e}"))?;
-        let mut missing: Vec<&str> = Vec::new();
-        macro_rules! sym {
-            ($needed:expr, $name:literal) => {
-                if $needed {
-                    let c = concat!($name, "\0");
-                    // SAFETY: the annotated type on the left is the standard's type of
-                    // this function; the pointer stays valid while `lib` is loaded.
-                    match unsafe { lib.get(c.as_bytes()) } {
-                        Ok(s) => Some(*s),
-                        Err(_) => {
-                            missing.push($name);
-                            None
-                        }
-                    }
-                } else {
-                    None
-                }
-            };
-        }
+        let lib = crate::call::load(binary)?;
+        let mut syms = Symbols::new(&lib);
         let me = kind == Kind::ModelExchange;
         let cs = kind == Kind::CoSimulation;
-        let inst_me: Option<InstantiateMe> = sym!(me, "fmi3InstantiateModelExchange");
-        let inst_cs: Option<InstantiateCs> = sym!(cs, "fmi3InstantiateCoSimulation");
-        let free_instance: Option<FreeInstance> = sym!(true, "fmi3FreeInstance");
-        let enter_init: Option<EnterInit> = sym!(true, "fmi3EnterInitializationMode");
-        let exit_init: Option<Plain> = sym!(true, "fmi3ExitInitializationMode");
-        let enter_conf: Option<Plain> = sym!(true, "fmi3EnterConfigurationMode");
-        let exit_conf: Option<Plain> = sym!(true, "fmi3ExitConfigurationMode");
-        let terminate: Option<Plain> = sym!(true, "fmi3Terminate");
-        let reset: Option<Plain> = sym!(true, "fmi3Reset");
-        let set_f64: Option<SetF64> = sym!(true, "fmi3SetFloat64");
-        let get_f64: Option<GetF64> = sym!(true, "fmi3GetFloat64");
-        let set_u64: Option<SetU64> = sym!(true, "fmi3SetUInt64");
-        let get_u64: Option<GetU64> = sym!(true, "fmi3GetUInt64");
-        let do_step: Option<DoStep> = sym!(cs, "fmi3DoStep");
-        let enter_event_mode: Option<Plain> = sym!(me, "fmi3EnterEventMode");
-        let update: Option<UpdateDiscrete> = sym!(me, "fmi3UpdateDiscreteStates");
-        let enter_ct: Option<Plain> = sym!(me, "fmi3EnterContinuousTimeMode");
-        let completed: Option<Completed> = sym!(me, "fmi3CompletedIntegratorStep");
-        let set_time: Option<SetTime> = sym!(me, "fmi3SetTime");
-        let set_states: Option<SetStates> = sym!(me, "fmi3SetContinuousStates");
-        let get_states: Option<GetArray> = sym!(me, "fmi3GetContinuousStates");
-        let get_derivatives: Option<GetArray> = sym!(me, "fmi3GetContinuousStateDerivatives");
-        let get_indicators: Option<GetArray> = sym!(me, "fmi3GetEventIndicators");
-        let n_states: Option<GetCount> = sym!(me, "fmi3GetNumberOfContinuousStates");
-        let n_indicators: Option<GetCount> = sym!(me, "fmi3GetNumberOfEventIndicators");
+        let inst_me: Option<InstantiateMe> = sym!(syms, me, "fmi3InstantiateModelExchange");
+        let inst_cs: Option<InstantiateCs> = sym!(syms, cs, "fmi3InstantiateCoSimulation");
+        let free_instance: Option<FreeInstance> = sym!(syms, true, "fmi3FreeInstance");
+        let enter_init: Option<EnterInit> = sym!(syms, true, "fmi3EnterInitializationMode");
+        let exit_init: Option<Plain> = sym!(syms, true, "fmi3ExitInitializationMode");
+        let enter_conf: Option<Plain> = sym!(syms, true, "fmi3EnterConfigurationMode");
+        let exit_conf: Option<Plain> = sym!(syms, true, "fmi3ExitConfigurationMode");
+        let terminate: Option<Plain> = sym!(syms, true, "fmi3Terminate");
+        let reset: Option<Plain> = sym!(syms, true, "fmi3Reset");
+        let set_f64: Option<SetF64> = sym!(syms, true, "fmi3SetFloat64");
+        let get_f64: Option<GetF64> = sym!(syms, true, "fmi3GetFloat64");
+        let set_u64: Option<SetU64> = sym!(syms, true, "fmi3SetUInt64");
+        let get_u64: Option<GetU64> = sym!(syms, true, "fmi3GetUInt64");
+        let do_step: Option<DoStep> = sym!(syms, cs, "fmi3DoStep");
+        let enter_event_mode: Option<Plain> = sym!(syms, me, "fmi3EnterEventMode");
+        let update: Option<UpdateDiscrete> = sym!(syms, me, "fmi3UpdateDiscreteStates");
+        let enter_ct: Option<Plain> = sym!(syms, me, "fmi3EnterContinuousTimeMode");
+        let completed: Option<Completed> = sym!(syms, me, "fmi3CompletedIntegratorStep");
+        let set_time: Option<SetTime> = sym!(syms, me, "fmi3SetTime");
+        let set_states: Option<SetStates> = sym!(syms, me, "fmi3SetContinuousStates");
+        let get_states: Option<GetArray> = sym!(syms, me, "fmi3GetContinuousStates");
+        let get_derivatives: Option<GetArray> = sym!(syms, me, "fmi3GetContinuousStateDerivatives");
+        let get_indicators: Option<GetArray> = sym!(syms, me, "fmi3GetEventIndicators");
+        let n_states: Option<GetCount> = sym!(syms, me, "fmi3GetNumberOfContinuousStates");
+        let n_indicators: Option<GetCount> = sym!(syms, me, "fmi3GetNumberOfEventIndicators");
         let role = if me {
             "model exchange"
         } else {
@@ -213,17 +177,9 @@ impl Instance {
             get_u64,
         )
         else {
-            return Err(format!(
-                "its binary lacks {}, which FMI 3.0 {role} needs",
-                missing.join(", ")
-            ));
+            return Err(syms.lacks("3.0", role));
         };
-        if !missing.is_empty() {
-            return Err(format!(
-                "its binary lacks {}, which FMI 3.0 {role} needs",
-                missing.join(", ")
-            ));
-        }
+        syms.complete("3.0", role)?;
         let name = CString::new(instance_name).map_err(|_| "instance name with NUL".to_string())?;
         let token_c = CString::new(token).map_err(|_| "token with a NUL byte".to_string())?;
         let res = CString::new(format!("{}/", resources.display()))
@@ -267,12 +223,7 @@ impl Instance {
             "fmi3InstantiateCoSimulation"
         };
         if inst.is_null() {
-            let msg = log.last();
-            return Err(if msg.is_empty() {
-                format!("{func} returned NULL")
-            } else {
-                format!("{func} returned NULL: {msg}")
-            });
+            return Err(instantiate_failed(func, &log));
         }
         Ok(Instance {
             f: Functions {
@@ -312,113 +263,83 @@ impl Api for Instance {
         &mut self.log
     }
 
+    // The array calls: `values` holds every element of the variables `vrs` (the caller
+    // sized it from their dimensions).
     fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Res {
-        // SAFETY: `values` holds every element of the variables `vrs` (the caller sized it
-        // from their dimensions); `inst` is live.
-        check("fmi3SetFloat64", unsafe {
-            (self.f.set_f64)(
-                self.inst,
-                vrs.as_ptr(),
-                vrs.len(),
-                values.as_ptr(),
-                values.len(),
-            )
-        })
+        let (n, v, nv) = (vrs.len(), values.as_ptr(), values.len());
+        fmi_call!(
+            self.f.set_f64,
+            "fmi3SetFloat64"(self.inst, vrs.as_ptr(), n, v, nv)
+        )
     }
 
     fn get_f64(&mut self, vrs: &[u32], values: &mut [f64]) -> Res {
-        // SAFETY: as in `set_f64`, `values` writable.
-        check("fmi3GetFloat64", unsafe {
-            (self.f.get_f64)(
-                self.inst,
-                vrs.as_ptr(),
-                vrs.len(),
-                values.as_mut_ptr(),
-                values.len(),
-            )
-        })
+        let (n, v, nv) = (vrs.len(), values.as_mut_ptr(), values.len());
+        fmi_call!(
+            self.f.get_f64,
+            "fmi3GetFloat64"(self.inst, vrs.as_ptr(), n, v, nv)
+        )
     }
 
     fn set_u64(&mut self, vrs: &[u32], values: &[u64]) -> Res {
-        // SAFETY: as in `set_f64`.
-        check("fmi3SetUInt64", unsafe {
-            (self.f.set_u64)(
-                self.inst,
-                vrs.as_ptr(),
-                vrs.len(),
-                values.as_ptr(),
-                values.len(),
-            )
-        })
+        let (n, v, nv) = (vrs.len(), values.as_ptr(), values.len());
+        fmi_call!(
+            self.f.set_u64,
+            "fmi3SetUInt64"(self.inst, vrs.as_ptr(), n, v, nv)
+        )
     }
 
     fn get_u64(&mut self, vrs: &[u32], values: &mut [u64]) -> Res {
-        // SAFETY: as in `get_f64`.
-        check("fmi3GetUInt64", unsafe {
-            (self.f.get_u64)(
-                self.inst,
-                vrs.as_ptr(),
-                vrs.len(),
-                values.as_mut_ptr(),
-                values.len(),
-            )
-        })
+        let (n, v, nv) = (vrs.len(), values.as_mut_ptr(), values.len());
+        fmi_call!(
+            self.f.get_u64,
+            "fmi3GetUInt64"(self.inst, vrs.as_ptr(), n, v, nv)
+        )
     }
 
     fn enter_configuration_mode(&mut self) -> Res {
-        // SAFETY: `inst` is live.
-        check("fmi3EnterConfigurationMode", unsafe {
-            (self.f.enter_configuration_mode)(self.inst)
-        })
+        fmi_call!(
+            self.f.enter_configuration_mode,
+            "fmi3EnterConfigurationMode"(self.inst)
+        )
     }
 
     fn exit_configuration_mode(&mut self) -> Res {
-        // SAFETY: `inst` is live.
-        check("fmi3ExitConfigurationMode", unsafe {
-            (self.f.exit_configuration_mode)(self.inst)
-        })
+        fmi_call!(
+            self.f.exit_configuration_mode,
+            "fmi3ExitConfigurationMode"(self.inst)
+        )
     }
 
     fn enter_initialization(&mut self, start: f64, tolerance: Option<f64>) -> Res {
-        // SAFETY: `inst` is live.
-        check("fmi3EnterInitializationMode", unsafe {
-            (self.f.enter_initialization_mode)(
-                self.inst,
-                tolerance.is_some(),
-                tolerance.unwrap_or(0.0),
-                start,
-                false,
-                0.0,
-            )
-        })
+        let (defined, tol) = (tolerance.is_some(), tolerance.unwrap_or(0.0));
+        fmi_call!(
+            self.f.enter_initialization_mode,
+            "fmi3EnterInitializationMode"(self.inst, defined, tol, start, false, 0.0)
+        )
     }
 
     fn exit_initialization(&mut self) -> Res {
-        // SAFETY: `inst` is live.
-        check("fmi3ExitInitializationMode", unsafe {
-            (self.f.exit_initialization_mode)(self.inst)
-        })
+        fmi_call!(
+            self.f.exit_initialization_mode,
+            "fmi3ExitInitializationMode"(self.inst)
+        )
     }
 
     fn reset(&mut self) -> Res {
-        // SAFETY: `inst` is live.
-        check("fmi3Reset", unsafe { (self.f.reset)(self.inst) })
+        fmi_call!(self.f.reset, "fmi3Reset"(self.inst))
     }
 
     fn terminate(&mut self) -> Res {
-        // SAFETY: `inst` is live.
-        check("fmi3Terminate", unsafe { (self.f.terminate)(self.inst) })
+        fmi_call!(self.f.terminate, "fmi3Terminate"(self.inst))
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> Res {
-        let f = need(self.f.do_step, "fmi3DoStep")?;
         let (mut event, mut stop, mut early, mut last) = (false, false, false, 0.0);
-        // SAFETY: `inst` is live; the four outputs are writable.
-        check("fmi3DoStep", unsafe {
-            f(
-                self.inst, t, h, true, &mut event, &mut stop, &mut early, &mut last,
-            )
-        })?;
+        fmi_call!(
+            optional self.f.do_step,
+            "fmi3DoStep"(self.inst, t, h, true, &mut event, &mut stop, &mut early, &mut last)
+        )?;
         if stop {
             return Err(Fail {
                 func: "fmi3DoStep (terminateSimulation)",
@@ -429,27 +350,24 @@ impl Api for Instance {
     }
 
     fn enter_event_mode(&mut self) -> Res {
-        let f = need(self.f.enter_event_mode, "fmi3EnterEventMode")?;
-        // SAFETY: `inst` is live.
-        check("fmi3EnterEventMode", unsafe { f(self.inst) })
+        fmi_call!(optional self.f.enter_event_mode, "fmi3EnterEventMode"(self.inst))
     }
 
     fn update_discrete_states(&mut self) -> Res<EventInfo> {
-        let f = need(self.f.update_discrete_states, "fmi3UpdateDiscreteStates")?;
         let (mut again, mut stop, mut nominals, mut values, mut defined, mut next) =
             (false, false, false, false, false, 0.0);
-        // SAFETY: `inst` is live; every output is writable.
-        check("fmi3UpdateDiscreteStates", unsafe {
-            f(
+        fmi_call!(
+            optional self.f.update_discrete_states,
+            "fmi3UpdateDiscreteStates"(
                 self.inst,
                 &mut again,
                 &mut stop,
                 &mut nominals,
                 &mut values,
                 &mut defined,
-                &mut next,
+                &mut next
             )
-        })?;
+        )?;
         Ok(EventInfo {
             again,
             terminate: stop,
@@ -459,81 +377,63 @@ impl Api for Instance {
     }
 
     fn enter_continuous_time_mode(&mut self) -> Res {
-        let f = need(
-            self.f.enter_continuous_time_mode,
-            "fmi3EnterContinuousTimeMode",
-        )?;
-        // SAFETY: `inst` is live.
-        check("fmi3EnterContinuousTimeMode", unsafe { f(self.inst) })
+        fmi_call!(
+            optional self.f.enter_continuous_time_mode,
+            "fmi3EnterContinuousTimeMode"(self.inst)
+        )
     }
 
     fn completed_integrator_step(&mut self) -> Res<(bool, bool)> {
-        let f = need(
-            self.f.completed_integrator_step,
-            "fmi3CompletedIntegratorStep",
-        )?;
         let (mut event, mut stop) = (false, false);
-        // SAFETY: `inst` is live; both flags writable.
-        check("fmi3CompletedIntegratorStep", unsafe {
-            f(self.inst, true, &mut event, &mut stop)
-        })?;
+        fmi_call!(
+            optional self.f.completed_integrator_step,
+            "fmi3CompletedIntegratorStep"(self.inst, true, &mut event, &mut stop)
+        )?;
         Ok((event, stop))
     }
 
     fn set_time(&mut self, t: f64) -> Res {
-        let f = need(self.f.set_time, "fmi3SetTime")?;
-        // SAFETY: `inst` is live.
-        check("fmi3SetTime", unsafe { f(self.inst, t) })
+        fmi_call!(optional self.f.set_time, "fmi3SetTime"(self.inst, t))
     }
 
     fn set_states(&mut self, x: &[f64]) -> Res {
-        let f = need(self.f.set_continuous_states, "fmi3SetContinuousStates")?;
-        // SAFETY: `x` holds `x.len()` values.
-        check("fmi3SetContinuousStates", unsafe {
-            f(self.inst, x.as_ptr(), x.len())
-        })
+        fmi_call!(
+            optional self.f.set_continuous_states,
+            "fmi3SetContinuousStates"(self.inst, x.as_ptr(), x.len())
+        )
     }
 
     fn get_states(&mut self, x: &mut [f64]) -> Res {
-        let f = need(self.f.get_continuous_states, "fmi3GetContinuousStates")?;
-        // SAFETY: `x` holds `x.len()` writable values.
-        check("fmi3GetContinuousStates", unsafe {
-            f(self.inst, x.as_mut_ptr(), x.len())
-        })
+        fmi_call!(
+            optional self.f.get_continuous_states,
+            "fmi3GetContinuousStates"(self.inst, x.as_mut_ptr(), x.len())
+        )
     }
 
     fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
-        let f = need(self.f.get_derivatives, "fmi3GetContinuousStateDerivatives")?;
-        // SAFETY: `dx` holds `dx.len()` writable values.
-        check("fmi3GetContinuousStateDerivatives", unsafe {
-            f(self.inst, dx.as_mut_ptr(), dx.len())
-        })
+        fmi_call!(
+            optional self.f.get_derivatives,
+            "fmi3GetContinuousStateDerivatives"(self.inst, dx.as_mut_ptr(), dx.len())
+        )
     }
 
     fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
         if z.is_empty() {
             return Ok(());
         }
-        let f = need(self.f.get_event_indicators, "fmi3GetEventIndicators")?;
-        // SAFETY: `z` holds `z.len()` writable values.
-        check("fmi3GetEventIndicators", unsafe {
-            f(self.inst, z.as_mut_ptr(), z.len())
-        })
+        fmi_call!(
+            optional self.f.get_event_indicators,
+            "fmi3GetEventIndicators"(self.inst, z.as_mut_ptr(), z.len())
+        )
     }
 
     fn counts(&mut self) -> Res<(usize, usize)> {
         let (mut nx, mut nz) = (0usize, 0usize);
         if let Some(f) = self.f.number_of_states {
-            // SAFETY: `inst` is live; `nx` writable.
-            check("fmi3GetNumberOfContinuousStates", unsafe {
-                f(self.inst, &mut nx)
-            })?;
+            fmi_call!(f, "fmi3GetNumberOfContinuousStates"(self.inst, &mut nx))?;
         }
         if let Some(f) = self.f.number_of_indicators {
-            // SAFETY: `inst` is live; `nz` writable.
-            check("fmi3GetNumberOfEventIndicators", unsafe {
-                f(self.inst, &mut nz)
-            })?;
+            fmi_call!(f, "fmi3GetNumberOfEventIndicators"(self.inst, &mut nz))?;
         }
         Ok((nx, nz))
     }

@@ -20,6 +20,7 @@
 #![deny(missing_docs)]
 
 pub mod api;
+pub mod call;
 pub mod describe;
 pub mod fmi2;
 pub mod fmi3;
