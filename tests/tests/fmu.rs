@@ -72,8 +72,8 @@ fn co_simulation_plant_gives_the_independent_trajectory_row_for_row() {
 
 /// A 300-step `-r` run with the plant settings `body` (after `fmu = ...`) gives the
 /// independent trajectory within the trace's rounding: half a unit of the 5th decimal
-/// (5e-6); an integration error must stay far below that.
-fn assert_near_the_trajectory(fmu_name: &str, body: &str) {
+/// (5e-6); an integration error must stay far below that. Returns the run.
+fn assert_near_the_trajectory(fmu_name: &str, body: &str) -> Run {
     let dir = TempDir::new("fmu-near");
     let settings = write_file(
         dir.path(),
@@ -96,12 +96,34 @@ fn assert_near_the_trajectory(fmu_name: &str, body: &str) {
             );
         }
     }
+    run
 }
 
 #[test]
 fn model_exchange_plant_integrated_by_the_adapter_matches_within_tolerance() {
     assert_near_the_trajectory("di2", "interface = \"model-exchange\"\n");
     assert_near_the_trajectory("di2", "interface = \"model-exchange\"\nrtol = 1e-6\n");
+}
+
+#[test]
+fn step_events_of_a_model_exchange_plant_are_handled_in_a_closed_loop() {
+    // di2_step_event re-centres its state in event mode after each integrator step that
+    // moved pos by more than 0.05, and logs the count at free.
+    let run = assert_near_the_trajectory("di2_step_event", "interface = \"model-exchange\"\n");
+    let count: u64 = run
+        .stderr
+        .lines()
+        .find_map(|l| {
+            l.strip_suffix(" step events")?
+                .rsplit(' ')
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no step event count: {}", run.show()));
+    // pos goes from 1 to near 0 in 3 s; each re-centring covers a little more than 0.05
+    // (the integrator's last step overshoots it), so there are well over 10.
+    assert!(count >= 10, "{count} step events: {}", run.show());
 }
 
 #[test]
@@ -286,6 +308,28 @@ fn no_linux_binary_is_one_line() {
         &line,
         "no Linux binary: binaries/linux64/di2.so is not in the FMU (no binaries at all)",
     );
+}
+
+#[test]
+fn neither_model_exchange_nor_co_simulation_is_one_line() {
+    let dir = TempDir::new("fmu-neither");
+    let (run, line) = failing_plant(&dir, &s(&fmu("di2_neither")));
+    assert_setup_error(
+        &fmu("di2_neither"),
+        &run,
+        &line,
+        "the FMU has neither model exchange nor co-simulation",
+    );
+    let run = check(
+        &["-t", "0", &s(&adapter())],
+        &[("EMBOCON_FMU_MODEL", &s(&fmu("di2_neither")))],
+    );
+    assert_ne!(run.code, Some(0), "{}", run.show());
+    let want = format!(
+        "embocon-fmu: {}: the FMU has neither model exchange nor co-simulation",
+        s(&fmu("di2_neither"))
+    );
+    assert!(run.stderr.contains(&want), "{}", run.show());
 }
 
 #[test]

@@ -182,3 +182,80 @@ fn the_model_role_refuses_an_fmu_with_events() {
         "{e}"
     );
 }
+
+/// Steps `p` with the input `u` held until `t_end` (step 0.01) and checks the outputs
+/// against `exact(t)` within `tol`.
+#[track_caller]
+fn assert_outputs_follow(
+    p: &mut FmuPlant,
+    u: f64,
+    steps: usize,
+    tol: f64,
+    exact: impl Fn(f64) -> Vec<f64>,
+) {
+    let d = p.dims();
+    let (mut y, mut pp) = (vec![0.0; d.measurements], vec![0.0; d.parameters]);
+    for k in 1..=steps {
+        p.step(&[u], &mut y, &mut pp)
+            .unwrap_or_else(|e| panic!("step {k}: {e:?}"));
+        let t = 0.01 * k as f64;
+        let want = exact(t);
+        for (i, (g, w)) in y.iter().zip(&want).enumerate() {
+            assert!((g - w).abs() < tol, "t={t}: y[{i}] {g} vs {w}");
+        }
+    }
+}
+
+#[test]
+fn a_time_event_inside_a_period_is_met_at_its_time() {
+    // di2_time_event: at t = 0.255 (between the samples 0.25 and 0.26) vel += 1.
+    let mut p = plant("fmu = \"di2_time_event.fmu\"\ninterface = \"model-exchange\"\n").unwrap();
+    assert_outputs_follow(&mut p, 0.0, 60, 1e-9, |t| {
+        let after = (t - 0.255).max(0.0);
+        vec![1.0 + after, if t >= 0.255 { 1.0 } else { 0.0 }]
+    });
+    let e = model("fmu = \"di2_time_event.fmu\"\n")
+        .err()
+        .expect("refused");
+    assert!(
+        e.ends_with(
+            "it has a time event at t = 0.255: an FMU with events belongs in the plant role \
+             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
+        ),
+        "{e}"
+    );
+}
+
+#[test]
+fn step_events_enter_event_mode_and_the_states_are_read_again() {
+    // di2_step_event asks for an event after each integrator step that moved pos more than
+    // 0.05 from its state origin and re-centres the state there; it fails if a request is
+    // ignored, and the outputs jump if the old state coordinates are set back.
+    let mut p = plant("fmu = \"di2_step_event.fmu\"\ninterface = \"model-exchange\"\n").unwrap();
+    assert_outputs_follow(&mut p, 1.0, 100, 1e-9, |t| vec![1.0 + 0.5 * t * t, t]);
+}
+
+#[test]
+fn fmi3_time_and_state_events_follow_the_closed_form() {
+    // lin3_events (n = 2, the double integrator, u = 1): x[1] += 1 at t = 0.255; x[2] = t
+    // reset to 0 whenever it reaches 0.505.
+    let mut p = plant(
+        "fmu = \"lin3_events.fmu\"\ninterface = \"model-exchange\"\nrtol = 1e-10\natol = 1e-12\n",
+    )
+    .unwrap();
+    let period = 0.505_f64;
+    assert_outputs_follow(&mut p, 1.0, 100, 1e-7, |t| {
+        let resets = (t / period).floor();
+        let s = t - resets * period;
+        let kick = if t >= 0.255 { 1.0 } else { 0.0 };
+        vec![1.0 + resets * 0.5 * period * period + 0.5 * s * s + kick, s]
+    });
+    let e = model("fmu = \"lin3_events.fmu\"\n").err().expect("refused");
+    assert!(
+        e.ends_with(
+            "it has 1 event indicators: an FMU with events belongs in the plant role \
+             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
+        ),
+        "{e}"
+    );
+}

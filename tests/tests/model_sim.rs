@@ -9,7 +9,8 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::{
-    artifact, data_rows, di, di_gems_trajectory, gems_args, read, run_in, write_file, Run, TempDir,
+    artifact, data_rows, di, di_gems_trajectory, gems_args, plugin, read, run_in, write_file, Run,
+    TempDir,
 };
 
 const FMUS: &str = env!("EMB_TEST_FMUS");
@@ -109,8 +110,13 @@ fn plant_model_mismatch_is_the_same_library_with_other_parameters() {
 }
 
 fn error_line(settings: &str) -> (Run, String) {
+    error_line_with(settings, &[])
+}
+
+/// The run with `settings` and `env`, and its first `embocon-model-sim: ` line.
+fn error_line_with(settings: &str, env: &[(&str, &str)]) -> (Run, String) {
     let dir = TempDir::new("msim-err");
-    let run = gems_run(&dir, settings, 5, &[]);
+    let run = gems_run(&dir, settings, 5, env);
     run.expect_no_panic();
     let line = run
         .stderr
@@ -161,4 +167,25 @@ fn errors_are_one_line_naming_the_file() {
         assert!(line.contains("plant.toml"), "names the file: {line}");
         assert!(line.contains(want), "{line:?} lacks {want:?}");
     }
+}
+
+#[test]
+fn a_semi_explicit_dae_is_refused_in_one_line() {
+    // libodd_model.so is the double integrator's shape; with ODD_MODEL=dae its
+    // getStateType marks vel algebraic.
+    let odd = plugin("libodd_model.so");
+    let text = format!("model = '{}'\n{DI_PLANT}", s(&odd));
+    let (run, line) = error_line_with(&text, &[("ODD_MODEL", "dae")]);
+    run.expect_code(2);
+    assert!(line.contains("plant.toml"), "names the file: {line}");
+    let want = format!(
+        "{} is a semi-explicit DAE (algebraic states vel by getStateType): this plant \
+         integrates ODEs only",
+        s(&odd)
+    );
+    assert!(line.ends_with(&want), "{line:?} lacks {want:?}");
+    // Without the algebraic state the same settings pass the check (whatever else stops it).
+    let dir = TempDir::new("msim-ode");
+    let run = gems_run(&dir, &text, 5, &[]);
+    assert!(!run.stderr.contains("DAE"), "{}", run.show());
 }

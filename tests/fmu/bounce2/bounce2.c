@@ -13,12 +13,16 @@
 #define GUID "{bounce2-0001}"
 
 enum { VR_H, VR_V, VR_DH, VR_DV, VR_FORCE, VR_H_OUT, VR_V_OUT, VR_E, VR_G, NVR };
+#define FMI2_NX 2
+static const fmi2ValueReference state_vr[FMI2_NX] = {VR_H, VR_V};
+static const fmi2ValueReference deriv_vr[FMI2_NX] = {VR_DH, VR_DV};
 
 typedef struct {
     fmi2CallbackFunctions cb;
     char name[64];
     double v[NVR];
     double time;
+    double x_offset[FMI2_NX];
     long bounces;
     int resting;
 } Inst;
@@ -31,6 +35,9 @@ static void derive(Inst *s)
     s->v[VR_V_OUT] = s->v[VR_V];
 }
 
+#define FMI2_SKELETON
+#include "fmi2_common.h"
+
 static void defaults(Inst *s)
 {
     memset(s->v, 0, sizeof s->v);
@@ -41,9 +48,6 @@ static void defaults(Inst *s)
     s->bounces = 0;
     s->resting = 0;
 }
-
-FMI2_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
-FMI2_EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
 FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                                           fmi2String res, const fmi2CallbackFunctions *cb,
@@ -73,51 +77,8 @@ FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
     }
 }
 
-FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean a, fmi2Real b,
-                                           fmi2Real start, fmi2Boolean d, fmi2Real e)
-{
-    (void)a;
-    (void)b;
-    (void)d;
-    (void)e;
-    ((Inst *)c)->time = start;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
 FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { derive(c); return fmi2OK; }
-FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c) { defaults(c); return fmi2OK; }
-
-FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                   const fmi2Real value[])
-{
-    Inst *s = c;
-    size_t i;
-    for (i = 0; i < n; i++) {
-        if (vr[i] >= NVR)
-            return fmi2Error;
-        s->v[vr[i]] = value[i];
-    }
-    derive(s);
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                   fmi2Real value[])
-{
-    Inst *s = c;
-    size_t i;
-    derive(s);
-    for (i = 0; i < n; i++) {
-        if (vr[i] >= NVR)
-            return fmi2Error;
-        value[i] = s->v[vr[i]];
-    }
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
 
 FMI2_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
 {
@@ -137,8 +98,6 @@ FMI2_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *inf
     return fmi2OK;
 }
 
-FMI2_EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
-
 FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSet,
                                                    fmi2Boolean *event, fmi2Boolean *stop)
 {
@@ -146,44 +105,6 @@ FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean 
     (void)noSet;
     *event = 0;
     *stop = 0;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t)
-{
-    ((Inst *)c)->time = t;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n)
-{
-    Inst *s = c;
-    if (n != 2)
-        return fmi2Error;
-    s->v[VR_H] = x[0];
-    s->v[VR_V] = x[1];
-    derive(s);
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
-{
-    Inst *s = c;
-    if (n != 2)
-        return fmi2Error;
-    x[0] = s->v[VR_H];
-    x[1] = s->v[VR_V];
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n)
-{
-    Inst *s = c;
-    if (n != 2)
-        return fmi2Error;
-    derive(s);
-    dx[0] = s->v[VR_DH];
-    dx[1] = s->v[VR_DV];
     return fmi2OK;
 }
 

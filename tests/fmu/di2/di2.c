@@ -5,7 +5,15 @@
  * the same C expression tree as di_simulation.c, so a closed loop gives the same trace.
  *
  * Test hooks: the start of parameter `fail_at` (default -1: never) makes the step at that
- * time index return fmi2Error after logging "forced failure at step N".
+ * time index return fmi2Error after logging "forced failure at step N". Variants for the
+ * model-exchange event handling of the importer (build defines):
+ *   TEST_TIME_EVENT  a time event at t = TIME_EVENT_S (0.255, inside a sample period):
+ *                    fmi2NewDiscreteStates kicks the mass, vel += 1, once;
+ *   TEST_STEP_EVENT  step events: fmi2CompletedIntegratorStep asks for event mode whenever
+ *                    the state pos has moved more than 0.05 from its coordinate origin,
+ *                    and fmi2NewDiscreteStates re-centres the state (x_offset), so the
+ *                    importer must read the states again after the event. A request that
+ *                    the importer ignores fails the next fmi2CompletedIntegratorStep.
  *
  * SPDX-License-Identifier: MIT
  */
@@ -14,8 +22,12 @@
 #include "fmi2_common.h"
 
 #define GUID "{5b1c3a7e-di2-0001}"
+#define TIME_EVENT_S 0.255
 
 enum { VR_POS, VR_VEL, VR_DPOS, VR_DVEL, VR_FORCE, VR_POS_MEAS, VR_VEL_MEAS, VR_MASS, VR_FAIL_AT, NVR };
+#define FMI2_NX 2
+static const fmi2ValueReference state_vr[FMI2_NX] = {VR_POS, VR_VEL};
+static const fmi2ValueReference deriv_vr[FMI2_NX] = {VR_DPOS, VR_DVEL};
 
 typedef struct {
     fmi2CallbackFunctions cb;
@@ -23,7 +35,11 @@ typedef struct {
     fmi2Type type;
     double v[NVR];
     double time;
+    double x_offset[FMI2_NX];
     long steps;
+    int kicked;        /* TEST_TIME_EVENT: the time event has happened */
+    int event_pending; /* TEST_STEP_EVENT: a step event was asked for */
+    long step_events;  /* TEST_STEP_EVENT: step events handled */
 } Inst;
 
 static void derive(Inst *s)
@@ -34,8 +50,8 @@ static void derive(Inst *s)
     s->v[VR_VEL_MEAS] = s->v[VR_VEL];
 }
 
-FMI2_EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
-FMI2_EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+#define FMI2_SKELETON
+#include "fmi2_common.h"
 
 FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                                           fmi2String resources, const fmi2CallbackFunctions *cb,
@@ -68,23 +84,13 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2St
 FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
 {
     Inst *s = c;
-    if (s != NULL)
-        s->cb.freeMemory(s);
+    if (s == NULL)
+        return;
+#ifdef TEST_STEP_EVENT
+    LOG(s, fmi2OK, "%ld step events", s->step_events);
+#endif
+    s->cb.freeMemory(s);
 }
-
-FMI2_EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol,
-                                           fmi2Real start, fmi2Boolean stopDefined, fmi2Real stop)
-{
-    Inst *s = c;
-    (void)tolDefined;
-    (void)tol;
-    (void)stopDefined;
-    (void)stop;
-    s->time = start;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
 
 FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
@@ -97,8 +103,6 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     return fmi2OK;
 }
 
-FMI2_EXPORT fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
-
 FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
     Inst *s = c;
@@ -106,36 +110,12 @@ FMI2_EXPORT fmi2Status fmi2Reset(fmi2Component c)
     s->v[VR_POS] = 1.0;
     s->v[VR_MASS] = 1.0;
     s->v[VR_FAIL_AT] = -1.0;
+    memset(s->x_offset, 0, sizeof s->x_offset);
     s->time = 0;
     s->steps = 0;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                   const fmi2Real value[])
-{
-    Inst *s = c;
-    size_t i;
-    for (i = 0; i < n; i++) {
-        if (vr[i] >= NVR)
-            return fmi2Error;
-        s->v[vr[i]] = value[i];
-    }
-    derive(s);
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                                   fmi2Real value[])
-{
-    Inst *s = c;
-    size_t i;
-    derive(s);
-    for (i = 0; i < n; i++) {
-        if (vr[i] >= NVR)
-            return fmi2Error;
-        value[i] = s->v[vr[i]];
-    }
+    s->kicked = 0;
+    s->event_pending = 0;
+    s->step_events = 0;
     return fmi2OK;
 }
 
@@ -160,16 +140,31 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real dt, fmi2
 #endif
 
 /* Model exchange. */
-FMI2_EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
-
 FMI2_EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
 {
-    (void)c;
+    Inst *s = c;
     memset(info, 0, sizeof *info);
+#ifdef TEST_TIME_EVENT
+    if (!s->kicked && s->time >= TIME_EVENT_S - 1e-12) {
+        s->v[VR_VEL] += 1.0;
+        s->kicked = 1;
+        info->valuesOfContinuousStatesChanged = 1;
+    }
+    info->nextEventTimeDefined = !s->kicked;
+    info->nextEventTime = TIME_EVENT_S;
+#endif
+#ifdef TEST_STEP_EVENT
+    if (s->event_pending) {
+        s->x_offset[0] = s->v[VR_POS];
+        s->event_pending = 0;
+        s->step_events++;
+        info->valuesOfContinuousStatesChanged = 1;
+    }
+#endif
+    (void)s;
+    derive(s);
     return fmi2OK;
 }
-
-FMI2_EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { (void)c; return fmi2OK; }
 
 FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSet,
                                                    fmi2Boolean *enterEventMode,
@@ -179,48 +174,20 @@ FMI2_EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean 
     (void)noSet;
     *enterEventMode = 0;
     *terminate = 0;
+#ifdef TEST_STEP_EVENT
+    if (s->event_pending) {
+        LOG(s, fmi2Error, "the step event asked for at t <= %g was not handled", s->time);
+        return fmi2Error;
+    }
+    if (fabs(s->v[VR_POS] - s->x_offset[0]) > 0.05) {
+        s->event_pending = 1;
+        *enterEventMode = 1;
+    }
+#endif
     if (s->v[VR_FAIL_AT] >= 0 && s->time >= s->v[VR_FAIL_AT] * 0.01 - 1e-12) {
         LOG(s, fmi2Error, "forced failure at t = %g", s->time);
         return fmi2Error;
     }
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t)
-{
-    ((Inst *)c)->time = t;
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n)
-{
-    Inst *s = c;
-    if (n != 2)
-        return fmi2Error;
-    s->v[VR_POS] = x[0];
-    s->v[VR_VEL] = x[1];
-    derive(s);
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
-{
-    Inst *s = c;
-    if (n != 2)
-        return fmi2Error;
-    x[0] = s->v[VR_POS];
-    x[1] = s->v[VR_VEL];
-    return fmi2OK;
-}
-
-FMI2_EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n)
-{
-    Inst *s = c;
-    if (n != 2)
-        return fmi2Error;
-    derive(s);
-    dx[0] = s->v[VR_DPOS];
-    dx[1] = s->v[VR_DVEL];
     return fmi2OK;
 }
 

@@ -7,6 +7,10 @@
  * plugins/c-double-integrator with mass 1. Co-simulation integrates with 10 classical
  * Runge-Kutta steps per doStep (exact for the double integrator's polynomial solution).
  *
+ * With TEST_EVENTS (model exchange, n >= 2): a time event at t = TIME_EVENT_S (0.255)
+ * adds 1 to x[1], once; and a state event, the event indicator z = x[2] - RESET_AT (0.505),
+ * whose crossing resets x[2] to 0.
+ *
  * SPDX-License-Identifier: MIT
  */
 #include <stdbool.h>
@@ -25,6 +29,8 @@ typedef void (*fmi3LogMessageCallback)(fmi3InstanceEnvironment, fmi3Status, cons
 #define EXPORT __attribute__((visibility("default")))
 #define TOKEN "{lin3-0001}"
 #define NMAX 16
+#define TIME_EVENT_S 0.255
+#define RESET_AT 0.505
 
 enum { VR_TIME, VR_N, VR_X, VR_DX, VR_U, VR_Y, VR_A, VR_B, VR_GAIN, NVR };
 
@@ -35,6 +41,7 @@ typedef struct {
     double time, u, gain;
     double x[NMAX], dx[NMAX], A[NMAX * NMAX], b[NMAX];
     bool configuring;
+    bool kicked; /* TEST_EVENTS: the time event has happened */
 } Inst;
 
 static void say(Inst *s, fmi3Status st, const char *msg)
@@ -55,6 +62,7 @@ static void defaults(Inst *s)
     s->time = 0;
     s->u = 0;
     s->gain = 1.0;
+    s->kicked = false;
 }
 
 static void f(const Inst *s, const double *x, double *dx)
@@ -259,9 +267,23 @@ EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, bool *again, bool *te
                                            bool *nominals, bool *values, bool *defined,
                                            double *next)
 {
-    (void)i;
+    Inst *s = i;
     *again = *terminate = *nominals = *values = *defined = false;
     *next = 0;
+#ifdef TEST_EVENTS
+    if (!s->kicked && s->time >= TIME_EVENT_S - 1e-12) {
+        s->x[0] += 1.0;
+        s->kicked = true;
+        *values = true;
+    }
+    if (s->n >= 2 && s->x[1] >= RESET_AT - 1e-9) {
+        s->x[1] = 0.0;
+        *values = true;
+    }
+    *defined = !s->kicked;
+    *next = TIME_EVENT_S;
+#endif
+    (void)s;
     return fmi3OK;
 }
 
@@ -308,10 +330,20 @@ EXPORT fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance i, double dx[],
     return fmi3OK;
 }
 
+#ifdef TEST_EVENTS
+#define NZ 1
+#else
+#define NZ 0
+#endif
+
 EXPORT fmi3Status fmi3GetEventIndicators(fmi3Instance i, double z[], size_t n)
 {
-    (void)i; (void)z;
-    return n == 0 ? fmi3OK : fmi3Error;
+    Inst *s = i;
+    if (n != NZ)
+        return fmi3Error;
+    if (NZ > 0)
+        z[0] = s->n >= 2 ? s->x[1] - RESET_AT : -1.0;
+    return fmi3OK;
 }
 
 EXPORT fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance i, size_t *n)
@@ -323,6 +355,6 @@ EXPORT fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance i, size_t *n)
 EXPORT fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance i, size_t *n)
 {
     (void)i;
-    *n = 0;
+    *n = NZ;
     return fmi3OK;
 }
