@@ -237,18 +237,28 @@ fn step_events_enter_event_mode_and_the_states_are_read_again() {
 
 #[test]
 fn fmi3_time_and_state_events_follow_the_closed_form() {
-    // lin3_events (n = 2, the double integrator, u = 1): x[1] += 1 at t = 0.255; x[2] = t
-    // reset to 0 whenever it reaches 0.505.
+    // lin3_events (n = 2, the double integrator x[1]' = x[2], x[2]' = u = 1, from [1, 0]):
+    // x[2] -= 0.2 at the time event t = 0.255; x[2] reset to 0 when it reaches 0.505, a
+    // state event at t = 0.705. Handling the time event late, at the sample 0.26, would
+    // move x[1] by 0.001; missing the state event, x[2] would pass 0.505.
     let mut p = plant(
         "fmu = \"lin3_events.fmu\"\ninterface = \"model-exchange\"\nrtol = 1e-10\natol = 1e-12\n",
     )
     .unwrap();
-    let period = 0.505_f64;
+    let (te, ts) = (0.255_f64, 0.705_f64);
+    let x1_te = 1.0 + 0.5 * te * te;
+    let x1_ts = x1_te + 0.5 * ((ts - 0.2).powi(2) - (te - 0.2).powi(2));
     assert_outputs_follow(&mut p, 1.0, 100, 1e-7, |t| {
-        let resets = (t / period).floor();
-        let s = t - resets * period;
-        let kick = if t >= 0.255 { 1.0 } else { 0.0 };
-        vec![1.0 + resets * 0.5 * period * period + 0.5 * s * s + kick, s]
+        if t < te {
+            vec![1.0 + 0.5 * t * t, t]
+        } else if t < ts {
+            vec![
+                x1_te + 0.5 * ((t - 0.2).powi(2) - (te - 0.2).powi(2)),
+                t - 0.2,
+            ]
+        } else {
+            vec![x1_ts + 0.5 * (t - ts).powi(2), t - ts]
+        }
     });
     let e = model("fmu = \"lin3_events.fmu\"\n").err().expect("refused");
     assert!(

@@ -8,8 +8,8 @@
  * Runge-Kutta steps per doStep (exact for the double integrator's polynomial solution).
  *
  * With TEST_EVENTS (model exchange, n >= 2): a time event at t = TIME_EVENT_S (0.255)
- * adds 1 to x[1], once; and a state event, the event indicator z = x[2] - RESET_AT (0.505),
- * whose crossing resets x[2] to 0.
+ * subtracts 0.2 from x[2], once; and a state event, the event indicator
+ * z = x[2] - RESET_AT (0.505), whose crossing resets x[2] to 0.
  *
  * SPDX-License-Identifier: MIT
  */
@@ -272,7 +272,7 @@ EXPORT fmi3Status fmi3UpdateDiscreteStates(fmi3Instance i, bool *again, bool *te
     *next = 0;
 #ifdef TEST_EVENTS
     if (!s->kicked && s->time >= TIME_EVENT_S - 1e-12) {
-        s->x[0] += 1.0;
+        s->x[1] -= 0.2;
         s->kicked = true;
         *values = true;
     }
