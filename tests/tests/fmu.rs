@@ -320,30 +320,32 @@ fn neither_model_exchange_nor_co_simulation_is_one_line() {
         &line,
         "the FMU has neither model exchange nor co-simulation",
     );
+    assert_model_role_error(
+        "di2_neither",
+        "the FMU has neither model exchange nor co-simulation",
+    );
+}
+
+/// `-t 0` on the adapter with `EMBOCON_FMU_MODEL` naming `fmu_name` fails, and stderr has
+/// the adapter's line naming the FMU and `reason`; returns the run.
+#[track_caller]
+fn assert_model_role_error(fmu_name: &str, reason: &str) -> Run {
     let run = check(
         &["-t", "0", &s(&adapter())],
-        &[("EMBOCON_FMU_MODEL", &s(&fmu("di2_neither")))],
+        &[("EMBOCON_FMU_MODEL", &s(&fmu(fmu_name)))],
     );
     assert_ne!(run.code, Some(0), "{}", run.show());
-    let want = format!(
-        "embocon-fmu: {}: the FMU has neither model exchange nor co-simulation",
-        s(&fmu("di2_neither"))
-    );
-    assert!(run.stderr.contains(&want), "{}", run.show());
+    let line = format!("embocon-fmu: {}: {reason}\n", s(&fmu(fmu_name)));
+    assert!(run.stderr.contains(&line), "{}", run.show());
+    run
 }
 
 #[test]
 fn no_model_exchange_for_the_model_role_is_one_line() {
-    let run = check(
-        &["-t", "0", &s(&adapter())],
-        &[("EMBOCON_FMU_MODEL", &s(&fmu("di2_cs_only")))],
+    let run = assert_model_role_error(
+        "di2_cs_only",
+        "the FMU has no model exchange (it has co-simulation)",
     );
-    assert_ne!(run.code, Some(0), "{}", run.show());
-    let line = format!(
-        "embocon-fmu: {}: the FMU has no model exchange (it has co-simulation)",
-        s(&fmu("di2_cs_only"))
-    );
-    assert!(run.stderr.contains(&line), "{}", run.show());
     assert!(run.stdout.contains("(np = 0)") || run.stdout.contains("createModel"));
 }
 

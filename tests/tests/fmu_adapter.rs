@@ -164,16 +164,23 @@ fn a_state_event_is_located_and_the_bounce_follows_the_closed_form() {
     assert_eq!(pp, [e], "the tunable parameter e");
 }
 
+/// The model role refuses `fmu_name` in one line: `why`, then where such an FMU belongs.
+#[track_caller]
+fn assert_model_role_refused(fmu_name: &str, why: &str) {
+    let e = model(&format!("fmu = \"{fmu_name}\"\n"))
+        .err()
+        .expect("refused");
+    let want = format!(
+        "{why}: an FMU with events belongs in the plant role (EMBOCON_FMU_SIM), the Model \
+         interface has no time and no events"
+    );
+    assert!(e.ends_with(&want), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+}
+
 #[test]
 fn the_model_role_refuses_an_fmu_with_events() {
-    let e = model("fmu = \"bounce2.fmu\"\n").err().expect("refused");
-    assert!(
-        e.ends_with(
-            "it has 1 event indicators: an FMU with events belongs in the plant role \
-             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
-        ),
-        "{e}"
-    );
+    assert_model_role_refused("bounce2.fmu", "it has 1 event indicators");
     let e = plant("fmu = \"bounce2.fmu\"\ninterface = \"co-simulation\"\n")
         .err()
         .expect("refused");
@@ -214,16 +221,7 @@ fn a_time_event_inside_a_period_is_met_at_its_time() {
         let after = (t - 0.255).max(0.0);
         vec![1.0 + after, if t >= 0.255 { 1.0 } else { 0.0 }]
     });
-    let e = model("fmu = \"di2_time_event.fmu\"\n")
-        .err()
-        .expect("refused");
-    assert!(
-        e.ends_with(
-            "it has a time event at t = 0.255: an FMU with events belongs in the plant role \
-             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
-        ),
-        "{e}"
-    );
+    assert_model_role_refused("di2_time_event.fmu", "it has a time event at t = 0.255");
 }
 
 #[test]
@@ -260,12 +258,5 @@ fn fmi3_time_and_state_events_follow_the_closed_form() {
             vec![x1_ts + 0.5 * (t - ts).powi(2), t - ts]
         }
     });
-    let e = model("fmu = \"lin3_events.fmu\"\n").err().expect("refused");
-    assert!(
-        e.ends_with(
-            "it has 1 event indicators: an FMU with events belongs in the plant role \
-             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
-        ),
-        "{e}"
-    );
+    assert_model_role_refused("lin3_events.fmu", "it has 1 event indicators");
 }
