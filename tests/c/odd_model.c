@@ -20,7 +20,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "di_common.h"
+#include "../../plugins/c-double-integrator/di_common.h" /* DI_NX..., di_write_name */
 
 #define MODEL_NP DI_NP
 #define MODEL_NX DI_NX

@@ -26,7 +26,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "di_common.h" /* di_write_name */
+#include "../../plugins/c-double-integrator/di_common.h" /* di_write_name */
 
 #define Z_NX 2
 #define Z_NU 1
