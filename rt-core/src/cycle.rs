@@ -5,6 +5,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, AtomicU8, Ordering::Relaxed};
 
+use crate::events::{Events, Setter};
 use crate::guard::{self, Guarded, InputShadow, Violation};
 use crate::os;
 use crate::ring::{flags, Call, CycleRecord, PluginFn, RtEnd, SlotLayout};
@@ -153,6 +154,17 @@ pub enum StopReason {
         /// What it wrote.
         violation: Violation,
     },
+    /// The setter of a scenario event returned non-zero.
+    Event {
+        /// The setter.
+        setter: Setter,
+        /// The step before which it was applied.
+        step: u64,
+        /// The event's index in the sorted table.
+        index: u32,
+        /// The return code.
+        code: i32,
+    },
     /// `stop-after` misses in a row.
     Overrun {
         /// The step of the last miss.
@@ -166,7 +178,7 @@ pub enum StopReason {
 
 impl StopReason {
     /// The `report.json` name: `steps`, `duration`, `signal`, `error`, `nan`, `overwrite`,
-    /// `overrun`.
+    /// `event`, `overrun`.
     pub fn key(self) -> &'static str {
         match self {
             StopReason::Steps => "steps",
@@ -175,6 +187,7 @@ impl StopReason {
             StopReason::Error { .. } => "error",
             StopReason::Nan { .. } => "nan",
             StopReason::Overwrite { .. } => "overwrite",
+            StopReason::Event { .. } => "event",
             StopReason::Overrun { .. } => "overrun",
         }
     }
@@ -228,6 +241,18 @@ impl std::fmt::Display for StopReason {
                     violation.extent()
                 ),
             },
+            StopReason::Event {
+                setter,
+                step,
+                index,
+                code,
+            } => write!(
+                f,
+                "{} {} returned {code} for event {index} ({}) before step {step}",
+                setter.role(),
+                setter.function(),
+                setter.key()
+            ),
             StopReason::Overrun { step, call, misses } => write!(
                 f,
                 "{misses} deadline misses in a row, the last at step {step} (longest call {} {})",
@@ -389,6 +414,8 @@ impl Noise {
 pub struct CycleScratch {
     /// Measurement noise, if the scenario has any.
     pub noise: Option<Noise>,
+    /// The scenario's events, applied between cycles.
+    pub events: Events,
     /// The controls last applied to the plant by a successful `makeSimStep`.
     pub u_applied: Vec<f64>,
     /// Copies of the call's const inputs, compared after the call.
@@ -404,6 +431,7 @@ impl CycleScratch {
         let c = sup.counts;
         CycleScratch {
             noise: None,
+            events: Events::default(),
             u_applied: sup.buffers.u.to_vec(),
             // The longest const inputs of one call: makeObsStep's ucur, ycur and xprev.
             shadow: InputShadow::new(c.inputs + c.outputs + c.states),
@@ -423,8 +451,9 @@ impl CycleScratch {
 /// # Real-time
 /// Allocates nothing, takes no lock, does no I/O. System calls: `clock_nanosleep` once per
 /// period (in free-run only while waiting for a ring slot), and `clock_gettime` through the
-/// vDSO: five reads per cycle, one more when the optional queries run (true values, step
-/// details) and one after a missed deadline under skip and stop-after; `gettid` once before
+/// vDSO: five reads per cycle, one more per scenario event applied, one more when the
+/// optional queries run (true values, step details) and one after a missed deadline under
+/// skip and stop-after; `gettid` once before
 /// the loop; plus six `CLOCK_THREAD_CPUTIME_ID` system calls when CPU
 /// timing is on.
 pub fn run(
@@ -554,12 +583,14 @@ pub fn run(
     totals
 }
 
-/// Runs the three calls once in `cfg.order`, timing each, checking the guard zones and the
-/// const inputs of each, its code and NaN/Inf.
+/// Applies the scenario events due at this step, then runs the three calls once in
+/// `cfg.order`, timing each, checking the guard zones and the const inputs of each, its code
+/// and NaN/Inf.
 ///
 /// # Real-time
-/// Three plugin calls, four vDSO clock reads (more with CPU timing), a few slice copies of
-/// the preallocated buffers and the guard-zone scans; no allocation, lock or I/O.
+/// Three plugin calls (and one setter call per due event), four vDSO clock reads (one more
+/// per event, more with CPU timing), a few slice copies of the preallocated buffers and the
+/// guard-zone scans; no allocation, lock or I/O.
 #[inline]
 fn cycle(
     sup: &mut Supervisor,
@@ -568,7 +599,7 @@ fn cycle(
     rec: &mut CycleRecord,
     status: &Status,
 ) -> Result<(), StopReason> {
-    let mut t = rec.wake_ns;
+    let mut t = scratch.events.apply_due(sup, rec, rec.wake_ns, status)?;
     for call in cfg.order.calls() {
         let b = &mut sup.buffers;
         status.enter(call.into(), rec.step, t);

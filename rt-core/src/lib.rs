@@ -5,6 +5,7 @@
 //! - [`supervisor`]: setup per specification chapter 6: instances, count checks, names,
 //!   buffers, initial state.
 //! - [`cycle`]: the RT path, readable top to bottom.
+//! - [`events`]: scenario events, parameter setters applied between cycles.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
 //! - [`ring`]: the lock-free record ring from the RT thread to the logger.
 //! - [`os`]: clocks, sleeps, scheduling, affinity, memory locking, signal masks.
@@ -27,6 +28,7 @@
 #![deny(missing_docs)]
 
 pub mod cycle;
+pub mod events;
 pub mod guard;
 pub mod os;
 pub mod plugin;

@@ -1047,6 +1047,10 @@ macro_rules! estimator {
 
             /// Sets the model parameters with their flags (0 fixed, 1 free) in the current
             /// context.
+            ///
+            /// # Real-time
+            /// Calls the plugin's setter (a scenario event); no allocation, lock or I/O of
+            /// its own. What the plugin does is its own cost, timed by the cycle.
             pub fn set_model_parameter(&self, p: &Guarded, flags: &Guarded<c_int>) -> Result<c_int, CallError> {
                 let f = self.api.set_model_parameter.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[12],
@@ -1076,6 +1080,10 @@ macro_rules! estimator {
             }
 
             /// Sets the intrinsic parameters in the current context.
+            ///
+            /// # Real-time
+            /// Calls the plugin's setter (a scenario event); no allocation, lock or I/O of
+            /// its own. What the plugin does is its own cost, timed by the cycle.
             pub fn set_parameter(&self, values: &Guarded) -> Result<c_int, CallError> {
                 let f = self.api.set_parameter.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[14],

@@ -13,12 +13,14 @@
 //!
 //! Capacity: [`RING_CAPACITY`] = 4096 entries per queue (heapless holds N-1 = 4095). At 10 kHz
 //! this absorbs 0.4 s of logger stall (a slow disk, page-cache writeback) before anything is
-//! dropped; the records take 4095 × 128 bytes, the slots 4095 × their stride in doubles,
+//! dropped; the records take 4095 × 144 bytes, the slots 4095 × their stride in doubles,
 //! capped by [`SLAB_BYTES_MAX`] (fewer slots for very large models).
 //!
 //! Both queues are wait-free per operation.
 
 use heapless::spsc::{Consumer, Producer, Queue};
+
+use crate::events::Setter;
 
 /// heapless's const capacity of each queue (holds `RING_CAPACITY - 1` entries).
 pub const RING_CAPACITY: usize = 4096;
@@ -85,6 +87,8 @@ pub enum PluginFn {
     OptStepDetails,
     /// `getObsStepDetails` of the observer.
     ObsStepDetails,
+    /// A parameter setter called by a scenario event.
+    Setter(Setter),
 }
 
 impl PluginFn {
@@ -96,6 +100,7 @@ impl PluginFn {
             PluginFn::TrueParameters => "getTrueParameters",
             PluginFn::OptStepDetails => "getOptStepDetails",
             PluginFn::ObsStepDetails => "getObsStepDetails",
+            PluginFn::Setter(s) => s.function(),
         }
     }
 
@@ -106,6 +111,7 @@ impl PluginFn {
             PluginFn::TrueStates | PluginFn::TrueParameters => "simulation",
             PluginFn::OptStepDetails => "optimizer",
             PluginFn::ObsStepDetails => "observer",
+            PluginFn::Setter(s) => s.role(),
         }
     }
 
@@ -121,6 +127,7 @@ impl PluginFn {
             PluginFn::TrueParameters => 5,
             PluginFn::OptStepDetails => 6,
             PluginFn::ObsStepDetails => 7,
+            PluginFn::Setter(s) => 8 + s.code(),
         }
     }
 
@@ -132,6 +139,7 @@ impl PluginFn {
             5 => Some(PluginFn::TrueParameters),
             6 => Some(PluginFn::OptStepDetails),
             7 => Some(PluginFn::ObsStepDetails),
+            8..=11 => Some(PluginFn::Setter(Setter::ALL[usize::from(code - 8)])),
             _ => None,
         }
     }
@@ -155,6 +163,9 @@ pub mod flags {
     pub const OPT_DETAILS: u8 = 8;
     /// A NaN or Inf was seen in this cycle and the run continued (nan policy "continue").
     pub const NAN: u8 = 16;
+    /// Scenario events were applied before this cycle's calls (`event_first`,
+    /// `event_count`, `event_ns`).
+    pub const EVENT: u8 = 32;
 }
 
 /// The timing of one executed cycle. Every `*_ns` is CLOCK_MONOTONIC nanoseconds.
@@ -181,8 +192,15 @@ pub struct CycleRecord {
     pub call_ns: [u64; 3],
     /// The thread CPU time of each call (0 unless CPU timing is on).
     pub call_cpu_ns: [u64; 3],
+    /// Time spent in the setters of the scenario events applied before this cycle's calls
+    /// (0 without events): the plugins' cost, not the executive's.
+    pub event_ns: u64,
     /// Periods skipped before this cycle (overrun policy "skip").
     pub skipped_before: u32,
+    /// The index in the event table of the first event applied before this cycle.
+    pub event_first: u32,
+    /// Events applied before this cycle (with [`flags::EVENT`]).
+    pub event_count: u16,
     /// [`flags`] bits.
     pub flags: u8,
 }
@@ -201,7 +219,7 @@ impl CycleRecord {
     /// The cycle's time outside every plugin call: the executive's own overhead.
     pub fn overhead_ns(&self) -> u64 {
         self.cycle_exec_ns()
-            .saturating_sub(self.call_ns.iter().sum::<u64>() + self.query_ns)
+            .saturating_sub(self.call_ns.iter().sum::<u64>() + self.query_ns + self.event_ns)
     }
 
     /// Whether the deadline was missed.
@@ -330,8 +348,10 @@ pub struct Entry {
 /// The two queues and their slots. Build it once at setup with [`Ring::new`], then
 /// [`Ring::split`] it into the RT end and the logger end.
 pub struct Ring {
-    filled: Queue<Entry, RING_CAPACITY>,
-    free: Queue<Box<[f64]>, RING_CAPACITY>,
+    // Boxed one by one: a debug build makes each queue on the stack before moving it to the
+    // heap, and one at a time (about 0.6 MB) fits a test thread's 2 MB stack.
+    filled: Box<Queue<Entry, RING_CAPACITY>>,
+    free: Box<Queue<Box<[f64]>, RING_CAPACITY>>,
     layout: SlotLayout,
     slots: usize,
 }
@@ -355,8 +375,8 @@ impl Ring {
             .min(SLAB_BYTES_MAX / stride_bytes)
             .max(2);
         let mut ring = Box::new(Ring {
-            filled: Queue::new(),
-            free: Queue::new(),
+            filled: Box::new(Queue::new()),
+            free: Box::new(Queue::new()),
             layout,
             slots,
         });

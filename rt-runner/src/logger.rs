@@ -145,9 +145,9 @@ impl LogFile {
 /// The layout of `timing.csv`: which columns, in which order, with which meaning. Raise it
 /// with any change to [`TIMING_HEADER`] or to a column's meaning; `rt-runner report` refuses
 /// a layout it does not know.
-pub const TIMING_LAYOUT: u32 = 1;
+pub const TIMING_LAYOUT: u32 = 2;
 
-/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 1`.
+/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 2`.
 pub const TIMING_LAYOUT_PREFIX: &str = "# rt-runner timing.csv layout ";
 
 /// The lines before the first record of `timing.csv`: the layout line and the column names.
@@ -157,8 +157,22 @@ pub fn timing_header() -> String {
 
 /// The header line of `timing.csv` (after the layout line); one line per executed cycle
 /// follows. All times are CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations
-/// relative.
-pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
+/// relative. Layout 2 added `event_ns` (the time in the setters of the scenario events
+/// applied before the cycle's calls) and `events` (how many), flag 32 marking those cycles.
+pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags,event_ns,events\n";
+
+/// The header line of layout 1 (before scenario events), which `rt-runner report` still
+/// reads.
+pub const TIMING_HEADER_V1: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
+
+/// The header line of timing.csv layout `layout` (1 or 2).
+pub fn timing_header_of(layout: u32) -> Option<&'static str> {
+    match layout {
+        1 => Some(TIMING_HEADER_V1),
+        TIMING_LAYOUT => Some(TIMING_HEADER),
+        _ => None,
+    }
+}
 
 /// Appends one `timing.csv` line.
 pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
@@ -181,6 +195,8 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
         r.call_cpu_ns[2],
         u64::from(r.skipped_before),
         u64::from(r.flags),
+        r.event_ns,
+        u64::from(r.event_count),
     ];
     for (i, f) in fields.iter().enumerate() {
         if i > 0 {
@@ -191,13 +207,14 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
     buf.push(b'\n');
 }
 
-/// Parses one `timing.csv` line back into a record.
+/// Parses one `timing.csv` line back into a record: 19 fields (layout 2), or 17 (layout 1,
+/// without events). `event_first` is not in the file and reads as 0.
 pub fn parse_timing(line: &str) -> Option<CycleRecord> {
     let v: Vec<u64> = line
         .split(',')
         .map(|f| f.trim().parse().ok())
         .collect::<Option<_>>()?;
-    if v.len() != 17 {
+    if v.len() != 17 && v.len() != 19 {
         return None;
     }
     Some(CycleRecord {
@@ -212,6 +229,9 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         call_cpu_ns: [v[12], v[13], v[14]],
         skipped_before: v[15] as u32,
         flags: v[16] as u8,
+        event_ns: v.get(17).copied().unwrap_or(0),
+        event_first: 0,
+        event_count: v.get(18).map_or(0, |&n| n.min(u64::from(u16::MAX)) as u16),
     })
 }
 
@@ -880,7 +900,10 @@ mod tests {
             call_ns: [180, 200, 400],
             call_cpu_ns: [1, 2, 3],
             skipped_before: 2,
-            flags: 1,
+            flags: 1 | rt_core::ring::flags::EVENT,
+            event_ns: 2500,
+            event_first: 0,
+            event_count: 1,
         };
         let mut buf = Vec::new();
         format_timing(&mut buf, &r);

@@ -269,6 +269,11 @@ pub const STOP_REASONS: &[(&str, &str, &str)] = &[
         "a plugin sent SIGINT, SIGTERM or SIGHUP to its own process (`kill(getpid(), ...)`): stopped at a cycle boundary; `culprit` names the call",
     ),
     ("error", "1", "a step function returned non-zero"),
+    (
+        "event",
+        "1",
+        "the setter of a scenario event (`[[events]]`) returned non-zero",
+    ),
     ("nan", "1", "a step function wrote NaN or Inf (`[cycle] nan = \"stop\"`)"),
     (
         "overwrite",

@@ -88,19 +88,23 @@ fn timing_lines(
 ) -> Result<(), Exit> {
     let mut prev: Option<u64> = None;
     let mut header_seen = false;
+    let mut layout = 1;
     for (i, line) in open(path)?.enumerate() {
         let n = i + 1;
         let line = line.map_err(|e| unreadable(path, e))?;
         if n == 1 {
             if let Some(v) = line.strip_prefix(TIMING_LAYOUT_PREFIX) {
                 match v.trim().parse::<u32>() {
-                    Ok(TIMING_LAYOUT) => continue,
+                    Ok(known) if logger::timing_header_of(known).is_some() => {
+                        layout = known;
+                        continue;
+                    }
                     Ok(other) => {
                         return Err(bad(
                             path,
                             n,
                             format!(
-                                "timing.csv layout {other}; this rt-runner reads layout {TIMING_LAYOUT}{}",
+                                "timing.csv layout {other}; this rt-runner reads layouts 1 to {TIMING_LAYOUT}{}",
                                 if other > TIMING_LAYOUT {
                                     " (the file was written by a newer rt-runner)"
                                 } else {
@@ -114,13 +118,14 @@ fn timing_lines(
             }
         }
         if !header_seen {
-            if line.trim_end() != TIMING_HEADER.trim_end() {
+            let header = logger::timing_header_of(layout).unwrap_or(TIMING_HEADER);
+            if line.trim_end() != header.trim_end() {
                 return Err(bad(
                     path,
                     n,
                     format!(
-                        "not the timing.csv header of layout {TIMING_LAYOUT} (expected {}): {}",
-                        snippet(TIMING_HEADER.trim_end()),
+                        "not the timing.csv header of layout {layout} (expected {}): {}",
+                        snippet(header.trim_end()),
                         snippet(&line)
                     ),
                 ));
@@ -133,7 +138,8 @@ fn timing_lines(
                 path,
                 n,
                 format!(
-                    "malformed timing record (expected 17 unsigned integers): {}",
+                    "malformed timing record (expected {} unsigned integers): {}",
+                    if layout == 1 { 17 } else { 19 },
                     snippet(&line)
                 ),
             )

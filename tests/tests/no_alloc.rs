@@ -28,6 +28,7 @@ use std::time::Duration;
 use rt_core::cycle::{
     self, Backpressure, CycleScratch, LoopConfig, RunSummary, Status, StopReason,
 };
+use rt_core::events::{Event, Events, Setter};
 use rt_core::ring::{flags, Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
 
@@ -217,6 +218,10 @@ struct Counted {
     received: u64,
     /// Received records that carried `getOptStepDetails` values.
     with_details: u64,
+    /// Received records of cycles before which scenario events were applied, and those
+    /// events.
+    with_events: u64,
+    events: u64,
 }
 
 /// Loads and initialises the supervisor, builds the ring as the engine does, starts a
@@ -224,19 +229,34 @@ struct Counted {
 /// false, to force the ring's drop path), and runs `cycle::run` on a thread of its own with
 /// counting on only around the call.
 fn run_counted(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Counted {
+    run_counted_with(paths, cfg, drain, |_| Vec::new())
+}
+
+/// [`run_counted`] with the scenario events `events` makes from the supervisor.
+fn run_counted_with(
+    paths: &PluginPaths,
+    cfg: LoopConfig,
+    drain: bool,
+    events: fn(&Supervisor) -> Vec<Event>,
+) -> Counted {
     // Ring::new builds its queues in place before boxing them (about 0.7 MB): give the setup
     // a stack like the runner's main thread.
     let paths = paths.clone();
     thread::Builder::new()
         .name("setup".into())
         .stack_size(32 << 20)
-        .spawn(move || run_counted_inner(&paths, cfg, drain))
+        .spawn(move || run_counted_inner(&paths, cfg, drain, events))
         .expect("spawn setup thread")
         .join()
         .expect("setup thread panicked")
 }
 
-fn run_counted_inner(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Counted {
+fn run_counted_inner(
+    paths: &PluginPaths,
+    cfg: LoopConfig,
+    drain: bool,
+    events: fn(&Supervisor) -> Vec<Event>,
+) -> Counted {
     let libs = Libraries::load(paths).expect("load the plugins");
     let mut sup = Supervisor::new(libs).expect("set up the supervisor");
     sup.initialize(InitialMeasurement::SimStep)
@@ -251,6 +271,7 @@ fn run_counted_inner(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Count
     };
     let mut ring = Ring::new(layout, RING_CAPACITY - 1);
     let mut scratch = CycleScratch::new(&sup, cfg.details_horizon);
+    scratch.events = Events::new(events(&sup));
     let status = Status::default();
     let done = AtomicBool::new(false);
     let (mut rt_end, mut log_end) = ring.split();
@@ -258,6 +279,7 @@ fn run_counted_inner(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Count
     thread::scope(|s| {
         let consumer = s.spawn(|| {
             let (mut received, mut with_details) = (0u64, 0u64);
+            let (mut with_events, mut events) = (0u64, 0u64);
             loop {
                 let finished = done.load(Ordering::Acquire);
                 let mut n = 0;
@@ -267,12 +289,16 @@ fn run_counted_inner(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Count
                         if e.record.flags & flags::OPT_DETAILS != 0 {
                             with_details += 1;
                         }
+                        if e.record.flags & flags::EVENT != 0 {
+                            with_events += 1;
+                            events += u64::from(e.record.event_count);
+                        }
                         log_end.recycle(e.data);
                         n += 1;
                     }
                 }
                 if finished && log_end.pending() == 0 {
-                    break (received, with_details);
+                    break (received, with_details, with_events, events);
                 }
                 if n == 0 {
                     thread::sleep(Duration::from_micros(200));
@@ -292,13 +318,16 @@ fn run_counted_inner(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Count
             })
             .expect("spawn RT thread");
         let (summary, allocs, frees) = rt.join().expect("RT thread panicked");
-        let (received, with_details) = consumer.join().expect("consumer panicked");
+        let (received, with_details, with_events, events) =
+            consumer.join().expect("consumer panicked");
         Counted {
             summary,
             allocs,
             frees,
             received,
             with_details,
+            with_events,
+            events,
         }
     })
 }
@@ -471,6 +500,45 @@ fn rt_thread_allocates_nothing_periodic() {
     );
     assert_no_allocation("periodic 100 us, details off", &r);
     assert_eq!(r.with_details, 0);
+}
+
+/// The four setters the double integrator's scenario events call: new gains at steps 100
+/// and 5000, new model parameters for both models at step 2000 (two events in one cycle),
+/// observer parameters (none: a zero-length vector) at step 7000, and an event at step 0.
+fn di_events(sup: &Supervisor) -> Vec<Event> {
+    let np = sup.counts.parameters;
+    let no = sup.observer_parameters;
+    assert_eq!(
+        sup.optimizer_parameters, 2,
+        "the DI optimizer has kp and kd"
+    );
+    vec![
+        Event::new(5000, Setter::OptimizerParameters, &[2.0, 3.0], &[]),
+        Event::new(100, Setter::OptimizerParameters, &[3.0, 2.5], &[]),
+        Event::new(2000, Setter::OptimizerModel, &vec![1.0; np], &vec![0; np]),
+        Event::new(2000, Setter::ObserverModel, &vec![1.0; np], &vec![1; np]),
+        Event::new(7000, Setter::ObserverParameters, &vec![0.0; no], &[]),
+        Event::new(0, Setter::OptimizerParameters, &[2.0, 3.0], &[]),
+    ]
+}
+
+/// 10,000 cycles at 100 µs with scenario events applied between cycles by all four setters:
+/// nothing allocates, every event is applied once and flagged in its cycle's record.
+#[test]
+fn rt_thread_allocates_nothing_with_scenario_events() {
+    let sim = plugin("libdi_sim.so");
+    for (period, backpressure) in [(100_000, Backpressure::Drop), (0, Backpressure::Wait)] {
+        let r = run_counted_with(
+            &di_paths(&sim),
+            loop_config(period, backpressure, 0),
+            true,
+            di_events,
+        );
+        assert_no_allocation(&format!("events, period {period} ns"), &r);
+        if r.summary.dropped == 0 {
+            assert_eq!((r.with_events, r.events), (5, 6), "{r:?}");
+        }
+    }
 }
 
 /// 10,000 cycles at 100 µs with step details on: `getOptStepDetails` is called every cycle.

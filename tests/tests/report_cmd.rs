@@ -256,21 +256,38 @@ fn report_checks_the_layout_line_of_timing_csv() {
     let timing = dir.join("timing.csv");
     let text = read(&timing);
     let (first, rest) = text.split_once('\n').expect("two lines");
-    assert_eq!(first, "# rt-runner timing.csv layout 1");
+    assert_eq!(first, "# rt-runner timing.csv layout 2");
 
     // A layout this build does not know is refused, naming both numbers.
-    fs::write(&timing, format!("# rt-runner timing.csv layout 2\n{rest}")).unwrap();
+    fs::write(&timing, format!("# rt-runner timing.csv layout 3\n{rest}")).unwrap();
     let r = report(&tmp, &dir);
     r.expect_code(2);
     let line = r.one_line_error();
     assert!(
-        line.contains("timing.csv:1: timing.csv layout 2; this rt-runner reads layout 1"),
+        line.contains("timing.csv:1: timing.csv layout 3; this rt-runner reads layouts 1 to 2"),
         "{line}"
     );
 
-    // Files from before the layout line had layout 1's columns: still read.
-    fs::write(&timing, rest).unwrap();
+    // Layout 1 (before scenario events: without `event_ns,events`) is still read, with its
+    // layout line and from before there was one; layout 2's columns under layout 1 are not.
+    let v1: String = rest
+        .lines()
+        .map(|l| l.rsplitn(3, ',').nth(2).expect("19 fields").to_string() + "\n")
+        .collect();
+    assert!(v1.starts_with("step,") && v1.lines().next().unwrap().ends_with(",flags"));
+    fs::write(&timing, format!("# rt-runner timing.csv layout 1\n{v1}")).unwrap();
     report(&tmp, &dir).expect_code(0);
+    fs::write(&timing, &v1).unwrap();
+    report(&tmp, &dir).expect_code(0);
+    fs::write(&timing, rest).unwrap();
+    let r = report(&tmp, &dir);
+    r.expect_code(2);
+    assert!(
+        r.one_line_error()
+            .contains("timing.csv:1: not the timing.csv header of layout 1"),
+        "{}",
+        r.one_line_error()
+    );
     fs::write(&timing, &text).unwrap();
     report(&tmp, &dir).expect_code(0);
 }
