@@ -1285,6 +1285,10 @@ macro_rules! estimator {
 
             /// Sets the model parameters with their flags (0 fixed, 1 free) in the current
             /// context.
+            ///
+            /// # Real-time
+            /// Calls the plugin's setter (a scenario event); no allocation, lock or I/O of
+            /// its own. What the plugin does is its own cost, timed by the cycle.
             pub fn set_model_parameter(&self, p: &Guarded, flags: &Guarded<c_int>) -> Result<c_int, CallError> {
                 let f = self.api.set_model_parameter.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[12],
@@ -1314,6 +1318,10 @@ macro_rules! estimator {
             }
 
             /// Sets the intrinsic parameters in the current context.
+            ///
+            /// # Real-time
+            /// Calls the plugin's setter (a scenario event); no allocation, lock or I/O of
+            /// its own. What the plugin does is its own cost, timed by the cycle.
             pub fn set_parameter(&self, values: &Guarded) -> Result<c_int, CallError> {
                 let f = self.api.set_parameter.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[14],
