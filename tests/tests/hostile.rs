@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use common::{
-    check_complete_trace, data_rows, di, plugins_table, read, report, spawn, toml_str, write_file,
-    Capture, JsonExt, Run, TempDir, UNPRIVILEGED,
+    check_complete_trace, data_rows, di, needs_root, plugins_table, read, report, spawn, toml_str,
+    write_file, Capture, JsonExt, Run, TempDir, UNPRIVILEGED,
 };
 
 /// Values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
@@ -338,6 +338,114 @@ fn a_crash_in_setup_names_the_function_and_the_library() {
             &format!("rt-runner: crash: {name} in simulation {function} during setup (LIB)"),
         );
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// A plugin that changes the RT thread's scheduling or memory locking (item 12)
+// ---------------------------------------------------------------------------------------
+
+/// One entry of `rt.changed_during_run`: what, from, to, step.
+type RtChange = (String, String, String, u64);
+
+/// A SCHED_FIFO 80 run of 4000 steps at 1 kHz with locked memory and the fault `spec`
+/// (needs root); returns the report's `rt.changed_during_run` as (what, from, to, step) and
+/// the summary's line about it.
+fn rt_drift_run(spec: &str) -> (Vec<RtChange>, Option<String>) {
+    let dir = TempDir::new("rt-drift");
+    let out = dir.join("out");
+    let text = format!(
+        "[env]\n{}\n{}\n[cycle]\nperiod_us = 1000\nsteps = 4000\n\n\
+         [realtime]\npolicy = \"fifo\"\npriority = 80\nlock_memory = true\n\
+         cpu_dma_latency = false\n\n[output]\ndir = {}\n",
+        fault(spec),
+        plugins_table(&di()),
+        toml_str(&out)
+    );
+    let file = write_file(dir.path(), "run.toml", &text);
+    let run = run_file(dir.path(), &file);
+    run.expect_code(0).expect_no_panic();
+    let r = report(&out);
+    let rt = r.member("rt");
+    assert_eq!(rt.member("policy").str(), "fifo", "{r:#}");
+    assert!(
+        rt.member("memory_locked").as_bool().expect("a bool"),
+        "{r:#}"
+    );
+    let changes = rt
+        .get("changed_during_run")
+        .and_then(|c| c.as_array())
+        .map_or_else(Vec::new, |c| {
+            c.iter()
+                .map(|c| {
+                    (
+                        c.member("what").str().to_string(),
+                        c.member("from").str().to_string(),
+                        c.member("to").str().to_string(),
+                        c.member("step").count(),
+                    )
+                })
+                .collect()
+        });
+    let line = run
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("rt changed during the run: "))
+        .map(str::to_string);
+    (changes, line)
+}
+
+/// Asserts one change per `(what, from, to)` of `want`, each first seen at a step after the
+/// fault's step 200 and before the end, and the summary's line naming each.
+fn assert_rt_changes(spec: &str, want: &[(&str, &str, &str)]) {
+    let (changes, line) = rt_drift_run(spec);
+    let got: Vec<(&str, &str, &str)> = changes
+        .iter()
+        .map(|(w, f, t, _)| (w.as_str(), f.as_str(), t.as_str()))
+        .collect();
+    assert_eq!(got, want, "{changes:?}");
+    let line = line.unwrap_or_else(|| panic!("no 'rt changed' line in the summary"));
+    for (what, from, to, step) in &changes {
+        assert!((200..4000).contains(step), "{changes:?}");
+        let text = format!("{what} {from} -> {to} (first seen at step {step})");
+        assert!(line.contains(&text), "{line:?} lacks {text:?}");
+    }
+}
+
+/// A plugin that switches the RT thread to SCHED_OTHER mid-run: the report and the summary
+/// say that the policy and the priority changed, and at which step that was first seen.
+#[test]
+fn a_plugin_that_switches_the_rt_thread_to_sched_other_is_named() {
+    if !needs_root() {
+        return;
+    }
+    assert_rt_changes(
+        "makeOptStep@200=sched_other",
+        &[("policy", "fifo", "other"), ("priority", "80", "0")],
+    );
+}
+
+/// A plugin that calls `munlockall()` mid-run: the report and the summary say that memory
+/// is no longer locked, and at which step that was first seen.
+#[test]
+fn a_plugin_that_unlocks_memory_is_named() {
+    if !needs_root() {
+        return;
+    }
+    assert_rt_changes(
+        "makeObsStep@200=munlockall",
+        &[("memory", "locked", "not locked (VmLck 0 kB)")],
+    );
+}
+
+/// Without such a plugin nothing changed, and neither the report nor the summary says so.
+#[test]
+fn a_run_whose_plugins_leave_the_rt_thread_alone_reports_no_change() {
+    if !needs_root() {
+        return;
+    }
+    let (changes, line) = rt_drift_run("");
+    assert!(changes.is_empty(), "{changes:?}");
+    assert_eq!(line, None);
 }
 
 // ---------------------------------------------------------------------------------------

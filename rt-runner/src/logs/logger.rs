@@ -17,7 +17,7 @@ use hdrhistogram::Histogram;
 use rt_core::cycle::Status;
 use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
 
-use crate::logs::trace;
+use crate::logs::{rt_drift, trace};
 
 /// Chunk size of the file writes.
 const CHUNK: usize = 256 << 10;
@@ -725,7 +725,9 @@ pub enum DrainEnd {
 /// by the caller, after any trailer, with [`Outputs::finish`]), or until the RT thread
 /// crashed or was abandoned (`abandon`), after draining what it had published. Shows a live
 /// status line every 250 ms when `live` (stdout is a terminal). Stops the run through
-/// `status.stop` when a file cannot be written.
+/// `status.stop` when a file cannot be written. Re-reads the RT thread's scheduling and
+/// memory locking about once a second (`drift`).
+#[allow(clippy::too_many_arguments)] // the run's shared state, each piece on its own
 pub fn drain(
     logger: &mut Logger,
     ring: &mut LogEnd<'_>,
@@ -733,6 +735,7 @@ pub fn drain(
     rt_done: &AtomicBool,
     abandon: &AtomicBool,
     live: &Live,
+    drift: &mut rt_drift::Watch<'_>,
 ) -> DrainEnd {
     let started = Instant::now();
     let mut last_status = Instant::now();
@@ -754,6 +757,7 @@ pub fn drain(
         if logger.outputs.first_error().is_some() {
             status.stop.store(true, Relaxed);
         }
+        drift.poll(status);
         if live.on() && last_status.elapsed() >= Duration::from_millis(250) {
             show_status(status, ring, live, started);
             shown = true;

@@ -91,6 +91,11 @@ pub struct RtSection {
     /// thread that blocks them, so they never acted.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub pending_signals: Vec<String>,
+    /// What changed of the RT thread's policy, priority or memory locking during the run (a
+    /// plugin did it), each with the step at which the logger first saw it; the fields above
+    /// say what setup established.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub changed_during_run: Vec<crate::logs::rt_drift::Change>,
     /// What the run asked for and did not get, each with its fix.
     #[serde(default)]
     pub failures: Vec<RtFailure>,
@@ -126,6 +131,7 @@ impl From<&RtReport> for RtSection {
                         .map_or_else(|_| format!("signal {s}"), |s| s.as_str().to_string())
                 })
                 .collect(),
+            changed_during_run: r.changed.clone(),
             failures: r.failures.clone(),
             throttling: r.throttling,
             max_busy_ns_per_rt_period: r.max_busy_ns,
@@ -653,6 +659,17 @@ pub fn summary_body(r: &Report) -> String {
             ""
         }
     ));
+    if !r.rt.changed_during_run.is_empty() {
+        let changes: Vec<String> =
+            r.rt.changed_during_run
+                .iter()
+                .map(|c| c.to_string())
+                .collect();
+        s.push_str(&format!(
+            "rt changed during the run: {} (read about once a second)\n",
+            changes.join(", ")
+        ));
+    }
     if !r.rt.pending_signals.is_empty() {
         s.push_str(&format!(
             "signals a plugin raised on the RT thread (blocked there, never acted on): {}\n",

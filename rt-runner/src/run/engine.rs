@@ -14,6 +14,7 @@ use rt_core::ring::{Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::Supervisor;
 
 use crate::logs::logger::{self, Logger};
+use crate::logs::rt_drift;
 use crate::run::host::{self, Host, Throttling};
 
 /// The real-time settings of a run.
@@ -84,6 +85,9 @@ pub struct RtReport {
     /// Signals left pending on the RT thread at the end of the run (a plugin raised them;
     /// the thread blocks them).
     pub pending_signals: Vec<i32>,
+    /// What changed of the RT thread's policy, priority or memory locking during the run
+    /// (a plugin did it), as the logger saw it.
+    pub changed: Vec<rt_drift::Change>,
 }
 
 /// Which of the run's RT settings failed.
@@ -336,6 +340,9 @@ pub fn execute(
     // The RT thread's own failures, sent once it is prepared and before its first cycle.
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Vec<RtFailure>>(1);
     let main_failures = &failures;
+    let expected = rt_drift::Expected::default();
+    let mut drift = rt_drift::Watch::new(&expected);
+    let memory_locked = report.memory_locked;
 
     let rt_result = std::thread::scope(|s| {
         let logger_thread = std::thread::Builder::new()
@@ -344,7 +351,15 @@ pub fn execute(
                 if let Some(cpu) = logger_cpu {
                     let _ = os::pin_current_thread(cpu);
                 }
-                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, &live);
+                let end = logger::drain(
+                    logger,
+                    &mut log_end,
+                    status,
+                    &rt_done,
+                    &abandon,
+                    &live,
+                    &mut drift,
+                );
                 if end == logger::DrainEnd::Abnormal {
                     let kind = match os::crash::signal() {
                         Some(signal) => Abnormal::Crash { signal },
@@ -383,6 +398,7 @@ pub fn execute(
                         )));
                     }
                 }
+                expected.publish(&rep.policy, rep.priority, memory_locked);
                 let _ = ready_tx.send(rep.failures.clone());
                 let start = thread_switches();
                 let summary = cycle::run(sup, &mut scratch, cfg, &mut rt_end, status);
@@ -486,6 +502,7 @@ pub fn execute(
     report.voluntary_switches = rt_rep.voluntary_switches;
     report.involuntary_switches = rt_rep.involuntary_switches;
     report.pending_signals = rt_rep.pending_signals;
+    report.changed = drift.changes();
     Ok(Outcome {
         summary,
         rt: report,
