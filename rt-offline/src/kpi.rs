@@ -28,7 +28,13 @@
 //!     None,
 //! );
 //! let spec = Spec {
-//!     tracks: vec![Track { column: "x.pos".into(), reference: 1.0, band: Some(0.01), changes: vec![] }],
+//!     tracks: vec![Track {
+//!         column: "x.pos".into(),
+//!         reference: 1.0,
+//!         reference_from: None,
+//!         band: Some(0.01),
+//!         changes: vec![],
+//!     }],
 //!     bounds: vec![],
 //!     sample_time_s: Some(0.5),
 //! };
@@ -40,23 +46,35 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use serde::{Deserialize, Serialize};
+
 pub use crate::Error as KpiError;
 
-/// A tracked signal.
-#[derive(Debug, Clone, PartialEq)]
+/// A tracked signal: a run file's `[[kpi.track]]` resolved to its `trace.csv` column. This
+/// is the one type for it: rt-runner resolves the run file into it at setup and keeps it in
+/// `report.json`'s `kpi_spec` (the fields serialise as they are named; empty options and
+/// lists are left out).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Track {
     /// Its `trace.csv` column (`x.cart_pos`, `y.<output>`, `u.<input>`).
     pub column: String,
     /// The reference from the first step.
     pub reference: f64,
-    /// The band for the settling time.
+    /// `optimizer.<name>` when the reference is the value of that optimizer parameter (for
+    /// the reader; the KPIs use `reference`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_from: Option<String>,
+    /// The band for the settling time (`|signal - reference| <= band`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub band: Option<f64>,
     /// Reference changes `(step, new reference)` in step order (setpoint events).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub changes: Vec<(u64, f64)>,
 }
 
-/// An input's declared bounds.
-#[derive(Debug, Clone, PartialEq)]
+/// An input's declared bounds (`[kpi] input_bounds`, resolved to its `trace.csv` column;
+/// `report.json`'s `kpi_spec.input_bounds` as well).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Bound {
     /// Its `trace.csv` column, `u.<input>`.
     pub column: String,
@@ -346,6 +364,7 @@ mod tests {
             tracks: vec![Track {
                 column: "x.pos".into(),
                 reference,
+                reference_from: None,
                 band,
                 changes,
             }],

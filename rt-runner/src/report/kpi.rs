@@ -26,33 +26,12 @@ use crate::config::{ConfigError, Kpi, Reference};
 use crate::logs::trace::ParamLine;
 use crate::logs::trace_csv::{self, GROUPS};
 
-/// A tracked signal, resolved.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrackedSignal {
-    /// Its `trace.csv` column: `x.<name>`, `y.<name>` or `u.<name>`.
-    pub column: String,
-    /// The reference value.
-    pub reference: f64,
-    /// `optimizer.<name>` when the reference is that parameter's value.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub reference_from: Option<String>,
-    /// The tolerance band around the reference, when given.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub band: Option<f64>,
-}
+/// A tracked signal and an input's bounds, resolved: `rt_offline::kpi`'s types, which the
+/// KPIs are computed from. They are plain data; the code of `rt_offline` runs only after the
+/// run ([`control_kpis`]), never on the RT path.
+pub use rt_offline::kpi::{Bound as InputBounds, Track as TrackedSignal};
 
-/// An input's bounds, resolved.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct InputBounds {
-    /// Its `trace.csv` column, `u.<name>`.
-    pub column: String,
-    /// Lower bound.
-    pub lower: f64,
-    /// Upper bound.
-    pub upper: f64,
-}
-
-/// `report.json`'s `kpi`: the run file's `[kpi]`, by `trace.csv` column.
+/// `report.json`'s `kpi_spec`: the run file's `[kpi]`, by `trace.csv` column.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct KpiSection {
     /// `[[kpi.track]]`, in file order.
@@ -162,6 +141,7 @@ pub fn resolve(
             reference,
             reference_from,
             band: t.band,
+            changes: Vec::new(),
         });
     }
     for b in &kpi.input_bounds {
@@ -185,27 +165,8 @@ pub fn control_kpis(
 ) -> Result<rt_offline::kpi::Kpis, rt_offline::kpi::KpiError> {
     use rt_offline::kpi;
     let spec = kpi::Spec {
-        tracks: rep
-            .kpi_spec
-            .tracks
-            .iter()
-            .map(|t| kpi::Track {
-                column: t.column.clone(),
-                reference: t.reference,
-                band: t.band,
-                changes: Vec::new(),
-            })
-            .collect(),
-        bounds: rep
-            .kpi_spec
-            .input_bounds
-            .iter()
-            .map(|b| kpi::Bound {
-                column: b.column.clone(),
-                lower: b.lower,
-                upper: b.upper,
-            })
-            .collect(),
+        tracks: rep.kpi_spec.tracks.clone(),
+        bounds: rep.kpi_spec.input_bounds.clone(),
         sample_time_s: rep.sample_time_s,
     };
     Ok(kpi::compute(&kpi::read_run(dir)?, &spec))
