@@ -47,8 +47,9 @@ use std::time::{Duration, Instant};
 
 use rt_core::guard::{self, Arg, Guarded};
 use rt_core::plugin::{
-    CallError, Context, Handle, LoadError, LoadedLibrary, Model, ModelApi, NameFnRef, NameKind,
-    Observer, ObserverApi, Optimizer, OptimizerApi, Role, Simulation, SimulationApi,
+    exports_instead, CallError, Context, Handle, LoadError, LoadedLibrary, Model, ModelApi,
+    NameFnRef, NameKind, Observer, ObserverApi, Optimizer, OptimizerApi, Role, Simulation,
+    SimulationApi,
 };
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor, MAX_COUNT};
 
@@ -371,6 +372,7 @@ fn run_plan(plan: &Plan, exe: &Path, out: &mut dyn Write) -> io::Result<Result<S
         writeln!(out, "{STARS}")?;
         out.flush()?;
         let mut r = Render::new(out, t.role, &t.path.display().to_string());
+        r.without_model = matches!(t.role, Role::Optimizer | Role::Observer) && t.model.is_none();
         let ending = run_worker(exe, &args, plan.timeout, |line| r.line(&line))?;
         r.finish(ending)?;
         if matches!(t.role, Role::Model | Role::OptimizerModel) && model_counts.is_none() {
@@ -600,6 +602,11 @@ struct Render<'a> {
     load_failed: bool,
     fatal: Option<String>,
     counts: Option<[usize; 4]>,
+    /// An optimizer or observer tested without a model library (a NULL model).
+    without_model: bool,
+    /// What to do about the failures: the interfaces a library in the wrong role exports,
+    /// or the model an optimizer or observer needs.
+    hint: Option<String>,
 }
 
 impl<'a> Render<'a> {
@@ -631,6 +638,8 @@ impl<'a> Render<'a> {
             load_failed: false,
             fatal: None,
             counts: None,
+            without_model: false,
+            hint: None,
         }
     }
 
@@ -714,6 +723,11 @@ impl<'a> Render<'a> {
                 if let (Ok(np), Ok(nx), Some(nu), Some(ny)) = (np.parse(), nx.parse(), nu, ny) {
                     self.counts = Some([np, nx, nu, ny]);
                 }
+            }
+            ("exports", Some(text), _) => {
+                writeln!(self.out, "**   {text}")?;
+                self.out.flush()?;
+                self.hint = Some(text.to_string());
             }
             ("loaderror", Some(text), _) => {
                 self.load_failed = true;
@@ -826,6 +840,17 @@ impl<'a> Render<'a> {
         if let Some(f) = &self.fatal {
             let _ = write!(s, "; {f}");
         }
+        if let (Some(r), true) = (self.role, self.without_model) {
+            if self.required_bad.iter().any(|b| b.ends_with(" failed")) {
+                self.hint = Some(format!(
+                    "this {r} needs its model: rt-runner check --model M --{} O",
+                    r.key()
+                ));
+            }
+        }
+        if let Some(h) = &self.hint {
+            let _ = write!(s, " ({h})");
+        }
         writeln!(self.out, "{s}")?;
         self.out.flush()
     }
@@ -836,7 +861,11 @@ impl<'a> Render<'a> {
         if let Some(f) = &self.fatal {
             why.push(f.clone());
         }
-        (!why.is_empty()).then(|| format!("{}: {}", self.who(), why.join(", ")))
+        let hint = self
+            .hint
+            .as_ref()
+            .map_or(String::new(), |h| format!(" ({h})"));
+        (!why.is_empty()).then(|| format!("{}: {}{hint}", self.who(), why.join(", ")))
     }
 }
 
@@ -1154,7 +1183,16 @@ impl Worker<'_> {
     fn open(&mut self, role: Role, path: &Path) -> Option<Arc<LoadedLibrary>> {
         self.call("dlopen (the library's constructors)");
         match LoadedLibrary::open(role, path) {
-            Ok(lib) => Some(Arc::new(lib)),
+            Ok(lib) => {
+                // A library in the wrong role: say which interfaces it does export.
+                let exports = lib.interfaces();
+                if !exports.contains(&role.interface()) {
+                    if let Some(hint) = exports_instead(&exports) {
+                        self.send(&["exports", &hint]);
+                    }
+                }
+                Some(Arc::new(lib))
+            }
             Err(e) => {
                 self.send(&["loaderror", &e.to_string()]);
                 None
@@ -1835,10 +1873,15 @@ fn prepare_model(w: &mut Worker, role: Role, path: &Path, user: &str) -> Option<
 /// A load error in words without the word the absent-function lines own.
 fn load_error_text(e: &LoadError) -> String {
     match e {
-        LoadError::MissingSymbol { role, path, symbol } => format!(
-            "{role} library {}: the required function {symbol} is absent",
-            path.display()
-        ),
+        LoadError::MissingSymbol {
+            symbol, exports, ..
+        } => {
+            let hint = exports_instead(exports).map_or(String::new(), |h| format!("; {h}"));
+            format!(
+                "{}: the required function {symbol} is absent{hint}",
+                e.library()
+            )
+        }
         other => other.to_string(),
     }
 }
