@@ -101,11 +101,11 @@ impl Outcome {
     }
 }
 
-fn io_err(path: &Path, what: &str, e: std::io::Error) -> CampaignError {
+pub(crate) fn io_err(path: &Path, what: &str, e: std::io::Error) -> CampaignError {
     CampaignError(format!("{}: cannot {what}: {e}", path.display()))
 }
 
-fn db_err(e: db::DbError) -> CampaignError {
+pub(crate) fn db_err(e: db::DbError) -> CampaignError {
     CampaignError(e.0)
 }
 
@@ -195,46 +195,67 @@ fn spawn(exe: &Path, r: ExpandedRun, plan: PathBuf, out: &Path) -> Result<Runnin
     })
 }
 
-/// After a child ended: its run file and console output go into its folder, the folder into
-/// the database. Returns the status and the error line of a failed run.
-fn finish(
+/// How a run's process ended, as the campaign learnt it (from its child, or from a Slurm
+/// task's exit record).
+pub(crate) struct Ended<'a> {
+    /// The run file the process ran (its text goes into the folder as `run.toml`).
+    pub run_file_text: &'a str,
+    /// The plan file it ran, which error lines name.
+    pub plan: &'a Path,
+    /// The process's console output, moved into the folder as `console.log`.
+    pub log: PathBuf,
+    /// The exit status (`128 + signal` for a signal); `None` when nobody saw the end.
+    pub exit_code: Option<i32>,
+    /// Whether the campaign (or the scheduler) stopped it.
+    pub signalled: bool,
+    /// When it started, when the report does not say.
+    pub started_at: Option<String>,
+    /// Its host and kernel, when the report does not say.
+    pub host: (Option<String>, Option<String>),
+    /// Wall-clock seconds of its process.
+    pub wall_s: Option<f64>,
+    /// What to say when it failed without an error line of its own.
+    pub fallback_message: Option<String>,
+}
+
+/// After a run's process ended: its run file and console output go into its folder, the
+/// folder into the database, in one transaction. Returns the status and the error line of a
+/// failed or interrupted run.
+pub(crate) fn import_ended(
     db: &mut Db,
     c: &Campaign,
-    r: &Running,
-    exit: std::process::ExitStatus,
-    host: &(Option<String>, Option<String>),
+    run: &ExpandedRun,
+    e: &Ended<'_>,
 ) -> Result<(Status, Option<String>), CampaignError> {
-    let run = &r.run;
-    std::fs::create_dir_all(&run.dir).map_err(|e| io_err(&run.dir, "create", e))?;
-    std::fs::write(run.dir.join("run.toml"), &run.text)
-        .map_err(|e| io_err(&run.dir.join("run.toml"), "write", e))?;
-    let log = r.plan.with_extension("log");
+    std::fs::create_dir_all(&run.dir).map_err(|err| io_err(&run.dir, "create", err))?;
+    let toml = run.dir.join("run.toml");
+    std::fs::write(&toml, e.run_file_text).map_err(|err| io_err(&toml, "write", err))?;
     let console = run.dir.join("console.log");
-    std::fs::rename(&log, &console)
-        .or_else(|_| std::fs::copy(&log, &console).map(|_| ()))
-        .map_err(|e| io_err(&console, "write", e))?;
+    if e.log.exists() {
+        std::fs::rename(&e.log, &console)
+            .or_else(|_| std::fs::copy(&e.log, &console).map(|_| ()))
+            .map_err(|err| io_err(&console, "write", err))?;
+    }
     let mut rec = db::record_from_dir(&run.dir);
     rec.campaign = Some(c.name.clone());
     rec.set_name = Some(run.set.clone());
     rec.scenario = Some(run.scenario.clone());
     rec.seed = Some(run.seed);
-    rec.run_file_hash = Some(run.hash.clone());
-    rec.exit_code = exit.code().or_else(|| {
-        use std::os::unix::process::ExitStatusExt;
-        exit.signal().map(|s| 128 + s)
-    });
-    rec.started_at = rec.started_at.or_else(|| Some(r.started_at.clone()));
-    rec.host = rec.host.or_else(|| host.0.clone());
-    rec.kernel = rec.kernel.or_else(|| host.1.clone());
-    rec.wall_s = Some(r.started.elapsed().as_secs_f64());
-    if r.signalled && !(rec.status == Status::Completed && rec.exit_code == Some(0)) {
+    rec.run_file_hash = Some(crate::campaign::sha256_hex(e.run_file_text.as_bytes()));
+    rec.exit_code = e.exit_code;
+    rec.started_at = rec.started_at.or_else(|| e.started_at.clone());
+    rec.host = rec.host.or_else(|| e.host.0.clone());
+    rec.kernel = rec.kernel.or_else(|| e.host.1.clone());
+    rec.wall_s = e.wall_s;
+    let completed = rec.status == Status::Completed;
+    if e.signalled && !(completed && rec.exit_code.is_none_or(|c| c == 0)) {
         // (A run that reached its steps as the signal came stays completed.)
         rec.status = Status::Interrupted;
-    } else if rec.status == Status::Completed && rec.exit_code != Some(0) {
+    } else if completed && rec.exit_code != Some(0) {
         rec.status = Status::Failed;
     }
-    if rec.status == Status::Failed {
-        // The child's last error line, naming the campaign's files instead of the plan's.
+    if rec.status != Status::Completed {
+        // The process's last error line, naming the campaign's files instead of the plan's.
         let text = std::fs::read_to_string(&console).unwrap_or_default();
         let line = text
             .lines()
@@ -242,11 +263,37 @@ fn finish(
             .find(|l| l.starts_with("rt-runner: "))
             .map(|l| l.trim_start_matches("rt-runner: ").to_string())
             .or(rec.message.clone())
+            .or(e.fallback_message.clone())
             .unwrap_or_else(|| format!("exit status {:?}", rec.exit_code));
-        rec.message = Some(run.map_error(&r.plan, &line));
+        rec.message = Some(run.map_error(e.plan, &line));
     }
     db.insert(&rec).map_err(db_err)?;
     Ok((rec.status, rec.message))
+}
+
+/// After a child ended: [`import_ended`] with what the campaign saw of it.
+fn finish(
+    db: &mut Db,
+    c: &Campaign,
+    r: &Running,
+    exit: std::process::ExitStatus,
+    host: &(Option<String>, Option<String>),
+) -> Result<(Status, Option<String>), CampaignError> {
+    use std::os::unix::process::ExitStatusExt;
+    let ended = Ended {
+        run_file_text: &r.run.text,
+        plan: &r.plan,
+        log: r.plan.with_extension("log"),
+        exit_code: exit.code().or_else(|| exit.signal().map(|s| 128 + s)),
+        signalled: r.signalled,
+        started_at: Some(r.started_at.clone()),
+        host: host.clone(),
+        wall_s: Some(r.started.elapsed().as_secs_f64()),
+        fallback_message: None,
+    };
+    let (status, message) = import_ended(db, c, &r.run, &ended)?;
+    // The local campaign reports only failures (interrupted runs are counted).
+    Ok((status, message.filter(|_| status == Status::Failed)))
 }
 
 /// Runs a campaign (see the module docs).

@@ -26,3 +26,4 @@ pub mod compare;
 pub mod db;
 pub mod exec;
 pub mod kpi;
+pub mod slurm;

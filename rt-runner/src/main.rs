@@ -68,6 +68,10 @@ struct RunArgs {
     /// Override realtime.cpu.
     #[arg(long, allow_negative_numbers = true)]
     cpu: Option<i64>,
+    /// Pin the RT thread to the first CPU of this process's affinity mask (the CPUs a batch
+    /// scheduler or taskset gave it) instead of realtime.cpu; the logger takes the next one.
+    #[arg(long, conflicts_with = "cpu")]
+    cpu_from_affinity: bool,
     /// Override realtime.priority.
     #[arg(long, allow_negative_numbers = true)]
     priority: Option<i32>,
@@ -114,6 +118,19 @@ fn non_negative(flag: &str, v: Option<i64>) -> Result<Option<u64>, Exit> {
     }
 }
 
+/// `--cpu-from-affinity`: the lowest CPU this process may run on.
+fn first_allowed_cpu() -> Result<usize, Exit> {
+    rt_core::os::allowed_cpus()
+        .into_iter()
+        .min()
+        .ok_or_else(|| {
+            Exit::new(
+                ExitCode::Config,
+                "--cpu-from-affinity: cannot read this process's affinity mask",
+            )
+        })
+}
+
 fn dispatch(argv: &[String]) -> Result<String, Exit> {
     let args = &argv[1..];
     match args.first().map(String::as_str) {
@@ -148,7 +165,10 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                         steps: non_negative("--steps", a.steps)?,
                         period_us: non_negative("--period-us", a.period_us)?,
                         out: a.out,
-                        cpu: non_negative("--cpu", a.cpu)?.map(|c| c as usize),
+                        cpu: match a.cpu_from_affinity {
+                            true => Some(first_allowed_cpu()?),
+                            false => non_negative("--cpu", a.cpu)?.map(|c| c as usize),
+                        },
                         priority: a.priority,
                         require_rt: a.require_rt,
                     },

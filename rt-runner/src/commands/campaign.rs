@@ -1,4 +1,5 @@
-//! `rt-runner campaign FILE.toml [--jobs N] [--out DIR] [--retry-failed]`.
+//! `rt-runner campaign FILE.toml [--jobs N] [--out DIR] [--retry-failed]`, and on Slurm
+//! `--slurm`, `--submit`, `--collect`.
 
 use std::path::{Path, PathBuf};
 
@@ -12,14 +13,27 @@ pub struct Args {
     /// The campaign file.
     file: PathBuf,
     /// Parallel free-run runs (default: the campaign file's `jobs`; realtime runs one at a time).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["slurm", "submit", "collect"])]
     jobs: Option<usize>,
     /// The campaign folder (default: `runs/campaigns/<name>`).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Run the runs that failed before again.
-    #[arg(long)]
+    /// Run the runs that failed before again (locally, or in the Slurm job array).
+    #[arg(long, conflicts_with = "collect")]
     retry_failed: bool,
+    /// Write DIR/campaign.sbatch, a Slurm job array with one task per run still to do,
+    /// instead of running the runs here.
+    #[arg(long)]
+    slurm: bool,
+    /// Write DIR/campaign.sbatch and submit it with sbatch.
+    #[arg(long)]
+    submit: bool,
+    /// Import the run folders of finished Slurm tasks into DIR/results.sqlite.
+    #[arg(long, conflicts_with_all = ["slurm", "submit"])]
+    collect: bool,
+    /// An extra sbatch argument for --submit (repeatable): --sbatch-arg=--exclusive.
+    #[arg(long, allow_hyphen_values = true, requires = "submit")]
+    sbatch_arg: Vec<String>,
 }
 
 /// The run-file check for expanded runs: `rt-runner run`'s own parser.
@@ -31,6 +45,20 @@ pub fn validate(path: &Path, text: &str) -> Result<(), String> {
 
 fn config_error(e: impl std::fmt::Display) -> Exit {
     Exit::new(ExitCode::Config, e.to_string())
+}
+
+/// The command line without the flags that select what to do: what to repeat it with.
+fn hint_of(argv: &[String]) -> String {
+    argv.iter()
+        .filter(|s| {
+            !matches!(
+                s.as_str(),
+                "--retry-failed" | "--slurm" | "--submit" | "--collect"
+            ) && !s.starts_with("--sbatch-arg")
+        })
+        .cloned()
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// Runs the subcommand.
@@ -45,12 +73,10 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
             format!("cannot find rt-runner itself: {e}"),
         )
     })?;
-    let hint = argv
-        .iter()
-        .filter(|s| s.as_str() != "--retry-failed")
-        .cloned()
-        .collect::<Vec<_>>()
-        .join(" ");
+    let hint = hint_of(argv);
+    if a.slurm || a.submit || a.collect {
+        return slurm(a, &c, exe, &hint);
+    }
     let opts = rt_offline::exec::Options {
         jobs: a.jobs,
         out: a.out.clone(),
@@ -77,4 +103,62 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
     } else {
         Ok(text)
     }
+}
+
+/// `--slurm`, `--submit` and `--collect`.
+fn slurm(
+    a: &Args,
+    c: &rt_offline::campaign::Campaign,
+    exe: PathBuf,
+    hint: &str,
+) -> Result<String, Exit> {
+    use rt_offline::slurm;
+    let opts = slurm::Options {
+        out: a.out.clone(),
+        retry_failed: a.retry_failed,
+        exe,
+        validate: &validate,
+        sbatch_args: a.sbatch_arg.clone(),
+    };
+    if a.collect {
+        let got = slurm::collect(c, &opts).map_err(config_error)?;
+        let text = got.summary(hint);
+        let bad = got.not_completed_in_db();
+        if bad > 0 && got.queued + got.running + got.unknown == 0 {
+            console::out(&text)?;
+            return Err(Exit::new(
+                ExitCode::Failed,
+                format!("{bad} of {} runs failed or were interrupted", got.total),
+            ));
+        }
+        return Ok(text);
+    }
+    let p = slurm::prepare(c, &opts, a.submit).map_err(config_error)?;
+    let mut text = String::new();
+    let before = &p.collected;
+    if before.completed + before.failed + before.interrupted > 0 {
+        text.push_str(&format!(
+            "collected {} finished runs first\n",
+            before.completed + before.failed + before.interrupted
+        ));
+    }
+    match (&p.sbatch, &p.job) {
+        (None, _) => text.push_str(&format!(
+            "nothing to submit: of {} runs, none is left to do ({} queued, {} running); collect with: {hint} --collect\n",
+            before.total, before.queued, before.running
+        )),
+        (Some(s), None) => text.push_str(&format!(
+            "{}: a job array of {} runs ({} mode)\nsubmit it with: sbatch {}\nthen collect with: {hint} --collect\n",
+            s.display(),
+            p.tasks,
+            c.mode.name(),
+            s.display()
+        )),
+        (Some(s), Some(job)) => text.push_str(&format!(
+            "submitted {}: Slurm job {job}, {} tasks\nwatch it with: squeue -j {job}\ncollect with: {hint} --collect\n",
+            s.display(),
+            p.tasks
+        )),
+    }
+    Ok(text)
 }
