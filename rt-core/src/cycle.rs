@@ -5,6 +5,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, AtomicU8, Ordering::Relaxed};
 
+use crate::events::{Events, Setter};
 use crate::guard::{self, Guarded, InputShadow, Violation};
 use crate::os;
 use crate::rates::MultiRate;
@@ -154,6 +155,17 @@ pub enum StopReason {
         /// What it wrote.
         violation: Violation,
     },
+    /// The setter of a scenario event returned non-zero.
+    Event {
+        /// The setter.
+        setter: Setter,
+        /// The step before which it was applied.
+        step: u64,
+        /// The event's index in the sorted table.
+        index: u32,
+        /// The return code.
+        code: i32,
+    },
     /// `stop-after` misses in a row.
     Overrun {
         /// The step of the last miss.
@@ -167,7 +179,7 @@ pub enum StopReason {
 
 impl StopReason {
     /// The `report.json` name: `steps`, `duration`, `signal`, `error`, `nan`, `overwrite`,
-    /// `overrun`.
+    /// `event`, `overrun`.
     pub fn key(self) -> &'static str {
         match self {
             StopReason::Steps => "steps",
@@ -176,6 +188,7 @@ impl StopReason {
             StopReason::Error { .. } => "error",
             StopReason::Nan { .. } => "nan",
             StopReason::Overwrite { .. } => "overwrite",
+            StopReason::Event { .. } => "event",
             StopReason::Overrun { .. } => "overrun",
         }
     }
@@ -229,6 +242,18 @@ impl std::fmt::Display for StopReason {
                     violation.extent()
                 ),
             },
+            StopReason::Event {
+                setter,
+                step,
+                index,
+                code,
+            } => write!(
+                f,
+                "{} {} returned {code} for event {index} ({}) before step {step}",
+                setter.role(),
+                setter.function(),
+                setter.key()
+            ),
             StopReason::Overrun { step, call, misses } => write!(
                 f,
                 "{misses} deadline misses in a row, the last at step {step} (longest call {} {})",
@@ -390,6 +415,8 @@ impl Noise {
 pub struct CycleScratch {
     /// Measurement noise, if the scenario has any.
     pub noise: Option<Noise>,
+    /// The scenario's events, applied between cycles.
+    pub events: Events,
     /// The controls last applied to the plant by a successful `makeSimStep`.
     pub u_applied: Vec<f64>,
     /// The slower rates, if the run has any ([`crate::rates`]).
@@ -407,6 +434,7 @@ impl CycleScratch {
         let c = sup.counts;
         CycleScratch {
             noise: None,
+            events: Events::default(),
             u_applied: sup.buffers.u.to_vec(),
             rates: None,
             // The longest const inputs of one call: makeObsStep's ucur, ycur and xprev.
@@ -427,8 +455,9 @@ impl CycleScratch {
 /// # Real-time
 /// Allocates nothing, takes no lock, does no I/O. System calls: `clock_nanosleep` once per
 /// period (in free-run only while waiting for a ring slot), and `clock_gettime` through the
-/// vDSO: five reads per cycle, one more when the optional queries run (true values, step
-/// details) and one after a missed deadline under skip and stop-after; `gettid` once before
+/// vDSO: five reads per cycle, one more per scenario event applied, one more when the
+/// optional queries run (true values, step details) and one after a missed deadline under
+/// skip and stop-after; `gettid` once before
 /// the loop; plus six `CLOCK_THREAD_CPUTIME_ID` system calls when CPU
 /// timing is on. With slower rates, what [`MultiRate::before`] adds.
 pub fn run(
@@ -573,12 +602,14 @@ pub fn run_parts(
     totals
 }
 
-/// Runs the three calls once in `cfg.order`, timing each, checking the guard zones and the
-/// const inputs of each, its code and NaN/Inf.
+/// Applies the scenario events due at this step, then runs the three calls once in
+/// `cfg.order`, timing each, checking the guard zones and the const inputs of each, its code
+/// and NaN/Inf.
 ///
 /// # Real-time
-/// Three plugin calls, four vDSO clock reads (more with CPU timing), a few slice copies of
-/// the preallocated buffers and the guard-zone scans; no allocation, lock or I/O.
+/// Three plugin calls (and one setter call per due event), four vDSO clock reads (one more
+/// per event, more with CPU timing), a few slice copies of the preallocated buffers and the
+/// guard-zone scans; no allocation, lock or I/O.
 #[inline]
 fn cycle(
     sup: &mut Parts<'_>,
@@ -587,7 +618,7 @@ fn cycle(
     rec: &mut CycleRecord,
     status: &Status,
 ) -> Result<(), StopReason> {
-    let mut t = rec.wake_ns;
+    let mut t = scratch.events.apply_due(sup, rec, rec.wake_ns, status)?;
     if let Some(r) = scratch.rates.as_mut() {
         r.collect(rec);
     }

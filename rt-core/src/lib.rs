@@ -5,6 +5,7 @@
 //! - [`supervisor`]: setup per specification chapter 6: instances, count checks, names,
 //!   buffers, initial state.
 //! - [`cycle`]: the RT path, readable top to bottom.
+//! - [`events`]: scenario events, parameter setters applied between cycles.
 //! - [`rates`]: multi-rate cycles: a slower optimizer or observer, inline or on its own
 //!   thread, and the lock-free hand-over between the rates.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
@@ -29,6 +30,7 @@
 #![deny(missing_docs)]
 
 pub mod cycle;
+pub mod events;
 pub mod guard;
 pub mod os;
 pub mod plugin;

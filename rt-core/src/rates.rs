@@ -31,6 +31,7 @@ use std::sync::atomic::{
 use std::sync::Arc;
 
 use crate::cycle::{LoopConfig, NanPolicy, Overrun, Status, StopReason};
+use crate::events::Events;
 use crate::guard::{self, Guarded, InputShadow, Violation};
 use crate::os;
 use crate::plugin::{ModelCounts, Observer, Optimizer};
@@ -418,11 +419,14 @@ pub struct SlowThread {
     pub handover: Arc<Handover>,
     /// The thread's own vectors.
     pub work: SlowWork,
+    /// The scenario events aimed at its plugin, applied on its thread before its calls.
+    pub events: Events,
 }
 
-/// The loop of a slower rate's thread: waits for a launch, copies the inputs, runs the call,
-/// hands the result and its timing back, until [`Handover::request_stop`]. Returns why the
-/// run must stop when the call failed (its code, NaN, a guard zone), else `None`.
+/// The loop of a slower rate's thread: waits for a launch, copies the inputs, applies the
+/// scenario events due at the call's tick, runs the call, hands the result and its timing
+/// back, until [`Handover::request_stop`]. Returns why the run must stop when the call or an
+/// event's setter failed (its code, NaN, a guard zone), else `None`.
 ///
 /// # Real-time
 /// Allocates nothing, takes no lock, does no I/O. System calls: `futex` waits while there is
@@ -432,6 +436,7 @@ pub struct SlowThread {
 pub fn run_slow(
     mut plugin: SlowPlugin<'_>,
     work: &mut SlowWork,
+    events: &mut Events,
     h: &Handover,
     cfg: &LoopConfig,
 ) -> Option<StopReason> {
@@ -452,7 +457,10 @@ pub fn run_slow(
         for (m, v) in h.inputs.iter().zip(work.inputs.iter_mut()) {
             m.take(v);
         }
-        match slow_call(&mut plugin, work, tick, &h.status, cfg) {
+        let called = events
+            .apply_due_to(&mut plugin, tick, os::monotonic_ns(), &h.status)
+            .and_then(|_| slow_call(&mut plugin, work, tick, &h.status, cfg));
+        match called {
             Ok(t) => {
                 h.output.put(&work.output);
                 h.start_ns.store(t.start_ns, Relaxed);
@@ -482,8 +490,8 @@ pub fn run_slow(
 /// How a slower rate runs, as the base thread sees it.
 #[derive(Debug)]
 enum Exec {
-    /// Inside the base cycle, on these vectors.
-    Inline(SlowWork),
+    /// Inside the base cycle, on these vectors, with the scenario events aimed at its plugin.
+    Inline(SlowWork, Events),
     /// On its own thread, through this handover.
     Thread(Arc<Handover>),
 }
@@ -525,19 +533,27 @@ pub struct MultiRate {
 
 impl MultiRate {
     /// The base thread's side of `rates`, and for [`RateMode::Preemptive`] one
-    /// [`SlowThread`] per slower call, to be run by [`run_slow`] on a thread of its own.
-    pub fn new(rates: Rates, counts: ModelCounts) -> (MultiRate, Vec<SlowThread>) {
+    /// [`SlowThread`] per slower call, to be run by [`run_slow`] on a thread of its own. The
+    /// scenario events aimed at a slower plugin move out of `events` (the base cycle's) to
+    /// its rate, which applies them before its first slow tick at or after their step.
+    pub fn new(
+        rates: Rates,
+        counts: ModelCounts,
+        events: &mut Events,
+    ) -> (MultiRate, Vec<SlowThread>) {
         let mut threads = Vec::new();
         let mut sides = [None, None];
         for call in rates.slow_calls() {
             let divisor = rates.divisor(call);
+            let own = events.split_off(call.role());
             let exec = match rates.mode {
-                RateMode::Inline => Exec::Inline(SlowWork::new(call, counts)),
+                RateMode::Inline => Exec::Inline(SlowWork::new(call, counts), own),
                 RateMode::Preemptive => {
                     let h = Arc::new(Handover::new(call, divisor, counts));
                     threads.push(SlowThread {
                         handover: h.clone(),
                         work: SlowWork::new(call, counts),
+                        events: own,
                     });
                     Exec::Thread(h)
                 }
@@ -675,13 +691,14 @@ impl MultiRate {
         side.totals.calls += 1;
         let tick = rec.step;
         match &mut side.exec {
-            Exec::Inline(w) => {
+            Exec::Inline(w, events) => {
                 w.take_inputs(b);
                 let mut plugin = match (call, optimizer, observer) {
                     (Call::Opt, Some(o), _) => SlowPlugin::Optimizer(o),
                     (Call::Obs, _, Some(o)) => SlowPlugin::Observer(o),
                     _ => return Ok(true),
                 };
+                *t = events.apply_due_to(&mut plugin, tick, *t, status)?;
                 let timed = slow_call(&mut plugin, w, tick, status, cfg)?;
                 rec.flags &= !flags::not_run(call);
                 let i = call as usize;
@@ -750,7 +767,7 @@ impl MultiRate {
 fn side_failed(side: &Side) -> bool {
     match &side.exec {
         Exec::Thread(h) => h.failed.load(Acquire),
-        Exec::Inline(_) => false,
+        Exec::Inline(..) => false,
     }
 }
 
@@ -817,7 +834,7 @@ impl Side {
         }
         let target = SlowWork::target(self.call, b);
         match &self.exec {
-            Exec::Inline(w) => target.copy_from_slice(&w.output),
+            Exec::Inline(w, _) => target.copy_from_slice(&w.output),
             Exec::Thread(h) => {
                 if cfg.period_ns == 0 {
                     // Free-run: the result at k+N, whatever it takes, so that the data equal

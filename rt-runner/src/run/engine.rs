@@ -16,6 +16,7 @@ use rt_core::ring::{Call, Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::Supervisor;
 
 use crate::logs::logger::{self, Logger};
+use crate::logs::rt_drift;
 use crate::run::host::{self, Host, Throttling};
 
 /// The real-time settings of a run.
@@ -131,6 +132,9 @@ pub struct RtReport {
     /// Signals left pending on the RT thread at the end of the run (a plugin raised them;
     /// the thread blocks them).
     pub pending_signals: Vec<i32>,
+    /// What changed of the RT thread's policy, priority or memory locking during the run
+    /// (a plugin did it), as the logger saw it.
+    pub changed: Vec<rt_drift::Change>,
 }
 
 /// Which of the run's RT settings failed.
@@ -331,7 +335,8 @@ pub fn execute(
     scratch.noise = noise;
     // The slower rates: their state on the base thread, and in preemptive mode their threads.
     let slow_threads = if rt.rates.is_multi() {
-        let (m, threads) = MultiRate::new(rt.rates, sup.counts);
+        // The events aimed at a slower plugin go to its rate (set scratch.events before).
+        let (m, threads) = MultiRate::new(rt.rates, sup.counts, &mut scratch.events);
         scratch.rates = Some(m);
         threads
     } else {
@@ -401,6 +406,9 @@ pub fn execute(
     // The RT thread's own failures, sent once it is prepared and before its first cycle.
     let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Vec<RtFailure>>(1);
     let main_failures = &failures;
+    let expected = rt_drift::Expected::default();
+    let mut drift = rt_drift::Watch::new(&expected);
+    let memory_locked = report.memory_locked;
 
     let (mut parts, opt_away, obs_away) = sup.split(&away);
     let (rt_result, slow_results) = std::thread::scope(|s| {
@@ -410,7 +418,15 @@ pub fn execute(
                 if let Some(cpu) = logger_cpu {
                     let _ = os::pin_current_thread(cpu);
                 }
-                let end = logger::drain(logger, &mut log_end, status, &rt_done, &abandon, &live);
+                let end = logger::drain(
+                    logger,
+                    &mut log_end,
+                    status,
+                    &rt_done,
+                    &abandon,
+                    &live,
+                    &mut drift,
+                );
                 if end == logger::DrainEnd::Abnormal {
                     // The thread that crashed, called exit() or was stuck.
                     let who = os::crash::fault_tid()
@@ -484,6 +500,7 @@ pub fn execute(
                 // The slower rates' threads are prepared before the first cycle.
                 let slow_ready_rx = slow_ready_rx;
                 while slow_ready_rx.recv().is_ok() {}
+                expected.publish(&rep.policy, rep.priority, memory_locked);
                 let _ = ready_tx.send(rep.failures.clone());
                 let start = thread_switches();
                 let stop_slow = StopOnDrop(&handovers);
@@ -608,6 +625,7 @@ pub fn execute(
     report.voluntary_switches = rt_rep.voluntary_switches;
     report.involuntary_switches = rt_rep.involuntary_switches;
     report.pending_signals = rt_rep.pending_signals;
+    report.changed = drift.changes();
     Ok(Outcome {
         summary,
         rt: report,
@@ -641,12 +659,16 @@ fn slow_thread(
     cfg: &LoopConfig,
     ready: std::sync::mpsc::Sender<()>,
 ) -> (Option<StopReason>, ThreadReport) {
-    let SlowThread { handover, mut work } = t;
+    let SlowThread {
+        handover,
+        mut work,
+        mut events,
+    } = t;
     os::crash::arm_slow_thread(slot, &handover.status);
     let rep = prepare_rt_thread(settings);
     let _ = ready.send(());
     drop(ready);
-    let stop = rates::run_slow(plugin, &mut work, &handover, cfg);
+    let stop = rates::run_slow(plugin, &mut work, &mut events, &handover, cfg);
     let report = ThreadReport {
         name,
         tid: handover.status.rt_tid.load(Ordering::Relaxed),
