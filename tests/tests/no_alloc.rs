@@ -29,7 +29,8 @@ use rt_core::cycle::{
     self, Backpressure, CycleScratch, LoopConfig, RunSummary, Status, StopReason,
 };
 use rt_core::events::{Event, Events, Setter};
-use rt_core::ring::{flags, Ring, SlotLayout, RING_CAPACITY};
+use rt_core::rates::{self, MultiRate, RateMode, Rates, SlowPlugin, SlowThread};
+use rt_core::ring::{flags, Call, Ring, SlotLayout, RING_CAPACITY};
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
 
 use common::{output_ok, plugin, write_file, TempDir};
@@ -222,6 +223,11 @@ struct Counted {
     /// events.
     with_events: u64,
     events: u64,
+    /// Allocations and frees on the slower rates' threads inside `rates::run_slow`, and the
+    /// calls they made.
+    slow_allocs: u64,
+    slow_frees: u64,
+    slow_calls: u64,
 }
 
 /// Loads and initialises the supervisor, builds the ring as the engine does, starts a
@@ -230,6 +236,24 @@ struct Counted {
 /// counting on only around the call.
 fn run_counted(paths: &PluginPaths, cfg: LoopConfig, drain: bool) -> Counted {
     run_counted_with(paths, cfg, drain, |_| Vec::new())
+}
+
+/// [`run_counted_with`] with slower rates: in preemptive mode each runs `rates::run_slow` on
+/// a thread of its own, counted like the base thread.
+fn run_counted_rates(
+    paths: &PluginPaths,
+    cfg: LoopConfig,
+    rates: Rates,
+    events: fn(&Supervisor) -> Vec<Event>,
+) -> Counted {
+    let paths = paths.clone();
+    thread::Builder::new()
+        .name("setup".into())
+        .stack_size(32 << 20)
+        .spawn(move || run_counted_inner(&paths, cfg, true, events, rates))
+        .expect("spawn setup thread")
+        .join()
+        .expect("setup thread panicked")
 }
 
 /// [`run_counted`] with the scenario events `events` makes from the supervisor.
@@ -245,7 +269,7 @@ fn run_counted_with(
     thread::Builder::new()
         .name("setup".into())
         .stack_size(32 << 20)
-        .spawn(move || run_counted_inner(&paths, cfg, drain, events))
+        .spawn(move || run_counted_inner(&paths, cfg, drain, events, Rates::default()))
         .expect("spawn setup thread")
         .join()
         .expect("setup thread panicked")
@@ -256,6 +280,7 @@ fn run_counted_inner(
     cfg: LoopConfig,
     drain: bool,
     events: fn(&Supervisor) -> Vec<Event>,
+    rates: Rates,
 ) -> Counted {
     let libs = Libraries::load(paths).expect("load the plugins");
     let mut sup = Supervisor::new(libs).expect("set up the supervisor");
@@ -272,6 +297,15 @@ fn run_counted_inner(
     let mut ring = Ring::new(layout, RING_CAPACITY - 1);
     let mut scratch = CycleScratch::new(&sup, cfg.details_horizon);
     scratch.events = Events::new(events(&sup));
+    let slow_threads = if rates.is_multi() {
+        let (m, threads) = MultiRate::new(rates, c, &mut scratch.events);
+        scratch.rates = Some(m);
+        threads
+    } else {
+        Vec::new()
+    };
+    let away: Vec<_> = slow_threads.iter().map(|t| t.handover.call()).collect();
+    let (mut parts, mut opt_away, mut obs_away) = sup.split(&away);
     let status = Status::default();
     let done = AtomicBool::new(false);
     let (mut rt_end, mut log_end) = ring.split();
@@ -285,6 +319,7 @@ fn run_counted_inner(
                 let mut n = 0;
                 if drain || finished {
                     while let Some(e) = log_end.receive() {
+                        while log_end.receive_slow(e.record.step).is_some() {}
                         received += 1;
                         if e.record.flags & flags::OPT_DETAILS != 0 {
                             with_details += 1;
@@ -305,19 +340,59 @@ fn run_counted_inner(
                 }
             }
         });
+        let slow: Vec<_> = slow_threads
+            .into_iter()
+            .map(|t| {
+                let plugin = match t.handover.call() {
+                    Call::Opt => SlowPlugin::Optimizer(opt_away.take().expect("the optimizer")),
+                    _ => SlowPlugin::Observer(obs_away.take().expect("the observer")),
+                };
+                let cfg = &cfg;
+                thread::Builder::new()
+                    .name(format!("rt-rate-{}", t.handover.divisor()))
+                    .stack_size(8 << 20)
+                    .spawn_scoped(s, move || {
+                        let SlowThread {
+                            handover,
+                            mut work,
+                            mut events,
+                        } = t;
+                        let (stop, allocs, frees) = counted(|| {
+                            rates::run_slow(plugin, &mut work, &mut events, &handover, cfg)
+                        });
+                        assert_eq!(stop, None, "the slow thread failed");
+                        (
+                            allocs,
+                            frees,
+                            handover.status.cycles.load(Ordering::Relaxed),
+                        )
+                    })
+                    .expect("spawn a slow thread")
+            })
+            .collect();
         let rt = thread::Builder::new()
             .name("rt-cycle".into())
             .stack_size(8 << 20)
             .spawn_scoped(s, || {
                 // The flag is thread-local: only this thread's calls are counted, and only
                 // inside cycle::run.
-                let (summary, allocs, frees) =
-                    counted(|| cycle::run(&mut sup, &mut scratch, &cfg, &mut rt_end, &status));
+                let (summary, allocs, frees) = counted(|| {
+                    cycle::run_parts(&mut parts, &mut scratch, &cfg, &mut rt_end, &status)
+                });
+                if let Some(m) = scratch.rates.as_ref() {
+                    m.stop_threads();
+                }
                 done.store(true, Ordering::Release);
                 (summary, allocs, frees)
             })
             .expect("spawn RT thread");
         let (summary, allocs, frees) = rt.join().expect("RT thread panicked");
+        let (mut slow_allocs, mut slow_frees, mut slow_calls) = (0, 0, 0);
+        for t in slow {
+            let (a, f, n) = t.join().expect("slow thread panicked");
+            (slow_allocs, slow_frees, slow_calls) =
+                (slow_allocs + a, slow_frees + f, slow_calls + n);
+        }
         let (received, with_details, with_events, events) =
             consumer.join().expect("consumer panicked");
         Counted {
@@ -328,6 +403,9 @@ fn run_counted_inner(
             with_details,
             with_events,
             events,
+            slow_allocs,
+            slow_frees,
+            slow_calls,
         }
     })
 }
@@ -524,6 +602,48 @@ fn di_events(sup: &Supervisor) -> Vec<Event> {
 
 /// 10,000 cycles at 100 µs with scenario events applied between cycles by all four setters:
 /// nothing allocates, every event is applied once and flagged in its cycle's record.
+/// Multi-rate: the optimizer every 10 base periods, the observer every 2, with the scenario
+/// events (those aimed at a slower plugin applied on its rate). Nothing allocates on the base
+/// thread or on a slower rate's thread, in either mode, periodic or free-running; the counts
+/// are 0 after 10,000 cycles, so flat in the run length.
+#[test]
+fn rt_threads_allocate_nothing_with_slower_rates() {
+    let sim = plugin("libdi_sim.so");
+    for (mode, period_ns, backpressure) in [
+        (RateMode::Preemptive, 200_000, Backpressure::Drop),
+        (RateMode::Preemptive, 0, Backpressure::Wait),
+        (RateMode::Inline, 0, Backpressure::Wait),
+    ] {
+        let rates = Rates {
+            optimizer: 10,
+            observer: 2,
+            mode,
+        };
+        let r = run_counted_rates(
+            &di_paths(&sim),
+            loop_config(period_ns, backpressure, 0),
+            rates,
+            di_events,
+        );
+        let what = format!("{} rates, period {period_ns} ns", mode.name());
+        assert_no_allocation(&what, &r);
+        if mode == RateMode::Preemptive {
+            // Every slow tick launched a call on the two slow threads, less what a stall
+            // skipped: the counted loops did run.
+            assert!(
+                r.slow_calls >= STEPS / 2,
+                "{what}: {} slow calls",
+                r.slow_calls
+            );
+            assert_eq!(
+                (r.slow_allocs, r.slow_frees),
+                (0, 0),
+                "{what}: allocations and frees on the slower rates' threads"
+            );
+        }
+    }
+}
+
 #[test]
 fn rt_thread_allocates_nothing_with_scenario_events() {
     let sim = plugin("libdi_sim.so");

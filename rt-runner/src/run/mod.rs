@@ -627,7 +627,44 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
     })
 }
 
+/// A run in its folder, step by step: set up the plugins, open the logs, run the threads,
+/// write the report, print the summary.
 fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result<String, Exit> {
+    let mut setup = set_up(cfg)?;
+    let ident = Identity::of(cfg, &setup, started)?;
+    let mut logger = open_logs(cfg, dir, &setup)?;
+    let steal0 = report::steal_ns_now();
+    let outcome = run_threads(cfg, dir, argv, &mut setup, &mut logger, &ident)?;
+    let steal1 = report::steal_ns_now();
+    let rep = final_report(
+        cfg,
+        dir,
+        argv,
+        &mut setup,
+        &mut logger,
+        &ident,
+        &outcome,
+        (steal0, steal1),
+    )?;
+    print_summary(dir, &rep)
+}
+
+/// What setup made: the supervisor with its parameters set and its initial state, the
+/// parameter values for the trace header, and the scenario's measurement noise.
+struct Setup {
+    sup: Supervisor,
+    opt_params: Vec<ParamLine>,
+    obs_params: Vec<ParamLine>,
+    /// `[scenario] noise_std` by output (None: no noise on it).
+    noise_std: Vec<Option<f64>>,
+    /// The noise generator, handed to the RT thread.
+    noise: Option<rt_core::cycle::Noise>,
+}
+
+/// Sets `[env]`, loads every library (constructors run here, before any RT priority),
+/// creates and checks the instances, sets the run file's parameters, checks the safe input,
+/// and computes the initial state (with the scenario's noise on the first sample).
+fn set_up(cfg: &RunConfig) -> Result<Setup, Exit> {
     for (k, v) in &cfg.env {
         // Set before any library is loaded, so constructors and create functions see it.
         std::env::set_var(k, v);
@@ -670,8 +707,18 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         });
     sup.initialize_with_noise(InitialMeasurement::SimStep, noise.as_mut())
         .map_err(Exit::from)?;
+    Ok(Setup {
+        sup,
+        opt_params,
+        obs_params,
+        noise_std,
+        noise,
+    })
+}
 
-    let loop_cfg = LoopConfig {
+/// The cycle loop's settings from the run file.
+fn loop_config(cfg: &RunConfig) -> LoopConfig {
+    LoopConfig {
         order: cfg.order,
         period_ns: cfg.period_ns,
         steps: cfg.steps,
@@ -692,17 +739,18 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             cfg.period_ns.max(1_000_000)
         },
         true_values: true,
-    };
+    }
+}
+
+/// Creates the log files with their headers, and the logger that writes them.
+fn open_logs(cfg: &RunConfig, dir: &Path, s: &Setup) -> Result<Logger, Exit> {
     let date = trace::gems_date_today();
-    let report_path = dir.join("report.json");
-    let kpi = crate::report::kpi::resolve(&cfg.path, &cfg.kpi, &sup.names, &opt_params)
-        .map_err(config_exit)?;
     let headers = TraceHeader {
         date: &date,
-        names: &sup.names,
+        names: &s.sup.names,
         steps: cfg.steps.unwrap_or(0),
-        optimizer_parameters: &opt_params,
-        observer_parameters: &obs_params,
+        optimizer_parameters: &s.opt_params,
+        observer_parameters: &s.obs_params,
     };
     let mut outputs = create_outputs(cfg, dir, &headers)?;
     outputs.sample_time_s = cfg.sample_time_s;
@@ -711,20 +759,107 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             "rt-runner: free-run without [cycle] sample_time_s: the simulated time is unknown, so trace.csv's t_s is empty and the plots are by step",
         );
     }
-    let layout = SlotLayout {
-        nx: sup.counts.states,
-        ny: sup.counts.outputs,
-        nu: sup.counts.inputs,
-        np: sup.counts.parameters,
-        details_horizon: cfg.details_horizon,
-    };
-    let mut logger = Logger {
+    let c = s.sup.counts;
+    Ok(Logger {
         outputs,
         stats: Stats::new(0),
         order: cfg.order.calls(),
-        layout,
+        layout: SlotLayout {
+            nx: c.states,
+            ny: c.outputs,
+            nu: c.inputs,
+            np: c.parameters,
+            details_horizon: cfg.details_horizon,
+        },
         last_step: None,
-    };
+    })
+}
+
+/// What every report of this run says besides the figures.
+struct Identity<'a> {
+    cfg: &'a RunConfig,
+    started: &'a str,
+    machine: report::Machine,
+    plugins: BTreeMap<String, report::PluginEntry>,
+    sanitized: Vec<report::SanitizedName>,
+    scenario: BTreeMap<String, serde_json::Value>,
+    overrun: String,
+    kpi: report::kpi::KpiSection,
+}
+
+impl<'a> Identity<'a> {
+    fn of(cfg: &'a RunConfig, s: &Setup, started: &'a str) -> Result<Self, Exit> {
+        let names = &s.sup.names;
+        let noise: BTreeMap<String, f64> = names
+            .outputs
+            .iter()
+            .zip(&s.noise_std)
+            .filter_map(|(n, v)| v.map(|v| (n.clone(), v)))
+            .collect();
+        let env: BTreeMap<&str, &str> = cfg
+            .env
+            .iter()
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        let mut scenario = BTreeMap::new();
+        scenario.insert("seed".to_string(), serde_json::json!(cfg.scenario.seed));
+        scenario.insert("noise_std".to_string(), serde_json::json!(noise));
+        scenario.insert("env".to_string(), serde_json::json!(env));
+        if let Some(n) = &cfg.scenario.name {
+            scenario.insert("name".to_string(), serde_json::json!(n));
+        }
+        Ok(Identity {
+            cfg,
+            started,
+            machine: report::Machine::this(),
+            plugins: report::plugin_entries(&s.sup),
+            sanitized: report::sanitized_names(names),
+            scenario,
+            overrun: match cfg.overrun {
+                rt_core::cycle::Overrun::CatchUp => "catch-up".to_string(),
+                rt_core::cycle::Overrun::Skip => "skip".to_string(),
+                rt_core::cycle::Overrun::StopAfter(n) => format!("stop-after {n}"),
+            },
+            kpi: report::kpi::resolve(&cfg.path, &cfg.kpi, names, &s.opt_params)
+                .map_err(config_exit)?,
+        })
+    }
+
+    /// Writes what identifies the run into `rep`.
+    fn apply(&self, rep: &mut report::Report) {
+        let cfg = self.cfg;
+        rep.run_file = Some(cfg.path.display().to_string());
+        rep.start_time = Some(self.started.to_string());
+        rep.machine = Some(self.machine.clone());
+        rep.period_ns = cfg.period_ns;
+        rep.order = cfg.order.name().into();
+        rep.overrun = self.overrun.clone();
+        rep.plugins = self.plugins.clone();
+        rep.sanitized_names = self.sanitized.clone();
+        rep.scenario = self.scenario.clone();
+        rep.sample_time_s = cfg.sample_time_s;
+        rep.kpi_spec = self.kpi.clone();
+    }
+}
+
+/// Closes GEMSTrace.log with its `# Arguments:` line.
+fn write_trailer(logger: &mut Logger, argv: &[String]) {
+    if let Some(f) = logger.outputs.trace.as_mut() {
+        trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
+        f.commit(0);
+    }
+}
+
+/// Runs the RT threads and the logger ([`engine::execute`]) until the run stops; after a
+/// crash, a plugin's `exit()` or the watchdog, the logger thread writes the report itself.
+fn run_threads(
+    cfg: &RunConfig,
+    dir: &Path,
+    argv: &[String],
+    setup: &mut Setup,
+    logger: &mut Logger,
+    ident: &Identity<'_>,
+) -> Result<engine::Outcome, Exit> {
     let rt = RtSettings {
         policy: cfg.policy,
         priority: cfg.priority,
@@ -735,33 +870,6 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         rates: cfg.rates,
     };
     let status = Status::default();
-    let steal0 = report::steal_ns_now();
-    let plugins = report::plugin_entries(&sup);
-    let sanitized = report::sanitized_names(&sup.names);
-    let noise_json: BTreeMap<String, f64> = sup
-        .names
-        .outputs
-        .iter()
-        .zip(&noise_std)
-        .filter_map(|(n, s)| s.map(|v| (n.clone(), v)))
-        .collect();
-    let mut scenario = BTreeMap::new();
-    scenario.insert("seed".to_string(), serde_json::json!(cfg.scenario.seed));
-    scenario.insert("noise_std".to_string(), serde_json::json!(noise_json));
-    let env: BTreeMap<&str, &str> = cfg
-        .env
-        .iter()
-        .map(|(k, v)| (k.as_str(), v.as_str()))
-        .collect();
-    scenario.insert("env".to_string(), serde_json::json!(env));
-    if let Some(n) = &cfg.scenario.name {
-        scenario.insert("name".to_string(), serde_json::json!(n));
-    }
-    let overrun_name = match cfg.overrun {
-        rt_core::cycle::Overrun::CatchUp => "catch-up".to_string(),
-        rt_core::cycle::Overrun::Skip => "skip".to_string(),
-        rt_core::cycle::Overrun::StopAfter(n) => format!("stop-after {n}"),
-    };
     // What the report can say when the RT thread never returns: the settings asked for.
     let requested_rt = engine::RtReport {
         policy: cfg.policy.name().into(),
@@ -770,26 +878,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         warnings: vec!["the RT thread did not return; these are the requested settings".into()],
         ..engine::RtReport::default()
     };
-    let machine = report::Machine::this();
-    // What every report of this run says besides the figures.
-    let identify = |rep: &mut report::Report| {
-        rep.run_file = Some(cfg.path.display().to_string());
-        rep.start_time = Some(started.to_string());
-        rep.machine = Some(machine.clone());
-        rep.period_ns = cfg.period_ns;
-        rep.order = cfg.order.name().into();
-        rep.overrun = overrun_name.clone();
-        rep.plugins = plugins.clone();
-        rep.sanitized_names = sanitized.clone();
-        rep.scenario = scenario.clone();
-        rep.sample_time_s = cfg.sample_time_s;
-        rep.kpi_spec = kpi.clone();
-    };
     let on_abnormal = |logger: &mut Logger, kind: Abnormal, in_flight: Option<(PluginFn, u64)>| {
-        if let Some(f) = logger.outputs.trace.as_mut() {
-            trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
-            f.commit(0);
-        }
+        write_trailer(logger, argv);
         logger.outputs.finish();
         let (key, what, culprit) = abnormal_words(kind, in_flight, cfg.period_ns);
         let summary = RunSummary {
@@ -803,7 +893,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             end_ns: 0,
         };
         let mut rep = report::build(&summary, &logger.stats, &requested_rt);
-        identify(&mut rep);
+        ident.apply(&mut rep);
         rep.stop_reason = key.into();
         rep.stop_detail = what.clone();
         rep.culprit = Some(culprit);
@@ -824,11 +914,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             10_000_000
         })
     });
-    let outcome = engine::execute(
-        &mut sup,
-        &loop_cfg,
+    engine::execute(
+        &mut setup.sup,
+        &loop_config(cfg),
         &rt,
-        &mut logger,
+        logger,
         &status,
         if logger::live_status_wanted() {
             logger::LiveTo::Stdout
@@ -839,21 +929,32 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             watchdog_ns,
             on_abnormal: &on_abnormal,
         },
-        noise,
+        setup.noise.take(),
     )
-    .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
-    let steal1 = report::steal_ns_now();
+    .map_err(|e| Exit::new(ExitCode::Config, e.0))
+}
 
-    let safe_input = safe_stop(&mut sup, cfg.safe_input.as_deref(), &outcome);
-    if let Some(f) = logger.outputs.trace.as_mut() {
-        trace::write_trace_trailer(f.buf(), argv).expect("writing to memory");
-        f.commit(0);
-    }
+/// After the threads have ended: the safe input after an abnormal stop, the logs closed and
+/// synced, `report.json` (with the rates, the steal time, the control KPIs) written over the
+/// reserved one, and the plots.
+#[allow(clippy::too_many_arguments)] // the run's pieces, each from its own step
+fn final_report(
+    cfg: &RunConfig,
+    dir: &Path,
+    argv: &[String],
+    setup: &mut Setup,
+    logger: &mut Logger,
+    ident: &Identity<'_>,
+    outcome: &engine::Outcome,
+    (steal0, steal1): (Option<u64>, Option<u64>),
+) -> Result<report::Report, Exit> {
+    let safe_input = safe_stop(&mut setup.sup, cfg.safe_input.as_deref(), outcome);
+    write_trailer(logger, argv);
     let synced = logger.outputs.finish();
 
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
     report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
-    identify(&mut rep);
+    ident.apply(&mut rep);
     rep.sync_ns = Some(synced.as_nanos() as u64);
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
@@ -887,6 +988,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             Err(e) => console::warning(&format!("no KPIs: {e}")),
         }
     }
+    let report_path = dir.join("report.json");
     let json = serde_json::to_string_pretty(&rep).expect("report serialises");
     write_report(&report_path, &json).map_err(|e| {
         Exit::new(
@@ -900,20 +1002,24 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             console::warning(&format!("no plots: {}", e.message));
         }
     }
+    Ok(rep)
+}
 
-    let mut text = report::rt_banner(&rep);
+/// The summary on stdout, whatever happened (an abnormal stop adds one line on stderr), and
+/// the run's exit status.
+fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
+    let mut text = report::rt_banner(rep);
     text.push_str(&format!(
         "run folder {}\nreport {}\n",
         dir.display(),
         dir.join("report.html").display()
     ));
-    text.push_str(&report::summary_body(&rep));
-    // The summary goes to stdout whatever happened; an abnormal stop adds one line on stderr.
+    text.push_str(&report::summary_body(rep));
     let printed = console::out(&text);
     if rep.records_lost_reason.is_some() {
-        return Err(Exit::new(ExitCode::Failed, rep.stop_detail));
+        return Err(Exit::new(ExitCode::Failed, rep.stop_detail.clone()));
     }
-    Exit::from_report(&rep).and_then(|s| printed.map(|()| s))
+    Exit::from_report(rep).and_then(|s| printed.map(|()| s))
 }
 
 /// After an abnormal stop that left the RT thread alive (error code, NaN, overrun policy):
