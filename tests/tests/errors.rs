@@ -972,6 +972,25 @@ fn a_failed_write_to_stdout_exits_1_with_one_line_and_leaves_the_run_complete() 
     }
 }
 
+/// The connection test (GEMS's `-t` and `check`) whose stdout fails: exit 1, one line.
+#[test]
+fn a_failed_write_to_stdout_in_the_connection_test_exits_1_with_one_line() {
+    let dir = TempDir::new("bad-stdout-check");
+    let [model, opt, ..] = di();
+    let t0: [&Path; 3] = [Path::new("-t"), Path::new("0"), &model];
+    let check: [&Path; 5] = [
+        Path::new("check"),
+        Path::new("--model"),
+        &model,
+        Path::new("--optimizer"),
+        &opt,
+    ];
+    for bad in [BadStdout::DevFull, BadStdout::ClosedPipe] {
+        expect_failed_stdout(&run_with_bad_stdout(dir.path(), &t0, bad), bad);
+        expect_failed_stdout(&run_with_bad_stdout(dir.path(), &check, bad), bad);
+    }
+}
+
 #[test]
 fn a_setup_call_that_fails_exits_2_naming_the_library_and_the_function() {
     let libs = di();

@@ -295,9 +295,9 @@ fn run_plan_stdout(plan: &Plan) -> Result<String, Exit> {
     })?;
     let stdout = io::stdout();
     let mut out = stdout.lock();
-    let verdict = run_plan(plan, &exe, &mut out)
-        .map_err(|e| Exit::new(ExitCode::Failed, format!("cannot write to stdout: {e}")))?;
-    out.flush().ok();
+    let failed = |e: io::Error| Exit::new(ExitCode::Failed, format!("cannot write to stdout: {e}"));
+    let verdict = run_plan(plan, &exe, &mut out).map_err(failed)?;
+    out.flush().map_err(failed)?;
     match verdict {
         Ok(line) => Ok(line),
         Err(line) => Err(Exit::new(ExitCode::Failed, line)),
@@ -1886,29 +1886,49 @@ fn load_error_text(e: &LoadError) -> String {
     }
 }
 
-/// The optimizer and observer test.
+/// The optimizer and observer test: the 21 functions in `est::ORDER`, then the clone rule and
+/// the name rules. Each step below reports its functions in that order.
 fn test_estimator<E: Estimator>(
     w: &mut Worker,
     role: Role,
     path: &Path,
     model: Option<(Role, PathBuf)>,
 ) {
-    let s = E::SYMBOLS;
-    let sym = |i: usize| s[i];
     let Some(lib) = w.open(role, path) else {
         return;
     };
     let api = E::resolve(lib);
     let has = |x: &str| E::has(&api, x);
-    let create = sym(est::CREATE);
-    let init = sym(est::INIT);
+    let create = sym::<E>(est::CREATE);
     if !has(create) {
-        let order = order_of(role);
         w.absent(create);
-        w.skip_all(&order[1..], has, &format!("{create} is absent"));
+        w.skip_all(&order_of(role)[1..], has, &format!("{create} is absent"));
         return;
     }
-    let mut given = match &model {
+    let mut given = given_model(w, model.as_ref(), create);
+    let (mut e, ctx) = create_and_init::<E>(w, &api, given.as_mut(), &has);
+    let n = test_counts(w, &e, role, &has);
+    test_state_type_and_setters(w, &e, &n, &ctx, &has);
+    let step = test_step_and_details(w, &mut e, &n, &ctx, given.as_ref(), &has);
+    test_clone_and_rule(w, &mut e, &api, &step, &ctx, &has);
+    test_estimator_names(w, &e, &n);
+    free_estimator(w, e, &has);
+    drop(given);
+}
+
+/// The estimator's C symbol number `i` (an `est::` index).
+fn sym<E: Estimator>(i: usize) -> &'static str {
+    E::SYMBOLS[i]
+}
+
+/// The model handed to create*: an instance of the given model library, or (GEMS's one-library
+/// forms) none, said in a note.
+fn given_model(
+    w: &mut Worker,
+    model: Option<&(Role, PathBuf)>,
+    create: &'static str,
+) -> Option<GivenModel> {
+    match model {
         Some((r, p)) => prepare_model(w, *r, p, create),
         None => {
             w.info(&format!(
@@ -1917,11 +1937,20 @@ fn test_estimator<E: Estimator>(
             ));
             None
         }
-    };
+    }
+}
 
-    // 01 create, 02 init: one call of the wrapper, reported as two functions.
+/// 01 create, 02 init: one call of the wrapper, reported as two functions. Returns the
+/// instance and whether it has a context (`Err` says why not).
+fn create_and_init<E: Estimator>(
+    w: &mut Worker,
+    api: &Arc<E::Api>,
+    given: Option<&mut GivenModel>,
+    has: &dyn Fn(&str) -> bool,
+) -> (E, Result<(), String>) {
+    let (create, init) = (sym::<E>(est::CREATE), sym::<E>(est::INIT));
     let init_present = has(init);
-    let mut e = {
+    let e = {
         let w = &mut *w;
         let mut before = |f: &'static str| {
             if f == create {
@@ -1937,7 +1966,7 @@ fn test_estimator<E: Estimator>(
                 }
             }
         };
-        E::create(&api, given.as_mut().map(|g| &mut g.model), &mut before)
+        E::create(api, given.map(|g| &mut g.model), &mut before)
     };
     if init_present {
         w.done(&if e.context().is_null() {
@@ -1946,15 +1975,36 @@ fn test_estimator<E: Estimator>(
             pass()
         });
     }
-    let ctx: Result<(), String> = if init_present {
+    let ctx = if init_present {
         Ok(())
     } else {
         Err(format!("{init} is absent"))
     };
+    (e, ctx)
+}
 
-    // Counts.
+/// The counts an optimizer or observer reported, each with the function that gave it (for
+/// the skips of what needs it).
+struct EstCounts {
+    np: (Option<usize>, &'static str),
+    nx: (Option<usize>, &'static str),
+    nu: (Option<usize>, &'static str),
+    ny: (Option<usize>, &'static str),
+    /// The intrinsic parameters (noptp or nobsp).
+    own: (Option<usize>, &'static str),
+    /// `noptp` or `nobsp`.
+    own_what: &'static str,
+}
+
+/// 03-07: the model's four counts and the intrinsic parameter count.
+fn test_counts<E: Estimator>(
+    w: &mut Worker,
+    e: &E,
+    role: Role,
+    has: &dyn Fn(&str) -> bool,
+) -> EstCounts {
     let mut c = Counts::default();
-    let count_syms = est::MODEL_COUNTS.map(sym);
+    let count_syms = est::MODEL_COUNTS.map(sym::<E>);
     for (i, (what, slot)) in [
         ("np", &mut c.np),
         ("nx", &mut c.nx),
@@ -1969,7 +2019,7 @@ fn test_estimator<E: Estimator>(
             count_verdict(e.count_of(f).unwrap_or(0), what, slot)
         });
     }
-    let own_sym = sym(est::PARAMETER_COUNT);
+    let own_sym = sym::<E>(est::PARAMETER_COUNT);
     let own_what = if role == Role::Optimizer {
         "noptp"
     } else {
@@ -1979,21 +2029,37 @@ fn test_estimator<E: Estimator>(
         count_verdict(e.count_of(own_sym).unwrap_or(0), own_what, &mut c.own)
     });
     w.counts(&c);
-    let np = (c.np, count_syms[0]);
-    let nx = (c.nx, count_syms[1]);
-    let nu = (c.nu, count_syms[2]);
-    let ny = (c.ny, count_syms[3]);
-    let own = (c.own, own_sym);
-    let with_ctx = |n: Result<Vec<usize>, String>| ctx.clone().and(n);
+    EstCounts {
+        np: (c.np, count_syms[0]),
+        nx: (c.nx, count_syms[1]),
+        nu: (c.nu, count_syms[2]),
+        ny: (c.ny, count_syms[3]),
+        own: (c.own, own_sym),
+        own_what,
+    }
+}
 
-    let f = sym(est::STATE_TYPE);
-    w.run(f, has(f), need(&[nx]), |_, n| {
+/// 08-11: the state type and the three setters (each value 1.0: the interface has no
+/// getters).
+fn test_state_type_and_setters<E: Estimator>(
+    w: &mut Worker,
+    e: &E,
+    n: &EstCounts,
+    ctx: &Result<(), String>,
+    has: &dyn Fn(&str) -> bool,
+) {
+    let with_ctx = |need: Result<Vec<usize>, String>| ctx.clone().and(need);
+    let f = sym::<E>(est::STATE_TYPE);
+    w.run(f, has(f), need(&[n.nx]), |_, n| {
         let mut t = Guarded::<c_int>::filled(n[0], -1);
         let r = e.state_type(&mut t);
         state_type_call(r, &t)
     });
-    let setters = [sym(est::SET_MODEL_PARAMETER), sym(est::SET_PARAMETER)];
-    let wanted = [c.np, c.own].map(|n| n.is_some_and(|n| n > 0));
+    let setters = [
+        sym::<E>(est::SET_MODEL_PARAMETER),
+        sym::<E>(est::SET_PARAMETER),
+    ];
+    let wanted = [n.np.0, n.own.0].map(|n| n.is_some_and(|n| n > 0));
     let set: Vec<&str> = (0..2)
         .filter(|&i| has(setters[i]) && wanted[i])
         .map(|i| setters[i])
@@ -2010,8 +2076,8 @@ fn test_estimator<E: Estimator>(
             }
         ));
     }
-    let f = sym(est::SET_MODEL_PARAMETER);
-    w.run(f, has(f), with_ctx(need(&[np])), |_, n| {
+    let f = sym::<E>(est::SET_MODEL_PARAMETER);
+    w.run(f, has(f), with_ctx(need(&[n.np])), |_, n| {
         let p = In::new(&vec![1.0; n[0]]);
         let flags = Guarded::<c_int>::zeros(n[0]);
         let r = e.set_model_parameter(&p.v, &flags);
@@ -2020,8 +2086,8 @@ fn test_estimator<E: Estimator>(
             Ok(()) => setter_verdict(r, &[(Arg::new("p", "np"), &p)]),
         }
     });
-    let f = sym(est::SET_UNCERTAINTY);
-    w.run(f, has(f), need(&[np]), |_, n| {
+    let f = sym::<E>(est::SET_UNCERTAINTY);
+    w.run(f, has(f), need(&[n.np]), |_, n| {
         let unc = Guarded::<c_int>::zeros(n[0]);
         let r = e.set_uncertainty(&unc);
         if let Err(v) = guard::check(Arg::new("uncType", "np"), &unc) {
@@ -2033,16 +2099,37 @@ fn test_estimator<E: Estimator>(
             Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
         }
     });
-    let f = sym(est::SET_PARAMETER);
-    w.run(f, has(f), with_ctx(need(&[own])), |_, n| {
+    let f = sym::<E>(est::SET_PARAMETER);
+    let own_what = n.own_what;
+    w.run(f, has(f), with_ctx(need(&[n.own])), |_, n| {
         let v = In::new(&vec![1.0; n[0]]);
         let r = e.set_parameter(&v.v);
         setter_verdict(r, &[(Arg::new("optp", own_what), &v)])
     });
+}
 
-    // The step.
-    let step = sym(est::STEP);
-    let sizes = need(&[nx, nu, ny]);
+/// What the step test found, for the clone rule.
+struct StepOutcome {
+    /// Whether the step passed.
+    ok: bool,
+    /// nx, nu, ny, or why they are not known.
+    sizes: Result<Vec<usize>, String>,
+    /// The step's inputs (the given model's x0 and u0, else zeros), when the sizes are known.
+    base: Option<Inputs>,
+}
+
+/// 12 the step, from the given model's x0 and u0 (else zeros); 13 its details.
+fn test_step_and_details<E: Estimator>(
+    w: &mut Worker,
+    e: &mut E,
+    n: &EstCounts,
+    ctx: &Result<(), String>,
+    given: Option<&GivenModel>,
+    has: &dyn Fn(&str) -> bool,
+) -> StepOutcome {
+    let with_ctx = |need: Result<Vec<usize>, String>| ctx.clone().and(need);
+    let step = sym::<E>(est::STEP);
+    let sizes = need(&[n.nx, n.nu, n.ny]);
     let base = sizes.as_ref().ok().map(|n| {
         let fit = |v: &Option<Vec<f64>>, len: usize| {
             v.clone()
@@ -2050,12 +2137,12 @@ fn test_estimator<E: Estimator>(
                 .unwrap_or_else(|| vec![0.0; len])
         };
         Inputs {
-            x: fit(&given.as_ref().and_then(|g| g.x0.clone()), n[0]),
-            u: fit(&given.as_ref().and_then(|g| g.u0.clone()), n[1]),
+            x: fit(&given.and_then(|g| g.x0.clone()), n[0]),
+            u: fit(&given.and_then(|g| g.u0.clone()), n[1]),
             y: vec![0.0; n[2]],
         }
     });
-    let step_ok = w.run(step, has(step), with_ctx(sizes.clone()), |_, n| {
+    let ok = w.run(step, has(step), with_ctx(sizes.clone()), |_, n| {
         let inp = base.as_ref().expect("sizes known");
         let (x, u, y) = (In::new(&inp.x), In::new(&inp.u), In::new(&inp.y));
         let mut o = Out::new(E::out_len(n[0], n[1]));
@@ -2063,7 +2150,7 @@ fn test_estimator<E: Estimator>(
         let ins = [(E::INS[0], &x), (E::INS[1], &u), (E::INS[2], &y)];
         output_verdict(rc, &ins, &[(E::OUT, &o)])
     });
-    let details = sym(est::DETAILS);
+    let details = sym::<E>(est::DETAILS);
     const HORIZON: usize = 5;
     w.run(details, has(details), with_ctx(sizes.clone()), |_, n| {
         let (mut x, mut u, mut y) = (
@@ -2093,9 +2180,19 @@ fn test_estimator<E: Estimator>(
             Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
         }
     });
+    StepOutcome { ok, sizes, base }
+}
 
-    // Clone, then the clone rule.
-    let clone = sym(est::CLONE);
+/// 14 clone, then the clone rule (specification 5.3/5.4) on the clone.
+fn test_clone_and_rule<E: Estimator>(
+    w: &mut Worker,
+    e: &mut E,
+    api: &Arc<E::Api>,
+    step: &StepOutcome,
+    ctx: &Result<(), String>,
+    has: &dyn Fn(&str) -> bool,
+) {
+    let clone = sym::<E>(est::CLONE);
     let mut cloned: Option<Context> = None;
     w.run(clone, has(clone), ctx.clone(), |_, ()| {
         match e.clone_context() {
@@ -2112,7 +2209,8 @@ fn test_estimator<E: Estimator>(
         }
     });
     let rule_label = format!("clone rule, {clone}():");
-    let free_ctx = sym(est::FREE_CONTEXT);
+    let (step_fn, details) = (sym::<E>(est::STEP), sym::<E>(est::DETAILS));
+    let free_ctx = sym::<E>(est::FREE_CONTEXT);
     w.rule(&rule_label, |w| {
         let Some(b) = cloned.take() else {
             return Skip(if has(clone) {
@@ -2121,24 +2219,25 @@ fn test_estimator<E: Estimator>(
                 format!("{clone} is absent")
             });
         };
-        let verdict = match (step_ok, &sizes, &base) {
+        match (step.ok, &step.sizes, &step.base) {
             (true, Ok(n), Some(base)) => {
-                clone_rule(w, &mut e, b, n, base, &api, step, details, free_ctx)
+                clone_rule(w, e, b, n, base, api, step_fn, details, free_ctx)
             }
             _ => {
-                let why = if has(step) {
-                    format!("{step} failed or was not called")
+                let why = if has(step_fn) {
+                    format!("{step_fn} failed or was not called")
                 } else {
-                    format!("{step} is absent")
+                    format!("{step_fn} is absent")
                 };
-                free_clone(w, &e, b, free_ctx);
+                free_clone(w, e, b, free_ctx);
                 Skip(why)
             }
-        };
-        verdict
+        }
     });
+}
 
-    // Names.
+/// 15-19: the five name functions and their rules.
+fn test_estimator_names<E: Estimator>(w: &mut Worker, e: &E, n: &EstCounts) {
     let kinds = [
         NameKind::Parameter,
         NameKind::State,
@@ -2146,14 +2245,16 @@ fn test_estimator<E: Estimator>(
         NameKind::Output,
         E::OWN,
     ];
-    let counts = [np, nx, nu, ny, own];
+    let counts = [n.np, n.nx, n.nu, n.ny, n.own];
     for (i, kind) in kinds.into_iter().enumerate() {
-        let f = sym(est::NAMES[i]);
+        let f = sym::<E>(est::NAMES[i]);
         test_names(w, f, e.name_fn(kind), e.handle(), counts[i]);
     }
+}
 
-    // 20 free context, 21 free.
-    let free = sym(est::FREE);
+/// 20 free context, 21 free: one call of the wrapper, reported as two functions.
+fn free_estimator<E: Estimator>(w: &mut Worker, e: E, has: &dyn Fn(&str) -> bool) {
+    let (free, free_ctx) = (sym::<E>(est::FREE), sym::<E>(est::FREE_CONTEXT));
     let free_present = has(free);
     let free_ctx_present = has(free_ctx);
     {
@@ -2183,7 +2284,6 @@ fn test_estimator<E: Estimator>(
     if free_present {
         w.done(&pass());
     }
-    drop(given);
 }
 
 /// Frees a cloned context, unless it is the current one (a clone that returned its source):
