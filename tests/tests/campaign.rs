@@ -375,3 +375,72 @@ fn db_import_adds_a_run_made_outside_a_campaign() {
         bad.show()
     );
 }
+
+/// Whether an SVG written by plotters has the text element `text`.
+fn has_text(svg: &str, text: &str) -> bool {
+    svg.contains(&format!(">\n{text}\n</text>"))
+}
+
+#[test]
+fn compare_html_draws_the_sets_with_the_run_reports_plots() {
+    let t = TempDir::new("compare");
+    write_file(
+        t.path(),
+        "base.toml",
+        &format!(
+            "{}[cycle]\nperiod_us = 1000\nsteps = 100\nsample_time_s = 0.01\n\
+             [optimizer]\nparameters = {{ kp = 2.0, kd = 3.0 }}\n\
+             [[kpi.track]]\nsignal = \"pos\"\nreference = 0.0\nband = 0.05\n",
+            plugins_table(&di())
+        ),
+    );
+    write_file(
+        t.path(),
+        "campaign.toml",
+        "[campaign]\nname = \"cmp\"\nbase = \"base.toml\"\nseeds = [1]\nmode = \"free-run\"\n\
+         jobs = 1\n[[set]]\nname = \"soft\"\n[[set]]\nname = \"stiff\"\n\
+         optimizer = { parameters = { kp = 6.0 } }\n[[scenario]]\nname = \"nominal\"\n",
+    );
+    let out = t.join("out");
+    campaign(t.path(), &out, &[]).expect_code(0);
+    let run = output_of(command(t.path()), &["compare", out.to_str().unwrap()]);
+    run.expect_code(0);
+    let html = read(&out.join("compare.html"));
+    let svgs: Vec<&str> = html.split("<svg").skip(1).collect();
+    assert_eq!(
+        svgs.len(),
+        4,
+        "one overlay of the tracked x.pos and one plot per step call: {html}"
+    );
+    let overlay = svgs[0];
+    assert!(
+        has_text(overlay, "x.pos (first seed of each set)"),
+        "{overlay}"
+    );
+    // trajectories.svg's chart: the report's width, its time axis from sample_time_s, one
+    // line per set and the sets' names in the legend column.
+    assert!(overlay.contains("width=\"1100\""), "{overlay}");
+    assert!(has_text(overlay, "time [s]"), "{overlay}");
+    let lines = overlay
+        .split("<polyline")
+        .skip(1)
+        .filter(|p| {
+            p.split("points=\"")
+                .nth(1)
+                .is_some_and(|v| v.split(' ').count() > 50)
+        })
+        .count();
+    assert_eq!(lines, 2, "a line of 100 steps per set: {overlay}");
+    for set in ["soft", "stiff"] {
+        assert!(has_text(overlay, set), "{set}: {overlay}");
+    }
+    // timeline.svg's log-scaled µs axis, one plot per call.
+    for (svg, f) in svgs[1..]
+        .iter()
+        .zip(["makeObsStep", "makeOptStep", "makeSimStep"])
+    {
+        assert!(has_text(svg, &format!("{f} duration")), "{f}: {svg}");
+        assert!(has_text(svg, "µs (log scale)"), "{f}: {svg}");
+        assert!(has_text(svg, "p99.9"), "{f}: {svg}");
+    }
+}

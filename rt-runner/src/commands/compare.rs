@@ -1,16 +1,17 @@
 //! `rt-runner compare DIR|--db FILE [--format md|csv|json]`: the control KPIs by set ×
 //! scenario (`rt_offline::compare`), on the terminal or as Markdown, CSV or JSON, and
 //! `compare.html` beside the database: the table, the tracked signals of the sets overlaid
-//! per scenario, and the per-call timing of the sets side by side.
+//! per scenario, and the per-call timing of the sets side by side, drawn by the run
+//! reports' plotting ([`crate::report::plots::overlay_svg`], [`quantiles_svg`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use plotters::prelude::*;
 use rt_offline::compare::Comparison;
 use rt_offline::db::Db;
 
 use crate::cli::exit::{Exit, ExitCode};
+use crate::report::plots::{overlay_svg, quantiles_svg, Envelope, Named, ENVELOPE_BUCKETS};
 
 /// Compare the sets of a campaign.
 #[derive(Debug, clap::Args)]
@@ -101,11 +102,20 @@ fn run_dirs(db: &Db, scenario: &str) -> Result<Vec<(String, PathBuf)>, String> {
     Ok(out)
 }
 
-/// `trace.csv`'s tracked columns (from `report.json`'s `kpi_spec`) with `t_s` (or the step).
-fn tracked(dir: &Path) -> Vec<(String, Vec<(f64, f64)>)> {
-    let spec: Vec<String> = std::fs::read(dir.join("report.json"))
+/// A run's tracked signals: `trace.csv`'s columns that `report.json`'s `kpi_spec` tracks,
+/// by step, and the run's `sample_time_s`.
+struct Tracked {
+    columns: Vec<(String, Envelope)>,
+    sample_time_s: Option<f64>,
+}
+
+/// The tracked signals of the run folder `dir` (none when its files are missing).
+fn tracked(dir: &Path) -> Tracked {
+    let report: Option<serde_json::Value> = std::fs::read(dir.join("report.json"))
         .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|b| serde_json::from_slice(&b).ok());
+    let spec: Vec<String> = report
+        .as_ref()
         .and_then(|r| {
             r.get("kpi_spec")?.get("tracks")?.as_array().map(|a| {
                 a.iter()
@@ -114,27 +124,35 @@ fn tracked(dir: &Path) -> Vec<(String, Vec<(f64, f64)>)> {
             })
         })
         .unwrap_or_default();
+    let sample_time_s = report
+        .as_ref()
+        .and_then(|r| r.get("sample_time_s")?.as_f64());
+    let mut out = Tracked {
+        columns: Vec::new(),
+        sample_time_s,
+    };
     let Ok(mut r) = csv::Reader::from_path(dir.join("trace.csv")) else {
-        return Vec::new();
+        return out;
     };
     let Ok(head) = r.headers().cloned() else {
-        return Vec::new();
+        return out;
     };
-    let idx: Vec<(String, usize)> = spec
+    let idx: Vec<usize> = spec
         .iter()
-        .filter_map(|c| head.iter().position(|h| h == c).map(|i| (c.clone(), i)))
+        .filter_map(|c| {
+            let i = head.iter().position(|h| h == c)?;
+            out.columns
+                .push((c.clone(), Envelope::new(ENVELOPE_BUCKETS)));
+            Some(i)
+        })
         .collect();
-    let mut out: Vec<(String, Vec<(f64, f64)>)> =
-        idx.iter().map(|(c, _)| (c.clone(), Vec::new())).collect();
     for rec in r.records().flatten() {
-        let t = rec
-            .get(1)
-            .and_then(|s| s.parse::<f64>().ok())
-            .or_else(|| rec.get(0).and_then(|s| s.parse::<f64>().ok()))
-            .unwrap_or(0.0);
-        for (k, (_, i)) in idx.iter().enumerate() {
+        let Some(step) = rec.get(0).and_then(|s| s.parse::<u64>().ok()) else {
+            continue;
+        };
+        for ((_, e), i) in out.columns.iter_mut().zip(&idx) {
             if let Some(v) = rec.get(*i).and_then(|s| s.parse::<f64>().ok()) {
-                out[k].1.push((t, v));
+                e.push(step, v);
             }
         }
     }
@@ -142,108 +160,6 @@ fn tracked(dir: &Path) -> Vec<(String, Vec<(f64, f64)>)> {
 }
 
 type DrawResult<T> = Result<T, Box<dyn std::error::Error>>;
-
-/// Named series of `(t, value)` points.
-type Series = Vec<(String, Vec<(f64, f64)>)>;
-
-fn overlay_svg(title: &str, series: &[(String, Vec<(f64, f64)>)]) -> DrawResult<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (700, 300)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let pts = series.iter().flat_map(|(_, p)| p.iter());
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for &(x, y) in pts {
-            x0 = x0.min(x);
-            x1 = x1.max(x);
-            y0 = y0.min(y);
-            y1 = y1.max(y);
-        }
-        if x0 >= x1 {
-            x1 = x0 + 1.0;
-        }
-        if y0 >= y1 {
-            y0 -= 0.5;
-            y1 += 0.5;
-        }
-        let pad = (y1 - y0) * 0.05;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 16))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
-        chart.configure_mesh().x_desc("time [s]").draw()?;
-        for (i, (name, p)) in series.iter().enumerate() {
-            let color = Palette99::pick(i).to_rgba();
-            chart
-                .draw_series(LineSeries::new(p.iter().copied(), color.stroke_width(2)))?
-                .label(name.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-        root.present()?;
-    }
-    Ok(svg)
-}
-
-/// Per function, the sets' median min/p50/p99/p99.9/max over their runs, on a log scale.
-fn calls_svg(function: &str, sets: &BTreeMap<String, [f64; 5]>) -> DrawResult<String> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (420, 280)).into_drawing_area();
-        root.fill(&WHITE)?;
-        let lo = sets
-            .values()
-            .flat_map(|v| v.iter())
-            .fold(f64::MAX, |a, &b| a.min(b.max(1.0)));
-        let hi = sets
-            .values()
-            .flat_map(|v| v.iter())
-            .fold(1.0f64, |a, &b| a.max(b));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{function} [ns]"), ("sans-serif", 15))
-            .margin(8)
-            .x_label_area_size(30)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0f64..4.0, (lo * 0.8..hi * 1.25).log_scale())?;
-        chart
-            .configure_mesh()
-            .x_labels(5)
-            .x_label_formatter(&|x| {
-                ["min", "p50", "p99", "p99.9", "max"]
-                    .get(x.round() as usize)
-                    .unwrap_or(&"")
-                    .to_string()
-            })
-            .draw()?;
-        for (i, (set, q)) in sets.iter().enumerate() {
-            let color = Palette99::pick(i).to_rgba();
-            let pts: Vec<(f64, f64)> = q
-                .iter()
-                .enumerate()
-                .map(|(j, v)| (j as f64, v.max(1.0)))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?
-                .label(set.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-        root.present()?;
-    }
-    Ok(svg)
-}
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -270,24 +186,27 @@ fn html(db: &Db, c: &Comparison) -> DrawResult<String> {
             escape(sc)
         ));
         let dirs = run_dirs(db, sc)?;
-        let per_set: Vec<(String, Series)> =
+        let per_set: Vec<(String, Tracked)> =
             dirs.iter().map(|(s, d)| (s.clone(), tracked(d))).collect();
-        let columns: Vec<String> = per_set
-            .first()
-            .map(|(_, t)| t.iter().map(|(c, _)| c.clone()).collect())
-            .unwrap_or_default();
-        for col in &columns {
-            let series: Vec<(String, Vec<(f64, f64)>)> = per_set
+        let Some((_, first)) = per_set.first() else {
+            page.push_str("</div>\n");
+            continue;
+        };
+        for (col, _) in &first.columns {
+            let runs: Vec<Named> = per_set
                 .iter()
                 .filter_map(|(s, t)| {
-                    t.iter()
-                        .find(|(c, _)| c == col)
-                        .map(|(_, p)| (s.clone(), p.clone()))
+                    let (_, e) = t.columns.iter().find(|(c, _)| c == col)?;
+                    Some(Named {
+                        name: s.clone(),
+                        values: e.clone(),
+                    })
                 })
                 .collect();
             page.push_str(&overlay_svg(
                 &format!("{col} (first seed of each set)"),
-                &series,
+                &runs,
+                first.sample_time_s,
             )?);
         }
         page.push_str("</div>\n<div class=\"row\">");
@@ -308,16 +227,17 @@ fn html(db: &Db, c: &Comparison) -> DrawResult<String> {
             by_fn.entry(f).or_default().entry(s).or_default().push(v);
         }
         for (f, sets) in by_fn {
-            let med: BTreeMap<String, [f64; 5]> = sets
+            // Each set's median over its runs, ns to µs.
+            let med: Vec<(String, [f64; 5])> = sets
                 .into_iter()
                 .map(|(s, runs)| {
                     let q = std::array::from_fn(|j| {
-                        median(&mut runs.iter().map(|r| r[j]).collect::<Vec<_>>())
+                        median(&mut runs.iter().map(|r| r[j]).collect::<Vec<_>>()) / 1000.0
                     });
                     (s, q)
                 })
                 .collect();
-            page.push_str(&calls_svg(&f, &med)?);
+            page.push_str(&quantiles_svg(&format!("{f} duration"), &med)?);
         }
         page.push_str("</div>\n");
     }

@@ -6,7 +6,10 @@
 //!   period and the deadline;
 //! - `calls.svg`: one histogram per step call (`makeObsStep`, `makeOptStep`, `makeSimStep`);
 //! - `trajectories.svg`: each state (estimate against the simulation's true state where it
-//!   provides one) and each control input over the steps.
+//!   provides one) and each control input over the steps;
+//! - for `rt-runner compare`'s `compare.html`, the same charts over several runs: a tracked
+//!   signal of each set ([`overlay_svg`]) and each call's duration quantiles
+//!   ([`quantiles_svg`]).
 //!
 //! Long runs are reduced to min/max per bucket of steps by [`Envelope`], so a plot holds a
 //! few thousand points whatever the run's length. Everything here runs after the run, on the
@@ -1301,6 +1304,108 @@ pub fn trajectories_svg(t: &Trajectories) -> Result<String, PlotError> {
                     .draw()?;
             }
         }
+        root.present()?;
+    }
+    Ok(svg)
+}
+
+/// One signal of several runs on one axis, for `compare.html`: each run's values (by step)
+/// drawn as [`trajectories_svg`] draws a panel's line (the same chart, axis formatting,
+/// colours and [`Envelope`] reduction), the runs' names in a legend column beside it. The
+/// x-axis is the time `step * sample_time_s`, or the step without a sample time.
+pub fn overlay_svg(
+    title: &str,
+    runs: &[Named],
+    sample_time_s: Option<f64>,
+) -> Result<String, PlotError> {
+    let x_range = runs
+        .iter()
+        .filter_map(|n| n.values.x_range())
+        .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)));
+    let Some((x0, x1)) = x_range else {
+        return Ok(placeholder_svg(title, "no values"));
+    };
+    let dt = sample_time_s;
+    let fx = move |step: f64| dt.map_or(step, |d| step * d);
+    let x_desc = if dt.is_some() { "time [s]" } else { "step" };
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 330)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (plot, side) = root.split_horizontally(WIDTH - LEGEND_WIDTH);
+        let ranges: Vec<_> = runs.iter().map(|n| n.values.y_range()).collect();
+        let xr = fx(x0 as f64)..fx((x1 as f64).max(x0 as f64 + 1.0));
+        let mut chart = time_chart(&plot, title, xr, lin_y_range(&ranges), x_desc, dt)?;
+        let mut entries = Vec::new();
+        for (i, n) in runs.iter().enumerate() {
+            let c = COLORS[i % COLORS.len()];
+            draw_envelope(&mut chart, &n.values, &fx, Draw::Line(c.stroke_width(2)))?;
+            entries.push((Mark::Line(c, 2), n.name.clone()));
+        }
+        legend_column(&side, &entries)?;
+        root.present()?;
+    }
+    Ok(svg)
+}
+
+/// The quantiles that [`quantiles_svg`] draws, in order.
+pub const QUANTILES: [&str; 5] = ["min", "p50", "p99", "p99.9", "max"];
+
+/// One call's duration quantiles of several named runs (or sets), for `compare.html`: per
+/// run a line through its [`QUANTILES`] in µs, on the log-scaled µs axis of `timeline.svg`
+/// (ticks at 1, 2, 3, 5, 7 per decade), the names in a legend column beside it.
+pub fn quantiles_svg(title: &str, runs: &[(String, [f64; 5])]) -> Result<String, PlotError> {
+    if runs.is_empty() {
+        return Ok(placeholder_svg(title, "no calls were recorded"));
+    }
+    let ranges: Vec<Option<(f64, f64)>> = runs
+        .iter()
+        .map(|(_, q)| {
+            let lo = q.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = q.iter().copied().fold(0.0, f64::max);
+            Some((lo, hi))
+        })
+        .collect();
+    let (ylo, yhi) = log_y_range(&ranges, &[]);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (WIDTH, 360)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let (plot, side) = root.split_horizontally(WIDTH - LEGEND_WIDTH);
+        let mut chart = ChartBuilder::on(&plot)
+            .caption(title, (FONT, 18))
+            .margin(12)
+            .margin_right(20)
+            .x_label_area_size(44)
+            .y_label_area_size(72)
+            .build_cartesian_2d(
+                0.0f64..4.0,
+                (ylo..yhi).log_scale().with_key_points(log_ticks(ylo, yhi)),
+            )?;
+        chart
+            .configure_mesh()
+            .x_labels(5)
+            .x_label_formatter(&|x| QUANTILES.get(x.round() as usize).unwrap_or(&"").to_string())
+            .y_desc("µs (log scale)")
+            .y_label_formatter(&|v| fmt_num(*v))
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 16))
+            .light_line_style(WHITE.mix(0.0))
+            .bold_line_style(BLACK.mix(0.12))
+            .draw()?;
+        let mut entries = Vec::new();
+        for (i, (name, q)) in runs.iter().enumerate() {
+            let c = COLORS[i % COLORS.len()];
+            let points: Vec<(f64, f64)> = q
+                .iter()
+                .enumerate()
+                .map(|(j, v)| (j as f64, v.max(ylo)))
+                .collect();
+            chart.draw_series(LineSeries::new(points.clone(), c.stroke_width(2)))?;
+            chart.draw_series(points.iter().map(|&p| Circle::new(p, 3, c.filled())))?;
+            entries.push((Mark::Line(c, 2), name.clone()));
+        }
+        legend_column(&side, &entries)?;
         root.present()?;
     }
     Ok(svg)
