@@ -756,6 +756,42 @@ type TimelineChart<'a, 'b> =
 type TimelineDraw<'c> =
     dyn FnMut(&mut TimelineChart<'_, '_>, &mut Vec<(Mark, String)>) -> Result<(), PlotError> + 'c;
 
+/// A chart on `area` against log-scaled µs (ticks at 1, 2, 3, 5, 7 per decade) in the
+/// report's style: `x` is the x-axis' description and its number of labels, `x_label`
+/// formats them.
+fn log_us_chart<'a, 'b>(
+    area: &'a Area<'b>,
+    caption: &str,
+    xr: std::ops::Range<f64>,
+    (ylo, yhi): (f64, f64),
+    x: (&str, usize),
+    x_label: &dyn Fn(&f64) -> String,
+) -> Result<TimelineChart<'a, 'b>, PlotError> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 18))
+        .margin(12)
+        .margin_right(20)
+        .x_label_area_size(44)
+        .y_label_area_size(72)
+        .build_cartesian_2d(
+            xr,
+            (ylo..yhi).log_scale().with_key_points(log_ticks(ylo, yhi)),
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc(x.0)
+        .x_labels(x.1)
+        .y_desc("µs (log scale)")
+        .x_label_formatter(x_label)
+        .y_label_formatter(&|v| fmt_num(*v))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 16))
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.12))
+        .draw()?;
+    Ok(chart)
+}
+
 /// `timeline.svg`, in two panels over the steps on log-scaled µs axes. Above, what the
 /// deadline is checked against: the completion time (done − release) with the deadline
 /// (release + T) as a red line, the missed cycles as crosses and the cycles after skipped
@@ -810,28 +846,9 @@ pub fn timeline_svg(t: &TimingSeries) -> Result<String, PlotError> {
                      draw: &mut TimelineDraw<'_>|
          -> Result<(), PlotError> {
             let (plot, side) = area.split_horizontally(WIDTH - LEGEND_WIDTH);
-            let (ylo, yhi) = log_y_range(ranges, &lines);
-            let mut chart = ChartBuilder::on(&plot)
-                .caption(caption, (FONT, 18))
-                .margin(12)
-                .margin_right(20)
-                .x_label_area_size(44)
-                .y_label_area_size(72)
-                .build_cartesian_2d(
-                    xr.clone(),
-                    (ylo..yhi).log_scale().with_key_points(log_ticks(ylo, yhi)),
-                )?;
-            chart
-                .configure_mesh()
-                .x_desc("step")
-                .y_desc("µs (log scale)")
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .y_label_formatter(&|v| fmt_num(*v))
-                .label_style((FONT, 15))
-                .axis_desc_style((FONT, 16))
-                .light_line_style(WHITE.mix(0.0))
-                .bold_line_style(BLACK.mix(0.12))
-                .draw()?;
+            let y = log_y_range(ranges, &lines);
+            let by_step = |v: &f64| format!("{v:.0}");
+            let mut chart = log_us_chart(&plot, caption, xr.clone(), y, ("step", 10), &by_step)?;
             let mut entries = Vec::new();
             draw(&mut chart, &mut entries)?;
             legend_column(&side, &entries)
@@ -1372,27 +1389,8 @@ pub fn quantiles_svg(title: &str, runs: &[(String, [f64; 5])]) -> Result<String,
         let root = SVGBackend::with_string(&mut svg, (WIDTH, 360)).into_drawing_area();
         root.fill(&WHITE)?;
         let (plot, side) = root.split_horizontally(WIDTH - LEGEND_WIDTH);
-        let mut chart = ChartBuilder::on(&plot)
-            .caption(title, (FONT, 18))
-            .margin(12)
-            .margin_right(20)
-            .x_label_area_size(44)
-            .y_label_area_size(72)
-            .build_cartesian_2d(
-                0.0f64..4.0,
-                (ylo..yhi).log_scale().with_key_points(log_ticks(ylo, yhi)),
-            )?;
-        chart
-            .configure_mesh()
-            .x_labels(5)
-            .x_label_formatter(&|x| QUANTILES.get(x.round() as usize).unwrap_or(&"").to_string())
-            .y_desc("µs (log scale)")
-            .y_label_formatter(&|v| fmt_num(*v))
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .light_line_style(WHITE.mix(0.0))
-            .bold_line_style(BLACK.mix(0.12))
-            .draw()?;
+        let quantile = |x: &f64| QUANTILES.get(x.round() as usize).unwrap_or(&"").to_string();
+        let mut chart = log_us_chart(&plot, title, 0.0..4.0, (ylo, yhi), ("", 5), &quantile)?;
         let mut entries = Vec::new();
         for (i, (name, q)) in runs.iter().enumerate() {
             let c = COLORS[i % COLORS.len()];
