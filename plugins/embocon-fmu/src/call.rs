@@ -128,6 +128,51 @@ macro_rules! fmi_call {
 }
 pub(crate) use fmi_call;
 
+/// The [`crate::api::Api`] methods of model exchange's continuous-time calls, which FMI 2.0
+/// and FMI 3.0 spell alike but for the names: `set_time`, `set_states`, `get_states`,
+/// `get_derivatives` and `get_event_indicators` (none for no indicators), each one
+/// [`fmi_call!`] of the function table `self.f` on the handle `self.$handle`.
+macro_rules! continuous_calls {
+    (self.$handle:ident, $set_time:literal, $set_states:literal, $get_states:literal,
+     $get_derivatives:literal, $get_indicators:literal) => {
+        fn set_time(&mut self, t: f64) -> Res {
+            $crate::call::fmi_call!(optional self.f.set_time, $set_time(self.$handle, t))
+        }
+
+        fn set_states(&mut self, x: &[f64]) -> Res {
+            $crate::call::fmi_call!(
+                optional self.f.set_continuous_states,
+                $set_states(self.$handle, x.as_ptr(), x.len())
+            )
+        }
+
+        fn get_states(&mut self, x: &mut [f64]) -> Res {
+            $crate::call::fmi_call!(
+                optional self.f.get_continuous_states,
+                $get_states(self.$handle, x.as_mut_ptr(), x.len())
+            )
+        }
+
+        fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
+            $crate::call::fmi_call!(
+                optional self.f.get_derivatives,
+                $get_derivatives(self.$handle, dx.as_mut_ptr(), dx.len())
+            )
+        }
+
+        fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
+            if z.is_empty() {
+                return Ok(());
+            }
+            $crate::call::fmi_call!(
+                optional self.f.get_event_indicators,
+                $get_indicators(self.$handle, z.as_mut_ptr(), z.len())
+            )
+        }
+    };
+}
+pub(crate) use continuous_calls;
+
 /// `sym!(symbols, needed, "fmiXName")`: [`Symbols::get`] with the type annotated on the
 /// left of the `let`.
 macro_rules! sym {

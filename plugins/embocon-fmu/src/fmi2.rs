@@ -351,40 +351,14 @@ impl Api for Instance {
         Ok((event != 0, stop != 0))
     }
 
-    fn set_time(&mut self, t: f64) -> Res {
-        fmi_call!(optional self.f.set_time, "fmi2SetTime"(self.c, t))
-    }
-
-    fn set_states(&mut self, x: &[f64]) -> Res {
-        fmi_call!(
-            optional self.f.set_continuous_states,
-            "fmi2SetContinuousStates"(self.c, x.as_ptr(), x.len())
-        )
-    }
-
-    fn get_states(&mut self, x: &mut [f64]) -> Res {
-        fmi_call!(
-            optional self.f.get_continuous_states,
-            "fmi2GetContinuousStates"(self.c, x.as_mut_ptr(), x.len())
-        )
-    }
-
-    fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
-        fmi_call!(
-            optional self.f.get_derivatives,
-            "fmi2GetDerivatives"(self.c, dx.as_mut_ptr(), dx.len())
-        )
-    }
-
-    fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
-        if z.is_empty() {
-            return Ok(());
-        }
-        fmi_call!(
-            optional self.f.get_event_indicators,
-            "fmi2GetEventIndicators"(self.c, z.as_mut_ptr(), z.len())
-        )
-    }
+    crate::call::continuous_calls!(
+        self.c,
+        "fmi2SetTime",
+        "fmi2SetContinuousStates",
+        "fmi2GetContinuousStates",
+        "fmi2GetDerivatives",
+        "fmi2GetEventIndicators"
+    );
 
     fn counts(&mut self) -> Res<(usize, usize)> {
         let _ = self.kind;

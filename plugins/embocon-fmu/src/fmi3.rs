@@ -258,43 +258,43 @@ impl Instance {
     }
 }
 
+/// `by_vrs!(self.get_f64, "fmi3GetFloat64"(vrs, values.as_mut_ptr))`: the get or set of
+/// the variables `vrs`, whose `values` hold every element of them (the caller sized it
+/// from their dimensions).
+macro_rules! by_vrs {
+    ($self:ident.$f:ident, $name:literal($vrs:ident, $values:ident.$ptr:ident)) => {
+        fmi_call!(
+            $self.f.$f,
+            $name(
+                $self.inst,
+                $vrs.as_ptr(),
+                $vrs.len(),
+                $values.$ptr(),
+                $values.len()
+            )
+        )
+    };
+}
+
 impl Api for Instance {
     fn log(&mut self) -> &mut Log {
         &mut self.log
     }
 
-    // The array calls: `values` holds every element of the variables `vrs` (the caller
-    // sized it from their dimensions).
     fn set_f64(&mut self, vrs: &[u32], values: &[f64]) -> Res {
-        let (n, v, nv) = (vrs.len(), values.as_ptr(), values.len());
-        fmi_call!(
-            self.f.set_f64,
-            "fmi3SetFloat64"(self.inst, vrs.as_ptr(), n, v, nv)
-        )
+        by_vrs!(self.set_f64, "fmi3SetFloat64"(vrs, values.as_ptr))
     }
 
     fn get_f64(&mut self, vrs: &[u32], values: &mut [f64]) -> Res {
-        let (n, v, nv) = (vrs.len(), values.as_mut_ptr(), values.len());
-        fmi_call!(
-            self.f.get_f64,
-            "fmi3GetFloat64"(self.inst, vrs.as_ptr(), n, v, nv)
-        )
+        by_vrs!(self.get_f64, "fmi3GetFloat64"(vrs, values.as_mut_ptr))
     }
 
     fn set_u64(&mut self, vrs: &[u32], values: &[u64]) -> Res {
-        let (n, v, nv) = (vrs.len(), values.as_ptr(), values.len());
-        fmi_call!(
-            self.f.set_u64,
-            "fmi3SetUInt64"(self.inst, vrs.as_ptr(), n, v, nv)
-        )
+        by_vrs!(self.set_u64, "fmi3SetUInt64"(vrs, values.as_ptr))
     }
 
     fn get_u64(&mut self, vrs: &[u32], values: &mut [u64]) -> Res {
-        let (n, v, nv) = (vrs.len(), values.as_mut_ptr(), values.len());
-        fmi_call!(
-            self.f.get_u64,
-            "fmi3GetUInt64"(self.inst, vrs.as_ptr(), n, v, nv)
-        )
+        by_vrs!(self.get_u64, "fmi3GetUInt64"(vrs, values.as_mut_ptr))
     }
 
     fn enter_configuration_mode(&mut self) -> Res {
@@ -392,40 +392,14 @@ impl Api for Instance {
         Ok((event, stop))
     }
 
-    fn set_time(&mut self, t: f64) -> Res {
-        fmi_call!(optional self.f.set_time, "fmi3SetTime"(self.inst, t))
-    }
-
-    fn set_states(&mut self, x: &[f64]) -> Res {
-        fmi_call!(
-            optional self.f.set_continuous_states,
-            "fmi3SetContinuousStates"(self.inst, x.as_ptr(), x.len())
-        )
-    }
-
-    fn get_states(&mut self, x: &mut [f64]) -> Res {
-        fmi_call!(
-            optional self.f.get_continuous_states,
-            "fmi3GetContinuousStates"(self.inst, x.as_mut_ptr(), x.len())
-        )
-    }
-
-    fn get_derivatives(&mut self, dx: &mut [f64]) -> Res {
-        fmi_call!(
-            optional self.f.get_derivatives,
-            "fmi3GetContinuousStateDerivatives"(self.inst, dx.as_mut_ptr(), dx.len())
-        )
-    }
-
-    fn get_event_indicators(&mut self, z: &mut [f64]) -> Res {
-        if z.is_empty() {
-            return Ok(());
-        }
-        fmi_call!(
-            optional self.f.get_event_indicators,
-            "fmi3GetEventIndicators"(self.inst, z.as_mut_ptr(), z.len())
-        )
-    }
+    crate::call::continuous_calls!(
+        self.inst,
+        "fmi3SetTime",
+        "fmi3SetContinuousStates",
+        "fmi3GetContinuousStates",
+        "fmi3GetContinuousStateDerivatives",
+        "fmi3GetEventIndicators"
+    );
 
     fn counts(&mut self) -> Res<(usize, usize)> {
         let (mut nx, mut nz) = (0usize, 0usize);
