@@ -128,13 +128,39 @@ macro_rules! fmi_call {
 }
 pub(crate) use fmi_call;
 
-/// The [`crate::api::Api`] methods of model exchange's continuous-time calls, which FMI 2.0
-/// and FMI 3.0 spell alike but for the names: `set_time`, `set_states`, `get_states`,
-/// `get_derivatives` and `get_event_indicators` (none for no indicators), each one
-/// [`fmi_call!`] of the function table `self.f` on the handle `self.$handle`.
-macro_rules! continuous_calls {
-    (self.$handle:ident, $set_time:literal, $set_states:literal, $get_states:literal,
-     $get_derivatives:literal, $get_indicators:literal) => {
+/// The [`crate::api::Api`] methods that FMI 2.0 and FMI 3.0 spell alike but for the
+/// functions' names, each one [`fmi_call!`] of the function table `self.f` on the handle
+/// `self.$handle`: the calls with the handle only (`exit_initialization`, `reset`,
+/// `terminate`; in model exchange `enter_event_mode`, `enter_continuous_time_mode`) and
+/// model exchange's continuous-time calls (`set_time`, `set_states`, `get_states`,
+/// `get_derivatives`, `get_event_indicators`, no call for no indicators).
+macro_rules! shared_calls {
+    (self.$handle:ident, $exit_init:literal, $reset:literal, $terminate:literal,
+     $enter_event:literal, $enter_ct:literal, $set_time:literal, $set_states:literal,
+     $get_states:literal, $get_derivatives:literal, $get_indicators:literal) => {
+        fn exit_initialization(&mut self) -> Res {
+            $crate::call::fmi_call!(self.f.exit_initialization_mode, $exit_init(self.$handle))
+        }
+
+        fn reset(&mut self) -> Res {
+            $crate::call::fmi_call!(self.f.reset, $reset(self.$handle))
+        }
+
+        fn terminate(&mut self) -> Res {
+            $crate::call::fmi_call!(self.f.terminate, $terminate(self.$handle))
+        }
+
+        fn enter_event_mode(&mut self) -> Res {
+            $crate::call::fmi_call!(optional self.f.enter_event_mode, $enter_event(self.$handle))
+        }
+
+        fn enter_continuous_time_mode(&mut self) -> Res {
+            $crate::call::fmi_call!(
+                optional self.f.enter_continuous_time_mode,
+                $enter_ct(self.$handle)
+            )
+        }
+
         fn set_time(&mut self, t: f64) -> Res {
             $crate::call::fmi_call!(optional self.f.set_time, $set_time(self.$handle, t))
         }
@@ -171,7 +197,7 @@ macro_rules! continuous_calls {
         }
     };
 }
-pub(crate) use continuous_calls;
+pub(crate) use shared_calls;
 
 /// `sym!(symbols, needed, "fmiXName")`: [`Symbols::get`] with the type annotated on the
 /// left of the `let`.

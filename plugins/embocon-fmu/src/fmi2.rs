@@ -301,27 +301,8 @@ impl Api for Instance {
         )
     }
 
-    fn exit_initialization(&mut self) -> Res {
-        fmi_call!(
-            self.f.exit_initialization_mode,
-            "fmi2ExitInitializationMode"(self.c)
-        )
-    }
-
-    fn reset(&mut self) -> Res {
-        fmi_call!(self.f.reset, "fmi2Reset"(self.c))
-    }
-
-    fn terminate(&mut self) -> Res {
-        fmi_call!(self.f.terminate, "fmi2Terminate"(self.c))
-    }
-
     fn do_step(&mut self, t: f64, h: f64) -> Res {
         fmi_call!(optional self.f.do_step, "fmi2DoStep"(self.c, t, h, 1))
-    }
-
-    fn enter_event_mode(&mut self) -> Res {
-        fmi_call!(optional self.f.enter_event_mode, "fmi2EnterEventMode"(self.c))
     }
 
     fn update_discrete_states(&mut self) -> Res<EventInfo> {
@@ -335,13 +316,6 @@ impl Api for Instance {
         })
     }
 
-    fn enter_continuous_time_mode(&mut self) -> Res {
-        fmi_call!(
-            optional self.f.enter_continuous_time_mode,
-            "fmi2EnterContinuousTimeMode"(self.c)
-        )
-    }
-
     fn completed_integrator_step(&mut self) -> Res<(bool, bool)> {
         let (mut event, mut stop) = (0, 0);
         fmi_call!(
@@ -351,8 +325,13 @@ impl Api for Instance {
         Ok((event != 0, stop != 0))
     }
 
-    crate::call::continuous_calls!(
+    crate::call::shared_calls!(
         self.c,
+        "fmi2ExitInitializationMode",
+        "fmi2Reset",
+        "fmi2Terminate",
+        "fmi2EnterEventMode",
+        "fmi2EnterContinuousTimeMode",
         "fmi2SetTime",
         "fmi2SetContinuousStates",
         "fmi2GetContinuousStates",

@@ -319,21 +319,6 @@ impl Api for Instance {
         )
     }
 
-    fn exit_initialization(&mut self) -> Res {
-        fmi_call!(
-            self.f.exit_initialization_mode,
-            "fmi3ExitInitializationMode"(self.inst)
-        )
-    }
-
-    fn reset(&mut self) -> Res {
-        fmi_call!(self.f.reset, "fmi3Reset"(self.inst))
-    }
-
-    fn terminate(&mut self) -> Res {
-        fmi_call!(self.f.terminate, "fmi3Terminate"(self.inst))
-    }
-
     fn do_step(&mut self, t: f64, h: f64) -> Res {
         let (mut event, mut stop, mut early, mut last) = (false, false, false, 0.0);
         fmi_call!(
@@ -347,10 +332,6 @@ impl Api for Instance {
             });
         }
         Ok(())
-    }
-
-    fn enter_event_mode(&mut self) -> Res {
-        fmi_call!(optional self.f.enter_event_mode, "fmi3EnterEventMode"(self.inst))
     }
 
     fn update_discrete_states(&mut self) -> Res<EventInfo> {
@@ -376,13 +357,6 @@ impl Api for Instance {
         })
     }
 
-    fn enter_continuous_time_mode(&mut self) -> Res {
-        fmi_call!(
-            optional self.f.enter_continuous_time_mode,
-            "fmi3EnterContinuousTimeMode"(self.inst)
-        )
-    }
-
     fn completed_integrator_step(&mut self) -> Res<(bool, bool)> {
         let (mut event, mut stop) = (false, false);
         fmi_call!(
@@ -392,8 +366,13 @@ impl Api for Instance {
         Ok((event, stop))
     }
 
-    crate::call::continuous_calls!(
+    crate::call::shared_calls!(
         self.inst,
+        "fmi3ExitInitializationMode",
+        "fmi3Reset",
+        "fmi3Terminate",
+        "fmi3EnterEventMode",
+        "fmi3EnterContinuousTimeMode",
         "fmi3SetTime",
         "fmi3SetContinuousStates",
         "fmi3GetContinuousStates",
