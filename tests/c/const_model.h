@@ -11,6 +11,11 @@
  *                                           integrator's getInitialInputs
  *                                           (u0 = [0]) and getInitialState
  *                                           (x0 = [1, 0])
+ *   MODEL_ODE                               also define getStateType: every
+ *                                           state differential
+ *
+ * and MODEL_NO_NAMES(getInputName) writes a name function without names:
+ * every index is out of range (3), so the executive uses its default names.
  *
  * Used by bare_di.c, huge_model.c, odd_model.c, unresolved_dep.c, zero_io.c.
  */
@@ -76,5 +81,28 @@ int getInitialState(emb_model model, const double u[], const double y[], double 
     return 0;
 }
 #endif
+
+#ifdef MODEL_ODE
+int getStateType(emb_model model, int is_algebraic[])
+{
+    emb_size_type i;
+    (void)model;
+    for (i = 0; i < (emb_size_type)(MODEL_NX); i++)
+        is_algebraic[i] = 0;
+    return 0;
+}
+#endif
+
+/* No semicolon after it: a function definition (-pedantic refuses an extra ';'). */
+#define MODEL_NO_NAMES(function)                                                         \
+    int function(emb_model model, int name_idx, char name[], size_t maxlen, size_t *reqlen) \
+    {                                                                                    \
+        (void)model;                                                                     \
+        (void)name_idx;                                                                  \
+        (void)name;                                                                      \
+        (void)maxlen;                                                                    \
+        (void)reqlen;                                                                    \
+        return 3;                                                                        \
+    }
 
 #endif /* CONST_MODEL_H */

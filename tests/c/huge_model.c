@@ -13,16 +13,8 @@
 #define MODEL_NX HUGE_NX
 #define MODEL_NU 1
 #define MODEL_NY 2
+#define MODEL_ODE
 #include "const_model.h"
-
-int getStateType(emb_model model, int is_algebraic[])
-{
-    emb_size_type i;
-    (void)model;
-    for (i = 0; i < HUGE_NX; i++)
-        is_algebraic[i] = 0;
-    return 0;
-}
 
 int setParameter(emb_model model, const double p[])
 {
@@ -62,16 +54,7 @@ int getDerivatives(emb_model model, const double x[], const double u[], double d
     return 0;
 }
 
-int getParameterName(emb_model model, int name_idx, char par_name[], size_t maxlen,
-                     size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)par_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3; /* no parameters */
-}
+MODEL_NO_NAMES(getParameterName) /* no parameters */
 
 int getStateName(emb_model model, int name_idx, char x_name[], size_t maxlen, size_t *reqlen)
 {
@@ -93,22 +76,6 @@ int getStateName(emb_model model, int name_idx, char x_name[], size_t maxlen, si
     return 0;
 }
 
-int getInputName(emb_model model, int name_idx, char u_name[], size_t maxlen, size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)u_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3; /* names are optional: fall back to defaults */
-}
+MODEL_NO_NAMES(getInputName) /* names are optional: fall back to defaults */
 
-int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)y_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3;
-}
+MODEL_NO_NAMES(getOutputName)

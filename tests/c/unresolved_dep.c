@@ -16,15 +16,8 @@ int gone_dep_state_count(void);
 #define MODEL_NU 1
 #define MODEL_NY 2
 #define MODEL_DI_START
+#define MODEL_ODE
 #include "const_model.h"
-
-int getStateType(emb_model model, int is_algebraic[])
-{
-    (void)model;
-    is_algebraic[0] = 0;
-    is_algebraic[1] = 0;
-    return 0;
-}
 
 int setParameter(emb_model model, const double p[])
 {
@@ -43,43 +36,10 @@ int getDerivatives(emb_model model, const double x[], const double u[], double d
     return 0;
 }
 
-int getParameterName(emb_model model, int name_idx, char par_name[], size_t maxlen,
-                     size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)par_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3;
-}
+MODEL_NO_NAMES(getParameterName)
 
-int getStateName(emb_model model, int name_idx, char x_name[], size_t maxlen, size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)x_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3;
-}
+MODEL_NO_NAMES(getStateName)
 
-int getInputName(emb_model model, int name_idx, char u_name[], size_t maxlen, size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)u_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3;
-}
+MODEL_NO_NAMES(getInputName)
 
-int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)y_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3;
-}
+MODEL_NO_NAMES(getOutputName)

@@ -52,15 +52,8 @@ static double z_mass = 1.0;
 #define MODEL_NU Z_NU
 #define MODEL_NY Z_NY
 #define MODEL_DI_START
+#define MODEL_ODE
 #include "const_model.h"
-
-int getStateType(emb_model model, int is_algebraic[])
-{
-    (void)model;
-    is_algebraic[0] = 0;
-    is_algebraic[1] = 0;
-    return 0;
-}
 
 int setParameter(emb_model model, const double p[])
 {
@@ -102,15 +95,7 @@ int getInputName(emb_model model, int name_idx, char u_name[], size_t maxlen, si
     return di_write_name(names, Z_NU, name_idx, u_name, maxlen, reqlen);
 }
 
-int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, size_t *reqlen)
-{
-    (void)model;
-    (void)name_idx;
-    (void)y_name;
-    (void)maxlen;
-    (void)reqlen;
-    return 3; /* there are no outputs: every index is out of range */
-}
+MODEL_NO_NAMES(getOutputName) /* there are no outputs: every index is out of range */
 
 /* ---- The model as the optimizer and the observer see it --------------- */
 
