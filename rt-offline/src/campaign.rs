@@ -630,6 +630,11 @@ impl Campaign {
         PathBuf::from("runs").join("campaigns").join(&self.name)
     }
 
+    /// The number of runs of the product sets × scenarios × seeds.
+    pub fn run_count(&self) -> usize {
+        self.sets.len() * self.scenarios.len() * self.seeds.len()
+    }
+
     /// Expands the product sets × scenarios × seeds into run files whose output folders are
     /// `out/runs/<set>__<scenario>__seed<N>` (absolute).
     pub fn expand(&self, out: &Path) -> Result<Vec<ExpandedRun>, CampaignError> {

@@ -1,5 +1,5 @@
 //! The product's readers of untrusted files, as one entry point each that takes bytes:
-//! the run-file parser, and what `rt-runner report` reads back from a run folder
+//! the run-file parser, the campaign-file parser (with its expansion), and what `rt-runner report` reads back from a run folder
 //! (`GEMSTrace.log`, `timing.csv`, `truth.csv`). The fuzz targets in `fuzz/` and the test
 //! that replays their corpus call these, so both exercise exactly the product's code.
 //!
@@ -62,6 +62,54 @@ pub fn run_file(data: &[u8]) -> bool {
         &Overrides::default(),
     )
     .is_ok()
+}
+
+/// The base run file that [`campaign_file`] inputs name as `base = "base.toml"`: every
+/// section a campaign overlays, with a full parameter vector.
+pub const CAMPAIGN_BASE: &str = "[plugins]\nmodel = \"libm.so\"\noptimizer = \"libo.so\"\n\
+observer = \"libb.so\"\nsimulation = \"libs.so\"\n[env]\nPLANT = \"${CONFIG_DIR}/plant.conf\"\n\
+[cycle]\nperiod_us = 1000\nsteps = 100\n[realtime]\npolicy = \"fifo\"\npriority = 80\n\
+[optimizer]\nparameters = { kp = 2.0, kd = 3.0 }\n[scenario]\nseed = 1\n";
+
+/// At most this many runs of a campaign input are expanded and checked (a large product is
+/// valid, only slow).
+pub const CAMPAIGN_MAX_RUNS: usize = 64;
+
+/// Writes `data` as `campaign.toml` next to [`CAMPAIGN_BASE`] (`base.toml`) in the folder
+/// `scratch`, loads it as `rt-runner campaign` does, and, when it has at most
+/// [`CAMPAIGN_MAX_RUNS`] runs, expands it and checks every expanded run file with the
+/// run-file parser, mapping each error back to the campaign or base file. Inputs that name
+/// `/proc` or `/sys` are refused unread (a base there could be endless).
+///
+/// # Panics
+/// If `scratch` is not a writable folder.
+pub fn campaign_file(data: &[u8], scratch: &Path) -> bool {
+    if data.windows(5).any(|w| w == b"/proc" || w == b"/sys/") {
+        return false;
+    }
+    let file = scratch.join("campaign.toml");
+    std::fs::write(&file, data).expect("the scratch folder is writable");
+    std::fs::write(scratch.join("base.toml"), CAMPAIGN_BASE)
+        .expect("the scratch folder is writable");
+    let Ok(c) = rt_offline::campaign::load(&file) else {
+        return false;
+    };
+    if c.run_count() > CAMPAIGN_MAX_RUNS {
+        return true;
+    }
+    let Ok(runs) = c.expand(&scratch.join("out")) else {
+        return false;
+    };
+    let mut ok = true;
+    for r in &runs {
+        let generated = scratch.join("plan").join(format!("{}.toml", r.id));
+        if let Err(msg) = crate::commands::campaign::validate(&generated, &r.text) {
+            let mapped = r.map_error(&generated, &msg);
+            assert!(!mapped.contains('\n'), "a multi-line error: {mapped}");
+            ok = false;
+        }
+    }
+    ok
 }
 
 /// Writes `data` as `kind`'s file into the folder `scratch` and reads it back as

@@ -48,3 +48,17 @@ fn the_run_folder_corpora_replay_without_a_panic() {
     }
     std::fs::remove_dir_all(&scratch).unwrap();
 }
+
+#[test]
+fn the_campaign_file_corpus_replays_without_a_panic() {
+    let scratch = std::env::temp_dir().join(format!("fuzz-campaign-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch).unwrap();
+    let accepted = replay("campaign_file", |data| {
+        rt_runner::untrusted::campaign_file(data, &scratch)
+    });
+    std::fs::remove_dir_all(&scratch).unwrap();
+    assert!(
+        accepted >= 2,
+        "not even the example campaign files were accepted"
+    );
+}
