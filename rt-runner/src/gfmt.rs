@@ -38,8 +38,9 @@
 //! These functions run only on the logger thread, never on the RT thread. They append to a
 //! caller's `Vec<u8>` and allocate only when that `Vec` has to grow (a value is written as a
 //! 16-byte block and then truncated, so keep 16 bytes of spare capacity to avoid a growth).
-//! The fast path makes no call except libm's `floor` in [`gems_round`]; the rare slow path
-//! takes about 1.5 µs and 1 KiB of stack.
+//! The fast paths make no call (only [`gems_round`] itself and the values outside
+//! [`write_gems_value`]'s fast path call libm's `floor`); the rare slow path takes about
+//! 1.5 µs and 1 KiB of stack.
 //!
 //! # Example
 //!
@@ -133,35 +134,48 @@ pub fn write_g(buf: &mut Vec<u8>, r: f64) {
 /// an ulp of `n / 1e5`, far inside the rounding margin), and `%g` prints fixed notation, so
 /// the digits of `n` with the decimal point five places from the right, trailing zeros
 /// dropped, are exactly its output. Everything else goes through [`write_g`].
+///
+/// That fast path computes `n = floor(v * 1e5 + 0.5)` without libm (the truncation of a
+/// double below `2^52` is exact, and one less when it lies above), lays out the at most 8
+/// bytes (sign, digit, point, five decimals) in a `u64` and appends them as one 8-byte copy
+/// followed by a truncation: no loop, no variable-length copy.
 #[inline]
 pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
-    let n = (v * 100_000.0 + 0.5).floor();
-    if (10.0..1_000_000.0).contains(&n.abs()) {
-        let m = n.abs() as u32;
-        if n < 0.0 {
-            buf.push(b'-');
+    let y = v * 100_000.0 + 0.5;
+    // False for NaN; |y| < 2^52, so `y as i64` is exact truncation toward zero.
+    if y.abs() < 2_000_000.0 {
+        let t = y as i64;
+        // floor(y), exactly: the same integer as `y.floor()`.
+        let n = t - i64::from((t as f64) > y);
+        if (10..1_000_000).contains(&n.unsigned_abs()) {
+            return emit_fixed5(buf, n < 0, n.unsigned_abs() as u32);
         }
-        buf.push(b'0' + (m / 100_000) as u8);
-        let mut frac = m % 100_000;
-        if frac != 0 {
-            let mut digits = 5;
-            while frac.is_multiple_of(10) {
-                frac /= 10;
-                digits -= 1;
-            }
-            buf.push(b'.');
-            let mut tmp = [b'0'; 5];
-            let mut i = digits;
-            while frac > 0 {
-                i -= 1;
-                tmp[i] = b'0' + (frac % 10) as u8;
-                frac /= 10;
-            }
-            buf.extend_from_slice(&tmp[..digits]);
-        }
-    } else {
-        write_g(buf, n / 100_000.0);
     }
+    write_g(buf, y.floor() / 100_000.0);
+}
+
+/// Appends `m / 1e5` (`10 <= m < 10^6`), negated when `negative`, as `%g` prints it: the
+/// integer digit, then `.` and the decimals without trailing zeros, if any.
+#[inline]
+fn emit_fixed5(buf: &mut Vec<u8>, negative: bool, m: u32) {
+    let frac = m % 100_000;
+    let pair = |i: u32| {
+        let i = 2 * i as usize;
+        u64::from(u16::from_le_bytes([PAIRS[i], PAIRS[i + 1]]))
+    };
+    // The five decimals, the first in the lowest byte.
+    let d = pair(frac / 1_000) | pair(frac / 10 % 100) << 16 | u64::from(b'0' + (frac % 10) as u8) << 32;
+    // Decimals left once the trailing zeros are removed (0 to 5).
+    let nd = (64 - (d - 0x30_3030_3030).leading_zeros() as usize).div_ceil(8);
+    let mut text = u64::from(b'0' + (m / 100_000) as u8) | u64::from(b'.') << 8 | d << 16;
+    let mut len = if nd == 0 { 1 } else { 2 + nd };
+    if negative {
+        text = text << 8 | u64::from(b'-');
+        len += 1;
+    }
+    let start = buf.len();
+    buf.extend_from_slice(&text.to_le_bytes());
+    buf.truncate(start + len);
 }
 
 /// Appends the decimal digits of `n` (what C++ `ostream << n` prints for an unsigned integer):

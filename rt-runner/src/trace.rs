@@ -150,6 +150,7 @@ pub fn write_trace_header(w: &mut impl Write, h: &TraceHeader<'_>) -> io::Result
 }
 
 /// Appends one data row: the step, then x, y, u, p, each value followed by a tab.
+#[inline]
 pub fn format_row(buf: &mut Vec<u8>, step: u64, v: &SlotView<'_>) {
     let mut itoa = itoa::Buffer::new();
     buf.extend_from_slice(itoa.format(step).as_bytes());
@@ -166,22 +167,42 @@ pub fn write_trace_trailer(w: &mut impl Write, args: &[String]) -> io::Result<()
     writeln!(w, "\n# Arguments: {}", args.join(" "))
 }
 
-/// The MEAS.log label of a call: `optimizer: makeOptStep` and so on.
-pub fn meas_label(call: Call) -> &'static str {
-    match call {
-        Call::Opt => "optimizer: makeOptStep",
-        Call::Sim => "simulator/application: makeSimStep",
-        Call::Obs => "observer: makeObsStep",
-    }
+/// Defines [`meas_label`] and `push_meas_prefix` from one table of labels, so that each
+/// line's constant start is one literal of known length (copied without a `memcpy` call).
+macro_rules! meas_labels {
+    ($($call:ident => $label:literal,)*) => {
+        /// The MEAS.log label of a call: `optimizer: makeOptStep` and so on.
+        pub fn meas_label(call: Call) -> &'static str {
+            match call {
+                $(Call::$call => $label,)*
+            }
+        }
+
+        /// Appends `<label>\twith measure CPU time:\t`.
+        #[inline]
+        fn push_meas_prefix(buf: &mut Vec<u8>, call: Call) {
+            match call {
+                $(Call::$call => buf.extend_from_slice(
+                    concat!($label, "\twith measure CPU time:\t").as_bytes()
+                ),)*
+            }
+        }
+    };
+}
+
+meas_labels! {
+    Opt => "optimizer: makeOptStep",
+    Sim => "simulator/application: makeSimStep",
+    Obs => "observer: makeObsStep",
 }
 
 /// Appends the three MEAS.log lines of a cycle, in execution order:
 /// `<label>\twith measure CPU time:\t<ns>\tns`.
+#[inline]
 pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord) {
     let mut itoa = itoa::Buffer::new();
     for call in order {
-        buf.extend_from_slice(meas_label(call).as_bytes());
-        buf.extend_from_slice(b"\twith measure CPU time:\t");
+        push_meas_prefix(buf, call);
         buf.extend_from_slice(itoa.format(rec.call_ns[call as usize]).as_bytes());
         buf.extend_from_slice(b"\tns\n");
     }
