@@ -159,10 +159,6 @@ pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
 #[inline]
 fn emit_fixed5(buf: &mut Vec<u8>, negative: bool, m: u32) {
     let frac = m % 100_000;
-    let pair = |i: u32| {
-        let i = 2 * i as usize;
-        u64::from(u16::from_le_bytes([PAIRS[i], PAIRS[i + 1]]))
-    };
     // The five decimals, the first in the lowest byte.
     let d = pair(frac / 1_000) | pair(frac / 10 % 100) << 16 | u64::from(b'0' + (frac % 10) as u8) << 32;
     // Decimals left once the trailing zeros are removed (0 to 5).
@@ -181,6 +177,9 @@ fn emit_fixed5(buf: &mut Vec<u8>, negative: bool, m: u32) {
 /// Appends the decimal digits of `n` (what C++ `ostream << n` prints for an unsigned integer):
 /// step numbers and `MEAS.log` durations.
 ///
+/// Below `10^8` (every duration and step count of a realistic run) the digits are laid out
+/// in a `u64` and appended as one 8-byte copy followed by a truncation.
+///
 /// ```
 /// use rt_runner::logs::gfmt::write_u64;
 /// let mut out = Vec::new();
@@ -188,7 +187,25 @@ fn emit_fixed5(buf: &mut Vec<u8>, negative: bool, m: u32) {
 /// assert_eq!(out, b"1567");
 /// ```
 #[inline]
-pub fn write_u64(buf: &mut Vec<u8>, mut n: u64) {
+pub fn write_u64(buf: &mut Vec<u8>, n: u64) {
+    if n < 100_000_000 {
+        let n = n as u32;
+        let (hi, lo) = (n / 10_000, n % 10_000);
+        // Eight digits with leading zeros, the first in the lowest byte.
+        let d = pair(hi / 100) | pair(hi % 100) << 16 | pair(lo / 100) << 32 | pair(lo % 100) << 48;
+        // Leading '0' digits, keeping the last digit of 0.
+        let zeros = ((d - 0x3030_3030_3030_3030).trailing_zeros() / 8).min(7);
+        let start = buf.len();
+        buf.extend_from_slice(&(d >> (8 * zeros)).to_le_bytes());
+        buf.truncate(start + 8 - zeros as usize);
+    } else {
+        write_u64_long(buf, n);
+    }
+}
+
+/// [`write_u64`] from `10^8` on.
+#[cold]
+fn write_u64_long(buf: &mut Vec<u8>, mut n: u64) {
     let mut tmp = [0u8; 20];
     let mut pos = tmp.len();
     while n >= 100 {
@@ -206,6 +223,13 @@ pub fn write_u64(buf: &mut Vec<u8>, mut n: u64) {
         tmp[pos] = b'0' + n as u8;
     }
     buf.extend_from_slice(&tmp[pos..]);
+}
+
+/// The two ASCII digits of `i` (`0..100`), the first in the lower byte.
+#[inline]
+fn pair(i: u32) -> u64 {
+    let i = 2 * i as usize;
+    u64::from(u16::from_le_bytes([PAIRS[i], PAIRS[i + 1]]))
 }
 
 /// For `ar` in `[1e-5, 1e16)`: the six significant digits of `ar` rounded as `%g` rounds it,
@@ -275,10 +299,6 @@ fn tie_rounds_up(bits: u64, s: i32, m: u32) -> bool {
 /// and appended as a fixed 16-byte copy followed by a truncation: no variable-length copies.
 #[inline]
 fn emit(buf: &mut Vec<u8>, negative: bool, digits: u32, exp10: i32) {
-    let pair = |i: u32| {
-        let i = 2 * i as usize;
-        u64::from(u16::from_le_bytes([PAIRS[i], PAIRS[i + 1]]))
-    };
     // The six ASCII digits, first digit in the lowest byte.
     let d = pair(digits / 10_000) | pair(digits / 100 % 100) << 16 | pair(digits % 100) << 32;
     // Significant digits once trailing zeros are removed (the first digit is never '0').
@@ -422,6 +442,38 @@ mod tests {
         // `double` argument.
         let n = unsafe { libc::snprintf(tmp.as_mut_ptr().cast(), tmp.len(), c"%g".as_ptr(), r) };
         tmp[..usize::try_from(n).unwrap()].to_vec()
+    }
+
+    /// `write_gems_value` as it was before its fast path became branch-free: `floor` from
+    /// libm, the decimals one by one.
+    fn previous_gems_value(buf: &mut Vec<u8>, v: f64) {
+        let n = (v * 100_000.0 + 0.5).floor();
+        if (10.0..1_000_000.0).contains(&n.abs()) {
+            let m = n.abs() as u32;
+            if n < 0.0 {
+                buf.push(b'-');
+            }
+            buf.push(b'0' + (m / 100_000) as u8);
+            let mut frac = m % 100_000;
+            if frac != 0 {
+                let mut digits = 5;
+                while frac.is_multiple_of(10) {
+                    frac /= 10;
+                    digits -= 1;
+                }
+                buf.push(b'.');
+                let mut tmp = [b'0'; 5];
+                let mut i = digits;
+                while frac > 0 {
+                    i -= 1;
+                    tmp[i] = b'0' + (frac % 10) as u8;
+                    frac /= 10;
+                }
+                buf.extend_from_slice(&tmp[..digits]);
+            }
+        } else {
+            write_g(buf, n / 100_000.0);
+        }
     }
 
     fn ours(r: f64) -> Vec<u8> {
@@ -584,6 +636,32 @@ mod tests {
         }
 
         #[test]
+        fn gfmt_gems_value_is_the_previous_implementation(
+            bits in any::<u64>(),
+            v in -20.0f64..20.0,
+            k in -2_000_000i64..2_000_000,
+            mag in -8i32..8,
+        ) {
+            // Against the digit loop the logger used before (the same bytes, by a simpler
+            // path), on arbitrary bit patterns, typical values, exact multiples of 1e-5
+            // and their ties, and magnitudes around the fast path's edges.
+            let x = k as f64 * 1e-5;
+            for x in [f64::from_bits(bits), v, x, x + 5e-6, x - 5e-6, v * 10f64.powi(mag)] {
+                let (mut a, mut b) = (Vec::new(), Vec::new());
+                write_gems_value(&mut a, x);
+                previous_gems_value(&mut b, x);
+                prop_assert_eq!(&a, &b, "{:e} (bits {:#018x})", x, x.to_bits());
+            }
+        }
+
+        #[test]
+        fn gfmt_u64_short(n in 0u64..1_000_000_000) {
+            let mut v = Vec::new();
+            write_u64(&mut v, n);
+            prop_assert_eq!(v, n.to_string().into_bytes());
+        }
+
+        #[test]
         fn gfmt_u64(n in any::<u64>()) {
             let mut v = Vec::new();
             write_u64(&mut v, n);
@@ -685,6 +763,38 @@ mod tests {
             }
         }
         assert!(exact > 1_000, "only {exact} exact ties generated");
+    }
+
+    #[test]
+    fn gfmt_u64_edges() {
+        for n in (0..=1_000)
+            .chain((1..=19).flat_map(|e| {
+                let p = 10u64.pow(e);
+                [p - 1, p, p + 1]
+            }))
+            .chain([u64::MAX, u64::MAX - 1])
+        {
+            let mut v = Vec::new();
+            write_u64(&mut v, n);
+            assert_eq!(v, n.to_string().into_bytes(), "{n}");
+        }
+    }
+
+    #[test]
+    fn gfmt_every_fast_path_value_is_the_previous_implementation() {
+        // Every m / 1e5 and its half-way neighbours for |m| up to 1.1 * 10^6, through
+        // both implementations.
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for m in -1_100_000i64..=1_100_000 {
+            let x = m as f64 * 1e-5;
+            for x in [x, x + 5e-6, x - 5e-6] {
+                a.clear();
+                b.clear();
+                write_gems_value(&mut a, x);
+                previous_gems_value(&mut b, x);
+                assert_eq!(a, b, "{x:e}");
+            }
+        }
     }
 
     #[test]

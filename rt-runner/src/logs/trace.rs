@@ -14,7 +14,7 @@ use std::io::{self, Write};
 use rt_core::plugin::Names;
 use rt_core::ring::{Call, CycleRecord, SlotView};
 
-use crate::logs::gfmt::write_gems_value;
+use crate::logs::gfmt::{write_gems_value, write_u64};
 
 /// The format version written in the first line of both files.
 pub const GEMS_FORMAT_VERSION: &str = "0.32";
@@ -152,8 +152,7 @@ pub fn write_trace_header(w: &mut impl Write, h: &TraceHeader<'_>) -> io::Result
 /// Appends one data row: the step, then x, y, u, p, each value followed by a tab.
 #[inline]
 pub fn format_row(buf: &mut Vec<u8>, step: u64, v: &SlotView<'_>) {
-    let mut itoa = itoa::Buffer::new();
-    buf.extend_from_slice(itoa.format(step).as_bytes());
+    write_u64(buf, step);
     buf.push(b'\t');
     for &x in v.x.iter().chain(v.y).chain(v.u).chain(v.p) {
         write_gems_value(buf, x);
@@ -200,10 +199,9 @@ meas_labels! {
 /// `<label>\twith measure CPU time:\t<ns>\tns`.
 #[inline]
 pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord) {
-    let mut itoa = itoa::Buffer::new();
     for call in order {
         push_meas_prefix(buf, call);
-        buf.extend_from_slice(itoa.format(rec.call_ns[call as usize]).as_bytes());
+        write_u64(buf, rec.call_ns[call as usize]);
         buf.extend_from_slice(b"\tns\n");
     }
 }
