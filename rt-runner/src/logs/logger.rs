@@ -17,7 +17,7 @@ use hdrhistogram::Histogram;
 use rt_core::cycle::Status;
 use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
 
-use crate::logs::trace;
+use crate::logs::{rt_drift, trace};
 
 /// Chunk size of the file writes.
 const CHUNK: usize = 256 << 10;
@@ -145,9 +145,9 @@ impl LogFile {
 /// The layout of `timing.csv`: which columns, in which order, with which meaning. Raise it
 /// with any change to [`TIMING_HEADER`] or to a column's meaning; `rt-runner report` refuses
 /// a layout it does not know.
-pub const TIMING_LAYOUT: u32 = 1;
+pub const TIMING_LAYOUT: u32 = 2;
 
-/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 1`.
+/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 2`.
 pub const TIMING_LAYOUT_PREFIX: &str = "# rt-runner timing.csv layout ";
 
 /// The lines before the first record of `timing.csv`: the layout line and the column names.
@@ -157,8 +157,22 @@ pub fn timing_header() -> String {
 
 /// The header line of `timing.csv` (after the layout line); one line per executed cycle
 /// follows. All times are CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations
-/// relative.
-pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
+/// relative. Layout 2 added `event_ns` (the time in the setters of the scenario events
+/// applied before the cycle's calls) and `events` (how many), flag 32 marking those cycles.
+pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags,event_ns,events\n";
+
+/// The header line of layout 1 (before scenario events), which `rt-runner report` still
+/// reads.
+pub const TIMING_HEADER_V1: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
+
+/// The header line of timing.csv layout `layout` (1 or 2).
+pub fn timing_header_of(layout: u32) -> Option<&'static str> {
+    match layout {
+        1 => Some(TIMING_HEADER_V1),
+        TIMING_LAYOUT => Some(TIMING_HEADER),
+        _ => None,
+    }
+}
 
 /// Appends one `timing.csv` line.
 pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
@@ -181,6 +195,8 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
         r.call_cpu_ns[2],
         u64::from(r.skipped_before),
         u64::from(r.flags),
+        r.event_ns,
+        u64::from(r.event_count),
     ];
     for (i, f) in fields.iter().enumerate() {
         if i > 0 {
@@ -191,13 +207,14 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
     buf.push(b'\n');
 }
 
-/// Parses one `timing.csv` line back into a record.
+/// Parses one `timing.csv` line back into a record: 19 fields (layout 2), or 17 (layout 1,
+/// without events). `event_first` is not in the file and reads as 0.
 pub fn parse_timing(line: &str) -> Option<CycleRecord> {
     let v: Vec<u64> = line
         .split(',')
         .map(|f| f.trim().parse().ok())
         .collect::<Option<_>>()?;
-    if v.len() != 17 {
+    if v.len() != 17 && v.len() != 19 {
         return None;
     }
     Some(CycleRecord {
@@ -212,6 +229,9 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         call_cpu_ns: [v[12], v[13], v[14]],
         skipped_before: v[15] as u32,
         flags: v[16] as u8,
+        event_ns: v.get(17).copied().unwrap_or(0),
+        event_first: 0,
+        event_count: v.get(18).map_or(0, |&n| n.min(u64::from(u16::MAX)) as u16),
     })
 }
 
@@ -705,7 +725,9 @@ pub enum DrainEnd {
 /// by the caller, after any trailer, with [`Outputs::finish`]), or until the RT thread
 /// crashed or was abandoned (`abandon`), after draining what it had published. Shows a live
 /// status line every 250 ms when `live` (stdout is a terminal). Stops the run through
-/// `status.stop` when a file cannot be written.
+/// `status.stop` when a file cannot be written. Re-reads the RT thread's scheduling and
+/// memory locking about once a second (`drift`).
+#[allow(clippy::too_many_arguments)] // the run's shared state, each piece on its own
 pub fn drain(
     logger: &mut Logger,
     ring: &mut LogEnd<'_>,
@@ -713,6 +735,7 @@ pub fn drain(
     rt_done: &AtomicBool,
     abandon: &AtomicBool,
     live: &Live,
+    drift: &mut rt_drift::Watch<'_>,
 ) -> DrainEnd {
     let started = Instant::now();
     let mut last_status = Instant::now();
@@ -734,6 +757,7 @@ pub fn drain(
         if logger.outputs.first_error().is_some() {
             status.stop.store(true, Relaxed);
         }
+        drift.poll(status);
         if live.on() && last_status.elapsed() >= Duration::from_millis(250) {
             show_status(status, ring, live, started);
             shown = true;
@@ -880,7 +904,10 @@ mod tests {
             call_ns: [180, 200, 400],
             call_cpu_ns: [1, 2, 3],
             skipped_before: 2,
-            flags: 1,
+            flags: 1 | rt_core::ring::flags::EVENT,
+            event_ns: 2500,
+            event_first: 0,
+            event_count: 1,
         };
         let mut buf = Vec::new();
         format_timing(&mut buf, &r);
