@@ -160,7 +160,9 @@ pub fn write_gems_value(buf: &mut Vec<u8>, v: f64) {
 fn emit_fixed5(buf: &mut Vec<u8>, negative: bool, m: u32) {
     let frac = m % 100_000;
     // The five decimals, the first in the lowest byte.
-    let d = pair(frac / 1_000) | pair(frac / 10 % 100) << 16 | u64::from(b'0' + (frac % 10) as u8) << 32;
+    let d = pair(frac / 1_000)
+        | pair(frac / 10 % 100) << 16
+        | u64::from(b'0' + (frac % 10) as u8) << 32;
     // Decimals left once the trailing zeros are removed (0 to 5).
     let nd = (64 - (d - 0x30_3030_3030).leading_zeros() as usize).div_ceil(8);
     let mut text = u64::from(b'0' + (m / 100_000) as u8) | u64::from(b'.') << 8 | d << 16;
