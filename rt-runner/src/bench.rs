@@ -586,7 +586,7 @@ pub fn run(a: &BenchArgs, argv: &[String]) -> Result<String, Exit> {
             watchdog_ns: None,
             on_abnormal: &on_abnormal,
         },
-        None,
+        Default::default(),
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let steal1 = report::steal_ns_now();

@@ -8,6 +8,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use rt_core::cycle::{NanPolicy, Order, Overrun};
+use rt_core::events::Setter;
 use rt_core::os::Policy;
 use serde::Deserialize;
 use toml::Spanned;
@@ -44,6 +45,37 @@ struct RawFile {
     safety: RawSafety,
     #[serde(default)]
     kpi: RawKpi,
+    #[serde(default)]
+    events: Vec<Spanned<RawEvent>>,
+}
+
+/// One `[[events]]` table.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEvent {
+    step: Option<Spanned<i64>>,
+    t_s: Option<Spanned<f64>>,
+    #[serde(default)]
+    optimizer: RawEventEstimator,
+    #[serde(default)]
+    observer: RawEventEstimator,
+}
+
+/// `optimizer` or `observer` of an event: what the run file's section of the same name sets
+/// through a setter.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEventEstimator {
+    parameters: Option<BTreeMap<String, Spanned<f64>>>,
+    model: Option<RawEventModel>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEventModel {
+    #[serde(default)]
+    parameters: BTreeMap<String, Spanned<f64>>,
+    free: Option<Vec<Spanned<String>>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -256,6 +288,32 @@ pub struct Kpi {
     pub input_bounds: Vec<InputBound>,
 }
 
+/// One setter call of an `[[events]]` table: the names it changes, as written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventChange {
+    /// The vector it sets.
+    pub setter: Setter,
+    /// The values by name (or index), over the vector the run file and the earlier events
+    /// set.
+    pub values: Vec<NamedValue>,
+    /// For the model setters: `free = [...]`, replacing the flags so far; `None` keeps them.
+    pub free: Option<Vec<NamedValue>>,
+}
+
+/// One `[[events]]` table: parameter changes before the calls of a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventSpec {
+    /// Its place among the `[[events]]` tables of the file, from 0.
+    pub index: usize,
+    /// The line of the table, for messages.
+    pub line: usize,
+    /// The step before whose calls it applies (`t_s` rounded to a step of `sample_time_s`).
+    pub step: u64,
+    /// The setter calls, in the order optimizer parameters, observer parameters, optimizer
+    /// model, observer model.
+    pub changes: Vec<EventChange>,
+}
+
 /// A validated run file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunConfig {
@@ -330,6 +388,8 @@ pub struct RunConfig {
     pub safe_input_line: usize,
     /// References and bounds (`[kpi]`).
     pub kpi: Kpi,
+    /// `[[events]]`, in file order.
+    pub events: Vec<EventSpec>,
 }
 
 /// Command-line overrides of a run file.
@@ -412,6 +472,17 @@ impl Ctx<'_> {
         } else {
             Ok(*v.get_ref() as u64)
         }
+    }
+
+    fn free(&self, names: &[Spanned<String>]) -> Vec<NamedValue> {
+        names
+            .iter()
+            .map(|s| NamedValue {
+                key: s.get_ref().clone(),
+                value: 1.0,
+                line: self.line(s.span()),
+            })
+            .collect()
     }
 
     fn named(&self, m: &BTreeMap<String, Spanned<f64>>) -> Vec<NamedValue> {
@@ -502,11 +573,68 @@ pub fn load(path: &Path, ov: &Overrides) -> Result<RunConfig, ConfigError> {
     parse(path, &text, ov)
 }
 
-/// Validates run-file text (see [`load`]).
+/// Validates run-file text (see [`load`]): the file's sections in turn, each by a step of
+/// its own, then the command-line overrides where they apply.
 pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, ConfigError> {
     let raw: RawFile = toml::from_str(text).map_err(|e| parse_error(path, text, &e))?;
     let cx = Ctx { path, text };
-    let base = path.parent().unwrap_or(Path::new("."));
+    let plugins = plugins(&cx, &raw.plugins)?;
+    let cycle = cycle(&cx, &raw.cycle, ov)?;
+    let rt = realtime(&cx, &raw.realtime, ov)?;
+    let out = output(&cx, &raw.output, ov)?;
+    let scenario = scenario(&cx, &raw.scenario)?;
+    let env = env(&cx, &raw.env)?;
+    let kpi = kpi(&cx, &raw.kpi)?;
+    let (safe_input, safe_input_line) = safety(&cx, &raw.safety)?;
+    let events = events(&cx, &raw.events, cycle.sample_time_s)?;
+    Ok(RunConfig {
+        path: path.to_path_buf(),
+        env,
+        plugins,
+        period_ns: cycle.period_ns,
+        sample_time_s: cycle.sample_time_s,
+        steps: cycle.steps,
+        duration_ns: cycle.duration_ns,
+        order: cycle.order,
+        overrun: cycle.overrun,
+        nan: cycle.nan,
+        cpu_time: cycle.cpu_time,
+        watchdog_periods: cycle.watchdog_periods,
+        details_horizon: cycle.details_horizon,
+        policy: rt.policy,
+        priority: rt.priority,
+        cpu: rt.cpu,
+        lock_memory: rt.lock_memory,
+        require_rt: rt.require_rt,
+        cpu_dma_latency: rt.cpu_dma_latency,
+        out_dir: out.dir,
+        trace: out.trace,
+        meas: out.meas,
+        timing: out.timing,
+        truth: out.truth,
+        trace_csv: out.trace_csv,
+        plots: out.plots,
+        optimizer: estimator(&cx, &raw.optimizer),
+        observer: estimator(&cx, &raw.observer),
+        scenario,
+        safe_input,
+        safe_input_line,
+        kpi,
+        events,
+    })
+}
+
+/// The run file's folder, against which relative paths resolve.
+fn base_dir(path: &Path) -> &Path {
+    path.parent().unwrap_or(Path::new("."))
+}
+
+/// `[plugins]`: one model or both model paths, each relative to the run file.
+fn plugins(
+    cx: &Ctx<'_>,
+    raw: &Spanned<RawPlugins>,
+) -> Result<rt_core::supervisor::PluginPaths, ConfigError> {
+    let base = base_dir(cx.path);
     let resolve = |s: &Spanned<String>| -> PathBuf {
         let p = PathBuf::from(s.get_ref());
         if p.is_absolute() {
@@ -515,8 +643,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             base.join(p)
         }
     };
-
-    let pl = raw.plugins.get_ref();
+    let pl = raw.get_ref();
     let (om, bm) = match (&pl.model, &pl.optimizer_model, &pl.observer_model) {
         (Some(m), None, None) => (resolve(m), resolve(m)),
         (None, Some(a), Some(b)) => (resolve(a), resolve(b)),
@@ -529,23 +656,95 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         }
         _ => {
             return cx.err(
-                raw.plugins.span(),
+                raw.span(),
                 "plugins",
                 "give either model or both optimizer_model and observer_model",
             )
         }
     };
-    let plugins = rt_core::supervisor::PluginPaths {
+    Ok(rt_core::supervisor::PluginPaths {
         optimizer_model: om,
         observer_model: bm,
         optimizer: resolve(&pl.optimizer),
         observer: resolve(&pl.observer),
         simulation: resolve(&pl.simulation),
-    };
+    })
+}
 
-    let c = &raw.cycle;
-    /// Longest accepted sample period: one hour.
-    const MAX_PERIOD_US: u64 = 3_600_000_000;
+/// `[cycle]`, validated, with `--period-us` and `--steps` applied.
+struct CycleSection {
+    period_ns: u64,
+    sample_time_s: Option<f64>,
+    steps: Option<u64>,
+    duration_ns: Option<u64>,
+    order: Order,
+    overrun: Overrun,
+    nan: NanPolicy,
+    cpu_time: bool,
+    watchdog_periods: u64,
+    details_horizon: usize,
+}
+
+/// Longest accepted sample period: one hour.
+const MAX_PERIOD_US: u64 = 3_600_000_000;
+
+/// `[cycle]`: the period and the plugins' sample time, how long to run, the call order and
+/// the policies.
+fn cycle(cx: &Ctx<'_>, c: &RawCycle, ov: &Overrides) -> Result<CycleSection, ConfigError> {
+    let (period_ns, sample_time_s) = period_and_sample_time(cx, c, ov)?;
+    let (steps, duration_ns) = run_length(cx, c, ov)?;
+    let order = cx.enum_value(
+        &c.order,
+        "cycle.order",
+        &[
+            ("spec", Order::Spec),
+            ("gems", Order::Gems),
+            ("io-first", Order::IoFirst),
+        ],
+        Order::Spec,
+    )?;
+    let overrun = overrun(cx, c)?;
+    let nan = cx.enum_value(
+        &c.nan,
+        "cycle.nan",
+        &[("stop", NanPolicy::Stop), ("continue", NanPolicy::Continue)],
+        NanPolicy::Stop,
+    )?;
+    let watchdog_periods = match &c.watchdog_periods {
+        Some(w) => cx.non_negative(w, "cycle.watchdog_periods")?,
+        None => 1000,
+    };
+    let details_horizon = match &c.details_horizon {
+        Some(h) => {
+            let v = cx.non_negative(h, "cycle.details_horizon")?;
+            if v > 100_000 {
+                return cx.err(h.span(), "cycle.details_horizon", "must be at most 100000");
+            }
+            v as usize
+        }
+        None => 0,
+    };
+    Ok(CycleSection {
+        period_ns,
+        sample_time_s,
+        steps,
+        duration_ns,
+        order,
+        overrun,
+        nan,
+        cpu_time: c.cpu_time.unwrap_or(false),
+        watchdog_periods,
+        details_horizon,
+    })
+}
+
+/// The period in ns (`--period-us` wins) and the plugins' sample time, which defaults to the
+/// run file's own period and never follows the override.
+fn period_and_sample_time(
+    cx: &Ctx<'_>,
+    c: &RawCycle,
+    ov: &Overrides,
+) -> Result<(u64, Option<f64>), ConfigError> {
     let file_period_ns = match &c.period_us {
         Some(p) => {
             let v = cx.non_negative(p, "cycle.period_us")?;
@@ -580,6 +779,15 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         Some(t) => Some(*t.get_ref()),
         None => (file_period_ns > 0).then(|| file_period_ns as f64 / 1e9),
     };
+    Ok((period_ns, sample_time_s))
+}
+
+/// Steps (`--steps` wins) and duration; 1000 steps when neither is given.
+fn run_length(
+    cx: &Ctx<'_>,
+    c: &RawCycle,
+    ov: &Overrides,
+) -> Result<(Option<u64>, Option<u64>), ConfigError> {
     let steps = match (&ov.steps, &c.steps) {
         (Some(0), _) => return Err(ConfigError("--steps: must be at least 1".into())),
         (Some(n), _) => Some(*n),
@@ -603,20 +811,14 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         Some(d) => Some((d.get_ref() * 1e9) as u64),
         None => None,
     };
-    let (steps, duration_ns) = match (steps, duration_ns) {
+    Ok(match (steps, duration_ns) {
         (None, None) => (Some(1000), None),
         other => other,
-    };
-    let order = cx.enum_value(
-        &c.order,
-        "cycle.order",
-        &[
-            ("spec", Order::Spec),
-            ("gems", Order::Gems),
-            ("io-first", Order::IoFirst),
-        ],
-        Order::Spec,
-    )?;
+    })
+}
+
+/// `overrun` and `stop_after`, which only goes with `overrun = "stop-after"`.
+fn overrun(cx: &Ctx<'_>, c: &RawCycle) -> Result<Overrun, ConfigError> {
     #[derive(Clone, Copy)]
     enum O {
         C,
@@ -629,7 +831,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         &[("catch-up", O::C), ("skip", O::S), ("stop-after", O::A)],
         O::S,
     )?;
-    let overrun = match (o, &c.stop_after) {
+    Ok(match (o, &c.stop_after) {
         (O::C | O::S, Some(n)) => {
             return cx.err(
                 n.span(),
@@ -647,29 +849,21 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             Overrun::StopAfter(v as u32)
         }
         (O::A, None) => Overrun::StopAfter(1),
-    };
-    let nan = cx.enum_value(
-        &c.nan,
-        "cycle.nan",
-        &[("stop", NanPolicy::Stop), ("continue", NanPolicy::Continue)],
-        NanPolicy::Stop,
-    )?;
-    let watchdog_periods = match &c.watchdog_periods {
-        Some(w) => cx.non_negative(w, "cycle.watchdog_periods")?,
-        None => 1000,
-    };
-    let details_horizon = match &c.details_horizon {
-        Some(h) => {
-            let v = cx.non_negative(h, "cycle.details_horizon")?;
-            if v > 100_000 {
-                return cx.err(h.span(), "cycle.details_horizon", "must be at most 100000");
-            }
-            v as usize
-        }
-        None => 0,
-    };
+    })
+}
 
-    let r = &raw.realtime;
+/// `[realtime]`, validated, with `--priority`, `--cpu` and `--require-rt` applied.
+struct RealtimeSection {
+    policy: Policy,
+    priority: i32,
+    cpu: Option<usize>,
+    lock_memory: bool,
+    require_rt: bool,
+    cpu_dma_latency: bool,
+}
+
+/// `[realtime]`: the policy, its priority, the CPU (or none with `pin = false`).
+fn realtime(cx: &Ctx<'_>, r: &RawRealtime, ov: &Overrides) -> Result<RealtimeSection, ConfigError> {
     let policy = cx.enum_value(
         &r.policy,
         "realtime.policy",
@@ -680,7 +874,24 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         ],
         Policy::Fifo,
     )?;
-    let priority = match (ov.priority, &r.priority) {
+    Ok(RealtimeSection {
+        policy,
+        priority: priority(cx, r, ov, policy)?,
+        cpu: rt_cpu(cx, r, ov)?,
+        lock_memory: r.lock_memory.unwrap_or(true),
+        require_rt: ov.require_rt || r.require_rt.unwrap_or(false),
+        cpu_dma_latency: r.cpu_dma_latency.unwrap_or(true),
+    })
+}
+
+/// The priority: 1..99 for fifo and rr (default 80), 0 for other.
+fn priority(
+    cx: &Ctx<'_>,
+    r: &RawRealtime,
+    ov: &Overrides,
+    policy: Policy,
+) -> Result<i32, ConfigError> {
+    Ok(match (ov.priority, &r.priority) {
         (Some(p), _) => {
             if policy != Policy::Other && !(1..=99).contains(&p) {
                 return Err(ConfigError(format!(
@@ -711,7 +922,11 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
                 80
             }
         }
-    };
+    })
+}
+
+/// The RT thread's CPU: one that exists (default the last), or none with `pin = false`.
+fn rt_cpu(cx: &Ctx<'_>, r: &RawRealtime, ov: &Overrides) -> Result<Option<usize>, ConfigError> {
     let ncpu = rt_core::os::configured_cpus();
     let cpu = match (ov.cpu, &r.cpu) {
         (Some(c), _) => {
@@ -739,7 +954,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         }
         (None, None) => Some(ncpu - 1),
     };
-    let cpu = match r.pin {
+    Ok(match r.pin {
         Some(false) if ov.cpu.is_none() => {
             if let Some(c) = &r.cpu {
                 return cx.err(c.span(), "realtime.cpu", "conflicts with pin = false");
@@ -747,10 +962,23 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             None
         }
         _ => cpu,
-    };
+    })
+}
 
-    let out = &raw.output;
-    let out_dir = match (&ov.out, &out.dir) {
+/// `[output]`, validated, with `--out` applied.
+struct OutputSection {
+    dir: PathBuf,
+    trace: bool,
+    meas: bool,
+    timing: bool,
+    truth: bool,
+    trace_csv: bool,
+    plots: bool,
+}
+
+/// `[output]`: the folder (default `runs/<run file name>`) and which files to write.
+fn output(cx: &Ctx<'_>, out: &RawOutput, ov: &Overrides) -> Result<OutputSection, ConfigError> {
+    let dir = match (&ov.out, &out.dir) {
         (Some(p), _) => p.clone(),
         (None, Some(d)) if d.get_ref().is_empty() => {
             return cx.err(
@@ -761,32 +989,41 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         }
         (None, Some(d)) => PathBuf::from(d.get_ref()),
         (None, None) => PathBuf::from("runs").join(
-            path.file_stem()
+            cx.path
+                .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "run".into()),
         ),
     };
+    Ok(OutputSection {
+        dir,
+        trace: out.trace.unwrap_or(true),
+        meas: out.meas.unwrap_or(true),
+        timing: out.timing.unwrap_or(true),
+        truth: out.truth.unwrap_or(true),
+        trace_csv: out.trace_csv.unwrap_or(true),
+        plots: out.plots.unwrap_or(true),
+    })
+}
 
-    let est = |e: &RawEstimator| EstimatorParams {
+/// `[optimizer]` or `[observer]`: names and values as written; they are resolved against
+/// the plugins' names at setup.
+fn estimator(cx: &Ctx<'_>, e: &RawEstimator) -> EstimatorParams {
+    EstimatorParams {
         parameters: cx.named(&e.parameters),
         model: ModelParams {
             values: cx.named(&e.model.parameters),
-            free: e
-                .model
-                .free
-                .iter()
-                .map(|s| NamedValue {
-                    key: s.get_ref().clone(),
-                    value: 1.0,
-                    line: cx.line(s.span()),
-                })
-                .collect(),
+            free: cx.free(&e.model.free),
             lower: cx.named(&e.model.lower),
             upper: cx.named(&e.model.upper),
             variance: cx.named(&e.model.variance),
         },
-    };
-    let sc = &raw.scenario;
+    }
+}
+
+/// `[scenario]`: the seed (default 1) and the noise, each standard deviation finite and
+/// not negative.
+fn scenario(cx: &Ctx<'_>, sc: &RawScenario) -> Result<Scenario, ConfigError> {
     let seed = match &sc.seed {
         Some(s) => cx.non_negative(s, "scenario.seed")?,
         None => 1,
@@ -800,7 +1037,20 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             );
         }
     }
-    for (k, v) in &raw.env {
+    Ok(Scenario {
+        name: sc.name.clone(),
+        seed,
+        noise_std: cx.named(&sc.noise_std),
+    })
+}
+
+/// `[env]`: names that `setenv` accepts, values without NUL; `${CONFIG_DIR}` becomes the
+/// run file's folder.
+fn env(
+    cx: &Ctx<'_>,
+    raw: &BTreeMap<String, Spanned<String>>,
+) -> Result<Vec<(String, String)>, ConfigError> {
+    for (k, v) in raw {
         let key = format!("env.{}", quoted(k));
         if k.is_empty() {
             return cx.err(v.span(), "env", "a variable name must not be empty");
@@ -816,66 +1066,109 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
             return cx.err(v.span(), &key, "the value must not contain a NUL byte");
         }
     }
-    let kpi = kpi(&cx, &raw.kpi)?;
-    if let Some(s) = &raw.safety.safe_input {
-        if let Some((i, v)) = s.get_ref().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+    let dir = base_dir(cx.path).to_string_lossy();
+    let dir = if dir.is_empty() { "." } else { &dir };
+    Ok(raw
+        .iter()
+        .map(|(k, v)| (k.clone(), v.get_ref().replace("${CONFIG_DIR}", dir)))
+        .collect())
+}
+
+/// `[safety] safe_input`: every element finite; with its line, for the count check at setup.
+fn safety(cx: &Ctx<'_>, raw: &RawSafety) -> Result<(Option<Vec<f64>>, usize), ConfigError> {
+    let Some(s) = &raw.safe_input else {
+        return Ok((None, 0));
+    };
+    if let Some((i, v)) = s.get_ref().iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return cx.err(
+            s.span(),
+            "safety.safe_input",
+            format!("element {i} is {v}, not a finite number: the plant would get it"),
+        );
+    }
+    Ok((Some(s.get_ref().clone()), cx.line(s.span())))
+}
+
+/// `[[events]]`: each table at a `step` or at `t_s` (which needs the sample time), setting
+/// at least one vector. Names are resolved, and the run file's vectors checked complete, at
+/// setup.
+fn events(
+    cx: &Ctx<'_>,
+    raw: &[Spanned<RawEvent>],
+    sample_time_s: Option<f64>,
+) -> Result<Vec<EventSpec>, ConfigError> {
+    let mut out = Vec::new();
+    for (index, table) in raw.iter().enumerate() {
+        let e = table.get_ref();
+        let key = |k: &str| format!("events[{index}]{k}");
+        let step = match (&e.step, &e.t_s) {
+            (Some(s), None) => cx.non_negative(s, &key(".step"))?,
+            (None, Some(t)) => {
+                let v = *t.get_ref();
+                if !(v >= 0.0 && v.is_finite()) {
+                    return cx.err(
+                        t.span(),
+                        &key(".t_s"),
+                        format!("must be a finite time >= 0 in seconds, got {v}"),
+                    );
+                }
+                let Some(dt) = sample_time_s else {
+                    return cx.err(
+                        t.span(),
+                        &key(".t_s"),
+                        "needs [cycle] sample_time_s (a free-run without it has no time); give step instead",
+                    );
+                };
+                (v / dt).round() as u64
+            }
+            (Some(s), Some(_)) => return cx.err(s.span(), &key(""), "give step or t_s, not both"),
+            (None, None) => return cx.err(table.span(), &key(""), "give step or t_s"),
+        };
+        let mut changes = Vec::new();
+        for (est, params, model) in [
+            (
+                &e.optimizer,
+                Setter::OptimizerParameters,
+                Setter::OptimizerModel,
+            ),
+            (
+                &e.observer,
+                Setter::ObserverParameters,
+                Setter::ObserverModel,
+            ),
+        ] {
+            // A table given empty calls the setter with the vector so far.
+            if let Some(p) = &est.parameters {
+                changes.push(EventChange {
+                    setter: params,
+                    values: cx.named(p),
+                    free: None,
+                });
+            }
+            if let Some(m) = &est.model {
+                changes.push(EventChange {
+                    setter: model,
+                    values: cx.named(&m.parameters),
+                    free: m.free.as_deref().map(|f| cx.free(f)),
+                });
+            }
+        }
+        if changes.is_empty() {
             return cx.err(
-                s.span(),
-                "safety.safe_input",
-                format!("element {i} is {v}, not a finite number: the plant would get it"),
+                table.span(),
+                &key(""),
+                "sets nothing: give optimizer.parameters, observer.parameters, optimizer.model or observer.model",
             );
         }
+        changes.sort_by_key(|c| c.setter.code());
+        out.push(EventSpec {
+            index,
+            line: cx.line(table.span()),
+            step,
+            changes,
+        });
     }
-    Ok(RunConfig {
-        path: path.to_path_buf(),
-        env: raw
-            .env
-            .iter()
-            .map(|(k, v)| {
-                let dir = base.to_string_lossy();
-                let dir = if dir.is_empty() { "." } else { &dir };
-                (k.clone(), v.get_ref().replace("${CONFIG_DIR}", dir))
-            })
-            .collect(),
-        plugins,
-        period_ns,
-        sample_time_s,
-        steps,
-        duration_ns,
-        order,
-        overrun,
-        nan,
-        cpu_time: c.cpu_time.unwrap_or(false),
-        watchdog_periods,
-        details_horizon,
-        policy,
-        priority,
-        cpu,
-        lock_memory: r.lock_memory.unwrap_or(true),
-        require_rt: ov.require_rt || r.require_rt.unwrap_or(false),
-        cpu_dma_latency: r.cpu_dma_latency.unwrap_or(true),
-        out_dir,
-        trace: out.trace.unwrap_or(true),
-        meas: out.meas.unwrap_or(true),
-        timing: out.timing.unwrap_or(true),
-        truth: out.truth.unwrap_or(true),
-        trace_csv: out.trace_csv.unwrap_or(true),
-        plots: out.plots.unwrap_or(true),
-        optimizer: est(&raw.optimizer),
-        observer: est(&raw.observer),
-        scenario: Scenario {
-            name: sc.name.clone(),
-            seed,
-            noise_std: cx.named(&sc.noise_std),
-        },
-        safe_input: raw.safety.safe_input.as_ref().map(|s| s.get_ref().clone()),
-        safe_input_line: raw
-            .safety
-            .safe_input
-            .as_ref()
-            .map_or(0, |s| cx.line(s.span())),
-        kpi,
-    })
+    Ok(out)
 }
 
 /// Validates `[kpi]`: every number finite, bands positive, bounds ordered, references a
@@ -953,6 +1246,15 @@ fn kpi(cx: &Ctx<'_>, raw: &RawKpi) -> Result<Kpi, ConfigError> {
         tracks,
         input_bounds,
     })
+}
+
+/// The names whose value `vals` (from [`resolve_named`]) leaves unset.
+pub fn unset<'a>(vals: &[Option<f64>], names: &'a [String]) -> Vec<&'a str> {
+    vals.iter()
+        .zip(names)
+        .filter(|(v, _)| v.is_none())
+        .map(|(_, n)| n.as_str())
+        .collect()
 }
 
 /// Resolves named values against `names` (by name, then by index `"3"`, then by GEMS's
@@ -1251,6 +1553,87 @@ simulation = "libs.so"
     }
 
     #[test]
+    fn events_parse_at_a_step_or_a_time() {
+        let c = p(&format!(
+            "{MINIMAL}[cycle]\nperiod_us = 20000\n\
+             [[events]]\nstep = 250\noptimizer.parameters = {{ kp = 4.0 }}\n\
+             [[events]]\nt_s = 1.01\nobserver.model = {{ parameters = {{ mass = 1.5 }}, free = [\"mass\"] }}\n\
+             optimizer.model.parameters = {{ mass = 1.2 }}\nobserver.parameters = {{ \"0\" = 1.0 }}\n"
+        ))
+        .unwrap();
+        assert_eq!(c.events.len(), 2);
+        let (a, b) = (&c.events[0], &c.events[1]);
+        assert_eq!((a.index, a.line, a.step), (0, 9, 250));
+        assert_eq!(a.changes.len(), 1);
+        assert_eq!(a.changes[0].setter, Setter::OptimizerParameters);
+        assert_eq!(
+            (
+                a.changes[0].values[0].key.as_str(),
+                a.changes[0].values[0].value
+            ),
+            ("kp", 4.0)
+        );
+        // 1.01 s at 20 ms is step 50.5, rounded to 51 (away from zero).
+        assert_eq!((b.index, b.line, b.step), (1, 12, 51));
+        let setters: Vec<Setter> = b.changes.iter().map(|c| c.setter).collect();
+        assert_eq!(
+            setters,
+            [
+                Setter::ObserverParameters,
+                Setter::OptimizerModel,
+                Setter::ObserverModel
+            ]
+        );
+        assert_eq!(b.changes[1].free, None, "no free: the flags so far");
+        let free = b.changes[2].free.as_ref().expect("free given");
+        assert_eq!((free[0].key.as_str(), free[0].line), ("mass", 14));
+        assert!(p(MINIMAL).unwrap().events.is_empty());
+    }
+
+    #[test]
+    fn event_errors_name_key_and_line() {
+        let opt = "optimizer.parameters = { kp = 1.0 }";
+        for (extra, want) in [
+            (
+                format!("[[events]]\n{opt}\n"),
+                "dir/run.toml:7: events[0]: give step or t_s",
+            ),
+            (
+                format!("[[events]]\nstep = 1\nt_s = 0.5\n{opt}\n"),
+                "dir/run.toml:8: events[0]: give step or t_s, not both",
+            ),
+            (
+                format!("[[events]]\nstep = -1\n{opt}\n"),
+                "dir/run.toml:8: events[0].step: must not be negative, got -1",
+            ),
+            (
+                format!("[[events]]\nt_s = -0.5\n{opt}\n"),
+                "dir/run.toml:8: events[0].t_s: must be a finite time >= 0",
+            ),
+            (
+                format!("[cycle]\nperiod_us = 0\n[[events]]\nt_s = 0.5\n{opt}\n"),
+                "dir/run.toml:10: events[0].t_s: needs [cycle] sample_time_s",
+            ),
+            (
+                "[[events]]\nstep = 3\n[[events]]\nstep = 4\n".to_string(),
+                "dir/run.toml:7: events[0]: sets nothing",
+            ),
+            (
+                "[[events]]\nstep = 3\noptimizer.model.lower = { mass = 1.0 }\n".to_string(),
+                "dir/run.toml:9: unknown key 'optimizer.model.lower'",
+            ),
+            (
+                "[[events]]\nstep = 3\nsetpoint = 1.0\n".to_string(),
+                "dir/run.toml:9: unknown key 'setpoint'",
+            ),
+        ] {
+            let e = err_of(&extra);
+            assert!(e.starts_with(want), "{extra:?} -> {e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
+    }
+
+    #[test]
     fn kpi_errors_name_key_and_line() {
         for (extra, key, line) in [
             (
@@ -1419,6 +1802,7 @@ simulation = "libs.so"
             ("safety", "RawSafety"),
             ("kpi", "RawKpi"),
             ("kpi.track", "RawTrack"),
+            ("events", "RawEvent"),
         ];
         // Every top-level table of the parser is here (env holds free keys).
         let mut top: Vec<String> = tables

@@ -36,7 +36,10 @@
 //!
 //! Every matrix is built when a context is created or its parameters change
 //! (`initOptContext`, `cloneOptContext`, `setOptParameter`, `setOptModelParameter`;
-//! these allocate). `makeOptStep` computes the linear term and the bounds in place and
+//! these allocate), except for a `setOptParameter` that changes `setpoint_cart_pos` alone:
+//! the crane's equations do not depend on the cart's position, so the model is linearised
+//! with the cart at 0 and a new cart setpoint only moves the reference, in place, without
+//! allocating (a scenario event on the RT thread; a test in `crane-tests` counts it). `makeOptStep` computes the linear term and the bounds in place and
 //! runs the active-set solver on preallocated buffers: it allocates nothing (a test in
 //! `crane-tests` counts every `malloc`). The iterations are bounded by `max_iter`; the
 //! iterate is always feasible, and is used if the limit is reached. Only data that is not
@@ -81,8 +84,8 @@
 #![deny(missing_docs)]
 
 use crane_physics::{
-    array, integrate_unsaturated, rest, CraneModel, CraneParams, Input, State, L_MIN, NU, NX, NY,
-    U_MAX, U_MIN,
+    array, integrate_unsaturated, rest, CraneModel, CraneParams, Input, State, CART_POS, L_MIN, NU,
+    NX, NY, U_MAX, U_MIN,
 };
 use embocon_sdk::{ErrorCode, Optimizer, OwnedModel, StepDetails};
 use nalgebra::{SMatrix, SVector};
@@ -342,7 +345,12 @@ impl Linearisation {
     fn new(params: &CraneParams, c: &MpcConfig) -> Result<Self, ErrorCode> {
         let x_ref = c.reference();
         let u_eq = params.holding_input();
-        let (a, b) = discretise(params, &x_ref, &u_eq, c);
+        // The equations do not depend on the cart's position: linearised with the cart at 0,
+        // the model is the same for every `setpoint_cart_pos`, bit for bit, so that a new
+        // cart setpoint moves `x_ref` alone (`MpcContext::set_config`).
+        let mut at = x_ref;
+        at[CART_POS] = 0.0;
+        let (a, b) = discretise(params, &at, &u_eq, c);
         let q = Mat6::from_diagonal(&Vec6::from_row_slice(&c.q));
         let r = Mat2::from_diagonal(&Vec2::from_row_slice(&c.r));
         let (p, k) = dare(&a, &b, &q, &r).ok_or(ErrorCode::NUMERICAL)?;
@@ -555,6 +563,24 @@ impl MpcContext {
         }
     }
 
+    /// Applies new settings. A new cart setpoint alone moves the reference in place: the
+    /// linearisation, the QP's matrices and the warm start stay, and nothing is allocated.
+    /// Any other change rebuilds the linearisation and the QP (allocating), keeping the
+    /// disturbance estimate.
+    ///
+    /// # Real-time
+    /// For a new `setpoint_cart_pos` only: a comparison and one store; no allocation, no I/O.
+    pub fn set_config(&mut self, config: MpcConfig) -> Result<(), ErrorCode> {
+        let mut moved = self.config;
+        moved.setpoint[0] = config.setpoint[0];
+        if moved == config {
+            self.config = config;
+            self.lin.x_ref[CART_POS] = config.setpoint[0];
+            return Ok(());
+        }
+        self.reconfigure(self.params, config)
+    }
+
     /// Applies new settings, keeping the disturbance estimate.
     fn reconfigure(&mut self, params: CraneParams, config: MpcConfig) -> Result<(), ErrorCode> {
         let mut c = MpcContext::new(params, config)?;
@@ -732,7 +758,7 @@ impl Optimizer for CraneMpc {
             .config
             .merged(optp)
             .map_err(ErrorCode::invalid_parameter)?;
-        ctx.reconfigure(ctx.params, config)
+        ctx.set_config(config)
     }
 
     fn step(
@@ -814,6 +840,41 @@ mod tests {
         let mut ctx = MpcContext::new(params, MpcConfig::default()).unwrap();
         let u = ctx.step(&rest(0.0, 1.0), &[0.0, 0.0]).unwrap();
         assert_eq!(u[1], U_MIN);
+    }
+
+    #[test]
+    fn a_new_cart_setpoint_moves_the_reference_in_place_as_a_rebuild_would() {
+        let params = CraneParams::default();
+        let mut moved = MpcContext::new(params, MpcConfig::default()).unwrap();
+        let h0 = moved.qp.solver.hessian().as_ptr();
+        let mut c = MpcConfig::default();
+        c.setpoint[0] = 0.5;
+        moved.set_config(c).unwrap();
+        let built = MpcContext::new(params, c).unwrap();
+        assert_eq!(moved.config, built.config);
+        let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let (l, r) = (&moved.lin, &built.lin);
+        assert_eq!(bits(l.x_ref.as_slice()), bits(r.x_ref.as_slice()));
+        for (a, b) in [
+            (l.a.as_slice(), r.a.as_slice()),
+            (l.p.as_slice(), r.p.as_slice()),
+        ] {
+            assert_eq!(bits(a), bits(b));
+        }
+        assert_eq!(bits(l.b.as_slice()), bits(r.b.as_slice()));
+        assert_eq!(bits(l.k.as_slice()), bits(r.k.as_slice()));
+        assert_eq!(bits(&moved.qp.f), bits(&built.qp.f));
+        assert_eq!(
+            bits(moved.qp.solver.hessian()),
+            bits(built.qp.solver.hessian())
+        );
+        assert_eq!(moved.qp.solver.hessian().as_ptr(), h0, "the QP was kept");
+        // Any other change rebuilds.
+        c.setpoint[1] = 1.2;
+        moved.set_config(c).unwrap();
+        assert_eq!(moved.lin.x_ref[2], 1.2);
+        let built = MpcContext::new(params, c).unwrap();
+        assert_eq!(bits(moved.lin.a.as_slice()), bits(built.lin.a.as_slice()));
     }
 
     #[test]

@@ -289,7 +289,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         &status,
         crate::logs::logger::LiveTo::Off,
         &emergency,
-        None,
+        Default::default(),
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.to_string()))?;
     // GEMS had no safe stop; the executive applies the controls the plant last accepted.

@@ -78,3 +78,91 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
         Ok(text)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rt_core::events::Setter;
+
+    /// `config/campaign-crane.toml`, the README's example: 2 sets × 3 scenarios × 3 seeds,
+    /// each expanded run file valid for `rt-runner run` (the check a campaign makes before it
+    /// runs anything), the setpoint step an event at step 250.
+    #[test]
+    fn the_example_campaign_expands_into_valid_run_files() {
+        let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+        let c = rt_offline::campaign::load(&config.join("campaign-crane.toml")).expect("loads");
+        let out = Path::new("/campaign-out");
+        let runs = c.expand(out).expect("expands");
+        assert_eq!(runs.len(), 18);
+        for r in &runs {
+            let file = out.join("plan").join(format!("{}.toml", r.id));
+            let cfg = config::parse(&file, &r.text, &Overrides::default())
+                .unwrap_or_else(|e| panic!("{}: {e}", r.id));
+            assert_eq!(
+                (
+                    cfg.period_ns,
+                    cfg.sample_time_s,
+                    cfg.steps,
+                    cfg.plots,
+                    cfg.cpu
+                ),
+                (0, Some(0.02), Some(500), false, None),
+                "{}: a free-run of 10 s",
+                r.id
+            );
+            let mpc = &cfg.plugins.optimizer;
+            assert!(mpc.is_absolute() && mpc.ends_with("target/release/libcrane_mpc.so"));
+            let p = &cfg.optimizer.parameters;
+            assert_eq!(p.len(), 20, "{}: every MPC parameter", r.id);
+            let q = p
+                .iter()
+                .find(|v| v.key == "q_cart_pos")
+                .expect("q_cart_pos");
+            assert_eq!(q.value, if r.set == "mpc-fast" { 200.0 } else { 20.0 });
+            let plant = cfg
+                .env
+                .iter()
+                .find(|(k, _)| k == "CRANE_SIM_CONFIG")
+                .map(|(_, v)| PathBuf::from(v))
+                .expect("a plant file");
+            let payload = std::fs::read_to_string(&plant).expect("the plant file exists");
+            assert_eq!(cfg.scenario.seed, r.seed);
+            let noise = cfg.scenario.noise_std.len();
+            match r.scenario.as_str() {
+                "nominal" | "setpoint-step" => {
+                    assert!(
+                        payload.contains("payload_mass = 1.0 "),
+                        "{}",
+                        plant.display()
+                    );
+                    assert_eq!(noise, 0);
+                }
+                "heavy-noisy" => {
+                    assert!(
+                        payload.contains("payload_mass = 1.1 "),
+                        "{}",
+                        plant.display()
+                    );
+                    assert_eq!(noise, 3);
+                }
+                other => panic!("scenario {other}"),
+            }
+            if r.scenario == "setpoint-step" {
+                let [e] = &cfg.events[..] else {
+                    panic!("{}: one event, got {:?}", r.id, cfg.events)
+                };
+                assert_eq!(e.step, 250, "t_s = 5.0 at 20 ms");
+                let [ch] = &e.changes[..] else {
+                    panic!("one setter call")
+                };
+                assert_eq!(ch.setter, Setter::OptimizerParameters);
+                assert_eq!(
+                    (ch.values[0].key.as_str(), ch.values[0].value),
+                    ("setpoint_cart_pos", 0.5)
+                );
+            } else {
+                assert!(cfg.events.is_empty(), "{}", r.id);
+            }
+        }
+    }
+}

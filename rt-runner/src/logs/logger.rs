@@ -88,10 +88,12 @@ impl LogFile {
 
     /// Writes what is buffered. On failure the file is cut back to its last good length.
     pub fn flush(&mut self) {
-        if self.error.is_some() || self.buf.is_empty() {
+        if self.error.is_some() {
             self.buf.clear();
             return;
         }
+        // Records without lines (events.csv in a cycle without events) are written as soon
+        // as they are committed.
         match self.file.write_all(&self.buf) {
             Ok(()) => {
                 self.good_len += self.buf.len() as u64;
@@ -437,17 +439,20 @@ pub enum OutputFile {
     Truth,
     /// `opt_details.csv`.
     Details,
+    /// `events.csv`.
+    Events,
 }
 
 impl OutputFile {
     /// Every file, in the order they are created.
-    pub const ALL: [OutputFile; 6] = [
+    pub const ALL: [OutputFile; 7] = [
         OutputFile::Trace,
         OutputFile::Meas,
         OutputFile::Timing,
         OutputFile::TraceCsv,
         OutputFile::Truth,
         OutputFile::Details,
+        OutputFile::Events,
     ];
 
     /// The file name in the run folder.
@@ -459,6 +464,7 @@ impl OutputFile {
             OutputFile::TraceCsv => "trace.csv",
             OutputFile::Truth => "truth.csv",
             OutputFile::Details => "opt_details.csv",
+            OutputFile::Events => "events.csv",
         }
     }
 }
@@ -498,6 +504,10 @@ pub struct Outputs {
     pub truth: Option<LogFile>,
     /// `trace.csv`: x, y, u, p at full precision, with the simulated time.
     pub trace_csv: Option<LogFile>,
+    /// `events.csv`: the scenario events applied.
+    pub events: Option<LogFile>,
+    /// The `events.csv` row of each event, in the order of rt-core's event table.
+    pub event_rows: Vec<String>,
     /// The plugins' sample period, for `trace.csv`'s `t_s` (`None`: left empty).
     pub sample_time_s: Option<f64>,
 }
@@ -512,6 +522,7 @@ impl Outputs {
             OutputFile::TraceCsv => &mut self.trace_csv,
             OutputFile::Truth => &mut self.truth,
             OutputFile::Details => &mut self.details,
+            OutputFile::Events => &mut self.events,
         }
     }
 
@@ -523,6 +534,7 @@ impl Outputs {
             self.trace_csv.as_mut(),
             self.details.as_mut(),
             self.truth.as_mut(),
+            self.events.as_mut(),
         ]
         .into_iter()
         .flatten()
@@ -537,6 +549,7 @@ impl Outputs {
             self.trace_csv.as_ref(),
             self.details.as_ref(),
             self.truth.as_ref(),
+            self.events.as_ref(),
         ]
         .into_iter()
         .flatten()
@@ -663,6 +676,15 @@ impl Logger {
         }
         if let Some(f) = self.outputs.truth.as_mut() {
             format_truth(f.buf(), r, &v);
+            f.commit_step(r.step);
+        }
+        if let Some(f) = self.outputs.events.as_mut() {
+            if r.flags & rt_core::ring::flags::EVENT != 0 {
+                let applied = self.outputs.event_rows.iter().skip(r.event_first as usize);
+                for row in applied.take(usize::from(r.event_count)) {
+                    f.buf().extend_from_slice(row.as_bytes());
+                }
+            }
             f.commit_step(r.step);
         }
         self.last_step = Some(r.step);

@@ -2,6 +2,7 @@
 //! trace files and their `%g` formatting, and trace.csv / timing.csv.
 
 pub mod csvfmt;
+pub mod events_csv;
 pub mod gfmt;
 pub mod logger;
 pub mod trace;

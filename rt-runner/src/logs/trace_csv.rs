@@ -102,7 +102,7 @@ pub fn step_time_s(step: u64, sample_time_s: f64) -> f64 {
 }
 
 /// Appends one value: the shortest round-trip form, or `NaN`, `inf`, `-inf`.
-fn push_value(buf: &mut Vec<u8>, v: f64, r: &mut ryu::Buffer) {
+pub(crate) fn push_value(buf: &mut Vec<u8>, v: f64, r: &mut ryu::Buffer) {
     if v.is_finite() {
         buf.extend_from_slice(r.format_finite(v).as_bytes());
     } else if v.is_nan() {

@@ -39,6 +39,10 @@ pub struct TrackedSignal {
     /// The tolerance band around the reference, when given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub band: Option<f64>,
+    /// Reference changes `(step, new reference)` by scenario events on the optimizer
+    /// parameter the reference names, in step order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub changes: Vec<(u64, f64)>,
 }
 
 /// An input's bounds, resolved.
@@ -109,12 +113,14 @@ fn column_of(signal: &str, names: &Names, groups: &[usize]) -> Result<String, St
 }
 
 /// Resolves `[kpi]` against the optimizer model's names and the optimizer parameters the
-/// run file sets. Errors name the run file, the line and the key.
+/// run file sets, with the changes scenario events make to them (`(step, name, value)` in
+/// step order). Errors name the run file, the line and the key.
 pub fn resolve(
     file: &Path,
     kpi: &Kpi,
     names: &Names,
     optimizer_parameters: &[ParamLine],
+    optimizer_changes: &[(u64, String, f64)],
 ) -> Result<KpiSection, ConfigError> {
     let err = |line: usize, key: String, msg: String| {
         ConfigError(format!("{}:{line}: {key}: {msg}", file.display()))
@@ -157,11 +163,23 @@ pub fn resolve(
                 (v, Some(format!("optimizer.{p}")))
             }
         };
+        // A change is a new value: an event that sets the value in force changes nothing.
+        let mut changes = Vec::new();
+        if let Reference::OptimizerParameter(p) = &t.reference {
+            let mut current = reference;
+            for (step, _, v) in optimizer_changes.iter().filter(|(_, n, _)| n == p) {
+                if v.to_bits() != current.to_bits() {
+                    changes.push((*step, *v));
+                    current = *v;
+                }
+            }
+        }
         out.tracks.push(TrackedSignal {
             column,
             reference,
             reference_from,
             band: t.band,
+            changes,
         });
     }
     for b in &kpi.input_bounds {
@@ -193,7 +211,7 @@ pub fn control_kpis(
                 column: t.column.clone(),
                 reference: t.reference,
                 band: t.band,
-                changes: Vec::new(),
+                changes: t.changes.clone(),
             })
             .collect(),
         bounds: rep
@@ -254,7 +272,7 @@ mod tests {
             tracks: vec![t],
             input_bounds: vec![],
         };
-        resolve(Path::new("run.toml"), &kpi, &names(), &params())
+        resolve(Path::new("run.toml"), &kpi, &names(), &params(), &[])
     }
 
     #[test]
@@ -318,7 +336,7 @@ mod tests {
                 line: 4,
             }],
         };
-        let e = resolve(Path::new("run.toml"), &kpi, &names(), &params())
+        let e = resolve(Path::new("run.toml"), &kpi, &names(), &params(), &[])
             .unwrap_err()
             .0;
         assert_eq!(

@@ -1488,6 +1488,7 @@ mod tests {
             reference: 1.0,
             reference_from: None,
             band: Some(0.1),
+            changes: Vec::new(),
         });
         t.kpi.input_bounds.push(crate::report::kpi::InputBounds {
             column: "u.u".into(),

@@ -247,6 +247,15 @@ impl std::fmt::Debug for Emergency<'_> {
 /// a plugin call).
 pub const STOP_SIGNALS: [Signal; 3] = [Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP];
 
+/// What the scenario adds to the cycle: measurement noise and the event table.
+#[derive(Debug, Default)]
+pub struct ScenarioInput {
+    /// Noise added to the measurements.
+    pub noise: Option<cycle::Noise>,
+    /// Parameter changes between cycles.
+    pub events: rt_core::events::Events,
+}
+
 /// Runs the loop on an RT thread and the logger on another, until a stop condition.
 #[allow(clippy::too_many_arguments)] // each argument is a separate piece of the run's setup
 pub fn execute(
@@ -257,7 +266,7 @@ pub fn execute(
     status: &Status,
     live: logger::LiveTo,
     emergency: &Emergency<'_>,
-    noise: Option<cycle::Noise>,
+    scenario: ScenarioInput,
 ) -> Result<Outcome, EngineError> {
     let mut report = RtReport {
         policy: Policy::Other.name().into(),
@@ -279,7 +288,8 @@ pub fn execute(
     };
     let mut ring = Ring::new(layout, RING_CAPACITY - 1);
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
-    scratch.noise = noise;
+    scratch.noise = scenario.noise;
+    scratch.events = scenario.events;
 
     let system = Host::system();
     // What the main thread asks for; the RT thread adds its own (policy, pinning).

@@ -7,6 +7,7 @@
 //! abnormal stop, `report.json`, the summary.
 
 pub mod engine;
+pub mod events;
 pub mod host;
 
 use std::collections::BTreeMap;
@@ -179,12 +180,7 @@ fn complete(
     vals: Vec<Option<f64>>,
     names: &[String],
 ) -> Result<Vec<f64>, Exit> {
-    let missing: Vec<&str> = vals
-        .iter()
-        .zip(names)
-        .filter(|(v, _)| v.is_none())
-        .map(|(_, n)| n.as_str())
-        .collect();
+    let missing = config::unset(&vals, names);
     if !missing.is_empty() {
         return Err(Exit::new(
             ExitCode::Config,
@@ -383,7 +379,7 @@ struct OutputSpec {
 
 /// The files of `rt-runner run`, in the order they are created. A new file is one more
 /// entry here, one more [`OutputFile`] and its line format in the logger.
-const OUTPUT_FILES: [OutputSpec; 6] = [
+const OUTPUT_FILES: [OutputSpec; 7] = [
     OutputSpec {
         file: OutputFile::Trace,
         wanted: |c| c.trace,
@@ -413,6 +409,11 @@ const OUTPUT_FILES: [OutputSpec; 6] = [
         file: OutputFile::Details,
         wanted: |c| c.details_horizon > 0,
         header: |h| logger::details_header(h.names).into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::Events,
+        wanted: |c| !c.events.is_empty(),
+        header: |_| crate::logs::events_csv::HEADER.as_bytes().to_vec(),
     },
 ];
 
@@ -619,6 +620,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
     let opt_params = apply_params(&mut sup, cfg, true)?;
     let obs_params = apply_params(&mut sup, cfg, false)?;
+    let scenario_events = events::build(&sup, cfg)?;
     if let Some(u) = &cfg.safe_input {
         if u.len() != sup.counts.inputs {
             return Err(Exit::new(
@@ -677,8 +679,14 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     };
     let date = trace::gems_date_today();
     let report_path = dir.join("report.json");
-    let kpi = crate::report::kpi::resolve(&cfg.path, &cfg.kpi, &sup.names, &opt_params)
-        .map_err(config_exit)?;
+    let kpi = crate::report::kpi::resolve(
+        &cfg.path,
+        &cfg.kpi,
+        &sup.names,
+        &opt_params,
+        &scenario_events.optimizer_changes,
+    )
+    .map_err(config_exit)?;
     let headers = TraceHeader {
         date: &date,
         names: &sup.names,
@@ -688,6 +696,7 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     };
     let mut outputs = create_outputs(cfg, dir, &headers)?;
     outputs.sample_time_s = cfg.sample_time_s;
+    outputs.event_rows = scenario_events.rows;
     if cfg.sample_time_s.is_none() {
         console::err_line(
             "rt-runner: free-run without [cycle] sample_time_s: the simulated time is unknown, so trace.csv's t_s is empty and the plots are by step",
@@ -820,7 +829,10 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
             watchdog_ns,
             on_abnormal: &on_abnormal,
         },
-        noise,
+        engine::ScenarioInput {
+            noise,
+            events: scenario_events.table,
+        },
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let steal1 = report::steal_ns_now();

@@ -50,3 +50,42 @@ fn a_closed_loop_through_the_c_abi_allocates_nothing_per_step() {
         "{xt:?}"
     );
 }
+
+#[test]
+fn a_new_cart_setpoint_through_set_opt_parameter_allocates_nothing() {
+    let _env = ENV_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    let mut l = AbiLoop::new();
+    for _ in 0..200 {
+        l.step();
+    }
+    // As a scenario event hands it: the whole vector, the defaults with the cart setpoint
+    // moved from 1.0 to 0.5 m.
+    let mut p = crane_mpc::MpcConfig::default().to_array();
+    p[3] = 0.5;
+    // SAFETY: live handles; 20 readable doubles.
+    let (n, rc) = calls_in(|| unsafe { crane_mpc::setOptParameter(l.opt, l.opt_ctx, p.as_ptr()) });
+    assert_eq!(rc, 0);
+    assert_eq!(
+        n, 0,
+        "allocator calls in setOptParameter for a new cart setpoint"
+    );
+    let (n, ()) = calls_in(|| {
+        for _ in 0..400 {
+            l.step();
+        }
+    });
+    assert_eq!(n, 0, "allocator calls in the 400 cycles after it");
+    let mut xt = [0.0; 6];
+    // SAFETY: live handle, six writable doubles.
+    unsafe { crane_sim::getTrueStates(l.sim, xt.as_mut_ptr()) };
+    assert!(
+        (xt[0] - 0.5).abs() < 0.01,
+        "the cart follows to 0.5 m: {xt:?}"
+    );
+    // The control: a new cable setpoint rebuilds the QP, and that allocates.
+    p[4] = 1.2;
+    // SAFETY: as above.
+    let (n, rc) = calls_in(|| unsafe { crane_mpc::setOptParameter(l.opt, l.opt_ctx, p.as_ptr()) });
+    assert_eq!(rc, 0);
+    assert!(n > 0, "a rebuild allocates, and the counter sees it");
+}
