@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use rt_core::cycle::{NanPolicy, Order, Overrun};
 use rt_core::events::Setter;
 use rt_core::os::Policy;
+use rt_core::plugin::{LoadError, Role};
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -324,6 +325,9 @@ pub struct RunConfig {
     pub env: Vec<(String, String)>,
     /// Plugin paths, resolved relative to the run file.
     pub plugins: rt_core::supervisor::PluginPaths,
+    /// The line of the `[plugins]` key that named each role's library (`model` for
+    /// [`Role::Model`], `optimizer_model` for [`Role::OptimizerModel`], ...).
+    pub plugin_lines: Vec<(Role, usize)>,
     /// The period in ns (0 = free-run).
     pub period_ns: u64,
     /// The plugins' sample period in seconds (`[cycle] sample_time_s`): the simulated time
@@ -390,6 +394,22 @@ pub struct RunConfig {
     pub kpi: Kpi,
     /// `[[events]]`, in file order.
     pub events: Vec<EventSpec>,
+}
+
+impl RunConfig {
+    /// A load error prefixed with the run file, the line and the key that named the
+    /// library: `run.toml:4: plugins.optimizer: cannot load optimizer library ...`.
+    pub fn load_error(&self, e: &LoadError) -> String {
+        let role = e.role();
+        match self.plugin_lines.iter().find(|(r, _)| *r == role) {
+            Some((_, line)) => format!(
+                "{}:{line}: plugins.{}: {e}",
+                self.path.display(),
+                role.key()
+            ),
+            None => e.to_string(),
+        }
+    }
 }
 
 /// Command-line overrides of a run file.
@@ -578,7 +598,7 @@ pub fn load(path: &Path, ov: &Overrides) -> Result<RunConfig, ConfigError> {
 pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, ConfigError> {
     let raw: RawFile = toml::from_str(text).map_err(|e| parse_error(path, text, &e))?;
     let cx = Ctx { path, text };
-    let plugins = plugins(&cx, &raw.plugins)?;
+    let (plugins, plugin_lines) = plugins(&cx, &raw.plugins)?;
     let cycle = cycle(&cx, &raw.cycle, ov)?;
     let rt = realtime(&cx, &raw.realtime, ov)?;
     let out = output(&cx, &raw.output, ov)?;
@@ -591,6 +611,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         path: path.to_path_buf(),
         env,
         plugins,
+        plugin_lines,
         period_ns: cycle.period_ns,
         sample_time_s: cycle.sample_time_s,
         steps: cycle.steps,
@@ -629,11 +650,12 @@ fn base_dir(path: &Path) -> &Path {
     path.parent().unwrap_or(Path::new("."))
 }
 
-/// `[plugins]`: one model or both model paths, each relative to the run file.
+/// `[plugins]`: one model or both model paths, each relative to the run file, and the line
+/// of each role's key.
 fn plugins(
     cx: &Ctx<'_>,
     raw: &Spanned<RawPlugins>,
-) -> Result<rt_core::supervisor::PluginPaths, ConfigError> {
+) -> Result<(rt_core::supervisor::PluginPaths, Vec<(Role, usize)>), ConfigError> {
     let base = base_dir(cx.path);
     let resolve = |s: &Spanned<String>| -> PathBuf {
         let p = PathBuf::from(s.get_ref());
@@ -662,13 +684,29 @@ fn plugins(
             )
         }
     };
-    Ok(rt_core::supervisor::PluginPaths {
+    let mut lines = match (&pl.model, &pl.optimizer_model, &pl.observer_model) {
+        (Some(m), _, _) => vec![(Role::Model, cx.line(m.span()))],
+        (_, Some(a), Some(b)) => vec![
+            (Role::OptimizerModel, cx.line(a.span())),
+            (Role::ObserverModel, cx.line(b.span())),
+        ],
+        _ => vec![],
+    };
+    for (role, key) in [
+        (Role::Optimizer, &pl.optimizer),
+        (Role::Observer, &pl.observer),
+        (Role::Simulation, &pl.simulation),
+    ] {
+        lines.push((role, cx.line(key.span())));
+    }
+    let paths = rt_core::supervisor::PluginPaths {
         optimizer_model: om,
         observer_model: bm,
         optimizer: resolve(&pl.optimizer),
         observer: resolve(&pl.observer),
         simulation: resolve(&pl.simulation),
-    })
+    };
+    Ok((paths, lines))
 }
 
 /// `[cycle]`, validated, with `--period-us` and `--steps` applied.

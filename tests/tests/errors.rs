@@ -18,7 +18,8 @@ use std::time::Duration;
 use common::{
     blocks_signal, check_complete_trace, command, data_rows, di, di_gems_trajectory, gems_args,
     gems_row, line_of, output_ok, plugin, plugins_table, read, run_in, run_with_bad_stdout, spawn,
-    write_file, BadStdout, Capture, JsonExt, Run, TempDir, MINIMAL_OBS_MISSING, UNPRIVILEGED,
+    toml_str, write_file, BadStdout, Capture, JsonExt, Run, TempDir, MINIMAL_OBS_MISSING,
+    UNPRIVILEGED,
 };
 
 /// The values per trace row of the double integrator: 2 states, 2 outputs, 1 input, 1 parameter.
@@ -200,6 +201,171 @@ fn missing_required_symbol_names_symbol_and_library() {
     let (out, run) = run_cmd(&dir, &file, &[], &[]);
     check(&run);
     assert!(!out.exists(), "the run folder was left behind");
+}
+
+/// A load error names the absolute path of the file, with symbolic links resolved, for a
+/// relative path given on the command line; a path that does not exist is made absolute.
+#[test]
+fn load_errors_name_the_resolved_absolute_path() {
+    let dir = TempDir::new("load-abs");
+    fs::create_dir(dir.join("sub")).expect("create sub/");
+    let model = plugin("libdi_model.so");
+    std::os::unix::fs::symlink(&model, dir.join("sub/link.so")).expect("symlink");
+    let real = fs::canonicalize(&model).expect("the model library");
+    let cwd = dir.path();
+    let mut libs = di().to_vec();
+    libs[1] = PathBuf::from("sub/link.so");
+    let run = run_in(cwd, &gems_args(&libs, "3"), &[]);
+    run.expect_code(2).expect_no_panic();
+    assert_eq!(
+        run.one_line_error(),
+        format!(
+            "rt-runner: cannot load optimizer library {}: required function createOptimizer is \
+             missing; it exports the Model interface instead",
+            real.display()
+        )
+    );
+    let mut libs = di().to_vec();
+    libs[3] = PathBuf::from("sub/../nowhere/libsim.so");
+    let run = run_in(cwd, &gems_args(&libs, "3"), &[]);
+    run.expect_code(2).expect_no_panic();
+    let want = format!(
+        "rt-runner: cannot load simulation library {}: ",
+        cwd.join("sub/../nowhere/libsim.so").display()
+    );
+    let err = run.one_line_error();
+    assert!(
+        err.starts_with(&want),
+        "{err:?} does not start with {want:?}"
+    );
+    assert!(err.contains("No such file or directory"), "{err}");
+}
+
+/// In a run file, a load error starts with the file, the line and the key that named the
+/// library, then names the library's absolute path (relative paths are the run file's).
+#[test]
+fn load_errors_in_a_run_file_name_the_key_and_its_line() {
+    let dir = TempDir::new("load-key");
+    for sub in ["conf", "lib"] {
+        fs::create_dir(dir.join(sub)).expect("create a folder");
+    }
+    let [model, opt, obs, sim] = di();
+    std::os::unix::fs::symlink(&opt, dir.join("lib/link.so")).expect("symlink");
+    let conf = dir.join("conf");
+    let two_model = |observer_model: &str, simulation: &str| {
+        format!(
+            "# Two models, and a blank line before the simulation.\n[plugins]\n\
+             optimizer_model = {}\nobserver_model = '{observer_model}'\noptimizer = {}\n\
+             observer = {}\n\nsimulation = '{simulation}'\n{}",
+            toml_str(&model),
+            toml_str(&opt),
+            toml_str(&obs),
+            periodic(10, "")
+        )
+    };
+    let sim_path = sim.display().to_string();
+    let cases =
+        [
+            (
+                two_model("nowhere/libmodel.so", &sim_path),
+                "observer_model = ",
+                "observer_model",
+                format!(
+                    "cannot load observer model library {}: ",
+                    conf.join("nowhere/libmodel.so").display()
+                ),
+            ),
+            (
+                two_model(&model.display().to_string(), "../lib/link.so"),
+                "simulation = ",
+                "simulation",
+                format!(
+                "cannot load simulation library {}: required function createSimApp is missing; \
+                 it exports the Model and Optimizer interfaces instead",
+                fs::canonicalize(&opt).expect("the optimizer library").display()
+            ),
+            ),
+            (
+                format!(
+                    "\n{}{}",
+                    plugins_table(&[sim.clone(), opt.clone(), obs, sim]),
+                    periodic(10, "")
+                ),
+                "model = ",
+                "model",
+                "cannot load model library ".to_string(),
+            ),
+        ];
+    for (text, line_start, key, head) in cases {
+        let file = write_file(&conf, "run.toml", &text);
+        let (out, run) = run_cmd(&dir, &file, &[], &[]);
+        run.expect_code(2).expect_no_panic();
+        let want = format!(
+            "rt-runner: {}:{}: plugins.{key}: {head}",
+            file.display(),
+            line_of(&text, line_start)
+        );
+        let err = run.one_line_error();
+        assert!(
+            err.starts_with(&want),
+            "{err:?}\ndoes not start with\n{want:?}"
+        );
+        assert!(!out.exists(), "a run folder was left behind");
+    }
+}
+
+/// A library given in the wrong role says which EMBOCON interfaces it does export; one that
+/// exports none completely says only what is missing.
+#[test]
+fn a_library_in_the_wrong_role_names_the_interfaces_it_exports() {
+    let [model, opt, obs, sim] = di();
+    // libdi_opt.so and libdi_obs.so carry their own copy of the model functions.
+    let cases = [
+        (
+            0,
+            &sim,
+            "createModel",
+            Some("the SimulationApplication interface"),
+        ),
+        (1, &model, "createOptimizer", Some("the Model interface")),
+        (
+            2,
+            &opt,
+            "createObserver",
+            Some("the Model and Optimizer interfaces"),
+        ),
+        (
+            3,
+            &obs,
+            "createSimApp",
+            Some("the Model and Observer interfaces"),
+        ),
+        (
+            2,
+            &plugin("libmissing_required_obs.so"),
+            "makeObsStep",
+            None,
+        ),
+    ];
+    for (role, lib, symbol, exports) in cases {
+        let (_, run) = gems(&di_with(role, lib), "3", &[], "wrong-role");
+        run.expect_code(2).expect_no_panic();
+        let mut want = format!(
+            "rt-runner: cannot load {} library {}: required function {symbol} is missing",
+            ROLES[role],
+            fs::canonicalize(lib).expect("the library").display()
+        );
+        if let Some(exports) = exports {
+            want += &format!("; it exports {exports} instead");
+        }
+        assert_eq!(
+            run.one_line_error(),
+            want,
+            "{} as {}",
+            lib.display(),
+            ROLES[role]
+        );
+    }
 }
 
 #[test]

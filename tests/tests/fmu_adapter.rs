@@ -164,16 +164,23 @@ fn a_state_event_is_located_and_the_bounce_follows_the_closed_form() {
     assert_eq!(pp, [e], "the tunable parameter e");
 }
 
+/// The model role refuses `fmu_name` in one line: `why`, then where such an FMU belongs.
+#[track_caller]
+fn assert_model_role_refused(fmu_name: &str, why: &str) {
+    let e = model(&format!("fmu = \"{fmu_name}\"\n"))
+        .err()
+        .expect("refused");
+    let want = format!(
+        "{why}: an FMU with events belongs in the plant role (EMBOCON_FMU_SIM), the Model \
+         interface has no time and no events"
+    );
+    assert!(e.ends_with(&want), "{e}");
+    assert!(!e.contains('\n'), "{e}");
+}
+
 #[test]
 fn the_model_role_refuses_an_fmu_with_events() {
-    let e = model("fmu = \"bounce2.fmu\"\n").err().expect("refused");
-    assert!(
-        e.ends_with(
-            "it has 1 event indicators: an FMU with events belongs in the plant role \
-             (EMBOCON_FMU_SIM), the Model interface has no time and no events"
-        ),
-        "{e}"
-    );
+    assert_model_role_refused("bounce2.fmu", "it has 1 event indicators");
     let e = plant("fmu = \"bounce2.fmu\"\ninterface = \"co-simulation\"\n")
         .err()
         .expect("refused");
@@ -181,4 +188,75 @@ fn the_model_role_refuses_an_fmu_with_events() {
         e.ends_with("the FMU has no co-simulation (it has model exchange)"),
         "{e}"
     );
+}
+
+/// Steps `p` with the input `u` held until `t_end` (step 0.01) and checks the outputs
+/// against `exact(t)` within `tol`.
+#[track_caller]
+fn assert_outputs_follow(
+    p: &mut FmuPlant,
+    u: f64,
+    steps: usize,
+    tol: f64,
+    exact: impl Fn(f64) -> Vec<f64>,
+) {
+    let d = p.dims();
+    let (mut y, mut pp) = (vec![0.0; d.measurements], vec![0.0; d.parameters]);
+    for k in 1..=steps {
+        p.step(&[u], &mut y, &mut pp)
+            .unwrap_or_else(|e| panic!("step {k}: {e:?}"));
+        let t = 0.01 * k as f64;
+        let want = exact(t);
+        for (i, (g, w)) in y.iter().zip(&want).enumerate() {
+            assert!((g - w).abs() < tol, "t={t}: y[{i}] {g} vs {w}");
+        }
+    }
+}
+
+#[test]
+fn a_time_event_inside_a_period_is_met_at_its_time() {
+    // di2_time_event: at t = 0.255 (between the samples 0.25 and 0.26) vel += 1.
+    let mut p = plant("fmu = \"di2_time_event.fmu\"\ninterface = \"model-exchange\"\n").unwrap();
+    assert_outputs_follow(&mut p, 0.0, 60, 1e-9, |t| {
+        let after = (t - 0.255).max(0.0);
+        vec![1.0 + after, if t >= 0.255 { 1.0 } else { 0.0 }]
+    });
+    assert_model_role_refused("di2_time_event.fmu", "it has a time event at t = 0.255");
+}
+
+#[test]
+fn step_events_enter_event_mode_and_the_states_are_read_again() {
+    // di2_step_event asks for an event after each integrator step that moved pos more than
+    // 0.05 from its state origin and re-centres the state there; it fails if a request is
+    // ignored, and the outputs jump if the old state coordinates are set back.
+    let mut p = plant("fmu = \"di2_step_event.fmu\"\ninterface = \"model-exchange\"\n").unwrap();
+    assert_outputs_follow(&mut p, 1.0, 100, 1e-9, |t| vec![1.0 + 0.5 * t * t, t]);
+}
+
+#[test]
+fn fmi3_time_and_state_events_follow_the_closed_form() {
+    // lin3_events (n = 2, the double integrator x[1]' = x[2], x[2]' = u = 1, from [1, 0]):
+    // x[2] -= 0.2 at the time event t = 0.255; x[2] reset to 0 when it reaches 0.505, a
+    // state event at t = 0.705. Handling the time event late, at the sample 0.26, would
+    // move x[1] by 0.001; missing the state event, x[2] would pass 0.505.
+    let mut p = plant(
+        "fmu = \"lin3_events.fmu\"\ninterface = \"model-exchange\"\nrtol = 1e-10\natol = 1e-12\n",
+    )
+    .unwrap();
+    let (te, ts) = (0.255_f64, 0.705_f64);
+    let x1_te = 1.0 + 0.5 * te * te;
+    let x1_ts = x1_te + 0.5 * ((ts - 0.2).powi(2) - (te - 0.2).powi(2));
+    assert_outputs_follow(&mut p, 1.0, 100, 1e-7, |t| {
+        if t < te {
+            vec![1.0 + 0.5 * t * t, t]
+        } else if t < ts {
+            vec![
+                x1_te + 0.5 * ((t - 0.2).powi(2) - (te - 0.2).powi(2)),
+                t - 0.2,
+            ]
+        } else {
+            vec![x1_ts + 0.5 * (t - ts).powi(2), t - ts]
+        }
+    });
+    assert_model_role_refused("lin3_events.fmu", "it has 1 event indicators");
 }
