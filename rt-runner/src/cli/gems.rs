@@ -84,6 +84,15 @@ fn parse_count(s: &str, what: &str, min: u64, max: u64) -> Result<u64, Exit> {
 /// Parses GEMS's forms; `args` excludes the program name.
 pub fn parse(args: &[String]) -> Result<GemsCommand, Exit> {
     let p = |s: &String| PathBuf::from(s);
+    // MODEL OPT OBS SIM, or OPT_MODEL OBS_MODEL OPT OBS SIM, at the front of `a`.
+    let one_model = |a: &[String]| PluginPaths::single(&p(&a[0]), &p(&a[1]), &p(&a[2]), &p(&a[3]));
+    let two_models = |a: &[String]| PluginPaths {
+        optimizer_model: p(&a[0]),
+        observer_model: p(&a[1]),
+        optimizer: p(&a[2]),
+        observer: p(&a[3]),
+        simulation: p(&a[4]),
+    };
     match args.first().map(String::as_str) {
         Some("-h") | Some("-?") if args.len() == 1 => Ok(GemsCommand::Help),
         Some("-r") => {
@@ -91,17 +100,11 @@ pub fn parse(args: &[String]) -> Result<GemsCommand, Exit> {
             let steps = |s: &String| parse_count(s, "STEPS", 1, u64::MAX);
             match a.len() {
                 5 => Ok(GemsCommand::Run {
-                    paths: PluginPaths::single(&p(&a[0]), &p(&a[1]), &p(&a[2]), &p(&a[3])),
+                    paths: one_model(a),
                     steps: steps(&a[4])?,
                 }),
                 6 => Ok(GemsCommand::Run {
-                    paths: PluginPaths {
-                        optimizer_model: p(&a[0]),
-                        observer_model: p(&a[1]),
-                        optimizer: p(&a[2]),
-                        observer: p(&a[3]),
-                        simulation: p(&a[4]),
-                    },
+                    paths: two_models(a),
                     steps: steps(&a[5])?,
                 }),
                 n => Err(usage_error(&format!(
@@ -146,21 +149,15 @@ pub fn parse(args: &[String]) -> Result<GemsCommand, Exit> {
             }
             match a.len() {
                 4 => Ok(GemsCommand::TestAll {
-                    paths: PluginPaths::single(&p(&a[0]), &p(&a[1]), &p(&a[2]), &p(&a[3])),
+                    paths: one_model(a),
                     sizes: None,
                 }),
                 6 => Ok(GemsCommand::TestAll {
-                    paths: PluginPaths::single(&p(&a[0]), &p(&a[1]), &p(&a[2]), &p(&a[3])),
+                    paths: one_model(a),
                     sizes: sizes(&a[4], &a[5])?,
                 }),
                 5 | 7 => Ok(GemsCommand::TestAll {
-                    paths: PluginPaths {
-                        optimizer_model: p(&a[0]),
-                        observer_model: p(&a[1]),
-                        optimizer: p(&a[2]),
-                        observer: p(&a[3]),
-                        simulation: p(&a[4]),
-                    },
+                    paths: two_models(a),
                     sizes: if a.len() == 7 {
                         sizes(&a[5], &a[6])?
                     } else {
