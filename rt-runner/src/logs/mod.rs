@@ -3,6 +3,7 @@
 //! thread's scheduling during the run.
 
 pub mod csvfmt;
+pub mod events_csv;
 pub mod gfmt;
 pub mod logger;
 pub mod rt_drift;
