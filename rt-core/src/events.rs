@@ -170,7 +170,7 @@ impl Events {
 
     /// Moves the events aimed at `role` (`optimizer`, `observer`) into a table of their own,
     /// for a slower rate that applies them on its plugin's thread before its calls. Call at
-    /// setup, before any event is applied.
+    /// setup, before any event is applied. Both tables keep their events in order.
     pub fn split_off(&mut self, role: &str) -> Events {
         let (theirs, ours): (Vec<Event>, Vec<Event>) = std::mem::take(&mut self.table)
             .into_iter()
@@ -232,7 +232,8 @@ impl Events {
     }
 
     /// Applies the events due at `step` to a slower rate's plugin, on its thread, before its
-    /// call of that tick. Returns the time the last setter call ended.
+    /// call of that tick. Returns the time the last setter call ended, and the first applied
+    /// event's place in this table with the count applied.
     ///
     /// # Real-time
     /// As [`Events::apply_due`].
@@ -243,8 +244,8 @@ impl Events {
         step: u64,
         t_ns: u64,
         status: &Status,
-    ) -> Result<u64, StopReason> {
-        let (t, _) = self.apply(step, t_ns, status, |setter, values, flags| {
+    ) -> Result<(u64, Option<(u32, u16)>), StopReason> {
+        self.apply(step, t_ns, status, |setter, values, flags| {
             match (setter, &mut *plugin) {
                 (Setter::OptimizerParameters, SlowPlugin::Optimizer(o)) => o.set_parameter(values),
                 (Setter::ObserverParameters, SlowPlugin::Observer(o)) => o.set_parameter(values),
@@ -256,12 +257,12 @@ impl Events {
                 }
                 _ => Ok(-1),
             }
-        })?;
-        Ok(t)
+        })
     }
 
     /// The loop of [`Events::apply_due`]: the events due at `step` through `set`. Returns the
-    /// end of the last call, and the first applied event's index with the count applied.
+    /// end of the last call, and the first applied event's place in this table with the
+    /// count applied.
     ///
     /// # Real-time
     /// As [`Events::apply_due`].
@@ -306,9 +307,10 @@ impl Events {
                 });
             }
         }
+        // The first one's place in this table: the logger's rows of the table are in its order.
         let applied = (self.next > first).then(|| {
             (
-                self.table[first].index,
+                first as u32,
                 (self.next - first).min(u16::MAX as usize) as u16,
             )
         });

@@ -359,6 +359,9 @@ pub struct Handover {
     cpu_ns: AtomicU64,
     done_ns: AtomicU64,
     nan: AtomicBool,
+    /// The scenario events applied before the call: first place and count.
+    event_first: AtomicU32,
+    event_count: AtomicU32,
     failed: AtomicBool,
     stop: AtomicBool,
     code: AtomicI32,
@@ -383,6 +386,8 @@ impl Handover {
             cpu_ns: AtomicU64::new(0),
             done_ns: AtomicU64::new(0),
             nan: AtomicBool::new(false),
+            event_first: AtomicU32::new(0),
+            event_count: AtomicU32::new(0),
             failed: AtomicBool::new(false),
             stop: AtomicBool::new(false),
             code: AtomicI32::new(0),
@@ -459,7 +464,12 @@ pub fn run_slow(
         }
         let called = events
             .apply_due_to(&mut plugin, tick, os::monotonic_ns(), &h.status)
-            .and_then(|_| slow_call(&mut plugin, work, tick, &h.status, cfg));
+            .and_then(|(_, applied)| {
+                let (first, count) = applied.unwrap_or((0, 0));
+                h.event_first.store(first, Relaxed);
+                h.event_count.store(u32::from(count), Relaxed);
+                slow_call(&mut plugin, work, tick, &h.status, cfg)
+            });
         match called {
             Ok(t) => {
                 h.output.put(&work.output);
@@ -698,7 +708,9 @@ impl MultiRate {
                     (Call::Obs, _, Some(o)) => SlowPlugin::Observer(o),
                     _ => return Ok(true),
                 };
-                *t = events.apply_due_to(&mut plugin, tick, *t, status)?;
+                let (end, applied) = events.apply_due_to(&mut plugin, tick, *t, status)?;
+                *t = end;
+                let (event_first, event_count) = applied.unwrap_or((0, 0));
                 let timed = slow_call(&mut plugin, w, tick, status, cfg)?;
                 rec.flags &= !flags::not_run(call);
                 let i = call as usize;
@@ -720,6 +732,8 @@ impl MultiRate {
                     done_ns: timed.end_ns,
                     deadline_ns,
                     flags: slow_flags::PRESENT | slow_flags::READY,
+                    event_first,
+                    event_count,
                 };
                 side.job = Some(Job {
                     tick,
@@ -795,6 +809,8 @@ fn report_done(call: Call, h: &Handover, job: &mut Job, step: u64, out: &mut [Sl
         flags: slow_flags::PRESENT
             | slow_flags::THREAD
             | if in_time { slow_flags::READY } else { 0 },
+        event_first: h.event_first.load(Relaxed),
+        event_count: h.event_count.load(Relaxed).min(u32::from(u16::MAX)) as u16,
     };
 }
 

@@ -227,6 +227,11 @@ pub struct SlowRecord {
     pub flags: u8,
     /// The call, as `Call as u8`.
     pub call: u8,
+    /// Scenario events applied before the call: the first one's place in the rate's own
+    /// event table, and how many.
+    pub event_first: u32,
+    /// How many events were applied before the call.
+    pub event_count: u16,
 }
 
 impl SlowRecord {

@@ -76,6 +76,18 @@ fn trace_rows(out: &Path) -> Vec<[f64; 5]> {
 /// divisor 1 is visible at once. Row t: the x visible at the end of tick t, the latest y,
 /// and the u the simulation applied at tick t.
 fn reference(order: [char; 3], n_opt: usize, n_obs: usize, steps: usize) -> Vec<[f64; 5]> {
+    reference_with_kp(order, n_opt, n_obs, steps, (usize::MAX, 2.0))
+}
+
+/// [`reference`] with the gain kp changed to `kp.1` for the optimizer calls at ticks from
+/// `kp.0` on.
+fn reference_with_kp(
+    order: [char; 3],
+    n_opt: usize,
+    n_obs: usize,
+    steps: usize,
+    kp: (usize, f64),
+) -> Vec<[f64; 5]> {
     let (mut pos, mut vel) = (1.0f64, 0.0f64);
     let sim = |pos: &mut f64, vel: &mut f64, u: f64| {
         let a = u / 1.0;
@@ -119,7 +131,8 @@ fn reference(order: [char; 3], n_opt: usize, n_obs: usize, steps: usize) -> Vec<
                 'o' => {
                     if t % n_opt == 0 {
                         let x = x_at(&obs_results, t, obs_ran);
-                        opt_results.push(-(2.0 * x[0] + 3.0 * x[1]));
+                        let gain = if t >= kp.0 { kp.1 } else { 2.0 };
+                        opt_results.push(-(gain * x[0] + 3.0 * x[1]));
                     }
                 }
                 _ => {
@@ -376,4 +389,34 @@ fn the_slow_thread_is_fifo_below_the_base_thread_on_the_same_cpu() {
         (Some(80), Some(79), Some(78)),
         "{seen:?}"
     );
+}
+
+#[test]
+fn an_event_for_a_slower_optimizer_acts_from_its_next_slow_tick() {
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-events");
+    // kp = 5 from step 13: the optimizer at divisor 10 gets it before its call at tick 20.
+    let extra = "\n[optimizer]\nparameters = { kp = 2.0, kd = 3.0 }\n\
+                 [[events]]\nstep = 13\noptimizer.parameters = { kp = 5.0 }\n";
+    let want = reference_with_kp(['b', 'o', 's'], 10, 1, 100, (20, 5.0));
+    for (mode, period) in [("inline", 0), ("preemptive", 1000), ("preemptive", 0)] {
+        let name = format!("{mode}-{period}");
+        let (file, out) = run_file(
+            dir.path(),
+            &name,
+            &format!("period_us = {period}\nsteps = 100"),
+            &format!("optimizer = 10\nmode = \"{mode}\"{extra}"),
+            "",
+        );
+        let out = run(dir.path(), &file, out);
+        let got = trace_rows(&out);
+        for (t, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(g, w, "{name}: row {t} (x, y, u)");
+        }
+        let events = read(&out.join("events.csv"));
+        let rows: Vec<&str> = events.lines().skip(1).collect();
+        assert_eq!(rows.len(), 1, "{name}: {events}");
+        assert!(rows[0].starts_with("13,"), "{name}: {events}");
+        assert!(rows[0].contains("optimizer.parameters"), "{name}: {events}");
+    }
 }

@@ -7,6 +7,7 @@
 //! abnormal stop, `report.json`, the summary.
 
 pub mod engine;
+pub mod events;
 pub mod host;
 
 use std::collections::BTreeMap;
@@ -179,12 +180,7 @@ fn complete(
     vals: Vec<Option<f64>>,
     names: &[String],
 ) -> Result<Vec<f64>, Exit> {
-    let missing: Vec<&str> = vals
-        .iter()
-        .zip(names)
-        .filter(|(v, _)| v.is_none())
-        .map(|(_, n)| n.as_str())
-        .collect();
+    let missing = config::unset(&vals, names);
     if !missing.is_empty() {
         return Err(Exit::new(
             ExitCode::Config,
@@ -383,7 +379,7 @@ struct OutputSpec {
 
 /// The files of `rt-runner run`, in the order they are created. A new file is one more
 /// entry here, one more [`OutputFile`] and its line format in the logger.
-const OUTPUT_FILES: [OutputSpec; 6] = [
+const OUTPUT_FILES: [OutputSpec; 7] = [
     OutputSpec {
         file: OutputFile::Trace,
         wanted: |c| c.trace,
@@ -413,6 +409,11 @@ const OUTPUT_FILES: [OutputSpec; 6] = [
         file: OutputFile::Details,
         wanted: |c| c.details_horizon > 0,
         header: |h| logger::details_header(h.names).into_bytes(),
+    },
+    OutputSpec {
+        file: OutputFile::Events,
+        wanted: |c| !c.events.is_empty(),
+        header: |_| crate::logs::events_csv::HEADER.as_bytes().to_vec(),
     },
 ];
 
@@ -632,7 +633,7 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
 fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result<String, Exit> {
     let mut setup = set_up(cfg)?;
     let ident = Identity::of(cfg, &setup, started)?;
-    let mut logger = open_logs(cfg, dir, &setup)?;
+    let mut logger = open_logs(cfg, dir, &mut setup)?;
     let steal0 = report::steal_ns_now();
     let outcome = run_threads(cfg, dir, argv, &mut setup, &mut logger, &ident)?;
     let steal1 = report::steal_ns_now();
@@ -659,6 +660,8 @@ struct Setup {
     noise_std: Vec<Option<f64>>,
     /// The noise generator, handed to the RT thread.
     noise: Option<rt_core::cycle::Noise>,
+    /// `[[events]]`: the table for the RT threads, the `events.csv` rows.
+    events: events::ScenarioEvents,
 }
 
 /// Sets `[env]`, loads every library (constructors run here, before any RT priority),
@@ -674,6 +677,7 @@ fn set_up(cfg: &RunConfig) -> Result<Setup, Exit> {
     let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
     let opt_params = apply_params(&mut sup, cfg, true)?;
     let obs_params = apply_params(&mut sup, cfg, false)?;
+    let events = events::build(&sup, cfg)?;
     if let Some(u) = &cfg.safe_input {
         if u.len() != sup.counts.inputs {
             return Err(Exit::new(
@@ -713,6 +717,7 @@ fn set_up(cfg: &RunConfig) -> Result<Setup, Exit> {
         obs_params,
         noise_std,
         noise,
+        events,
     })
 }
 
@@ -743,7 +748,7 @@ fn loop_config(cfg: &RunConfig) -> LoopConfig {
 }
 
 /// Creates the log files with their headers, and the logger that writes them.
-fn open_logs(cfg: &RunConfig, dir: &Path, s: &Setup) -> Result<Logger, Exit> {
+fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit> {
     let date = trace::gems_date_today();
     let headers = TraceHeader {
         date: &date,
@@ -754,6 +759,24 @@ fn open_logs(cfg: &RunConfig, dir: &Path, s: &Setup) -> Result<Logger, Exit> {
     };
     let mut outputs = create_outputs(cfg, dir, &headers)?;
     outputs.sample_time_s = cfg.sample_time_s;
+    // The events of a slower plugin go to its rate's table (rates::MultiRate::new): their
+    // rows too, in the same order.
+    for (e, row) in s
+        .events
+        .table
+        .table()
+        .iter()
+        .zip(std::mem::take(&mut s.events.rows))
+    {
+        let call = match e.setter.role() {
+            "optimizer" => rt_core::ring::Call::Opt,
+            _ => rt_core::ring::Call::Obs,
+        };
+        match cfg.rates.divisor(call) {
+            1 => outputs.event_rows.push(row),
+            _ => outputs.slow_event_rows[call as usize].push(row),
+        }
+    }
     if cfg.sample_time_s.is_none() {
         console::err_line(
             "rt-runner: free-run without [cycle] sample_time_s: the simulated time is unknown, so trace.csv's t_s is empty and the plots are by step",
@@ -820,8 +843,14 @@ impl<'a> Identity<'a> {
                 rt_core::cycle::Overrun::Skip => "skip".to_string(),
                 rt_core::cycle::Overrun::StopAfter(n) => format!("stop-after {n}"),
             },
-            kpi: report::kpi::resolve(&cfg.path, &cfg.kpi, names, &s.opt_params)
-                .map_err(config_exit)?,
+            kpi: report::kpi::resolve(
+                &cfg.path,
+                &cfg.kpi,
+                names,
+                &s.opt_params,
+                &s.events.optimizer_changes,
+            )
+            .map_err(config_exit)?,
         })
     }
 
@@ -929,7 +958,10 @@ fn run_threads(
             watchdog_ns,
             on_abnormal: &on_abnormal,
         },
-        setup.noise.take(),
+        engine::ScenarioInput {
+            noise: setup.noise.take(),
+            events: std::mem::take(&mut setup.events.table),
+        },
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))
 }
