@@ -985,8 +985,9 @@ struct Panel<'a> {
     truth: Option<&'a Envelope>,
     /// Measurements, drawn as dots `lag` steps later.
     dots: Vec<&'a Envelope>,
-    /// References with their bands.
-    refs: Vec<(f64, Option<f64>)>,
+    /// Each reference as `(from step, value)` segments (the first from step 0, then the
+    /// changes of scenario events), with its band.
+    refs: Vec<(Vec<(u64, f64)>, Option<f64>)>,
     /// Input bounds.
     bounds: Option<(f64, f64)>,
 }
@@ -1071,10 +1072,31 @@ fn panels(t: &Trajectories) -> Vec<Panel<'_>> {
     }
     for tr in &t.kpi.tracks {
         if let Some((_, i)) = columns.iter().find(|(c, _)| *c == tr.column) {
-            out[*i].refs.push((tr.reference, tr.band));
+            let mut segments = vec![(0, tr.reference)];
+            segments.extend(tr.changes.iter().copied());
+            out[*i].refs.push((segments, tr.band));
         }
     }
     out
+}
+
+/// Where each segment of a reference is drawn: `(x from, x to, value)`, from its step (or
+/// the plot's start) to the next segment's step (or the plot's end), `fx` turning steps into
+/// the x axis; segments outside the plot are left out.
+fn reference_spans(
+    segments: &[(u64, f64)],
+    xr: &std::ops::Range<f64>,
+    fx: &dyn Fn(f64) -> f64,
+) -> Vec<(f64, f64, f64)> {
+    segments
+        .iter()
+        .enumerate()
+        .map(|(k, &(from, r))| {
+            let end = segments.get(k + 1).map_or(xr.end, |&(s, _)| fx(s as f64));
+            (fx(from as f64).max(xr.start), end.min(xr.end), r)
+        })
+        .filter(|(a, b, _)| a < b)
+        .collect()
 }
 
 /// A chart of `trajectories.svg`: `xr` in steps or seconds (`dt` known), linear y.
@@ -1238,21 +1260,24 @@ pub fn trajectories_svg(t: &Trajectories) -> Result<String, PlotError> {
                 p.truth.and_then(Envelope::y_range),
             ];
             ranges.extend(p.dots.iter().map(|e| e.y_range()));
-            for (r, band) in &p.refs {
+            for (segments, band) in &p.refs {
                 let b = band.unwrap_or(0.0);
-                ranges.push(Some((r - b, r + b)));
+                ranges.extend(segments.iter().map(|(_, r)| Some((r - b, r + b))));
             }
+            let spans = |segments: &[(u64, f64)]| reference_spans(segments, &xr, &fx);
             if let Some((lo, hi)) = p.bounds {
                 ranges.push(Some((lo, hi)));
             }
             let (ylo, yhi) = lin_y_range(&ranges);
             let mut chart = time_chart(area, &p.title, xr.clone(), (ylo, yhi), &x_desc, dt)?;
-            for (r, band) in &p.refs {
+            for (segments, band) in &p.refs {
                 if let Some(b) = band {
-                    chart.draw_series(std::iter::once(Rectangle::new(
-                        [(xr.start, r - b), (xr.end, r + b)],
-                        ref_color.mix(0.15).filled(),
-                    )))?;
+                    for (x0, x1, r) in spans(segments) {
+                        chart.draw_series(std::iter::once(Rectangle::new(
+                            [(x0, r - b), (x1, r + b)],
+                            ref_color.mix(0.15).filled(),
+                        )))?;
+                    }
                 }
             }
             if let Some((lo, hi)) = p.bounds {
@@ -1280,13 +1305,15 @@ pub fn trajectories_svg(t: &Trajectories) -> Result<String, PlotError> {
                 draw_envelope(&mut chart, e, &fx, Draw::Line(c.stroke_width(2)))?;
             }
             // Over the data, so that a signal on its reference leaves it visible.
-            for (r, _) in &p.refs {
-                chart.draw_series(DashedLineSeries::new(
-                    [(xr.start, *r), (xr.end, *r)],
-                    8,
-                    5,
-                    ref_color.stroke_width(2),
-                ))?;
+            for (segments, _) in &p.refs {
+                for (x0, x1, r) in spans(segments) {
+                    chart.draw_series(DashedLineSeries::new(
+                        [(x0, r), (x1, r)],
+                        8,
+                        5,
+                        ref_color.stroke_width(2),
+                    ))?;
+                }
             }
         }
         if has_errors && shown == total {
@@ -1603,7 +1630,7 @@ mod tests {
         let p = panels(&t);
         assert_eq!(p.len(), 4, "pos, pos_rate, force_m, u");
         assert_eq!(p[0].dots.len(), 1);
-        assert_eq!(p[0].refs, vec![(1.0, Some(0.1))]);
+        assert_eq!(p[0].refs, vec![(vec![(0, 1.0)], Some(0.1))]);
         assert_eq!(p[2].title, "output force_m  [m]");
         assert_eq!(p[3].bounds, Some((-1.0, 1.0)));
         let svg = trajectories_svg(&t).unwrap();
@@ -1616,6 +1643,23 @@ mod tests {
             assert!(svg.contains(text), "{text}");
         }
         assert!(!svg.contains("estimate − true state"));
+        // A setpoint event at step 1: the reference and its band step with it.
+        t.kpi.tracks[0].changes = vec![(1, 0.5)];
+        assert_eq!(
+            panels(&t)[0].refs,
+            vec![(vec![(0, 1.0), (1, 0.5)], Some(0.1))]
+        );
+        let half = |step: f64| step * 0.5;
+        assert_eq!(
+            reference_spans(&[(0, 1.0), (1, 0.5), (9, 0.2)], &(0.0..1.5), &half),
+            [(0.0, 0.5, 1.0), (0.5, 1.5, 0.5)]
+        );
+        let stepped = trajectories_svg(&t).unwrap();
+        assert_eq!(
+            stepped.matches("<rect").count(),
+            svg.matches("<rect").count() + 1,
+            "one band per reference segment"
+        );
         let mut e = Envelope::new(8);
         e.push(1, 0.01);
         t.errors = vec![e, Envelope::new(8)];
