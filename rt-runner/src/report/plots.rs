@@ -975,6 +975,10 @@ fn lin_y_range(ranges: &[Option<(f64, f64)>]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A reference as `(from step, value)` segments (the first from step 0, then the changes of
+/// scenario events), with its band.
+type PanelReference = (Vec<(u64, f64)>, Option<f64>);
+
 /// One panel of `trajectories.svg`.
 #[derive(Debug)]
 struct Panel<'a> {
@@ -985,9 +989,8 @@ struct Panel<'a> {
     truth: Option<&'a Envelope>,
     /// Measurements, drawn as dots `lag` steps later.
     dots: Vec<&'a Envelope>,
-    /// Each reference as `(from step, value)` segments (the first from step 0, then the
-    /// changes of scenario events), with its band.
-    refs: Vec<(Vec<(u64, f64)>, Option<f64>)>,
+    /// The references with their bands.
+    refs: Vec<PanelReference>,
     /// Input bounds.
     bounds: Option<(f64, f64)>,
 }
