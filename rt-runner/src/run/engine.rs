@@ -290,7 +290,12 @@ pub fn execute(
         np: c.parameters,
         details_horizon: cfg.details_horizon,
     };
-    let mut ring = Ring::new(layout, RING_CAPACITY - 1);
+    // A run of N steps never holds more than N records: fewer slots then (a campaign's
+    // 500-step crane run allocates and zeroes 0.3 MB of slots instead of 10 MB).
+    let slots = cfg.steps.map_or(RING_CAPACITY - 1, |steps| {
+        usize::try_from(steps).map_or(RING_CAPACITY - 1, |n| n.saturating_add(1))
+    });
+    let mut ring = Ring::new(layout, slots);
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
     scratch.noise = scenario.noise;
     scratch.events = scenario.events;
@@ -437,8 +442,12 @@ pub fn execute(
                 crate::cli::console::warning(&line);
             }
         }
+        // A stop signal ends the wait at once; the end of the run is seen at the next poll.
+        // A free-run (a campaign's runs last tens of ms) polls every millisecond, so that
+        // the process does not idle up to 50 ms after its last step.
+        let poll = Duration::from_millis(if cfg.period_ns == 0 { 1 } else { 50 });
         while !rt_thread.is_finished() {
-            if let Some(rx) = os::wait_for_signal(&STOP_SIGNALS, Duration::from_millis(50)) {
+            if let Some(rx) = os::wait_for_signal(&STOP_SIGNALS, poll) {
                 if signal.is_some() && !rt_thread.is_finished() {
                     // A second stop signal: the run did not reach a cycle boundary.
                     forced.store(true, Ordering::Release);
