@@ -231,6 +231,19 @@ fn preempt_full_from_the_command_line_and_the_other_models() {
 
 /// The lines say what `--json` says: one line per check in the same order, starting with its
 /// status and name, the files read in parentheses, the fix after `fix:`, then the verdict.
+/// `text` with the seconds of "over a N s sample" replaced by `N`.
+fn without_sample_secs(text: &str) -> String {
+    let Some((head, rest)) = text.split_once("over a ") else {
+        return text.to_string();
+    };
+    match rest.split_once(" s sample") {
+        Some((secs, tail)) if secs.parse::<f64>().is_ok() => {
+            format!("{head}over a N s sample{tail}")
+        }
+        _ => text.to_string(),
+    }
+}
+
 #[test]
 fn the_lines_carry_the_fields_of_the_json() {
     let root = fixture("stock-vm");
@@ -254,7 +267,12 @@ fn the_lines_carry_the_fields_of_the_json() {
         let words: Vec<&str> = line.split_whitespace().collect();
         assert_eq!(words[0], c.member("status").str(), "{line}");
         assert!(line.contains(c.member("name").str()), "{line}");
-        assert!(line.contains(c.member("read").str()), "{line}");
+        // The steal sample's length is measured (0.0 s, or 0.1 s on a loaded machine), so
+        // it may differ between the two invocations; everything else must match.
+        assert!(
+            without_sample_secs(line).contains(&without_sample_secs(c.member("read").str())),
+            "{line}"
+        );
         for f in c.member("from").arr() {
             assert!(line.contains(f.str()), "{line}");
         }
