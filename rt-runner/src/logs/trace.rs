@@ -12,7 +12,7 @@
 use std::io::{self, Write};
 
 use rt_core::plugin::Names;
-use rt_core::ring::{Call, CycleRecord, SlotView};
+use rt_core::ring::{Call, CycleRecord, SlotView, SlowRecord};
 
 use crate::logs::gfmt::{write_gems_value, write_u64};
 
@@ -198,10 +198,40 @@ meas_labels! {
 /// Appends the three MEAS.log lines of a cycle, in execution order:
 /// `<label>\twith measure CPU time:\t<ns>\tns`.
 #[inline]
-pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord) {
+pub fn format_meas(buf: &mut Vec<u8>, order: [Call; 3], rec: &CycleRecord, slow: &[SlowRecord]) {
+    use rt_core::ring::{flags, slow_flags};
+    if slow.is_empty() && rec.flags & (flags::OPT_NOT_RUN | flags::OBS_NOT_RUN) == 0 {
+        for call in order {
+            push_meas_prefix(buf, call);
+            write_u64(buf, rec.call_ns[call as usize]);
+            buf.extend_from_slice(b"\tns\n");
+        }
+        return;
+    }
+    // With slower rates: the calls that completed in this cycle, in the order they
+    // completed: the cycle's own (those that ran), and the calls of slower rates that
+    // finished on their own threads since the last cycle, each before the first call of the
+    // cycle that ended after it.
+    let mut lines = [(0u64, Call::Obs, 0u64); 7];
+    let mut n = 0;
     for call in order {
+        if rec.flags & flags::not_run(call) == 0 {
+            let i = call as usize;
+            lines[n] = (rec.call_start_ns[i] + rec.call_ns[i], call, rec.call_ns[i]);
+            n += 1;
+        }
+    }
+    for s in slow.iter().take(4) {
+        if s.flags & slow_flags::THREAD != 0 {
+            let at = lines[..n].iter().position(|l| l.0 > s.done_ns).unwrap_or(n);
+            lines.copy_within(at..n, at + 1);
+            lines[at] = (s.done_ns, s.call(), s.call_ns);
+            n += 1;
+        }
+    }
+    for &(_, call, ns) in &lines[..n] {
         push_meas_prefix(buf, call);
-        write_u64(buf, rec.call_ns[call as usize]);
+        write_u64(buf, ns);
         buf.extend_from_slice(b"\tns\n");
     }
 }
@@ -300,7 +330,7 @@ mod tests {
             ..Default::default()
         };
         let mut buf = Vec::new();
-        format_meas(&mut buf, [Call::Opt, Call::Sim, Call::Obs], &rec);
+        format_meas(&mut buf, [Call::Opt, Call::Sim, Call::Obs], &rec, &[]);
         assert_eq!(
             String::from_utf8(buf).unwrap(),
             "optimizer: makeOptStep\twith measure CPU time:\t1567\tns\n\
