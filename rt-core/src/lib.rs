@@ -6,6 +6,8 @@
 //!   buffers, initial state.
 //! - [`cycle`]: the RT path, readable top to bottom.
 //! - [`events`]: scenario events, parameter setters applied between cycles.
+//! - [`rates`]: multi-rate cycles: a slower optimizer or observer, inline or on its own
+//!   thread, and the lock-free hand-over between the rates.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
 //! - [`ring`]: the lock-free record ring from the RT thread to the logger.
 //! - [`os`]: clocks, sleeps, scheduling, affinity, memory locking, signal masks.
@@ -32,5 +34,6 @@ pub mod events;
 pub mod guard;
 pub mod os;
 pub mod plugin;
+pub mod rates;
 pub mod ring;
 pub mod supervisor;

@@ -16,7 +16,10 @@
 //! dropped; the records take 4095 × 144 bytes, the slots 4095 × their stride in doubles,
 //! capped by [`SLAB_BYTES_MAX`] (fewer slots for very large models).
 //!
-//! Both queues are wait-free per operation.
+//! A third, small queue carries the [`SlowRecord`]s of slower rates ([`crate::rates`]), each
+//! sent before the cycle record it goes with; when it is full a slow record is dropped.
+//!
+//! The queues are wait-free per operation.
 
 use heapless::spsc::{Consumer, Producer, Queue};
 
@@ -24,6 +27,9 @@ use crate::events::Setter;
 
 /// heapless's const capacity of each queue (holds `RING_CAPACITY - 1` entries).
 pub const RING_CAPACITY: usize = 4096;
+
+/// heapless's const capacity of the slow-record queue.
+pub const SLOW_CAPACITY: usize = 256;
 
 /// Upper bound for the memory of all slots together.
 pub const SLAB_BYTES_MAX: usize = 256 << 20;
@@ -166,6 +172,83 @@ pub mod flags {
     /// Scenario events were applied before this cycle's calls (`event_first`,
     /// `event_count`, `event_ns`).
     pub const EVENT: u8 = 32;
+    /// `makeOptStep` did not run in this cycle (a slower rate: not its tick, or it runs on
+    /// its own thread); its `call_*` fields are 0.
+    pub const OPT_NOT_RUN: u8 = 64;
+    /// `makeObsStep` did not run in this cycle (a slower rate); its `call_*` fields are 0.
+    pub const OBS_NOT_RUN: u8 = 128;
+
+    /// The "did not run in this cycle" flag of `call` (0 for the simulation, which always
+    /// runs).
+    ///
+    /// # Real-time
+    /// Arithmetic only.
+    #[inline]
+    pub fn not_run(call: super::Call) -> u8 {
+        match call {
+            super::Call::Opt => OPT_NOT_RUN,
+            super::Call::Obs => OBS_NOT_RUN,
+            super::Call::Sim => 0,
+        }
+    }
+}
+
+/// Flags of a [`SlowRecord`].
+pub mod slow_flags {
+    /// The record holds a slow call (else it is empty).
+    pub const PRESENT: u8 = 1;
+    /// Its result was ready by its deadline, the release of tick `tick + divisor`.
+    pub const READY: u8 = 2;
+    /// It ran on its own thread (`preemptive`); else inside the base cycle (`inline`).
+    pub const THREAD: u8 = 4;
+}
+
+/// One call of a slower rate, sent through the ring's small third queue just before the
+/// [`CycleRecord`] of the base tick at which the base thread first saw it complete. Every
+/// `*_ns` is CLOCK_MONOTONIC nanoseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[repr(C)]
+pub struct SlowRecord {
+    /// The step of the cycle record it goes with.
+    pub step: u64,
+    /// The base tick (step) whose inputs it computed from.
+    pub tick: u64,
+    /// When the call started.
+    pub start_ns: u64,
+    /// Its duration.
+    pub call_ns: u64,
+    /// Its thread CPU time (0 unless CPU timing is on).
+    pub cpu_ns: u64,
+    /// When its result was handed over.
+    pub done_ns: u64,
+    /// When its result was due: the release of tick `tick + divisor` (0 in free-run).
+    pub deadline_ns: u64,
+    /// [`slow_flags`] bits.
+    pub flags: u8,
+    /// The call, as `Call as u8`.
+    pub call: u8,
+    /// Scenario events applied before the call: the first one's place in the rate's own
+    /// event table, and how many.
+    pub event_first: u32,
+    /// How many events were applied before the call.
+    pub event_count: u16,
+}
+
+impl SlowRecord {
+    /// The call.
+    pub fn call(&self) -> Call {
+        Call::from_index(self.call).unwrap_or(Call::Opt)
+    }
+
+    /// Whether the record holds a call.
+    pub fn present(&self) -> bool {
+        self.flags & slow_flags::PRESENT != 0
+    }
+
+    /// Whether its result was ready in time.
+    pub fn ready(&self) -> bool {
+        self.flags & slow_flags::READY != 0
+    }
 }
 
 /// The timing of one executed cycle. Every `*_ns` is CLOCK_MONOTONIC nanoseconds.
@@ -352,6 +435,7 @@ pub struct Ring {
     // heap, and one at a time (about 0.6 MB) fits a test thread's 2 MB stack.
     filled: Box<Queue<Entry, RING_CAPACITY>>,
     free: Box<Queue<Box<[f64]>, RING_CAPACITY>>,
+    slow: Box<Queue<SlowRecord, SLOW_CAPACITY>>,
     layout: SlotLayout,
     slots: usize,
 }
@@ -377,6 +461,7 @@ impl Ring {
         let mut ring = Box::new(Ring {
             filled: Box::new(Queue::new()),
             free: Box::new(Queue::new()),
+            slow: Box::new(Queue::new()),
             layout,
             slots,
         });
@@ -403,15 +488,18 @@ impl Ring {
     pub fn split(&mut self) -> (RtEnd<'_>, LogEnd<'_>) {
         let (fp, fc) = self.filled.split();
         let (rp, rc) = self.free.split();
+        let (sp, sc) = self.slow.split();
         (
             RtEnd {
                 filled: fp,
                 free: rc,
+                slow: sp,
                 layout: self.layout,
             },
             LogEnd {
                 filled: fc,
                 free: rp,
+                slow: sc,
                 layout: self.layout,
                 slots: self.slots,
             },
@@ -423,6 +511,7 @@ impl Ring {
 pub struct RtEnd<'a> {
     filled: Producer<'a, Entry>,
     free: Consumer<'a, Box<[f64]>>,
+    slow: Producer<'a, SlowRecord>,
     layout: SlotLayout,
 }
 
@@ -458,6 +547,16 @@ impl RtEnd<'_> {
         }
     }
 
+    /// Sends the record of a slower rate's call, before the cycle record it goes with.
+    /// Returns false (the record is dropped) when the queue is full.
+    ///
+    /// # Real-time
+    /// One wait-free enqueue; no allocation, lock or system call.
+    #[inline]
+    pub fn send_slow(&mut self, record: SlowRecord) -> bool {
+        self.slow.enqueue(record).is_ok()
+    }
+
     /// The slot layout.
     pub fn layout(&self) -> SlotLayout {
         self.layout
@@ -468,6 +567,7 @@ impl RtEnd<'_> {
 pub struct LogEnd<'a> {
     filled: Consumer<'a, Entry>,
     free: Producer<'a, Box<[f64]>>,
+    slow: Consumer<'a, SlowRecord>,
     layout: SlotLayout,
     slots: usize,
 }
@@ -484,6 +584,15 @@ impl LogEnd<'_> {
     /// Takes the next filled entry.
     pub fn receive(&mut self) -> Option<Entry> {
         self.filled.dequeue()
+    }
+
+    /// The next record of a slower rate's call that goes with a cycle record up to `step`.
+    pub fn receive_slow(&mut self, step: u64) -> Option<SlowRecord> {
+        if self.slow.peek()?.step <= step {
+            self.slow.dequeue()
+        } else {
+            None
+        }
     }
 
     /// Returns an emptied slot to the RT thread.

@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use rt_core::cycle::Status;
-use rt_core::ring::{Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView};
+use rt_core::ring::{
+    flags, slow_flags, Call, CycleRecord, Entry, LogEnd, SlotLayout, SlotView, SlowRecord,
+};
 
 use crate::logs::{rt_drift, trace};
 
@@ -237,6 +239,55 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
     })
 }
 
+/// The layout of `timing_rate<N>.csv` (one file per slower rate): raise it with any change to
+/// [`TIMING_RATE_HEADER`] or to a column's meaning.
+pub const TIMING_RATE_LAYOUT: u32 = 1;
+
+/// The first line of `timing_rate<N>.csv`, naming its layout.
+pub const TIMING_RATE_LAYOUT_PREFIX: &str = "# rt-runner timing_rate.csv layout ";
+
+/// The column names of `timing_rate<N>.csv`; one line per slow call follows, in the order the
+/// base rate saw them complete. `tick` is the base tick whose inputs the call computed from,
+/// `function` the C function, `start_ns` and `done_ns` (the hand-over of the result) are
+/// absolute CLOCK_MONOTONIC times, `call_ns` and `cpu_ns` durations, `deadline_ns` the release
+/// of tick `tick + N` (0 in free-run), `ready` 1 when the result was there by then.
+pub const TIMING_RATE_HEADER: &str =
+    "tick,function,start_ns,call_ns,cpu_ns,done_ns,deadline_ns,ready\n";
+
+/// The lines before the first record of `timing_rate<N>.csv`.
+pub fn timing_rate_header() -> String {
+    format!("{TIMING_RATE_LAYOUT_PREFIX}{TIMING_RATE_LAYOUT}\n{TIMING_RATE_HEADER}")
+}
+
+/// The file name of a slower rate's timing: `timing_rate10.csv` for divisor 10.
+pub fn timing_rate_name(divisor: u64) -> String {
+    format!("timing_rate{divisor}.csv")
+}
+
+/// Appends one `timing_rate<N>.csv` line.
+pub fn format_timing_rate(buf: &mut Vec<u8>, s: &SlowRecord) {
+    let mut it = itoa::Buffer::new();
+    buf.extend_from_slice(it.format(s.tick).as_bytes());
+    buf.push(b',');
+    buf.extend_from_slice(s.call().function().as_bytes());
+    for f in [s.start_ns, s.call_ns, s.cpu_ns, s.done_ns, s.deadline_ns] {
+        buf.push(b',');
+        buf.extend_from_slice(it.format(f).as_bytes());
+    }
+    buf.extend_from_slice(if s.ready() { b",1\n" } else { b",0\n" });
+}
+
+/// The figures of one slower call, from its [`SlowRecord`]s.
+#[derive(Debug, Clone)]
+pub struct SlowStats {
+    /// The call's duration.
+    pub call_ns: Histogram<u32>,
+    /// Calls seen.
+    pub records: u64,
+    /// Calls whose result was not ready by its deadline.
+    pub late: u64,
+}
+
 /// Latency and duration histograms, built on the logger thread from the records.
 #[derive(Debug, Clone)]
 pub struct Stats {
@@ -281,6 +332,8 @@ pub struct Stats {
     pub periodic: bool,
     /// The RT thread's busiest RT throttling period.
     pub busy: BusyWindow,
+    /// The slower calls' figures, indexed by [`Call`] (`Obs`, `Opt`).
+    pub slow: [SlowStats; 2],
 }
 
 /// The most time the RT thread ran (did not sleep) within any window of `window_ns`: with
@@ -374,6 +427,11 @@ impl Stats {
             max_latency_ns: 0,
             periodic: true,
             busy: BusyWindow::new(1_000_000_000),
+            slow: [0, 1].map(|_| SlowStats {
+                call_ns: histogram(),
+                records: 0,
+                late: 0,
+            }),
         }
     }
 
@@ -385,11 +443,27 @@ impl Stats {
         }
     }
 
+    /// Adds the record of one call of a slower rate.
+    pub fn add_slow(&mut self, s: &SlowRecord) {
+        let c = s.call();
+        if s.flags & slow_flags::THREAD != 0 {
+            // On its own thread: not among the cycle's calls, counted here.
+            self.calls[c as usize].saturating_record(s.call_ns.max(1));
+        }
+        let st = &mut self.slow[c as usize];
+        st.call_ns.saturating_record(s.call_ns.max(1));
+        st.records += 1;
+        st.late += u64::from(!s.ready());
+    }
+
     /// Adds one record.
     pub fn add(&mut self, r: &CycleRecord, first_call: Call) {
         for c in Call::ALL {
-            self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
+            if r.flags & flags::not_run(c) == 0 {
+                self.calls[c as usize].saturating_record(r.call_ns[c as usize].max(1));
+            }
         }
+
         self.records += 1;
         if !self.periodic {
             return;
@@ -398,11 +472,19 @@ impl Stats {
         self.overhead.saturating_record(r.overhead_ns().max(1));
         let lat = r.wake_latency_ns();
         self.wake_latency.saturating_record(lat.max(1));
-        self.first_call_offset.saturating_record(
+        // The first call that ran (with slower rates, the first in the order may not have).
+        let first = if r.flags & flags::not_run(first_call) == 0 {
             r.call_start_ns[first_call as usize]
-                .saturating_sub(r.release_ns)
-                .max(1),
-        );
+        } else {
+            Call::ALL
+                .iter()
+                .filter(|&&c| r.flags & flags::not_run(c) == 0)
+                .map(|&c| r.call_start_ns[c as usize])
+                .min()
+                .unwrap_or(r.wake_ns)
+        };
+        self.first_call_offset
+            .saturating_record(first.saturating_sub(r.release_ns).max(1));
         self.busy.add(r.release_ns, r.wake_ns, r.done_ns);
         self.misses += u64::from(r.missed());
         self.skipped += u64::from(r.skipped_before);
@@ -506,10 +588,27 @@ pub struct Outputs {
     pub trace_csv: Option<LogFile>,
     /// `events.csv`: the scenario events applied.
     pub events: Option<LogFile>,
-    /// The `events.csv` row of each event, in the order of rt-core's event table.
+    /// The `events.csv` row of each event, in the order of rt-core's event table (the base
+    /// rate's, without the events of a slower plugin).
     pub event_rows: Vec<String>,
+    /// The `events.csv` rows of the events aimed at a slower plugin, by [`Call`] index
+    /// (`Obs`, `Opt`), in the order of that rate's table.
+    pub slow_event_rows: [Vec<String>; 2],
     /// The plugins' sample period, for `trace.csv`'s `t_s` (`None`: left empty).
     pub sample_time_s: Option<f64>,
+    /// `timing_rate<N>.csv`, one per slower rate.
+    pub rates: Vec<RateFile>,
+}
+
+/// The timing file of one slower rate.
+#[derive(Debug)]
+pub struct RateFile {
+    /// The rate's divisor.
+    pub divisor: u64,
+    /// The calls at that rate.
+    pub calls: Vec<Call>,
+    /// `timing_rate<N>.csv`.
+    pub file: LogFile,
 }
 
 impl Outputs {
@@ -538,6 +637,7 @@ impl Outputs {
         ]
         .into_iter()
         .flatten()
+        .chain(self.rates.iter_mut().map(|r| &mut r.file))
     }
 
     /// The files that are written.
@@ -553,6 +653,7 @@ impl Outputs {
         ]
         .into_iter()
         .flatten()
+        .chain(self.rates.iter().map(|r| &r.file))
     }
 
     /// The first write error of any file.
@@ -649,15 +750,23 @@ impl Logger {
 
     /// Handles one entry.
     pub fn handle(&mut self, e: &Entry) {
+        self.handle_with(e, &[]);
+    }
+
+    /// Handles one entry and the records of the slower rates' calls that go with it.
+    pub fn handle_with(&mut self, e: &Entry, slow: &[SlowRecord]) {
         let r = &e.record;
         let v = self.layout.split(&e.data);
         self.stats.add(r, self.order[0]);
+        for s in slow {
+            self.stats.add_slow(s);
+        }
         if let Some(f) = self.outputs.trace.as_mut() {
             trace::format_row(f.buf(), r.step, &v);
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.meas.as_mut() {
-            trace::format_meas(f.buf(), self.order, r);
+            trace::format_meas(f.buf(), self.order, r, slow);
             f.commit_step(r.step);
         }
         if let Some(f) = self.outputs.timing.as_mut() {
@@ -685,7 +794,22 @@ impl Logger {
                     f.buf().extend_from_slice(row.as_bytes());
                 }
             }
+            // The events a slower rate applied before its calls, from its own table.
+            for s in slow.iter().filter(|s| s.event_count > 0) {
+                let rows = &self.outputs.slow_event_rows[s.call as usize & 1];
+                let applied = rows.iter().skip(s.event_first as usize);
+                for row in applied.take(usize::from(s.event_count)) {
+                    f.buf().extend_from_slice(row.as_bytes());
+                }
+            }
             f.commit_step(r.step);
+        }
+        for rf in &mut self.outputs.rates {
+            for s in slow.iter().filter(|s| rf.calls.contains(&s.call())) {
+                format_timing_rate(rf.file.buf(), s);
+            }
+            // One commit per base tick, lines or not, like opt_details.csv.
+            rf.file.commit_step(r.step);
         }
         self.last_step = Some(r.step);
     }
@@ -769,7 +893,19 @@ pub fn drain(
             abandon.load(std::sync::atomic::Ordering::Acquire) || rt_core::os::crash::abnormal();
         let mut n = 0;
         while let Some(e) = ring.receive() {
-            logger.handle(&e);
+            // The slower rates' records sent before this one (at most two per cycle).
+            let mut slow = [SlowRecord::default(); 4];
+            let mut k = 0;
+            while k < slow.len() {
+                match ring.receive_slow(e.record.step) {
+                    Some(s) => {
+                        slow[k] = s;
+                        k += 1;
+                    }
+                    None => break,
+                }
+            }
+            logger.handle_with(&e, &slow[..k]);
             ring.recycle(e.data);
             n += 1;
             if n % 4096 == 0 && live.on() && last_status.elapsed() >= Duration::from_millis(250) {
