@@ -207,6 +207,9 @@ fn preemptive_free_run_and_inline_runs_give_identical_data_rows() {
     let dir = TempDir::new("multirate-determinism");
     for (order, _) in ORDERS {
         let rates = "optimizer = 10\nobserver = 2";
+        // The optimizer takes 2 ms a call: in free-run the result is not there 10 fast
+        // ticks later unless the base thread waits for it.
+        let slow = "EMB_FAULT = \"makeOptStep@%1=spin:2000\"";
         let cycle = |period: u32| format!("period_us = {period}\nsteps = 300\norder = \"{order}\"");
         // The property holds when no slow deadline is missed: a periodic run that missed one
         // (a stall of 20 ms on a noisy machine) is run again, up to three times.
@@ -217,7 +220,7 @@ fn preemptive_free_run_and_inline_runs_give_identical_data_rows() {
                 &format!("{order}-periodic-{attempt}"),
                 &cycle(1000),
                 &format!("{rates}\nmode = \"preemptive\""),
-                "",
+                slow,
             );
             let out = run(dir.path(), &f, o);
             let slow_misses: u64 = [2, 10]
@@ -236,7 +239,7 @@ fn preemptive_free_run_and_inline_runs_give_identical_data_rows() {
             &format!("{order}-free"),
             &cycle(0),
             &format!("{rates}\nmode = \"preemptive\""),
-            "",
+            slow,
         );
         let free = run(dir.path(), &f, o);
         let (f, o) = run_file(
@@ -244,7 +247,7 @@ fn preemptive_free_run_and_inline_runs_give_identical_data_rows() {
             &format!("{order}-inline"),
             &cycle(1000),
             &format!("{rates}\nmode = \"inline\""),
-            "",
+            slow,
         );
         let inline = run(dir.path(), &f, o);
         let p = gems_rows(&periodic);
