@@ -34,24 +34,9 @@ fn write_campaign(dir: &Path, steps: u64, extra_scenario: &str) -> PathBuf {
     )
 }
 
-fn db_of(out: &Path) -> rusqlite::Connection {
-    rusqlite::Connection::open(out.join("results.sqlite")).expect("the database opens")
-}
-
 fn count(c: &rusqlite::Connection, sql: &str) -> i64 {
     c.query_row(sql, [], |r| r.get(0))
         .unwrap_or_else(|e| panic!("{sql}: {e}"))
-}
-
-fn campaign(dir: &Path, out: &Path, extra: &[&str]) -> Run {
-    let mut args: Vec<String> = vec![
-        "campaign".into(),
-        dir.join("campaign.toml").display().to_string(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    output_of(command(dir), &args)
 }
 
 #[test]

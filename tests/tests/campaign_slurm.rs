@@ -64,17 +64,6 @@ fn rt_core_last_cpu() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get()) - 1
 }
 
-fn campaign(dir: &Path, out: &Path, extra: &[&str]) -> Run {
-    let mut args: Vec<String> = vec![
-        "campaign".into(),
-        dir.join("campaign.toml").display().to_string(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    output_of(command(dir), &args)
-}
-
 /// The job id in `--submit`'s output ("Slurm job N").
 fn job_of(run: &Run) -> String {
     run.stdout
@@ -143,10 +132,6 @@ fn kpis_of(db: &rusqlite::Connection) -> Vec<KpiRow> {
     .unwrap()
     .collect::<Result<_, _>>()
     .unwrap()
-}
-
-fn db_of(out: &Path) -> rusqlite::Connection {
-    rusqlite::Connection::open(out.join("results.sqlite")).expect("the database opens")
 }
 
 #[test]

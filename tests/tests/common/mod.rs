@@ -3,7 +3,7 @@
 //! binary (to its end, or spawned with a timeout, waited for and signalled), run files,
 //! reading `report.json`, the double integrator's trajectory computed independently of the
 //! product, GEMS's value formatting through C's own `snprintf("%g")`, and checks of the
-//! trace's and the process's shape.
+//! trace's and the process's shape; running a campaign and opening its results database.
 //!
 //! Nothing here uses the product's crates: the tests judge the binary from the outside.
 #![allow(dead_code)] // each test file uses a different subset
@@ -958,4 +958,21 @@ pub fn status_value(path: &str, key: &str) -> Option<String> {
             .and_then(|v| v.strip_prefix(':'))
             .map(|v| v.trim().to_string())
     })
+}
+
+/// `rt-runner campaign DIR/campaign.toml --out OUT EXTRA...`, run in `dir` to its end.
+pub fn campaign(dir: &Path, out: &Path, extra: &[&str]) -> Run {
+    let mut args: Vec<String> = vec![
+        "campaign".into(),
+        dir.join("campaign.toml").display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    output_of(command(dir), &args)
+}
+
+/// The results database of a campaign's output folder.
+pub fn db_of(out: &Path) -> rusqlite::Connection {
+    rusqlite::Connection::open(out.join("results.sqlite")).expect("the database opens")
 }
