@@ -246,14 +246,7 @@ fn run_counted_rates(
     rates: Rates,
     events: fn(&Supervisor) -> Vec<Event>,
 ) -> Counted {
-    let paths = paths.clone();
-    thread::Builder::new()
-        .name("setup".into())
-        .stack_size(32 << 20)
-        .spawn(move || run_counted_inner(&paths, cfg, true, events, rates))
-        .expect("spawn setup thread")
-        .join()
-        .expect("setup thread panicked")
+    on_setup_thread(paths, cfg, true, events, rates)
 }
 
 /// [`run_counted`] with the scenario events `events` makes from the supervisor.
@@ -263,13 +256,23 @@ fn run_counted_with(
     drain: bool,
     events: fn(&Supervisor) -> Vec<Event>,
 ) -> Counted {
-    // Ring::new builds its queues in place before boxing them (about 0.7 MB): give the setup
-    // a stack like the runner's main thread.
+    on_setup_thread(paths, cfg, drain, events, Rates::default())
+}
+
+/// [`run_counted_inner`] on a setup thread of its own. Ring::new builds its queues in place
+/// before boxing them (about 0.7 MB): give the setup a stack like the runner's main thread.
+fn on_setup_thread(
+    paths: &PluginPaths,
+    cfg: LoopConfig,
+    drain: bool,
+    events: fn(&Supervisor) -> Vec<Event>,
+    rates: Rates,
+) -> Counted {
     let paths = paths.clone();
     thread::Builder::new()
         .name("setup".into())
         .stack_size(32 << 20)
-        .spawn(move || run_counted_inner(&paths, cfg, drain, events, Rates::default()))
+        .spawn(move || run_counted_inner(&paths, cfg, drain, events, rates))
         .expect("spawn setup thread")
         .join()
         .expect("setup thread panicked")
