@@ -215,17 +215,18 @@ fn trace_rows(out: &Path) -> Vec<Vec<String>> {
     rows
 }
 
-/// The signals the README says the RT and logger threads block, from its sentence "The RT
+/// The signals the manual's chapter "The cycle and real time" (`docs/src/cycle.md`) says the
+/// RT and logger threads block, from its sentence "The RT
 /// and logger threads block SIGINT, SIGTERM, ... and SIGALRM;" (`SIGUSR1/2` is two).
 fn readme_blocked_signals() -> Vec<(String, i32)> {
-    let readme = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md"));
+    let readme = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/src/cycle.md"));
     let text = readme.split_whitespace().collect::<Vec<_>>().join(" ");
     let start = "The RT and logger threads block ";
     let list = text
         .split_once(start)
         .and_then(|(_, rest)| rest.split_once(';'))
         .map(|(list, _)| list)
-        .unwrap_or_else(|| panic!("README.md lacks the sentence {start:?}...;"));
+        .unwrap_or_else(|| panic!("docs/src/cycle.md lacks the sentence {start:?}...;"));
     let number = |name: &str| match name {
         "SIGINT" => libc::SIGINT,
         "SIGTERM" => libc::SIGTERM,
@@ -237,7 +238,7 @@ fn readme_blocked_signals() -> Vec<(String, i32)> {
         "SIGALRM" => libc::SIGALRM,
         "SIGQUIT" => libc::SIGQUIT,
         "SIGWINCH" => libc::SIGWINCH,
-        other => panic!("README.md names a signal this test does not know: {other:?}"),
+        other => panic!("docs/src/cycle.md names a signal this test does not know: {other:?}"),
     };
     let names: Vec<String> = list
         .replace(" and ", ", ")
@@ -257,7 +258,7 @@ fn readme_blocked_signals() -> Vec<(String, i32)> {
 }
 
 /// Checks the signal mask (`SigBlk`, bit n-1 for signal n) of thread `tid` of `pid`: every
-/// signal of the README's list blocked, no fault signal blocked. Returns the mask's text.
+/// signal of the manual's list blocked, no fault signal blocked. Returns the mask's text.
 fn check_signal_mask(pid: u32, tid: u32, who: &str) -> Result<String, String> {
     let blk = status_value(&format!("/proc/{pid}/task/{tid}/status"), "SigBlk")
         .ok_or("no SigBlk line")?;
@@ -265,7 +266,7 @@ fn check_signal_mask(pid: u32, tid: u32, who: &str) -> Result<String, String> {
     let bit = |s: i32| mask & (1u64 << (s - 1)) != 0;
     let listed = readme_blocked_signals();
     if listed.len() != 8 {
-        return Err(format!("the README lists {listed:?}, not eight signals"));
+        return Err(format!("docs/src/cycle.md lists {listed:?}, not eight signals"));
     }
     for (name, s) in listed {
         if !bit(s) {
@@ -775,7 +776,7 @@ fn rt_thread_policy_affinity_and_locked_memory_from_proc() {
     assert_eq!(rep["rt"]["cpu"], cpu);
 }
 
-/// The RT and the logger thread block exactly what the README says, also without
+/// The RT and the logger thread block exactly what the manual says, also without
 /// privileges (SCHED_OTHER).
 #[test]
 fn rt_and_logger_threads_block_the_readmes_signals() {

@@ -882,11 +882,12 @@ pub fn steal_ns_now() -> Option<u64> {
 mod tests {
     use super::*;
 
-    /// The README's table of stop reasons is [`STOP_REASONS`], value for value and in order.
+    /// The manual's table of stop reasons (`docs/src/faults.md`) is [`STOP_REASONS`], value
+    /// for value and in order.
     #[test]
     fn the_readme_lists_every_stop_reason_with_its_exit_status() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md");
-        let readme = std::fs::read_to_string(path).expect("README.md");
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/src/faults.md");
+        let readme = std::fs::read_to_string(path).expect("docs/src/faults.md");
         let table: Vec<(String, String)> = readme
             .lines()
             .skip_while(|l| !l.starts_with("| `stop_reason` |"))
