@@ -45,7 +45,7 @@ fn examples() -> (Vec<Example>, Vec<String>) {
     for rel in markdown_files() {
         let doc = read_doc(&rel);
         for (n, line) in &doc.prose {
-            if line.contains("$ rt-runner") {
+            if line.trim_start().starts_with("$ rt-runner") {
                 problems.push(format!(
                     "{}:{n}: a `$ rt-runner` line outside a console block",
                     rel.display()
@@ -54,7 +54,11 @@ fn examples() -> (Vec<Example>, Vec<String>) {
         }
         for b in &doc.blocks {
             if b.info != "console" {
-                if let Some((n, _)) = b.lines.iter().find(|(_, l)| l.starts_with("$ rt-runner")) {
+                if let Some((n, _)) = b
+                    .lines
+                    .iter()
+                    .find(|(_, l)| l.trim_start().starts_with("$ rt-runner"))
+                {
                     problems.push(format!(
                         "{}:{n}: a `$ rt-runner` line in a ```{} block, not ```console",
                         rel.display(),

@@ -67,7 +67,10 @@ pub fn read_doc(rel: &Path) -> Doc {
     let mut open: Option<Block> = None;
     for (i, line) in text.lines().enumerate() {
         let n = i + 1;
-        let fence = line.trim_start().starts_with("```");
+        // A fence: three or more backticks and an info string without one (CommonMark),
+        // so that a line starting with a code span of backticks is no fence.
+        let trimmed = line.trim_start();
+        let fence = trimmed.starts_with("```") && !trimmed.trim_start_matches('`').contains('`');
         match (&mut open, fence) {
             (None, true) => {
                 open = Some(Block {
