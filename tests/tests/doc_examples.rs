@@ -162,7 +162,13 @@ fn run(bin: &Path, ex: &Example) -> Result<(), String> {
         .current_dir(repo_root())
         .env_remove("EMBOCON_FMU_TIMING")
         .output()
-        .map_err(|e| format!("{}:{}: cannot run rt-runner: {e}", ex.file.display(), ex.line))?;
+        .map_err(|e| {
+            format!(
+                "{}:{}: cannot run rt-runner: {e}",
+                ex.file.display(),
+                ex.line
+            )
+        })?;
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),
@@ -192,7 +198,12 @@ fn run(bin: &Path, ex: &Example) -> Result<(), String> {
 fn every_console_example_prints_what_the_docs_show() {
     let (examples, mut problems) = examples();
     let bin = common::rt_runner();
-    for lib in ["libcrane_model.so", "libcrane_mpc.so", "libcrane_ekf.so", "libcrane_sim.so"] {
+    for lib in [
+        "libcrane_model.so",
+        "libcrane_mpc.so",
+        "libcrane_ekf.so",
+        "libcrane_sim.so",
+    ] {
         let p = repo_root().join("target/release").join(lib);
         assert!(
             p.is_file(),
@@ -214,7 +225,11 @@ fn every_console_example_prints_what_the_docs_show() {
         examples.len(),
         problems.join("\n")
     );
-    assert!(examples.len() >= 5, "only {} examples found", examples.len());
+    assert!(
+        examples.len() >= 5,
+        "only {} examples found",
+        examples.len()
+    );
 }
 
 /// The TOML blocks of the docs (file, line, whether marked `toml,fragment`, text).
@@ -250,12 +265,19 @@ fn every_toml_example_is_valid_toml() {
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
-    assert!(blocks.len() >= 5, "only {} TOML examples found", blocks.len());
+    assert!(
+        blocks.len() >= 5,
+        "only {} TOML examples found",
+        blocks.len()
+    );
 }
 
 #[test]
 fn matching_rules() {
-    assert!(line_matches("cycles [..] (period [..] us)", "cycles 20 (period 20000.0 us)"));
+    assert!(line_matches(
+        "cycles [..] (period [..] us)",
+        "cycles 20 (period 20000.0 us)"
+    ));
     assert!(!line_matches("cycles [..] (period", "cycles 20 (perio"));
     assert!(line_matches("[..]", ""));
     assert!(!line_matches("a[..]b[..]c", "acb"));

@@ -65,7 +65,11 @@ fn anchors(rel: &Path) -> BTreeSet<String> {
         if (1..=6).contains(&hashes) && line[hashes..].starts_with(' ') {
             let id = slug(heading_text(line[hashes..].trim()).trim());
             let n = seen.entry(id.clone()).or_insert(0);
-            out.insert(if *n == 0 { id.clone() } else { format!("{id}-{n}") });
+            out.insert(if *n == 0 {
+                id.clone()
+            } else {
+                format!("{id}-{n}")
+            });
             *n += 1;
         }
     }
@@ -172,14 +176,36 @@ fn every_relative_link_and_anchor_of_the_readme_and_the_book_resolves() {
         problems.join("\n")
     );
     // The README's map of the manual alone links every chapter.
-    assert!(links >= 15, "only {links} links found: is the parser broken?");
+    assert!(
+        links >= 15,
+        "only {links} links found: is the parser broken?"
+    );
 }
 
 #[test]
 fn anchors_follow_mdbooks_rule() {
-    assert_eq!(slug(&heading_text("Is this machine ready? `rt-runner doctor`")), "is-this-machine-ready-rt-runner-doctor");
-    assert_eq!(slug(&heading_text("Verdicts: paired comparisons and regression gates")), "verdicts-paired-comparisons-and-regression-gates");
-    assert_eq!(slug(&heading_text("A plant for any model library: `libembocon_model_sim.so`")), "a-plant-for-any-model-library-libembocon_model_simso");
-    assert_eq!(slug(&heading_text("See [the cycle](cycle.md)")), "see-the-cycle");
-    assert_eq!(link_targets("a [b](c.md#d) and `[e](f)` and ![g](h.svg)"), ["c.md#d", "h.svg"]);
+    assert_eq!(
+        slug(&heading_text("Is this machine ready? `rt-runner doctor`")),
+        "is-this-machine-ready-rt-runner-doctor"
+    );
+    assert_eq!(
+        slug(&heading_text(
+            "Verdicts: paired comparisons and regression gates"
+        )),
+        "verdicts-paired-comparisons-and-regression-gates"
+    );
+    assert_eq!(
+        slug(&heading_text(
+            "A plant for any model library: `libembocon_model_sim.so`"
+        )),
+        "a-plant-for-any-model-library-libembocon_model_simso"
+    );
+    assert_eq!(
+        slug(&heading_text("See [the cycle](cycle.md)")),
+        "see-the-cycle"
+    );
+    assert_eq!(
+        link_targets("a [b](c.md#d) and `[e](f)` and ![g](h.svg)"),
+        ["c.md#d", "h.svg"]
+    );
 }

@@ -266,7 +266,9 @@ fn check_signal_mask(pid: u32, tid: u32, who: &str) -> Result<String, String> {
     let bit = |s: i32| mask & (1u64 << (s - 1)) != 0;
     let listed = readme_blocked_signals();
     if listed.len() != 8 {
-        return Err(format!("docs/src/cycle.md lists {listed:?}, not eight signals"));
+        return Err(format!(
+            "docs/src/cycle.md lists {listed:?}, not eight signals"
+        ));
     }
     for (name, s) in listed {
         if !bit(s) {

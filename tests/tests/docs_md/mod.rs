@@ -85,7 +85,11 @@ pub fn read_doc(rel: &Path) -> Doc {
         }
     }
     if let Some(b) = open {
-        panic!("{}:{}: a fenced block that is never closed", rel.display(), b.line);
+        panic!(
+            "{}:{}: a fenced block that is never closed",
+            rel.display(),
+            b.line
+        );
     }
     Doc {
         path: rel.to_path_buf(),
