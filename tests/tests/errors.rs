@@ -836,7 +836,7 @@ fn sigint_mid_run_stops_cleanly_with_complete_logs() {
 
 #[test]
 fn sighup_mid_run_stops_cleanly_with_complete_logs() {
-    // The terminal went away: not a stop the user asked for (README, the stop_reason table).
+    // The terminal went away: not a stop the user asked for (docs/src/faults.md, the stop_reason table).
     stop_signal_mid_run(libc::SIGHUP, "sighup", (1, "hangup"));
 }
 

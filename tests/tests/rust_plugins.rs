@@ -819,7 +819,7 @@ fn opt_details_has_a_header_and_details_horizon_rows_for_every_step() {
 // ---------------------------------------------------------------------------------------
 
 /// The observer's first measurement is the setup sample `y0` (`makeSimStep(u0)` before the
-/// first cycle, README.md "How the cycle works"): `getInitialState(u0, y0)` and step 0's
+/// first cycle, docs/src/cycle.md): `getInitialState(u0, y0)` and step 0's
 /// `makeObsStep(u0, y0, x0)` see it. The scenario's noise is added "between the simulation
 /// and the observer", so y0 should be noisy like every later sample.
 ///
