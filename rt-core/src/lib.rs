@@ -8,9 +8,32 @@
 //! - [`events`]: scenario events, parameter setters applied between cycles.
 //! - [`rates`]: multi-rate cycles: a slower optimizer or observer, inline or on its own
 //!   thread, and the lock-free hand-over between the rates.
+//! - [`settings`]: the loop's settings ([`cycle::LoopConfig`] and its policies).
+//! - [`status`]: what the RT threads publish ([`cycle::Status`]) and why a run stopped
+//!   ([`cycle::StopReason`]).
+//! - [`setter`]: the parameter setters an event can call.
+//! - [`noise`]: seeded measurement noise.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
 //! - [`ring`]: the lock-free record ring from the RT thread to the logger.
 //! - [`os`]: clocks, sleeps, scheduling, affinity, memory locking, signal masks.
+//!
+//! The modules import one way, each only from those below it (`A → B`: A uses B):
+//! - `cycle` → `rates`, `events`, `supervisor`, `os`, `status`, `settings`, `ring`, `guard`,
+//!   `noise`
+//! - `rates` → `events`, `supervisor`, `plugin`, `os`, `status`, `settings`, `ring`, `guard`
+//! - `events` → `supervisor`, `plugin`, `os`, `status`, `setter`, `ring`, `guard`
+//! - `supervisor` → `plugin`, `ring`, `guard`, `noise`
+//! - `plugin` → `os`, `guard`
+//! - `os` → `status`
+//! - `status` → `ring`, `setter`, `guard`
+//! - `settings` → `ring`
+//! - `ring` → `setter`
+//! - `setter` → `guard`
+//! - `guard` and `noise` import no other module of the crate.
+//!
+//! The types that moved down keep their old paths as re-exports: `cycle::Status`,
+//! `cycle::StopReason`, `cycle::LoopConfig` (and its policies), `cycle::Noise`,
+//! `events::Setter`, `rates::RateTotals`, `rates::RateCounters`, `rates::SlowPlugin`.
 //!
 //! ```no_run
 //! use rt_core::supervisor::{Libraries, PluginPaths, Supervisor, InitialMeasurement};
@@ -32,8 +55,12 @@
 pub mod cycle;
 pub mod events;
 pub mod guard;
+pub mod noise;
 pub mod os;
 pub mod plugin;
 pub mod rates;
 pub mod ring;
+pub mod setter;
+pub mod settings;
+pub mod status;
 pub mod supervisor;

@@ -391,7 +391,7 @@ pub mod crash {
     use std::path::Path;
     use std::sync::atomic::{AtomicBool, AtomicI32, AtomicPtr, AtomicU8, AtomicUsize, Ordering};
 
-    use crate::cycle::Status;
+    use crate::status::Status;
 
     /// Where plugin code outside the cycle runs.
     #[derive(Debug, Clone, Copy, PartialEq, Eq)]

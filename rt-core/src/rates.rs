@@ -32,13 +32,17 @@ use std::sync::atomic::{
 };
 use std::sync::Arc;
 
-use crate::cycle::{LoopConfig, NanPolicy, Overrun, Status, StopReason};
 use crate::events::Events;
 use crate::guard::{self, Guarded, InputShadow, Violation};
 use crate::os;
 use crate::plugin::{ModelCounts, Observer, Optimizer};
 use crate::ring::{flags, slow_flags, Call, CycleRecord, SlowRecord};
+use crate::settings::{LoopConfig, NanPolicy, Overrun};
+use crate::status::{Status, StopReason};
 use crate::supervisor::{args, Buffers};
+
+pub use crate::events::SlowPlugin;
+pub use crate::status::{RateCounters, RateTotals};
 
 /// How a slower rate runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -130,62 +134,6 @@ impl Rates {
             .position(|&x| x == divisor)
             .map_or(0, |i| i as i32 + 1)
     }
-}
-
-/// The counts of one slower rate over a run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct RateTotals {
-    /// Slow calls launched.
-    pub calls: u64,
-    /// Results not ready by their deadline.
-    pub misses: u64,
-    /// Slow ticks that launched nothing because the previous call still ran.
-    pub skipped: u64,
-    /// Misses in a row, now.
-    pub misses_in_row: u32,
-}
-
-/// The [`RateTotals`] of one slower rate as atomics, in [`Status::rate_totals`]: stored by
-/// the base thread whenever they change, readable from any thread at any time.
-#[derive(Debug, Default)]
-pub struct RateCounters {
-    calls: AtomicU64,
-    misses: AtomicU64,
-    skipped: AtomicU64,
-    misses_in_row: AtomicU32,
-}
-
-impl RateCounters {
-    /// Publishes `t`.
-    ///
-    /// # Real-time
-    /// Four relaxed atomic stores.
-    #[inline]
-    pub fn store(&self, t: &RateTotals) {
-        self.calls.store(t.calls, Relaxed);
-        self.misses.store(t.misses, Relaxed);
-        self.skipped.store(t.skipped, Relaxed);
-        self.misses_in_row.store(t.misses_in_row, Relaxed);
-    }
-
-    /// The counts last published.
-    pub fn load(&self) -> RateTotals {
-        RateTotals {
-            calls: self.calls.load(Relaxed),
-            misses: self.misses.load(Relaxed),
-            skipped: self.skipped.load(Relaxed),
-            misses_in_row: self.misses_in_row.load(Relaxed),
-        }
-    }
-}
-
-/// The plugin a slower rate calls.
-#[derive(Debug)]
-pub enum SlowPlugin<'a> {
-    /// `makeOptStep`.
-    Optimizer(&'a mut Optimizer),
-    /// `makeObsStep`.
-    Observer(&'a mut Observer),
 }
 
 /// The working vectors of one slow call, allocated once from the counts, each with its

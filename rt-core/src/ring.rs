@@ -30,7 +30,7 @@
 use heapless::spsc::{Consumer, Producer, Queue};
 use rtrb::{Consumer as RingConsumer, Producer as RingProducer, RingBuffer};
 
-use crate::events::Setter;
+use crate::setter::Setter;
 
 /// Each queue holds `RING_CAPACITY - 1` entries (the number kept from the earlier
 /// heapless queues, whose const capacity N held N - 1).

@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::guard::{self, Arg, Guarded, Violation};
+pub use crate::plugin::{name_or_default, sanitize_name};
+
 use crate::plugin::{
     ChangedName, LoadError, Model, ModelApi, ModelCounts, NameKind, Names, Observer, ObserverApi,
     Optimizer, OptimizerApi, Role, Simulation, SimulationApi,
@@ -638,7 +640,7 @@ impl Supervisor {
     pub fn initialize_with_noise(
         &mut self,
         how: InitialMeasurement,
-        noise: Option<&mut crate::cycle::Noise>,
+        noise: Option<&mut crate::noise::Noise>,
     ) -> Result<(), SetupError> {
         let model = (
             self.optimizer_model_role(),
@@ -701,34 +703,6 @@ impl Supervisor {
         b.safe_u[..n].copy_from_slice(&u[..n]);
         self.simulation.step(&b.safe_u, &mut b.y, &mut b.p)
     }
-}
-
-/// A plugin's name made safe for every file it goes to, once, at setup: invalid UTF-8 is
-/// replaced (U+FFFD), surrounding whitespace trimmed, and control characters (tab, newline,
-/// CR, the other C0 and C1 codes, and the Unicode line and paragraph separators) become `_`.
-/// `"` and `,` stay: CSV writers quote them. An empty result is `None` (the caller falls back
-/// to GEMS's default name).
-pub fn sanitize_name(raw: &[u8]) -> Option<String> {
-    let text = String::from_utf8_lossy(raw);
-    let clean: String = text
-        .trim()
-        .chars()
-        .map(|c| {
-            if c.is_control() || c == '\u{2028}' || c == '\u{2029}' {
-                '_'
-            } else {
-                c
-            }
-        })
-        .collect();
-    (!clean.is_empty()).then_some(clean)
-}
-
-/// The name of element `index` of `kind` from the plugin's `raw` bytes, sanitized; GEMS's
-/// default when they are absent or empty.
-pub fn name_or_default(kind: NameKind, index: usize, raw: Option<&[u8]>) -> String {
-    raw.and_then(sanitize_name)
-        .unwrap_or_else(|| kind.default_name(index))
 }
 
 /// [`name_or_default`], recording in `changed` a name that differs from the plugin's bytes.
