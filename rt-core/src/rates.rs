@@ -355,6 +355,10 @@ pub struct Handover {
     event_first: AtomicU32,
     event_count: AtomicU32,
     event_ns: AtomicU64,
+    /// Set to the launch number by the slow thread once the scenario events due at its tick
+    /// have been applied, before the call (a futex word): the base thread waits for it at a
+    /// tick with events due, so that a failing setter stops the run at that tick.
+    events_done: AtomicU32,
     failed: AtomicBool,
     code: AtomicI32,
     /// The thread that runs the call.
@@ -381,6 +385,7 @@ impl Handover {
             event_first: AtomicU32::new(0),
             event_count: AtomicU32::new(0),
             event_ns: AtomicU64::new(0),
+            events_done: AtomicU32::new(0),
             failed: AtomicBool::new(false),
             code: AtomicI32::new(0),
             lane,
@@ -406,6 +411,7 @@ impl Handover {
         self.done_ns.store(os::monotonic_ns(), Relaxed);
         self.done.store(seq, Release);
         os::futex_wake(&self.done);
+        os::futex_wake(&self.events_done);
     }
 }
 
@@ -521,9 +527,9 @@ impl SlowThread {
 ///
 /// # Real-time
 /// Allocates nothing, takes no lock, does no I/O. System calls: `futex` waits while there is
-/// no work (at most 100 ms each), one non-blocking `futex` wake per call, `gettid` once, two
-/// vDSO clock reads per call (two `CLOCK_THREAD_CPUTIME_ID` system calls more with CPU
-/// timing).
+/// no work (at most 100 ms each), one non-blocking `futex` wake per call (one more after
+/// scenario events), `gettid` once, two vDSO clock reads per call (two
+/// `CLOCK_THREAD_CPUTIME_ID` system calls more with CPU timing).
 pub fn run_slow(
     plugins: &mut [SlowPlugin<'_>],
     calls: &mut [SlowCall],
@@ -568,6 +574,11 @@ pub fn run_slow(
                 h.event_first.store(first, Relaxed);
                 h.event_count.store(u32::from(count), Relaxed);
                 h.event_ns.store(end - t0, Relaxed);
+                // Release: the base thread that sees the events applied sees their record.
+                h.events_done.store(*seen, Release);
+                if applied.is_some() {
+                    os::futex_wake(&h.events_done);
+                }
                 slow_call(plugin, work, tick, status, cfg)
             });
         match called {
@@ -634,6 +645,11 @@ struct Side {
     exec: Exec,
     job: Option<Job>,
     totals: RateTotals,
+    /// The steps of the scenario events aimed at a thread's plugin, in its table's order,
+    /// and how many of them are due at the ticks launched so far (empty inline, where the
+    /// base thread applies them itself).
+    event_steps: Box<[u64]>,
+    events_launched: usize,
 }
 
 /// The base thread's side of the slower rates: the calls that run slower, how, their launched
@@ -663,6 +679,10 @@ impl MultiRate {
         for call in rates.slow_calls() {
             let divisor = rates.divisor(call);
             let own = events.split_off(call.role());
+            let event_steps: Box<[u64]> = match rates.mode {
+                RateMode::Inline => Box::new([]),
+                RateMode::Preemptive => own.table().iter().map(|e| e.step).collect(),
+            };
             let exec = match rates.mode {
                 RateMode::Inline => Exec::Inline(SlowWork::new(call, counts), own),
                 RateMode::Preemptive => {
@@ -699,6 +719,8 @@ impl MultiRate {
                 exec,
                 job: None,
                 totals: RateTotals::default(),
+                event_steps,
+                events_launched: 0,
             });
         }
         (
@@ -773,7 +795,9 @@ impl MultiRate {
     ///
     /// # Real-time
     /// Slice copies, atomic loads and stores, one non-blocking `futex` wake per launch; in
-    /// free-run a `futex` wait for a result not yet ready; an inline slow call runs the
+    /// free-run a `futex` wait for a result not yet ready; at a thread's tick with scenario
+    /// events due, `futex` waits (of at most 10 ms each) until its setters have run (not its
+    /// call); an inline slow call runs the
     /// plugin (one plugin call, two clock reads, the guard-zone scans). No allocation, lock or I/O.
     #[allow(clippy::too_many_arguments)]
     #[inline]
@@ -897,6 +921,35 @@ impl MultiRate {
                     reported: false,
                     missed: false,
                 });
+                // Events due at this tick: wait until their setters have run, so that a
+                // failing one stops the run here, before the steps after it, as inline.
+                let due = side.event_steps[side.events_launched..]
+                    .iter()
+                    .take_while(|&&step| step <= tick)
+                    .count();
+                if due > 0 {
+                    side.events_launched += due;
+                    loop {
+                        let seen = h.events_done.load(Acquire);
+                        if seen == seq || h.lane.ended.load(Acquire) {
+                            break;
+                        }
+                        if status.stop.load(Relaxed) {
+                            return Err(StopReason::Signal);
+                        }
+                        os::futex_wait(&h.events_done, seen, 10_000_000);
+                    }
+                    if h.events_done.load(Acquire) != seq {
+                        // The thread ended: this call's setter failed (the thread's run_slow
+                        // returns the exact reason), or the other call's step did.
+                        self.failed = Some(call);
+                        return Err(StopReason::Error {
+                            call,
+                            step: tick,
+                            code: h.code.load(Relaxed),
+                        });
+                    }
+                }
             }
         }
         Ok(true)

@@ -517,7 +517,8 @@ fn an_event_for_a_slower_optimizer_acts_from_its_next_slow_tick() {
         let events = read(&out.join("events.csv"));
         let rows: Vec<&str> = events.lines().skip(1).collect();
         assert_eq!(rows.len(), 1, "{name}: {events}");
-        assert!(rows[0].starts_with("13,"), "{name}: {events}");
+        // The row names the step before whose calls the setter ran: tick 20, not 13.
+        assert!(rows[0].starts_with("20,0.2,"), "{name}: {events}");
         assert!(rows[0].contains("optimizer.parameters"), "{name}: {events}");
         // The setter's time is in the row of the call it preceded (tick 20) of the rate's
         // timing file, the only row with a time there; the base rate applied no event.
@@ -537,6 +538,75 @@ fn an_event_for_a_slower_optimizer_acts_from_its_next_slow_tick() {
         assert!(
             base.iter().all(|&ns| ns == 0),
             "{name}: timing.csv event_ns"
+        );
+    }
+}
+
+#[test]
+fn a_slower_rates_event_row_names_the_tick_whose_call_it_preceded() {
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-event-row");
+    // kp = 5 from step 5: the optimizer at divisor 10 gets it before its call at tick 10, and
+    // its result (u) changes at step 20.
+    let extra = "\n[optimizer]\nparameters = { kp = 2.0, kd = 3.0 }\n\
+                 [[events]]\nstep = 5\noptimizer.parameters = { kp = 5.0 }\n";
+    let want = reference_with_kp(['b', 'o', 's'], 10, 1, 40, (10, 5.0));
+    for (mode, period) in [("inline", 0), ("preemptive", 0)] {
+        let name = format!("{mode}-{period}");
+        let (file, out) = run_file(
+            dir.path(),
+            &name,
+            &format!("period_us = {period}\nsteps = 40"),
+            &format!("optimizer = 10\nmode = \"{mode}\"{extra}"),
+            "",
+        );
+        let out = run(dir.path(), &file, out);
+        assert_eq!(trace_rows(&out), want, "{name}: x, y, u");
+        assert_eq!(
+            read(&out.join("events.csv")),
+            "step,t_s,target,names,values\n10,0.1,optimizer.parameters,kp,5.0\n",
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn a_failing_event_of_a_slower_rate_stops_the_run_at_its_tick() {
+    let _serial = one_at_a_time();
+    let dir = TempDir::new("multirate-event-fails");
+    // The DI optimizer refuses a gain that is not finite (its code 4); at divisor 10 its
+    // setter runs before the call of tick 10. No step after tick 10 may run.
+    let extra = "\n[optimizer]\nparameters = { kp = 2.0, kd = 3.0 }\n\
+                 [[events]]\nstep = 5\noptimizer.parameters = { kp = nan }\n";
+    for (mode, period) in [("inline", 0), ("preemptive", 0), ("preemptive", 1000)] {
+        let name = format!("{mode}-{period}");
+        let (file, out) = run_file(
+            dir.path(),
+            &name,
+            &format!("period_us = {period}\nsteps = 200"),
+            &format!("optimizer = 10\nmode = \"{mode}\"{extra}"),
+            "",
+        );
+        let r = run_in(dir.path(), &["run".as_ref(), file.as_os_str()], &[]);
+        assert_eq!(r.code, Some(1), "{name}: {}", r.show());
+        assert_eq!(
+            r.stderr.lines().last(),
+            Some("rt-runner: stopped: optimizer setOptParameter returned 4 for event 0 (optimizer.parameters) before step 10"),
+            "{name}: {}",
+            r.show()
+        );
+        let rep = report(&out);
+        assert_eq!(rep.member("stop_reason").str(), "event", "{name}: {rep:#}");
+        assert_eq!(
+            rep.member("last_step").count(),
+            9,
+            "{name}: steps 0-9 are on disk: {rep:#}"
+        );
+        assert_eq!(trace_rows(&out).len(), 10, "{name}: trace.csv");
+        assert_eq!(
+            read(&out.join("events.csv")),
+            "step,t_s,target,names,values\n",
+            "{name}"
         );
     }
 }

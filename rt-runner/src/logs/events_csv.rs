@@ -8,7 +8,9 @@
 //! ```
 //!
 //! - `step`: the step before whose calls the setter ran (its new values act from that step's
-//!   calls on); `t_s` is `step * sample_time_s` as in `trace.csv` (empty without a sample time);
+//!   calls on): for an event aimed at a slower plugin, the slow tick whose call it preceded,
+//!   the first at or after the event's step; `t_s` is `step * sample_time_s` as in
+//!   `trace.csv` (empty without a sample time);
 //! - `target`: the run-file key of the vector, which names the setter
 //!   (`optimizer.parameters` is `setOptParameter`, `observer.model.parameters`
 //!   `setObsModelParameter`, ...);
@@ -55,6 +57,22 @@ pub fn row(
     ])
 }
 
+/// Appends `row` (made by [`row`]) to `buf` with its `step` and `t_s` replaced by those of
+/// `step`: a slower rate applies an event before the call of a later tick than the run file's
+/// step, and the row names that tick.
+pub fn restamp(buf: &mut Vec<u8>, row: &str, step: u64, sample_time_s: Option<f64>) {
+    // The first two fields are a step and a time, never quoted.
+    let rest = row.splitn(3, ',').nth(2).unwrap_or("");
+    let mut r = ryu::Buffer::new();
+    buf.extend_from_slice(step.to_string().as_bytes());
+    buf.push(b',');
+    if let Some(dt) = sample_time_s {
+        push_value(buf, step_time_s(step, dt), &mut r);
+    }
+    buf.push(b',');
+    buf.extend_from_slice(rest.as_bytes());
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -84,6 +102,18 @@ mod tests {
         assert_eq!(
             row(7, Some(0.5), "optimizer.model.parameters", &[], &[]),
             "7,3.5,optimizer.model.parameters,,\n"
+        );
+    }
+
+    #[test]
+    fn a_restamped_row_names_the_new_step_and_time_and_keeps_the_rest() {
+        let r = row(5, Some(0.01), "optimizer.parameters", &["A[1,2]"], &[5.0]);
+        let mut buf = Vec::new();
+        restamp(&mut buf, &r, 10, Some(0.01));
+        restamp(&mut buf, &r, 20, None);
+        assert_eq!(
+            String::from_utf8(buf).unwrap(),
+            "10,0.1,optimizer.parameters,\"A[1,2]\",5.0\n20,,optimizer.parameters,\"A[1,2]\",5.0\n"
         );
     }
 }

@@ -852,12 +852,14 @@ impl Logger {
                 .append_event_rows(r.event_first as usize + usize::from(r.event_count));
         }
         if let Some(f) = self.outputs.events.as_mut() {
-            // The events a slower rate applied before its calls, from its own table.
+            // The events a slower rate applied before its calls, from its own table, at the
+            // tick of the call they preceded.
             for s in slow.iter().filter(|s| s.event_count > 0) {
                 let rows = &self.outputs.slow_event_rows[s.call as usize & 1];
                 let applied = rows.iter().skip(s.event_first as usize);
                 for row in applied.take(usize::from(s.event_count)) {
-                    f.buf().extend_from_slice(row.as_bytes());
+                    let dt = self.outputs.sample_time_s;
+                    crate::logs::events_csv::restamp(f.buf(), row, s.tick, dt);
                 }
             }
             f.commit_step(r.step);
