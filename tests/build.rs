@@ -119,6 +119,14 @@ fn main() {
             link: vec![],
         },
         Lib {
+            name: "libfaulty_opt.so",
+            sources: &[
+                "tests/c/faulty_opt.c",
+                "plugins/c-double-integrator/di_model.c",
+            ],
+            link: vec![],
+        },
+        Lib {
             name: "libbad_ctor.so",
             sources: &["tests/c/bad_ctor.c"],
             link: vec![],

@@ -240,7 +240,7 @@ fn plugin_exit_3_at_step_100_is_a_failed_run_with_steps_0_to_99() {
 /// the last line of stderr equals `last`. Returns the run folder's report, if any.
 fn setup_failure(
     env: &str,
-    model: Option<&Path>,
+    library: Option<(usize, &Path)>,
     code: Option<i32>,
     signal: Option<i32>,
     last: &str,
@@ -248,8 +248,8 @@ fn setup_failure(
     let dir = TempDir::new("setup-fault");
     let out = dir.join("out");
     let mut file = di_run_file(dir.path(), env, 10, &out, "");
-    if let Some(m) = model {
-        let text = read(&file).replacen(&toml_str(&di()[0]), &toml_str(m), 1);
+    if let Some((i, m)) = library {
+        let text = read(&file).replacen(&toml_str(&di()[i]), &toml_str(m), 1);
         file = write_file(dir.path(), "run.toml", &text);
     }
     let run = run_file(dir.path(), &file);
@@ -261,7 +261,7 @@ fn setup_failure(
     }
     run.expect_no_panic();
     let sim = di()[3].display().to_string();
-    let lib = model.map_or(sim, |m| m.display().to_string());
+    let lib = library.map_or(sim, |(_, m)| m.display().to_string());
     assert_eq!(
         run.last_stderr_line(),
         last.replace("LIB", &lib),
@@ -301,7 +301,7 @@ fn a_library_constructor_that_exits_or_crashes_is_named() {
     let bad = common::plugin("libbad_ctor.so");
     let r = setup_failure(
         "EMB_CTOR_FAULT = \"exit:4\"\n",
-        Some(&bad),
+        Some((0, &bad)),
         Some(2),
         None,
         "rt-runner: plugin_exit: called exit(4) while loading model library LIB (its constructor)",
@@ -310,7 +310,7 @@ fn a_library_constructor_that_exits_or_crashes_is_named() {
     assert_eq!(r.member("culprit").member("phase").str(), "loading");
     let r = setup_failure(
         "EMB_CTOR_FAULT = \"segv\"\n",
-        Some(&bad),
+        Some((0, &bad)),
         None,
         Some(libc::SIGSEGV),
         "rt-runner: crash: SIGSEGV while loading model library LIB (its constructor)",
@@ -338,6 +338,62 @@ fn a_crash_in_setup_names_the_function_and_the_library() {
             &format!("rt-runner: crash: {name} in simulation {function} during setup (LIB)"),
         );
     }
+}
+
+#[test]
+fn a_crash_or_exit_in_an_estimators_setup_call_names_the_function() {
+    let opt = common::plugin("libfaulty_opt.so");
+    let obs = common::plugin("libfaulty_obs.so");
+    let r = setup_failure(
+        "FAULTY_OPT = \"createOptimizer=segv\"\n",
+        Some((1, &opt)),
+        None,
+        Some(libc::SIGSEGV),
+        "rt-runner: crash: SIGSEGV in optimizer createOptimizer during setup (LIB)",
+    )
+    .expect("the reserved report");
+    assert_eq!(r.member("stop_reason").str(), "incomplete", "{r:#}");
+    setup_failure(
+        "FAULTY_OPT = \"initOptContext=exit:3\"\n",
+        Some((1, &opt)),
+        Some(2),
+        None,
+        "rt-runner: plugin_exit: called exit(3) in optimizer initOptContext during setup (LIB)",
+    );
+    // Every setup call is marked, not only the create and init calls: a name function too.
+    setup_failure(
+        "FAULTY_OPT = \"getOptParameterName=segv\"\n",
+        Some((1, &opt)),
+        None,
+        Some(libc::SIGSEGV),
+        "rt-runner: crash: SIGSEGV in optimizer getOptParameterName during setup (LIB)",
+    );
+    for (fault, function) in [
+        ("createObserver=segv", "createObserver"),
+        ("initObsContext=segv", "initObsContext"),
+    ] {
+        setup_failure(
+            &format!("FAULTY_OBS = \"{fault}\"\n"),
+            Some((2, &obs)),
+            None,
+            Some(libc::SIGSEGV),
+            &format!("rt-runner: crash: SIGSEGV in observer {function} during setup (LIB)"),
+        );
+    }
+    let r = setup_failure(
+        "FAULTY_OBS = \"initObsContext=exit:3\"\n",
+        Some((2, &obs)),
+        Some(2),
+        None,
+        "rt-runner: plugin_exit: called exit(3) in observer initObsContext during setup (LIB)",
+    )
+    .expect("a report");
+    assert_eq!(r.member("stop_reason").str(), "plugin_exit", "{r:#}");
+    let c = r.member("culprit");
+    assert_eq!(c.member("phase").str(), "setup");
+    assert_eq!(c.member("role").str(), "observer");
+    assert_eq!(c.member("function").str(), "initObsContext");
+    assert_eq!(c.member("library").str(), obs.display().to_string());
 }
 
 // ---------------------------------------------------------------------------------------

@@ -177,7 +177,16 @@ macro_rules! estimator {
             /// One name's bytes as the plugin wrote them; `None` when its name function is
             /// absent or fails.
             pub fn name_bytes(&self, kind: NameKind, idx: usize) -> Option<Vec<u8>> {
-                read_name(self.name_fn(kind).map(|f| f.0), self.handle, idx)
+                let f = self.name_fn(kind)?;
+                let i = match kind {
+                    NameKind::Parameter => 16,
+                    NameKind::State => 17,
+                    NameKind::Input => 18,
+                    NameKind::Output => 19,
+                    _ => 20,
+                };
+                let _call = self.api.library().calling(<$api>::SYMBOLS[i]);
+                read_name(Some(f.0), self.handle, idx)
             }
 
             /// The model state types; `is_algebraic` holds nx values.
@@ -185,6 +194,7 @@ macro_rules! estimator {
                 let f = self.api.model_state_type.ok_or(CallError::Unsupported(
                     <$api>::SYMBOLS[11],
                 ))?;
+                let _call = self.api.library().calling(<$api>::SYMBOLS[11]);
                 // SAFETY: the vector is sized by the state count and is a valid pointer with a
                 // guard zone behind it, also when empty.
                 Ok(unsafe { f(self.handle, is_algebraic.as_mut_ptr()) })
@@ -218,6 +228,7 @@ macro_rules! estimator {
                 let f = self.api.set_model_parameter_uncertainty.ok_or(
                     CallError::Unsupported(<$api>::SYMBOLS[13]),
                 )?;
+                let _call = self.api.library().calling(<$api>::SYMBOLS[13]);
                 let ptr = |s: Option<&Guarded>| s.map_or(std::ptr::null(), Guarded::as_ptr);
                 // SAFETY: the vectors are sized by the parameter count (cov np*np), each with a
                 // guard zone behind it, or NULL.

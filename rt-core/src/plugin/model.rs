@@ -108,13 +108,14 @@ impl Model {
     /// One name's bytes as the plugin wrote them; `None` when its name function is absent or
     /// fails (`OptimizerParameter`/`ObserverParameter` kinds do not exist on a model).
     pub fn name_bytes(&self, kind: NameKind, idx: usize) -> Option<Vec<u8>> {
-        let f = match kind {
-            NameKind::Parameter => self.api.parameter_name,
-            NameKind::State => self.api.state_name,
-            NameKind::Input => self.api.input_name,
-            NameKind::Output => self.api.output_name,
-            _ => None,
+        let (f, function) = match kind {
+            NameKind::Parameter => (self.api.parameter_name, "getParameterName"),
+            NameKind::State => (self.api.state_name, "getStateName"),
+            NameKind::Input => (self.api.input_name, "getInputName"),
+            NameKind::Output => (self.api.output_name, "getOutputName"),
+            _ => return None,
         };
+        let _call = self.api.library().calling(function);
         read_name(f, self.handle, idx)
     }
 
@@ -149,6 +150,7 @@ impl Model {
             .api
             .state_type
             .ok_or(CallError::Unsupported("getStateType"))?;
+        let _call = self.api.library().calling("getStateType");
         // SAFETY: the vector is sized by the state count, with a guard zone behind it.
         Ok(unsafe { f(self.handle, is_algebraic.as_mut_ptr()) })
     }
