@@ -25,6 +25,12 @@
 //! rate: the base rate holds the old result, and the late result is applied at the next slow
 //! tick. A slow tick at which the previous call still runs launches nothing: a skipped
 //! period of that rate.
+//!
+//! Scenario events aimed at a slower plugin are applied by its rate, before the call of the
+//! first slow tick launched at or after their step; the record of that call carries them,
+//! with its tick. A setter that fails stops the run at that tick, before the steps after it:
+//! in [`RateMode::Preemptive`] the base thread waits at a tick with events due until the
+//! slow thread has run their setters (not the call).
 
 use std::sync::atomic::{
     AtomicBool, AtomicI32, AtomicU32, AtomicU64,
