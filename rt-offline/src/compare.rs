@@ -1,7 +1,7 @@
 //! Comparing sets: the control KPIs of the completed runs by set × scenario, with the median
 //! and the min–max over the seeds, the best set per KPI (lowest median: lower is better for
-//! every KPI), and, with three or more seeds, a flag where the best set's min–max range
-//! overlaps another set's (the difference is then not significant).
+//! every KPI), and whether that lead is significant: never for a tie, not for min–max ranges
+//! that overlap, and not known (`None`) with fewer than three seeds.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -69,8 +69,10 @@ pub struct Comparison {
     pub kpi_names: Vec<String>,
     /// `(scenario, kpi)` -> the best set.
     pub best: BTreeMap<(String, String), String>,
-    /// `(scenario, kpi)` where the best set's range overlaps another's (three or more seeds).
-    pub not_significant: BTreeSet<(String, String)>,
+    /// `(scenario, kpi)` -> whether the best set's lead is significant: `Some(false)` for a
+    /// tie with another set's median or a min–max range that overlaps another's, `None` (not
+    /// known) with fewer than three seeds in a set.
+    pub significant: BTreeMap<(String, String), Option<bool>>,
 }
 
 /// Reads the completed runs of the database (of one campaign, when given) and compares.
@@ -151,7 +153,7 @@ fn compare(
         })
         .collect();
     let mut best = BTreeMap::new();
-    let mut not_significant = BTreeSet::new();
+    let mut significant = BTreeMap::new();
     let scenarios: BTreeSet<&String> = cells.iter().map(|c| &c.scenario).collect();
     for sc in scenarios {
         let here: Vec<&Cell> = cells.iter().filter(|c| &c.scenario == sc).collect();
@@ -169,16 +171,22 @@ fn compare(
                 .min_by(|a, b| a.1.median.total_cmp(&b.1.median))
                 .expect("two or more");
             best.insert((sc.clone(), k.clone()), b.set.clone());
-            if seeded && stats.iter().any(|(c, s)| c.set != b.set && s.overlaps(bs)) {
-                not_significant.insert((sc.clone(), k.clone()));
-            }
+            let others = || stats.iter().filter(|(c, _)| c.set != b.set);
+            let verdict = if others().any(|(_, s)| s.median == bs.median) {
+                Some(false)
+            } else if !seeded {
+                None
+            } else {
+                Some(!others().any(|(_, s)| s.overlaps(bs)))
+            };
+            significant.insert((sc.clone(), k.clone()), verdict);
         }
     }
     Comparison {
         cells,
         kpi_names,
         best,
-        not_significant,
+        significant,
     }
 }
 
@@ -239,10 +247,10 @@ impl Comparison {
                         Some(st) => format!("{} [{}–{}]", num(st.median), num(st.min), num(st.max)),
                     };
                     if self.best.get(&key).is_some_and(|b| b == s) {
-                        text.push_str(if self.not_significant.contains(&key) {
-                            " *~"
-                        } else {
-                            " *"
+                        text.push_str(match self.significant.get(&key).copied().flatten() {
+                            Some(true) => " *",
+                            Some(false) => " *~",
+                            None => " *?",
                         });
                     }
                     row.push(text);
@@ -275,7 +283,7 @@ impl Comparison {
                 out.push('\n');
             }
         }
-        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (min–max ranges overlap, 3+ seeds)\n");
+        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (a tie, or min–max ranges overlap); ? fewer than 3 seeds\n");
         out
     }
 
@@ -303,8 +311,8 @@ impl Comparison {
         String::from_utf8(w.into_inner().expect("flushing to memory")).expect("CSV of UTF-8")
     }
 
-    /// JSON: `cells` (set, scenario, runs, kpis by name with median/min/max), `best` and
-    /// `not_significant` by scenario and KPI.
+    /// JSON: `cells` (set, scenario, runs, kpis by name with median/min/max), and `best` by
+    /// scenario and KPI: the set and `significant` (`null` with fewer than three seeds).
     pub fn json(&self) -> serde_json::Value {
         use serde_json::json;
         let cells: Vec<_> = self
@@ -336,7 +344,7 @@ impl Comparison {
                 .expect("an object");
             e.insert(
                 k.clone(),
-                json!({"set": s, "significant": !self.not_significant.contains(&(sc.clone(), k.clone()))}),
+                json!({"set": s, "significant": self.significant.get(&(sc.clone(), k.clone())).copied().flatten()}),
             );
         }
         json!({"cells": cells, "best": best})
@@ -375,15 +383,19 @@ mod tests {
         let c = cmp(&[("a", "n", &[1.0, 2.0, 3.0]), ("b", "n", &[5.0, 6.0, 7.0])]);
         let key = ("n".to_string(), "track.x.iae".to_string());
         assert_eq!(c.best[&key], "a");
-        assert!(!c.not_significant.contains(&key));
+        assert_eq!(c.significant[&key], Some(true));
         // b: [2.5, 6, 7] overlaps a's [1, 3]: not significant.
         let c = cmp(&[("a", "n", &[1.0, 2.0, 3.0]), ("b", "n", &[2.5, 6.0, 7.0])]);
-        assert!(c.not_significant.contains(&key));
+        assert_eq!(c.significant[&key], Some(false));
         // Two seeds: no significance claim either way.
         let c = cmp(&[("a", "n", &[1.0, 3.0]), ("b", "n", &[2.5, 7.0])]);
-        assert!(!c.not_significant.contains(&key));
+        assert_eq!(c.significant[&key], None);
         let t = c.table(false);
-        assert!(t.contains("2.000 [1.000–3.000] *"), "{t}");
+        assert!(t.contains("2.000 [1.000–3.000] *?"), "{t}");
+        // A tie is never significant, whatever the seeds.
+        let c = cmp(&[("a", "n", &[0.0, 0.0, 0.0]), ("b", "n", &[0.0, 0.0, 0.0])]);
+        assert_eq!(c.significant[&key], Some(false));
+        assert!(c.table(false).contains("0 *~"), "{}", c.table(false));
     }
 
     #[test]

@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rusqlite::{params, Connection, OptionalExtension};
+use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
 use serde_json::Value;
 
 /// The schema version in `PRAGMA user_version`.
@@ -212,6 +212,36 @@ pub fn record_from_dir(dir: &Path) -> RunRecord {
     }
 }
 
+/// Reads a run folder for `db import`, strictly: the folder as its canonical path (so `X`,
+/// `X/`, `X/../X` and a symlink to it are one row), and a `report.json` that is a run's
+/// report (a JSON object with a `stop_reason` string); anything else is refused naming the
+/// file.
+pub fn record_for_import(dir: &Path) -> Result<RunRecord, DbError> {
+    let canon =
+        std::fs::canonicalize(dir).map_err(|e| DbError(format!("{}: {e}", dir.display())))?;
+    let file = canon.join("report.json");
+    let shown = dir.join("report.json");
+    let bytes = match std::fs::read(&file) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(DbError(format!(
+                "{}: no report.json (not a run folder)",
+                dir.display()
+            )))
+        }
+        Err(e) => return Err(DbError(format!("{}: {e}", shown.display()))),
+    };
+    let report: Value = serde_json::from_slice(&bytes)
+        .map_err(|e| DbError(format!("{}: not JSON: {e}", shown.display())))?;
+    if !report.get("stop_reason").is_some_and(Value::is_string) {
+        return Err(DbError(format!(
+            "{}: not a run report (no \"stop_reason\" string)",
+            shown.display()
+        )));
+    }
+    Ok(record_from_dir(&canon))
+}
+
 /// The results database.
 pub struct Db {
     conn: Connection,
@@ -244,6 +274,51 @@ impl Db {
                     path.display()
                 )))
             }
+        }
+        Ok(Db {
+            conn,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Opens an existing results database read-only, for reading what it holds: a file that
+    /// is not SQLite, or a database without this schema's version and tables, is refused in
+    /// one line, and nothing is written to it.
+    pub fn open_read_only(path: &Path) -> Result<Db, DbError> {
+        let e = |e: rusqlite::Error| {
+            let text = e.to_string();
+            let line = text.lines().next().unwrap_or("").to_string();
+            DbError(format!("{}: {line}", path.display()))
+        };
+        let conn = Connection::open_with_flags(
+            path,
+            OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(e)?;
+        conn.busy_timeout(std::time::Duration::from_secs(10))
+            .map_err(e)?;
+        let version: i64 = conn
+            .pragma_query_value(None, "user_version", |r| r.get(0))
+            .map_err(e)?;
+        let tables: i64 = conn
+            .query_row(
+                "SELECT count(*) FROM sqlite_master WHERE type = 'table'
+                 AND name IN ('runs', 'kpis', 'calls')",
+                [],
+                |r| r.get(0),
+            )
+            .map_err(e)?;
+        if version == 0 || (version == SCHEMA_VERSION && tables != 3) {
+            return Err(DbError(format!(
+                "{}: not a results database of rt-runner (user_version {version}, {tables} of its 3 tables runs, kpis, calls)",
+                path.display()
+            )));
+        }
+        if version != SCHEMA_VERSION {
+            return Err(DbError(format!(
+                "{}: schema version {version}, this rt-runner knows {SCHEMA_VERSION}",
+                path.display()
+            )));
         }
         Ok(Db {
             conn,

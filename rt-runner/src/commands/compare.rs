@@ -51,7 +51,7 @@ pub fn main(a: &Args) -> Result<String, Exit> {
             format!("{}: no such database", db_path.display()),
         ));
     }
-    let db = Db::open(&db_path).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
+    let db = Db::open_read_only(&db_path).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     let c = rt_offline::compare::load(&db, a.campaign.as_deref())
         .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     if c.cells.is_empty() {

@@ -1,4 +1,5 @@
-//! `rt-runner db import RUN_DIR... --db FILE`.
+//! `rt-runner db import RUN_DIR... --db FILE`: each folder by its canonical path, its
+//! `report.json` checked before anything is written.
 
 use std::path::PathBuf;
 
@@ -28,18 +29,18 @@ enum DbCommand {
 pub fn main(a: &Args) -> Result<String, Exit> {
     match &a.command {
         DbCommand::Import { run_dirs, db } => {
+            // Every folder is read before the database is touched: one bad folder imports
+            // nothing.
+            let records = run_dirs
+                .iter()
+                .map(|dir| rt_offline::db::record_for_import(dir))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
             let mut d =
                 rt_offline::db::Db::open(db).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
             let mut text = String::new();
-            for dir in run_dirs {
-                if !dir.join("report.json").is_file() {
-                    return Err(Exit::new(
-                        ExitCode::Config,
-                        format!("{}: no report.json (not a run folder)", dir.display()),
-                    ));
-                }
-                let r = rt_offline::db::record_from_dir(dir);
-                d.insert(&r).map_err(|e| Exit::new(ExitCode::Failed, e.0))?;
+            for r in &records {
+                d.insert(r).map_err(|e| Exit::new(ExitCode::Failed, e.0))?;
                 text.push_str(&format!(
                     "imported {} ({}, {} KPIs)\n",
                     r.dir.display(),
