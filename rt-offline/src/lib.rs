@@ -27,3 +27,4 @@ pub mod db;
 pub mod exec;
 pub mod kpi;
 pub mod slurm;
+pub mod stats;
