@@ -75,61 +75,119 @@ pub struct Comparison {
     pub significant: BTreeMap<(String, String), Option<bool>>,
 }
 
+/// The runs a comparison reads, by `(set, scenario)`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Runs {
+    /// The completed runs: their seed (`None` for a run without one, never paired) and
+    /// their KPIs (`None`: null, never settled).
+    pub completed: BTreeMap<(String, String), Vec<(Option<u64>, BTreeMap<String, Option<f64>>)>>,
+    /// The runs that did not complete: seed -> status (`failed`, `interrupted`).
+    pub not_completed: BTreeMap<(String, String), BTreeMap<u64, String>>,
+    /// The sets in the order of their first run in the database (a campaign's file order).
+    pub sets: Vec<String>,
+}
+
+impl Runs {
+    /// Reads the runs of the database (of one campaign, when given), their set names
+    /// prefixed with `prefix` (`A:` and `B:` across two campaigns, empty otherwise).
+    pub fn load(db: &Db, campaign: Option<&str>, prefix: &str) -> Result<Runs, Error> {
+        let e = |e: rusqlite::Error| Error(format!("{}: {e}", db.path().display()));
+        let mut out = Runs::default();
+        let mut q = db
+            .conn()
+            .prepare(
+                "SELECT r.id, coalesce(r.set_name, '-'), coalesce(r.scenario, '-'), r.seed,
+                        r.status, k.name, k.value
+                 FROM runs r LEFT JOIN kpis k ON k.run_id = r.id
+                 WHERE ?1 IS NULL OR r.campaign = ?1 ORDER BY r.id",
+            )
+            .map_err(e)?;
+        let rows = q
+            .query_map(params![campaign], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, Option<i64>>(3)?,
+                    r.get::<_, String>(4)?,
+                    r.get::<_, Option<String>>(5)?,
+                    r.get::<_, Option<f64>>(6)?,
+                ))
+            })
+            .map_err(e)?;
+        let mut last_id = None;
+        for row in rows {
+            let (id, set, scenario, seed, status, name, value) = row.map_err(e)?;
+            let set = format!("{prefix}{set}");
+            if !out.sets.contains(&set) {
+                out.sets.push(set.clone());
+            }
+            let seed = seed.map(|s| s as u64);
+            let key = (set, scenario);
+            if status != "completed" {
+                if let Some(seed) = seed {
+                    out.not_completed
+                        .entry(key)
+                        .or_default()
+                        .insert(seed, status);
+                }
+                continue;
+            }
+            let runs = out.completed.entry(key).or_default();
+            if last_id != Some(id) {
+                runs.push((seed, BTreeMap::new()));
+                last_id = Some(id);
+            }
+            if let (Some(name), Some(last)) = (name, runs.last_mut()) {
+                last.1.insert(name, value);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Both sides' runs in one (their set names prefixed apart).
+    pub fn merge(mut self, other: Runs) -> Runs {
+        self.completed.extend(other.completed);
+        self.not_completed.extend(other.not_completed);
+        for s in other.sets {
+            if !self.sets.contains(&s) {
+                self.sets.push(s);
+            }
+        }
+        self
+    }
+
+    /// Every KPI name of the completed runs.
+    pub fn kpi_names(&self) -> Vec<String> {
+        let names: BTreeSet<&String> = self
+            .completed
+            .values()
+            .flatten()
+            .flat_map(|(_, k)| k.keys())
+            .collect();
+        names.into_iter().cloned().collect()
+    }
+
+    /// The summary table's comparison of these runs.
+    pub fn summary(&self) -> Comparison {
+        let mut values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
+        let mut runs = BTreeMap::new();
+        for (key, list) in &self.completed {
+            runs.insert(key.clone(), list.len());
+            let m = values.entry(key.clone()).or_default();
+            for (_, kpis) in list {
+                for (k, v) in kpis {
+                    m.entry(k.clone()).or_default().push(v.unwrap_or(f64::NAN));
+                }
+            }
+        }
+        compare(values, runs, self.kpi_names())
+    }
+}
+
 /// Reads the completed runs of the database (of one campaign, when given) and compares.
 pub fn load(db: &Db, campaign: Option<&str>) -> Result<Comparison, Error> {
-    let e = |e: rusqlite::Error| Error(format!("{}: {e}", db.path().display()));
-    let mut values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
-    let mut runs: BTreeMap<(String, String), usize> = BTreeMap::new();
-    let filter = "status = 'completed' AND (?1 IS NULL OR campaign = ?1)";
-    let mut q = db
-        .conn()
-        .prepare(&format!(
-            "SELECT coalesce(set_name, '-'), coalesce(scenario, '-'), count(*) FROM runs WHERE {filter} GROUP BY 1, 2"
-        ))
-        .map_err(e)?;
-    let rows = q
-        .query_map(params![campaign], |r| {
-            Ok((
-                r.get::<_, String>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, i64>(2)?,
-            ))
-        })
-        .map_err(e)?;
-    for row in rows {
-        let (s, sc, n) = row.map_err(e)?;
-        runs.insert((s.clone(), sc.clone()), n as usize);
-        values.entry((s, sc)).or_default();
-    }
-    let mut q = db
-        .conn()
-        .prepare(&format!(
-            "SELECT coalesce(r.set_name, '-'), coalesce(r.scenario, '-'), k.name, k.value
-             FROM runs r JOIN kpis k ON k.run_id = r.id WHERE {filter}"
-        ))
-        .map_err(e)?;
-    let rows = q
-        .query_map(params![campaign], |r| {
-            Ok((
-                r.get::<_, String>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, String>(2)?,
-                r.get::<_, Option<f64>>(3)?,
-            ))
-        })
-        .map_err(e)?;
-    let mut names = BTreeSet::new();
-    for row in rows {
-        let (s, sc, name, v) = row.map_err(e)?;
-        names.insert(name.clone());
-        values
-            .entry((s, sc))
-            .or_default()
-            .entry(name)
-            .or_default()
-            .push(v.unwrap_or(f64::NAN));
-    }
-    Ok(compare(values, runs, names.into_iter().collect()))
+    Ok(Runs::load(db, campaign, "")?.summary())
 }
 
 fn compare(
@@ -283,7 +341,7 @@ impl Comparison {
                 out.push('\n');
             }
         }
-        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (a tie, or min–max ranges overlap); ? fewer than 3 seeds\n");
+        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (a tie, or min–max ranges overlap); ? fewer than 3 seeds (the paired verdicts test the differences)\n");
         out
     }
 

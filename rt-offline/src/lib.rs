@@ -25,6 +25,8 @@ pub mod campaign;
 pub mod compare;
 pub mod db;
 pub mod exec;
+pub mod gate;
 pub mod kpi;
 pub mod slurm;
 pub mod stats;
+pub mod verdict;

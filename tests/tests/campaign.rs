@@ -382,7 +382,12 @@ fn compare_html_draws_the_sets_with_the_run_reports_plots() {
     let run = output_of(command(t.path()), &["compare", out.to_str().unwrap()]);
     run.expect_code(0);
     let html = read(&out.join("compare.html"));
-    let svgs: Vec<&str> = html.split("<svg").skip(1).collect();
+    // The strip plots of the KPIs by seed are tested with `compare`'s own tests.
+    let svgs: Vec<&str> = html
+        .split("<svg")
+        .skip(1)
+        .filter(|s| !s.contains(" by seed\n</text>"))
+        .collect();
     assert_eq!(
         svgs.len(),
         4,

@@ -1,31 +1,53 @@
-//! `rt-runner compare DIR|--db FILE [--format md|csv|json]`: the control KPIs by set ×
-//! scenario (`rt_offline::compare`), on the terminal or as Markdown, CSV or JSON, and
-//! `compare.html` beside the database: the table, the tracked signals of the sets overlaid
-//! per scenario, and the per-call timing of the sets side by side, drawn by the run
-//! reports' plotting ([`crate::report::plots::overlay_svg`], [`quantiles_svg`]).
+//! `rt-runner compare DIR|--db FILE [DIR_B|--db FILE_B] [--format md|csv|json|verdicts-csv]`:
+//! the control KPIs by set × scenario (`rt_offline::compare`), and the paired verdicts of
+//! each set against a baseline, or of a second campaign's sets against the first's
+//! (`rt_offline::verdict`), on the terminal or as Markdown, CSV or JSON; an optional
+//! regression gate (`rt_offline::gate`, exit 1 when it fails); and `compare.html` beside the
+//! (second) database: the tables, a strip plot per scenario and KPI of the seeds' values
+//! with the paired lines, the tracked signals of the sets overlaid per scenario, and the
+//! per-call timing of the sets side by side, drawn by the run reports' plotting
+//! ([`crate::report::plots::overlay_svg`], [`quantiles_svg`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use rt_offline::compare::Comparison;
+use plotters::prelude::*;
+use rt_offline::compare::{Comparison, Runs};
 use rt_offline::db::Db;
+use rt_offline::gate::Gate;
+use rt_offline::verdict::{self, Options, Verdicts};
 
 use crate::cli::exit::{Exit, ExitCode};
-use crate::report::plots::{overlay_svg, quantiles_svg, Envelope, Named, ENVELOPE_BUCKETS};
+use crate::report::plots::{
+    fmt_num, overlay_svg, quantiles_svg, Envelope, Named, ENVELOPE_BUCKETS,
+};
 
-/// Compare the sets of a campaign.
+/// Compare the sets of a campaign, or two campaigns.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The campaign folder (with `results.sqlite`).
-    dir: Option<PathBuf>,
-    /// A results database instead of a campaign folder.
+    /// The campaign folder (with `results.sqlite`), and a second one to compare with it.
+    #[arg(num_args = 0..=2)]
+    dir: Vec<PathBuf>,
+    /// A results database instead of a campaign folder (twice for two campaigns).
     #[arg(long, conflicts_with = "dir")]
-    db: Option<PathBuf>,
-    /// Only this campaign's runs (default: every completed run in the database).
+    db: Vec<PathBuf>,
+    /// Only this campaign's runs (default: every run in the database).
     #[arg(long)]
     campaign: Option<String>,
-    /// Output format on stdout (default: a table for the terminal).
-    #[arg(long, value_parser = ["md", "csv", "json"])]
+    /// The set every other set is compared with (default: the first set of the campaign).
+    #[arg(long)]
+    baseline: Option<String>,
+    /// The level of significance, after Holm's correction over a table's KPIs.
+    #[arg(long, default_value_t = 0.05)]
+    alpha: f64,
+    /// Bootstrap resamples of the median difference's 95 % confidence interval.
+    #[arg(long, default_value_t = 10_000)]
+    resamples: usize,
+    /// A regression gate: KPIs and their tolerances; exit 1 when one fails.
+    #[arg(long)]
+    gate: Option<PathBuf>,
+    /// Output format on stdout (default: tables for the terminal).
+    #[arg(long, value_parser = ["md", "csv", "json", "verdicts-csv"])]
     format: Option<String>,
 }
 
@@ -33,43 +55,129 @@ fn failed(e: impl std::fmt::Display) -> Exit {
     Exit::new(ExitCode::Failed, e.to_string())
 }
 
-/// Runs the subcommand.
-pub fn main(a: &Args) -> Result<String, Exit> {
-    let db_path = match (&a.db, &a.dir) {
-        (Some(f), _) => f.clone(),
-        (None, Some(d)) => d.join("results.sqlite"),
-        (None, None) => {
-            return Err(Exit::new(
-                ExitCode::Usage,
-                "give a campaign folder or --db FILE",
-            ))
-        }
-    };
-    if !db_path.is_file() {
+fn config(e: rt_offline::Error) -> Exit {
+    Exit::new(ExitCode::Config, e.0)
+}
+
+/// Opens a database read-only, refusing a missing file in one line.
+fn open(path: &Path) -> Result<Db, Exit> {
+    if !path.is_file() {
         return Err(Exit::new(
             ExitCode::Config,
-            format!("{}: no such database", db_path.display()),
+            format!("{}: no such database", path.display()),
         ));
     }
-    let db = Db::open_read_only(&db_path).map_err(|e| Exit::new(ExitCode::Config, e.0))?;
-    let c = rt_offline::compare::load(&db, a.campaign.as_deref())
-        .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
+    Db::open_read_only(path).map_err(config)
+}
+
+/// Runs the subcommand.
+pub fn main(a: &Args) -> Result<String, Exit> {
+    let paths: Vec<PathBuf> = if a.db.is_empty() {
+        a.dir.iter().map(|d| d.join("results.sqlite")).collect()
+    } else {
+        a.db.clone()
+    };
+    if paths.is_empty() || paths.len() > 2 {
+        return Err(Exit::new(
+            ExitCode::Usage,
+            "give a campaign folder or --db FILE, or two of them",
+        ));
+    }
+    if !(a.alpha > 0.0 && a.alpha < 1.0) {
+        return Err(Exit::new(
+            ExitCode::Usage,
+            format!("--alpha: must lie between 0 and 1, got {}", a.alpha),
+        ));
+    }
+    if a.resamples < 100 {
+        return Err(Exit::new(
+            ExitCode::Usage,
+            format!("--resamples: must be 100 or more, got {}", a.resamples),
+        ));
+    }
+    let across = paths.len() == 2;
+    if across && a.baseline.is_some() {
+        return Err(Exit::new(
+            ExitCode::Usage,
+            "--baseline: across two campaigns each set is compared with its namesake in the first",
+        ));
+    }
+    let dbs: Vec<Db> = paths.iter().map(|p| open(p)).collect::<Result<_, _>>()?;
+    let runs = if across {
+        Runs::load(&dbs[0], a.campaign.as_deref(), "A:")
+            .map_err(config)?
+            .merge(Runs::load(&dbs[1], a.campaign.as_deref(), "B:").map_err(config)?)
+    } else {
+        Runs::load(&dbs[0], a.campaign.as_deref(), "").map_err(config)?
+    };
+    let c = runs.summary();
     if c.cells.is_empty() {
+        let names: Vec<String> = paths.iter().map(|p| p.display().to_string()).collect();
         return Err(Exit::new(
             ExitCode::Failed,
-            format!("{}: no completed runs to compare", db_path.display()),
+            format!("{}: no completed runs to compare", names.join(", ")),
         ));
     }
-    let html_path = db_path.with_file_name("compare.html");
-    let page = html(&db, &c).map_err(failed)?;
+    let (pairs, mut one_sided) = if across {
+        verdict::pairs_across(&runs)
+    } else {
+        (
+            verdict::pairs_within(&runs, a.baseline.as_deref()).map_err(config)?,
+            Vec::new(),
+        )
+    };
+    if across {
+        one_sided.insert(
+            0,
+            format!("A = {}, B = {}", paths[0].display(), paths[1].display()),
+        );
+    }
+    let gate = match &a.gate {
+        Some(g) => {
+            let g = Gate::load(g).map_err(config)?;
+            g.check_names(&c.kpi_names).map_err(config)?;
+            Some(g)
+        }
+        None => None,
+    };
+    let opt = Options {
+        resamples: a.resamples,
+        alpha: a.alpha,
+        ..Options::default()
+    };
+    let v = verdict::compare(&runs, &pairs, &c.kpi_names, &opt);
+    let html_path = paths[paths.len() - 1].with_file_name("compare.html");
+    let page = html(&dbs[dbs.len() - 1], &c, &runs, &v, &one_sided).map_err(failed)?;
     std::fs::write(&html_path, page)
         .map_err(|e| failed(format!("cannot write {}: {e}", html_path.display())))?;
-    Ok(match a.format.as_deref() {
-        Some("md") => c.table(true),
+    let lines = |l: &[String]| l.iter().map(|x| format!("{x}\n")).collect::<String>();
+    let text = match a.format.as_deref() {
+        Some("md") => format!("{}{}{}", c.table(true), v.table(true), lines(&one_sided)),
         Some("csv") => c.csv(),
-        Some("json") => serde_json::to_string_pretty(&c.json()).expect("JSON serialises") + "\n",
-        _ => format!("{}wrote {}\n", c.table(false), html_path.display()),
-    })
+        Some("verdicts-csv") => v.csv(),
+        Some("json") => {
+            let mut j = c.json();
+            j["comparisons"] = serde_json::Value::Array(v.json());
+            j["unpaired"] = serde_json::Value::Array(v.unpaired_json());
+            j["notes"] = serde_json::json!(v.notes);
+            j["one_sided"] = serde_json::json!(one_sided);
+            serde_json::to_string_pretty(&j).expect("JSON serialises") + "\n"
+        }
+        _ => format!(
+            "{}\n{}{}wrote {}\n",
+            c.table(false),
+            v.table(false),
+            lines(&one_sided),
+            html_path.display()
+        ),
+    };
+    match gate.map(|g| g.failures(&runs, &pairs, &v)) {
+        Some(fails) if !fails.is_empty() => {
+            crate::cli::console::out(&text)?;
+            Err(Exit::new(ExitCode::Failed, fails.join("\n")))
+        }
+        _ => Ok(text),
+    }
 }
 
 fn escape(s: &str) -> String {
@@ -166,8 +274,118 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// The run reports' palette and font.
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+const FONT: &str = "sans-serif";
+
+/// A strip plot of one KPI in one scenario: a column per set, a dot per seed's value, and a
+/// grey line joining the values of one seed in neighbouring columns (the paired runs).
+fn strip_svg(title: &str, sets: &[(&str, BTreeMap<u64, f64>)]) -> DrawResult<String> {
+    let all = sets.iter().flat_map(|(_, v)| v.values().copied());
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+        (l.min(v), h.max(v))
+    });
+    let pad = if hi > lo {
+        (hi - lo) * 0.08
+    } else {
+        lo.abs().max(1.0) * 0.1
+    };
+    let (lo, hi) = (lo - pad, hi + pad);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (540, 340)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let n = sets.len();
+        let names: Vec<String> = sets.iter().map(|(s, _)| s.to_string()).collect();
+        let label = |x: &f64| {
+            let i = x.round();
+            if (x - i).abs() < 1e-9 && i >= 0.0 {
+                names.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        };
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, (FONT, 18))
+            .margin(12)
+            .margin_right(20)
+            .x_label_area_size(40)
+            .y_label_area_size(72)
+            .build_cartesian_2d(-0.5..(n as f64 - 0.5), lo..hi)?;
+        chart
+            .configure_mesh()
+            .x_labels(n.max(1) * 2 + 1)
+            .x_label_formatter(&label)
+            .y_label_formatter(&|v| fmt_num(*v))
+            .label_style((FONT, 15))
+            .light_line_style(WHITE.mix(0.0))
+            .bold_line_style(BLACK.mix(0.12))
+            .draw()?;
+        for (i, w) in sets.windows(2).enumerate() {
+            for (seed, a) in &w[0].1 {
+                if let Some(b) = w[1].1.get(seed) {
+                    chart.draw_series(LineSeries::new(
+                        [(i as f64, *a), (i as f64 + 1.0, *b)],
+                        BLACK.mix(0.25).stroke_width(1),
+                    ))?;
+                }
+            }
+        }
+        for (i, (_, values)) in sets.iter().enumerate() {
+            let c = COLORS[i % COLORS.len()];
+            chart.draw_series(
+                values
+                    .values()
+                    .map(|v| Circle::new((i as f64, *v), 4, c.filled())),
+            )?;
+        }
+        root.present()?;
+    }
+    Ok(svg)
+}
+
+/// The strip plots of a scenario: one per KPI, over the sets in the runs' order.
+fn strips(runs: &Runs, c: &Comparison, scenario: &str) -> DrawResult<String> {
+    let mut out = String::new();
+    for k in &c.kpi_names {
+        let sets: Vec<(&str, BTreeMap<u64, f64>)> = runs
+            .sets
+            .iter()
+            .filter_map(|s| {
+                let list = runs.completed.get(&(s.clone(), scenario.to_string()))?;
+                let values = list
+                    .iter()
+                    .filter_map(|(seed, kpis)| {
+                        let v = (*kpis.get(k)?)?;
+                        v.is_finite().then_some(((*seed)?, v))
+                    })
+                    .collect();
+                Some((s.as_str(), values))
+            })
+            .collect();
+        if sets.iter().all(|(_, v)| v.is_empty()) {
+            continue;
+        }
+        out.push_str(&strip_svg(&format!("{k} by seed"), &sets)?);
+    }
+    Ok(out)
+}
+
 /// `compare.html`.
-fn html(db: &Db, c: &Comparison) -> DrawResult<String> {
+fn html(
+    db: &Db,
+    c: &Comparison,
+    runs: &Runs,
+    v: &Verdicts,
+    one_sided: &[String],
+) -> DrawResult<String> {
     let mut scenarios: Vec<&str> = c.cells.iter().map(|x| x.scenario.as_str()).collect();
     scenarios.dedup();
     scenarios.sort_unstable();
@@ -179,12 +397,20 @@ fn html(db: &Db, c: &Comparison) -> DrawResult<String> {
          .row{display:flex;flex-wrap:wrap;gap:8px}</style></head><body><h1>Comparison of sets</h1>\n<pre>",
     );
     page.push_str(&escape(&c.table(false)));
+    page.push_str("</pre>\n<h2>Verdicts</h2>\n<pre>");
+    page.push_str(&escape(&v.table(false)));
+    for l in one_sided {
+        page.push_str(&escape(l));
+        page.push('\n');
+    }
     page.push_str("</pre>\n");
     for sc in &scenarios {
         page.push_str(&format!(
             "<h2>scenario {}</h2>\n<div class=\"row\">",
             escape(sc)
         ));
+        page.push_str(&strips(runs, c, sc)?);
+        page.push_str("</div>\n<div class=\"row\">");
         let dirs = run_dirs(db, sc)?;
         let per_set: Vec<(String, Tracked)> =
             dirs.iter().map(|(s, d)| (s.clone(), tracked(d))).collect();
