@@ -75,12 +75,19 @@ pub struct Comparison {
     pub significant: BTreeMap<(String, String), Option<bool>>,
 }
 
+/// A run's KPIs by name (`None`: null, never settled).
+pub type Kpis = BTreeMap<String, Option<f64>>;
+
+/// The completed runs of one set and scenario: their seed (`None` for a run without one) and
+/// their KPIs.
+pub type SeededRuns = Vec<(Option<u64>, Kpis)>;
+
 /// The runs a comparison reads, by `(set, scenario)`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Runs {
     /// The completed runs: their seed (`None` for a run without one, never paired) and
     /// their KPIs (`None`: null, never settled).
-    pub completed: BTreeMap<(String, String), Vec<(Option<u64>, BTreeMap<String, Option<f64>>)>>,
+    pub completed: BTreeMap<(String, String), SeededRuns>,
     /// The runs that did not complete: seed -> status (`failed`, `interrupted`).
     pub not_completed: BTreeMap<(String, String), BTreeMap<u64, String>>,
     /// The sets in the order of their first run in the database (a campaign's file order).

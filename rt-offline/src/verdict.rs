@@ -7,7 +7,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use crate::compare::{num, Runs};
+use crate::compare::{num, Kpis, Runs};
 use crate::stats;
 use crate::Error;
 
@@ -226,7 +226,7 @@ pub fn compare(runs: &Runs, pairs: &[Pair], kpis: &[String], opt: &Options) -> V
         alpha: opt.alpha,
         ..Verdicts::default()
     };
-    let by_seed = |set: &str, sc: &str| -> BTreeMap<u64, &BTreeMap<String, Option<f64>>> {
+    let by_seed = |set: &str, sc: &str| -> BTreeMap<u64, &Kpis> {
         runs.completed
             .get(&(set.to_string(), sc.to_string()))
             .into_iter()
