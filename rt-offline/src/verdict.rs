@@ -454,6 +454,9 @@ impl Verdicts {
             ));
         }
         for l in self.footer() {
+            if markdown {
+                out.push_str("- ");
+            }
             out.push_str(&l);
             out.push('\n');
         }
