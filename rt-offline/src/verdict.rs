@@ -352,8 +352,9 @@ fn opt_text(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
 }
 
 impl Verdicts {
-    /// The tables' cells: a header, then one row per KPI, per pair.
-    fn tables(&self) -> Vec<(Pair, Vec<Vec<String>>)> {
+    /// The tables' cells, per pair: a header, then one row per KPI (the text and Markdown
+    /// tables show them, and `compare.html`).
+    pub fn tables(&self) -> Vec<(Pair, Vec<Vec<String>>)> {
         let mut out: Vec<(Pair, Vec<Vec<String>>)> = Vec::new();
         for r in &self.rows {
             let pair = Pair {
@@ -393,7 +394,7 @@ impl Verdicts {
     }
 
     /// The lines after the tables: the unpaired seeds and the notes.
-    fn footer(&self) -> Vec<String> {
+    pub fn footer(&self) -> Vec<String> {
         let mut lines: Vec<String> = self
             .unpaired
             .iter()

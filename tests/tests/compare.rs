@@ -67,11 +67,17 @@ fn compare_never_calls_a_tie_significant_and_says_nothing_with_two_seeds() {
         }
     }
     import(t.path(), &db, &runs);
+    let before = std::fs::read(&db).unwrap();
     let run = output_of(
         command(t.path()),
         &["compare", "--db", db.to_str().unwrap(), "--format", "json"],
     );
     run.expect_code(0);
+    assert_eq!(
+        std::fs::read(&db).unwrap(),
+        before,
+        "compare wrote to its database"
+    );
     let v: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
     let best = &v["best"]["n"];
     assert_eq!(
@@ -421,7 +427,16 @@ fn compare_gives_paired_verdicts_in_every_format() {
         assert_eq!(paired, 9, "{s}");
         assert_eq!(s.matches("<circle").count(), 19, "{s}");
     }
-    assert!(html.contains("verdicts in scenario nominal: stiff against soft"));
+    assert!(html.contains("<h3>verdicts in scenario nominal: stiff against soft</h3>"));
+    assert_eq!(
+        html.matches("<td style=\"color:#2ca02c\">better</td>")
+            .count(),
+        1
+    );
+    assert!(
+        html.contains("seed 10 failed in stiff: not paired"),
+        "{html}"
+    );
 }
 
 #[test]

@@ -274,6 +274,40 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// The verdict tables as HTML, `better` in green and `worse` in red.
+fn verdict_tables(v: &Verdicts) -> String {
+    let mut out = String::new();
+    for (pair, rows) in v.tables() {
+        out.push_str(&format!(
+            "<h3>verdicts in scenario {}: {} against {}</h3>\n<table>",
+            escape(&pair.scenario),
+            escape(&pair.set),
+            escape(&pair.baseline)
+        ));
+        for (i, r) in rows.iter().enumerate() {
+            out.push_str("<tr>");
+            for c in r {
+                let style = match c.as_str() {
+                    "better" if i > 0 => " style=\"color:#2ca02c\"",
+                    "worse" if i > 0 => " style=\"color:#d62728\"",
+                    _ => "",
+                };
+                let tag = if i == 0 { "th" } else { "td" };
+                out.push_str(&format!("<{tag}{style}>{}</{tag}>", escape(c)));
+            }
+            out.push_str("</tr>\n");
+        }
+        out.push_str("</table>\n");
+    }
+    if !v.rows.is_empty() {
+        out.push_str(&format!(
+            "<p>Paired by seed: set minus baseline, lower is better; 95 % bootstrap CI of the median difference; Wilcoxon signed-rank p, Holm over each table's KPIs; verdicts at alpha {}.</p>\n",
+            v.alpha
+        ));
+    }
+    out
+}
+
 /// The run reports' palette and font.
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
@@ -397,9 +431,10 @@ fn html(
          .row{display:flex;flex-wrap:wrap;gap:8px}</style></head><body><h1>Comparison of sets</h1>\n<pre>",
     );
     page.push_str(&escape(&c.table(false)));
-    page.push_str("</pre>\n<h2>Verdicts</h2>\n<pre>");
-    page.push_str(&escape(&v.table(false)));
-    for l in one_sided {
+    page.push_str("</pre>\n<h2>Verdicts</h2>\n");
+    page.push_str(&verdict_tables(v));
+    page.push_str("<pre>");
+    for l in v.footer().iter().chain(one_sided) {
         page.push_str(&escape(l));
         page.push('\n');
     }
