@@ -1,7 +1,8 @@
 //! Comparing sets: the control KPIs of the completed runs by set × scenario, with the median
 //! and the min–max over the seeds, the best set per KPI (lowest median: lower is better for
 //! every KPI), and whether that lead is significant: never for a tie, not for min–max ranges
-//! that overlap, and not known (`None`) with fewer than three seeds.
+//! that overlap, and not known (`None`) with fewer than three seeds. The paired test of
+//! the differences seed by seed is [`crate::verdict`]'s.
 
 use std::collections::{BTreeMap, BTreeSet};
 

@@ -1,6 +1,8 @@
 //! The offline half of rt-runner: campaigns (a base run file × plugin sets × scenarios ×
 //! seeds, expanded, executed as child processes, or handed to Slurm), the control KPIs of a
-//! finished run, the SQLite results database and the comparison of sets.
+//! finished run, the SQLite results database, the comparison of sets with paired verdicts
+//! over the seeds ([`verdict`], its statistics in [`stats`]) and a regression gate
+//! ([`gate`]).
 //!
 //! Nothing here runs on, or is linked into, the real-time path: `rt-runner`'s binary
 //! dispatches its `campaign`, `compare` and `db` subcommands to this crate, and a run calls
