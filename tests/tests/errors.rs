@@ -783,6 +783,120 @@ fn config_errors_name_file_line_and_key() {
     }
 }
 
+/// The di run file of a `steps`-step run at 1 ms with the optimizer's gains set and `extra`
+/// after it.
+fn gains_run(steps: u64, extra: &str) -> String {
+    format!(
+        "{}[optimizer]\nparameters = {{ kp = 2.0, kd = 3.0 }}\n[output]\nplots = false\n{extra}",
+        periodic(steps, "")
+    )
+}
+
+/// An `[[events]]` table at `at` setting the optimizer's `kp`.
+fn kp_event(at: &str) -> String {
+    format!("[[events]]\n{at}\noptimizer.parameters = {{ kp = 1.0 }}\n")
+}
+
+/// Runs each case (name, the text after `[plugins]`, command-line options, the start of the
+/// wrong line, the message after `FILE:LINE: `) and asserts exit 2, that one line, and no
+/// output folder; reports every case that does not hold, not only the first.
+fn assert_refused_before_running(cases: &[(&str, String, &[&str], &str, &str)]) {
+    let mut wrong = Vec::new();
+    for (case, extra, args, at, want) in cases {
+        let dir = TempDir::new("past-the-end");
+        let (file, text) = run_file(dir.path(), &di(), extra);
+        let want = format!(
+            "rt-runner: {}:{}: {want}",
+            file.display(),
+            line_of(&text, at)
+        );
+        let (out, run) = run_cmd(&dir, &file, args, &[]);
+        if run.code != Some(2) || run.stderr.trim_end() != want || out.exists() {
+            wrong.push(format!(
+                "{case}: wanted exit 2, no {}, and\n{want}\n{}",
+                out.display(),
+                run.show()
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n\n"));
+}
+
+#[test]
+fn an_event_after_the_last_step_is_an_error_naming_the_key_its_line_and_the_length() {
+    assert_refused_before_running(&[
+        (
+            "a step after the last",
+            gains_run(2000, &kp_event("step = 999999")),
+            &[],
+            "step = 999999",
+            "events[0].step: step 999999 is after the end of the run (2000 steps from cycle.steps, 0 to 1999): the event would never apply",
+        ),
+        (
+            "the step after the last",
+            gains_run(2000, &(kp_event("step = 1999") + &kp_event("step = 2000"))),
+            &[],
+            "step = 2000",
+            "events[1].step: step 2000 is after the end of the run (2000 steps from cycle.steps, 0 to 1999): the event would never apply",
+        ),
+        (
+            "a time after the last step's",
+            gains_run(2000, &kp_event("t_s = 1e300")),
+            &[],
+            "t_s = 1e300",
+            "events[0].t_s: t_s = 1e300 falls after the end of the run (2000 steps of 0.001 s from cycle.steps, 0 to 1999): the event would never apply",
+        ),
+    ]);
+}
+
+#[test]
+fn a_rate_slower_than_the_run_is_an_error_naming_the_key_its_line_and_the_length() {
+    assert_refused_before_running(&[
+        (
+            "an optimizer that would run once",
+            gains_run(2000, "[rates]\noptimizer = 1000000\n"),
+            &[],
+            "optimizer = 1000000",
+            "rates.optimizer: 1000000 base periods is not less than the run (2000 steps from cycle.steps): the optimizer would run at step 0 only, and its result, due at step 1000000, would never be applied",
+        ),
+        (
+            "an observer whose first result is due after the last step",
+            gains_run(2000, "[rates]\nobserver = 2000\n"),
+            &[],
+            "observer = 2000",
+            "rates.observer: 2000 base periods is not less than the run (2000 steps from cycle.steps): the observer would run at step 0 only, and its result, due at step 2000, would never be applied",
+        ),
+    ]);
+}
+
+#[test]
+fn the_run_length_that_counts_is_the_one_steps_leaves() {
+    assert_refused_before_running(&[
+        (
+            "an event after the steps --steps leaves",
+            gains_run(100_000, &kp_event("step = 5000")),
+            &["--steps", "2000"],
+            "step = 5000",
+            "events[0].step: step 5000 is after the end of the run (2000 steps from --steps, 0 to 1999): the event would never apply",
+        ),
+        (
+            "a rate slower than the steps --steps leaves",
+            gains_run(100_000, "[rates]\noptimizer = 5000\n"),
+            &["--steps", "2000"],
+            "optimizer = 5000",
+            "rates.optimizer: 5000 base periods is not less than the run (2000 steps from --steps): the optimizer would run at step 0 only, and its result, due at step 5000, would never be applied",
+        ),
+    ]);
+    // Also when it lengthens the run: the file's 10 steps would end before the event and
+    // before the optimizer's first result, the 20 that run do not.
+    let dir = TempDir::new("past-the-end-ok");
+    let extra = gains_run(10, &(kp_event("step = 15") + "[rates]\noptimizer = 12\n"));
+    let (file, _) = run_file(dir.path(), &di(), &extra);
+    let (out, run) = run_cmd(&dir, &file, &["--steps", "20"], &[]);
+    run.expect_code(0);
+    assert!(out.join("report.json").is_file(), "{}", run.show());
+}
+
 #[test]
 fn unwritable_output_folder_fails_before_any_plugin_is_created() {
     let dir = TempDir::new("unwritable");

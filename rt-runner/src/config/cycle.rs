@@ -30,6 +30,8 @@ pub(super) struct CycleSection {
     pub(super) sample_time_s: Option<f64>,
     pub(super) steps: Option<u64>,
     pub(super) duration_ns: Option<u64>,
+    /// The most steps the run makes, when that is known before it runs.
+    pub(super) length: Option<RunLength>,
     pub(super) order: Order,
     pub(super) overrun: Overrun,
     pub(super) nan: NanPolicy,
@@ -50,6 +52,7 @@ pub(super) fn cycle(
 ) -> Result<CycleSection, ConfigError> {
     let (period_ns, sample_time_s) = period_and_sample_time(cx, c, ov)?;
     let (steps, duration_ns) = run_length(cx, c, ov)?;
+    let length = RunLength::of(c, ov, steps, duration_ns, period_ns);
     let order = cx.enum_value(
         &c.order,
         "cycle.order",
@@ -86,6 +89,7 @@ pub(super) fn cycle(
         sample_time_s,
         steps,
         duration_ns,
+        length,
         order,
         overrun,
         nan,
@@ -137,6 +141,58 @@ pub(super) fn period_and_sample_time(
         None => (file_period_ns > 0).then(|| file_period_ns as f64 / 1e9),
     };
     Ok((period_ns, sample_time_s))
+}
+
+/// The most steps a run makes, and what sets that: an event or a slow rate's result due after
+/// them would never act.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct RunLength {
+    /// Steps 0 to `steps - 1` run, at most.
+    pub(super) steps: u64,
+    /// What sets it: `--steps`, `cycle.steps`, `cycle.duration_s` or the default.
+    from: &'static str,
+}
+
+impl RunLength {
+    /// From the steps (`--steps` applied) and the duration of [`run_length`] and the period:
+    /// a periodic run with a duration ends at the first release at or after it, so it makes
+    /// at most `ceil(duration / period)` steps (at least one). A free-run that only has a
+    /// duration has no length known before it runs: `None`.
+    fn of(
+        c: &RawCycle,
+        ov: &Overrides,
+        steps: Option<u64>,
+        duration_ns: Option<u64>,
+        period_ns: u64,
+    ) -> Option<RunLength> {
+        let by_steps = steps.map(|steps| RunLength {
+            steps,
+            from: match (ov.steps, &c.steps) {
+                (Some(_), _) => "--steps",
+                (None, Some(_)) => "cycle.steps",
+                (None, None) => "by default",
+            },
+        });
+        let by_duration = duration_ns.filter(|_| period_ns > 0).map(|d| RunLength {
+            steps: d.div_ceil(period_ns).max(1),
+            from: "cycle.duration_s",
+        });
+        match (by_steps, by_duration) {
+            (Some(a), Some(b)) => Some(if b.steps < a.steps { b } else { a }),
+            (a, b) => a.or(b),
+        }
+    }
+
+    /// `2000 steps from cycle.steps`, `1000 steps by default`; `of` after `steps` (` of 0.01 s`).
+    pub(super) fn describe(&self, of: &str) -> String {
+        let from = if self.from == "by default" {
+            self.from.to_string()
+        } else {
+            format!("from {}", self.from)
+        };
+        let steps = if self.steps == 1 { "step" } else { "steps" };
+        format!("{} {steps}{of} {from}", self.steps)
+    }
 }
 
 /// Steps (`--steps` wins) and duration; 1000 steps when neither is given.

@@ -6,6 +6,7 @@ use rt_core::events::Setter;
 use serde::Deserialize;
 use toml::Spanned;
 
+use super::cycle::RunLength;
 use super::error::{ConfigError, Ctx};
 use super::params::NamedValue;
 
@@ -64,20 +65,25 @@ pub struct EventSpec {
     pub changes: Vec<EventChange>,
 }
 
-/// `[[events]]`: each table at a `step` or at `t_s` (which needs the sample time), setting
-/// at least one vector. Names are resolved, and the run file's vectors checked complete, at
-/// setup.
+/// `[[events]]`: each table at a `step` or at `t_s` (which needs the sample time), before
+/// the end of the run when its `length` is known, setting at least one vector. Names are
+/// resolved, and the run file's vectors checked complete, at setup.
 pub(super) fn events(
     cx: &Ctx<'_>,
     raw: &[Spanned<RawEvent>],
     sample_time_s: Option<f64>,
+    length: Option<RunLength>,
 ) -> Result<Vec<EventSpec>, ConfigError> {
     let mut out = Vec::new();
     for (index, table) in raw.iter().enumerate() {
         let e = table.get_ref();
         let key = |k: &str| format!("events[{index}]{k}");
-        let step = match (&e.step, &e.t_s) {
-            (Some(s), None) => cx.non_negative(s, &key(".step"))?,
+        // The step, and what the run file wrote for it: `step N`, or `t_s = T` of a sample time.
+        let (step, at, written) = match (&e.step, &e.t_s) {
+            (Some(s), None) => {
+                let n = cx.non_negative(s, &key(".step"))?;
+                (n, s.span(), format!("step {n} is"))
+            }
             (None, Some(t)) => {
                 let v = *t.get_ref();
                 if !(v >= 0.0 && v.is_finite()) {
@@ -94,11 +100,27 @@ pub(super) fn events(
                         "needs [cycle] sample_time_s (a free-run without it has no time); give step instead",
                     );
                 };
-                (v / dt).round() as u64
+                let written = format!("t_s = {} falls", cx.text[t.span()].trim());
+                ((v / dt).round() as u64, t.span(), written)
             }
             (Some(s), Some(_)) => return cx.err(s.span(), &key(""), "give step or t_s, not both"),
             (None, None) => return cx.err(table.span(), &key(""), "give step or t_s"),
         };
+        if let Some(len) = length.filter(|len| step >= len.steps) {
+            let of = match (&e.t_s, sample_time_s) {
+                (Some(_), Some(dt)) => format!(" of {dt} s"),
+                _ => String::new(),
+            };
+            return cx.err(
+                at,
+                &key(if e.t_s.is_some() { ".t_s" } else { ".step" }),
+                format!(
+                    "{written} after the end of the run ({}, 0 to {}): the event would never apply",
+                    len.describe(&of),
+                    len.steps - 1
+                ),
+            );
+        }
         let mut changes = Vec::new();
         for (est, params, model) in [
             (

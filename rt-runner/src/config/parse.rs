@@ -68,12 +68,13 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     let env = env(&cx, &raw.env)?;
     let kpi = kpi(&cx, &raw.kpi)?;
     let (safe_input, safe_input_line) = safety(&cx, &raw.safety)?;
-    let events = events(&cx, &raw.events, cycle.sample_time_s)?;
+    let events = events(&cx, &raw.events, cycle.sample_time_s, cycle.length)?;
     let rates = rates(
         &cx,
         raw.rates.as_ref(),
         cycle.details_horizon,
         &raw.cycle.details_horizon,
+        cycle.length,
     )?;
     check_priority_room(
         &cx,

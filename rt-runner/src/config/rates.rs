@@ -4,6 +4,7 @@ use rt_core::rates::{RateMode, Rates};
 use serde::Deserialize;
 use toml::Spanned;
 
+use super::cycle::RunLength;
 use super::error::{ConfigError, Ctx};
 
 #[derive(Debug, Default, Deserialize)]
@@ -17,13 +18,15 @@ pub(super) struct RawRates {
 /// Longest accepted divisor of a rate.
 pub(super) const MAX_DIVISOR: u64 = 1_000_000;
 
-/// Validates `[rates]`: each divisor a whole number from 1 to [`MAX_DIVISOR`], the mode one of
-/// the two; no optimizer step details with a slower optimizer.
+/// Validates `[rates]`: each divisor a whole number from 1 to [`MAX_DIVISOR`] and, when the
+/// run's `length` is known, below it (else the slower call's first result would be due after
+/// the last step); the mode one of the two; no optimizer step details with a slower optimizer.
 pub(super) fn rates(
     cx: &Ctx<'_>,
     raw: Option<&RawRates>,
     details_horizon: usize,
     details_key: &Option<Spanned<i64>>,
+    length: Option<RunLength>,
 ) -> Result<Rates, ConfigError> {
     let Some(r) = raw else {
         return Ok(Rates::default());
@@ -36,6 +39,19 @@ pub(super) fn rates(
                 v.span(),
                 key,
                 format!("must be a whole number of base periods from 1 to {MAX_DIVISOR}, got {n}"),
+            );
+        }
+        // The call at slow tick 0 hands its result to tick n: with n or fewer steps it runs
+        // once and nothing it computes is ever applied.
+        if let Some(len) = length.filter(|len| n > 1 && n as u64 >= len.steps) {
+            let call = key.trim_start_matches("rates.");
+            return cx.err(
+                v.span(),
+                key,
+                format!(
+                    "{n} base periods is not less than the run ({}): the {call} would run at step 0 only, and its result, due at step {n}, would never be applied",
+                    len.describe("")
+                ),
             );
         }
         Ok(n as u32)

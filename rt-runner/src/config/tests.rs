@@ -640,3 +640,66 @@ fn the_double_integrator_example_shows_every_key_with_a_comment() {
     // this machine's business).
     toml::from_str::<RawFile>(text).expect("config/double-integrator.toml parses");
 }
+
+#[test]
+fn the_last_step_bounds_events_and_rates_by_what_sets_the_run_length() {
+    let event = |at: &str| format!("[[events]]\n{at}\noptimizer.parameters = {{ kp = 1.0 }}\n");
+    // The last step and the divisor one below the run are fine: a result due at the last
+    // step is applied there.
+    for ok in [
+        format!("[cycle]\nsteps = 20\n{}", event("step = 19")),
+        format!("[cycle]\nsteps = 20\n{}", event("t_s = 0.019")),
+        "[cycle]\nsteps = 20\n[rates]\noptimizer = 19\n".to_string(),
+        // 1000 steps by default.
+        event("step = 999"),
+        // A free-run with a duration only has no length known before it runs.
+        format!(
+            "[cycle]\nperiod_us = 0\nduration_s = 1.0\n{}",
+            event("step = 5000")
+        ),
+        // The rate at the base period is no slower rate, whatever the length.
+        "[cycle]\nsteps = 1\n[rates]\nobserver = 1\n".to_string(),
+    ] {
+        let text = format!("{MINIMAL}{ok}");
+        assert!(p(&text).is_ok(), "{text}: {:?}", p(&text));
+    }
+    for (extra, want) in [
+        (
+            event("step = 1000"),
+            "events[0].step: step 1000 is after the end of the run (1000 steps by default, 0 to 999)",
+        ),
+        (
+            format!("[cycle]\nsteps = 20\n{}", event("t_s = 0.0196")),
+            "events[0].t_s: t_s = 0.0196 falls after the end of the run (20 steps of 0.001 s from cycle.steps, 0 to 19)",
+        ),
+        (
+            // 50 ms at 10 ms: releases at 0, 10, 20, 30 and 40 ms.
+            format!("[cycle]\nperiod_us = 10000\nduration_s = 0.05\n{}", event("step = 5")),
+            "events[0].step: step 5 is after the end of the run (5 steps from cycle.duration_s, 0 to 4)",
+        ),
+        (
+            // The shorter of the two ends the run.
+            "[cycle]\nsteps = 100\nduration_s = 0.01\n[rates]\noptimizer = 10\n".to_string(),
+            "rates.optimizer: 10 base periods is not less than the run (10 steps from cycle.duration_s)",
+        ),
+        (
+            "[cycle]\nsteps = 20\n[rates]\nobserver = 20\n".to_string(),
+            "rates.observer: 20 base periods is not less than the run (20 steps from cycle.steps): the observer would run at step 0 only, and its result, due at step 20, would never be applied",
+        ),
+    ] {
+        let e = err_of(&extra);
+        let at = e.splitn(3, ':').nth(2).unwrap_or("").trim_start();
+        assert!(at.starts_with(want), "{extra:?}: {e}");
+    }
+    // --steps replaces the file's steps, also as the length events and rates are held to.
+    let text = format!("{MINIMAL}[cycle]\nsteps = 10\n{}", event("step = 15"));
+    let ov = |steps| Overrides {
+        steps: Some(steps),
+        ..Overrides::default()
+    };
+    assert!(parse(Path::new("dir/run.toml"), &text, &ov(16)).is_ok());
+    let e = parse(Path::new("dir/run.toml"), &text, &ov(15))
+        .unwrap_err()
+        .0;
+    assert!(e.contains("(15 steps from --steps, 0 to 14)"), "{e}");
+}
