@@ -35,6 +35,13 @@
 //! times out, or if a setup check fails; 0 otherwise. Failures of optional functions and of
 //! the rule checks are reported and counted but do not change the status: the executive
 //! copes with them (default names, skipped calls).
+//!
+//! # Modules
+//! In the order a test runs: `plan` (the command lines and what to test), `worker` (the child
+//! process, its event lines and the parent's reading of them), `render` (the result lines),
+//! the interface tests `model`, `estimator` (the optimizer and the observer), `simulation`
+//! and `setup`, which share `verdict` (verdicts and the guarded buffers), `names` (the name
+//! rules) and `clone_rule`. [`readiness`] holds the checks of `rt-runner doctor`.
 
 pub mod readiness;
 

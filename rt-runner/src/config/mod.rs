@@ -2,6 +2,11 @@
 //! relative to the run file; the output folder relative to the current directory.
 //!
 //! See `config/*.toml` for commented examples of every key.
+//!
+//! `parse` reads the file as TOML and hands each section to its module: `plugins`, `cycle`
+//! (with the run's length), `realtime`, `rates`, `output`, `params` (`[optimizer]`,
+//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi` and `env`.
+//! `error` maps a byte span to its line and a TOML error to its line and key.
 
 mod cycle;
 mod env;
