@@ -330,6 +330,30 @@ const FMUS: &[Fmu] = &[
         edits: &[],
         defines: &["-DTEST_QUIET_FAILURE"],
     },
+    // Every optional attribute of the schema on every variable type, and every type
+    // definition (tests/fmu/attrs/).
+    Fmu {
+        name: "lin3_attrs",
+        dir: "lin3",
+        platform: Some("x86_64-linux"),
+        edits: &[
+            ("description=\"Linear", concat!(include_str!("fmu/attrs/model_attrs.txt"), "description=\"Linear")),
+            ("  <DefaultExperiment", concat!(include_str!("fmu/attrs/fmi3_types.xml"), "  <DefaultExperiment")),
+            ("  </ModelVariables>", concat!(include_str!("fmu/attrs/fmi3_variables.xml"), "  </ModelVariables>")),
+        ],
+        defines: &[],
+    },
+    Fmu {
+        name: "di2_attrs",
+        dir: "di2",
+        platform: Some("linux64"),
+        edits: &[
+            ("description=\"Double", concat!(include_str!("fmu/attrs/model_attrs.txt"), "description=\"Double")),
+            ("  <DefaultExperiment", concat!(include_str!("fmu/attrs/fmi2_types.xml"), "  <DefaultExperiment")),
+            ("  </ModelVariables>", concat!(include_str!("fmu/attrs/fmi2_variables.xml"), "  </ModelVariables>")),
+        ],
+        defines: &[],
+    },
     Fmu {
         name: "di2_nodostep",
         dir: "di2",

@@ -5,13 +5,30 @@
 use crate::log::Log;
 
 /// A failed FMI call: the function and the status it returned (2 discard, 3 error, 4
-/// fatal; -1 for a function the FMU does not have).
+/// fatal; -1 for a function the FMU does not have; [`Fail::ADAPTER`] for a failure of the
+/// adapter's own, such as its integrator's, where no FMI call failed).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Fail {
     /// The FMI function, for example `fmi2DoStep`.
     pub func: &'static str,
     /// Its status.
     pub status: i32,
+}
+
+impl Fail {
+    /// The status of a failure where no FMI call failed: its text quotes no FMU message.
+    pub const ADAPTER: i32 = -2;
+
+    /// A failure of the adapter's own, `what` (no FMI call failed).
+    ///
+    /// # Real-time
+    /// Two stores.
+    pub const fn adapter(what: &'static str) -> Fail {
+        Fail {
+            func: what,
+            status: Fail::ADAPTER,
+        }
+    }
 }
 
 /// The result of an FMI call.

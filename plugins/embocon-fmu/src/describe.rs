@@ -36,8 +36,25 @@ pub enum Causality {
     Input,
     /// `output`.
     Output,
-    /// `local`, `independent`, `dependent`.
-    Other,
+    /// `local`.
+    Local,
+    /// `independent`: the time.
+    Independent,
+}
+
+impl Causality {
+    /// The causality as the FMI schema spells it, after an article (`an output`).
+    pub fn with_article(self) -> &'static str {
+        match self {
+            Causality::Parameter => "a parameter",
+            Causality::StructuralParameter => "a structural parameter",
+            Causality::CalculatedParameter => "a calculated parameter",
+            Causality::Input => "an input",
+            Causality::Output => "an output",
+            Causality::Local => "a local variable",
+            Causality::Independent => "the independent variable",
+        }
+    }
 }
 
 /// Variability.
@@ -204,7 +221,8 @@ fn one_line(s: &str) -> String {
 
 fn fmi2(xml: &str) -> Result<Description, String> {
     use fmi_schema::fmi2 as f;
-    let md: f::Fmi2ModelDescription = fmi_schema::deserialize(xml)
+    let xml = crate::schema::prepare(xml, Version::Fmi2).xml;
+    let md: f::Fmi2ModelDescription = fmi_schema::deserialize(&xml)
         .map_err(|e| one_line(&format!("modelDescription.xml: {e}")))?;
     let vars: Vec<Var> = md
         .model_variables
@@ -227,7 +245,8 @@ fn fmi2(xml: &str) -> Result<Description, String> {
                     f::Causality::CalculatedParameter => Causality::CalculatedParameter,
                     f::Causality::Input => Causality::Input,
                     f::Causality::Output => Causality::Output,
-                    _ => Causality::Other,
+                    f::Causality::Independent => Causality::Independent,
+                    _ => Causality::Local,
                 },
                 variability: match v.variability.unwrap_or_default() {
                     f::Variability::Constant => Variability::Constant,
@@ -281,7 +300,8 @@ fn fmi2(xml: &str) -> Result<Description, String> {
 
 fn fmi3(xml: &str) -> Result<Description, String> {
     use fmi_schema::fmi3 as f;
-    let md: f::Fmi3ModelDescription = fmi_schema::deserialize(xml)
+    let prepared = crate::schema::prepare(xml, Version::Fmi3);
+    let md: f::Fmi3ModelDescription = fmi_schema::deserialize(&prepared.xml)
         .map_err(|e| one_line(&format!("modelDescription.xml: {e}")))?;
     let mut vars = Vec::new();
     let mut derivative_of: Vec<Option<u32>> = Vec::new();
@@ -306,6 +326,11 @@ fn fmi3(xml: &str) -> Result<Description, String> {
                 other => (Type::Other(type_name(other)), vec![], &[], None),
             };
         let a: &dyn AbstractVariableTrait = abstract_of(v);
+        // Read under another element name (an Enumeration as Int64): its own type.
+        let ty = match prepared.renamed.iter().find(|(n, _)| n == a.name()) {
+            Some((_, element)) => Type::Other(element),
+            None => ty,
+        };
         vars.push(Var {
             name: a.name().to_string(),
             vr: a.value_reference(),
@@ -316,7 +341,8 @@ fn fmi3(xml: &str) -> Result<Description, String> {
                 f::Causality::CalculatedParameter => Causality::CalculatedParameter,
                 f::Causality::Input => Causality::Input,
                 f::Causality::Output => Causality::Output,
-                _ => Causality::Other,
+                f::Causality::Independent => Causality::Independent,
+                _ => Causality::Local,
             },
             variability: match a.variability() {
                 f::Variability::Constant => Variability::Constant,
@@ -418,5 +444,94 @@ fn abstract_of(v: &fmi_schema::fmi3::Variable) -> &dyn AbstractVariableTrait {
         V::String(x) => x,
         V::Binary(x) => x,
         V::Clock(x) => x,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A test FMU's description with every optional attribute of the schema added, as
+    /// `tests/build.rs` makes `lin3_attrs.fmu` and `di2_attrs.fmu`.
+    fn with_every_attribute(base: &str, start: &str, types: &str, vars: &str) -> String {
+        let out = base
+            .replacen(
+                start,
+                &format!(
+                    "{}{start}",
+                    include_str!("../../../tests/fmu/attrs/model_attrs.txt")
+                ),
+                1,
+            )
+            .replacen(
+                "  <DefaultExperiment",
+                &format!("{types}  <DefaultExperiment"),
+                1,
+            )
+            .replacen(
+                "  </ModelVariables>",
+                &format!("{vars}  </ModelVariables>"),
+                1,
+            );
+        assert_ne!(out, base);
+        out
+    }
+
+    #[test]
+    fn fmi3_every_optional_attribute_of_every_variable_type_is_accepted() {
+        let xml = with_every_attribute(
+            include_str!("../../../tests/fmu/lin3/modelDescription.xml"),
+            "description=\"Linear",
+            include_str!("../../../tests/fmu/attrs/fmi3_types.xml"),
+            include_str!("../../../tests/fmu/attrs/fmi3_variables.xml"),
+        );
+        let d = Description::parse(&xml).unwrap_or_else(|e| panic!("{e}"));
+        let ty = |n: &str| {
+            d.vars[d.var(n).unwrap_or_else(|| panic!("no {n}"))]
+                .ty
+                .clone()
+        };
+        assert_eq!(ty("all_Float64"), Type::Real);
+        assert_eq!(ty("all_UInt64"), Type::UInt64);
+        assert_eq!(ty("all_Enumeration"), Type::Other("Enumeration"));
+        assert_eq!(ty("all_Clock"), Type::Other("Clock"));
+        assert_eq!(ty("all_Binary"), Type::Other("Binary"));
+        let f64v = &d.vars[d.var("all_Float64").unwrap()];
+        assert_eq!(f64v.start, vec![0.5, 0.25]);
+        assert_eq!(f64v.dims, vec![Dim::Fixed(2)]);
+        // The variables the adapter uses are unchanged by the additions.
+        assert_eq!(d.states.len(), 1);
+        assert_eq!(d.vars[d.states[0]].name, "x");
+        assert_eq!(d.vars.len(), 9 + 15);
+    }
+
+    #[test]
+    fn fmi2_every_optional_attribute_of_every_variable_type_is_accepted() {
+        let xml = with_every_attribute(
+            include_str!("../../../tests/fmu/di2/modelDescription.xml"),
+            "description=\"Double",
+            include_str!("../../../tests/fmu/attrs/fmi2_types.xml"),
+            include_str!("../../../tests/fmu/attrs/fmi2_variables.xml"),
+        );
+        let d = Description::parse(&xml).unwrap_or_else(|e| panic!("{e}"));
+        let v = &d.vars[d.var("all_Real").unwrap()];
+        assert_eq!((v.ty.clone(), v.start.clone()), (Type::Real, vec![0.5]));
+        assert_eq!(
+            d.vars[d.var("all_Enumeration").unwrap()].ty,
+            Type::Other("Enumeration")
+        );
+        let names: Vec<&str> = d.states.iter().map(|&i| d.vars[i].name.as_str()).collect();
+        assert_eq!(names, ["pos", "vel"]);
+    }
+
+    #[test]
+    fn an_attribute_outside_the_schema_is_still_refused() {
+        let xml = include_str!("../../../tests/fmu/lin3/modelDescription.xml").replacen(
+            "<Float64 name=\"u\"",
+            "<Float64 colour=\"red\" name=\"u\"",
+            1,
+        );
+        let e = Description::parse(&xml).unwrap_err();
+        assert!(e.contains("colour"), "{e}");
     }
 }

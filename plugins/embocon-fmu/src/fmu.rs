@@ -120,7 +120,10 @@ pub fn kept_fail_text(f: Fail, log: &Log) -> String {
 /// A failed FMI call in words, quoting `msg` (none if empty).
 fn fail_text_quoting(f: Fail, msg: &str) -> String {
     let status = status_name(f.func, f.status);
-    if f.status == -1 {
+    if f.status == Fail::ADAPTER {
+        // No FMI call failed: whatever the FMU logged last is not about this.
+        format!("{} failed", f.func)
+    } else if f.status == -1 {
         format!("the FMU has no {}", f.func)
     } else if msg.is_empty() {
         format!("{} returned {status}", f.func)
@@ -481,6 +484,25 @@ impl Fmu {
             Role::Plant => s.states.clone().unwrap_or_else(|| state_names.clone()),
             Role::Model => state_names,
         };
+        for (key, list) in [
+            ("inputs", &s.inputs),
+            ("outputs", &s.outputs),
+            ("parameters", &s.parameters),
+            ("states", &s.states),
+        ] {
+            if key == "states" && role == Role::Model {
+                continue; // the model's states are the FMU's own
+            }
+            for name in list.iter().flatten() {
+                if let Some(why) = self
+                    .desc
+                    .var(name)
+                    .and_then(|i| self.wrong_causality(key, i))
+                {
+                    return Err(format!("{}: {why}", s.where_is(key)));
+                }
+            }
+        }
         self.inputs = self.vector(&inputs, "inputs")?;
         self.outputs = self.vector(&outputs, "outputs")?;
         self.parameters = self.vector(&parameters, "parameters")?;
@@ -496,6 +518,29 @@ impl Fmu {
         }
         self.states = self.vector(&states, "states")?;
         Ok(())
+    }
+
+    /// Why variable `i` cannot be in the settings list `key`, if it cannot: `inputs` take
+    /// inputs, `outputs` outputs and local variables, `parameters` parameters, `states`
+    /// local variables and outputs that are not derivatives.
+    fn wrong_causality(&self, key: &str, i: usize) -> Option<String> {
+        let v = &self.desc.vars[i];
+        let c = v.causality;
+        let (ok, want) = match key {
+            "inputs" => (c == Causality::Input, "an input"),
+            "outputs" => (
+                matches!(c, Causality::Output | Causality::Local),
+                "an output",
+            ),
+            "parameters" => (c == Causality::Parameter, "a parameter"),
+            _ => {
+                if self.desc.derivatives.contains(&i) {
+                    return Some(format!("{} is a derivative, not a state", v.name));
+                }
+                (matches!(c, Causality::Output | Causality::Local), "a state")
+            }
+        };
+        (!ok).then(|| format!("{} is {}, not {want}", v.name, c.with_article()))
     }
 
     fn vector(&self, names: &[String], key: &str) -> Result<Vector, String> {
@@ -585,10 +630,9 @@ pub fn event_iteration(api: &mut dyn Api) -> Result<Option<f64>, Fail> {
             return Ok(info.next_time);
         }
     }
-    Err(Fail {
-        func: "event iteration (1000 rounds without convergence)",
-        status: 3,
-    })
+    Err(Fail::adapter(
+        "the event iteration (1000 rounds without convergence)",
+    ))
 }
 
 impl Drop for Fmu {
@@ -600,5 +644,34 @@ impl Drop for Fmu {
                 set.remove(t);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_adapter_failure_quotes_no_message_of_an_earlier_call() {
+        let mut log = Log::new("t.fmu");
+        log.log_as_the_fmu(3, "the earlier call's trouble");
+        let call = Fail {
+            func: "fmi3DoStep",
+            status: 3,
+        };
+        assert_eq!(
+            fail_text(call, &log),
+            "fmi3DoStep returned fmi3Error: the earlier call's trouble"
+        );
+        let own = Fail::adapter("the integrator (step size underflow)");
+        assert_eq!(
+            fail_text(own, &log),
+            "the integrator (step size underflow) failed"
+        );
+        log.keep();
+        assert_eq!(
+            kept_fail_text(own, &log),
+            "the integrator (step size underflow) failed"
+        );
     }
 }

@@ -28,6 +28,7 @@ pub mod fmu;
 pub mod log;
 pub mod model;
 pub mod plant;
+pub mod schema;
 pub mod settings;
 pub mod timing;
 

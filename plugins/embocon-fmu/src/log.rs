@@ -138,6 +138,19 @@ impl Log {
     }
 }
 
+#[cfg(test)]
+impl Log {
+    /// Logs `message` as an FMI 3 FMU does, through the logger it is given.
+    pub fn log_as_the_fmu(&mut self, status: i32, message: &str) {
+        let category = std::ffi::CString::new("test").unwrap();
+        let message = std::ffi::CString::new(message).unwrap();
+        self.set_printing(false);
+        // SAFETY: the environment is this log's state; both strings are NUL-terminated and
+        // outlive the call.
+        unsafe { emb_fmu_log3(self.env(), status, category.as_ptr(), message.as_ptr()) };
+    }
+}
+
 /// A message buffer's text. `last` is NUL-terminated: zeroed at creation, and the shim
 /// writes it with (v)snprintf, which always terminates within the buffer's size; `kept` is a
 /// copy of it.

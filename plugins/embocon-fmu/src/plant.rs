@@ -182,10 +182,9 @@ impl FmuPlant {
                 while now < t1 {
                     guard += 1;
                     if guard > 100_000 {
-                        return Err(Fail {
-                            func: "the integrator (more than 100000 events in one period)",
-                            status: 3,
-                        });
+                        return Err(Fail::adapter(
+                            "the integrator (more than 100000 events in one period)",
+                        ));
                     }
                     let end = match me.next_time {
                         Some(te) if te < t1 => te.max(now),
@@ -196,10 +195,9 @@ impl FmuPlant {
                             .advance(&mut Equations { api: &mut *api }, &mut now, &mut me.x, end);
                     let stop = stop.map_err(|e| match e {
                         Error::System(f) => f,
-                        Error::StepSizeUnderflow => Fail {
-                            func: "the integrator (step size underflow)",
-                            status: 3,
-                        },
+                        Error::StepSizeUnderflow => {
+                            Fail::adapter("the integrator (step size underflow)")
+                        }
                     })?;
                     let time_event = stop == Stop::End && me.next_time.is_some_and(|te| now >= te);
                     if stop != Stop::End || time_event {

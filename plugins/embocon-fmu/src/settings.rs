@@ -1,6 +1,7 @@
 //! The adapter's settings: an `.fmu` path or a TOML settings file, named by an
 //! environment variable.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -46,6 +47,9 @@ pub struct Settings {
     pub rtol: f64,
     /// Absolute tolerance of the model-exchange integrator.
     pub atol: f64,
+    /// Where the variable lists (`inputs`, `outputs`, `parameters`, `states`) are, as
+    /// `path:line`, for errors about their entries; empty for an `.fmu` alone.
+    pub at: BTreeMap<&'static str, String>,
 }
 
 #[derive(Deserialize)]
@@ -82,6 +86,15 @@ impl Settings {
             start: Vec::new(),
             rtol: RTOL,
             atol: ATOL,
+            at: BTreeMap::new(),
+        }
+    }
+
+    /// Where `key` is, for an error: `path:line: key` (or just `key`).
+    pub fn where_is(&self, key: &str) -> String {
+        match self.at.get(key) {
+            Some(at) => format!("{at}: {key}"),
+            None => key.to_string(),
         }
     }
 
@@ -178,6 +191,26 @@ impl Settings {
             };
             start.push((name, s));
         }
+        let mut at = BTreeMap::new();
+        for (key, list) in [
+            ("inputs", &f.inputs),
+            ("outputs", &f.outputs),
+            ("parameters", &f.parameters),
+            ("states", &f.states),
+        ] {
+            let Some(list) = list else { continue };
+            let here = line_of(key);
+            for (j, name) in list.iter().enumerate() {
+                if let Some(i) = list[..j].iter().position(|n| n == name) {
+                    return Err(format!(
+                        "{here}: {key}: {name} is named twice (entries {} and {})",
+                        i + 1,
+                        j + 1
+                    ));
+                }
+            }
+            at.insert(key, here);
+        }
         let base = path.parent().unwrap_or(Path::new("."));
         Ok(Settings {
             fmu: base.join(&f.fmu),
@@ -190,6 +223,7 @@ impl Settings {
             start,
             rtol: f.rtol.unwrap_or(RTOL),
             atol: f.atol.unwrap_or(ATOL),
+            at,
         })
     }
 }
@@ -241,6 +275,10 @@ mod tests {
             (
                 "interface = \"co-simulation\"\n",
                 "p.toml:1: missing field `fmu`",
+            ),
+            (
+                "fmu = \"a.fmu\"\ninputs = []\nparameters = [\"mass\", \"k\", \"mass\"]\n",
+                "p.toml:3: parameters: mass is named twice (entries 1 and 3)",
             ),
         ];
         for (text, want) in cases {
