@@ -116,6 +116,16 @@ pub enum SetupError {
         /// The second plugin: role, path, its number.
         b: (Role, PathBuf, usize),
     },
+    /// A create function returned NULL and the instance reports no counts: its create
+    /// failed (a plugin built with the SDK says why on stderr before).
+    CreateFailed {
+        /// The plugin.
+        role: Role,
+        /// Its library.
+        path: PathBuf,
+        /// The C function.
+        function: &'static str,
+    },
     /// A count above [`MAX_COUNT`].
     AbsurdCount {
         /// The plugin.
@@ -184,6 +194,15 @@ impl fmt::Display for SetupError {
                 b.0,
                 b.1.display(),
                 b.2
+            ),
+            SetupError::CreateFailed {
+                role,
+                path,
+                function,
+            } => write!(
+                f,
+                "setup: {role} {}: {function} failed (it returned NULL and reports no counts)",
+                path.display()
             ),
             SetupError::AbsurdCount {
                 role,
@@ -445,11 +464,35 @@ impl Supervisor {
             "getInputCount",
             "getOutputCount",
         ];
+        // A NULL model without counts cannot run (no inputs): its create failed.
+        let created = |m: &Model, c: ModelCounts, role, path: &Path| {
+            if m.handle().is_null() && c == ModelCounts::default() {
+                let (path, function) = (path.into(), "createModel");
+                return Err(SetupError::CreateFailed {
+                    role,
+                    path,
+                    function,
+                });
+            }
+            Ok(())
+        };
         let mut optimizer_model = Model::create(&libraries.optimizer_model);
         let om_counts = optimizer_model.counts();
+        created(
+            &optimizer_model,
+            om_counts,
+            model_role(true),
+            &p.optimizer_model,
+        )?;
         check_model_absurd(model_role(true), &p.optimizer_model, om_counts, MODEL_FNS)?;
         let mut observer_model = Model::create(&libraries.observer_model);
         let bm_counts = observer_model.counts();
+        created(
+            &observer_model,
+            bm_counts,
+            model_role(false),
+            &p.observer_model,
+        )?;
         check_model_absurd(model_role(false), &p.observer_model, bm_counts, MODEL_FNS)?;
 
         let mut names = Names::default();
@@ -517,6 +560,13 @@ impl Supervisor {
         let np = simulation.parameter_count();
         check_absurd(Role::Simulation, &p.simulation, "getSimStateCount", ns)?;
         check_absurd(Role::Simulation, &p.simulation, "getSimParameterCount", np)?;
+        if (ns, np) != (oc.states, oc.parameters) && simulation.handle().is_null() && ns + np == 0 {
+            return Err(SetupError::CreateFailed {
+                role: Role::Simulation,
+                path: p.simulation.clone(),
+                function: "createSimApp",
+            });
+        }
         if ns != oc.states {
             return Err(SetupError::CountMismatch {
                 what: "states",
