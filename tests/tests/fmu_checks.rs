@@ -383,6 +383,25 @@ fn no_run_leaves_an_unpacked_fmu_behind() {
         &[env[0], ("EMBOCON_FMU_SIM", &s(&fmu("di2")))],
     )
     .expect_code(0);
+    // The FMU as the model too: the C optimizer and observer own the model instances and
+    // never free them (they free only their own library's models).
+    let [_, opt, obs, _] = di();
+    for (name, sim, code) in [("both", "di2", 0), ("both-failed", "di2_nobinary", 2)] {
+        let runfile = write_file(
+            dir.path(),
+            &format!("{name}.toml"),
+            &format!(
+                "[env]\nEMBOCON_FMU_MODEL = '{}'\nEMBOCON_FMU_SIM = '{}'\n{}[cycle]\n\
+                 steps = 5\n{UNPRIVILEGED}[output]\ndir = '{}'\n",
+                s(&fmu("di2")),
+                s(&fmu(sim)),
+                plugins_table(&[adapter(), opt.clone(), obs.clone(), adapter()]),
+                s(&dir.join(name))
+            ),
+        );
+        let run = run_in(dir.path(), &["run".to_string(), s(&runfile)], &env);
+        run.expect_no_panic().expect_code(code);
+    }
     assert_eq!(
         unpacked(&tmp),
         Vec::<String>::new(),

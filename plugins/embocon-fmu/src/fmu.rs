@@ -10,6 +10,7 @@ use crate::api::{status_name, Api, Fail};
 use crate::describe::{Causality, Description, Dim, Type, Variability, Version};
 use crate::log::Log;
 use crate::settings::{Interface, Settings, Start};
+use crate::unpacked::Unpacked;
 
 /// The role an FMU plays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -83,7 +84,7 @@ pub struct Fmu {
     /// Its key in [`ONCE`], if it holds one.
     once: Option<String>,
     /// The unpacked FMU, removed when dropped (after `api`, declared before it).
-    _dir: tempfile::TempDir,
+    _dir: Unpacked,
 }
 
 /// A role's create: the settings named by `var`, opened by `open`; a failure is printed
@@ -141,14 +142,11 @@ fn platform_dir(v: Version) -> &'static str {
     }
 }
 
-fn unpack(fmu: &Path) -> Result<tempfile::TempDir, String> {
+fn unpack(fmu: &Path) -> Result<Unpacked, String> {
     let file = std::fs::File::open(fmu).map_err(|e| format!("cannot open: {e}"))?;
     let mut zip =
         zip::ZipArchive::new(file).map_err(|e| format!("not an FMU (a zip archive): {e}"))?;
-    let dir = tempfile::Builder::new()
-        .prefix("embocon-fmu-")
-        .tempdir()
-        .map_err(|e| format!("cannot create a temporary folder: {e}"))?;
+    let dir = Unpacked::new().map_err(|e| format!("cannot create a temporary folder: {e}"))?;
     zip.extract(dir.path())
         .map_err(|e| format!("cannot unpack: {e}"))?;
     Ok(dir)
@@ -325,7 +323,7 @@ impl Fmu {
         interface: Interface,
         identifier: &str,
         binary: PathBuf,
-        dir: tempfile::TempDir,
+        dir: Unpacked,
         once: Option<String>,
     ) -> Result<Fmu, String> {
         let name = settings.fmu.display().to_string();

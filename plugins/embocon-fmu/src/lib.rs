@@ -7,7 +7,8 @@
 //! the model, the plant, or both. Each variable names an `.fmu` file or a TOML settings
 //! file (see the README's "Using FMUs" for the keys and the support table).
 //!
-//! At create time the FMU is unpacked into a private temporary folder (removed at free),
+//! At create time the FMU is unpacked into a private temporary folder (removed at free, or
+//! at exit for an instance never freed),
 //! `modelDescription.xml` is read with `fmi-schema`, the binary for this platform is
 //! loaded `RTLD_NOW | RTLD_LOCAL`, every function the role needs is resolved, the start
 //! values are set (FMI 3 structural parameters in configuration mode) and the instance is
@@ -31,6 +32,7 @@ pub mod plant;
 pub mod schema;
 pub mod settings;
 pub mod timing;
+pub mod unpacked;
 
 pub use model::FmuModel;
 pub use plant::FmuPlant;
