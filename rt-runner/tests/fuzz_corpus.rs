@@ -5,6 +5,23 @@ use std::path::{Path, PathBuf};
 
 use rt_runner::untrusted::{run_file, run_folder_file, RunFile};
 
+/// A scratch folder of this process, removed when dropped (also when the test fails).
+struct Scratch(std::path::PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        Scratch(dir)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 fn corpus(target: &str) -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../fuzz/corpus")
@@ -37,24 +54,23 @@ fn the_run_file_corpus_replays_without_a_panic() {
 
 #[test]
 fn the_run_folder_corpora_replay_without_a_panic() {
-    let scratch = std::env::temp_dir().join(format!("fuzz-corpus-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch).unwrap();
+    let guard = Scratch::new("fuzz-corpus");
+    let scratch = &guard.0;
     for (kind, target) in RunFile::ALL {
-        let accepted = replay(target, |data| run_folder_file(kind, data, &scratch));
+        let accepted = replay(target, |data| run_folder_file(kind, data, scratch));
         assert!(
             accepted >= 1,
             "{target}: not even the seed from a real run was accepted"
         );
     }
-    std::fs::remove_dir_all(&scratch).unwrap();
 }
 
 #[test]
 fn the_campaign_file_corpus_replays_without_a_panic() {
-    let scratch = std::env::temp_dir().join(format!("fuzz-campaign-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch).unwrap();
+    let guard = Scratch::new("fuzz-campaign");
+    let scratch = &guard.0;
     let accepted = replay("campaign_file", |data| {
-        rt_runner::untrusted::campaign_file(data, &scratch)
+        rt_runner::untrusted::campaign_file(data, scratch)
     });
     assert!(
         accepted >= 2,
@@ -80,11 +96,10 @@ fn the_campaign_file_corpus_replays_without_a_panic() {
             .to_string_lossy()
             .starts_with("seed-events-bad-");
         assert_eq!(
-            rt_runner::untrusted::campaign_file(&data, &scratch),
+            rt_runner::untrusted::campaign_file(&data, scratch),
             !bad,
             "{}",
             path.display()
         );
     }
-    std::fs::remove_dir_all(&scratch).unwrap();
 }

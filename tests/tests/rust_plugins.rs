@@ -300,9 +300,9 @@ fn a_bad_panic_setting_fails_at_setup_with_the_plugins_message() {
 // ---------------------------------------------------------------------------------------
 
 fn check(libs: &[PathBuf; 4], env: &[(&str, &str)]) -> Run {
-    let dir = std::env::temp_dir();
+    let dir = TempDir::new("rust-check");
     rt_runner_in(
-        &dir,
+        dir.path(),
         &[
             "check",
             "--model",

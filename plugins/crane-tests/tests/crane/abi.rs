@@ -325,8 +325,8 @@ fn step_details_return_the_plan_and_the_estimate() {
 #[test]
 fn the_plant_reads_its_config_file_and_refuses_a_bad_one() {
     let _env = ENV_LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = std::env::temp_dir().join(format!("crane-sim-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = Scratch::new("crane-sim-test");
+    let dir = &scratch.0;
     let good = dir.join("good.toml");
     let bad = dir.join("bad.toml");
     std::fs::write(&good, "payload_mass = 1.1\ninit_cable_len = 0.8\n").unwrap();
@@ -353,5 +353,21 @@ fn the_plant_reads_its_config_file_and_refuses_a_bad_one() {
         );
         std::env::remove_var(crane_sim::CONFIG_ENV);
     }
-    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A scratch folder of this process, removed when dropped (also when the test fails).
+struct Scratch(std::path::PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        Scratch(dir)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
