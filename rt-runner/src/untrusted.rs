@@ -160,10 +160,27 @@ pub fn run_folder_file(kind: RunFile, data: &[u8], scratch: &Path) -> bool {
 mod tests {
     use super::*;
 
+    /// A scratch folder of this process, removed when dropped (also when the test fails).
+    struct Scratch(std::path::PathBuf);
+
+    impl Scratch {
+        fn new(tag: &str) -> Scratch {
+            let dir = std::env::temp_dir().join(format!("{tag}-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            Scratch(dir)
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
     #[test]
     fn the_base_trace_reads_and_a_matching_truth_file_is_accepted() {
-        let dir = std::env::temp_dir().join(format!("untrusted-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let scratch = Scratch::new("untrusted");
+        let dir = scratch.0.clone();
         let truth = "step,pos,vel,mass\n0,1,0,1\n1,0.9,-0.1,1\n";
         assert!(run_folder_file(RunFile::Truth, truth.as_bytes(), &dir));
         assert!(run_folder_file(
@@ -176,13 +193,12 @@ mod tests {
             b"not a timing file\n",
             &dir
         ));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
     fn campaign_events_append_to_the_base_s_and_their_errors_name_the_campaign_file() {
-        let dir = std::env::temp_dir().join(format!("untrusted-campaign-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let scratch = Scratch::new("untrusted-campaign");
+        let dir = scratch.0.clone();
         let campaign = "[campaign]\nname = \"e\"\nbase = \"base.toml\"\nseeds = [1]\n\
             [[set]]\nname = \"a\"\n[[set.events]]\nstep = 20\noptimizer.parameters = { kd = 1.0 }\n\
             [[scenario]]\nname = \"s\"\n[[scenario.events]]\nt_s = 0.07\nobserver.parameters = { r = 0.5 }\n";
@@ -217,6 +233,5 @@ mod tests {
             "{mapped}"
         );
         assert!(!campaign_file(bad.as_bytes(), &dir));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

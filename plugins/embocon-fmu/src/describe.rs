@@ -532,6 +532,9 @@ mod tests {
             1,
         );
         let e = Description::parse(&xml).unwrap_err();
-        assert!(e.contains("colour"), "{e}");
+        assert_eq!(
+            e,
+            "modelDescription.xml: unknown field \"colour\" in element \"FmiFloat64\""
+        );
     }
 }
