@@ -60,6 +60,25 @@ fn run_with_plant(dir: &TempDir, sim: &str, env: &[(&str, &str)]) -> Run {
     run
 }
 
+/// As [`run_with_plant`] with the FMU model of `model` (an .fmu or a settings file) and the
+/// C double integrator's optimizer, observer and plant.
+fn run_with_model(dir: &TempDir, model: &str) -> Run {
+    let [_, opt, obs, sim] = di();
+    let runfile = write_file(
+        dir.path(),
+        "model-run.toml",
+        &format!(
+            "[env]\nEMBOCON_FMU_MODEL = '{model}'\n{}[cycle]\nperiod_us = 1000\nsteps = 20\n\
+             {UNPRIVILEGED}[output]\ndir = '{}'\n",
+            plugins_table(&[adapter(), opt, obs, sim]),
+            s(&dir.join("out"))
+        ),
+    );
+    let run = run_in(dir.path(), &["run".to_string(), s(&runfile)], &[]);
+    run.expect_no_panic();
+    run
+}
+
 /// The adapter's line on stderr (its FMU log lines left out).
 #[track_caller]
 fn adapter_line(run: &Run) -> &str {
@@ -280,6 +299,11 @@ fn model_variables_of_the_wrong_causality_are_one_line() {
         assert_ne!(run.code, Some(0), "{}", run.show());
         let want = format!("embocon-fmu: {}: {model}:2: {reason}", s(&fmu(fmu_name)));
         assert_eq!(adapter_line(&run), want, "{}", run.show());
+        // A run stops at setup, exit 2, with the same line.
+        let run = run_with_model(&dir, &model);
+        run.expect_code(2);
+        assert_eq!(adapter_line(&run), want, "{}", run.show());
+        assert_nothing_ran(&dir, &run);
     }
 }
 
@@ -312,20 +336,9 @@ fn a_failing_structural_parameter_setter_ends_on_the_failed_create() {
     assert_nothing_ran(&dir, &run);
 
     // The same FMU as the model.
-    let [_, opt, obs, sim] = di();
     let model = settings(&dir, "model.toml", "lin3", "[start]\nn = 17\n");
-    let runfile = write_file(
-        dir.path(),
-        "model-run.toml",
-        &format!(
-            "[env]\nEMBOCON_FMU_MODEL = '{model}'\n{}[cycle]\nperiod_us = 1000\nsteps = 20\n\
-             {UNPRIVILEGED}[output]\ndir = '{}'\n",
-            plugins_table(&[adapter(), opt, obs, sim]),
-            s(&dir.join("out"))
-        ),
-    );
-    let run = run_in(dir.path(), &["run".to_string(), s(&runfile)], &[]);
-    run.expect_no_panic().expect_code(2);
+    let run = run_with_model(&dir, &model);
+    run.expect_code(2);
     assert!(
         adapter_line(&run).ends_with("fmi3SetUInt64 returned fmi3Error: n must be from 1 to 16"),
         "{}",
