@@ -396,6 +396,33 @@ impl ExpandedRun {
     }
 }
 
+impl ExpandedRun {
+    /// A plugin library path (a `[plugins]` value that is not a URL such as `udp://...`)
+    /// that does not exist is an error naming the key and the line that held it.
+    pub fn check_plugins_exist(&self) -> Result<(), CampaignError> {
+        let Some(Node::Table(plugins, _)) = self.tree.get("plugins") else {
+            return Ok(());
+        };
+        for (key, node) in plugins {
+            let Node::Leaf(Value::String(s), origin) = node else {
+                continue;
+            };
+            if s.contains("://") {
+                continue;
+            }
+            let p = Path::new(s);
+            if !p.exists() {
+                return Err(CampaignError(format!(
+                    "{origin}: plugins.{key}: {}: no such file (in run {})",
+                    p.display(),
+                    self.id
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 fn str_of<'a>(
     p: &Parsed,
     v: Option<&'a Value>,

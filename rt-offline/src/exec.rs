@@ -1,17 +1,21 @@
-//! Executing a campaign: every expanded run as a child `rt-runner run`, each in its own
-//! process group (the terminal's Ctrl-C reaches only the campaign), up to `jobs` at once in
-//! free-run mode and one at a time in realtime mode. Each finished run is imported into the
-//! results database at once, in one transaction.
+//! The local executor of a campaign's plan: every run a child `rt-runner run`, each in its
+//! own process group (the terminal's Ctrl-C reaches only the campaign) and dying with the
+//! campaign, up to `jobs` at once in free-run mode and one at a time in realtime mode. Each
+//! finished run is imported into the results database at once, in one transaction.
 //!
 //! Layout of the campaign folder `DIR`:
-//! - `DIR/plan/<id>.toml`: the expanded run files (what the children run);
+//! - `DIR/campaign.lock`: the lock the running campaign holds, with its process id;
+//! - `DIR/plan/<id>.toml`: the expanded run files (what the children run), and `<id>.ran`,
+//!   the hash of the run file a child was last started on;
 //! - `DIR/runs/<id>/`: each run's folder, with a copy of its run file as `run.toml` and the
 //!   child's output as `console.log`;
 //! - `DIR/attempts/<id>.<n>/`: folders of earlier attempts (interrupted or retried), kept;
 //! - `DIR/results.sqlite`: the database.
 //!
 //! Resuming: a run whose folder the database holds as `completed` with the same run-file
-//! hash is skipped; a `failed` one too, unless `retry_failed`; an `interrupted` one runs again.
+//! hash is skipped while its folder exists; a `failed` one too, unless `retry_failed`; an
+//! `interrupted` one runs again. A folder that a child finished with the current run file
+//! while nobody watched (its campaign was killed) is imported, not run again.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -23,25 +27,9 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nix::sys::signal::{killpg, Signal};
 use nix::unistd::Pid;
 
-use crate::campaign::{Campaign, CampaignError, ExpandedRun, Mode};
-use crate::db::{self, Db, Status};
-
-/// How to run a campaign.
-pub struct Options<'a> {
-    /// `--jobs`: parallel free-run runs (default: the campaign file's `jobs`).
-    pub jobs: Option<usize>,
-    /// `--out` (default: `runs/campaigns/<name>`).
-    pub out: Option<PathBuf>,
-    /// `--retry-failed`.
-    pub retry_failed: bool,
-    /// The `rt-runner` binary the children run.
-    pub exe: PathBuf,
-    /// Validates an expanded run file (`rt-runner`'s run-file parser): `Err` holds its
-    /// `FILE:LINE: key: message` line.
-    pub validate: &'a dyn Fn(&Path, &str) -> Result<(), String>,
-    /// What to say for resuming, e.g. the command line.
-    pub resume_hint: String,
-}
+use crate::campaign::{CampaignError, ExpandedRun, Mode};
+use crate::db::{self, Status};
+use crate::plan::{io_err, sh_path, Ended, Executor, Import, Plan, PlannedRun, Settled};
 
 /// What a campaign did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -62,12 +50,17 @@ pub struct Outcome {
     pub interrupted: usize,
     /// Runs not started because of Ctrl-C.
     pub not_started: usize,
+    /// Finished folders imported without running them again (their campaign did not see
+    /// their end).
+    pub adopted: usize,
     /// One line per failed run: its error, naming the run.
     pub failures: Vec<String>,
+    /// Whether the runs draw their plots and `report.html`.
+    pub plots: bool,
 }
 
 impl Outcome {
-    /// The summary for stdout.
+    /// The summary for stdout; `hint` is the command line to repeat, quoted for the shell.
     pub fn summary(&self, hint: &str) -> String {
         let mut s = format!(
             "campaign folder {}\n{} runs: {} completed now, {} already completed, {} failed now, {} failed before (not retried), {} interrupted, {} not started\n",
@@ -80,14 +73,25 @@ impl Outcome {
             self.interrupted,
             self.not_started
         );
+        if self.adopted > 0 {
+            s.push_str(&format!(
+                "imported {} runs that had finished after their campaign ended\n",
+                self.adopted
+            ));
+        }
         for f in &self.failures {
             s.push_str(&format!("failed: {f}\n"));
         }
         s.push_str(&format!(
             "results: {}\ncompare: rt-runner compare {}\n",
             self.dir.join("results.sqlite").display(),
-            self.dir.display()
+            sh_path(&self.dir)
         ));
+        if !self.plots {
+            s.push_str(
+                "plots are off ([campaign] plots = false): the run folders hold no report.html\n",
+            );
+        }
         if self.interrupted + self.not_started > 0 {
             s.push_str(&format!(
                 "interrupted: the runs in flight were stopped and marked interrupted; resume with: {hint}\n"
@@ -101,50 +105,18 @@ impl Outcome {
     }
 }
 
-pub(crate) fn io_err(path: &Path, what: &str, e: std::io::Error) -> CampaignError {
-    CampaignError(format!("{}: cannot {what}: {e}", path.display()))
-}
-
-pub(crate) fn db_err(e: db::DbError) -> CampaignError {
-    CampaignError(e.0)
-}
-
-/// Writes `text` to `path` unless it already holds exactly that.
-fn write_if_changed(path: &Path, text: &str) -> Result<(), CampaignError> {
-    if std::fs::read(path).is_ok_and(|b| b == text.as_bytes()) {
-        return Ok(());
-    }
-    let tmp = path.with_extension("toml.tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|e| io_err(path, "write", e))
-}
-
-/// The expanded runs of a campaign written to `DIR/plan/` and checked with the run-file
-/// parser; an error names the campaign or base file and line.
-pub fn plan(
-    c: &Campaign,
-    out: &Path,
-    validate: &dyn Fn(&Path, &str) -> Result<(), String>,
-) -> Result<Vec<(ExpandedRun, PathBuf)>, CampaignError> {
-    let runs = c.expand(out)?;
-    let plan_dir = crate::campaign::absolute(out).join("plan");
-    std::fs::create_dir_all(&plan_dir).map_err(|e| io_err(&plan_dir, "create", e))?;
-    let mut planned = Vec::new();
-    for r in runs {
-        let path = plan_dir.join(format!("{}.toml", r.id));
-        write_if_changed(&path, &r.text)?;
-        if let Err(msg) = validate(&path, &r.text) {
-            return Err(CampaignError(r.map_error(&path, &msg)));
-        }
-        planned.push((r, path));
-    }
-    Ok(planned)
+/// The local executor: every run a child `rt-runner run`.
+pub struct Local {
+    /// `--jobs`: parallel free-run runs (default: the campaign file's `jobs`).
+    pub jobs: Option<usize>,
+    /// `--retry-failed`.
+    pub retry_failed: bool,
+    /// The `rt-runner` binary the children run.
+    pub exe: PathBuf,
 }
 
 struct Running {
-    run: ExpandedRun,
-    plan: PathBuf,
+    run: PlannedRun,
     child: Child,
     started: Instant,
     started_at: String,
@@ -168,26 +140,48 @@ fn move_aside(out: &Path, r: &ExpandedRun) -> Result<(), CampaignError> {
     }
 }
 
-fn spawn(exe: &Path, r: ExpandedRun, plan: PathBuf, out: &Path) -> Result<Running, CampaignError> {
-    move_aside(out, &r)?;
-    let log = plan.with_extension("log");
-    let f = std::fs::File::create(&log).map_err(|e| io_err(&log, "create", e))?;
-    let f2 = f.try_clone().map_err(|e| io_err(&log, "open", e))?;
-    let child = {
-        use std::os::unix::process::CommandExt;
-        Command::new(exe)
-            .arg("run")
-            .arg(&plan)
-            .stdin(Stdio::null())
-            .stdout(f)
-            .stderr(f2)
-            .process_group(0)
-            .spawn()
-            .map_err(|e| io_err(exe, "start", e))?
-    };
+/// The signal a child gets when its campaign dies, however it dies: it stops at a cycle
+/// boundary and writes its report.
+const PARENT_DEATH_SIGNAL: Signal = Signal::SIGTERM;
+
+/// Starts `exe run PLAN` in its own process group (the terminal's Ctrl-C reaches only the
+/// campaign), with stdout and stderr to `log`, dying with the campaign.
+#[allow(unsafe_code)]
+fn start_child(exe: &Path, plan: &Path, log: &Path) -> Result<Child, CampaignError> {
+    use std::os::unix::process::CommandExt;
+    let f = std::fs::File::create(log).map_err(|e| io_err(log, "create", e))?;
+    let f2 = f.try_clone().map_err(|e| io_err(log, "open", e))?;
+    let parent = nix::unistd::getpid();
+    let mut cmd = Command::new(exe);
+    cmd.arg("run")
+        .arg(plan)
+        .stdin(Stdio::null())
+        .stdout(f)
+        .stderr(f2)
+        .process_group(0);
+    // SAFETY: the closure runs in the forked child before exec and makes only two system
+    // calls (prctl, getppid), which are async-signal-safe; it allocates nothing and takes
+    // no lock.
+    unsafe {
+        cmd.pre_exec(move || {
+            nix::sys::prctl::set_pdeathsig(PARENT_DEATH_SIGNAL)?;
+            // The campaign may have died before the prctl: then nobody will send the signal.
+            if nix::unistd::getppid() != parent {
+                return Err(std::io::Error::other("the campaign has ended"));
+            }
+            Ok(())
+        });
+    }
+    cmd.spawn().map_err(|e| io_err(exe, "start", e))
+}
+
+fn spawn(exe: &Path, run: PlannedRun, out: &Path) -> Result<Running, CampaignError> {
+    move_aside(out, &run.run)?;
+    let ran = run.ran();
+    std::fs::write(&ran, format!("{}\n", run.run.hash)).map_err(|e| io_err(&ran, "write", e))?;
+    let child = start_child(exe, &run.file, &run.log())?;
     Ok(Running {
-        run: r,
-        plan,
+        run,
         child,
         started: Instant::now(),
         started_at: db::now_iso(),
@@ -195,95 +189,18 @@ fn spawn(exe: &Path, r: ExpandedRun, plan: PathBuf, out: &Path) -> Result<Runnin
     })
 }
 
-/// How a run's process ended, as the campaign learnt it (from its child, or from a Slurm
-/// task's exit record).
-pub(crate) struct Ended<'a> {
-    /// The run file the process ran (its text goes into the folder as `run.toml`).
-    pub run_file_text: &'a str,
-    /// The plan file it ran, which error lines name.
-    pub plan: &'a Path,
-    /// The process's console output, moved into the folder as `console.log`.
-    pub log: PathBuf,
-    /// The exit status (`128 + signal` for a signal); `None` when nobody saw the end.
-    pub exit_code: Option<i32>,
-    /// Whether the campaign (or the scheduler) stopped it.
-    pub signalled: bool,
-    /// When it started, when the report does not say.
-    pub started_at: Option<String>,
-    /// Its host and kernel, when the report does not say.
-    pub host: (Option<String>, Option<String>),
-    /// Wall-clock seconds of its process.
-    pub wall_s: Option<f64>,
-    /// What to say when it failed without an error line of its own.
-    pub fallback_message: Option<String>,
-}
-
-/// After a run's process ended: its run file and console output go into its folder, the
-/// folder into the database, in one transaction. Returns the status and the error line of a
-/// failed or interrupted run.
-pub(crate) fn import_ended(
-    db: &mut Db,
-    c: &Campaign,
-    run: &ExpandedRun,
-    e: &Ended<'_>,
-) -> Result<(Status, Option<String>), CampaignError> {
-    std::fs::create_dir_all(&run.dir).map_err(|err| io_err(&run.dir, "create", err))?;
-    let toml = run.dir.join("run.toml");
-    std::fs::write(&toml, e.run_file_text).map_err(|err| io_err(&toml, "write", err))?;
-    let console = run.dir.join("console.log");
-    if e.log.exists() {
-        std::fs::rename(&e.log, &console)
-            .or_else(|_| std::fs::copy(&e.log, &console).map(|_| ()))
-            .map_err(|err| io_err(&console, "write", err))?;
-    }
-    let mut rec = db::record_from_dir(&run.dir);
-    rec.campaign = Some(c.name.clone());
-    rec.set_name = Some(run.set.clone());
-    rec.scenario = Some(run.scenario.clone());
-    rec.seed = Some(run.seed);
-    rec.run_file_hash = Some(crate::campaign::sha256_hex(e.run_file_text.as_bytes()));
-    rec.exit_code = e.exit_code;
-    rec.started_at = rec.started_at.or_else(|| e.started_at.clone());
-    rec.host = rec.host.or_else(|| e.host.0.clone());
-    rec.kernel = rec.kernel.or_else(|| e.host.1.clone());
-    rec.wall_s = e.wall_s;
-    let completed = rec.status == Status::Completed;
-    if e.signalled && !(completed && rec.exit_code.is_none_or(|c| c == 0)) {
-        // (A run that reached its steps as the signal came stays completed.)
-        rec.status = Status::Interrupted;
-    } else if completed && rec.exit_code != Some(0) {
-        rec.status = Status::Failed;
-    }
-    if rec.status != Status::Completed {
-        // The process's last error line, naming the campaign's files instead of the plan's.
-        let text = std::fs::read_to_string(&console).unwrap_or_default();
-        let line = text
-            .lines()
-            .rev()
-            .find(|l| l.starts_with("rt-runner: "))
-            .map(|l| l.trim_start_matches("rt-runner: ").to_string())
-            .or(rec.message.clone())
-            .or(e.fallback_message.clone())
-            .unwrap_or_else(|| format!("exit status {:?}", rec.exit_code));
-        rec.message = Some(run.map_error(e.plan, &line));
-    }
-    db.insert(&rec).map_err(db_err)?;
-    Ok((rec.status, rec.message))
-}
-
-/// After a child ended: [`import_ended`] with what the campaign saw of it.
+/// After a child ended: the import, with what the campaign saw of it.
 fn finish(
-    db: &mut Db,
-    c: &Campaign,
+    import: &mut Import,
+    plan: &Plan,
     r: &Running,
     exit: std::process::ExitStatus,
     host: &(Option<String>, Option<String>),
 ) -> Result<(Status, Option<String>), CampaignError> {
     use std::os::unix::process::ExitStatusExt;
     let ended = Ended {
-        run_file_text: &r.run.text,
-        plan: &r.plan,
-        log: r.plan.with_extension("log"),
+        run_file_text: r.run.run.text.clone(),
+        log: r.run.log(),
         exit_code: exit.code().or_else(|| exit.signal().map(|s| 128 + s)),
         signalled: r.signalled,
         started_at: Some(r.started_at.clone()),
@@ -291,112 +208,134 @@ fn finish(
         wall_s: Some(r.started.elapsed().as_secs_f64()),
         fallback_message: None,
     };
-    let (status, message) = import_ended(db, c, &r.run, &ended)?;
+    let (status, message) = import.ended(&plan.campaign, &r.run, &ended)?;
     // The local campaign reports only failures (interrupted runs are counted).
     Ok((status, message.filter(|_| status == Status::Failed)))
 }
 
-/// Runs a campaign (see the module docs).
-pub fn execute(c: &Campaign, opts: &Options<'_>) -> Result<Outcome, CampaignError> {
-    let out = crate::campaign::absolute(&opts.out.clone().unwrap_or_else(|| c.default_out()));
-    let planned = plan(c, &out, opts.validate)?;
-    let mut db = Db::open(&out.join("results.sqlite")).map_err(db_err)?;
-    let mut outcome = Outcome {
-        dir: out.clone(),
-        total: planned.len(),
-        ..Outcome::default()
-    };
-    let mut todo = std::collections::VecDeque::new();
-    for (r, plan) in planned {
-        match db.status_of(&r.dir).map_err(db_err)? {
-            Some((Status::Completed, Some(h))) if h == r.hash => outcome.skipped_completed += 1,
-            Some((Status::Failed, Some(h))) if h == r.hash && !opts.retry_failed => {
-                outcome.skipped_failed += 1
-            }
-            _ => todo.push_back((r, plan)),
-        }
-    }
-    let jobs = match c.mode {
-        Mode::Realtime => 1,
-        Mode::FreeRun => opts.jobs.unwrap_or(c.jobs).max(1),
-    };
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGHUP,
-    ] {
-        signal_hook::flag::register(sig, stop.clone())
-            .map_err(|e| CampaignError(format!("cannot install the signal handler: {e}")))?;
-    }
-    let bar = ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr());
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{bar:30} {pos}/{len} runs  {elapsed} elapsed, ETA {eta}  {msg}",
-        )
-        .expect("a valid template"),
-    );
-    let host = db::host_and_kernel();
-    let mut running: Vec<Running> = Vec::new();
-    let mut stop_sent: Option<Instant> = None;
-    loop {
-        if stop.load(Ordering::Relaxed) && stop_sent.is_none() {
-            stop_sent = Some(Instant::now());
-            for r in &mut running {
-                r.signalled = true;
-                let _ = killpg(Pid::from_raw(r.child.id() as i32), Signal::SIGINT);
-            }
-        }
-        if let Some(t) = stop_sent {
-            // A run stuck inside a plugin call does not stop at a cycle boundary.
-            if t.elapsed() > Duration::from_secs(5) {
-                for r in &running {
-                    let _ = killpg(Pid::from_raw(r.child.id() as i32), Signal::SIGKILL);
-                }
-            }
-        }
-        while stop_sent.is_none() && running.len() < jobs {
-            let Some((r, plan)) = todo.pop_front() else {
-                break;
-            };
-            bar.set_message(r.id.clone());
-            running.push(spawn(&opts.exe, r, plan, &out)?);
-        }
-        if running.is_empty() {
-            break;
-        }
-        let mut i = 0;
-        while i < running.len() {
-            match running[i].child.try_wait() {
-                Ok(Some(status)) => {
-                    let r = running.swap_remove(i);
-                    let (st, msg) = finish(&mut db, c, &r, status, &host)?;
-                    match st {
-                        Status::Completed => outcome.completed += 1,
-                        Status::Failed => {
-                            outcome.failed += 1;
-                            let line = msg.unwrap_or_else(|| r.run.id.clone());
-                            bar.println(format!("failed: {line}"));
-                            outcome.failures.push(line);
-                        }
-                        Status::Interrupted => outcome.interrupted += 1,
+/// After the first stop signal, the children get a second SIGINT (a run stuck inside a plugin
+/// call then stops `forced` with the cycles it made) after this long, and SIGKILL after
+/// [`KILL_AFTER`].
+const SECOND_SIGINT_AFTER: Duration = Duration::from_secs(2);
+/// See [`SECOND_SIGINT_AFTER`].
+const KILL_AFTER: Duration = Duration::from_secs(7);
+
+impl Executor for Local {
+    type Report = Outcome;
+
+    fn execute(&mut self, plan: &Plan, import: &mut Import) -> Result<Outcome, CampaignError> {
+        let c = &plan.campaign;
+        let mut outcome = Outcome {
+            dir: plan.dir.clone(),
+            total: plan.runs.len(),
+            plots: c.plots,
+            ..Outcome::default()
+        };
+        let mut todo = std::collections::VecDeque::new();
+        for r in &plan.runs {
+            match import.settled(r, self.retry_failed)? {
+                Settled::Completed => outcome.skipped_completed += 1,
+                Settled::Failed => outcome.skipped_failed += 1,
+                Settled::No => match import.finished_unseen(r) {
+                    Some(ended) => {
+                        import.ended(c, r, &ended)?;
+                        outcome.adopted += 1;
                     }
-                    bar.inc(1);
-                }
-                Ok(None) => i += 1,
-                Err(e) => {
-                    return Err(CampaignError(format!(
-                        "waiting for {}: {e}",
-                        running[i].run.id
-                    )))
-                }
+                    None => todo.push_back(r.clone()),
+                },
             }
         }
-        std::thread::sleep(Duration::from_millis(5));
+        let jobs = match c.mode {
+            Mode::Realtime => 1,
+            Mode::FreeRun => self.jobs.unwrap_or(c.jobs).max(1),
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        for sig in [
+            signal_hook::consts::SIGINT,
+            signal_hook::consts::SIGTERM,
+            signal_hook::consts::SIGHUP,
+        ] {
+            signal_hook::flag::register(sig, stop.clone())
+                .map_err(|e| CampaignError(format!("cannot install the signal handler: {e}")))?;
+        }
+        let bar =
+            ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} runs  {elapsed} elapsed, ETA {eta}  {msg}",
+            )
+            .expect("a valid template"),
+        );
+        let host = db::host_and_kernel();
+        let mut running: Vec<Running> = Vec::new();
+        let mut stop_sent: Option<Instant> = None;
+        let mut second_sent = false;
+        loop {
+            if stop.load(Ordering::Relaxed) && stop_sent.is_none() {
+                stop_sent = Some(Instant::now());
+                for r in &mut running {
+                    r.signalled = true;
+                    let _ = killpg(Pid::from_raw(r.child.id() as i32), Signal::SIGINT);
+                }
+            }
+            if let Some(t) = stop_sent {
+                // A run stuck inside a plugin call does not stop at a cycle boundary: a
+                // second SIGINT makes it stop `forced`, writing its report; SIGKILL last.
+                if !second_sent && t.elapsed() > SECOND_SIGINT_AFTER {
+                    second_sent = true;
+                    for r in &running {
+                        let _ = killpg(Pid::from_raw(r.child.id() as i32), Signal::SIGINT);
+                    }
+                }
+                if t.elapsed() > KILL_AFTER {
+                    for r in &running {
+                        let _ = killpg(Pid::from_raw(r.child.id() as i32), Signal::SIGKILL);
+                    }
+                }
+            }
+            while stop_sent.is_none() && running.len() < jobs {
+                let Some(r) = todo.pop_front() else {
+                    break;
+                };
+                bar.set_message(r.run.id.clone());
+                running.push(spawn(&self.exe, r, &plan.dir)?);
+            }
+            if running.is_empty() {
+                break;
+            }
+            let mut i = 0;
+            while i < running.len() {
+                match running[i].child.try_wait() {
+                    Ok(Some(status)) => {
+                        let r = running.swap_remove(i);
+                        let (st, msg) = finish(import, plan, &r, status, &host)?;
+                        match st {
+                            Status::Completed => outcome.completed += 1,
+                            Status::Failed => {
+                                outcome.failed += 1;
+                                let line = msg.unwrap_or_else(|| r.run.run.id.clone());
+                                bar.println(format!("failed: {line}"));
+                                outcome.failures.push(line);
+                            }
+                            Status::Interrupted => outcome.interrupted += 1,
+                        }
+                        bar.inc(1);
+                    }
+                    Ok(None) => i += 1,
+                    Err(e) => {
+                        return Err(CampaignError(format!(
+                            "waiting for {}: {e}",
+                            running[i].run.run.id
+                        )))
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        bar.finish_and_clear();
+        if stop_sent.is_some() {
+            outcome.not_started = todo.len();
+        }
+        Ok(outcome)
     }
-    bar.finish_and_clear();
-    if stop_sent.is_some() {
-        outcome.not_started = todo.len();
-    }
-    Ok(outcome)
 }

@@ -1,11 +1,14 @@
 //! The offline half of rt-runner: campaigns (a base run file × plugin sets × scenarios ×
-//! seeds, expanded, executed as child processes, or handed to Slurm), the control KPIs of a
-//! finished run, the SQLite results database and the comparison of sets.
+//! seeds, parsed, expanded, planned, executed as child processes or handed to Slurm, and
+//! imported: see [`plan`] for the pipeline), the control KPIs of a finished run, the SQLite
+//! results database and the comparison of sets.
 //!
 //! Nothing here runs on, or is linked into, the real-time path: `rt-runner`'s binary
 //! dispatches its `campaign`, `compare` and `db` subcommands to this crate, and a run calls
 //! [`kpi`] only after its cycle has ended, from the files it wrote.
-#![forbid(unsafe_code)]
+// Unsafe code is allowed in one place only: starting a campaign's child process
+// (`exec::start_child`), which sets the child's parent-death signal between fork and exec.
+#![deny(unsafe_code)]
 #![deny(missing_docs)]
 
 /// An error of the offline work: one line naming the file and, where there is one, the line
@@ -26,4 +29,5 @@ pub mod compare;
 pub mod db;
 pub mod exec;
 pub mod kpi;
+pub mod plan;
 pub mod slurm;

@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use crate::campaign::{Campaign, CampaignError, ExpandedRun, Mode};
-use crate::db::{Db, Status};
-use crate::exec::{self, db_err, io_err, Ended};
+use crate::db::Status;
+use crate::plan::{io_err, sh_path, sh_quote, Ended, Executor, Import, Plan, PlannedRun, Settled};
 
 /// The environment variable that names, at submission, the `rt-runner` the tasks run
 /// (default: the binary that wrote the job script).
@@ -33,18 +33,36 @@ pub const EXE_ENV: &str = "RT_RUNNER_EXE";
 /// of the process's affinity mask (the CPUs Slurm gave the task), not `realtime.cpu`.
 pub const CPU_FROM_AFFINITY: &str = "--cpu-from-affinity";
 
-/// How to prepare, submit or collect a campaign on Slurm.
-pub struct Options<'a> {
-    /// `--out` (default: `runs/campaigns/<name>`).
-    pub out: Option<PathBuf>,
+/// What the Slurm executor does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Action {
+    /// `--slurm`: collect, then write the job script.
+    Write,
+    /// `--submit`: collect, write the job script and submit it.
+    Submit,
+    /// `--collect`: import the finished tasks only.
+    Collect,
+}
+
+/// The Slurm executor: a job array with one task per run still to do.
+pub struct Slurm {
+    /// What to do.
+    pub action: Action,
     /// `--retry-failed`: failed runs go into the job array again.
     pub retry_failed: bool,
     /// The `rt-runner` binary the tasks run (absolute).
     pub exe: PathBuf,
-    /// Validates an expanded run file (see [`crate::exec::Options::validate`]).
-    pub validate: &'a dyn Fn(&Path, &str) -> Result<(), String>,
     /// Extra `sbatch` arguments for `--submit` (`--partition=rt`, `--exclusive`, ...).
     pub sbatch_args: Vec<String>,
+}
+
+/// What the Slurm executor did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Report {
+    /// `--collect`.
+    Collected(Collected),
+    /// `--slurm` or `--submit`.
+    Prepared(Prepared),
 }
 
 /// Where each run of a campaign stands.
@@ -79,7 +97,7 @@ pub struct Collected {
 }
 
 impl Collected {
-    /// The summary for stdout.
+    /// The summary for stdout; `hint` is the command line to repeat, quoted for the shell.
     pub fn summary(&self, hint: &str) -> String {
         let mut s = format!(
             "campaign folder {}\n{} runs: {} collected now ({} completed, {} failed, {} interrupted), {} collected before, {} queued, {} running, {} not submitted\n",
@@ -121,7 +139,7 @@ impl Collected {
         } else {
             s.push_str(&format!(
                 "compare: rt-runner compare {}\n",
-                self.dir.display()
+                sh_path(&self.dir)
             ));
         }
         s
@@ -273,24 +291,24 @@ fn write_atomic(path: &Path, text: &str) -> Result<(), CampaignError> {
 }
 
 fn import_task(
-    db: &mut Db,
+    import: &mut Import,
     c: &Campaign,
-    r: &ExpandedRun,
-    plan: &Path,
+    r: &PlannedRun,
     state: &Path,
     exit: &BTreeMap<String, String>,
 ) -> Result<(Status, Option<String>), CampaignError> {
-    let file = |ext: &str| state.join(format!("{}.{ext}", r.id));
+    let file = |ext: &str| state.join(format!("{}.{ext}", r.run.id));
     let started = read_fields(&file("started")).unwrap_or_default();
-    let text = std::fs::read_to_string(file("toml")).unwrap_or_else(|_| r.text.clone());
+    let text = std::fs::read_to_string(file("toml")).unwrap_or_else(|_| r.run.text.clone());
     let num = |k: &str| exit.get(k).and_then(|v| v.parse::<f64>().ok());
     let task = exit.get("task").cloned().unwrap_or_default();
     let lost = exit.get("lost").is_some_and(|v| v == "1");
+    let exit_code = exit.get("code").and_then(|v| v.parse().ok());
+    let exit_file = file("exit");
     let ended = Ended {
-        run_file_text: &text,
-        plan,
+        run_file_text: text,
         log: file("log"),
-        exit_code: exit.get("code").and_then(|v| v.parse().ok()),
+        exit_code,
         signalled: lost || exit.get("signalled").is_some_and(|v| v == "1"),
         started_at: started.get("started_at").cloned(),
         host: (started.get("host").cloned(), None),
@@ -298,45 +316,66 @@ fn import_task(
             .zip(num("start_s"))
             .map(|(e, s)| e - s)
             .filter(|w| *w >= 0.0),
-        fallback_message: lost.then(|| {
-            if started.get("task") == Some(&task) {
+        fallback_message: if lost {
+            Some(if started.get("task") == Some(&task) {
                 format!("Slurm task {task} ended without an exit record (cancelled, out of time, or its node failed)")
             } else {
                 format!("Slurm task {task} ended before it started (cancelled while queued?)")
-            }
-        }),
+            })
+        } else if exit_code.is_none() {
+            Some(format!(
+                "Slurm task {task}: its exit record {} holds no exit code",
+                exit_file.display()
+            ))
+        } else {
+            None
+        },
     };
-    let result = exec::import_ended(db, c, r, &ended)?;
-    let exit_file = file("exit");
+    let result = import.ended(c, r, &ended)?;
     std::fs::rename(&exit_file, file("exit.collected"))
         .map_err(|e| io_err(&exit_file, "mark as collected", e))?;
     Ok(result)
 }
 
-fn campaign_dir(c: &Campaign, out: &Option<PathBuf>) -> PathBuf {
-    crate::campaign::absolute(&out.clone().unwrap_or_else(|| c.default_out()))
+/// The runs of a plan whose Slurm tasks are queued or running, or that were submitted while
+/// `squeue` cannot say whether they still are: `(queued or running, unknown)`.
+pub fn pending(plan: &Plan) -> (usize, usize) {
+    let state = plan.dir.join("slurm");
+    let submitted = submitted(&state);
+    if submitted.is_empty() {
+        return (0, 0);
+    }
+    let alive = alive_tasks();
+    let (mut alive_n, mut unknown) = (0, 0);
+    for r in &plan.runs {
+        match where_is(&state, &r.run.id, &submitted, &alive) {
+            Where::Alive { .. } => alive_n += 1,
+            Where::Unknown => unknown += 1,
+            _ => {}
+        }
+    }
+    (alive_n, unknown)
 }
 
 /// Imports every finished task's run folder into `DIR/results.sqlite` (see the module docs).
-pub fn collect(c: &Campaign, opts: &Options<'_>) -> Result<Collected, CampaignError> {
-    let out = campaign_dir(c, &opts.out);
-    let planned = exec::plan(c, &out, opts.validate)?;
+fn collect(plan: &Plan, import: &mut Import) -> Result<Collected, CampaignError> {
+    let out = &plan.dir;
+    let c = &plan.campaign;
     let state = out.join("slurm");
-    let mut db = Db::open(&out.join("results.sqlite")).map_err(db_err)?;
     let submitted = submitted(&state);
     let alive = alive_tasks();
     let mut got = Collected {
         dir: out.clone(),
-        total: planned.len(),
+        total: plan.runs.len(),
         squeue_error: alive.as_ref().err().cloned(),
         ..Collected::default()
     };
-    for (r, plan) in &planned {
-        let exit = match where_is(&state, &r.id, &submitted, &alive) {
+    for r in &plan.runs {
+        let exit = match where_is(&state, &r.run.id, &submitted, &alive) {
             Where::Ended(f) => f,
             Where::Lost { task, started } => {
                 let rec = format!("task={task} lost=1 started={}\n", u8::from(started));
-                write_atomic(&state.join(format!("{}.exit", r.id)), &rec)?;
+                write_atomic(&state.join(format!("{}.exit", r.run.id)), &rec)?;
                 fields(&rec)
             }
             Where::Collected => {
@@ -356,14 +395,14 @@ pub fn collect(c: &Campaign, opts: &Options<'_>) -> Result<Collected, CampaignEr
                 continue;
             }
             Where::NotSubmitted => {
-                match db.status_of(&r.dir).map_err(db_err)? {
+                match import.status(r)? {
                     Some(_) => got.already += 1,
                     None => got.not_submitted += 1,
                 }
                 continue;
             }
         };
-        let (status, message) = import_task(&mut db, c, r, plan, &state, &exit)?;
+        let (status, message) = import_task(import, c, r, &state, &exit)?;
         match status {
             Status::Completed => got.completed += 1,
             Status::Failed => got.failed += 1,
@@ -373,17 +412,12 @@ pub fn collect(c: &Campaign, opts: &Options<'_>) -> Result<Collected, CampaignEr
             got.problems.push(format!("{}: {m}", status.name()));
         }
     }
-    for (r, _) in &planned {
-        if let Some((s, _)) = db.status_of(&r.dir).map_err(db_err)? {
+    for r in &plan.runs {
+        if let Some((s, _)) = import.status(r)? {
             *got.in_db.entry(s.name()).or_default() += 1;
         }
     }
     Ok(got)
-}
-
-/// Single-quoted for bash.
-fn sh_quote(s: &str) -> String {
-    format!("'{}'", s.replace('\'', r"'\''"))
 }
 
 /// The job script of a campaign's runs `todo` (see the module docs).
@@ -460,69 +494,94 @@ exit "$code"
     )
 }
 
-/// `--slurm`: collects what has finished, then writes `DIR/campaign.sbatch` for the runs that
-/// are neither completed (nor failed, unless `retry_failed`) nor queued or running; with
-/// `submit`, hands it to `sbatch`.
-pub fn prepare(c: &Campaign, opts: &Options<'_>, submit: bool) -> Result<Prepared, CampaignError> {
-    let out = campaign_dir(c, &opts.out);
-    let shown = out.to_string_lossy();
+/// Checks that a campaign folder can go into `#SBATCH` lines, before anything is written.
+pub fn check_dir(dir: &Path) -> Result<(), CampaignError> {
+    let shown = dir.to_string_lossy();
     if shown.contains(|ch: char| ch.is_whitespace() || ch == '%') {
         return Err(CampaignError(format!(
             "{shown}: a campaign folder for Slurm must not contain spaces or '%' (#SBATCH lines cannot quote them)"
         )));
     }
-    let collected = collect(c, opts)?;
-    let state = out.join("slurm");
-    std::fs::create_dir_all(&state).map_err(|e| io_err(&state, "create", e))?;
-    let planned = exec::plan(c, &out, opts.validate)?;
-    let db = Db::open(&out.join("results.sqlite")).map_err(db_err)?;
-    let submitted = submitted(&state);
-    let alive = alive_tasks();
-    let mut todo = Vec::new();
-    for (r, _) in &planned {
-        let done = match db.status_of(&r.dir).map_err(db_err)? {
-            Some((Status::Completed, Some(h))) => h == r.hash,
-            Some((Status::Failed, Some(h))) => h == r.hash && !opts.retry_failed,
-            _ => false,
+    Ok(())
+}
+
+impl Executor for Slurm {
+    type Report = Report;
+
+    fn execute(&mut self, plan: &Plan, import: &mut Import) -> Result<Report, CampaignError> {
+        if self.action == Action::Collect {
+            return collect(plan, import).map(Report::Collected);
+        }
+        check_dir(&plan.dir)?;
+        self.prepare(plan, import).map(Report::Prepared)
+    }
+}
+
+impl Slurm {
+    /// `--slurm`: collects what has finished, then writes `DIR/campaign.sbatch` for the runs
+    /// that are neither completed (nor failed, unless `retry_failed`) nor queued or running;
+    /// with `--submit`, hands it to `sbatch`.
+    fn prepare(&self, plan: &Plan, import: &mut Import) -> Result<Prepared, CampaignError> {
+        let submit = self.action == Action::Submit;
+        let collected = collect(plan, import)?;
+        let (c, out) = (&plan.campaign, &plan.dir);
+        let state = out.join("slurm");
+        std::fs::create_dir_all(&state).map_err(|e| io_err(&state, "create", e))?;
+        let submitted = submitted(&state);
+        let alive = alive_tasks();
+        let mut todo = Vec::new();
+        for r in &plan.runs {
+            let done = import.settled(r, self.retry_failed)? != Settled::No;
+            let pending = matches!(
+                where_is(&state, &r.run.id, &submitted, &alive),
+                Where::Alive { .. } | Where::Unknown
+            ) && (submit || alive.is_ok());
+            if !done && !pending {
+                todo.push(&r.run);
+            }
+        }
+        self.write_and_submit(c, out, &state, collected, &todo)
+    }
+
+    fn write_and_submit(
+        &self,
+        c: &Campaign,
+        out: &Path,
+        state: &Path,
+        collected: Collected,
+        todo: &[&ExpandedRun],
+    ) -> Result<Prepared, CampaignError> {
+        let submit = self.action == Action::Submit;
+        let script = out.join("campaign.sbatch");
+        if todo.is_empty() {
+            // An old script would submit runs that need nothing.
+            let _ = std::fs::remove_file(&script);
+            return Ok(Prepared {
+                collected,
+                sbatch: None,
+                tasks: 0,
+                job: None,
+            });
+        }
+        write_atomic(&script, &job_script(c, out, &self.exe, todo))?;
+        let job = if submit {
+            let job = sbatch(&script, &self.sbatch_args)?;
+            let mut lines = std::fs::read_to_string(state.join("submitted")).unwrap_or_default();
+            for (i, r) in todo.iter().enumerate() {
+                lines.push_str(&format!("{job}_{i} {}\n", r.id));
+            }
+            write_atomic(&state.join("submitted"), &lines)?;
+            Some(job)
+        } else {
+            None
         };
-        let pending = matches!(
-            where_is(&state, &r.id, &submitted, &alive),
-            Where::Alive { .. } | Where::Unknown
-        ) && (submit || alive.is_ok());
-        if !done && !pending {
-            todo.push(r);
-        }
-    }
-    drop(db);
-    let script = out.join("campaign.sbatch");
-    if todo.is_empty() {
-        // An old script would submit runs that need nothing.
-        let _ = std::fs::remove_file(&script);
-        return Ok(Prepared {
+        Ok(Prepared {
             collected,
-            sbatch: None,
-            tasks: 0,
-            job: None,
-        });
+            sbatch: Some(script),
+            tasks: todo.len(),
+            job,
+        })
     }
-    write_atomic(&script, &job_script(c, &out, &opts.exe, &todo))?;
-    let job = if submit {
-        let job = sbatch(&script, &opts.sbatch_args)?;
-        let mut lines = std::fs::read_to_string(state.join("submitted")).unwrap_or_default();
-        for (i, r) in todo.iter().enumerate() {
-            lines.push_str(&format!("{job}_{i} {}\n", r.id));
-        }
-        write_atomic(&state.join("submitted"), &lines)?;
-        Some(job)
-    } else {
-        None
-    };
-    Ok(Prepared {
-        collected,
-        sbatch: Some(script),
-        tasks: todo.len(),
-        job,
-    })
 }
 
 /// Runs `sbatch --parsable ARGS SCRIPT`; returns the job id. A missing or failing sbatch is a
@@ -577,6 +636,7 @@ mod tests {
         assert_eq!(f["signalled"], "1");
         assert_eq!(job_number("12_3"), 12);
         assert_eq!(sh_quote("a'b"), r"'a'\''b'");
+        assert_eq!(sh_quote("/plain/path_1.x"), "/plain/path_1.x");
     }
 
     #[test]

@@ -1,7 +1,12 @@
-//! `rt-runner campaign FILE.toml [--jobs N] [--out DIR] [--retry-failed]`, and on Slurm
-//! `--slurm`, `--submit`, `--collect`.
+//! `rt-runner campaign FILE.toml [--jobs N] [--out DIR] [--retry-failed] [--force]`, and on
+//! Slurm `--slurm`, `--submit`, `--collect`: the stages of [`rt_offline::plan`], wired.
 
 use std::path::{Path, PathBuf};
+
+use rt_offline::campaign;
+use rt_offline::exec::Local;
+use rt_offline::plan::{sh_path, sh_quote, Executor, Import, Plan};
+use rt_offline::slurm::{Action, Report, Slurm};
 
 use crate::cli::console;
 use crate::cli::exit::{Exit, ExitCode};
@@ -34,6 +39,9 @@ pub struct Args {
     /// An extra sbatch argument for --submit (repeatable): --sbatch-arg=--exclusive.
     #[arg(long, allow_hyphen_values = true, requires = "submit")]
     sbatch_arg: Vec<String>,
+    /// Run here even while runs of this campaign are queued or running on Slurm.
+    #[arg(long, conflicts_with_all = ["slurm", "submit", "collect"])]
+    force: bool,
 }
 
 /// The run-file check for expanded runs: `rt-runner run`'s own parser.
@@ -47,25 +55,31 @@ fn config_error(e: impl std::fmt::Display) -> Exit {
     Exit::new(ExitCode::Config, e.to_string())
 }
 
-/// The command line without the flags that select what to do: what to repeat it with.
+/// The most parallel runs a campaign takes (as `[campaign] jobs`).
+const MAX_JOBS: usize = 1024;
+
+/// The command line without the flags that select what to do: what to repeat it with, each
+/// word quoted for the shell.
 fn hint_of(argv: &[String]) -> String {
     argv.iter()
         .filter(|s| {
             !matches!(
                 s.as_str(),
-                "--retry-failed" | "--slurm" | "--submit" | "--collect"
+                "--retry-failed" | "--slurm" | "--submit" | "--collect" | "--force"
             ) && !s.starts_with("--sbatch-arg")
         })
-        .cloned()
+        .map(|s| sh_quote(s))
         .collect::<Vec<_>>()
         .join(" ")
 }
 
-/// Runs the subcommand.
+/// Runs the subcommand: parse, expand, plan, execute (here or on Slurm), import.
 pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
-    let c = rt_offline::campaign::load(&a.file).map_err(config_error)?;
-    if a.jobs == Some(0) {
-        return Err(Exit::new(ExitCode::Usage, "--jobs: must be at least 1"));
+    if let Some(j) = a.jobs.filter(|j| !(1..=MAX_JOBS).contains(j)) {
+        return Err(Exit::new(
+            ExitCode::Usage,
+            format!("--jobs: must be 1..{MAX_JOBS}, got {j}"),
+        ));
     }
     let exe = std::env::current_exe().map_err(|e| {
         Exit::new(
@@ -74,18 +88,58 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
         )
     })?;
     let hint = hint_of(argv);
-    if a.slurm || a.submit || a.collect {
-        return slurm(a, &c, exe, &hint);
+    // Parse.
+    let c = campaign::load(&a.file).map_err(config_error)?;
+    let dir = campaign::absolute(&a.out.clone().unwrap_or_else(|| c.default_out()));
+    let slurm = a.slurm || a.submit || a.collect;
+    if slurm && !a.collect {
+        rt_offline::slurm::check_dir(&dir).map_err(config_error)?;
     }
-    let opts = rt_offline::exec::Options {
+    // Expand, plan.
+    let runs = c.expand(&dir).map_err(config_error)?;
+    let plan = Plan::write(c, &dir, runs, &validate).map_err(config_error)?;
+    let mut import = Import::open(&plan).map_err(config_error)?;
+    // Execute and import.
+    if slurm {
+        let action = if a.collect {
+            Action::Collect
+        } else if a.submit {
+            Action::Submit
+        } else {
+            Action::Write
+        };
+        let mut ex = Slurm {
+            action,
+            retry_failed: a.retry_failed,
+            exe,
+            sbatch_args: a.sbatch_arg.clone(),
+        };
+        let report = ex.execute(&plan, &mut import).map_err(config_error)?;
+        return slurm_summary(&plan, &report, &hint);
+    }
+    if !a.force {
+        match rt_offline::slurm::pending(&plan) {
+            (0, 0) => {}
+            (alive, 0) => {
+                return Err(Exit::new(
+                    ExitCode::Usage,
+                    format!("{}: {alive} runs are queued or running on Slurm; collect them with: {hint} --collect (or run here anyway with --force)", plan.dir.display()),
+                ))
+            }
+            (_, unknown) => {
+                return Err(Exit::new(
+                    ExitCode::Usage,
+                    format!("{}: {unknown} runs were submitted to Slurm and squeue cannot say whether they still run; run here anyway with --force", plan.dir.display()),
+                ))
+            }
+        }
+    }
+    let mut ex = Local {
         jobs: a.jobs,
-        out: a.out.clone(),
         retry_failed: a.retry_failed,
         exe,
-        validate: &validate,
-        resume_hint: hint.clone(),
     };
-    let outcome = rt_offline::exec::execute(&c, &opts).map_err(config_error)?;
+    let outcome = ex.execute(&plan, &mut import).map_err(config_error)?;
     let text = outcome.summary(&hint);
     if outcome.interrupted + outcome.not_started > 0 {
         console::out(&text)?;
@@ -98,42 +152,37 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
         console::out(&text)?;
         Err(Exit::new(
             ExitCode::Failed,
-            format!("{} of {} runs failed", outcome.failed, outcome.total),
+            if outcome.failed > 0 {
+                format!("{} of {} runs failed", outcome.failed, outcome.total)
+            } else {
+                format!(
+                    "{} of {} runs failed before and were not retried",
+                    outcome.skipped_failed, outcome.total
+                )
+            },
         ))
     } else {
         Ok(text)
     }
 }
 
-/// `--slurm`, `--submit` and `--collect`.
-fn slurm(
-    a: &Args,
-    c: &rt_offline::campaign::Campaign,
-    exe: PathBuf,
-    hint: &str,
-) -> Result<String, Exit> {
-    use rt_offline::slurm;
-    let opts = slurm::Options {
-        out: a.out.clone(),
-        retry_failed: a.retry_failed,
-        exe,
-        validate: &validate,
-        sbatch_args: a.sbatch_arg.clone(),
-    };
-    if a.collect {
-        let got = slurm::collect(c, &opts).map_err(config_error)?;
-        let text = got.summary(hint);
-        let bad = got.not_completed_in_db();
-        if bad > 0 && got.queued + got.running + got.unknown == 0 {
-            console::out(&text)?;
-            return Err(Exit::new(
-                ExitCode::Failed,
-                format!("{bad} of {} runs failed or were interrupted", got.total),
-            ));
+/// What `--slurm`, `--submit` and `--collect` say, and their exit status.
+fn slurm_summary(plan: &Plan, report: &Report, hint: &str) -> Result<String, Exit> {
+    let p = match report {
+        Report::Collected(got) => {
+            let text = got.summary(hint);
+            let bad = got.not_completed_in_db();
+            if bad > 0 && got.queued + got.running + got.unknown == 0 {
+                console::out(&text)?;
+                return Err(Exit::new(
+                    ExitCode::Failed,
+                    format!("{bad} of {} runs failed or were interrupted", got.total),
+                ));
+            }
+            return Ok(text);
         }
-        return Ok(text);
-    }
-    let p = slurm::prepare(c, &opts, a.submit).map_err(config_error)?;
+        Report::Prepared(p) => p,
+    };
     let mut text = String::new();
     let before = &p.collected;
     if before.completed + before.failed + before.interrupted > 0 {
@@ -151,8 +200,8 @@ fn slurm(
             "{}: a job array of {} runs ({} mode)\nsubmit it with: sbatch {}\nthen collect with: {hint} --collect\n",
             s.display(),
             p.tasks,
-            c.mode.name(),
-            s.display()
+            plan.campaign.mode.name(),
+            sh_path(s)
         )),
         (Some(s), Some(job)) => text.push_str(&format!(
             "submitted {}: Slurm job {job}, {} tasks\nwatch it with: squeue -j {job}\ncollect with: {hint} --collect\n",
