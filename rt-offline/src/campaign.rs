@@ -135,8 +135,9 @@ fn parse_file(path: &Path) -> Result<Parsed, CampaignError> {
 fn parse_text(path: &Path, text: &str) -> Result<Parsed, CampaignError> {
     let syntax = |e: toml::de::Error| {
         let line = e.span().map_or(1, |s| line_of(text, s.start));
+        let key = key_on_line(text, line).map_or(String::new(), |k| format!("{k}: "));
         CampaignError(format!(
-            "{}:{line}: {}",
+            "{}:{line}: {key}{}",
             path.display(),
             e.message().replace('\n', " ")
         ))
@@ -150,6 +151,28 @@ fn parse_text(path: &Path, text: &str) -> Result<Parsed, CampaignError> {
         file: Rc::new(path.to_path_buf()),
         table,
         lines,
+    })
+}
+
+/// The dotted key written on a 1-based line (`seeds = [...]` under `[campaign]` is
+/// `campaign.seeds`), for errors of values the TOML parser cannot hold.
+fn key_on_line(text: &str, line: usize) -> Option<String> {
+    let lines: Vec<&str> = text.lines().collect();
+    let here = lines.get(line.checked_sub(1)?)?.trim();
+    let (key, _) = here.split_once('=')?;
+    let key = key.trim().trim_matches('"');
+    if key.is_empty() || key.starts_with('[') {
+        return None;
+    }
+    let table = lines[..line - 1]
+        .iter()
+        .rev()
+        .map(|l| l.trim())
+        .find(|l| l.starts_with('['))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+    Some(match table {
+        Some(t) if !t.is_empty() => format!("{t}.{key}"),
+        _ => key.to_string(),
     })
 }
 
@@ -439,13 +462,39 @@ fn keys(parts: &[&str]) -> Vec<String> {
     parts.iter().map(|s| s.to_string()).collect()
 }
 
-/// A set, scenario or seed name goes into a folder name: letters, digits, `.`, `_`, `-`.
-fn valid_name(s: &str) -> bool {
-    !s.is_empty()
-        && !s.contains("__")
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
-        && !s.starts_with('.')
+/// The longest campaign, set or scenario name: a run's folder name holds a set's and a
+/// scenario's, and a file name has at most 255 bytes.
+pub const MAX_NAME: usize = 64;
+
+/// A campaign, set or scenario name goes into folder names: letters, digits, `.`, `_`, `-`,
+/// not starting with `.`, without `__`, at most [`MAX_NAME`] characters. The reason when it
+/// is not one.
+fn name_problem(s: &str) -> Option<String> {
+    if s.is_empty() {
+        Some("is empty; it names the run folders".into())
+    } else if s.chars().count() > MAX_NAME {
+        Some(format!(
+            "is {} characters long, at most {MAX_NAME}: it names the run folders",
+            s.chars().count()
+        ))
+    } else if !s
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+    {
+        Some(format!(
+            "'{s}' must be letters, digits, '.', '_', '-': it names the run folders"
+        ))
+    } else if s.starts_with('.') {
+        Some(format!(
+            "'{s}' must not start with '.': it names the run folders, which would be hidden or mean another folder"
+        ))
+    } else if s.contains("__") {
+        Some(format!(
+            "'{s}' must not contain '__': it separates the names in a run folder's name"
+        ))
+    } else {
+        None
+    }
 }
 
 fn overlays(p: &Parsed, key: &str) -> Result<Vec<Overlay>, CampaignError> {
@@ -474,11 +523,21 @@ fn overlays(p: &Parsed, key: &str) -> Result<Vec<Overlay>, CampaignError> {
             Some(n) => n.to_string(),
             None => return p.err(&here, format!("[[{key}]] number {} has no name", i + 1)),
         };
-        if !valid_name(&name) {
-            return p.err(
-                &name_path,
-                format!("'{name}' must be letters, digits, '.', '_', '-' (no '__'): it names the run folders"),
-            );
+        if let Some(why) = name_problem(&name) {
+            return p.err(&name_path, why);
+        }
+        for (table, k, what) in [
+            ("output", "dir", "the campaign sets each run's folder"),
+            ("scenario", "seed", "the seeds come from [campaign] seeds"),
+        ] {
+            if let Some(Value::Table(sub)) = t.get(table) {
+                if sub.contains_key(k) {
+                    let mut path = here.clone();
+                    path.push(table.into());
+                    path.push(k.into());
+                    return p.err(&path, format!("cannot be set in a [[{key}]]: {what}"));
+                }
+            }
         }
         if let Some(prev) = out.iter().find(|o| o.name == name) {
             return p.err(
@@ -529,13 +588,10 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
         }
     }
     let name = match str_of(&p, c.get("name"), &ck("name"))? {
-        Some(n) if valid_name(n) => n.to_string(),
-        Some(n) => {
-            return p.err(
-                &ck("name"),
-                format!("'{n}' must be letters, digits, '.', '_', '-'"),
-            )
-        }
+        Some(n) => match name_problem(n) {
+            None => n.to_string(),
+            Some(why) => return p.err(&ck("name"), why),
+        },
         None => return p.err(&keys(&["campaign"]), "campaign.name is missing"),
     };
     let base_rel = match str_of(&p, c.get("base"), &ck("base"))? {
@@ -549,11 +605,26 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
     };
     let dir = path.parent().unwrap_or(Path::new("/"));
     let base_path = dir.join(base_rel.replace("${CONFIG_DIR}", &dir.to_string_lossy()));
-    if !base_path.is_file() {
-        return p.err(
-            &ck("base"),
-            format!("{}: no such file", base_path.display()),
-        );
+    match std::fs::metadata(&base_path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return p.err(
+                &ck("base"),
+                format!("{}: no such file", base_path.display()),
+            )
+        }
+        Err(e) => return p.err(&ck("base"), format!("{}: {e}", base_path.display())),
+        Ok(m) if !m.is_file() => {
+            let kind = if m.is_dir() {
+                "a folder"
+            } else {
+                "not a regular file"
+            };
+            return p.err(
+                &ck("base"),
+                format!("{}: is {kind}, not a run file", base_path.display()),
+            );
+        }
+        Ok(_) => {}
     }
     let seeds = match c.get("seeds") {
         None => vec![1],
@@ -764,10 +835,10 @@ impl Campaign {
         let text = format!(
             "# Expanded from campaign {} ({}), set {}, scenario {}, seed {seed}.\n# Base: {}. Run it alone with: rt-runner run THIS_FILE\n{body}",
             self.name,
-            self.path.display(),
+            comment_safe(&self.path),
             set.name,
             sc.name,
-            self.base_path.display(),
+            comment_safe(&self.base_path),
         );
         let hash = sha256_hex(text.as_bytes());
         ExpandedRun {
@@ -781,6 +852,21 @@ impl Campaign {
             tree,
         }
     }
+}
+
+/// A path for a `#` comment line: control characters (a newline would end the comment) are
+/// escaped.
+fn comment_safe(p: &Path) -> String {
+    p.to_string_lossy()
+        .chars()
+        .flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<_>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
 }
 
 /// SHA-256 of bytes, lower-case hex: the run-file hash.

@@ -55,8 +55,6 @@ pub struct Outcome {
     pub adopted: usize,
     /// One line per failed run: its error, naming the run.
     pub failures: Vec<String>,
-    /// Whether the runs draw their plots and `report.html`.
-    pub plots: bool,
 }
 
 impl Outcome {
@@ -87,11 +85,6 @@ impl Outcome {
             self.dir.join("results.sqlite").display(),
             sh_path(&self.dir)
         ));
-        if !self.plots {
-            s.push_str(
-                "plots are off ([campaign] plots = false): the run folders hold no report.html\n",
-            );
-        }
         if self.interrupted + self.not_started > 0 {
             s.push_str(&format!(
                 "interrupted: the runs in flight were stopped and marked interrupted; resume with: {hint}\n"
@@ -228,7 +221,6 @@ impl Executor for Local {
         let mut outcome = Outcome {
             dir: plan.dir.clone(),
             total: plan.runs.len(),
-            plots: c.plots,
             ..Outcome::default()
         };
         let mut todo = std::collections::VecDeque::new();

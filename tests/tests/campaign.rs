@@ -139,8 +139,9 @@ fn failed_runs_are_kept_and_retried_only_when_asked() {
         ),
         6
     );
+    // The database holds failed runs: exit 1, as --collect.
     let again = campaign(t.path(), &out, &[]);
-    again.expect_code(0);
+    again.expect_code(1);
     assert!(
         again.stdout.contains("6 failed before (not retried)"),
         "{}",

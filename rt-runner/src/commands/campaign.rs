@@ -148,7 +148,7 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
             ExitCode::Crash(2),
             format!("campaign interrupted; resume with: {hint}"),
         ))
-    } else if outcome.failed > 0 {
+    } else if outcome.failed + outcome.skipped_failed > 0 {
         console::out(&text)?;
         Err(Exit::new(
             ExitCode::Failed,

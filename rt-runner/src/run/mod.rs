@@ -1102,10 +1102,17 @@ fn set_rates(
 /// the run's exit status.
 fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
     let mut text = report::rt_banner(rep);
+    // Without plots (`[output] plots = false`) there is no report.html to name.
+    let html = dir.join("report.html");
+    let shown = if html.is_file() {
+        html
+    } else {
+        dir.join("report.json")
+    };
     text.push_str(&format!(
         "run folder {}\nreport {}\n",
         dir.display(),
-        dir.join("report.html").display()
+        shown.display()
     ));
     text.push_str(&report::summary_body(rep));
     let printed = console::out(&text);
