@@ -23,7 +23,7 @@ use std::process::Command;
 
 use crate::campaign::{Campaign, CampaignError, ExpandedRun, Mode};
 use crate::db::Status;
-use crate::plan::{io_err, sh_path, sh_quote, Ended, Executor, Import, Plan, PlannedRun, Settled};
+use crate::plan::{io_err, sh_path, Ended, Executor, Import, Plan, PlannedRun, Settled};
 
 /// The environment variable that names, at submission, the `rt-runner` the tasks run
 /// (default: the binary that wrote the job script).
@@ -420,6 +420,11 @@ fn collect(plan: &Plan, import: &mut Import) -> Result<Collected, CampaignError>
     Ok(got)
 }
 
+/// Single-quoted for bash, always (the job script's values).
+fn sh_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
 /// The job script of a campaign's runs `todo` (see the module docs).
 pub fn job_script(c: &Campaign, out: &Path, exe: &Path, todo: &[&ExpandedRun]) -> String {
     let (resources, extra) = match c.mode {
@@ -636,7 +641,8 @@ mod tests {
         assert_eq!(f["signalled"], "1");
         assert_eq!(job_number("12_3"), 12);
         assert_eq!(sh_quote("a'b"), r"'a'\''b'");
-        assert_eq!(sh_quote("/plain/path_1.x"), "/plain/path_1.x");
+        assert_eq!(crate::plan::sh_quote("/plain/path_1.x"), "/plain/path_1.x");
+        assert_eq!(crate::plan::sh_quote("a b"), "'a b'");
     }
 
     #[test]
