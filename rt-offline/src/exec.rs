@@ -137,35 +137,48 @@ fn move_aside(out: &Path, r: &ExpandedRun) -> Result<(), CampaignError> {
 /// boundary and writes its report.
 const PARENT_DEATH_SIGNAL: Signal = Signal::SIGTERM;
 
+/// The environment variable that tells a child `rt-runner run` the process id of the
+/// campaign it belongs to: the child calls [`die_with_campaign`] first.
+pub const CAMPAIGN_PID_ENV: &str = "RT_RUNNER_CAMPAIGN_PID";
+
+/// In a child `rt-runner run` of a campaign (one whose environment holds
+/// [`CAMPAIGN_PID_ENV`]): asks the kernel for SIGTERM when the campaign dies. When the
+/// campaign died before that (the child's parent is no longer it), returns the line to stop
+/// with. Elsewhere, does nothing.
+pub fn die_with_campaign() -> Result<(), String> {
+    let Some(pid) = std::env::var(CAMPAIGN_PID_ENV)
+        .ok()
+        .and_then(|v| v.parse::<i32>().ok())
+    else {
+        return Ok(());
+    };
+    nix::sys::prctl::set_pdeathsig(PARENT_DEATH_SIGNAL)
+        .map_err(|e| format!("cannot ask to end with the campaign (prctl): {e}"))?;
+    if nix::unistd::getppid() != Pid::from_raw(pid) {
+        return Err(format!(
+            "the campaign (process {pid}) has ended; not starting"
+        ));
+    }
+    Ok(())
+}
+
 /// Starts `exe run PLAN` in its own process group (the terminal's Ctrl-C reaches only the
-/// campaign), with stdout and stderr to `log`, dying with the campaign.
-#[allow(unsafe_code)]
+/// campaign), with stdout and stderr to `log`; it dies with the campaign
+/// ([`die_with_campaign`]).
 fn start_child(exe: &Path, plan: &Path, log: &Path) -> Result<Child, CampaignError> {
     use std::os::unix::process::CommandExt;
     let f = std::fs::File::create(log).map_err(|e| io_err(log, "create", e))?;
     let f2 = f.try_clone().map_err(|e| io_err(log, "open", e))?;
-    let parent = nix::unistd::getpid();
-    let mut cmd = Command::new(exe);
-    cmd.arg("run")
+    Command::new(exe)
+        .arg("run")
         .arg(plan)
+        .env(CAMPAIGN_PID_ENV, std::process::id().to_string())
         .stdin(Stdio::null())
         .stdout(f)
         .stderr(f2)
-        .process_group(0);
-    // SAFETY: the closure runs in the forked child before exec and makes only two system
-    // calls (prctl, getppid), which are async-signal-safe; it allocates nothing and takes
-    // no lock.
-    unsafe {
-        cmd.pre_exec(move || {
-            nix::sys::prctl::set_pdeathsig(PARENT_DEATH_SIGNAL)?;
-            // The campaign may have died before the prctl: then nobody will send the signal.
-            if nix::unistd::getppid() != parent {
-                return Err(std::io::Error::other("the campaign has ended"));
-            }
-            Ok(())
-        });
-    }
-    cmd.spawn().map_err(|e| io_err(exe, "start", e))
+        .process_group(0)
+        .spawn()
+        .map_err(|e| io_err(exe, "start", e))
 }
 
 fn spawn(exe: &Path, run: PlannedRun, out: &Path) -> Result<Running, CampaignError> {
@@ -228,7 +241,7 @@ impl Executor for Local {
             match import.settled(r, self.retry_failed)? {
                 Settled::Completed => outcome.skipped_completed += 1,
                 Settled::Failed => outcome.skipped_failed += 1,
-                Settled::No => match import.finished_unseen(r) {
+                Settled::No => match import.finished_unseen(r)? {
                     Some(ended) => {
                         import.ended(c, r, &ended)?;
                         outcome.adopted += 1;

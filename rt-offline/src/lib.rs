@@ -6,9 +6,7 @@
 //! Nothing here runs on, or is linked into, the real-time path: `rt-runner`'s binary
 //! dispatches its `campaign`, `compare` and `db` subcommands to this crate, and a run calls
 //! [`kpi`] only after its cycle has ended, from the files it wrote.
-// Unsafe code is allowed in one place only: starting a campaign's child process
-// (`exec::start_child`), which sets the child's parent-death signal between fork and exec.
-#![deny(unsafe_code)]
+#![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
 /// An error of the offline work: one line naming the file and, where there is one, the line

@@ -250,8 +250,16 @@ impl Import {
     }
 
     /// A folder whose process finished, with the current run file, without the campaign
-    /// seeing its end (its campaign was killed): what to import it with, if it is one.
-    pub fn finished_unseen(&self, r: &PlannedRun) -> Option<Ended> {
+    /// seeing its end (its campaign was killed before it could import it, so the database
+    /// holds no row of it): what to import it with, if it is one.
+    pub fn finished_unseen(&self, r: &PlannedRun) -> Result<Option<Ended>, CampaignError> {
+        if self.status(r)?.is_some() {
+            return Ok(None);
+        }
+        Ok(self.unseen_end(r))
+    }
+
+    fn unseen_end(&self, r: &PlannedRun) -> Option<Ended> {
         let ran = std::fs::read_to_string(r.ran()).ok()?;
         if ran.trim() != r.run.hash {
             return None;

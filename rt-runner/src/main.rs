@@ -159,21 +159,26 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 }
             };
             match cli.command {
-                Command::Run(a) => rt_runner::run::run(
-                    &a.config,
-                    &Overrides {
-                        steps: non_negative("--steps", a.steps)?,
-                        period_us: non_negative("--period-us", a.period_us)?,
-                        out: a.out,
-                        cpu: match a.cpu_from_affinity {
-                            true => Some(first_allowed_cpu()?),
-                            false => non_negative("--cpu", a.cpu)?.map(|c| c as usize),
+                Command::Run(a) => {
+                    // A campaign's child ends with its campaign.
+                    rt_offline::exec::die_with_campaign()
+                        .map_err(|e| Exit::new(ExitCode::Crash(15), e))?;
+                    rt_runner::run::run(
+                        &a.config,
+                        &Overrides {
+                            steps: non_negative("--steps", a.steps)?,
+                            period_us: non_negative("--period-us", a.period_us)?,
+                            out: a.out,
+                            cpu: match a.cpu_from_affinity {
+                                true => Some(first_allowed_cpu()?),
+                                false => non_negative("--cpu", a.cpu)?.map(|c| c as usize),
+                            },
+                            priority: a.priority,
+                            require_rt: a.require_rt,
                         },
-                        priority: a.priority,
-                        require_rt: a.require_rt,
-                    },
-                    argv,
-                ),
+                        argv,
+                    )
+                }
                 Command::Report(a) => rt_runner::report::command::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
