@@ -30,6 +30,13 @@ pub(crate) fn db_err(e: db::DbError) -> CampaignError {
 
 /// A word quoted for a POSIX shell when it needs it: a printed command line can be pasted
 /// as it is, whatever the paths hold.
+///
+/// ```
+/// use rt_offline::plan::sh_quote;
+/// assert_eq!(sh_quote("runs/crane-1"), "runs/crane-1");
+/// assert_eq!(sh_quote("out \"$(touch x)\""), "'out \"$(touch x)\"'");
+/// assert_eq!(sh_quote("it's"), r"'it'\''s'");
+/// ```
 pub fn sh_quote(s: &str) -> String {
     let plain = !s.is_empty()
         && s.bytes()
@@ -49,6 +56,17 @@ pub fn sh_path(p: &Path) -> String {
 /// The lock a campaign holds on its folder while it runs: an `flock` on `DIR/campaign.lock`,
 /// which holds the holder's process id. The kernel drops it when the process ends, however
 /// it ends.
+///
+/// ```
+/// # let tmp = tempfile::tempdir().unwrap();
+/// use rt_offline::plan::Lock;
+/// let held = Lock::take(tmp.path()).unwrap();
+/// // A second open file description of the same lock file cannot take it, even here.
+/// let e = Lock::take(tmp.path()).unwrap_err();
+/// assert!(e.0.contains(&format!("in use by process {}", std::process::id())), "{e}");
+/// drop(held);
+/// assert!(Lock::take(tmp.path()).is_ok());
+/// ```
 #[derive(Debug)]
 pub struct Lock {
     _file: File,

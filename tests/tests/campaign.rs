@@ -283,8 +283,8 @@ fn kill_9_leaves_a_database_that_opens_and_a_rerun_completes() {
         "{done} runs completed before the kill"
     );
     drop(db);
-    // The children of the killed campaign end on their own (they are in their own process
-    // groups); the rerun moves their folders aside and runs them again.
+    // The children of the killed campaign stop with it (their parent-death signal); the
+    // rerun moves their folders aside and runs them again.
     let rest = campaign(t.path(), &out, &[]);
     rest.expect_code(0);
     assert!(
