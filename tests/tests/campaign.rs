@@ -139,8 +139,9 @@ fn failed_runs_are_kept_and_retried_only_when_asked() {
         ),
         6
     );
+    // The database holds failed runs: exit 1, as --collect.
     let again = campaign(t.path(), &out, &[]);
-    again.expect_code(0);
+    again.expect_code(1);
     assert!(
         again.stdout.contains("6 failed before (not retried)"),
         "{}",
@@ -282,8 +283,8 @@ fn kill_9_leaves_a_database_that_opens_and_a_rerun_completes() {
         "{done} runs completed before the kill"
     );
     drop(db);
-    // The children of the killed campaign end on their own (they are in their own process
-    // groups); the rerun moves their folders aside and runs them again.
+    // The children of the killed campaign stop with it (their parent-death signal); the
+    // rerun moves their folders aside and runs them again.
     let rest = campaign(t.path(), &out, &[]);
     rest.expect_code(0);
     assert!(
