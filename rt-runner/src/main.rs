@@ -79,6 +79,10 @@ struct RunArgs {
     /// mlockall are not available.
     #[arg(long)]
     require_rt: bool,
+    /// Serve the run's control socket at this path (a Unix socket): status, live frames,
+    /// tuning of the run file's `[tune]` parameters, stop.
+    #[arg(long, value_name = "PATH")]
+    control: Option<PathBuf>,
 }
 
 fn main() {
@@ -159,7 +163,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 }
             };
             match cli.command {
-                Command::Run(a) => rt_runner::run::run(
+                Command::Run(a) => rt_runner::run::run_with(
                     &a.config,
                     &Overrides {
                         steps: non_negative("--steps", a.steps)?,
@@ -173,6 +177,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                         require_rt: a.require_rt,
                     },
                     argv,
+                    a.control.as_deref(),
                 ),
                 Command::Report(a) => rt_runner::report::command::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),

@@ -623,6 +623,8 @@ pub struct Outputs {
     pub rates: Vec<RateFile>,
     /// The texts of `GEMSTrace.log`'s last row.
     pub trace_cache: trace::RowCache,
+    /// The live tap of the control socket (`rt-runner run --control`), if any.
+    pub live: Option<Box<crate::logs::live::LiveTap>>,
 }
 
 /// The timing file of one slower rate.
@@ -845,6 +847,9 @@ impl Logger {
             format_truth(f.buf(), r, &v);
             f.commit_step(r.step);
         }
+        if let Some(t) = self.outputs.live.as_mut() {
+            t.add(r, &v);
+        }
         if r.flags & rt_core::ring::flags::EVENT != 0 {
             // Up to this record's last event, with those applied in cycles whose records
             // were dropped before it.
@@ -975,9 +980,22 @@ pub fn drain(
             if n % 4096 == 0 && live.on() && last_status.elapsed() >= Duration::from_millis(250) {
                 break;
             }
+            // A long backlog (a free-run) still lets the live tap send its frames.
+            if n % 4096 == 0
+                && logger
+                    .outputs
+                    .live
+                    .as_ref()
+                    .is_some_and(|t| t.has_subscribers())
+            {
+                break;
+            }
         }
         if logger.outputs.first_error().is_some() {
             status.stop.store(true, Relaxed);
+        }
+        if let Some(t) = logger.outputs.live.as_mut() {
+            t.poll(status);
         }
         drift.poll(status);
         if live.on() && last_status.elapsed() >= Duration::from_millis(250) {
@@ -1001,6 +1019,9 @@ pub fn drain(
             std::thread::sleep(Duration::from_micros(200));
         }
     };
+    if let Some(t) = logger.outputs.live.as_mut() {
+        t.flush(status);
+    }
     if shown {
         live_write(live, "\r\x1b[2K");
     }

@@ -5,6 +5,7 @@
 pub mod csvfmt;
 pub mod events_csv;
 pub mod gfmt;
+pub mod live;
 pub mod logger;
 pub mod rt_drift;
 pub mod trace;

@@ -303,13 +303,16 @@ impl std::fmt::Debug for Emergency<'_> {
 /// a plugin call).
 pub const STOP_SIGNALS: [Signal; 3] = [Signal::SIGINT, Signal::SIGTERM, Signal::SIGHUP];
 
-/// What the scenario adds to the cycle: measurement noise and the event table.
+/// What the scenario and a host add to the cycle: measurement noise, the event table, and
+/// the control socket's stop request.
 #[derive(Debug, Default)]
 pub struct ScenarioInput {
     /// Noise added to the measurements.
     pub noise: Option<cycle::Noise>,
     /// Parameter changes between cycles.
     pub events: rt_core::events::Events,
+    /// Raised by the control socket's `stop`: the run stops as after SIGINT.
+    pub stop_request: Option<Arc<AtomicBool>>,
 }
 
 /// Runs the loop on an RT thread and the logger on another, until a stop condition.
@@ -351,6 +354,13 @@ pub fn execute(
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
     scratch.noise = scenario.noise;
     scratch.events = scenario.events;
+    let stop_request = scenario.stop_request;
+    // A host's stop is a SIGINT that no process sent.
+    let host_stop = || {
+        stop_request
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Acquire))
+    };
     // The slower rates: their state on the base thread, and in preemptive mode their threads.
     let slow_threads = if rt.rates.is_multi() {
         // The events aimed at a slower plugin go to its rate (set scratch.events before).
@@ -579,6 +589,10 @@ pub fn execute(
                 signal.get_or_insert(rx.signal);
                 status.stop.store(true, Ordering::Relaxed);
             }
+            if signal.is_none() && host_stop() {
+                signal = Some(Signal::SIGINT);
+                status.stop.store(true, Ordering::Relaxed);
+            }
             if let Some(limit) = emergency.watchdog_ns {
                 // Every RT thread, in base periods: the base rate's and each slower rate's.
                 let stuck = watched.iter().position(|w| {
@@ -593,6 +607,9 @@ pub fn execute(
                     abandon_now(logger_thread);
                 }
             }
+        }
+        if signal.is_none() && host_stop() {
+            signal = Some(Signal::SIGINT);
         }
         let r = rt_thread
             .join()

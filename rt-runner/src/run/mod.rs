@@ -6,14 +6,17 @@
 //! lock memory and start the RT and logger threads. After the run: a safe input on an
 //! abnormal stop, `report.json`, the summary.
 
+pub mod control;
 pub mod engine;
 pub mod events;
 pub mod host;
+pub mod tune;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::Arc;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
 use rt_core::guard::Guarded;
@@ -598,7 +601,31 @@ pub fn install_flight_recorder() {
 
 /// Runs a run file with overrides; returns the summary text for stdout.
 pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String, Exit> {
+    run_with(config_path, ov, argv, None)
+}
+
+/// What a run shares with its control socket (`--control`), if it has one.
+struct Controlled<'a> {
+    control: &'a control::Control,
+    tap: Option<Box<crate::logs::live::LiveTap>>,
+    stop_request: Arc<AtomicBool>,
+}
+
+/// [`run`], with a control socket at `control` when given ([`control`]): bound before the
+/// output folder is made, removed when the run ends.
+pub fn run_with(
+    config_path: &Path,
+    ov: &Overrides,
+    argv: &[String],
+    control: Option<&Path>,
+) -> Result<String, Exit> {
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
+    let status = Arc::new(Status::default());
+    let stop_request = Arc::new(AtomicBool::new(false));
+    let (tap, live) = crate::logs::live::tap(cfg.sample_time_s);
+    let control = control
+        .map(|path| control::Control::start(path, status.clone(), live, stop_request.clone()))
+        .transpose()?;
     let started = trace::iso_utc_now();
     let reserved = report::incomplete(Some(cfg.path.display().to_string()), &started);
     let json = serde_json::to_string_pretty(&reserved).expect("report serialises");
@@ -608,13 +635,20 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
         *r = Some((dir.clone(), reserved));
     }
     crash::set_setup_exit_hook(Some(setup_exit_hook));
-    let result = run_in(&cfg, &dir, argv, &started);
+    let controlled = control.as_ref().map(|control| Controlled {
+        control,
+        tap: Some(Box::new(tap)),
+        stop_request,
+    });
+    let result = run_in(&cfg, &dir, argv, &started, &status, controlled);
     crash::set_setup_exit_hook(None);
     if result.is_err() && !report_written(&dir.join("report.json")) {
         // A run that failed before its first step (no report yet) leaves no half-written
         // folder behind. The folder was new or empty when the run chose it.
         let _ = std::fs::remove_dir_all(&dir);
     }
+    // The control socket's clients get their last frames and the end line; then it goes.
+    drop(control);
     result.map(|text| {
         if renamed {
             format!(
@@ -630,12 +664,42 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
 
 /// A run in its folder, step by step: set up the plugins, open the logs, run the threads,
 /// write the report, print the summary.
-fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result<String, Exit> {
+fn run_in(
+    cfg: &RunConfig,
+    dir: &Path,
+    argv: &[String],
+    started: &str,
+    status: &Status,
+    mut controlled: Option<Controlled<'_>>,
+) -> Result<String, Exit> {
     let mut setup = set_up(cfg)?;
     let ident = Identity::of(cfg, &setup, started)?;
     let mut logger = open_logs(cfg, dir, &mut setup)?;
+    let stop_request = controlled.as_mut().map(|c| {
+        logger.outputs.live = c.tap.take();
+        c.control.running(
+            control::RunInfo {
+                columns: crate::logs::trace_csv::columns(&setup.sup.names),
+                period_ns: cfg.period_ns,
+                sample_time_s: cfg.sample_time_s,
+                steps: cfg
+                    .steps
+                    .or_else(|| cfg.duration_ns.and_then(|d| d.checked_div(cfg.period_ns))),
+            },
+            tune::TuneHandle::none(),
+        );
+        c.stop_request.clone()
+    });
     let steal0 = report::steal_ns_now();
-    let outcome = run_threads(cfg, dir, argv, &mut setup, &mut logger, &ident)?;
+    let outcome = run_threads(
+        cfg,
+        dir,
+        argv,
+        (&mut setup, &mut logger),
+        &ident,
+        status,
+        stop_request,
+    )?;
     let steal1 = report::steal_ns_now();
     let rep = final_report(
         cfg,
@@ -647,6 +711,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         &outcome,
         (steal0, steal1),
     )?;
+    if let Some(c) = &controlled {
+        c.control.finished(&rep.stop_reason, rep.cycles);
+    }
+    // Without the tap, the subscribers' queues end: they send their end line.
+    logger.outputs.live = None;
     print_summary(dir, &rep)
 }
 
@@ -887,9 +956,10 @@ fn run_threads(
     cfg: &RunConfig,
     dir: &Path,
     argv: &[String],
-    setup: &mut Setup,
-    logger: &mut Logger,
+    (setup, logger): (&mut Setup, &mut Logger),
     ident: &Identity<'_>,
+    status: &Status,
+    stop_request: Option<Arc<AtomicBool>>,
 ) -> Result<engine::Outcome, Exit> {
     let rt = RtSettings {
         policy: cfg.policy,
@@ -900,7 +970,6 @@ fn run_threads(
         hold_dma_latency: cfg.cpu_dma_latency,
         rates: cfg.rates,
     };
-    let status = Status::default();
     // What the report can say when the RT thread never returns: the settings asked for.
     let requested_rt = engine::RtReport {
         policy: cfg.policy.name().into(),
@@ -954,7 +1023,7 @@ fn run_threads(
         &loop_config(cfg),
         &rt,
         logger,
-        &status,
+        status,
         if logger::live_status_wanted() {
             logger::LiveTo::Stdout
         } else {
@@ -967,6 +1036,7 @@ fn run_threads(
         engine::ScenarioInput {
             noise: setup.noise.take(),
             events: std::mem::take(&mut setup.events.table),
+            stop_request,
         },
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))
