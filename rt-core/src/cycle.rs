@@ -247,6 +247,18 @@ impl std::fmt::Display for StopReason {
                 step,
                 index,
                 code,
+            } if index == crate::host_changes::HOST_CHANGE => write!(
+                f,
+                "{} {} returned {code} for a host change ({}) before step {step}",
+                setter.role(),
+                setter.function(),
+                setter.key()
+            ),
+            StopReason::Event {
+                setter,
+                step,
+                index,
+                code,
             } => write!(
                 f,
                 "{} {} returned {code} for event {index} ({}) before step {step}",
@@ -427,6 +439,8 @@ pub struct CycleScratch {
     pub noise: Option<Noise>,
     /// The scenario's events, applied between cycles.
     pub events: Events,
+    /// A host's parameter changes (`rt-runner run --control`), applied after the events.
+    pub host: Option<crate::host_changes::HostChanges>,
     /// The controls last applied to the plant by a successful `makeSimStep`.
     pub u_applied: Vec<f64>,
     /// The slower rates, if the run has any ([`crate::rates`]).
@@ -445,6 +459,7 @@ impl CycleScratch {
         CycleScratch {
             noise: None,
             events: Events::default(),
+            host: None,
             u_applied: sup.buffers.u.to_vec(),
             rates: None,
             // The longest const inputs of one call: makeObsStep's ucur, ycur and xprev.
@@ -637,6 +652,9 @@ fn cycle(
     status: &Status,
 ) -> Result<(), StopReason> {
     let mut t = scratch.events.apply_due(sup, rec, rec.wake_ns, status)?;
+    if let Some(h) = scratch.host.as_mut() {
+        t = h.apply_due(sup, &scratch.events, rec, t, status)?;
+    }
     if let Some(r) = scratch.rates.as_mut() {
         r.collect(rec);
     }

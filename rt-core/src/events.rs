@@ -126,6 +126,11 @@ impl Event {
     pub fn values(&self) -> &[f64] {
         &self.values
     }
+
+    /// The `p_flag` vector handed to a model setter (empty for the others).
+    pub fn flags(&self) -> &[c_int] {
+        &self.flags
+    }
 }
 
 /// The sorted event table of a run and the cursor of the next event due.

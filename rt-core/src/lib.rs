@@ -6,6 +6,7 @@
 //!   buffers, initial state.
 //! - [`cycle`]: the RT path, readable top to bottom.
 //! - [`events`]: scenario events, parameter setters applied between cycles.
+//! - [`host_changes`]: a host's parameter changes while the run runs, applied the same way.
 //! - [`rates`]: multi-rate cycles: a slower optimizer or observer, inline or on its own
 //!   thread, and the lock-free hand-over between the rates.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
@@ -32,6 +33,7 @@
 pub mod cycle;
 pub mod events;
 pub mod guard;
+pub mod host_changes;
 pub mod os;
 pub mod plugin;
 pub mod rates;

@@ -50,6 +50,10 @@ struct RawFile {
     kpi: RawKpi,
     #[serde(default)]
     events: Vec<Spanned<RawEvent>>,
+    /// `[tune]`: parsed from the same text by `run::tune`.
+    #[serde(default)]
+    #[allow(dead_code)]
+    tune: Option<serde::de::IgnoredAny>,
 }
 
 /// One `[[events]]` table.
@@ -1952,7 +1956,7 @@ simulation = "libs.so"
 
     /// The field names of `struct NAME` in this file: the parser's keys.
     fn parser_keys(name: &str) -> Vec<String> {
-        let src = include_str!("config.rs");
+        let src = [include_str!("config.rs"), include_str!("run/tune.rs")].concat();
         let start = src
             .find(&format!("struct {name} {{"))
             .unwrap_or_else(|| panic!("no struct {name}"));
@@ -2016,6 +2020,7 @@ simulation = "libs.so"
             ("kpi", "RawKpi"),
             ("kpi.track", "RawTrack"),
             ("events", "RawEvent"),
+            ("tune", "RawTune"),
         ];
         // Every top-level table of the parser is here (env holds free keys).
         let mut top: Vec<String> = tables

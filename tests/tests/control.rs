@@ -308,6 +308,10 @@ fn stop_ends_the_run_as_sigint_does_and_a_client_leaving_mid_stream_does_no_harm
         c.request(json!({"op": "subscribe", "columns": ["x.nope"]}))["code"],
         422
     );
+    // Without [tune] nothing is tunable.
+    let r = c.request(json!({"op": "set", "changes": {"optimizer.parameters.q_cart_pos": 2.0}}));
+    assert_eq!(r["code"], 422, "{r}");
+    assert!(r["error"].str().contains("no [tune]"), "{r}");
     let before = c.request(json!({"op": "status"}))["cycles"].count();
     std::thread::sleep(Duration::from_millis(200));
     let s = c.request(json!({"op": "status"}));
@@ -417,4 +421,173 @@ fn a_ninth_connection_gets_503_and_a_live_socket_path_is_refused() {
             );
         }
     }
+}
+
+const TUNE: &str = "[tune]\nallow = [\"optimizer.parameters.q_cart_pos\", \"optimizer.parameters.setpoint_cart_pos\"]\nlimits = { \"optimizer.parameters.q_cart_pos\" = [1.0, 500.0] }\n";
+
+/// `events.csv` of layout 2 as `(step, target, names, values, source)`.
+fn events_v2(out: &Path) -> Vec<(u64, String, String, String, String)> {
+    let text = read(&out.join("events.csv"));
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("# rt-runner events.csv layout 2"),
+        "{text}"
+    );
+    assert_eq!(lines.next(), Some("step,t_s,target,names,values,source"));
+    lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), 6, "{l}");
+            (
+                f[0].parse().unwrap(),
+                f[2].into(),
+                f[3].into(),
+                f[4].into(),
+                f[5].into(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_set_applies_at_the_step_it_returns_and_refused_values_change_nothing() {
+    let dir = TempDir::new("control-set");
+    let event = "[[events]]\nstep = 200\noptimizer.parameters = { q_cart_pos = 25.0 }\n";
+    let live = start(&dir, &crane(1000, 600_000, &format!("{TUNE}{event}")));
+    let s = wait_running(&live.socket);
+    assert_eq!(
+        s["tunable"],
+        json!({
+            "optimizer.parameters.q_cart_pos": {"value": 20.0, "min": 1.0, "max": 500.0},
+            "optimizer.parameters.setpoint_cart_pos": {"value": 1.0, "min": null, "max": null},
+        })
+    );
+    let mut c = Client::connect(&live.socket);
+    // Wait for the run file's event, so that the host's rows come after its row.
+    while c.request(json!({"op": "status"}))["step"].count() < 300 {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let q = "optimizer.parameters.q_cart_pos";
+    let sp = "optimizer.parameters.setpoint_cart_pos";
+    let r = c.request(json!({"op": "set", "changes": {q: 200.0}}));
+    assert_eq!(r["ok"], true, "{r}");
+    let step1 = r["step"].count();
+    // Refused: not allowed, not finite, outside the limits; one refused name refuses all.
+    for (changes, words) in [
+        (
+            json!({"optimizer.parameters.q_swing": 3.0}),
+            "optimizer.parameters.q_swing: not tunable",
+        ),
+        (
+            json!({q: "NaN"}),
+            "optimizer.parameters.q_cart_pos: NaN is not a finite number",
+        ),
+        (json!({q: "-Infinity"}), "is not a finite number"),
+        (
+            json!({q: 500.5}),
+            "optimizer.parameters.q_cart_pos: 500.5 is outside its limits [1, 500]",
+        ),
+        (
+            json!({sp: 0.5, q: 0.5}),
+            "0.5 is outside its limits [1, 500]",
+        ),
+    ] {
+        let r = c.request(json!({"op": "set", "changes": changes}));
+        assert_eq!(r["code"], 422, "{r}");
+        assert!(r["error"].str().contains(words), "{r}");
+    }
+    let s = c.request(json!({"op": "status"}));
+    assert_eq!(s["tunable"][q]["value"], 200.0);
+    assert_eq!(s["tunable"][sp]["value"], 1.0);
+    // Two names at once: one event, one row, one step. The cart then goes to 0.5 m.
+    let r = c.request(json!({"op": "set", "changes": {sp: 0.5, q: 30.0}}));
+    assert_eq!(r["ok"], true, "{r}");
+    let step2 = r["step"].count();
+    assert!(step2 > step1);
+    let s = c.request(json!({"op": "status"}));
+    assert_eq!(
+        (
+            s["tunable"][q]["value"].num(),
+            s["tunable"][sp]["value"].num()
+        ),
+        (30.0, 0.5)
+    );
+    // 30 s of simulated time at 1 kHz for 20 ms steps: the cart settles.
+    while c.request(json!({"op": "status"}))["step"].count() < step2 + 1500 {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(c.request(json!({"op": "stop"}))["ok"], true);
+    live.run
+        .finish(Duration::from_secs(30))
+        .expect_code(0)
+        .expect_no_panic();
+
+    let rows = events_v2(&live.out);
+    let row = |step: u64, names: &str, values: &str, source: &str| {
+        (
+            step,
+            "optimizer.parameters".to_string(),
+            names.into(),
+            values.into(),
+            source.into(),
+        )
+    };
+    assert_eq!(
+        rows,
+        [
+            row(200, "q_cart_pos", "25.0", "run-file"),
+            row(step1, "q_cart_pos", "200.0", "host"),
+            row(step2, "setpoint_cart_pos;q_cart_pos", "0.5;30.0", "host"),
+        ]
+    );
+    // The setters ran before those steps' calls: timing.csv's event_ns says so.
+    let timing = read(&live.out.join("timing.csv"));
+    let mut lines = timing.lines().skip(1);
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let ns = header.iter().position(|h| *h == "event_ns").unwrap();
+    let event_ns: Vec<u64> = lines
+        .map(|l| l.split(',').nth(ns).unwrap().parse().unwrap())
+        .collect();
+    for step in [200, step1, step2] {
+        assert!(event_ns[step as usize] > 0, "no setter time at step {step}");
+    }
+    assert_eq!(event_ns.iter().filter(|&&n| n > 0).count(), 3);
+    let (header, trace) = trace(&live.out);
+    let cart = header.iter().position(|h| h == "x.cart_pos").unwrap();
+    let at = |step: u64| trace[step as usize][cart];
+    assert!(
+        (at(step2 - 1) - 1.0).abs() < 0.05,
+        "settled at 1 m: {}",
+        at(step2 - 1)
+    );
+    let last = trace.last().unwrap()[cart];
+    assert!(
+        (last - 0.5).abs() < 0.05,
+        "the cart follows the host's setpoint: {last}"
+    );
+}
+
+#[test]
+fn a_tune_name_the_plugin_does_not_have_is_an_error_at_load_naming_its_line() {
+    let dir = TempDir::new("control-tune-errors");
+    let bad = "[tune]\nallow = [\"optimizer.parameters.q_nope\"]\n";
+    let text = crane(0, 5, bad);
+    let line = text.lines().position(|l| l.starts_with("allow")).unwrap() + 1;
+    let file = write_file(dir.path(), "run.toml", &text);
+    let mut c = rt_runner_command();
+    c.current_dir(dir.path()).env_remove("CRANE_SIM_CONFIG");
+    let r = common::output_of(
+        c,
+        &["run", path_str(&file), "--out", path_str(&dir.join("run"))],
+    );
+    r.expect_code(2);
+    let e = r.one_line_error();
+    assert!(
+        e.contains(&format!(
+            "run.toml:{line}: tune.allow: optimizer.parameters.q_nope: the optimizer has no such parameter"
+        )),
+        "{e}"
+    );
+    assert!(!dir.join("run").exists(), "no folder is left behind");
 }

@@ -573,6 +573,159 @@ fn rt_thread_allocates_nothing_periodic() {
     assert_eq!(r.with_details, 0);
 }
 
+/// 10,000 cycles at 100 µs as a run with a control socket has them: a host sends a new
+/// optimizer gain every few milliseconds (the RT thread applies each between cycles, into
+/// the full vector, after the scenario events), the logger's side feeds the live tap with
+/// one subscriber reading its frames and writes the host changes' `events.csv` rows. The RT
+/// thread allocates nothing, and the changes and frames did flow.
+#[test]
+fn rt_thread_allocates_nothing_with_a_live_client_and_host_changes() {
+    use rt_core::host_changes::{HostChanges, HostQueue, SlotState};
+    use rt_runner::logs::events_csv::{HostRow, HostRows};
+    use rt_runner::logs::live::{self, Subscription};
+    use std::sync::{Arc, Mutex};
+
+    let paths = di_paths(&plugin("libdi_sim.so"));
+    let cfg = loop_config(100_000, Backpressure::Drop, 0);
+    let r = thread::Builder::new()
+        .stack_size(32 << 20)
+        .spawn(move || {
+            let libs = Libraries::load(&paths).expect("load the plugins");
+            let mut sup = Supervisor::new(libs).expect("set up the supervisor");
+            sup.initialize(InitialMeasurement::SimStep)
+                .expect("initialise the supervisor");
+            let c = sup.counts;
+            let layout = SlotLayout {
+                nx: c.states,
+                ny: c.outputs,
+                nu: c.inputs,
+                np: c.parameters,
+                details_horizon: 0,
+            };
+            let mut ring = Ring::new(layout, RING_CAPACITY - 1);
+            let mut scratch = CycleScratch::new(&sup, 0);
+            scratch.events = Events::new(di_events(&sup));
+            let queue = HostQueue::new(4, 2);
+            scratch.host = Some(HostChanges::new(
+                queue.clone(),
+                &[(Setter::OptimizerParameters, &[2.0, 3.0], &[])],
+            ));
+            let rows: Arc<[Mutex<Vec<HostRow>>]> = (0..queue.slots())
+                .map(|_| {
+                    Mutex::new(vec![HostRow {
+                        target: "optimizer.parameters",
+                        names: vec!["kp".into()],
+                        values: vec![2.0],
+                    }])
+                })
+                .collect();
+            let mut host_rows = HostRows::new(queue.clone(), rows, None);
+            let (mut tap, handle) = live::tap(None);
+            let (frames_tx, frames_rx) = std::sync::mpsc::sync_channel(8);
+            handle
+                .subscribe
+                .send(Subscription {
+                    columns: vec![("x.0".into(), 0), ("u.0".into(), c.states + c.outputs)],
+                    max_fps: 30,
+                    frames: frames_tx,
+                })
+                .unwrap();
+            let mut parts = sup.parts();
+            let status = Status::default();
+            let done = AtomicBool::new(false);
+            let (mut rt_end, mut log_end) = ring.split();
+            thread::scope(|s| {
+                let client = s.spawn(move || frames_rx.iter().count());
+                let producer = s.spawn(|| {
+                    let mut applied = 0u64;
+                    while !done.load(Ordering::Acquire) {
+                        let id = queue
+                            .push(&[(Setter::OptimizerParameters, 0, 2.0 + applied as f64 * 1e-3)])
+                            .expect("a free slot");
+                        loop {
+                            match queue.state(id) {
+                                SlotState::Logged => break,
+                                SlotState::Failed => panic!("the setter failed"),
+                                _ if done.load(Ordering::Acquire) => return applied,
+                                _ => thread::sleep(Duration::from_micros(100)),
+                            }
+                        }
+                        queue.release(id);
+                        applied += 1;
+                        thread::sleep(Duration::from_millis(5));
+                    }
+                    applied
+                });
+                let (done_r, status_r, log_end) = (&done, &status, &mut log_end);
+                let logger = s.spawn(move || {
+                    let (done, status) = (done_r, status_r);
+                    let mut received = 0u64;
+                    let mut buf = Vec::new();
+                    loop {
+                        let finished = done.load(Ordering::Acquire);
+                        let mut n = 0;
+                        while let Some(e) = log_end.receive() {
+                            tap.add(&e.record, &layout.split(&e.data));
+                            host_rows.append(&mut buf, Some(e.record.step));
+                            log_end.recycle(e.data);
+                            received += 1;
+                            n += 1;
+                        }
+                        tap.poll(status);
+                        if finished && log_end.pending() == 0 {
+                            host_rows.append(&mut buf, None);
+                            tap.flush(status);
+                            // Without the tap, the client's frames end.
+                            drop(tap);
+                            break (received, buf);
+                        }
+                        if n == 0 {
+                            thread::sleep(Duration::from_micros(200));
+                        }
+                    }
+                });
+                let rt = thread::Builder::new()
+                    .stack_size(8 << 20)
+                    .spawn_scoped(s, || {
+                        let r = counted(|| {
+                            cycle::run_parts(&mut parts, &mut scratch, &cfg, &mut rt_end, &status)
+                        });
+                        done.store(true, Ordering::Release);
+                        r
+                    })
+                    .expect("spawn RT thread");
+                let (summary, allocs, frees) = rt.join().expect("RT thread panicked");
+                let applied = producer.join().expect("producer panicked");
+                let (received, rows) = logger.join().expect("logger panicked");
+                let frames = client.join().expect("client panicked");
+                (summary, allocs, frees, applied, received, rows, frames)
+            })
+        })
+        .expect("spawn")
+        .join()
+        .expect("setup thread panicked");
+    let (summary, allocs, frees, applied, received, rows, frames) = r;
+    eprintln!("host changes applied {applied}, frames {frames}, records {received}");
+    assert_eq!(summary.stop, StopReason::Steps, "{summary:?}");
+    assert_eq!(summary.cycles, STEPS);
+    assert_eq!(
+        (allocs, frees),
+        (0, 0),
+        "allocations and frees on the RT thread"
+    );
+    assert_eq!(received + summary.dropped, STEPS);
+    assert!(applied >= 10, "only {applied} host changes were applied");
+    let host_lines = String::from_utf8(rows).unwrap().lines().count() as u64;
+    assert!(
+        host_lines >= applied,
+        "{host_lines} rows for {applied} changes"
+    );
+    assert!(
+        frames >= 5,
+        "the live client got {frames} frames in a 1 s run"
+    );
+}
+
 /// The four setters the double integrator's scenario events call: new gains at steps 100
 /// and 5000, new model parameters for both models at step 2000 (two events in one cycle),
 /// observer parameters (none: a zero-length vector) at step 7000, and an event at step 0.

@@ -625,6 +625,9 @@ pub struct Outputs {
     pub trace_cache: trace::RowCache,
     /// The live tap of the control socket (`rt-runner run --control`), if any.
     pub live: Option<Box<crate::logs::live::LiveTap>>,
+    /// The rows of the host's parameter changes (`--control` with `[tune]`), for
+    /// `events.csv` (layout 2).
+    pub host_rows: Option<crate::logs::events_csv::HostRows>,
 }
 
 /// The timing file of one slower rate.
@@ -806,6 +809,9 @@ impl Logger {
     pub fn write_unlogged_events(&mut self, applied: u64) {
         self.outputs.append_event_rows(applied as usize);
         if let Some(f) = self.outputs.events.as_mut() {
+            if let Some(h) = self.outputs.host_rows.as_mut() {
+                h.append(f.buf(), None);
+            }
             f.commit(0);
         }
     }
@@ -864,6 +870,10 @@ impl Logger {
                 for row in applied.take(usize::from(s.event_count)) {
                     f.buf().extend_from_slice(row.as_bytes());
                 }
+            }
+            // The host's changes applied up to this step, after the run file's.
+            if let Some(h) = self.outputs.host_rows.as_mut() {
+                h.append(f.buf(), Some(r.step));
             }
             f.commit_step(r.step);
         }

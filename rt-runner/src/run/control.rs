@@ -503,14 +503,28 @@ fn parse_request(line: &str) -> Result<Request, Failure> {
             }
             let mut out = Vec::new();
             for (name, v) in changes {
-                // JSON has no NaN or Inf: a number that overflows f64 is Inf, refused later.
-                let x = v
-                    .as_f64()
-                    .ok_or_else(|| failure(400, format!("changes.{name}: must be a number")))?;
+                let x = match v {
+                    Value::Number(n) => n.as_f64(),
+                    // JSON cannot spell them: taken as strings, to be refused (422) as
+                    // values, not as malformed requests.
+                    Value::String(t) => non_finite(t),
+                    _ => None,
+                }
+                .ok_or_else(|| failure(400, format!("changes.{name}: must be a number")))?;
                 out.push((name.clone(), x));
             }
             Ok(Request::Set(out))
         }
+    }
+}
+
+/// `"NaN"`, `"Inf"`, `"-Infinity"`, ...: the values JSON has no number for.
+fn non_finite(text: &str) -> Option<f64> {
+    match text.to_ascii_lowercase().as_str() {
+        "nan" | "-nan" => Some(f64::NAN),
+        "inf" | "+inf" | "infinity" | "+infinity" => Some(f64::INFINITY),
+        "-inf" | "-infinity" => Some(f64::NEG_INFINITY),
+        _ => None,
     }
 }
 

@@ -313,6 +313,8 @@ pub struct ScenarioInput {
     pub events: rt_core::events::Events,
     /// Raised by the control socket's `stop`: the run stops as after SIGINT.
     pub stop_request: Option<Arc<AtomicBool>>,
+    /// The host's parameter changes (`[tune]` with `--control`).
+    pub host: Option<rt_core::host_changes::HostChanges>,
 }
 
 /// Runs the loop on an RT thread and the logger on another, until a stop condition.
@@ -354,6 +356,7 @@ pub fn execute(
     let mut scratch = CycleScratch::new(sup, cfg.details_horizon);
     scratch.noise = scenario.noise;
     scratch.events = scenario.events;
+    scratch.host = scenario.host;
     let stop_request = scenario.stop_request;
     // A host's stop is a SIGINT that no process sent.
     let host_stop = || {

@@ -428,7 +428,12 @@ fn gems_trace_header(h: &TraceHeader<'_>) -> Vec<u8> {
 
 /// Creates the files the run file asks for, each with its header written at once, so that
 /// even a run that fills the disk at its first record leaves well-formed files.
-fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Outputs, Exit> {
+fn create_outputs(
+    cfg: &RunConfig,
+    dir: &Path,
+    h: &TraceHeader<'_>,
+    host_events: bool,
+) -> Result<Outputs, Exit> {
     let mut outputs = Outputs::default();
     for OutputSpec {
         file,
@@ -436,7 +441,18 @@ fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Ou
         header,
     } in OUTPUT_FILES
     {
-        if wanted(cfg) {
+        if file == OutputFile::Events && host_events {
+            // Layout 2: the run file's rows and the host's, each with its source.
+            let header = format!(
+                "{}{}",
+                crate::logs::events_csv::LAYOUT_2,
+                crate::logs::events_csv::HEADER_2
+            );
+            *outputs.slot(file) = Some(create_output(
+                &dir.join(file.file_name()),
+                header.as_bytes(),
+            )?);
+        } else if wanted(cfg) {
             *outputs.slot(file) = Some(create_output(&dir.join(file.file_name()), &header(h))?);
         }
     }
@@ -620,6 +636,7 @@ pub fn run_with(
     control: Option<&Path>,
 ) -> Result<String, Exit> {
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
+    let tune_spec = tune::load(&cfg)?;
     let status = Arc::new(Status::default());
     let stop_request = Arc::new(AtomicBool::new(false));
     let (tap, live) = crate::logs::live::tap(cfg.sample_time_s);
@@ -640,7 +657,14 @@ pub fn run_with(
         tap: Some(Box::new(tap)),
         stop_request,
     });
-    let result = run_in(&cfg, &dir, argv, &started, &status, controlled);
+    let result = run_in(
+        &cfg,
+        &dir,
+        argv,
+        &started,
+        (&status, &tune_spec),
+        controlled,
+    );
     crash::set_setup_exit_hook(None);
     if result.is_err() && !report_written(&dir.join("report.json")) {
         // A run that failed before its first step (no report yet) leaves no half-written
@@ -669,12 +693,21 @@ fn run_in(
     dir: &Path,
     argv: &[String],
     started: &str,
-    status: &Status,
+    (status, tune_spec): (&Status, &tune::TuneSpec),
     mut controlled: Option<Controlled<'_>>,
 ) -> Result<String, Exit> {
     let mut setup = set_up(cfg)?;
+    // `[tune]` is checked against the plugins with or without a control socket.
+    let prepared = tune::prepare(tune_spec, &setup.sup, cfg)?.filter(|_| controlled.is_some());
     let ident = Identity::of(cfg, &setup, started)?;
-    let mut logger = open_logs(cfg, dir, &mut setup)?;
+    let mut logger = open_logs(cfg, dir, &mut setup, prepared.is_some())?;
+    let (handle, host) = match prepared {
+        Some(p) => {
+            logger.outputs.host_rows = Some(p.rows);
+            (p.handle, Some(p.rt))
+        }
+        None => (tune::TuneHandle::none(), None),
+    };
     let stop_request = controlled.as_mut().map(|c| {
         logger.outputs.live = c.tap.take();
         c.control.running(
@@ -686,7 +719,7 @@ fn run_in(
                     .steps
                     .or_else(|| cfg.duration_ns.and_then(|d| d.checked_div(cfg.period_ns))),
             },
-            tune::TuneHandle::none(),
+            handle,
         );
         c.stop_request.clone()
     });
@@ -698,7 +731,7 @@ fn run_in(
         (&mut setup, &mut logger),
         &ident,
         status,
-        stop_request,
+        FromHost { stop_request, host },
     )?;
     let steal1 = report::steal_ns_now();
     let rep = final_report(
@@ -817,7 +850,14 @@ fn loop_config(cfg: &RunConfig) -> LoopConfig {
 }
 
 /// Creates the log files with their headers, and the logger that writes them.
-fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit> {
+/// With `host_events`, the host may change parameters: `events.csv` is written in layout 2
+/// (with its `source` column) even without `[[events]]`.
+fn open_logs(
+    cfg: &RunConfig,
+    dir: &Path,
+    s: &mut Setup,
+    host_events: bool,
+) -> Result<Logger, Exit> {
     let date = trace::gems_date_today();
     let headers = TraceHeader {
         date: &date,
@@ -826,7 +866,7 @@ fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit>
         optimizer_parameters: &s.opt_params,
         observer_parameters: &s.obs_params,
     };
-    let mut outputs = create_outputs(cfg, dir, &headers)?;
+    let mut outputs = create_outputs(cfg, dir, &headers, host_events)?;
     outputs.sample_time_s = cfg.sample_time_s;
     // The events of a slower plugin go to its rate's table (rates::MultiRate::new): their
     // rows too, in the same order.
@@ -837,6 +877,11 @@ fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit>
         .iter()
         .zip(std::mem::take(&mut s.events.rows))
     {
+        let row = if host_events {
+            crate::logs::events_csv::with_source(&row, crate::logs::events_csv::Source::RunFile)
+        } else {
+            row
+        };
         let call = match e.setter.role() {
             "optimizer" => rt_core::ring::Call::Opt,
             _ => rt_core::ring::Call::Obs,
@@ -950,6 +995,13 @@ fn write_trailer(logger: &mut Logger, argv: &[String]) {
     }
 }
 
+/// What the control socket hands to the RT thread: its stop request and the host's
+/// parameter changes.
+struct FromHost {
+    stop_request: Option<Arc<AtomicBool>>,
+    host: Option<rt_core::host_changes::HostChanges>,
+}
+
 /// Runs the RT threads and the logger ([`engine::execute`]) until the run stops; after a
 /// crash, a plugin's `exit()` or the watchdog, the logger thread writes the report itself.
 fn run_threads(
@@ -959,7 +1011,7 @@ fn run_threads(
     (setup, logger): (&mut Setup, &mut Logger),
     ident: &Identity<'_>,
     status: &Status,
-    stop_request: Option<Arc<AtomicBool>>,
+    from_host: FromHost,
 ) -> Result<engine::Outcome, Exit> {
     let rt = RtSettings {
         policy: cfg.policy,
@@ -1036,7 +1088,8 @@ fn run_threads(
         engine::ScenarioInput {
             noise: setup.noise.take(),
             events: std::mem::take(&mut setup.events.table),
-            stop_request,
+            stop_request: from_host.stop_request,
+            host: from_host.host,
         },
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))
