@@ -11,4 +11,5 @@ pub mod config;
 pub mod logs;
 pub mod report;
 pub mod run;
+pub mod stats;
 pub mod untrusted;

@@ -25,9 +25,9 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use rt_core::ring::Call;
 
-use crate::logs::logger::Stats;
 use crate::logs::trace_csv;
 use crate::report::kpi::KpiSection;
+use crate::stats::Stats;
 
 /// The file names of the plots, in the order of the report page.
 pub const FILES: [&str; 4] = [
@@ -71,10 +71,11 @@ use axis::*;
 pub use axis::{fmt_num, placeholder_svg};
 pub use calls::calls_svg;
 use envelope::*;
-pub use envelope::{Envelope, ENVELOPE_BUCKETS};
 use histogram::*;
 pub use latency::latency_svg;
 pub use overlay::overlay_svg;
 pub use quantiles::{quantiles_svg, QUANTILES};
-pub use timeline::{timeline_svg, TimingSeries, MISS_MARKS};
+pub use timeline::timeline_svg;
+// The decimation and the timeline's series are the statistics' (the logger builds them).
+pub use crate::stats::{Envelope, TimingSeries, ENVELOPE_BUCKETS, MISS_MARKS};
 pub use trajectories::{observer_lag, trajectories_svg, unit_of, Named, Trajectories};

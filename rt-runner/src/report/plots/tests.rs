@@ -4,42 +4,6 @@ use super::trajectories::{measured_state, panels, reference_spans};
 use super::*;
 
 #[test]
-fn envelope_is_exact_up_to_its_cap_and_keeps_extremes_beyond() {
-    let mut e = Envelope::new(8);
-    for s in 0..8 {
-        e.push(s, s as f64);
-    }
-    assert_eq!(e.width(), 1);
-    assert_eq!(
-        e.segments(),
-        vec![(0..8).map(|s| (s as f64, s as f64)).collect::<Vec<_>>()]
-    );
-    let mut e = Envelope::new(8);
-    for s in 0..1000u64 {
-        e.push(s, if s == 777 { 1e6 } else { (s % 3) as f64 });
-    }
-    assert!(
-        e.buckets.len() <= 8 && e.buckets.len() > 4,
-        "{}",
-        e.buckets.len()
-    );
-    assert_eq!(e.y_range(), Some((0.0, 1e6)));
-    assert_eq!(e.x_range().map(|r| r.0), Some(0));
-}
-
-#[test]
-fn envelope_gaps_split_the_line() {
-    let mut e = Envelope::new(16);
-    for s in [0, 1, 2, 5, 6] {
-        e.push(s, 1.0);
-    }
-    e.push(7, f64::NAN);
-    e.push(8, 2.0);
-    let segs = e.segments();
-    assert_eq!(segs.len(), 3, "{segs:?}");
-}
-
-#[test]
 fn log_bins_count_every_sample() {
     let mut h = Histogram::<u32>::new_with_bounds(1, 100_000_000_000, 3).unwrap();
     for v in [1_000u64, 1_100, 20_000, 20_500, 5_000_000] {
