@@ -22,7 +22,7 @@ pub enum DrainEnd {
 }
 
 /// Drains the ring until the RT thread is done and the ring is empty (the files are flushed
-/// by the caller, after any trailer, with [`Outputs::finish`]), or until the RT thread
+/// by the caller, after any trailer, with [`crate::logs::outputs::Outputs::finish`]), or until the RT thread
 /// crashed or was abandoned (`abandon`), after draining what it had published. Shows a live
 /// status line every 250 ms when `live` (stdout is a terminal). Stops the run through
 /// `status.stop` when a file cannot be written. Re-reads the RT thread's scheduling and
