@@ -1,5 +1,19 @@
 //! rt-runner: the command line, run files, threads, logger, log files and reports of the
 //! EMBOCON real-time executive. The RT path itself is in `rt_core::cycle`.
+//!
+//! The rooms and their imports, each one way (a room imports only those below it):
+//!
+//! - [`cli`] (GEMS's command line) imports `run`, `report`, `logs`, `config`, `shell`;
+//! - [`run`] (a run: setup, threads, control socket) imports `report`, `logs`, `config`,
+//!   `stats`, `shell`;
+//! - [`report`] (`report.json`, the summary, the plots) imports `logs`, `config`, `stats`,
+//!   `shell`; the types a run fills in for it are its own ([`report::model`]);
+//! - [`logs`] (the logger thread and the log files) imports `stats`;
+//! - [`config`] (run files) imports none of these;
+//! - [`stats`] (the timing statistics) and [`shell`] (exit statuses, the console) import
+//!   nothing of the crate.
+//!
+//! The subcommands' rooms (`commands`, `check`, `bench`) sit above them all.
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
@@ -11,5 +25,6 @@ pub mod config;
 pub mod logs;
 pub mod report;
 pub mod run;
+pub mod shell;
 pub mod stats;
 pub mod untrusted;

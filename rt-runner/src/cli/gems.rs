@@ -10,11 +10,11 @@ use std::path::{Path, PathBuf};
 use rt_core::cycle::{Backpressure, LoopConfig, NanPolicy, Order, Overrun, Status};
 use rt_core::supervisor::{InitialMeasurement, Libraries, PluginPaths, Supervisor};
 
-use crate::cli::exit::{Exit, ExitCode};
 use crate::logs::logger::{LogFile, Logger, Outputs, Stats};
 use crate::logs::trace::{self, ParamLine, TraceHeader};
 use crate::report;
 use crate::run::engine::{self, RtSettings};
+use crate::shell::exit::{Exit, ExitCode};
 
 /// GEMS's usage text, with our additions.
 pub const USAGE: &str = "\
@@ -269,7 +269,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         }
         logger.outputs.finish();
         if !kind.prints_own_line() {
-            crate::cli::console::err_line(&format!(
+            crate::shell::console::err_line(&format!(
                 "rt-runner: {}",
                 crate::run::abnormal_words(kind, in_flight, 0).1
             ));
@@ -319,7 +319,7 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
         elapsed as f64 / 1e3 / outcome.summary.cycles.max(1) as f64
     );
     text.push_str(&report::human(&rep));
-    let printed = crate::cli::console::out(&text);
+    let printed = crate::shell::console::out(&text);
     if let Some(err) = &rep.records_lost_reason {
         return Err(Exit::new(
             ExitCode::Failed,
@@ -329,5 +329,5 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
             ),
         ));
     }
-    Exit::from_report(&rep).and_then(|s| printed.map(|()| s))
+    report::exit_of(&rep).and_then(|s| printed.map(|()| s))
 }

@@ -3,9 +3,10 @@
 
 use std::path::PathBuf;
 
-pub mod console;
-pub mod exit;
 pub mod gems;
+
+// The exit statuses and the console are the shell's; by their old paths too.
+pub use crate::shell::{console, exit};
 
 /// `--optimizer`, `--observer` and `--simulation`: the libraries that `rt-runner check` and
 /// `rt-runner bench` take besides their model options (flattened into their arguments, so

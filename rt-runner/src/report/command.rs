@@ -20,11 +20,11 @@ use rt_core::cycle::{Order, RunSummary, StopReason};
 use rt_core::ring::{Call, CycleRecord};
 use serde_json::Value;
 
-use crate::cli::exit::{Exit, ExitCode};
 use crate::logs::logger::{self, Stats, TIMING_HEADER, TIMING_LAYOUT, TIMING_LAYOUT_PREFIX};
+use crate::report::model::RtReport;
 use crate::report::plots::{self, Envelope, Named, TimingSeries, Trajectories, ENVELOPE_BUCKETS};
 use crate::report::{self, Dist, Report};
-use crate::run::engine::RtReport;
+use crate::shell::exit::{Exit, ExitCode};
 
 /// `rt-runner report RUN_DIR`.
 #[derive(Debug, Clone, clap::Args)]

@@ -3,6 +3,7 @@
 
 pub mod command;
 pub mod kpi;
+pub mod model;
 pub mod plots;
 
 use std::collections::BTreeMap;
@@ -14,10 +15,10 @@ use rt_core::ring::Call;
 use rt_core::supervisor::Supervisor;
 use serde::Serialize;
 
-use crate::logs::logger::Stats;
+use self::model::{RtFailure, RtReport, Throttling};
 use crate::report::kpi::KpiSection;
-use crate::run::engine::{self, RtFailure, RtReport};
-use crate::run::host::Throttling;
+use crate::shell::exit::{Exit, ExitCode};
+use crate::stats::Stats;
 
 /// `{min, avg, p50, p99, p999, max}` of a histogram, in ns.
 #[derive(Debug, Clone, Copy, Default, Serialize, serde::Deserialize, PartialEq)]
@@ -269,8 +270,8 @@ pub struct ThreadEntry {
     pub cpu: Option<usize>,
 }
 
-impl From<&engine::ThreadReport> for ThreadEntry {
-    fn from(t: &engine::ThreadReport) -> Self {
+impl From<&model::ThreadReport> for ThreadEntry {
+    fn from(t: &model::ThreadReport) -> Self {
         ThreadEntry {
             name: t.name.clone(),
             tid: t.tid,
@@ -286,7 +287,7 @@ impl From<&engine::ThreadReport> for ThreadEntry {
 pub fn rate_entries(
     r: &Report,
     rates: &rt_core::rates::Rates,
-    outcomes: &[engine::RateOutcome],
+    outcomes: &[model::RateOutcome],
     stats: &Stats,
     base_tid: i64,
 ) -> Vec<RateEntry> {
@@ -318,7 +319,7 @@ pub fn rate_entries(
         }),
     }];
     for divisor in rates.slower_divisors() {
-        let at: Vec<&engine::RateOutcome> =
+        let at: Vec<&model::RateOutcome> =
             outcomes.iter().filter(|o| o.divisor == divisor).collect();
         v.push(RateEntry {
             divisor,
@@ -476,6 +477,20 @@ pub const STOP_REASONS: &[(&str, &str, &str)] = &[
     ),
 ];
 
+/// The end of a run that printed its summary, from its report's `stop_reason` (the
+/// README's table, [`STOP_REASONS`]): success for the requested steps or duration and for
+/// SIGINT/SIGTERM from outside, else exit 1 with one line naming the stop.
+pub fn exit_of(rep: &Report) -> Result<String, Exit> {
+    if is_normal_stop(&rep.stop_reason) {
+        Ok(String::new())
+    } else {
+        Err(Exit::new(
+            ExitCode::Failed,
+            format!("stopped: {}", rep.stop_detail),
+        ))
+    }
+}
+
 /// Whether a run that ended with `stop_reason` ends with exit status 0.
 pub fn is_normal_stop(stop_reason: &str) -> bool {
     STOP_REASONS
@@ -489,7 +504,7 @@ pub fn is_normal_stop(stop_reason: &str) -> bool {
 pub fn name_signal_stop(
     rep: &mut Report,
     signal: Option<nix::sys::signal::Signal>,
-    self_signal: Option<crate::run::engine::SelfSignal>,
+    self_signal: Option<model::SelfSignal>,
 ) {
     let Some(sig) = signal.filter(|_| rep.stop_reason == "signal") else {
         return;
@@ -732,8 +747,8 @@ pub fn rt_banner(r: &Report) -> String {
     if f.is_empty() {
         return String::new();
     }
-    let head = engine::banner(f).unwrap_or_else(|| "RT settings not obtained:".into());
-    format!("{head}\n{}", engine::failure_lines(f))
+    let head = model::banner(f).unwrap_or_else(|| "RT settings not obtained:".into());
+    format!("{head}\n{}", model::failure_lines(f))
 }
 
 /// The summary without the banner.

@@ -30,9 +30,9 @@ use serde_json::{json, Map, Value};
 
 use rt_core::cycle::Status;
 
-use crate::cli::exit::{Exit, ExitCode};
 use crate::logs::live::{LiveHandle, Subscription, MAX_FPS, QUEUE_FRAMES};
 use crate::run::tune::{Refused, TuneHandle};
+use crate::shell::exit::{Exit, ExitCode};
 
 /// The most connections served at once; one more gets one error line (503) and is closed.
 pub const MAX_CONNECTIONS: usize = 8;

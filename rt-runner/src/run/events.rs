@@ -14,9 +14,9 @@ use std::path::Path;
 use rt_core::events::{Event, Events, Setter};
 use rt_core::supervisor::Supervisor;
 
-use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, NamedValue, RunConfig};
 use crate::logs::events_csv;
+use crate::shell::exit::{Exit, ExitCode};
 
 /// What setup makes of the run file's `[[events]]`.
 #[derive(Debug, Default)]

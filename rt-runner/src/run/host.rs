@@ -194,37 +194,12 @@ pub fn process(host: &Host) -> Option<Process> {
     })
 }
 
-/// The RT throttling setting: RT threads together get `runtime_us` of every `period_us` on
-/// each CPU (`runtime_us` -1: no throttling).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct Throttling {
-    /// `/proc/sys/kernel/sched_rt_runtime_us`.
-    pub sched_rt_runtime_us: i64,
-    /// `/proc/sys/kernel/sched_rt_period_us`.
-    pub sched_rt_period_us: i64,
-}
+pub use crate::report::model::Throttling;
 
 /// The file of the RT runtime.
 pub const RT_RUNTIME_FILE: &str = "proc/sys/kernel/sched_rt_runtime_us";
 /// The file of the RT period.
 pub const RT_PERIOD_FILE: &str = "proc/sys/kernel/sched_rt_period_us";
-
-impl Throttling {
-    /// Whether RT threads are throttled at all.
-    pub fn is_on(&self) -> bool {
-        self.sched_rt_runtime_us >= 0 && self.sched_rt_runtime_us < self.sched_rt_period_us
-    }
-
-    /// The throttling period in ns.
-    pub fn period_ns(&self) -> u64 {
-        self.sched_rt_period_us.max(0) as u64 * 1000
-    }
-
-    /// The RT runtime per period in ns (0 when throttling is off).
-    pub fn runtime_ns(&self) -> u64 {
-        self.sched_rt_runtime_us.max(0) as u64 * 1000
-    }
-}
 
 /// Reads the RT throttling setting.
 pub fn throttling(host: &Host) -> Option<Throttling> {

@@ -27,12 +27,12 @@ use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use self::engine::{Abnormal, Emergency, RtSettings};
-use crate::cli::console;
-use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::logs::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
 use crate::logs::trace::{self, ParamLine, TraceHeader};
 use crate::report::{self, Culprit};
+use crate::shell::console;
+use crate::shell::exit::{Exit, ExitCode};
 
 /// Claims the output folder: `dir` if it can be created (or is an existing empty folder),
 /// else the first free `dir.1`, `dir.2`, ... A previous run is never overwritten, and two
@@ -910,7 +910,7 @@ fn open_logs(
         },
         last_step: None,
         figures: figures_in_memory(cfg)
-            .then(|| Box::new(crate::report::plots::TimingSeries::new(cfg.period_ns))),
+            .then(|| Box::new(crate::stats::TimingSeries::new(cfg.period_ns))),
     })
 }
 
@@ -1101,8 +1101,8 @@ fn run_threads(
 fn write_plots(
     dir: &Path,
     rep: &report::Report,
-    stats: &crate::logs::logger::Stats,
-    series: Option<&crate::report::plots::TimingSeries>,
+    stats: &crate::stats::Stats,
+    series: Option<&crate::stats::TimingSeries>,
 ) -> Result<(), String> {
     match series {
         Some(s) => crate::report::command::write_figures_with(dir, rep, Some((stats, s))),
@@ -1118,7 +1118,7 @@ fn write_plots(
 /// `TimingSeries::add` calls on the same records, and the slower rates' records, which the
 /// logger's statistics also count, are not in that file.
 ///
-/// [`Stats::add`]: crate::logs::logger::Stats::add
+/// [`Stats::add`]: crate::stats::Stats::add
 fn figures_in_memory(cfg: &RunConfig) -> bool {
     cfg.plots && cfg.timing && !cfg.rates.is_multi()
 }
@@ -1235,7 +1235,7 @@ fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail.clone()));
     }
-    Exit::from_report(rep).and_then(|s| printed.map(|()| s))
+    report::exit_of(rep).and_then(|s| printed.map(|()| s))
 }
 
 /// After an abnormal stop that left the RT thread alive (error code, NaN, overrun policy):

@@ -29,9 +29,9 @@ use rt_core::host_changes::{HostChanges, HostQueue, PushError, SlotState};
 use rt_core::ring::Call;
 use rt_core::supervisor::Supervisor;
 
-use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, NamedValue, RunConfig};
 use crate::logs::events_csv::{HostRow, HostRows};
+use crate::shell::exit::{Exit, ExitCode};
 
 /// Changes in flight at once (the control socket sends one at a time).
 const SLOTS: usize = 4;

@@ -66,19 +66,3 @@ impl From<rt_core::supervisor::SetupError> for Exit {
         Exit::new(ExitCode::Config, e.to_string())
     }
 }
-
-impl Exit {
-    /// The end of a run that printed its summary, from its report's `stop_reason` (the
-    /// README's table, [`crate::report::STOP_REASONS`]): success for the requested steps or
-    /// duration and for SIGINT/SIGTERM from outside, else exit 1 with one line naming the stop.
-    pub fn from_report(rep: &crate::report::Report) -> Result<String, Exit> {
-        if crate::report::is_normal_stop(&rep.stop_reason) {
-            Ok(String::new())
-        } else {
-            Err(Exit::new(
-                ExitCode::Failed,
-                format!("stopped: {}", rep.stop_detail),
-            ))
-        }
-    }
-}

@@ -12,7 +12,7 @@
 use std::io::{self, Write};
 use std::sync::Mutex;
 
-use crate::cli::exit::{Exit, ExitCode};
+use crate::shell::exit::{Exit, ExitCode};
 
 /// The first failed write to stdout or stderr, as the line that reports it.
 static FAILED: Mutex<Option<String>> = Mutex::new(None);
