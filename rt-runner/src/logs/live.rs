@@ -262,7 +262,9 @@ fn frame(s: &mut Subscriber, status: &Status, dt: Option<f64>) -> String {
             json!({"p50": quantile(v, 0.5), "max": m}),
         );
     }
-    let cycles = status.cycles.load(Relaxed);
+    // The RT thread counts a cycle just after it publishes its record: the logger may hold
+    // a record of a step that the count does not have yet.
+    let cycles = status.cycles.load(Relaxed).max(a.last_step + 1);
     let v: Value = json!({
         "type": "frame",
         "seq": s.seq,
