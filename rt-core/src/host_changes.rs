@@ -199,6 +199,48 @@ struct Vector {
     dirty: bool,
 }
 
+impl Vector {
+    /// A scenario event handed its setter `values`: the scenario's vector follows it, and
+    /// the names it sets are no longer the host's; the others keep the host's values, and
+    /// the setter is to be called again with them when there are any.
+    ///
+    /// # Real-time
+    /// A pass over the vector; no allocation, lock or I/O.
+    #[inline]
+    fn follow_event(&mut self, values: &[f64], flags: &[c_int]) {
+        let mut kept = false;
+        for (i, &x) in values.iter().enumerate().take(self.scenario.len()) {
+            if x.to_bits() != self.scenario[i].to_bits() {
+                // The event sets this name: its value wins over the host's.
+                self.host[i] = false;
+            }
+            self.scenario[i] = x;
+            if self.host[i] {
+                kept = true;
+            } else {
+                self.current[i] = x;
+            }
+        }
+        if self.setter.is_model() && flags.len() == self.flags.len() {
+            self.flags.copy_from_slice(flags);
+        }
+        self.dirty |= kept;
+    }
+
+    /// The host sets the name at `index` to `value`.
+    ///
+    /// # Real-time
+    /// Three stores; no allocation, lock or I/O.
+    #[inline]
+    fn set_by_host(&mut self, index: usize, value: f64) {
+        if index < self.current.len() {
+            self.current[index] = value;
+            self.host[index] = true;
+            self.dirty = true;
+        }
+    }
+}
+
 /// The RT thread's end: the full vectors of the tunable setters and the queue.
 #[derive(Debug)]
 pub struct HostChanges {
@@ -264,26 +306,9 @@ impl HostChanges {
                 .get(first..first + usize::from(rec.event_count))
                 .unwrap_or(&[]);
             for e in applied {
-                let Some(v) = self.vectors[usize::from(e.setter.code())].as_mut() else {
-                    continue;
-                };
-                let mut kept = false;
-                for (i, &x) in e.values().iter().enumerate().take(v.scenario.len()) {
-                    if x.to_bits() != v.scenario[i].to_bits() {
-                        // The event sets this name: its value wins over the host's.
-                        v.host[i] = false;
-                    }
-                    v.scenario[i] = x;
-                    if v.host[i] {
-                        kept = true;
-                    } else {
-                        v.current[i] = x;
-                    }
+                if let Some(v) = self.vectors[usize::from(e.setter.code())].as_mut() {
+                    v.follow_event(e.values(), e.flags());
                 }
-                if v.setter.is_model() && e.flags().len() == v.flags.len() {
-                    v.flags.copy_from_slice(e.flags());
-                }
-                v.dirty |= kept;
             }
         }
         let id = self.queue.tail.load(Ordering::Relaxed);
@@ -295,17 +320,12 @@ impl HostChanges {
                 let code = slot.setter[k].load(Ordering::Relaxed);
                 let index = slot.index[k].load(Ordering::Relaxed) as usize;
                 let value = f64::from_bits(slot.value[k].load(Ordering::Relaxed));
-                let Some(v) = self
+                if let Some(v) = self
                     .vectors
                     .get_mut(usize::from(code))
                     .and_then(Option::as_mut)
-                else {
-                    continue;
-                };
-                if index < v.current.len() {
-                    v.current[index] = value;
-                    v.host[index] = true;
-                    v.dirty = true;
+                {
+                    v.set_by_host(index, value);
                 }
             }
         }
@@ -383,6 +403,30 @@ impl HostChanges {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_hosts_value_stays_until_an_event_sets_the_same_name() {
+        let q = HostQueue::new(1, 1);
+        let mut h = HostChanges::new(q, &[(Setter::OptimizerParameters, &[1.0, 2.0, 3.0], &[])]);
+        let v = h.vectors[0].as_mut().unwrap();
+        v.set_by_host(1, 20.0);
+        assert_eq!((&v.current[..], v.dirty), (&[1.0, 20.0, 3.0][..], true));
+        v.dirty = false;
+        // An event on the vector that sets only the first name keeps the host's second.
+        v.follow_event(&[5.0, 2.0, 3.0], &[]);
+        assert_eq!((&v.current[..], v.dirty), (&[5.0, 20.0, 3.0][..], true));
+        v.dirty = false;
+        // One that sets the host's name wins, and then nothing is the host's.
+        v.follow_event(&[5.0, 7.0, 3.0], &[]);
+        assert_eq!((&v.current[..], v.dirty), (&[5.0, 7.0, 3.0][..], false));
+        v.follow_event(&[6.0, 7.0, 3.0], &[]);
+        assert_eq!((&v.current[..], v.dirty), (&[6.0, 7.0, 3.0][..], false));
+        assert_eq!(
+            h.values(Setter::OptimizerParameters),
+            Some(&[6.0, 7.0, 3.0][..])
+        );
+        assert_eq!(h.values(Setter::ObserverParameters), None);
+    }
 
     #[test]
     fn slots_go_round_and_refuse_what_they_cannot_hold() {
