@@ -128,6 +128,9 @@ impl Event {
     }
 
     /// The `p_flag` vector handed to a model setter (empty for the others).
+    ///
+    /// # Real-time
+    /// A borrow; no allocation, lock or I/O.
     pub fn flags(&self) -> &[c_int] {
         &self.flags
     }

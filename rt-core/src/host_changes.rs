@@ -110,6 +110,8 @@ impl HostQueue {
         })
     }
 
+    /// # Real-time
+    /// Arithmetic and an index; no allocation, lock or I/O.
     fn slot(&self, id: usize) -> &Slot {
         &self.slots[id % self.slots.len()]
     }
@@ -147,6 +149,9 @@ impl HostQueue {
     }
 
     /// Where slot `id` is.
+    ///
+    /// # Real-time
+    /// One atomic load; no allocation, lock or I/O.
     pub fn state(&self, id: usize) -> SlotState {
         SlotState::from_u8(self.slot(id).state.load(Ordering::Acquire))
     }
