@@ -566,6 +566,14 @@ fn a_set_applies_at_the_step_it_returns_and_refused_values_change_nothing() {
         (last - 0.5).abs() < 0.05,
         "the cart follows the host's setpoint: {last}"
     );
+    // The tracked KPI's reference follows the host's setpoint.
+    let rep = report(&live.out);
+    let tracks = rep.member("kpi_spec").member("tracks").arr();
+    let cart_track = tracks
+        .iter()
+        .find(|t| t.member("column").str() == "x.cart_pos")
+        .expect("a track of x.cart_pos");
+    assert_eq!(cart_track.member("changes"), &json!([[step2, 0.5]]));
 }
 
 #[test]

@@ -1144,6 +1144,20 @@ fn final_report(
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
     report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
     ident.apply(&mut rep);
+    if logger.outputs.host_rows.is_some() {
+        // A host may have changed a tracked reference: the KPIs follow events.csv.
+        if let Some(changes) = optimizer_changes_logged(dir) {
+            if let Ok(k) = report::kpi::resolve(
+                &cfg.path,
+                &cfg.kpi,
+                &setup.sup.names,
+                &setup.opt_params,
+                &changes,
+            ) {
+                rep.kpi_spec = k;
+            }
+        }
+    }
     rep.sync_ns = Some(synced.as_nanos() as u64);
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
@@ -1204,6 +1218,25 @@ fn final_report(
         )
     })?;
     Ok(rep)
+}
+
+/// The changes of optimizer parameters in the run's `events.csv`, the run file's and a
+/// host's, as `(step, name, value)` in the order applied; `None` when it cannot be read.
+fn optimizer_changes_logged(dir: &Path) -> Option<Vec<(u64, String, f64)>> {
+    let text = std::fs::read_to_string(dir.join("events.csv")).ok()?;
+    let rows = crate::logs::events_csv::parse(&text).ok()?;
+    Some(
+        rows.into_iter()
+            .filter(|r| r.target == rt_core::events::Setter::OptimizerParameters.key())
+            .flat_map(|r| {
+                let step = r.step;
+                r.names
+                    .into_iter()
+                    .zip(r.values)
+                    .map(move |(n, v)| (step, n, v))
+            })
+            .collect(),
+    )
 }
 
 /// The rate mode and the `rates` of a multi-rate run, from the slower rates' `outcomes`,
