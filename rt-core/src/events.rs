@@ -63,6 +63,14 @@ impl Event {
     pub fn values(&self) -> &[f64] {
         &self.values
     }
+
+    /// The `p_flag` vector handed to a model setter (empty for the others).
+    ///
+    /// # Real-time
+    /// A borrow; no allocation, lock or I/O.
+    pub fn flags(&self) -> &[c_int] {
+        &self.flags
+    }
 }
 
 /// The sorted event table of a run and the cursor of the next event due.

@@ -6,6 +6,7 @@
 //!   buffers, initial state.
 //! - [`cycle`]: the RT path, readable top to bottom.
 //! - [`events`]: scenario events, parameter setters applied between cycles.
+//! - [`host_changes`]: a host's parameter changes while the run runs, applied the same way.
 //! - [`rates`]: multi-rate cycles: a slower optimizer or observer, inline or on its own
 //!   thread, and the lock-free hand-over between the rates.
 //! - [`settings`]: the loop's settings ([`cycle::LoopConfig`] and its policies).
@@ -18,8 +19,9 @@
 //! - [`os`]: clocks, sleeps, scheduling, affinity, memory locking, signal masks.
 //!
 //! The modules import one way, each only from those below it (`A → B`: A uses B):
-//! - `cycle` → `rates`, `events`, `supervisor`, `os`, `status`, `settings`, `ring`, `guard`,
+//! - `cycle` → `host_changes`, `rates`, `events`, `supervisor`, `os`, `status`, `settings`, `ring`, `guard`,
 //!   `noise`
+//! - `host_changes` → `events`, `supervisor`, `os`, `status`, `setter`, `ring`, `guard`
 //! - `rates` → `events`, `supervisor`, `plugin`, `os`, `status`, `settings`, `ring`, `guard`
 //! - `events` → `supervisor`, `plugin`, `os`, `status`, `setter`, `ring`, `guard`
 //! - `supervisor` → `plugin`, `ring`, `guard`, `noise`
@@ -55,6 +57,7 @@
 pub mod cycle;
 pub mod events;
 pub mod guard;
+pub mod host_changes;
 pub mod noise;
 pub mod os;
 pub mod plugin;

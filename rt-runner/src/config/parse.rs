@@ -46,6 +46,10 @@ pub(super) struct RawFile {
     kpi: RawKpi,
     #[serde(default)]
     events: Vec<Spanned<RawEvent>>,
+    /// `[tune]`: parsed from the same text by `run::tune`.
+    #[serde(default)]
+    #[allow(dead_code)]
+    tune: Option<serde::de::IgnoredAny>,
 }
 
 /// Reads and validates a run file, then applies the command-line overrides.
