@@ -27,6 +27,8 @@ use libloading::os::unix::{Library, RTLD_LOCAL, RTLD_NOW};
 
 use crate::guard::Guarded;
 
+pub mod ext;
+
 /// `emb_size_type` of the C interfaces.
 pub type EmbSize = c_uint;
 /// `emb_handle` of the C interfaces: opaque, and NULL is a valid value.
@@ -1124,13 +1126,16 @@ impl Names {
 /// Generates the safe wrapper of an optimizer or an observer: the two interfaces have the
 /// same shape apart from the step functions.
 macro_rules! estimator {
-    ($(#[$meta:meta])* $name:ident, $api:ident, $param_kind:expr) => {
+    ($(#[$meta:meta])* $name:ident, $api:ident, $param_kind:expr, $defaults:literal, $model_defaults:literal) => {
         $(#[$meta])*
         #[derive(Debug)]
         pub struct $name {
             api: Arc<$api>,
             handle: Handle,
             context: Handle,
+            /// The result of `embocon_bind_model`, `None` when the library has none, and
+            /// the bound model's library, kept alive beside the instance.
+            bound: Option<(c_int, Arc<ModelApi>)>,
         }
 
         impl $name {
@@ -1143,10 +1148,33 @@ macro_rules! estimator {
                 // SAFETY: the model handle was created by createModel and is handed over.
                 let handle = unsafe { (api.create)(model.handle) };
                 drop(call);
+                let bound = ext::bind(api.library(), handle, &model.api, model.handle)
+                    .map(|rc| (rc, model.api.clone()));
                 let _call = api.library().calling(<$api>::SYMBOLS[2]);
                 // SAFETY: init*Context takes the handle its own library created.
                 let context = unsafe { (api.init_context)(handle) };
-                $name { api: api.clone(), handle, context }
+                $name { api: api.clone(), handle, context, bound }
+            }
+
+            /// The code `embocon_bind_model` returned at create (0 on success); `None`
+            /// when the library does not export that extension.
+            pub fn bind_code(&self) -> Option<c_int> {
+                self.bound.as_ref().map(|b| b.0)
+            }
+
+            /// The intrinsic parameters' defaults from the library's
+            /// `get*ParameterDefaults` extension; `None` when it has none, `Err(code)`
+            /// when the call fails.
+            pub fn parameter_defaults(&self) -> Option<Result<Vec<f64>, c_int>> {
+                let n = self.parameter_count();
+                ext::defaults(self.api.library(), $defaults, self.handle, n)
+            }
+
+            /// The model parameters' defaults from the library's
+            /// `get*ModelParameterDefaults` extension; as [`Self::parameter_defaults`].
+            pub fn model_parameter_defaults(&self) -> Option<Result<Vec<f64>, c_int>> {
+                let n = self.model_counts().parameters;
+                ext::defaults(self.api.library(), $model_defaults, self.handle, n)
             }
 
             /// For the connection test: like [`Self::create`], but `model` may be `None`
@@ -1158,21 +1186,25 @@ macro_rules! estimator {
                 model: Option<&mut Model>,
                 mut before: impl FnMut(&'static str),
             ) -> Self {
-                let model_handle = match model {
+                let (model_handle, model_api) = match model {
                     Some(m) => {
                         m.freed = true;
-                        m.handle
+                        (m.handle, Some(m.api.clone()))
                     }
-                    None => std::ptr::null_mut(),
+                    None => (std::ptr::null_mut(), None),
                 };
                 before(<$api>::SYMBOLS[0]);
                 // SAFETY: the model handle was created by createModel and is handed over, or
                 // is NULL, which GEMS's connection test passes too.
                 let handle = unsafe { (api.create)(model_handle) };
+                let bound = model_api.and_then(|m| {
+                    before(ext::BIND_MODEL);
+                    ext::bind(api.library(), handle, &m, model_handle).map(|rc| (rc, m))
+                });
                 before(<$api>::SYMBOLS[2]);
                 // SAFETY: init*Context takes the handle its own library created.
                 let context = unsafe { (api.init_context)(handle) };
-                $name { api: api.clone(), handle, context }
+                $name { api: api.clone(), handle, context, bound }
             }
 
             /// For the connection test: frees the current context and then the instance, as
@@ -1190,6 +1222,8 @@ macro_rules! estimator {
                 // SAFETY: the Arc is moved out of `this` exactly once, and `this` is never used
                 // or dropped afterwards.
                 drop(unsafe { std::ptr::read(&this.api) });
+                // SAFETY: likewise for the bound model's library, moved out exactly once.
+                drop(unsafe { std::ptr::read(&this.bound) });
             }
 
             /// The interface table.
@@ -1416,13 +1450,17 @@ estimator!(
     /// An optimizer instance with its current context.
     Optimizer,
     OptimizerApi,
-    NameKind::OptimizerParameter
+    NameKind::OptimizerParameter,
+    "getOptParameterDefaults",
+    "getOptModelParameterDefaults"
 );
 estimator!(
     /// An observer instance with its current context.
     Observer,
     ObserverApi,
-    NameKind::ObserverParameter
+    NameKind::ObserverParameter,
+    "getObsParameterDefaults",
+    "getObsModelParameterDefaults"
 );
 
 impl Optimizer {

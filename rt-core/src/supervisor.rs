@@ -474,6 +474,19 @@ impl Supervisor {
 
         let optimizer = Optimizer::create(&libraries.optimizer, &mut optimizer_model);
         let observer = Observer::create(&libraries.observer, &mut observer_model);
+        for (role, path, code) in [
+            (Role::Optimizer, &p.optimizer, optimizer.bind_code()),
+            (Role::Observer, &p.observer, observer.bind_code()),
+        ] {
+            if let Some(code) = code.filter(|&c| c != 0) {
+                return Err(SetupError::Call {
+                    role,
+                    path: path.clone(),
+                    function: crate::plugin::ext::BIND_MODEL,
+                    code,
+                });
+            }
+        }
         let mut simulation = Simulation::create(&libraries.simulation);
         simulation.init();
 

@@ -4,8 +4,9 @@
 //! tracked KPIs.
 //!
 //! The interfaces have no getters, so the executive knows a vector only when the run file
-//! gives every value of it: an event on a vector the run file does not set completely is an
-//! error naming the missing names. Each event hands the setter the whole vector: the run
+//! gives every value of it, or the plugin exports its defaults ([`super::defaults`]): an
+//! event on a vector the run file does not set completely is otherwise an error naming the
+//! missing names. Each event hands the setter the whole vector: the run
 //! file's values, with every earlier event on the same vector and then its own names
 //! applied. For the model setters, `free = [...]` in an event replaces the flags so far.
 
@@ -48,6 +49,7 @@ impl<'a> Vector<'a> {
         setter: Setter,
         names: &'a [String],
         set: (&[NamedValue], &[NamedValue]),
+        defaults: Option<&[f64]>,
     ) -> Result<Self, Exit> {
         let prefix = match setter {
             Setter::OptimizerParameters => "opt_p",
@@ -58,7 +60,8 @@ impl<'a> Vector<'a> {
             config::resolve_named(file, key, v, names, prefix)
                 .map_err(|e| Exit::new(ExitCode::Config, e.0))
         };
-        let given = resolve(setter.key(), set.0)?;
+        let mut given = resolve(setter.key(), set.0)?;
+        super::defaults::fill(&mut given, defaults);
         let missing = config::unset(&given, names);
         let values = if missing.is_empty() {
             Ok(given.iter().map(|v| v.unwrap_or(0.0)).collect())
@@ -96,24 +99,28 @@ pub fn build(sup: &Supervisor, cfg: &RunConfig) -> Result<ScenarioEvents, Exit> 
             Setter::OptimizerParameters,
             &n.optimizer_parameters,
             (&opt.parameters, &[]),
+            super::defaults::of(sup, Setter::OptimizerParameters)?.as_deref(),
         )?,
         Vector::from_run_file(
             file,
             Setter::ObserverParameters,
             &n.observer_parameters,
             (&obs.parameters, &[]),
+            super::defaults::of(sup, Setter::ObserverParameters)?.as_deref(),
         )?,
         Vector::from_run_file(
             file,
             Setter::OptimizerModel,
             &n.parameters,
             (&opt.model.values, &opt.model.free),
+            super::defaults::of(sup, Setter::OptimizerModel)?.as_deref(),
         )?,
         Vector::from_run_file(
             file,
             Setter::ObserverModel,
             &n.parameters,
             (&obs.model.values, &obs.model.free),
+            super::defaults::of(sup, Setter::ObserverModel)?.as_deref(),
         )?,
     ];
     // In the order they apply: by step, and in file order within a step.

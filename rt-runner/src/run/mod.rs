@@ -6,6 +6,7 @@
 //! lock memory and start the RT and logger threads. After the run: a safe input on an
 //! abnormal stop, `report.json`, the summary.
 
+pub mod defaults;
 pub mod engine;
 pub mod events;
 pub mod host;
@@ -16,6 +17,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::Relaxed;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::events::Setter;
 use rt_core::guard::Guarded;
 use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
@@ -185,7 +187,7 @@ fn complete(
         return Err(Exit::new(
             ExitCode::Config,
             format!(
-                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given)",
+                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given unless the plugin exports its defaults)",
                 file.display(),
                 missing.join(", ")
             ),
@@ -242,8 +244,17 @@ fn apply_params(
             sup.observer.set_parameter(v)
         }
     };
+    let (setter, model_setter) = if optimizer {
+        (Setter::OptimizerParameters, Setter::OptimizerModel)
+    } else {
+        (Setter::ObserverParameters, Setter::ObserverModel)
+    };
+    let own_defaults = defaults::of(sup, setter)?;
+    for (l, v) in lines.iter_mut().zip(own_defaults.iter().flatten()) {
+        l.value = Some(*v);
+    }
     if !p.parameters.is_empty() {
-        let vals = config::resolve_named(
+        let mut vals = config::resolve_named(
             file,
             &format!("{section}.parameters"),
             &p.parameters,
@@ -251,6 +262,7 @@ fn apply_params(
             prefix,
         )
         .map_err(config_exit)?;
+        defaults::fill(&mut vals, own_defaults.as_deref());
         let full = complete(file, &format!("{section}.parameters"), vals, &names)?;
         let fname = if optimizer {
             "setOptParameter"
@@ -265,8 +277,9 @@ fn apply_params(
     let m = &p.model;
     if !m.values.is_empty() || !m.free.is_empty() {
         let sec = format!("{section}.model.parameters");
-        let vals =
+        let mut vals =
             config::resolve_named(file, &sec, &m.values, &pnames, "p").map_err(config_exit)?;
+        defaults::fill(&mut vals, defaults::of(sup, model_setter)?.as_deref());
         let full = complete(file, &sec, vals, &pnames)?;
         let free = config::resolve_named(
             file,
