@@ -171,6 +171,27 @@ impl BoxQp {
         })
     }
 
+    /// Replaces the Hessian in place (for a QP whose `H` changes from solve to solve, as in
+    /// a real-time iteration). On error the previous Hessian stays in force.
+    ///
+    /// # Real-time
+    /// No allocation; one Cholesky factorisation, `n^3 / 6` multiply-adds.
+    pub fn set_hessian(&mut self, h: &[f64]) -> Result<(), HessianError> {
+        let n = self.n;
+        if h.len() != n * n {
+            return Err(HessianError::Size { len: h.len(), n });
+        }
+        self.chol_full.copy_from_slice(h);
+        if let Err(row) = cholesky_in_place(&mut self.chol_full, n) {
+            self.chol_full.copy_from_slice(&self.h);
+            // the previous Hessian factorised before, so it does again
+            let _ = cholesky_in_place(&mut self.chol_full, n);
+            return Err(HessianError::NotPositiveDefinite { row });
+        }
+        self.h.copy_from_slice(h);
+        Ok(())
+    }
+
     /// The number of variables.
     pub fn len(&self) -> usize {
         self.n

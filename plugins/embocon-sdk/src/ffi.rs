@@ -2080,5 +2080,7 @@ macro_rules! export_simulation {
     };
 }
 
+pub mod bound;
+
 #[cfg(test)]
 mod tests;

@@ -185,6 +185,7 @@ use std::num::NonZeroI32;
 
 pub mod ffi;
 
+pub use ffi::bound::{BindError, BoundModel, BoundObserver, BoundOptimizer, BoundPlugin};
 pub use ffi::{ModelHandleError, OwnedModel};
 
 /// A non-zero return code of an EMBOCON C function.
