@@ -1,0 +1,505 @@
+//! `libembocon_ekf.so`: an extended Kalman filter for **any** model library the executive
+//! loads.
+//!
+//! Like `libembocon_nmpc.so`, it exports the `embocon_bind_model` extension
+//! (`include/EMBOCON_Extensions.h`, outside the EMBOCON specification): right after
+//! `createObserver` the executive hands it the model library's function table and the model
+//! instance, and it builds everything from the model's counts and names then.
+//!
+//! # The filter
+//!
+//! `makeObsStep(u, y, xprev)` predicts over one sample period with the discretisation of the
+//! NMPC (RK4 with `substeps` steps through `getDerivatives`, `F`), linearised by finite
+//! differences, and corrects with the measurements:
+//!
+//! ```text
+//! x⁻ = F(xprev, u)          A = ∂F/∂x (at xprev, u)       P⁻ = A P Aᵀ + Q
+//! H = ∂h/∂x (at x⁻, u)      S = H P⁻ Hᵀ + R               K = P⁻ Hᵀ S⁻¹
+//! x = x⁻ + K (y − h(x⁻, u)) P = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ   (Joseph form)
+//! ```
+//!
+//! with `Q = diag(q.<state>²)`, `R = diag(r.<output>²)` and `P` starting as
+//! `diag(p0.<state>²)`: the parameters are standard deviations, per sample for `q`.
+//!
+//! # The measurement model
+//!
+//! `h(x, u)` is the model's `getOutputs` extension when it has one; otherwise each output
+//! must name the state it measures, exactly or as `<state>_meas` (`cart_pos_meas` measures
+//! `cart_pos`). A model with neither fails the binding, and so the setup, with one line naming
+//! the outputs it cannot map.
+//!
+//! # Parameters
+//!
+//! `sample_time_s` (0.02), `substeps` (2), `fd` (0 forward differences, 1 central), then
+//! `q.<state>` (1e-3), `r.<output>` (1e-2), `p0.<state>` (1): `3 + 2 nx + ny` values, with
+//! defaults through `getObsParameterDefaults`. A bad value is refused with one line naming
+//! it and the code `-(100 + index)`. Setting the parameters before the first step resets
+//! `P`; afterwards the new `Q` and `R` apply from the next step.
+//!
+//! `getObsStepDetails` gives one row: the estimate, `h` of it and the last input.
+#![deny(missing_docs)]
+#![deny(unsafe_code)]
+// Numerical kernels read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
+use embocon_baselines::discrete::EvalError;
+use embocon_baselines::measurement::Measurement;
+use embocon_baselines::Discretizer;
+use embocon_sdk::{BoundModel, BoundObserver, BoundPlugin, ErrorCode, StepDetails};
+
+/// The largest `substeps`.
+pub const MAX_SUBSTEPS: usize = 100;
+
+/// The filter, bound to its model.
+pub struct Ekf {
+    model: BoundModel,
+    measurement: Measurement,
+    nx: usize,
+    nu: usize,
+    ny: usize,
+    names: Vec<String>,
+    defaults: Vec<f64>,
+}
+
+/// The observer context: parameters, estimate, covariance and buffers.
+#[derive(Clone, Debug)]
+pub struct Context {
+    p: Vec<f64>,
+    steps: u64,
+    x: Vec<f64>,
+    u: Vec<f64>,
+    cov: Vec<f64>,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    grad: Vec<f64>,
+    pp: Vec<f64>,
+    tmp: Vec<f64>,
+    hm: Vec<f64>,
+    hx: Vec<f64>,
+    hp: Vec<f64>,
+    xh: Vec<f64>,
+    s: Vec<f64>,
+    kt: Vec<f64>,
+    ikh: Vec<f64>,
+    xp: Vec<f64>,
+    disc: Discretizer,
+}
+
+impl Context {
+    /// The covariance `P` after the last step, `nx × nx` row-major.
+    pub fn covariance(&self) -> &[f64] {
+        &self.cov
+    }
+}
+
+/// `S = L Lᵀ` in place (lower triangle); `false` at a non-positive pivot.
+///
+/// # Real-time
+/// No allocation.
+pub fn cholesky(s: &mut [f64], m: usize) -> bool {
+    for j in 0..m {
+        let mut d = s[j * m + j];
+        for k in 0..j {
+            d -= s[j * m + k] * s[j * m + k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        s[j * m + j] = d;
+        for i in j + 1..m {
+            let mut v = s[i * m + j];
+            for k in 0..j {
+                v -= s[i * m + k] * s[j * m + k];
+            }
+            s[i * m + j] = v / d;
+        }
+    }
+    true
+}
+
+impl Ekf {
+    fn layout_q(&self) -> usize {
+        3
+    }
+    fn layout_r(&self) -> usize {
+        3 + self.nx
+    }
+    fn layout_p0(&self) -> usize {
+        3 + self.nx + self.ny
+    }
+
+    fn validate(&self, p: &[f64]) -> Result<(), (usize, &'static str)> {
+        if !(p[0] > 0.0 && p[0].is_finite()) {
+            return Err((0, "must be positive and finite"));
+        }
+        if !(p[1].fract() == 0.0 && p[1] >= 1.0 && p[1] <= MAX_SUBSTEPS as f64) {
+            return Err((1, "must be an integer in 1..=100"));
+        }
+        if p[2] != 0.0 && p[2] != 1.0 {
+            return Err((2, "must be 0 (forward differences) or 1 (central)"));
+        }
+        for i in self.layout_q()..self.layout_r() {
+            if !(p[i] >= 0.0 && p[i].is_finite()) {
+                return Err((i, "must be a non-negative standard deviation"));
+            }
+        }
+        for i in self.layout_r()..p.len() {
+            if !(p[i] > 0.0 && p[i].is_finite()) {
+                return Err((i, "must be a positive standard deviation"));
+            }
+        }
+        Ok(())
+    }
+
+    fn reset_covariance(&self, ctx: &mut Context) {
+        let nx = self.nx;
+        ctx.cov.fill(0.0);
+        for i in 0..nx {
+            let sd = ctx.p[self.layout_p0() + i];
+            ctx.cov[i * nx + i] = sd * sd;
+        }
+    }
+
+    /// `H = ∂h/∂x` at `(x, u)` into `ctx.hm`, `h(x, u)` into `ctx.hx`.
+    ///
+    /// # Real-time
+    /// No allocation; `nx + 1` calls of `getOutputs`, or none with outputs named after states.
+    fn output_jacobian(&self, ctx: &mut Context) -> Result<(), ErrorCode> {
+        let (nx, ny) = (self.nx, self.ny);
+        let Context {
+            xp, u, hm, hx, xh, ..
+        } = ctx;
+        self.measurement.eval(&self.model, xp, u, hx)?;
+        match &self.measurement {
+            Measurement::States(map) => {
+                hm.fill(0.0);
+                for (j, &i) in map.iter().enumerate() {
+                    hm[j * nx + i] = 1.0;
+                }
+            }
+            Measurement::Function => {
+                for c in 0..nx {
+                    let z = xp[c];
+                    let h = f64::EPSILON.sqrt() * z.abs().max(1.0);
+                    xp[c] = z + h;
+                    let span = xp[c] - z;
+                    // xh holds ny values of h at the perturbed point
+                    let r = self.measurement.eval(&self.model, xp, u, &mut xh[..ny]);
+                    xp[c] = z;
+                    r?;
+                    for j in 0..ny {
+                        hm[j * nx + c] = (xh[j] - hx[j]) / span;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One predict–correct step.
+    ///
+    /// # Real-time
+    /// No allocation: `nx + 1` (or `2 nx + 1`) RK4 integrations and `O(nx³ + nx² ny)`.
+    fn filter(&self, ctx: &mut Context, y: &[f64], xprev: &[f64]) -> Result<(), ErrorCode> {
+        let (nx, ny) = (self.nx, self.ny);
+        let (dt, m, central) = (ctx.p[0], ctx.p[1] as usize, ctx.p[2] == 1.0);
+        {
+            let Context {
+                disc,
+                xp,
+                u,
+                a,
+                b,
+                grad,
+                ..
+            } = ctx;
+            disc.linearize(&self.model, xprev, u, dt, m, central, xp, a, b, grad)
+                .map_err(ErrorCode::from)?;
+        }
+        // P⁻ = A P Aᵀ + Q
+        for i in 0..nx {
+            for j in 0..nx {
+                let mut v = 0.0;
+                for k in 0..nx {
+                    v += ctx.a[i * nx + k] * ctx.cov[k * nx + j];
+                }
+                ctx.tmp[i * nx + j] = v;
+            }
+        }
+        for i in 0..nx {
+            for j in 0..nx {
+                let mut v = 0.0;
+                for k in 0..nx {
+                    v += ctx.tmp[i * nx + k] * ctx.a[j * nx + k];
+                }
+                ctx.pp[i * nx + j] = v;
+            }
+            let q = ctx.p[self.layout_q() + i];
+            ctx.pp[i * nx + i] += q * q;
+        }
+        self.output_jacobian(ctx)?;
+        // HP = H P⁻ (ny × nx); S = HP Hᵀ + R
+        for j in 0..ny {
+            for c in 0..nx {
+                let mut v = 0.0;
+                for k in 0..nx {
+                    v += ctx.hm[j * nx + k] * ctx.pp[k * nx + c];
+                }
+                ctx.hp[j * nx + c] = v;
+            }
+        }
+        for i in 0..ny {
+            for j in 0..ny {
+                let mut v = 0.0;
+                for k in 0..nx {
+                    v += ctx.hp[i * nx + k] * ctx.hm[j * nx + k];
+                }
+                ctx.s[i * ny + j] = v;
+            }
+            let r = ctx.p[self.layout_r() + i];
+            ctx.s[i * ny + i] += r * r;
+        }
+        if !cholesky(&mut ctx.s, ny) {
+            return Err(ErrorCode::NUMERICAL);
+        }
+        // Kᵀ = S⁻¹ H P⁻, column by column of HP
+        ctx.kt.copy_from_slice(&ctx.hp);
+        for c in 0..nx {
+            for i in 0..ny {
+                let mut v = ctx.kt[i * nx + c];
+                for k in 0..i {
+                    v -= ctx.s[i * ny + k] * ctx.kt[k * nx + c];
+                }
+                ctx.kt[i * nx + c] = v / ctx.s[i * ny + i];
+            }
+            for i in (0..ny).rev() {
+                let mut v = ctx.kt[i * nx + c];
+                for k in i + 1..ny {
+                    v -= ctx.s[k * ny + i] * ctx.kt[k * nx + c];
+                }
+                ctx.kt[i * nx + c] = v / ctx.s[i * ny + i];
+            }
+        }
+        // x = x⁻ + K (y − h)
+        for i in 0..nx {
+            let mut v = ctx.xp[i];
+            for j in 0..ny {
+                v += ctx.kt[j * nx + i] * (y[j] - ctx.hx[j]);
+            }
+            ctx.x[i] = v;
+        }
+        // Joseph form: P = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ
+        for i in 0..nx {
+            for j in 0..nx {
+                let mut v = if i == j { 1.0 } else { 0.0 };
+                for k in 0..ny {
+                    v -= ctx.kt[k * nx + i] * ctx.hm[k * nx + j];
+                }
+                ctx.ikh[i * nx + j] = v;
+            }
+        }
+        for i in 0..nx {
+            for j in 0..nx {
+                let mut v = 0.0;
+                for k in 0..nx {
+                    v += ctx.ikh[i * nx + k] * ctx.pp[k * nx + j];
+                }
+                ctx.tmp[i * nx + j] = v;
+            }
+        }
+        for i in 0..nx {
+            for j in 0..=i {
+                let mut v = 0.0;
+                for k in 0..nx {
+                    v += ctx.tmp[i * nx + k] * ctx.ikh[j * nx + k];
+                }
+                for k in 0..ny {
+                    let r = ctx.p[self.layout_r() + k];
+                    v += ctx.kt[k * nx + i] * r * r * ctx.kt[k * nx + j];
+                }
+                ctx.cov[i * nx + j] = v;
+                ctx.cov[j * nx + i] = v;
+            }
+        }
+        if ctx.x.iter().chain(&ctx.cov).any(|v| !v.is_finite()) {
+            return Err(ErrorCode::NUMERICAL);
+        }
+        Ok(())
+    }
+}
+
+impl BoundPlugin for Ekf {
+    type Context = Context;
+    const NAME: &'static str = "libembocon_ekf.so";
+
+    fn bind(model: BoundModel) -> Result<Self, String> {
+        let d = model.dims();
+        if d.states == 0 {
+            return Err("the model has nx = 0 states; the EKF needs at least one".into());
+        }
+        if d.outputs == 0 {
+            return Err("the model has ny = 0 outputs; the EKF needs at least one".into());
+        }
+        let mut alg = vec![0; d.states];
+        model
+            .state_types(&mut alg)
+            .map_err(|e| format!("getStateType failed: {e}"))?;
+        let algebraic: Vec<&str> = alg
+            .iter()
+            .zip(model.state_names())
+            .filter(|(a, _)| **a != 0)
+            .map(|(_, n)| n.as_str())
+            .collect();
+        if !algebraic.is_empty() {
+            return Err(format!(
+                "algebraic states are not supported: {}",
+                algebraic.join(", ")
+            ));
+        }
+        let measurement = Measurement::of(&model)?;
+        let mut u0 = vec![0.0; d.inputs];
+        if model.initial_inputs(&mut u0).is_err() || u0.iter().any(|v| !v.is_finite()) {
+            u0.fill(0.0);
+        }
+        let mut x0 = vec![0.0; d.states];
+        if model
+            .initial_state(&u0, &vec![0.0; d.outputs], &mut x0)
+            .is_err()
+            || x0.iter().any(|v| !v.is_finite())
+        {
+            x0.fill(0.0);
+        }
+        Discretizer::new(d.states, d.inputs)
+            .check(&model, &x0, &u0)
+            .map_err(|e: EvalError| {
+                format!("getDerivatives at the initial point (x0 = {x0:?}, u0 = {u0:?}) gives no finite derivatives: {e:?}")
+            })?;
+        let mut names = vec!["sample_time_s".to_string(), "substeps".into(), "fd".into()];
+        let mut defaults = vec![0.02, 2.0, 0.0];
+        for s in model.state_names() {
+            names.push(format!("q.{s}"));
+            defaults.push(1e-3);
+        }
+        for s in model.output_names() {
+            names.push(format!("r.{s}"));
+            defaults.push(1e-2);
+        }
+        for s in model.state_names() {
+            names.push(format!("p0.{s}"));
+            defaults.push(1.0);
+        }
+        Ok(Ekf {
+            nx: d.states,
+            nu: d.inputs,
+            ny: d.outputs,
+            model,
+            measurement,
+            names,
+            defaults,
+        })
+    }
+
+    fn model(&self) -> &BoundModel {
+        &self.model
+    }
+
+    fn parameter_names(&self) -> &[String] {
+        &self.names
+    }
+
+    fn parameter_defaults(&self, out: &mut [f64]) {
+        out.copy_from_slice(&self.defaults);
+    }
+
+    fn init_context(&mut self) -> Result<Context, ErrorCode> {
+        let (nx, nu, ny) = (self.nx, self.nu, self.ny);
+        let mut c = Context {
+            p: self.defaults.clone(),
+            steps: 0,
+            x: vec![0.0; nx],
+            u: vec![0.0; nu],
+            cov: vec![0.0; nx * nx],
+            a: vec![0.0; nx * nx],
+            b: vec![0.0; nx * nu],
+            grad: vec![0.0; nx + nu],
+            pp: vec![0.0; nx * nx],
+            tmp: vec![0.0; nx * nx],
+            hm: vec![0.0; ny * nx],
+            hx: vec![0.0; ny],
+            hp: vec![0.0; ny * nx],
+            xh: vec![0.0; ny.max(nx)],
+            s: vec![0.0; ny * ny],
+            kt: vec![0.0; ny * nx],
+            ikh: vec![0.0; nx * nx],
+            xp: vec![0.0; nx],
+            disc: Discretizer::new(nx, nu),
+        };
+        self.reset_covariance(&mut c);
+        Ok(c)
+    }
+
+    fn clone_context(&mut self, source: &Context) -> Result<Context, ErrorCode> {
+        Ok(source.clone())
+    }
+
+    fn set_model_parameters(&mut self, _ctx: &mut Context, p: &[f64]) -> Result<(), ErrorCode> {
+        self.model.set_parameters(p)
+    }
+
+    fn set_parameters(&mut self, ctx: &mut Context, p: &[f64]) -> Result<(), ErrorCode> {
+        if let Err((i, why)) = self.validate(p) {
+            eprintln!(
+                "libembocon_ekf.so: setObsParameter: {} = {}: {why}",
+                self.names[i], p[i]
+            );
+            return Err(ErrorCode::invalid_parameter(i));
+        }
+        ctx.p.copy_from_slice(p);
+        if ctx.steps == 0 {
+            self.reset_covariance(ctx);
+        }
+        Ok(())
+    }
+
+    fn step_details(&self, ctx: &Context, d: StepDetails<'_>) -> Result<usize, ErrorCode> {
+        if ctx.steps == 0 {
+            return Err(ErrorCode::NOT_AVAILABLE);
+        }
+        if d.rows > 0 {
+            if let Some(u) = d.u {
+                u[..self.nu].copy_from_slice(&ctx.u);
+            }
+            if let Some(x) = d.x {
+                x[..self.nx].copy_from_slice(&ctx.x);
+            }
+            if let Some(y) = d.y {
+                self.measurement
+                    .eval(&self.model, &ctx.x, &ctx.u, &mut y[..self.ny])?;
+            }
+        }
+        Ok(1)
+    }
+}
+
+impl BoundObserver for Ekf {
+    fn step(
+        &mut self,
+        ctx: &mut Context,
+        u: &[f64],
+        y: &[f64],
+        xprev: &[f64],
+        x: &mut [f64],
+    ) -> Result<(), ErrorCode> {
+        if u.iter().chain(y).chain(xprev).any(|v| !v.is_finite()) {
+            return Err(ErrorCode::NUMERICAL);
+        }
+        ctx.u.copy_from_slice(u);
+        self.filter(ctx, y, xprev)?;
+        x.copy_from_slice(&ctx.x);
+        ctx.steps += 1;
+        Ok(())
+    }
+}
+
+embocon_sdk::export_bound_observer!(Ekf);
