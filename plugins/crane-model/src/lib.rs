@@ -19,3 +19,7 @@
 pub use crane_physics::CraneModel;
 
 embocon_sdk::export_model!(crane_physics::CraneModel);
+
+// `getOutputs` (EMBOCON_Extensions.h): the measurements as a function of the state, for
+// observers that work on any model.
+embocon_sdk::export_outputs!(crane_physics::CraneModel);

@@ -784,7 +784,15 @@ impl Optimizer for CraneMpc {
     }
 }
 
+impl embocon_sdk::ParameterDefaults for CraneMpc {
+    fn parameter_defaults(&self, out: &mut [f64]) {
+        out.copy_from_slice(&MpcConfig::default().to_array());
+    }
+}
+
 embocon_sdk::export_optimizer!(CraneMpc);
+// `getOptParameterDefaults` (EMBOCON_Extensions.h): a run file sets only what it changes.
+embocon_sdk::export_optimizer_defaults!(CraneMpc);
 
 #[cfg(test)]
 mod tests {

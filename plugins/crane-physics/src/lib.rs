@@ -466,6 +466,18 @@ impl Model for CraneModel {
     }
 }
 
+/// The crane's measurements are three of its states, `x[OUTPUT_STATES]`; `libcrane_model.so`
+/// exports them as `getOutputs` (`EMBOCON_Extensions.h`) for observers that work on any
+/// model.
+impl embocon_sdk::ModelOutputs for CraneModel {
+    fn outputs(&self, x: &[f64], _u: &[f64], y: &mut [f64]) -> Result<(), embocon_sdk::ErrorCode> {
+        for (yj, &i) in y.iter_mut().zip(OUTPUT_STATES.iter()) {
+            *yj = x[i];
+        }
+        Ok(())
+    }
+}
+
 impl SharedModel for CraneModel {
     const ID: &'static str = concat!(
         "crane-physics ",

@@ -366,6 +366,27 @@ pub trait SharedModel: Model + Copy {
     const ID: &'static str;
 }
 
+/// A model with a measurement function `y = h(x, u)`, exported as `getOutputs` by
+/// [`export_outputs!`]: an extension outside the specification
+/// (`include/EMBOCON_Extensions.h`) that lets an observer for any model compute the outputs.
+pub trait ModelOutputs: ExportModel {
+    /// Writes the outputs for the state `x` and the inputs `u`.
+    ///
+    /// # Real-time
+    /// Called inside the control cycle: it should not allocate, lock or do I/O.
+    fn outputs(&self, x: &[f64], u: &[f64], y: &mut [f64]) -> Result<(), ErrorCode>;
+}
+
+/// An optimizer or observer that tells the host its intrinsic parameters' defaults,
+/// exported as `getOptParameterDefaults` / `getObsParameterDefaults` by
+/// [`export_optimizer_defaults!`] / [`export_observer_defaults!`]: an extension outside
+/// the specification (`include/EMBOCON_Extensions.h`). A host that knows the defaults
+/// lets a run file set only the parameters it changes.
+pub trait ParameterDefaults {
+    /// Writes the default of every intrinsic parameter (as many as the parameter count).
+    fn parameter_defaults(&self, out: &mut [f64]);
+}
+
 /// A model that [`export_model!`] can export.
 ///
 /// Every [`SharedModel`] is one, with the same ID. A model that owns resources, and so
