@@ -134,6 +134,11 @@ impl Discretizer {
     /// `F(x, u)` into `f`, `A = ∂F/∂x` (`nx × nx`, row-major) into `a`, `B = ∂F/∂u`
     /// (`nx × nu`) into `b`, and `∇l` (`nx + nu`: x first) into `grad`; returns `l(x, u)`.
     ///
+    /// With forward differences, an input within one step of its upper bound `u_max[j]`
+    /// (empty: none) is perturbed downwards instead: a model that saturates its inputs
+    /// (as the crane does, at ±1) has a one-sided derivative there, and the side that
+    /// matters is the one inside the bounds.
+    ///
     /// # Real-time
     /// No allocation; `(nx + nu + 1) · 4 · substeps` calls of the right-hand side
     /// (forward differences) or `(2 (nx + nu) + 1) · 4 · substeps` (central).
@@ -146,6 +151,7 @@ impl Discretizer {
         dt: f64,
         substeps: usize,
         central: bool,
+        u_max: &[f64],
         f: &mut [f64],
         a: &mut [f64],
         b: &mut [f64],
@@ -162,11 +168,14 @@ impl Discretizer {
             zp[nx..].copy_from_slice(u);
             for j in 0..nx + nu {
                 let z = zp[j];
-                let h = if central {
+                let mut h = if central {
                     f64::EPSILON.cbrt()
                 } else {
                     f64::EPSILON.sqrt()
                 } * z.abs().max(1.0);
+                if !central && j >= nx && u_max.get(j - nx).is_some_and(|&hi| z + h > hi) {
+                    h = -h;
+                }
                 zp[j] = z + h;
                 let h_up = zp[j] - z;
                 let (xp, up) = zp.split_at(nx);
@@ -230,8 +239,20 @@ mod tests {
         let (x, u, dt) = ([0.3, -0.2], [0.7], 0.1);
         for central in [false, true] {
             let (mut f, mut a, mut b, mut g) = ([0.0; 2], [0.0; 4], [0.0; 2], [0.0; 3]);
-            d.linearize(&Di, &x, &u, dt, 3, central, &mut f, &mut a, &mut b, &mut g)
-                .unwrap();
+            d.linearize(
+                &Di,
+                &x,
+                &u,
+                dt,
+                3,
+                central,
+                &[],
+                &mut f,
+                &mut a,
+                &mut b,
+                &mut g,
+            )
+            .unwrap();
             let exact = [x[0] + dt * x[1] + dt * dt / 2.0 * u[0], x[1] + dt * u[0]];
             for i in 0..2 {
                 assert!((f[i] - exact[i]).abs() < 1e-14, "{f:?} {exact:?}");

@@ -214,7 +214,7 @@ impl Ekf {
                 grad,
                 ..
             } = ctx;
-            disc.linearize(&self.model, xprev, u, dt, m, central, xp, a, b, grad)
+            disc.linearize(&self.model, xprev, u, dt, m, central, &[], xp, a, b, grad)
                 .map_err(ErrorCode::from)?;
         }
         // P⁻ = A P Aᵀ + Q

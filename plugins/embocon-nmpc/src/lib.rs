@@ -325,6 +325,7 @@ impl Nmpc {
                 dt,
                 m,
                 central,
+                &p[l.umax()..l.umax() + nu],
                 &mut ws.fk,
                 &mut ws.a[k * nx * nx..(k + 1) * nx * nx],
                 &mut ws.b[k * nx * nu..(k + 1) * nx * nu],
