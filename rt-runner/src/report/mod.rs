@@ -228,6 +228,11 @@ pub struct Report {
     /// `deadline_misses` and `skipped_periods` are the base rate's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rates: Vec<RateEntry>,
+    /// The defaults in force, by role (`optimizer`, `observer`) and parameter name, from
+    /// the plugins that export the `get*ParameterDefaults` extension (`EMBOCON_Extensions.h`);
+    /// a run file's values override them. Non-finite defaults are `null`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub parameter_defaults: BTreeMap<String, BTreeMap<String, Option<f64>>>,
 }
 
 /// One rate of a multi-rate run, in `report.json`'s `rates`.

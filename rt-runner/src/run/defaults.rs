@@ -6,6 +6,8 @@
 //! each default: the run file, an event or a campaign set then gives only the names it
 //! changes, and the executive fills in the rest from the defaults.
 
+use std::collections::BTreeMap;
+
 use rt_core::events::Setter;
 use rt_core::supervisor::{SetupError, Supervisor};
 
@@ -60,4 +62,31 @@ pub fn fill(given: &mut [Option<f64>], defaults: Option<&[f64]>) {
             g.get_or_insert(*d);
         }
     }
+}
+
+/// The defaults of the intrinsic parameters by role and name, for `report.json`.
+pub fn report(sup: &Supervisor) -> Result<BTreeMap<String, BTreeMap<String, Option<f64>>>, Exit> {
+    let mut out = BTreeMap::new();
+    for (role, setter, names) in [
+        (
+            "optimizer",
+            Setter::OptimizerParameters,
+            &sup.names.optimizer_parameters,
+        ),
+        (
+            "observer",
+            Setter::ObserverParameters,
+            &sup.names.observer_parameters,
+        ),
+    ] {
+        if let Some(d) = of(sup, setter)? {
+            let m = names
+                .iter()
+                .zip(d)
+                .map(|(n, v)| (n.clone(), v.is_finite().then_some(v)))
+                .collect();
+            out.insert(role.to_string(), m);
+        }
+    }
+    Ok(out)
 }

@@ -819,6 +819,7 @@ struct Identity<'a> {
     started: &'a str,
     machine: report::Machine,
     plugins: BTreeMap<String, report::PluginEntry>,
+    defaults: BTreeMap<String, BTreeMap<String, Option<f64>>>,
     sanitized: Vec<report::SanitizedName>,
     scenario: BTreeMap<String, serde_json::Value>,
     overrun: String,
@@ -851,6 +852,7 @@ impl<'a> Identity<'a> {
             started,
             machine: report::Machine::this(),
             plugins: report::plugin_entries(&s.sup),
+            defaults: defaults::report(&s.sup)?,
             sanitized: report::sanitized_names(names),
             scenario,
             overrun: match cfg.overrun {
@@ -879,6 +881,7 @@ impl<'a> Identity<'a> {
         rep.order = cfg.order.name().into();
         rep.overrun = self.overrun.clone();
         rep.plugins = self.plugins.clone();
+        rep.parameter_defaults = self.defaults.clone();
         rep.sanitized_names = self.sanitized.clone();
         rep.scenario = self.scenario.clone();
         rep.sample_time_s = cfg.sample_time_s;
