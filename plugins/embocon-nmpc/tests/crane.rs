@@ -38,7 +38,9 @@ fn names(h: *mut std::ffi::c_void) -> Vec<String> {
                 let mut buf = [0 as std::ffi::c_char; 64];
                 let mut req = 0;
                 nmpc::getOptParameterName(h, i as c_int, buf.as_mut_ptr(), 64, &mut req);
-                std::ffi::CStr::from_ptr(buf.as_ptr()).to_string_lossy().into_owned()
+                std::ffi::CStr::from_ptr(buf.as_ptr())
+                    .to_string_lossy()
+                    .into_owned()
             })
             .collect()
     }
@@ -56,7 +58,10 @@ fn the_crane_reaches_its_setpoint() {
         let mut p = vec![0.0; names.len()];
         assert_eq!(nmpc::getOptParameterDefaults(h, p.as_mut_ptr()), 0);
         let set = |p: &mut Vec<f64>, n: &str, v: f64| {
-            let i = names.iter().position(|x| x == n).unwrap_or_else(|| panic!("{n}"));
+            let i = names
+                .iter()
+                .position(|x| x == n)
+                .unwrap_or_else(|| panic!("{n}"));
             p[i] = v;
         };
         for (n, v) in [
@@ -89,7 +94,10 @@ fn the_crane_reaches_its_setpoint() {
         let mut dx = [0.0; 6];
         for k in 0..500 {
             let mut un = [0.0; 2];
-            assert_eq!(nmpc::makeOptStep(h, c, x.as_ptr(), u.as_ptr(), un.as_mut_ptr()), 0);
+            assert_eq!(
+                nmpc::makeOptStep(h, c, x.as_ptr(), u.as_ptr(), un.as_mut_ptr()),
+                0
+            );
             u = un;
             // the plant: the model itself, RK4 with 10 substeps
             for _ in 0..10 {
@@ -97,7 +105,13 @@ fn the_crane_reaches_its_setpoint() {
                 let mut ks = [[0.0; 6]; 4];
                 let mut xt = x;
                 for s in 0..4 {
-                    crane_model::getDerivatives(model, xt.as_ptr(), u.as_ptr(), dx.as_mut_ptr(), ptr::null_mut());
+                    crane_model::getDerivatives(
+                        model,
+                        xt.as_ptr(),
+                        u.as_ptr(),
+                        dx.as_mut_ptr(),
+                        ptr::null_mut(),
+                    );
                     ks[s] = dx;
                     let w = if s == 2 { h_ } else { h_ / 2.0 };
                     for i in 0..6 {
@@ -109,7 +123,10 @@ fn the_crane_reaches_its_setpoint() {
                 }
             }
         }
-        assert!((x[0] - 1.0).abs() < 0.01 && (x[2] - 1.5).abs() < 0.01 && x[4].abs() < 0.01, "{x:?}");
+        assert!(
+            (x[0] - 1.0).abs() < 0.01 && (x[2] - 1.5).abs() < 0.01 && x[4].abs() < 0.01,
+            "{x:?}"
+        );
         nmpc::freeOptContext(h, c);
         nmpc::freeOptimizer(h);
     }
