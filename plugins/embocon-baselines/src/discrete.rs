@@ -59,6 +59,9 @@ pub struct Discretizer {
 }
 
 /// One call of the right-hand side, checked.
+///
+/// # Real-time
+/// No allocation; one call of the model.
 fn eval<O: Ode + ?Sized>(m: &O, x: &[f64], u: &[f64], dx: &mut [f64]) -> Result<f64, EvalError> {
     dx.fill(f64::NAN);
     let l = m.rhs(x, u, dx).map_err(EvalError::Code)?;

@@ -281,6 +281,9 @@ impl Nmpc {
     }
 
     /// Forward simulation of the inputs in `ws.us` from `x0` into `ws.xs`.
+    ///
+    /// # Real-time
+    /// No allocation; `N` RK4 integrations (the first step only).
     fn simulate(&self, p: &[f64], ws: &mut Workspace, x0: &[f64]) -> Result<(), ErrorCode> {
         let (nx, nu, n) = (self.layout.nx, self.layout.nu, ws.n);
         let (dt, m) = (p[1], p[2] as usize);

@@ -92,7 +92,7 @@ fn the_crane_reaches_its_setpoint() {
         let mut x = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0];
         let mut u = [0.0, -0.4905];
         let mut dx = [0.0; 6];
-        for k in 0..500 {
+        for _ in 0..500 {
             let mut un = [0.0; 2];
             assert_eq!(
                 nmpc::makeOptStep(h, c, x.as_ptr(), u.as_ptr(), un.as_mut_ptr()),
@@ -104,7 +104,7 @@ fn the_crane_reaches_its_setpoint() {
                 let h_ = 0.002;
                 let mut ks = [[0.0; 6]; 4];
                 let mut xt = x;
-                for s in 0..4 {
+                for (s, ks_s) in ks.iter_mut().enumerate() {
                     crane_model::getDerivatives(
                         model,
                         xt.as_ptr(),
@@ -112,7 +112,7 @@ fn the_crane_reaches_its_setpoint() {
                         dx.as_mut_ptr(),
                         ptr::null_mut(),
                     );
-                    ks[s] = dx;
+                    *ks_s = dx;
                     let w = if s == 2 { h_ } else { h_ / 2.0 };
                     for i in 0..6 {
                         xt[i] = x[i] + w * dx[i];

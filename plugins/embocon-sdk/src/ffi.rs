@@ -1924,7 +1924,7 @@ macro_rules! __export_adopter {
 
 /// Exports `getOptParameterDefaults(opt, p)` (`EMBOCON_Extensions.h`, outside the
 /// specification) for an [`Optimizer`] that is also [`ParameterDefaults`], beside
-/// [`export_optimizer!`] in the same library.
+/// [`export_optimizer!`](crate::export_optimizer) in the same library.
 ///
 /// [`Optimizer`]: crate::Optimizer
 /// [`ParameterDefaults`]: crate::ParameterDefaults
@@ -1949,7 +1949,8 @@ macro_rules! export_optimizer_defaults {
 }
 
 /// Exports `getObsParameterDefaults(obs, p)` (`EMBOCON_Extensions.h`) for an
-/// [`Observer`] that is also [`ParameterDefaults`], beside [`export_observer!`].
+/// [`Observer`] that is also [`ParameterDefaults`], beside
+/// [`export_observer!`](crate::export_observer).
 ///
 /// [`Observer`]: crate::Observer
 /// [`ParameterDefaults`]: crate::ParameterDefaults
@@ -1975,7 +1976,7 @@ macro_rules! export_observer_defaults {
 
 /// Exports `getOutputs(model, x, u, y)`, the measurement extension of
 /// `EMBOCON_Extensions.h` (outside the specification), for a [`ModelOutputs`] type whose
-/// Model functions [`export_model!`] exports in the same library.
+/// Model functions [`export_model!`](crate::export_model) exports in the same library.
 ///
 /// [`ModelOutputs`]: crate::ModelOutputs
 #[macro_export]
