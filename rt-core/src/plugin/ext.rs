@@ -113,3 +113,16 @@ pub(super) fn defaults(
     v.truncate(n);
     Some(if rc == 0 { Ok(v) } else { Err(rc) })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_has_the_layout_of_the_header() {
+        // two unsigned ints, then 15 function pointers, as EMBOCON_Extensions.h declares
+        assert_eq!(std::mem::size_of::<EmbModelFns>(), 8 + 15 * 8);
+        assert_eq!(std::mem::offset_of!(EmbModelFns, freeModel), 8);
+        assert_eq!(std::mem::offset_of!(EmbModelFns, getOutputs), 8 + 14 * 8);
+    }
+}
