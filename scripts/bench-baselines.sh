@@ -26,10 +26,10 @@ echo "load average after:  $(cut -d' ' -f1-3 /proc/loadavg)"
 python3 - "$work" "$steps" <<'PY'
 import json, sys
 work, steps = sys.argv[1], sys.argv[2]
-print(f"{'run file':24} {'call':12} {'p50 us':>9} {'p99 us':>9} {'max us':>9}   ({steps} calls each)")
+print(f"{'run file':26} {'call':12} {'p50 us':>9} {'p99 us':>9} {'max us':>9}   ({steps} calls each)")
 for cfg in ("crane", "crane-generic"):
     r = json.load(open(f"{work}/{cfg}/report.json"))
     for call in ("makeOptStep", "makeObsStep"):
         d = r["calls"][call]
-        print(f"{'config/' + cfg + '.toml':24} {call:12} {d['p50'] / 1e3:9.1f} {d['p99'] / 1e3:9.1f} {d['max'] / 1e3:9.1f}")
+        print(f"{'config/' + cfg + '.toml':26} {call:12} {d['p50'] / 1e3:9.1f} {d['p99'] / 1e3:9.1f} {d['max'] / 1e3:9.1f}")
 PY
