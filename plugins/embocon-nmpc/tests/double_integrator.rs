@@ -77,6 +77,21 @@ unsafe extern "C" fn deriv(
     }
     0
 }
+/// Fails with -7 while `FAIL` is set, else as `deriv`.
+static FAIL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+unsafe extern "C" fn failing(
+    h: H,
+    x: *const f64,
+    u: *const f64,
+    dx: *mut f64,
+    obj: *mut f64,
+) -> c_int {
+    if FAIL.load(Ordering::Relaxed) {
+        return -7;
+    }
+    // SAFETY: forwarded.
+    unsafe { deriv(h, x, u, dx, obj) }
+}
 /// Returns 0 and writes nothing, as the public GEMS crane model does.
 unsafe extern "C" fn silent(_: H, _: *const f64, _: *const f64, _: *mut f64, _: *mut f64) -> c_int {
     0
@@ -396,4 +411,16 @@ fn step_details_give_the_predicted_trajectory() {
         assert!((xs[2 * k + 2] - (p + 0.1 * v + 0.005 * us[k])).abs() < 1e-7);
         assert!((xs[2 * k + 3] - (v + 0.1 * us[k])).abs() < 1e-7);
     }
+}
+
+#[test]
+fn a_failing_model_during_a_step_returns_its_code() {
+    let mut f = fns();
+    f.getDerivatives = Some(failing);
+    let opt = Opt::bind(&f).unwrap();
+    assert_eq!(opt.step(&[1.0, 0.0], 0.0).0, 0);
+    FAIL.store(true, Ordering::Relaxed);
+    let rc = opt.step(&[1.0, 0.0], 0.0).0;
+    FAIL.store(false, Ordering::Relaxed);
+    assert_eq!(rc, -7);
 }
