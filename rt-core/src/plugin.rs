@@ -1197,10 +1197,12 @@ macro_rules! estimator {
                 // SAFETY: the model handle was created by createModel and is handed over, or
                 // is NULL, which GEMS's connection test passes too.
                 let handle = unsafe { (api.create)(model_handle) };
-                let bound = model_api.and_then(|m| {
-                    before(ext::BIND_MODEL);
-                    ext::bind(api.library(), handle, &m, model_handle).map(|rc| (rc, m))
-                });
+                let bound = model_api
+                    .filter(|_| ext::has_bind(api.library()))
+                    .and_then(|m| {
+                        before(ext::BIND_MODEL);
+                        ext::bind(api.library(), handle, &m, model_handle).map(|rc| (rc, m))
+                    });
                 before(<$api>::SYMBOLS[2]);
                 // SAFETY: init*Context takes the handle its own library created.
                 let context = unsafe { (api.init_context)(handle) };
