@@ -1197,12 +1197,10 @@ macro_rules! estimator {
                 // SAFETY: the model handle was created by createModel and is handed over, or
                 // is NULL, which GEMS's connection test passes too.
                 let handle = unsafe { (api.create)(model_handle) };
+                // embocon_bind_model (an extension) runs as a part of the create step: a
+                // crash in it is attributed to the create function
                 let bound = model_api
-                    .filter(|_| ext::has_bind(api.library()))
-                    .and_then(|m| {
-                        before(ext::BIND_MODEL);
-                        ext::bind(api.library(), handle, &m, model_handle).map(|rc| (rc, m))
-                    });
+                    .and_then(|m| ext::bind(api.library(), handle, &m, model_handle).map(|rc| (rc, m)));
                 before(<$api>::SYMBOLS[2]);
                 // SAFETY: init*Context takes the handle its own library created.
                 let context = unsafe { (api.init_context)(handle) };

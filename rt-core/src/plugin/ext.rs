@@ -78,11 +78,6 @@ pub fn has_outputs(api: &ModelApi) -> bool {
     api.library().symbol::<OutputsFn>(GET_OUTPUTS).is_some()
 }
 
-/// Whether `lib` exports `embocon_bind_model`.
-pub(super) fn has_bind(lib: &LoadedLibrary) -> bool {
-    lib.symbol::<BindModelFn>(BIND_MODEL).is_some()
-}
-
 /// Calls `embocon_bind_model` of `lib` on `handle` with `model`'s library and instance;
 /// `None` when `lib` does not export it.
 pub(super) fn bind(
