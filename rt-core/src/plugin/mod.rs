@@ -17,6 +17,7 @@
 //! returns 0), so nothing here treats a NULL handle as a failure.
 
 mod estimator;
+pub mod ext;
 mod library;
 mod model;
 mod names;

@@ -17,7 +17,7 @@ use crate::guard::Guarded;
 /// the executive never frees a model it handed over (GEMS does, which double-frees).
 #[derive(Debug)]
 pub struct Model {
-    api: Arc<ModelApi>,
+    pub(super) api: Arc<ModelApi>,
     pub(super) handle: Handle,
     pub(super) freed: bool,
 }

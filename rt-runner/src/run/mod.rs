@@ -7,6 +7,7 @@
 //! abnormal stop, `report.json`, the summary.
 
 pub mod control;
+pub mod defaults;
 pub mod engine;
 pub mod events;
 pub mod host;
@@ -19,6 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::Arc;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::events::Setter;
 use rt_core::guard::Guarded;
 use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
@@ -188,7 +190,7 @@ fn complete(
         return Err(Exit::new(
             ExitCode::Config,
             format!(
-                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given)",
+                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given unless the plugin exports its defaults)",
                 file.display(),
                 missing.join(", ")
             ),
@@ -245,8 +247,17 @@ fn apply_params(
             sup.observer.set_parameter(v)
         }
     };
+    let (setter, model_setter) = if optimizer {
+        (Setter::OptimizerParameters, Setter::OptimizerModel)
+    } else {
+        (Setter::ObserverParameters, Setter::ObserverModel)
+    };
+    let own_defaults = defaults::of(sup, setter)?;
+    for (l, v) in lines.iter_mut().zip(own_defaults.iter().flatten()) {
+        l.value = Some(*v);
+    }
     if !p.parameters.is_empty() {
-        let vals = config::resolve_named(
+        let mut vals = config::resolve_named(
             file,
             &format!("{section}.parameters"),
             &p.parameters,
@@ -254,6 +265,7 @@ fn apply_params(
             prefix,
         )
         .map_err(config_exit)?;
+        defaults::fill(&mut vals, own_defaults.as_deref());
         let full = complete(file, &format!("{section}.parameters"), vals, &names)?;
         let fname = if optimizer {
             "setOptParameter"
@@ -268,8 +280,9 @@ fn apply_params(
     let m = &p.model;
     if !m.values.is_empty() || !m.free.is_empty() {
         let sec = format!("{section}.model.parameters");
-        let vals =
+        let mut vals =
             config::resolve_named(file, &sec, &m.values, &pnames, "p").map_err(config_exit)?;
+        defaults::fill(&mut vals, defaults::of(sup, model_setter)?.as_deref());
         let full = complete(file, &sec, vals, &pnames)?;
         let free = config::resolve_named(
             file,
@@ -920,6 +933,7 @@ struct Identity<'a> {
     started: &'a str,
     machine: report::Machine,
     plugins: BTreeMap<String, report::PluginEntry>,
+    defaults: BTreeMap<String, BTreeMap<String, Option<f64>>>,
     sanitized: Vec<report::SanitizedName>,
     scenario: BTreeMap<String, serde_json::Value>,
     overrun: String,
@@ -952,6 +966,7 @@ impl<'a> Identity<'a> {
             started,
             machine: report::Machine::this(),
             plugins: report::plugin_entries(&s.sup),
+            defaults: defaults::report(&s.sup)?,
             sanitized: report::sanitized_names(names),
             scenario,
             overrun: match cfg.overrun {
@@ -980,6 +995,7 @@ impl<'a> Identity<'a> {
         rep.order = cfg.order.name().into();
         rep.overrun = self.overrun.clone();
         rep.plugins = self.plugins.clone();
+        rep.parameter_defaults = self.defaults.clone();
         rep.sanitized_names = self.sanitized.clone();
         rep.scenario = self.scenario.clone();
         rep.sample_time_s = cfg.sample_time_s;
