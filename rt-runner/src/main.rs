@@ -50,6 +50,10 @@ enum Command {
     Compare(rt_runner::commands::compare::Args),
     /// Is this machine ready for a control cycle? One line per check, the fix, a verdict.
     Doctor(rt_runner::commands::doctor::DoctorArgs),
+    /// The target service: HTTP API, live signals and tuning, web console (see --help).
+    Serve(rt_runner::commands::serve::Args),
+    /// Operate a target's service from a host: status, runs, start, watch, set, stop, fetch.
+    Remote(rt_runner::commands::remote::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -181,6 +185,8 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Db(a) => rt_runner::commands::db::main(&a),
                 Command::Compare(a) => rt_runner::commands::compare::main(&a),
                 Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
+                Command::Serve(a) => rt_runner::commands::serve::main(&a),
+                Command::Remote(a) => rt_runner::commands::remote::main(&a),
             }
         }
     }

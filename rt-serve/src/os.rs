@@ -1,0 +1,145 @@
+//! The operating-system calls of the service: the children's process settings, the
+//! threads' CPU affinity, signals to a run's process group. Every `unsafe` block is here.
+
+use std::io;
+use std::process::Command;
+use std::sync::OnceLock;
+
+static START_MASK: OnceLock<Vec<usize>> = OnceLock::new();
+
+/// Remembers the CPUs this process may run on, before the service takes a run's RT CPU
+/// out of them: children get this mask back.
+pub fn remember_affinity() {
+    let _ = START_MASK.set(current_affinity());
+}
+
+fn current_affinity() -> Vec<usize> {
+    // SAFETY: an all-zero cpu_set_t is a valid (empty) set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `set` is a cpu_set_t of the size passed; pid 0 is this thread.
+    let r = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if r != 0 {
+        return Vec::new();
+    }
+    (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: `i` is below CPU_SETSIZE, the set's capacity.
+        .filter(|&i| unsafe { libc::CPU_ISSET(i, &set) })
+        .collect()
+}
+
+fn cpu_set(cpus: &[usize]) -> libc::cpu_set_t {
+    // SAFETY: an all-zero cpu_set_t is a valid (empty) set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &c in cpus.iter().filter(|&&c| c < libc::CPU_SETSIZE as usize) {
+        // SAFETY: `c` is below CPU_SETSIZE, the set's capacity.
+        unsafe { libc::CPU_SET(c, &mut set) };
+    }
+    set
+}
+
+/// The CPUs the service's threads use while a run pins its RT thread to `rt_cpu`: the mask
+/// the service started with, less that CPU (unchanged when that would leave none).
+pub fn service_cpus(rt_cpu: Option<usize>) -> Vec<usize> {
+    let start = START_MASK.get().cloned().unwrap_or_else(current_affinity);
+    let without: Vec<usize> = start
+        .iter()
+        .copied()
+        .filter(|&c| Some(c) != rt_cpu)
+        .collect();
+    if without.is_empty() {
+        start
+    } else {
+        without
+    }
+}
+
+/// Sets the affinity of every thread of this process to `cpus` (threads started later
+/// inherit it from the thread that starts them). Returns how many threads it set.
+pub fn set_all_threads_affinity(cpus: &[usize]) -> io::Result<usize> {
+    let set = cpu_set(cpus);
+    let mut n = 0;
+    for entry in std::fs::read_dir("/proc/self/task")? {
+        let Ok(tid) = entry?.file_name().to_string_lossy().parse::<libc::pid_t>() else {
+            continue;
+        };
+        // SAFETY: `set` is a valid cpu_set_t of the size passed; a thread that ended
+        // meanwhile makes the call fail with ESRCH, which is ignored.
+        let r =
+            unsafe { libc::sched_setaffinity(tid, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+        if r == 0 {
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
+/// This thread's scheduling policy (`SCHED_OTHER` is 0).
+pub fn current_policy() -> i32 {
+    // SAFETY: sched_getscheduler(0) asks about the calling thread; it has no preconditions.
+    unsafe { libc::sched_getscheduler(0) }
+}
+
+/// Prepares a child: its own process group, SIGTERM when the service's process dies
+/// (`PR_SET_PDEATHSIG`), and the CPU mask the service started with.
+pub fn child_settings(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid has no preconditions.
+    let parent = unsafe { libc::getpid() };
+    let set = cpu_set(&START_MASK.get().cloned().unwrap_or_else(current_affinity));
+    cmd.process_group(0);
+    // SAFETY: the closure runs between fork and exec and calls only async-signal-safe
+    // functions (prctl, getppid, sched_setaffinity, _exit) on values copied before the fork.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGTERM as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
+                return Err(io::Error::last_os_error());
+            }
+            // The service died between fork and prctl: nobody would signal this child.
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+            Ok(())
+        });
+    }
+}
+
+/// Sends `sig` to the process group `pgid` (a child started with [`child_settings`]).
+pub fn signal_group(pgid: u32, sig: i32) -> io::Result<()> {
+    // SAFETY: kill with a negative pid signals that process group; no memory is involved.
+    let r = unsafe { libc::kill(-(pgid as libc::pid_t), sig) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(io::Error::last_os_error())
+    }
+}
+
+/// The host name (`uname -n`) and the kernel release and version (`uname -r -v`).
+pub fn uname() -> (String, String) {
+    // SAFETY: an all-zero utsname is valid storage for uname to fill.
+    let mut u: libc::utsname = unsafe { std::mem::zeroed() };
+    // SAFETY: `u` is a utsname the call fills; it has no other precondition.
+    if unsafe { libc::uname(&mut u) } != 0 {
+        return (String::new(), String::new());
+    }
+    let field = |f: &[libc::c_char]| -> String {
+        let bytes: Vec<u8> = f
+            .iter()
+            .take_while(|&&c| c != 0)
+            .map(|&c| c as u8)
+            .collect();
+        String::from_utf8_lossy(&bytes).into_owned()
+    };
+    (
+        field(&u.nodename),
+        format!("{} {}", field(&u.release), field(&u.version)),
+    )
+}
