@@ -372,7 +372,7 @@ fn check_id(id: &str) -> Result<(), ApiError> {
 async fn get_run(State(st): State<Arc<AppState>>, Path(id): Path<String>) -> ApiResult {
     check_id(&id)?;
     if let Some(c) = st.runs.current_if(&id) {
-        let mut live = crate::control::request(&c.socket, &json!({"op": "status"})).await?;
+        let mut live = crate::control::status(&c.socket).await?;
         if let Some(o) = live.as_object_mut() {
             o.remove("ok");
         }

@@ -77,7 +77,11 @@ async fn connect(path: &Path) -> Result<UnixStream, ControlError> {
 }
 
 /// Sends one request and returns the connection for the answer and what follows.
-pub async fn open(path: &Path, request: &Value) -> Result<(Value, Lines), ControlError> {
+pub async fn open(
+    path: &Path,
+    request: &Value,
+    within: Duration,
+) -> Result<(Value, Lines), ControlError> {
     let stream = connect(path).await?;
     let (r, mut w) = stream.into_split();
     let mut line = serde_json::to_vec(request).map_err(|e| err(500, e.to_string()))?;
@@ -90,9 +94,14 @@ pub async fn open(path: &Path, request: &Value) -> Result<(Value, Lines), Contro
         buf: Vec::new(),
         _writer: w,
     };
-    let answer = tokio::time::timeout(Duration::from_secs(10), lines.next())
+    let answer = tokio::time::timeout(within, lines.next())
         .await
-        .map_err(|_| err(504, "the run did not answer within 10 s"))??
+        .map_err(|_| {
+            err(
+                504,
+                format!("the run did not answer within {} ms", within.as_millis()),
+            )
+        })??
         .ok_or_else(|| err(502, "the run closed its control socket without an answer"))?;
     if answer.get("ok") == Some(&Value::Bool(true)) {
         Ok((answer, lines))
@@ -114,7 +123,20 @@ pub async fn open(path: &Path, request: &Value) -> Result<(Value, Lines), Contro
     }
 }
 
-/// One request, one answer.
+/// One request, one answer within 10 s (a `set` waits for the cycle that applies it).
 pub async fn request(path: &Path, request: &Value) -> Result<Value, ControlError> {
-    open(path, request).await.map(|(v, _)| v)
+    open(path, request, Duration::from_secs(10))
+        .await
+        .map(|(v, _)| v)
+}
+
+/// `{"op":"status"}`, answered within 2 s (a run that hangs must not hold up the service).
+pub async fn status(path: &Path) -> Result<Value, ControlError> {
+    open(
+        path,
+        &serde_json::json!({"op": "status"}),
+        Duration::from_secs(2),
+    )
+    .await
+    .map(|(v, _)| v)
 }

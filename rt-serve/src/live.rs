@@ -93,7 +93,8 @@ async fn open(
     if !columns.is_empty() {
         sub["columns"] = json!(columns);
     }
-    let (answer, lines) = crate::control::open(&c.socket, &sub).await?;
+    let (answer, lines) =
+        crate::control::open(&c.socket, &sub, std::time::Duration::from_secs(5)).await?;
     let limit = st.cfg.limits.client_queue_bytes;
     let first = json!({"type": "subscribed", "id": id, "columns": answer.get("columns").cloned().unwrap_or(Value::Null)});
     Ok(ws

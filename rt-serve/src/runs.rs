@@ -162,10 +162,7 @@ impl Runs {
                     id: Some(current.id.clone()),
                 });
             }
-            if control::request(&current.socket, &json!({"op": "status"}))
-                .await
-                .is_ok()
-            {
+            if control::status(&current.socket).await.is_ok() {
                 return Ok(current.id);
             }
             if tokio::time::Instant::now() > deadline {
@@ -343,9 +340,7 @@ impl Runs {
             return None;
         }
         if let Some(c) = self.current_if(id) {
-            let live = control::request(&c.socket, &json!({"op": "status"}))
-                .await
-                .ok();
+            let live = control::status(&c.socket).await.ok();
             let field = |k: &str| {
                 live.as_ref()
                     .and_then(|l| l.get(k))
