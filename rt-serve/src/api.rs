@@ -372,14 +372,30 @@ fn check_id(id: &str) -> Result<(), ApiError> {
 async fn get_run(State(st): State<Arc<AppState>>, Path(id): Path<String>) -> ApiResult {
     check_id(&id)?;
     if let Some(c) = st.runs.current_if(&id) {
-        let mut live = crate::control::status(&c.socket).await?;
-        if let Some(o) = live.as_object_mut() {
-            o.remove("ok");
+        match crate::control::status(&c.socket).await {
+            Ok(mut live) => {
+                if let Some(o) = live.as_object_mut() {
+                    o.remove("ok");
+                }
+                return ok_json(
+                    StatusCode::OK,
+                    json!({"id": id, "status": "running", "run_file": c.run_file, "started_at": c.started_at, "live": live}),
+                );
+            }
+            Err(e) => {
+                // Ending (its socket is gone) or hung: wait a little for its end.
+                let mut ended = c.ended.clone();
+                let done =
+                    tokio::time::timeout(Duration::from_secs(1), ended.wait_for(|e| e.is_some()))
+                        .await;
+                if done.is_err() {
+                    return ok_json(
+                        StatusCode::OK,
+                        json!({"id": id, "status": "running", "run_file": c.run_file, "started_at": c.started_at, "live": Value::Null, "error": e.message}),
+                    );
+                }
+            }
         }
-        return ok_json(
-            StatusCode::OK,
-            json!({"id": id, "status": "running", "run_file": c.run_file, "started_at": c.started_at, "live": live}),
-        );
     }
     let dir = st.runs.runs_dir().join(&id);
     if !dir.is_dir() {

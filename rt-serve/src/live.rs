@@ -112,7 +112,9 @@ async fn pump(mut socket: WebSocket, mut lines: crate::control::Lines, first: Va
     let q2 = queued.clone();
     let reader = tokio::spawn(async move {
         let mut dropped: u64 = 0;
-        let _ = tx.send((first.to_string(), false));
+        let first = first.to_string();
+        q2.fetch_add(first.len(), Ordering::Relaxed);
+        let _ = tx.send((first, false));
         loop {
             let v = match lines.next().await {
                 Ok(Some(v)) => v,
@@ -131,7 +133,7 @@ async fn pump(mut socket: WebSocket, mut lines: crate::control::Lines, first: Va
                 v["lost_frames"] = json!(lost + dropped);
             }
             let text = v.to_string();
-            if !end && q2.load(Ordering::Relaxed) + text.len() > limit {
+            if !end && q2.load(Ordering::Relaxed).saturating_add(text.len()) > limit {
                 dropped += 1;
                 continue;
             }

@@ -296,19 +296,20 @@ impl Runs {
     }
 
     /// Asks the current run `id` to stop at the next cycle boundary; when it has not ended
-    /// 10 s later its process group gets SIGTERM, and 5 s after that SIGKILL.
+    /// 5 s later (a plugin hangs, the process is stopped) its process group gets SIGTERM,
+    /// and 3 s after that SIGKILL.
     pub async fn stop(&self, id: &str) -> Result<(), control::ControlError> {
         let c = self.current_if(id).ok_or_else(|| control::ControlError {
             code: 409,
             message: format!("run {id} is not running"),
         })?;
-        let asked = control::request(&c.socket, &json!({"op": "stop"})).await;
+        let asked = control::open(&c.socket, &json!({"op": "stop"}), Duration::from_secs(3)).await;
         if asked.is_err() {
             let _ = crate::os::signal_group(c.pgid, libc::SIGTERM);
         }
         let mut ended = c.ended.clone();
         tokio::spawn(async move {
-            for (wait_s, sig) in [(10, libc::SIGTERM), (5, libc::SIGKILL)] {
+            for (wait_s, sig) in [(5, libc::SIGTERM), (3, libc::SIGKILL)] {
                 let done = tokio::time::timeout(
                     Duration::from_secs(wait_s),
                     ended.wait_for(|e| e.is_some()),
@@ -406,7 +407,11 @@ pub fn describe_folder(id: &str, dir: &Path) -> Value {
         .and_then(|s| s.get("run_file"))
         .cloned()
         .unwrap_or(Value::Null);
-    if let Some(rep) = read("report.json") {
+    // A run writes a placeholder report ("incomplete") at its start and the real one at its
+    // end: a placeholder left behind means the process died before its end.
+    let report = read("report.json")
+        .filter(|r| r.get("stop_reason").and_then(Value::as_str) != Some("incomplete"));
+    if let Some(rep) = report {
         let f = |k: &str| rep.get(k).cloned().unwrap_or(Value::Null);
         return json!({
             "id": id, "status": "finished", "run_file": run_file,

@@ -266,10 +266,10 @@ pub fn parse(all: &[u8]) -> Reply {
     Reply { status, head, body }
 }
 
-/// The crane demo as a run file in `root`, at `period_us`, with `[tune]` allowing
-/// `optimizer.parameters.q_cart_pos` in [1, 500]; the plugins of `target/release` (or of
-/// this profile when those are not built).
-pub fn crane_run_file(root: &Path, name: &str, period_us: u64, steps: u64) -> PathBuf {
+/// The crane demo as a run file in `root`, at `period_us`, with (when `tune`) `[tune]`
+/// allowing `optimizer.parameters.q_cart_pos` in [1, 500]; the plugins of `target/release`
+/// (or of this profile when those are not built).
+pub fn crane_run_file(root: &Path, name: &str, period_us: u64, steps: u64, tune: bool) -> PathBuf {
     let target = profile_dir().parent().unwrap().to_path_buf();
     let lib_dir = ["release", "debug"]
         .iter()
@@ -287,9 +287,11 @@ pub fn crane_run_file(root: &Path, name: &str, period_us: u64, steps: u64) -> Pa
         .replace("period_us = 20000", &format!("period_us = {period_us}"))
         .replace("steps = 500 ", &format!("steps = {steps} "))
         .replace("details_horizon = 25", "details_horizon = 0");
-    text.push_str(
+    if tune {
+        text.push_str(
         "\n[tune]\nallow = [\"optimizer.parameters.q_cart_pos\"]\nlimits = { \"optimizer.parameters.q_cart_pos\" = [1.0, 500.0] }\n",
-    );
+        );
+    }
     let p = root.join(name);
     std::fs::write(&p, text).unwrap();
     p
@@ -305,4 +307,78 @@ pub fn wait_for(secs: u64, mut f: impl FnMut() -> bool) -> bool {
         std::thread::sleep(Duration::from_millis(50));
     }
     false
+}
+
+/// Opens the WebSocket `path` with extra request headers.
+pub fn ws(
+    port: u16,
+    path: &str,
+    headers: &[(&str, &str)],
+) -> Result<tungstenite::WebSocket<TcpStream>, tungstenite::Error> {
+    use tungstenite::client::IntoClientRequest;
+    let mut req = format!("ws://127.0.0.1:{port}{path}").into_client_request()?;
+    for (k, v) in headers {
+        req.headers_mut().insert(
+            tungstenite::http::HeaderName::from_bytes(k.as_bytes()).unwrap(),
+            v.parse().unwrap(),
+        );
+    }
+    let stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    tungstenite::client(req, stream)
+        .map(|(ws, _)| ws)
+        .map_err(|e| match e {
+            tungstenite::HandshakeError::Failure(e) => e,
+            tungstenite::HandshakeError::Interrupted(_) => tungstenite::Error::ConnectionClosed,
+        })
+}
+
+/// The next JSON message of a WebSocket.
+pub fn next_json(ws: &mut tungstenite::WebSocket<TcpStream>) -> Option<serde_json::Value> {
+    loop {
+        match ws.read() {
+            Ok(tungstenite::Message::Text(t)) => {
+                return Some(serde_json::from_str(t.as_str()).unwrap())
+            }
+            Ok(tungstenite::Message::Close(_)) | Err(_) => return None,
+            Ok(_) => {}
+        }
+    }
+}
+
+/// The child processes of `pid` (every thread's `children`).
+pub fn children_of(pid: u32) -> Vec<i32> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+        for t in rd.flatten() {
+            if let Ok(s) = std::fs::read_to_string(t.path().join("children")) {
+                out.extend(s.split_whitespace().filter_map(|p| p.parse::<i32>().ok()));
+            }
+        }
+    }
+    out
+}
+
+/// Starts `run_file` (relative to the root) through the API and returns the run's id.
+pub fn start_run(svc: &Service, run_file: &str, extra: &str) -> String {
+    let r = svc.call(
+        "POST",
+        "/api/v1/runs",
+        Some(&format!("{{\"run_file\": \"{run_file}\"{extra}}}")),
+    );
+    assert_eq!(r.status, 201, "{}", r.text());
+    r.json()["id"].as_str().unwrap().to_string()
+}
+
+/// Waits until run `id` is no longer running (at most `secs`) and returns its `GET /runs/{id}`.
+pub fn wait_ended(svc: &Service, id: &str, secs: u64) -> serde_json::Value {
+    let mut last = serde_json::Value::Null;
+    let ended = wait_for(secs, || {
+        last = svc.call("GET", &format!("/api/v1/runs/{id}"), None).json();
+        last["status"] != "running"
+    });
+    assert!(ended, "run {id} still running after {secs} s: {last}");
+    last
 }
