@@ -152,7 +152,9 @@ async function connectLive(id) {
   try {
     const run = await api("GET", "/runs/" + id);
     const s = run.live || {};
-    live.periodS = s.sample_time_s || (s.period_ns ? s.period_ns / 1e9 : 0.001);
+    // The scopes scroll in run time (steps x period), which is wall-clock time; a free run
+    // (period 0) falls back to the plugins' sample time.
+    live.periodS = s.period_ns ? s.period_ns / 1e9 : (s.sample_time_s || 0.001);
     renderTuning(id, s.tunable || {});
     const t = await api("POST", "/tickets", { kind: "live", run: id });
     const proto = location.protocol === "https:" ? "wss:" : "ws:";
@@ -244,7 +246,7 @@ function onMessage(m) {
   const c = m.calls_ns || {};
   const mx = (k) => (c[k] ? fmtNs(c[k].max) : "-");
   $("f-calls").textContent = mx("obs") + " / " + mx("opt") + " / " + mx("sim");
-  const t = m.t_last !== null && m.t_last !== undefined ? m.t_last : m.last_step * live.periodS;
+  const t = m.last_step * live.periodS;
   for (const [col, v] of Object.entries(m.signals || {})) {
     let s = live.scopes.get(col);
     if (!s) s = addScope(col);

@@ -13,7 +13,8 @@ pub fn remember_affinity() {
     let _ = START_MASK.set(current_affinity());
 }
 
-fn current_affinity() -> Vec<usize> {
+/// The CPUs the calling thread may run on.
+pub fn current_affinity() -> Vec<usize> {
     // SAFETY: an all-zero cpu_set_t is a valid (empty) set.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     // SAFETY: `set` is a cpu_set_t of the size passed; pid 0 is this thread.
@@ -71,6 +72,13 @@ pub fn set_all_threads_affinity(cpus: &[usize]) -> io::Result<usize> {
         }
     }
     Ok(n)
+}
+
+/// The CPUs online (not only those of this process's mask).
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    usize::try_from(n).unwrap_or(1).max(1)
 }
 
 /// This thread's scheduling policy (`SCHED_OTHER` is 0).

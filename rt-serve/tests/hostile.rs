@@ -509,7 +509,7 @@ fn a_slowloris_client_is_dropped() {
         s.set_nonblocking(true).unwrap();
         let n = s.read(&mut buf);
         s.set_nonblocking(false).unwrap();
-        if matches!(n, Ok(_)) {
+        if n.is_ok() {
             closed = true;
             break;
         }
