@@ -237,7 +237,7 @@ async fn target(State(st): State<Arc<AppState>>) -> ApiResult {
     let (host, kernel) = crate::os::uname();
     let doctor = doctor(&st).await;
     let current = st.runs.current().map(
-        |c| json!({"id": c.id, "run_file": c.run_file, "started_at": c.started_at, "pid": c.pgid}),
+        |c| json!({"id": c.id, "run_file": c.run_file, "started_at": c.started_at, "pid": crate::os::run_pid(c.pgid)}),
     );
     ok_json(
         StatusCode::OK,

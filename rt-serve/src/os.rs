@@ -87,36 +87,102 @@ pub fn current_policy() -> i32 {
     unsafe { libc::sched_getscheduler(0) }
 }
 
-/// Prepares a child: its own process group, SIGTERM when the service's process dies
-/// (`PR_SET_PDEATHSIG`), and the CPU mask the service started with.
+/// Prepares a child: its own process group, the CPU mask the service started with, and a
+/// stop at a cycle boundary when the service's process dies.
+///
+/// The kernel sends the parent-death signal each time the child is handed to another
+/// parent, and a dying multi-threaded service hands it from thread to thread: a run would
+/// get SIGTERM several times, and a second SIGTERM before a cycle boundary abandons the RT
+/// thread. So the forked child stays a single-threaded keeper that ignores SIGINT, SIGTERM
+/// and SIGHUP, has `PR_SET_PDEATHSIG` = SIGKILL, forks the run (which gets
+/// `PR_SET_PDEATHSIG` = SIGTERM, once, when its keeper dies), waits for it, and ends the way
+/// it ended (its exit status, or killed by its signal). The process group is the keeper's
+/// pid; the run is the keeper's only child.
 pub fn child_settings(cmd: &mut Command) {
     use std::os::unix::process::CommandExt;
     // SAFETY: getpid has no preconditions.
-    let parent = unsafe { libc::getpid() };
+    let service = unsafe { libc::getpid() };
     let set = cpu_set(&START_MASK.get().cloned().unwrap_or_else(current_affinity));
     cmd.process_group(0);
-    // SAFETY: the closure runs between fork and exec and calls only async-signal-safe
-    // functions (prctl, getppid, sched_setaffinity, _exit) on values copied before the fork.
+    // SAFETY: the closure runs between fork and exec in a child of a multi-threaded process
+    // and calls only async-signal-safe functions (fork, prctl, getpid, getppid, signal,
+    // sched_setaffinity, syscall(close_range), waitpid, kill, _exit) on values copied before
+    // the fork; the keeper branch never returns.
     unsafe {
         cmd.pre_exec(move || {
-            if libc::prctl(
-                libc::PR_SET_PDEATHSIG,
-                libc::SIGTERM as libc::c_ulong,
-                0,
-                0,
-                0,
-            ) != 0
-            {
+            let keeper = libc::getpid();
+            let run = libc::fork();
+            if run < 0 {
                 return Err(io::Error::last_os_error());
             }
-            // The service died between fork and prctl: nobody would signal this child.
-            if libc::getppid() != parent {
-                libc::_exit(1);
+            if run == 0 {
+                // The run: SIGTERM when its keeper dies, once.
+                if libc::prctl(
+                    libc::PR_SET_PDEATHSIG,
+                    libc::SIGTERM as libc::c_ulong,
+                    0,
+                    0,
+                    0,
+                ) != 0
+                {
+                    return Err(io::Error::last_os_error());
+                }
+                if libc::getppid() != keeper {
+                    libc::_exit(1);
+                }
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                return Ok(());
             }
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-            Ok(())
+            // The keeper.
+            for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP, libc::SIGPIPE] {
+                libc::signal(sig, libc::SIG_IGN);
+            }
+            libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGKILL as libc::c_ulong,
+                0,
+                0,
+                0,
+            );
+            if libc::getppid() != service {
+                // The service died before the prctl.
+                libc::kill(run, libc::SIGTERM);
+            }
+            // Close every descriptor but the standard ones, among them the pipe on which the
+            // service learns that the exec succeeded (the run holds its own copy).
+            libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 0u32);
+            let mut status = 0;
+            loop {
+                let r = libc::waitpid(run, &mut status, 0);
+                if r == run {
+                    break;
+                }
+                if r < 0 && *libc::__errno_location() != libc::EINTR {
+                    libc::_exit(127);
+                }
+            }
+            if libc::WIFSIGNALED(status) {
+                let sig = libc::WTERMSIG(status);
+                libc::signal(sig, libc::SIG_DFL);
+                libc::kill(libc::getpid(), sig);
+                libc::_exit(128 + sig);
+            }
+            libc::_exit(libc::WEXITSTATUS(status));
         });
     }
+}
+
+/// The run under a keeper started with [`child_settings`]: the keeper's only child.
+pub fn run_pid(keeper: u32) -> Option<u32> {
+    let rd = std::fs::read_dir(format!("/proc/{keeper}/task")).ok()?;
+    for t in rd.flatten() {
+        if let Ok(s) = std::fs::read_to_string(t.path().join("children")) {
+            if let Some(p) = s.split_whitespace().next().and_then(|p| p.parse().ok()) {
+                return Some(p);
+            }
+        }
+    }
+    None
 }
 
 /// Sends `sig` to the process group `pgid` (a child started with [`child_settings`]).

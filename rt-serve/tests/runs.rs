@@ -61,6 +61,16 @@ fn start_watch_tune_stop_and_fetch() {
             .any(|c| c == "x.cart_pos"),
         "{r}"
     );
+    // The service's threads are SCHED_OTHER and off the run's RT CPU (1 in the crane's file).
+    if common::online_cpus() > 1 {
+        for (tid, policy, cpus) in common::threads_of(svc.pid()) {
+            assert_eq!(policy, 0, "thread {tid} of the service is not SCHED_OTHER");
+            assert!(
+                !cpus.contains(&1),
+                "thread {tid} of the service may run on the RT CPU: {cpus:?}"
+            );
+        }
+    }
     let listed = svc.call("GET", "/api/v1/runs", None).json();
     assert_eq!(listed["runs"][0]["id"], id.as_str());
     assert_eq!(listed["runs"][0]["status"], "running");
@@ -241,11 +251,13 @@ fn a_client_that_disconnects_mid_stream() {
     assert_folder_valid(root.path(), &id);
 }
 
-/// The run child of the service (the only one).
+/// The run of the service: the only child of its keeper, the service's only child.
 fn child(svc: &Service) -> i32 {
-    let kids = common::children_of(svc.pid());
-    assert_eq!(kids.len(), 1, "{kids:?}");
-    kids[0]
+    let keepers = common::children_of(svc.pid());
+    assert_eq!(keepers.len(), 1, "{keepers:?}");
+    let runs = common::children_of(keepers[0] as u32);
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    runs[0]
 }
 
 #[test]
@@ -304,4 +316,29 @@ fn a_run_file_that_fails_at_start() {
     let listed = svc.call("GET", "/api/v1/runs", None).json();
     assert_eq!(listed["runs"][0]["status"], "failed");
     assert!(svc.answers());
+}
+
+#[test]
+fn when_the_service_dies_its_run_stops_at_a_cycle_boundary() {
+    let root = TempDir::new("orphan");
+    crane_run_file(root.path(), "crane-live.toml", 1000, 600_000, false);
+    let mut svc = Service::start(root.path(), &[], None);
+    let id = start_run(&svc, "crane-live.toml", "");
+    let run = child(&svc);
+    std::thread::sleep(Duration::from_millis(500));
+    svc.child.kill().unwrap();
+    svc.child.wait().unwrap();
+    // PR_SET_PDEATHSIG: the run gets SIGTERM and ends as after Ctrl-C.
+    assert!(common::wait_for(20, || !std::path::Path::new(&format!(
+        "/proc/{run}"
+    ))
+    .exists()
+        || std::fs::read_to_string(format!("/proc/{run}/stat"))
+            .is_ok_and(|s| s.contains(") Z "))));
+    let rep: Value = serde_json::from_slice(
+        &std::fs::read(root.path().join("runs").join(&id).join("report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(rep["stop_reason"], "signal", "{rep}");
+    assert!(rep["cycles"].as_u64().unwrap() > 0);
 }

@@ -382,3 +382,49 @@ pub fn wait_ended(svc: &Service, id: &str, secs: u64) -> serde_json::Value {
     assert!(ended, "run {id} still running after {secs} s: {last}");
     last
 }
+
+/// The CPUs online.
+pub fn online_cpus() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) as usize }
+}
+
+/// Every thread of `pid`: its id, scheduling policy (0 = SCHED_OTHER) and allowed CPUs.
+pub fn threads_of(pid: u32) -> Vec<(i32, u64, Vec<usize>)> {
+    let mut out = Vec::new();
+    for t in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .unwrap()
+        .flatten()
+    {
+        let tid: i32 = t.file_name().to_string_lossy().parse().unwrap();
+        let Ok(stat) = std::fs::read_to_string(t.path().join("stat")) else {
+            continue;
+        };
+        let f: Vec<&str> = stat
+            .rsplit_once(')')
+            .unwrap()
+            .1
+            .split_whitespace()
+            .collect();
+        // Field 41 of stat is the policy; after the command, fields count from 3.
+        let policy: u64 = f[41 - 3].parse().unwrap();
+        let status = std::fs::read_to_string(t.path().join("status")).unwrap_or_default();
+        let list = status
+            .lines()
+            .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+            .unwrap_or("")
+            .trim()
+            .to_string();
+        let mut cpus = Vec::new();
+        for part in list.split(',').filter(|p| !p.is_empty()) {
+            match part.split_once('-') {
+                Some((a, b)) => {
+                    cpus.extend(a.parse::<usize>().unwrap()..=b.parse::<usize>().unwrap())
+                }
+                None => cpus.push(part.parse().unwrap()),
+            }
+        }
+        out.push((tid, policy, cpus));
+    }
+    out
+}
