@@ -143,7 +143,7 @@ fn main() {
             let mut k = 0u64;
             while !done.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(tune_ms));
-                let v = if k % 2 == 0 { 25.0 } else { 20.0 };
+                let v = if k.is_multiple_of(2) { 25.0 } else { 20.0 };
                 k += 1;
                 let t = Instant::now();
                 let (st, _) = request(
