@@ -235,6 +235,29 @@ function onMessage(m) {
   if (m.type !== "frame") return;
   consoleState.framesReceived += 1;
   consoleState.lostFrames += m.lost_frames || 0;
+  const t = m.last_step * live.periodS;
+  for (const [col, v] of Object.entries(m.signals || {})) {
+    let s = live.scopes.get(col);
+    if (!s) s = addScope(col);
+    s.points.push({ t, min: v.min, max: v.max, last: v.last });
+    while (s.points.length > 0 && s.points[0].t < t - WINDOW_S) s.points.shift();
+  }
+  live.latest = m;
+  live.tNow = t;
+}
+
+// Drawing is paced by a timer, not by the frames: at most DRAW_HZ redraws a second, each
+// of everything received since the last one, so a slow machine draws less often rather
+// than falling behind.
+const DRAW_HZ = 10;
+setInterval(() => {
+  if (!live || !live.latest) return;
+  const m = live.latest;
+  live.latest = null;
+  drawFrame(m, live.tNow);
+}, 1000 / DRAW_HZ);
+
+function drawFrame(m, t) {
   $("f-step").textContent = m.last_step;
   $("f-cycles").textContent = m.cycles;
   $("f-misses").textContent = m.deadline_misses;
@@ -246,13 +269,6 @@ function onMessage(m) {
   const c = m.calls_ns || {};
   const mx = (k) => (c[k] ? fmtNs(c[k].max) : "-");
   $("f-calls").textContent = mx("obs") + " / " + mx("opt") + " / " + mx("sim");
-  const t = m.last_step * live.periodS;
-  for (const [col, v] of Object.entries(m.signals || {})) {
-    let s = live.scopes.get(col);
-    if (!s) s = addScope(col);
-    s.points.push({ t, min: v.min, max: v.max, last: v.last });
-    while (s.points.length > 0 && s.points[0].t < t - WINDOW_S) s.points.shift();
-  }
   draw(t);
 }
 

@@ -26,11 +26,18 @@ fn find(cmd: &str) -> Option<std::path::PathBuf> {
     })
 }
 
+/// chromedriver in a process group of its own, with the browser it starts: the whole group
+/// is ended when dropped.
 struct Driver(Child);
 
 impl Drop for Driver {
     fn drop(&mut self) {
-        let _ = self.0.kill();
+        let group = -(self.0.id() as i32);
+        // SAFETY: kill on the process group of a child this test started.
+        unsafe { libc::kill(group, libc::SIGTERM) };
+        std::thread::sleep(Duration::from_millis(300));
+        // SAFETY: as above.
+        unsafe { libc::kill(group, libc::SIGKILL) };
         let _ = self.0.wait();
     }
 }
@@ -82,12 +89,14 @@ fn the_console_runs_tunes_and_stops_the_crane() {
         .unwrap()
         .port();
     let _driver = Driver(
-        Command::new(chromedriver)
-            .arg(format!("--port={port}"))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
+        std::os::unix::process::CommandExt::process_group(
+            Command::new(chromedriver).arg(format!("--port={port}")),
+            0,
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap(),
     );
     assert!(common::wait_for(20, || std::net::TcpStream::connect((
         "127.0.0.1",
@@ -125,6 +134,7 @@ fn the_console_runs_tunes_and_stops_the_crane() {
 }
 
 async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
+    let t0 = Instant::now();
     c.goto(&format!("{}/", svc.url)).await.unwrap();
     // The page asks for the token (the API answered 401) and keeps it for the tab.
     let input = c
@@ -163,6 +173,7 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
         .unwrap();
     wait_state(c, 30, "20 frames drawn", "framesDrawn").await;
     let id = state(c, "runId").await.as_str().unwrap().to_string();
+    eprintln!("{:?}: 20 frames drawn", t0.elapsed());
     if let Some(path) = std::env::var_os("RT_SERVE_SCREENSHOT") {
         tokio::time::sleep(Duration::from_secs(4)).await;
         let png = c.screenshot().await.unwrap();
@@ -175,8 +186,14 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
         .await
         .expect("a control for q_cart_pos");
     assert_eq!(num.attr("max").await.unwrap().as_deref(), Some("500"));
-    num.clear().await.unwrap();
-    num.send_keys("123").await.unwrap();
+    eprintln!("{:?}: tuning", t0.elapsed());
+    // Type into the control as a user would (the value, then its input event).
+    c.execute(
+        "const e = arguments[0]; e.value = '123'; e.dispatchEvent(new Event('input', {bubbles: true}));",
+        vec![serde_json::to_value(&num).unwrap()],
+    )
+    .await
+    .unwrap();
     c.find(Locator::Css(&format!("{row} button.apply")))
         .await
         .unwrap()
@@ -195,6 +212,7 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
         .await
         .unwrap();
     assert_eq!(shown, format!("= 123 at step {step}"));
+    eprintln!("{:?}: tuned at step {step}", t0.elapsed());
     // Stop with the button; the folder has the host row.
     c.find(Locator::Id("stop-button"))
         .await
@@ -219,8 +237,10 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
         )))
         .await
         .expect("a report link for the run");
+    eprintln!("{:?}: report link", t0.elapsed());
     let before = c.windows().await.unwrap();
     link.click().await.unwrap();
+    eprintln!("{:?}: report link clicked", t0.elapsed());
     let t = Instant::now();
     let new = loop {
         let now = c.windows().await.unwrap();
@@ -231,6 +251,7 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
         tokio::time::sleep(Duration::from_millis(100)).await;
     };
     c.switch_to_window(new).await.unwrap();
+    eprintln!("{:?}: report tab", t0.elapsed());
     let t = Instant::now();
     loop {
         let loaded = c

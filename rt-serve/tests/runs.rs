@@ -139,14 +139,22 @@ fn start_watch_tune_stop_and_fetch() {
         }
         other => panic!("a used ticket: {:?}", other.map(|_| ())),
     }
+    match ws(
+        svc.port,
+        &format!("/api/v1/runs/{id}/live?columns=x.nothing"),
+        &[("Authorization", auth.as_str())],
+    ) {
+        Err(tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 422, "an unknown column"),
+        other => panic!("an unknown column: {:?}", other.map(|_| ())),
+    }
     let r = http(
         svc.port,
         "GET",
-        &format!("/api/v1/runs/{id}/live?columns=x.nothing"),
+        &format!("/api/v1/runs/{id}/live"),
         &[("Authorization", auth.as_str())],
         b"",
     );
-    assert_eq!(r.status, 422, "{}", r.text());
+    assert_eq!(r.status, 400, "not a WebSocket request: {}", r.text());
     // Tuning: allowed, out of limits, not allowed.
     let set = |body: &str| svc.call("POST", &format!("/api/v1/runs/{id}/parameters"), Some(body));
     let r = set(r#"{"optimizer.parameters": {"q_cart_pos": 200.0}}"#);
