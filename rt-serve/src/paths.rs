@@ -24,14 +24,16 @@ pub fn check_relative(text: &str) -> Result<PathBuf, String> {
             "{text}: an absolute path; give one relative to the root"
         ));
     }
-    for c in p.components() {
-        match c {
-            Component::Normal(_) => {}
-            Component::CurDir => {
-                return Err(format!("{text}: a `.` component"));
-            }
-            _ => return Err(format!("{text}: a `..` component")),
+    // Path::components drops inner `.` components: look at the text's own.
+    for part in text.split('/') {
+        match part {
+            "." => return Err(format!("{text}: a `.` component")),
+            ".." => return Err(format!("{text}: a `..` component")),
+            _ => {}
         }
+    }
+    if p.components().any(|c| !matches!(c, Component::Normal(_))) {
+        return Err(format!("{text}: a `..` component"));
     }
     Ok(p.to_path_buf())
 }
