@@ -27,12 +27,12 @@ use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use self::engine::{Abnormal, Emergency, RtSettings};
-use crate::cli::console;
-use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::logs::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
 use crate::logs::trace::{self, ParamLine, TraceHeader};
 use crate::report::{self, Culprit};
+use crate::shell::console;
+use crate::shell::exit::{Exit, ExitCode};
 
 /// Claims the output folder: `dir` if it can be created (or is an existing empty folder),
 /// else the first free `dir.1`, `dir.2`, ... A previous run is never overwritten, and two
@@ -910,7 +910,7 @@ fn open_logs(
         },
         last_step: None,
         figures: figures_in_memory(cfg)
-            .then(|| Box::new(crate::report::plots::TimingSeries::new(cfg.period_ns))),
+            .then(|| Box::new(crate::stats::TimingSeries::new(cfg.period_ns))),
     })
 }
 
@@ -1101,8 +1101,8 @@ fn run_threads(
 fn write_plots(
     dir: &Path,
     rep: &report::Report,
-    stats: &crate::logs::logger::Stats,
-    series: Option<&crate::report::plots::TimingSeries>,
+    stats: &crate::stats::Stats,
+    series: Option<&crate::stats::TimingSeries>,
 ) -> Result<(), String> {
     match series {
         Some(s) => crate::report::command::write_figures_with(dir, rep, Some((stats, s))),
@@ -1118,7 +1118,7 @@ fn write_plots(
 /// `TimingSeries::add` calls on the same records, and the slower rates' records, which the
 /// logger's statistics also count, are not in that file.
 ///
-/// [`Stats::add`]: crate::logs::logger::Stats::add
+/// [`Stats::add`]: crate::stats::Stats::add
 fn figures_in_memory(cfg: &RunConfig) -> bool {
     cfg.plots && cfg.timing && !cfg.rates.is_multi()
 }
@@ -1144,6 +1144,20 @@ fn final_report(
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
     report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
     ident.apply(&mut rep);
+    if logger.outputs.host_rows.is_some() {
+        // A host may have changed a tracked reference: the KPIs follow events.csv.
+        if let Some(changes) = optimizer_changes_logged(dir) {
+            if let Ok(k) = report::kpi::resolve(
+                &cfg.path,
+                &cfg.kpi,
+                &setup.sup.names,
+                &setup.opt_params,
+                &changes,
+            ) {
+                rep.kpi_spec = k;
+            }
+        }
+    }
     rep.sync_ns = Some(synced.as_nanos() as u64);
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
@@ -1206,6 +1220,25 @@ fn final_report(
     Ok(rep)
 }
 
+/// The changes of optimizer parameters in the run's `events.csv`, the run file's and a
+/// host's, as `(step, name, value)` in the order applied; `None` when it cannot be read.
+fn optimizer_changes_logged(dir: &Path) -> Option<Vec<(u64, String, f64)>> {
+    let text = std::fs::read_to_string(dir.join("events.csv")).ok()?;
+    let rows = crate::logs::events_csv::parse(&text).ok()?;
+    Some(
+        rows.into_iter()
+            .filter(|r| r.target == rt_core::events::Setter::OptimizerParameters.key())
+            .flat_map(|r| {
+                let step = r.step;
+                r.names
+                    .into_iter()
+                    .zip(r.values)
+                    .map(move |(n, v)| (step, n, v))
+            })
+            .collect(),
+    )
+}
+
 /// The rate mode and the `rates` of a multi-rate run, from the slower rates' `outcomes`,
 /// the logger's figures and the base thread's id `base_tid`, on every stop path.
 fn set_rates(
@@ -1235,7 +1268,7 @@ fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail.clone()));
     }
-    Exit::from_report(rep).and_then(|s| printed.map(|()| s))
+    report::exit_of(rep).and_then(|s| printed.map(|()| s))
 }
 
 /// After an abnormal stop that left the RT thread alive (error code, NaN, overrun policy):
