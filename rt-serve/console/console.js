@@ -73,7 +73,13 @@ async function refresh() {
   }
 }
 
+let shownRuns = "";
+
 function renderRuns(runs) {
+  // Rebuilt only when something changed, so a link does not vanish under the pointer.
+  const key = JSON.stringify(runs);
+  if (key === shownRuns) return;
+  shownRuns = key;
   const body = $("runs-body");
   body.textContent = "";
   for (const r of runs) {

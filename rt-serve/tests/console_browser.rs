@@ -229,17 +229,24 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
         .unwrap_or_else(|| panic!("no host row for q_cart_pos = 123 in {events}"));
     assert!(row.starts_with(&format!("{step},")), "{row} (step {step})");
     // Open the report from the run list: a new tab through a view ticket, its images too.
-    let link = c
-        .wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::Css(&format!(
-            "#runs-body tr[data-id='{id}'] a.report-link"
-        )))
-        .await
-        .expect("a report link for the run");
-    eprintln!("{:?}: report link", t0.elapsed());
     let before = c.windows().await.unwrap();
-    link.click().await.unwrap();
+    let css = format!("#runs-body tr[data-id='{id}'] a.report-link");
+    let t = Instant::now();
+    // The list is redrawn when a run's figures change: find the link again if it went stale.
+    loop {
+        let clicked = match c.find(Locator::Css(&css)).await {
+            Ok(link) => link.click().await.is_ok(),
+            Err(_) => false,
+        };
+        if clicked {
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(15),
+            "no report link for the run"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
     eprintln!("{:?}: report link clicked", t0.elapsed());
     let t = Instant::now();
     let new = loop {
