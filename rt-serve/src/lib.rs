@@ -9,6 +9,7 @@
 //!
 //! The modules that check what a client sends ([`validate`], [`paths`], [`bundle`]) are
 //! public so that the fuzz target can call them.
+#![deny(unsafe_code)]
 
 pub mod api;
 pub mod auth;
@@ -17,6 +18,7 @@ mod console;
 pub mod control;
 mod http;
 mod live;
+#[allow(unsafe_code)] // the OS layer: every block says why it is sound
 pub mod os;
 pub mod paths;
 pub mod remote;
