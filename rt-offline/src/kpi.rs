@@ -126,6 +126,7 @@ impl Signals {
         }
     }
 
+    #[cfg(test)]
     fn column(&self, name: &str) -> Option<&[f64]> {
         self.columns
             .iter()
@@ -133,11 +134,13 @@ impl Signals {
             .map(|(_, v)| v.as_slice())
     }
 
+    #[cfg(test)]
     fn states(&self) -> impl Iterator<Item = &(String, Vec<f64>)> {
         self.columns.iter().filter(|(n, _)| n.starts_with("x."))
     }
 
     /// The true values of the state in column `name`, when every row has one.
+    #[cfg(test)]
     fn truth_of(&self, name: &str) -> Option<&[f64]> {
         let i = self.states().position(|(n, _)| n == name)?;
         let t = self.truth.as_ref()?.get(i)?;
@@ -255,119 +258,328 @@ pub fn read_run(dir: &Path) -> Result<Signals, KpiError> {
     })
 }
 
-/// The KPIs of a run's signals (see the module docs).
+/// The KPIs of a run's signals (see the module docs): its rows fed one by one to a
+/// [`Stream`], the one implementation of the KPIs.
 pub fn compute(sig: &Signals, spec: &Spec) -> Kpis {
-    let mut k = Kpis::new();
-    let dt = spec.sample_time_s.unwrap_or(1.0);
-    let seconds = spec.sample_time_s.is_some();
-    let t_of = |i: usize| sig.steps[i] as f64 * dt;
-    for tr in &spec.tracks {
-        let name = strip(&tr.column);
-        let Some(s) = sig.truth_of(&tr.column).or_else(|| sig.column(&tr.column)) else {
-            continue;
-        };
-        let mut reference = tr.reference;
-        let mut changes = tr.changes.iter().peekable();
-        let mut e = Vec::with_capacity(s.len());
-        // The last reference change: the row it applies from, and the step's size, the new
-        // reference minus the one in force before that row. Changes that fall on one row are
-        // one step; before the first row the signal's first value stands for the old reference.
-        let first = s.first().copied().unwrap_or(0.0);
-        let mut last_change = (0usize, tr.reference - first);
-        for (i, &v) in s.iter().enumerate() {
-            let before = if i == 0 { first } else { reference };
-            let mut changed = false;
-            while let Some(&&(step, r)) = changes.peek() {
-                if step > sig.steps[i] {
-                    break;
-                }
-                reference = r;
-                changed = true;
-                changes.next();
-            }
-            if changed {
-                last_change = (i, reference - before);
-            }
-            e.push(v - reference);
+    let names: Vec<String> = sig.columns.iter().map(|(n, _)| n.clone()).collect();
+    let mut s = Stream::new(spec, &names, sig.truth.is_some());
+    let mut row = vec![0.0; names.len()];
+    let nx = sig.truth.as_ref().map_or(0, Vec::len);
+    let mut truth = vec![f64::NAN; nx];
+    for (i, &step) in sig.steps.iter().enumerate() {
+        for (r, (_, c)) in row.iter_mut().zip(&sig.columns) {
+            *r = c[i];
         }
+        if let Some(t) = &sig.truth {
+            for (x, col) in truth.iter_mut().zip(t) {
+                *x = col.get(i).copied().unwrap_or(f64::NAN);
+            }
+        }
+        s.push(step, &row, &truth);
+    }
+    s.finish()
+}
+
+/// The sum of no terms, as `Iterator::sum` gives it, which the sums start from so that they
+/// are those of `Iterator::sum` over the same terms, bit for bit.
+fn empty_sum() -> f64 {
+    std::iter::empty::<f64>().sum()
+}
+
+/// The error of one tracked signal, row by row: the sums from the start, and what settling
+/// and overshoot need, the rows since the last reference change.
+#[derive(Debug, Clone)]
+struct ErrorSums {
+    reference: f64,
+    next_change: usize,
+    rows: u64,
+    sum_abs: f64,
+    sum_sq: f64,
+    sum_t_abs: f64,
+    max_abs: Option<f64>,
+    /// The step of the last reference change (or of the first row).
+    change_step: u64,
+    /// The size of that change: the new reference minus the one in force before it.
+    change_size: f64,
+    /// The step of the first row of the current run inside the band.
+    entry_step: Option<u64>,
+    /// The largest excursion past the reference since the change, in its direction.
+    beyond: f64,
+    last_error: Option<f64>,
+}
+
+impl ErrorSums {
+    fn new(reference: f64) -> Self {
+        ErrorSums {
+            reference,
+            next_change: 0,
+            rows: 0,
+            sum_abs: empty_sum(),
+            sum_sq: empty_sum(),
+            sum_t_abs: empty_sum(),
+            max_abs: None,
+            change_step: 0,
+            change_size: 0.0,
+            entry_step: None,
+            beyond: 0.0,
+            last_error: None,
+        }
+    }
+
+    fn push(&mut self, tr: &Track, dt: f64, step: u64, v: f64) {
+        // Before the first row the signal's value stands for the old reference.
+        let before = if self.rows == 0 { v } else { self.reference };
+        let mut changed = false;
+        while let Some(&(s, r)) = tr.changes.get(self.next_change) {
+            if s > step {
+                break;
+            }
+            self.reference = r;
+            changed = true;
+            self.next_change += 1;
+        }
+        if changed || self.rows == 0 {
+            // Changes that fall on one row are one step.
+            self.change_step = step;
+            self.change_size = self.reference - before;
+            self.entry_step = None;
+            self.beyond = 0.0;
+        }
+        let e = v - self.reference;
+        let a = e.abs();
+        self.sum_abs += a;
+        self.sum_sq += e * e;
+        self.sum_t_abs += step as f64 * dt * a;
+        self.max_abs = Some(self.max_abs.map_or(a, |m| m.max(a)));
+        if let Some(band) = tr.band {
+            if a > band {
+                self.entry_step = None;
+            } else if self.entry_step.is_none() {
+                self.entry_step = Some(step);
+            }
+        }
+        self.beyond = self.beyond.max(e * self.change_size.signum());
+        self.last_error = Some(e);
+        self.rows += 1;
+    }
+
+    fn kpis(&self, tr: &Track, dt: f64, seconds: bool, k: &mut Kpis) {
+        let name = strip(&tr.column);
         let p = |m: &str| format!("track.{name}.{m}");
-        k.insert(p("iae"), Some(e.iter().map(|x| x.abs()).sum::<f64>() * dt));
-        k.insert(p("ise"), Some(e.iter().map(|x| x * x).sum::<f64>() * dt));
-        k.insert(
-            p("itae"),
-            seconds.then(|| {
-                e.iter()
-                    .enumerate()
-                    .map(|(i, x)| t_of(i) * x.abs())
-                    .sum::<f64>()
-                    * dt
-            }),
-        );
-        k.insert(
-            p("max_abs_error"),
-            e.iter()
-                .map(|x| x.abs())
-                .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x)))),
-        );
-        let (c, step) = last_change;
-        let after = &e[c.min(e.len())..];
-        let settling = match (tr.band, after.last()) {
-            (Some(band), Some(last)) if last.abs() <= band && seconds => {
-                // The last entry into the band: the first row of the final run inside it.
-                let outside = after.iter().rposition(|x| x.abs() > band);
-                let entry = outside.map_or(0, |j| j + 1);
-                Some(t_of(c + entry) - t_of(c))
+        k.insert(p("iae"), Some(self.sum_abs * dt));
+        k.insert(p("ise"), Some(self.sum_sq * dt));
+        k.insert(p("itae"), seconds.then(|| self.sum_t_abs * dt));
+        k.insert(p("max_abs_error"), self.max_abs);
+        let settling = match (tr.band, self.last_error, self.entry_step) {
+            (Some(band), Some(last), Some(entry)) if last.abs() <= band && seconds => {
+                Some(entry as f64 * dt - self.change_step as f64 * dt)
             }
             _ => None,
         };
         k.insert(p("settling_time_s"), settling);
+        // With no row, the step is from 0 to the reference.
+        let step = if self.rows == 0 {
+            tr.reference
+        } else {
+            self.change_size
+        };
         // A step no larger than the band (a signal regulated at its start) has no overshoot.
-        let overshoot = (step.abs() > tr.band.unwrap_or(0.0) && step != 0.0).then(|| {
-            let beyond = after
-                .iter()
-                .map(|x| x * step.signum())
-                .fold(0.0f64, f64::max);
-            beyond / step.abs()
-        });
+        let overshoot = (step.abs() > tr.band.unwrap_or(0.0) && step != 0.0)
+            .then(|| self.beyond / step.abs());
         k.insert(p("overshoot"), overshoot);
     }
-    for (col, est) in sig.states() {
-        if let Some(truth) = sig.truth_of(col) {
-            let n = est.len().min(truth.len());
-            if n == 0 {
-                continue;
-            }
-            let d: Vec<f64> = (0..n).map(|i| est[i] - truth[i]).collect();
-            let name = strip(col);
-            k.insert(
-                format!("est_rms.{name}"),
-                Some((d.iter().map(|x| x * x).sum::<f64>() / n as f64).sqrt()),
-            );
-            k.insert(
-                format!("est_max.{name}"),
-                Some(d.iter().map(|x| x.abs()).fold(0.0, f64::max)),
-            );
+}
+
+/// A tracked signal in a [`Stream`]: its column, its state (when it is one), and its error
+/// against the column and against the true state.
+#[derive(Debug, Clone)]
+struct TrackSums {
+    track: Track,
+    column: usize,
+    state: Option<usize>,
+    of_column: ErrorSums,
+    of_truth: Option<ErrorSums>,
+}
+
+/// One state's estimate against its true value.
+#[derive(Debug, Clone)]
+struct StateSums {
+    column: usize,
+    rows: u64,
+    sum_sq: f64,
+    max_abs: f64,
+    /// Whether every row so far had a finite true value.
+    all_true: bool,
+}
+
+/// The control KPIs computed as the rows come, one row at a time, with memory that does
+/// not grow with the run: what [`compute`] gives from the whole files, bit for bit. Every
+/// KPI streams: the sums from the start, settling time and overshoot from the rows since the
+/// last reference change.
+///
+/// ```
+/// use rt_offline::kpi::{Spec, Stream, Track};
+/// let spec = Spec {
+///     tracks: vec![Track {
+///         column: "x.pos".into(),
+///         reference: 1.0,
+///         reference_from: None,
+///         band: Some(0.01),
+///         changes: vec![],
+///     }],
+///     bounds: vec![],
+///     sample_time_s: Some(0.5),
+/// };
+/// let mut s = Stream::new(&spec, &["x.pos".to_string()], false);
+/// for (step, pos) in [0.0, 0.5, 1.0, 1.0].into_iter().enumerate() {
+///     s.push(step as u64, &[pos], &[]);
+/// }
+/// let k = s.finish();
+/// assert_eq!(k["track.pos.iae"], Some(0.75));
+/// assert_eq!(k["track.pos.settling_time_s"], Some(1.0));
+/// ```
+#[derive(Debug, Clone)]
+pub struct Stream {
+    dt: f64,
+    seconds: bool,
+    truth: bool,
+    tracks: Vec<TrackSums>,
+    states: Vec<(String, StateSums)>,
+    efforts: Vec<(String, usize, f64)>,
+    bounds: Vec<(Bound, usize, u64)>,
+}
+
+impl Stream {
+    /// A stream of rows whose values are the `trace.csv` columns `columns` (after `step`
+    /// and `t_s`), with the true states in `x.` column order when `truth` (as a run folder
+    /// with `truth.csv` has them).
+    pub fn new(spec: &Spec, columns: &[String], truth: bool) -> Stream {
+        let index = |name: &str| columns.iter().position(|c| c == name);
+        let state_cols: Vec<usize> = (0..columns.len())
+            .filter(|&i| columns[i].starts_with("x."))
+            .collect();
+        let tracks = spec
+            .tracks
+            .iter()
+            .filter_map(|t| {
+                let column = index(&t.column)?;
+                let state = state_cols.iter().position(|&c| c == column);
+                Some(TrackSums {
+                    track: t.clone(),
+                    column,
+                    state,
+                    of_column: ErrorSums::new(t.reference),
+                    of_truth: (truth && state.is_some()).then(|| ErrorSums::new(t.reference)),
+                })
+            })
+            .collect();
+        let states = state_cols
+            .iter()
+            .map(|&c| {
+                (
+                    strip(&columns[c]).to_string(),
+                    StateSums {
+                        column: c,
+                        rows: 0,
+                        sum_sq: empty_sum(),
+                        max_abs: 0.0,
+                        all_true: truth,
+                    },
+                )
+            })
+            .collect();
+        let efforts = (0..columns.len())
+            .filter(|&i| columns[i].starts_with("u."))
+            .map(|i| (strip(&columns[i]).to_string(), i, empty_sum()))
+            .collect();
+        let bounds = spec
+            .bounds
+            .iter()
+            .filter_map(|b| Some((b.clone(), index(&b.column)?, 0)))
+            .collect();
+        Stream {
+            dt: spec.sample_time_s.unwrap_or(1.0),
+            seconds: spec.sample_time_s.is_some(),
+            truth,
+            tracks,
+            states,
+            efforts,
+            bounds,
         }
     }
-    for (col, u) in sig.columns.iter().filter(|(n, _)| n.starts_with("u.")) {
-        k.insert(
-            format!("effort.{}", strip(col)),
-            Some(u.iter().map(|x| x * x).sum::<f64>() * dt),
-        );
+
+    /// Adds one row: its step, its values (one per column given to [`Stream::new`]) and the
+    /// true states (NaN where unknown; ignored without truth).
+    ///
+    /// # Real-time
+    ///
+    /// Not for the RT thread: the logger thread calls it, one call per record it drains. It
+    /// does not allocate.
+    pub fn push(&mut self, step: u64, values: &[f64], truth: &[f64]) {
+        let dt = self.dt;
+        let true_of = |i: usize| truth.get(i).copied().unwrap_or(f64::NAN);
+        for t in &mut self.tracks {
+            let v = values[t.column];
+            t.of_column.push(&t.track, dt, step, v);
+            if let (Some(acc), Some(i)) = (t.of_truth.as_mut(), t.state) {
+                acc.push(&t.track, dt, step, true_of(i));
+            }
+        }
+        if self.truth {
+            for (i, (_, s)) in self.states.iter_mut().enumerate() {
+                let x = true_of(i);
+                s.all_true &= x.is_finite();
+                let d = values[s.column] - x;
+                s.sum_sq += d * d;
+                s.max_abs = s.max_abs.max(d.abs());
+                s.rows += 1;
+            }
+        }
+        for (_, i, sum) in &mut self.efforts {
+            let u = values[*i];
+            *sum += u * u;
+        }
+        for (b, i, n) in &mut self.bounds {
+            *n += u64::from(!(b.lower..=b.upper).contains(&values[*i]));
+        }
     }
-    for b in &spec.bounds {
-        if let Some(u) = sig.column(&b.column) {
-            let n = u
-                .iter()
-                .filter(|&&x| !(b.lower..=b.upper).contains(&x))
-                .count();
+
+    /// The KPIs of the rows pushed so far.
+    pub fn finish(&self) -> Kpis {
+        let mut k = Kpis::new();
+        let (dt, seconds) = (self.dt, self.seconds);
+        // A state's truth counts when every row had it.
+        let has_truth = |state: Option<usize>| {
+            state
+                .and_then(|i| self.states.get(i))
+                .is_some_and(|(_, s)| s.rows > 0 && s.all_true)
+        };
+        for t in &self.tracks {
+            match &t.of_truth {
+                Some(acc) if has_truth(t.state) => acc.kpis(&t.track, dt, seconds, &mut k),
+                _ => t.of_column.kpis(&t.track, dt, seconds, &mut k),
+            }
+        }
+        for (i, (name, s)) in self.states.iter().enumerate() {
+            if has_truth(Some(i)) {
+                k.insert(
+                    format!("est_rms.{name}"),
+                    Some((s.sum_sq / s.rows as f64).sqrt()),
+                );
+                k.insert(format!("est_max.{name}"), Some(s.max_abs));
+            }
+        }
+        for (name, _, sum) in &self.efforts {
+            k.insert(format!("effort.{name}"), Some(sum * dt));
+        }
+        for (b, _, n) in &self.bounds {
             k.insert(
                 format!("bound_violations.{}", strip(&b.column)),
-                Some(n as f64),
+                Some(*n as f64),
             );
         }
+        k
     }
-    k
 }
 
 #[cfg(test)]

@@ -5,7 +5,8 @@
 //!
 //! `parse` reads the file as TOML and hands each section to its module: `plugins`, `cycle`
 //! (with the run's length), `realtime`, `rates`, `output`, `params` (`[optimizer]`,
-//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi` and `env`.
+//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi`, `record`
+//! and `env`.
 //! `error` maps a byte span to its line and a TOML error to its line and key.
 
 mod cycle;
@@ -19,6 +20,7 @@ mod parse;
 mod plugins;
 mod rates;
 mod realtime;
+mod record;
 mod safety;
 mod scenario;
 #[cfg(test)]
@@ -27,6 +29,7 @@ mod tests;
 pub use error::{printable, quoted, ConfigError};
 pub use events::{EventChange, EventSpec};
 pub use kpi::{InputBound, Kpi, Reference, Track};
+pub use record::{glob_match, Level, Record};
 pub use params::{resolve_named, unset, EstimatorParams, ModelParams, NamedValue};
 pub use parse::{load, parse};
 pub use scenario::Scenario;
@@ -119,6 +122,8 @@ pub struct RunConfig {
     pub kpi: Kpi,
     /// `[[events]]`, in file order.
     pub events: Vec<EventSpec>,
+    /// `[record]` (`None`: no section, every step of every file `[output]` asks for).
+    pub record: Option<Record>,
 }
 
 impl RunConfig {

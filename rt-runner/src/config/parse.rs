@@ -17,6 +17,7 @@ use super::params::{estimator, RawEstimator};
 use super::plugins::{plugins, RawPlugins};
 use super::rates::{rates, RawRates};
 use super::realtime::{check_priority_room, realtime, RawRealtime};
+use super::record::{record, RawRecord};
 use super::safety::{safety, RawSafety};
 use super::scenario::{scenario, RawScenario};
 use super::{Overrides, RunConfig};
@@ -46,6 +47,7 @@ pub(super) struct RawFile {
     kpi: RawKpi,
     #[serde(default)]
     events: Vec<Spanned<RawEvent>>,
+    record: Option<RawRecord>,
 }
 
 /// Reads and validates a run file, then applies the command-line overrides.
@@ -63,7 +65,14 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     let (plugins, plugin_lines) = plugins(&cx, &raw.plugins)?;
     let cycle = cycle(&cx, &raw.cycle, ov)?;
     let rt = realtime(&cx, &raw.realtime, ov)?;
-    let out = output(&cx, &raw.output, ov)?;
+    let mut out = output(&cx, &raw.output, ov)?;
+    let record = raw.record.as_ref().map(|r| record(&cx, r)).transpose()?;
+    if let Some(r) = &record {
+        out.timing &= r.timing_all && r.writes_files();
+        if !r.writes_files() {
+            (out.trace, out.meas, out.truth, out.trace_csv, out.plots) = (false, false, false, false, false);
+        }
+    }
     let scenario = scenario(&cx, &raw.scenario)?;
     let env = env(&cx, &raw.env)?;
     let kpi = kpi(&cx, &raw.kpi)?;
@@ -120,6 +129,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         safe_input_line,
         kpi,
         events,
+        record,
     })
 }
 

@@ -623,6 +623,9 @@ pub struct Outputs {
     pub rates: Vec<RateFile>,
     /// The texts of `GEMSTrace.log`'s last row.
     pub trace_cache: trace::RowCache,
+    /// `[record]`: the trace, truth and details files it selects and decimates, and the
+    /// KPIs computed as the run goes.
+    pub record: Option<Box<crate::record::Recorder>>,
 }
 
 /// The timing file of one slower rate.
@@ -680,6 +683,7 @@ impl Outputs {
         .into_iter()
         .flatten()
         .chain(self.rates.iter_mut().map(|r| &mut r.file))
+        .chain(self.record.iter_mut().flat_map(|r| r.files_mut()))
     }
 
     /// The files that are written.
@@ -696,6 +700,7 @@ impl Outputs {
         .into_iter()
         .flatten()
         .chain(self.rates.iter().map(|r| &r.file))
+        .chain(self.record.iter().flat_map(|r| r.files()))
     }
 
     /// The first write error of any file.
@@ -800,8 +805,12 @@ impl Logger {
 
     /// After the last record: writes the `events.csv` rows of the first `applied` events
     /// (`Status::events_applied`) that no record brought, because the records of their
-    /// cycles were dropped or the run stopped before those cycles were logged.
+    /// cycles were dropped or the run stopped before those cycles were logged; and, with
+    /// `[record]`, the rows of the last step that its decimation left out.
     pub fn write_unlogged_events(&mut self, applied: u64) {
+        if let Some(r) = self.outputs.record.as_mut() {
+            r.end_of_run();
+        }
         self.outputs.append_event_rows(applied as usize);
         if let Some(f) = self.outputs.events.as_mut() {
             f.commit(0);
@@ -818,6 +827,9 @@ impl Logger {
         }
         if let Some(t) = self.figures.as_mut() {
             t.add(r);
+        }
+        if let Some(rec) = self.outputs.record.as_mut() {
+            rec.handle(r, &e.data);
         }
         if let Some(f) = self.outputs.trace.as_mut() {
             trace::format_row(f.buf(), r.step, &v, &mut self.outputs.trace_cache);

@@ -407,12 +407,12 @@ const OUTPUT_FILES: [OutputSpec; 7] = [
     },
     OutputSpec {
         file: OutputFile::Details,
-        wanted: |c| c.details_horizon > 0,
+        wanted: |c| c.details_horizon > 0 && c.record.as_ref().is_none_or(|r| r.writes_files()),
         header: |h| logger::details_header(h.names).into_bytes(),
     },
     OutputSpec {
         file: OutputFile::Events,
-        wanted: |c| !c.events.is_empty(),
+        wanted: |c| !c.events.is_empty() && c.record.as_ref().is_none_or(|r| r.writes_files()),
         header: |_| crate::logs::events_csv::HEADER.as_bytes().to_vec(),
     },
 ];
@@ -634,6 +634,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     let mut setup = set_up(cfg)?;
     let ident = Identity::of(cfg, &setup, started)?;
     let mut logger = open_logs(cfg, dir, &mut setup)?;
+    crate::record::attach(cfg, &setup.sup.names, &ident.kpi, &mut logger)
+        .map_err(|e| Exit::new(ExitCode::Config, e))?;
     let steal0 = report::steal_ns_now();
     let outcome = run_threads(cfg, dir, argv, &mut setup, &mut logger, &ident)?;
     let steal1 = report::steal_ns_now();
@@ -1053,8 +1055,13 @@ fn final_report(
                 .name("plots".into())
                 .spawn_scoped(scope, move || write_plots(dir, rep, stats, series))
         });
-        let kpi = (cfg.trace_csv && rep.records_lost_reason.is_none())
-            .then(|| crate::report::kpi::control_kpis(dir, rep));
+        // With [record], those the logger computed from every record.
+        let streamed = logger.outputs.record.as_ref().map(|r| Ok(r.kpis()));
+        let kpi = match streamed {
+            Some(k) => rep.records_lost_reason.is_none().then_some(k),
+            None => (cfg.trace_csv && rep.records_lost_reason.is_none())
+                .then(|| crate::report::kpi::control_kpis(dir, rep)),
+        };
         let plots = plots.map(|spawned| match spawned {
             Ok(handle) => handle
                 .join()

@@ -1,0 +1,404 @@
+//! What a run with a `[record]` section keeps, on the logger thread: the `trace.csv` columns
+//! its `signals` select (and the matching true states in `truth.csv`), every `decimate`-th
+//! step of `trace.csv` and `truth.csv` and every `details_every`-th of `opt_details.csv`,
+//! always with step 0 and the last step; and the control KPIs of every step, computed as the
+//! records are drained ([`rt_offline::kpi::Stream`]), whatever is written.
+//!
+//! The [`Recorder`] hands its rows to [`writer::Writer`]s and knows no file format.
+
+pub mod writer;
+
+use std::path::Path;
+
+use rt_core::plugin::Names;
+use rt_core::ring::{flags, CycleRecord, SlotLayout, SlotView};
+use rt_offline::kpi;
+
+use crate::config::{glob_match, RunConfig};
+use crate::logs::logger::{LogFile, Logger};
+use crate::logs::trace_csv;
+use writer::{CsvWriter, Row, Schema, Writer};
+
+/// A table the recorder writes and the values it takes from each record.
+#[derive(Debug)]
+struct Table {
+    writer: Box<dyn Writer>,
+    /// Indices into the record's values (`x,y,u,p` for `trace.csv`, `x_true,p_true` for
+    /// `truth.csv`).
+    pick: Vec<usize>,
+}
+
+/// The copy of the last record drained, while some of its rows were not written: written at
+/// the end of the run when no later record came.
+#[derive(Debug, Default)]
+struct Pending {
+    active: bool,
+    record: CycleRecord,
+    data: Vec<f64>,
+    trace: bool,
+    details: bool,
+}
+
+/// The logger's part of `[record]`.
+#[derive(Debug)]
+pub struct Recorder {
+    decimate: u64,
+    details_every: u64,
+    layout: SlotLayout,
+    sample_time_s: Option<f64>,
+    trace: Option<Table>,
+    truth: Option<Table>,
+    details: Option<Box<dyn Writer>>,
+    kpis: kpi::Stream,
+    values: Vec<f64>,
+    truth_values: Vec<f64>,
+    picked: Vec<f64>,
+    blank: Vec<bool>,
+    pending: Pending,
+}
+
+/// The `trace.csv` columns the patterns select, in column order. A pattern that selects
+/// nothing is an error naming it and its line.
+pub fn select(
+    file: &Path,
+    patterns: &[(String, usize)],
+    columns: &[String],
+) -> Result<Vec<usize>, String> {
+    let mut keep = vec![false; columns.len()];
+    for (i, (p, line)) in patterns.iter().enumerate() {
+        let mut any = false;
+        for (k, c) in keep.iter_mut().zip(columns) {
+            if glob_match(p, c) {
+                *k = true;
+                any = true;
+            }
+        }
+        if !any {
+            return Err(format!(
+                "{}:{line}: record.signals[{i}]: '{p}' matches no trace.csv column (known: {})",
+                file.display(),
+                columns.join(", ")
+            ));
+        }
+    }
+    Ok((0..columns.len()).filter(|&i| keep[i]).collect())
+}
+
+/// Sets up `[record]` in the logger of a run whose files are created: the run's trace,
+/// truth and details files are written again with the columns `signals` selects, through the
+/// recorder; the KPIs are computed from every record against `kpi_spec`. Nothing without a
+/// `[record]` section. Errors name the run file, the line and the key.
+pub fn attach(
+    cfg: &RunConfig,
+    names: &Names,
+    kpi_spec: &crate::report::kpi::KpiSection,
+    logger: &mut Logger,
+) -> Result<(), String> {
+    let Some(rec) = &cfg.record else {
+        return Ok(());
+    };
+    let columns = trace_csv::columns(names);
+    let chosen = match &rec.signals {
+        Some(p) => select(&cfg.path, p, &columns)?,
+        None => (0..columns.len()).collect(),
+    };
+    let out = &mut logger.outputs;
+    let reopen = |f: LogFile| {
+        let path = f.path().to_path_buf();
+        drop(f);
+        LogFile::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))
+    };
+    let trace = match out.trace_csv.take() {
+        Some(f) => Some(Table {
+            writer: Box::new(CsvWriter::new(
+                reopen(f)?,
+                Schema {
+                    row_index: false,
+                    time: true,
+                    values: chosen.iter().map(|&i| columns[i].clone()).collect(),
+                },
+            )),
+            pick: chosen.clone(),
+        }),
+        None => None,
+    };
+    let (nx, ny, nu) = (
+        names.states.len(),
+        names.outputs.len(),
+        names.inputs.len(),
+    );
+    let truth = match out.truth.take() {
+        Some(f) => {
+            // The true states of the chosen x. columns, and the true parameters of the p. ones.
+            let mut pick = Vec::new();
+            let mut values = Vec::new();
+            for &c in &chosen {
+                if c < nx {
+                    pick.push(c);
+                    values.push(format!("true_{}", names.states[c]));
+                } else if c >= nx + ny + nu {
+                    let j = c - nx - ny - nu;
+                    pick.push(nx + j);
+                    values.push(format!("true_{}", names.parameters[j]));
+                }
+            }
+            let schema = Schema {
+                row_index: false,
+                time: false,
+                values,
+            };
+            Some(Table {
+                writer: Box::new(CsvWriter::new(reopen(f)?, schema)),
+                pick,
+            })
+        }
+        None => None,
+    };
+    let details = match out.details.take() {
+        Some(f) => {
+            let values = names
+                .inputs
+                .iter()
+                .chain(&names.outputs)
+                .chain(&names.states)
+                .cloned()
+                .collect();
+            let schema = Schema {
+                row_index: true,
+                time: false,
+                values,
+            };
+            Some(Box::new(CsvWriter::new(reopen(f)?, schema)) as Box<dyn Writer>)
+        }
+        None => None,
+    };
+    let spec = kpi::Spec {
+        tracks: kpi_spec.tracks.clone(),
+        bounds: kpi_spec.input_bounds.clone(),
+        sample_time_s: cfg.sample_time_s,
+    };
+    let width = trace.as_ref().map_or(0, |t| t.pick.len());
+    out.record = Some(Box::new(Recorder {
+        decimate: rec.decimate,
+        details_every: rec.details_every,
+        layout: logger.layout,
+        sample_time_s: cfg.sample_time_s,
+        trace,
+        truth,
+        details,
+        kpis: kpi::Stream::new(&spec, &columns, true),
+        values: Vec::with_capacity(columns.len()),
+        truth_values: Vec::with_capacity(nx),
+        picked: Vec::with_capacity(width.max(columns.len())),
+        blank: Vec::with_capacity(columns.len()),
+        pending: Pending {
+            data: Vec::with_capacity(logger.layout.stride()),
+            ..Pending::default()
+        },
+    }));
+    Ok(())
+}
+
+impl Recorder {
+    /// Takes one record: its values into the KPIs, its rows into the files when its step is
+    /// kept.
+    ///
+    /// # Real-time
+    ///
+    /// On the logger thread only. After the first records it does not allocate beyond the
+    /// writers' buffers.
+    pub fn handle(&mut self, r: &CycleRecord, data: &[f64]) {
+        let layout = self.layout;
+        let v = layout.split(data);
+        self.values.clear();
+        self.values
+            .extend(v.x.iter().chain(v.y).chain(v.u).chain(v.p).copied());
+        self.truth_values.clear();
+        if r.flags & flags::TRUE_STATES != 0 {
+            self.truth_values.extend_from_slice(v.x_true);
+        } else {
+            self.truth_values.resize(v.x.len(), f64::NAN);
+        }
+        self.kpis.push(r.step, &self.values, &self.truth_values);
+        let trace = r.step % self.decimate == 0;
+        let details = r.step % self.details_every == 0;
+        self.write(r, &v, trace, details);
+        // Kept for the end of the run, in case this is the last step.
+        let p = &mut self.pending;
+        p.active = !(trace && details);
+        if p.active {
+            p.record = *r;
+            p.data.clear();
+            p.data.extend_from_slice(data);
+            p.trace = !trace;
+            p.details = !details;
+        }
+        self.end_step(r.step);
+    }
+
+    /// After the last record: writes the rows of the last step drained that its decimation
+    /// left out, so that every file ends with the run's last step.
+    pub fn end_of_run(&mut self) {
+        if !std::mem::take(&mut self.pending.active) {
+            return;
+        }
+        let data = std::mem::take(&mut self.pending.data);
+        let r = self.pending.record;
+        let layout = self.layout;
+        let v = layout.split(&data);
+        self.values.clear();
+        self.values
+            .extend(v.x.iter().chain(v.y).chain(v.u).chain(v.p).copied());
+        self.write(&r, &v, self.pending.trace, self.pending.details);
+        self.end_step(r.step);
+        self.pending.data = data;
+    }
+
+    /// The KPIs of every record drained so far.
+    pub fn kpis(&self) -> kpi::Kpis {
+        self.kpis.finish()
+    }
+
+    /// The files written.
+    pub fn files(&self) -> impl Iterator<Item = &LogFile> {
+        let tables = [self.trace.as_ref(), self.truth.as_ref()].into_iter().flatten();
+        tables
+            .map(|t| t.writer.file())
+            .chain(self.details.as_ref().map(|d| d.file()))
+    }
+
+    /// The files written, writable.
+    pub fn files_mut(&mut self) -> impl Iterator<Item = &mut LogFile> {
+        let tables = [self.trace.as_mut(), self.truth.as_mut()]
+            .into_iter()
+            .flatten();
+        tables
+            .map(|t| t.writer.file_mut())
+            .chain(self.details.as_mut().map(|d| d.file_mut()))
+    }
+
+    fn end_step(&mut self, step: u64) {
+        for t in [self.trace.as_mut(), self.truth.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            t.writer.end_step(step);
+        }
+        if let Some(d) = self.details.as_mut() {
+            d.end_step(step);
+        }
+    }
+
+    /// Writes the rows of `r`, whose values are in `self.values`: trace and truth when
+    /// `trace`, the optimizer's details when `details` and the record has them.
+    fn write(&mut self, r: &CycleRecord, v: &SlotView<'_>, trace: bool, details: bool) {
+        if trace {
+            if let Some(t) = self.trace.as_mut() {
+                self.picked.clear();
+                self.picked.extend(t.pick.iter().map(|&i| self.values[i]));
+                t.writer.row(&Row {
+                    step: r.step,
+                    index: 0,
+                    t_s: self
+                        .sample_time_s
+                        .map(|dt| trace_csv::step_time_s(r.step, dt)),
+                    values: &self.picked,
+                    blank: &[],
+                });
+            }
+            if let Some(t) = self.truth.as_mut() {
+                let nx = v.x_true.len();
+                let states = r.flags & flags::TRUE_STATES != 0;
+                let params = r.flags & flags::TRUE_PARAMETERS != 0;
+                self.picked.clear();
+                self.blank.clear();
+                for &i in &t.pick {
+                    let (x, known) = if i < nx {
+                        (v.x_true[i], states)
+                    } else {
+                        (v.p_true[i - nx], params)
+                    };
+                    self.picked.push(x);
+                    self.blank.push(!known);
+                }
+                t.writer.row(&Row {
+                    step: r.step,
+                    index: 0,
+                    t_s: None,
+                    values: &self.picked,
+                    blank: &self.blank,
+                });
+            }
+        }
+        if let Some(d) = self.details.as_mut() {
+            if details && r.flags & flags::OPT_DETAILS != 0 {
+                let l = &self.layout;
+                for row in 0..l.details_horizon {
+                    self.picked.clear();
+                    self.picked
+                        .extend_from_slice(&v.details_u[row * l.nu..(row + 1) * l.nu]);
+                    self.picked
+                        .extend_from_slice(&v.details_y[row * l.ny..(row + 1) * l.ny]);
+                    self.picked
+                        .extend_from_slice(&v.details_x[row * l.nx..(row + 1) * l.nx]);
+                    d.row(&Row {
+                        step: r.step,
+                        index: row as u64,
+                        t_s: None,
+                        values: &self.picked,
+                        blank: &[],
+                    });
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A fresh folder under the temporary folder, removed when dropped (also when a test
+    /// fails).
+    pub(crate) struct Scratch(pub(crate) std::path::PathBuf);
+
+    impl Scratch {
+        pub(crate) fn new(name: &str) -> Self {
+            let d = std::env::temp_dir().join(format!(
+                "rt-runner-record-{name}-{}-{:?}",
+                std::process::id(),
+                std::thread::current().id()
+            ));
+            let _ = std::fs::remove_dir_all(&d);
+            std::fs::create_dir_all(&d).unwrap();
+            Scratch(d)
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    #[test]
+    fn patterns_select_in_column_order_and_one_that_selects_nothing_is_named() {
+        let cols: Vec<String> = ["x.pos", "x.vel", "y.pos_meas", "u.force", "p.mass"]
+            .map(String::from)
+            .to_vec();
+        let p = |v: &[(&str, usize)]| -> Vec<(String, usize)> {
+            v.iter().map(|(s, l)| (s.to_string(), *l)).collect()
+        };
+        let f = Path::new("run.toml");
+        assert_eq!(
+            select(f, &p(&[("u.*", 3), ("x.pos", 4)]), &cols).unwrap(),
+            [0, 3]
+        );
+        assert_eq!(select(f, &p(&[("*pos*", 3)]), &cols).unwrap(), [0, 2]);
+        let e = select(f, &p(&[("x.*", 3), ("z.*", 7)]), &cols).unwrap_err();
+        assert_eq!(
+            e,
+            "run.toml:7: record.signals[1]: 'z.*' matches no trace.csv column (known: x.pos, x.vel, y.pos_meas, u.force, p.mass)"
+        );
+    }
+}
