@@ -1,0 +1,244 @@
+//! `[record]` from the outside through the `rt-runner` binary, on the crane demos
+//! (`config/crane.toml`, `config/crane-nominal.toml`, `config/crane-multirate.toml`,
+//! free-running without privileges):
+//!
+//! * an empty `[record]` section writes `trace.csv`, `truth.csv` and `opt_details.csv` byte
+//!   for byte as a run without it, with the same KPIs;
+//! * `signals` keeps `step`, `t_s` and the matching columns, `truth.csv` the matching states;
+//!   `decimate` keeps every N-th step and the last one, `details_every` the same for
+//!   `opt_details.csv`; a pattern that matches nothing is a one-line error, exit 2;
+//! * `timing = "stats"` writes no `timing.csv`; `level = "report"` nothing but `report.json`;
+//! * the KPIs the logger computes as the run goes equal those `rt-runner report` computes
+//!   from the files of the same run, to 1e-12 relative, on a single-rate and a multi-rate
+//!   run, and those of a full run when the files are decimated.
+//!
+//! Build the binary and the plugins first with `cargo build --workspace`.
+
+mod common;
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use common::{artifact, output_of, read, report, rt_runner_command, write_file, Run, TempDir};
+use serde_json::Value;
+
+fn path_str(p: &Path) -> &str {
+    p.to_str().expect("test paths are UTF-8")
+}
+
+/// `config/<name>` with this build's crane plugins, free-running without privileges, plots
+/// off, `steps` steps.
+fn crane(name: &str, steps: u64) -> String {
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+    let text = read(&config.join(name));
+    let lib = |name: &str| format!("'{}'", artifact(name).display());
+    let mut out = String::new();
+    let mut table = "";
+    for line in text.lines() {
+        if let Some(t) = line.strip_prefix('[') {
+            table = t.trim_end_matches(']');
+        }
+        let key = line.split('=').next().unwrap_or("").trim();
+        let line = match (table, key) {
+            ("env", "CRANE_SIM_CONFIG") => {
+                let conf = line.split('"').nth(1).expect("a quoted path");
+                let conf = conf.replace("${CONFIG_DIR}", path_str(&config));
+                format!("CRANE_SIM_CONFIG = '{conf}'")
+            }
+            ("plugins", "model") => format!("model = {}", lib("libcrane_model.so")),
+            ("plugins", "optimizer") => format!("optimizer = {}", lib("libcrane_mpc.so")),
+            ("plugins", "observer") => format!("observer = {}", lib("libcrane_ekf.so")),
+            ("plugins", "simulation") => format!("simulation = {}", lib("libcrane_sim.so")),
+            ("cycle", "period_us") => "period_us = 0".into(),
+            ("cycle", "steps") => format!("steps = {steps}"),
+            ("realtime", _) | ("output", _) => continue,
+            _ => line.to_string(),
+        };
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out + common::UNPRIVILEGED + "pin = false\n[output]\nplots = false\n"
+}
+
+/// `rt-runner run` of `text` as `dir/name.toml`, into `dir/name`.
+fn run(dir: &TempDir, name: &str, text: &str) -> (PathBuf, Run) {
+    let file = write_file(dir.path(), &format!("{name}.toml"), text);
+    let out = dir.join(name);
+    let mut c = rt_runner_command();
+    c.current_dir(dir.path()).env_remove("CRANE_SIM_CONFIG");
+    let r = output_of(c, &["run", path_str(&file), "--out", path_str(&out)]);
+    (out, r)
+}
+
+fn ok_run(dir: &TempDir, name: &str, text: &str) -> PathBuf {
+    let (out, r) = run(dir, name, text);
+    r.expect_code(0);
+    out
+}
+
+/// A CSV file as its header and rows of fields.
+fn csv(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = read(p);
+    let mut lines = text.lines();
+    let split = |l: &str| l.split(',').map(str::to_string).collect::<Vec<_>>();
+    let header = split(lines.next().expect("a header"));
+    (header, lines.map(split).collect())
+}
+
+fn kpis(out: &Path) -> serde_json::Map<String, Value> {
+    report(out)["kpi"]
+        .as_object()
+        .expect("report.json has KPIs")
+        .clone()
+}
+
+/// Every KPI of `a` and `b` is there in both, equal to 1e-12 relative (nulls equal).
+fn assert_kpis_close(a: &serde_json::Map<String, Value>, b: &serde_json::Map<String, Value>) {
+    assert!(!a.is_empty(), "no KPIs");
+    let keys = |m: &serde_json::Map<String, Value>| m.keys().cloned().collect::<BTreeSet<_>>();
+    assert_eq!(keys(a), keys(b), "the same KPIs");
+    for (k, va) in a {
+        let vb = &b[k];
+        match (va.as_f64(), vb.as_f64()) {
+            (Some(x), Some(y)) => {
+                let scale = x.abs().max(y.abs()).max(f64::MIN_POSITIVE);
+                assert!((x - y).abs() <= 1e-12 * scale, "{k}: {x} against {y}");
+            }
+            _ => assert_eq!(va, vb, "{k}"),
+        }
+    }
+}
+
+/// The KPIs `rt-runner report` computes from the files of `out`, the run's report.json kept.
+fn file_kpis(out: &Path) -> serde_json::Map<String, Value> {
+    let saved = read(&out.join("report.json"));
+    let c = rt_runner_command();
+    output_of(c, &["report", path_str(out)]).expect_code(0);
+    let k = kpis(out);
+    std::fs::write(out.join("report.json"), saved).unwrap();
+    k
+}
+
+#[test]
+fn an_empty_section_changes_no_file_and_no_kpi() {
+    let dir = TempDir::new("record-empty");
+    let base = crane("crane.toml", 60);
+    let a = ok_run(&dir, "plain", &base);
+    let b = ok_run(&dir, "record", &(base + "[record]\n"));
+    for f in ["trace.csv", "truth.csv", "opt_details.csv", "timing.csv"] {
+        assert!(a.join(f).is_file(), "{f}");
+        if f != "timing.csv" {
+            assert!(read(&a.join(f)) == read(&b.join(f)), "{f} differs");
+        }
+    }
+    assert_eq!(kpis(&a), kpis(&b));
+}
+
+#[test]
+fn signals_and_decimation_keep_the_matching_columns_every_nth_step_and_the_last() {
+    let dir = TempDir::new("record-decimate");
+    let base = crane("crane.toml", 60);
+    let full = ok_run(&dir, "full", &base);
+    let rec = "[record]\nsignals = [\n  \"x.cart_*\",\n  \"u.*\",\n  \"y.swing_meas\",\n]\ndecimate = 7\ndetails_every = 25\n";
+    let out = ok_run(&dir, "dec", &(base.clone() + rec));
+    let (fh, frows) = csv(&full.join("trace.csv"));
+    let (h, rows) = csv(&out.join("trace.csv"));
+    assert_eq!(
+        h,
+        [
+            "step",
+            "t_s",
+            "x.cart_pos",
+            "x.cart_vel",
+            "y.swing_meas",
+            "u.u_cart",
+            "u.u_winch"
+        ]
+    );
+    let steps: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(
+        steps,
+        ["0", "7", "14", "21", "28", "35", "42", "49", "56", "59"]
+    );
+    // The same values as the full run's rows of those steps.
+    for r in &rows {
+        let s: usize = r[0].parse().unwrap();
+        let f = &frows[s];
+        for (name, v) in h.iter().zip(r) {
+            let i = fh.iter().position(|n| n == name).unwrap();
+            assert_eq!(&f[i], v, "step {s} {name}");
+        }
+    }
+    let (th, trows) = csv(&out.join("truth.csv"));
+    assert_eq!(th, ["step", "true_cart_pos", "true_cart_vel"]);
+    assert_eq!(trows.len(), steps.len());
+    assert_eq!(trows.last().unwrap()[0], "59");
+    // Details: 25 rows of each kept step, steps 0, 25, 50 and the last.
+    let (_, drows) = csv(&out.join("opt_details.csv"));
+    let dsteps: BTreeSet<&str> = drows.iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(dsteps, BTreeSet::from(["0", "25", "50", "59"]));
+    assert_eq!(drows.len(), 4 * 25);
+    // The KPIs are those of every step.
+    assert_kpis_close(&kpis(&full), &kpis(&out));
+}
+
+#[test]
+fn a_pattern_that_matches_nothing_is_named_with_its_line() {
+    let dir = TempDir::new("record-nomatch");
+    let base = crane("crane-nominal.toml", 5);
+    let text = base.clone() + "[record]\nsignals = [\"x.*\", \"z.*\"]\n";
+    let line = text.lines().count();
+    let (_, r) = run(&dir, "bad", &text);
+    r.expect_code(2);
+    let e = r.one_line_error();
+    assert!(
+        e.contains(&format!(
+            "bad.toml:{line}: record.signals[1]: 'z.*' matches no trace.csv column (known: x.cart_pos,"
+        )),
+        "{e}"
+    );
+    let (_, r) = run(&dir, "zero", &(base + "[record]\ndecimate = 0\n"));
+    r.expect_code(2);
+    assert!(
+        r.one_line_error()
+            .ends_with("record.decimate: must be at least 1, got 0"),
+        "{}",
+        r.one_line_error()
+    );
+}
+
+#[test]
+fn stats_timing_and_report_level_leave_out_the_files() {
+    let dir = TempDir::new("record-level");
+    let base = crane("crane.toml", 40);
+    let full = ok_run(&dir, "full", &base);
+    let stats = ok_run(&dir, "stats", &(base.clone() + "[record]\ntiming = \"stats\"\n"));
+    assert!(!stats.join("timing.csv").exists());
+    assert!(stats.join("trace.csv").is_file());
+    let rep = report(&stats);
+    assert_eq!(rep["cycles"], 40, "{rep}");
+    let only = ok_run(&dir, "report", &(base + "[record]\nlevel = \"report\"\n"));
+    let files: Vec<String> = std::fs::read_dir(&only)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(files, ["report.json"]);
+    assert_kpis_close(&kpis(&full), &kpis(&only));
+    assert_eq!(report(&only)["last_step"], 39);
+}
+
+#[test]
+fn kpis_computed_as_the_run_goes_equal_those_from_the_files() {
+    let dir = TempDir::new("record-kpis");
+    let event = "[[events]]\nstep = 30\noptimizer.parameters = { setpoint_cart_pos = 0.5 }\n";
+    for (name, text) in [
+        ("crane", crane("crane.toml", 120)),
+        ("nominal", crane("crane-nominal.toml", 80) + event),
+        ("multirate", crane("crane-multirate.toml", 400)),
+    ] {
+        let out = ok_run(&dir, name, &(text + "[record]\n"));
+        let streamed = kpis(&out);
+        assert!(streamed.contains_key("track.cart_pos.iae"), "{name}");
+        assert_kpis_close(&streamed, &file_kpis(&out));
+    }
+}
