@@ -178,8 +178,10 @@ fn signals_and_decimation_keep_the_matching_columns_every_nth_step_and_the_last(
     let dsteps: BTreeSet<&str> = drows.iter().map(|r| r[0].as_str()).collect();
     assert_eq!(dsteps, BTreeSet::from(["0", "25", "50", "59"]));
     assert_eq!(drows.len(), 4 * 25);
-    // The KPIs are those of every step.
+    // The KPIs are those of every step; `rt-runner report` keeps them.
     assert_kpis_close(&kpis(&full), &kpis(&out));
+    assert_eq!(report(&out)["kpi_from_records"], true);
+    assert_kpis_close(&kpis(&full), &file_kpis(&out));
 }
 
 #[test]

@@ -51,6 +51,12 @@ impl Record {
     pub fn writes_files(&self) -> bool {
         self.level == Level::Files
     }
+
+    /// Whether the files keep less than the control KPIs need (every step of every
+    /// column): then only the KPIs computed as the run goes are right.
+    pub fn kpis_need_records(&self) -> bool {
+        !self.writes_files() || self.signals.is_some() || self.decimate > 1
+    }
 }
 
 fn every(cx: &Ctx<'_>, v: &Option<Spanned<i64>>, key: &str) -> Result<Option<u64>, ConfigError> {

@@ -445,6 +445,10 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
     let lag = trace.trajectories.lag;
     trace.trajectories.errors = (0..nx).map(|_| Envelope::new(ENVELOPE_BUCKETS)).collect();
     let columns = 1 + nx + trace.parameters.len();
+    // The state of each field after `step`: by place in the full layout, by name in one
+    // that `[record] signals` narrowed (`true_<name>` of the chosen states and parameters).
+    let mut state_of: Vec<Option<usize>> = (0..nx).map(Some).collect();
+    let mut width = columns;
     let mut lines = Lines::open(path)?;
     while let Some((n, line)) = lines.next_line()? {
         // The header's names may be quoted (RFC 4180); the data lines are numbers.
@@ -458,12 +462,19 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
         } else {
             line.split(',').collect()
         };
-        if fields.len() != columns {
+        if n == 1 && fields.len() != columns && fields.len() > 1 {
+            if let Some(narrowed) = narrowed_truth(&fields[1..], trace) {
+                state_of = narrowed;
+                width = fields.len();
+            }
+        }
+        let expected = width;
+        if fields.len() != expected {
             return Err(bad(
                 path,
                 n,
                 format!(
-                    "{} columns, expected {columns} (step, {nx} states, {} parameters of GEMSTrace.log)",
+                    "{} columns, expected {expected} (step, {nx} states, {} parameters of GEMSTrace.log)",
                     fields.len(),
                     trace.parameters.len()
                 ),
@@ -478,7 +489,10 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
         let step: u64 = fields[0]
             .parse()
             .map_err(|_| bad(path, n, format!("no step number: {}", snippet(line))))?;
-        for (j, s) in fields[1..=nx].iter().enumerate() {
+        for (k, s) in fields[1..].iter().enumerate() {
+            let Some(j) = state_of.get(k).copied().flatten() else {
+                continue;
+            };
             if s.is_empty() {
                 continue;
             }
@@ -492,6 +506,25 @@ pub fn read_truth(path: &Path, trace: &mut TraceData) -> Result<(), Exit> {
         }
     }
     Ok(())
+}
+
+/// The states of a `truth.csv` header narrowed by `[record] signals`, one per field after
+/// `step` (`None` for a parameter); `None` when a field names neither a state nor a parameter.
+fn narrowed_truth(fields: &[&str], trace: &TraceData) -> Option<Vec<Option<usize>>> {
+    let mut used = vec![false; trace.states.len()];
+    fields
+        .iter()
+        .map(|f| {
+            let name = f.strip_prefix("true_")?;
+            match (0..used.len()).find(|&j| !used[j] && trace.states[j] == name) {
+                Some(j) => {
+                    used[j] = true;
+                    Some(Some(j))
+                }
+                None => trace.parameters.iter().any(|p| p == name).then_some(None),
+            }
+        })
+        .collect()
 }
 
 /// The first call of an order name from `report.json` (`spec` when unknown).
@@ -646,6 +679,13 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
     Ok(())
 }
 
+/// The KPIs of the existing `report.json`, when they read as KPIs.
+fn keep_from_kpis(old: &Value, rep: &mut Report) {
+    if let Some(k) = old.get("kpi").and_then(|k| serde_json::from_value(k.clone()).ok()) {
+        rep.kpi = k;
+    }
+}
+
 /// Rebuilds the report of a run folder: `report.json` from `timing.csv` (keeping what
 /// cannot be rebuilt from the existing `report.json`), then the plots and `report.html`.
 /// Returns the summary for stdout.
@@ -709,7 +749,11 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
     if let Some(old) = &old {
         keep_from(old, &mut rep, &json_path)?;
     }
-    if dir.join("trace.csv").is_file() {
+    if let Some(old) = old.as_ref().filter(|o| o["kpi_from_records"] == true) {
+        // `[record]` kept less than the files would need: the KPIs of every record stay.
+        rep.kpi_from_records = true;
+        keep_from_kpis(old, &mut rep);
+    } else if dir.join("trace.csv").is_file() {
         rep.kpi = crate::report::kpi::control_kpis(dir, &rep)
             .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     }

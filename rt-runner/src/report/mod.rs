@@ -217,6 +217,11 @@ pub struct Report {
     /// a flat map, lower is better; null where a KPI has no value (never settled).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub kpi: BTreeMap<String, Option<f64>>,
+    /// Whether the logger computed `kpi` from every record as the run went, because the run
+    /// file's `[record]` keeps less than every step of every column in the files: then
+    /// `rt-runner report` keeps them rather than compute them from the files.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub kpi_from_records: bool,
     /// The plugin names that setup had to change (control characters, invalid UTF-8), with
     /// the plugin's bytes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

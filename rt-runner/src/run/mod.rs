@@ -1071,6 +1071,7 @@ fn final_report(
         });
         (kpi, plots)
     });
+    rep.kpi_from_records = cfg.record.as_ref().is_some_and(|r| r.kpis_need_records());
     match kpi {
         Some(Ok(k)) => rep.kpi = k,
         Some(Err(e)) => console::warning(&format!("no KPIs: {e}")),
