@@ -384,8 +384,8 @@ impl ErrorSums {
             self.change_size
         };
         // A step no larger than the band (a signal regulated at its start) has no overshoot.
-        let overshoot = (step.abs() > tr.band.unwrap_or(0.0) && step != 0.0)
-            .then(|| self.beyond / step.abs());
+        let overshoot =
+            (step.abs() > tr.band.unwrap_or(0.0) && step != 0.0).then(|| self.beyond / step.abs());
         k.insert(p("overshoot"), overshoot);
     }
 }

@@ -214,7 +214,11 @@ fn stats_timing_and_report_level_leave_out_the_files() {
     let dir = TempDir::new("record-level");
     let base = crane("crane.toml", 40);
     let full = ok_run(&dir, "full", &base);
-    let stats = ok_run(&dir, "stats", &(base.clone() + "[record]\ntiming = \"stats\"\n"));
+    let stats = ok_run(
+        &dir,
+        "stats",
+        &(base.clone() + "[record]\ntiming = \"stats\"\n"),
+    );
     assert!(!stats.join("timing.csv").exists());
     assert!(stats.join("trace.csv").is_file());
     let rep = report(&stats);

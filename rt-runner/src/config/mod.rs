@@ -29,9 +29,9 @@ mod tests;
 pub use error::{printable, quoted, ConfigError};
 pub use events::{EventChange, EventSpec};
 pub use kpi::{InputBound, Kpi, Reference, Track};
-pub use record::{glob_match, Level, Record};
 pub use params::{resolve_named, unset, EstimatorParams, ModelParams, NamedValue};
 pub use parse::{load, parse};
+pub use record::{glob_match, Level, Record};
 pub use scenario::Scenario;
 
 use std::path::PathBuf;

@@ -70,7 +70,8 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     if let Some(r) = &record {
         out.timing &= r.timing_all && r.writes_files();
         if !r.writes_files() {
-            (out.trace, out.meas, out.truth, out.trace_csv, out.plots) = (false, false, false, false, false);
+            (out.trace, out.meas, out.truth, out.trace_csv, out.plots) =
+                (false, false, false, false, false);
         }
     }
     let scenario = scenario(&cx, &raw.scenario)?;

@@ -204,7 +204,10 @@ mod tests {
         );
         let e = parse("[record]\nsignals = [\"\"]\n").unwrap_err().0;
         assert_eq!(e, "run.toml:2: record.signals[0]: is empty");
-        assert_eq!(parse("[record]\nlevel = \"report\"\n").unwrap().level, Level::Report);
+        assert_eq!(
+            parse("[record]\nlevel = \"report\"\n").unwrap().level,
+            Level::Report
+        );
     }
 
     #[test]

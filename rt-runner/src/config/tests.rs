@@ -523,7 +523,7 @@ proptest::proptest! {
 }
 
 /// The sources of the sections' parsers.
-const PARSER_SOURCES: [&str; 11] = [
+const PARSER_SOURCES: [&str; 12] = [
     include_str!("parse.rs"),
     include_str!("plugins.rs"),
     include_str!("cycle.rs"),
@@ -535,6 +535,7 @@ const PARSER_SOURCES: [&str; 11] = [
     include_str!("safety.rs"),
     include_str!("kpi.rs"),
     include_str!("events.rs"),
+    include_str!("record.rs"),
 ];
 
 /// The field names of `struct NAME` in the parser's sources: the parser's keys.
@@ -607,6 +608,7 @@ fn the_double_integrator_example_shows_every_key_with_a_comment() {
         ("kpi", "RawKpi"),
         ("kpi.track", "RawTrack"),
         ("events", "RawEvent"),
+        ("record", "RawRecord"),
     ];
     // Every top-level table of the parser is here (env holds free keys).
     let mut top: Vec<String> = tables

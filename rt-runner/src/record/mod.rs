@@ -122,11 +122,7 @@ pub fn attach(
         }),
         None => None,
     };
-    let (nx, ny, nu) = (
-        names.states.len(),
-        names.outputs.len(),
-        names.inputs.len(),
-    );
+    let (nx, ny, nu) = (names.states.len(), names.outputs.len(), names.inputs.len());
     let truth = match out.truth.take() {
         Some(f) => {
             // The true states of the chosen x. columns, and the true parameters of the p. ones.
@@ -261,7 +257,9 @@ impl Recorder {
 
     /// The files written.
     pub fn files(&self) -> impl Iterator<Item = &LogFile> {
-        let tables = [self.trace.as_ref(), self.truth.as_ref()].into_iter().flatten();
+        let tables = [self.trace.as_ref(), self.truth.as_ref()]
+            .into_iter()
+            .flatten();
         tables
             .map(|t| t.writer.file())
             .chain(self.details.as_ref().map(|d| d.file()))

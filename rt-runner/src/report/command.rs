@@ -681,7 +681,10 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
 
 /// The KPIs of the existing `report.json`, when they read as KPIs.
 fn keep_from_kpis(old: &Value, rep: &mut Report) {
-    if let Some(k) = old.get("kpi").and_then(|k| serde_json::from_value(k.clone()).ok()) {
+    if let Some(k) = old
+        .get("kpi")
+        .and_then(|k| serde_json::from_value(k.clone()).ok())
+    {
         rep.kpi = k;
     }
 }
