@@ -368,7 +368,7 @@ impl ErrorSums {
         let p = |m: &str| format!("track.{name}.{m}");
         k.insert(p("iae"), Some(self.sum_abs * dt));
         k.insert(p("ise"), Some(self.sum_sq * dt));
-        k.insert(p("itae"), seconds.then(|| self.sum_t_abs * dt));
+        k.insert(p("itae"), seconds.then_some(self.sum_t_abs * dt));
         k.insert(p("max_abs_error"), self.max_abs);
         let settling = match (tr.band, self.last_error, self.entry_step) {
             (Some(band), Some(last), Some(entry)) if last.abs() <= band && seconds => {

@@ -216,8 +216,8 @@ impl Recorder {
             self.truth_values.resize(v.x.len(), f64::NAN);
         }
         self.kpis.push(r.step, &self.values, &self.truth_values);
-        let trace = r.step % self.decimate == 0;
-        let details = r.step % self.details_every == 0;
+        let trace = r.step.is_multiple_of(self.decimate);
+        let details = r.step.is_multiple_of(self.details_every);
         self.write(r, &v, trace, details);
         // Kept for the end of the run, in case this is the last step.
         let p = &mut self.pending;
