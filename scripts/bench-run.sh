@@ -4,7 +4,8 @@
 # choices of files: every file a run writes (the logs, report.json, the plots and
 # report.html), every log without the plots, then without trace.csv and timing.csv
 # (`[output] trace_csv = false`, `timing = false`), then without any log (also
-# `trace`, `meas`, `truth = false`). Each is the median wall time of RUNS runs of the whole
+# `trace`, `meas`, `truth = false`), and `[record] level = "report"` (report.json alone, its
+# KPIs computed as the run goes). Each is the median wall time of RUNS runs of the whole
 # process (start to exit: setup, the run, the final fdatasync, the KPIs, report.json),
 # interleaved; the load average is printed before and after.
 #
@@ -23,7 +24,7 @@ mkdir -p "$work"
 trap 'rm -rf "$work"' EXIT
 lib="$work/libtrivial.so"
 ${CC:-cc} -std=c99 -Wall -Werror -O2 -shared -fPIC -Iinclude rt-runner/c/trivial.c -o "$lib"
-variants=(all-files no-plots no-trace-csv-no-timing no-logs)
+variants=(all-files no-plots no-trace-csv-no-timing no-logs record-level-report)
 outputs=(
     ""
     "plots = false"
@@ -36,6 +37,8 @@ timing = false
 trace = false
 meas = false
 truth = false"
+    "[record]
+level = \"report\""
 )
 for i in "${!variants[@]}"; do
     {
