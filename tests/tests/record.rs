@@ -248,3 +248,66 @@ fn kpis_computed_as_the_run_goes_equal_those_from_the_files() {
         assert_kpis_close(&streamed, &file_kpis(&out));
     }
 }
+
+#[test]
+fn capture_windows_keep_every_step_around_each_trigger_and_merge_when_they_overlap() {
+    let dir = TempDir::new("record-capture");
+    let events = "[[events]]\nstep = 30\noptimizer.parameters = { setpoint_cart_pos = 0.5 }\n\
+                  [[events]]\nstep = 38\noptimizer.parameters = { setpoint_cart_pos = 0.6 }\n\
+                  [[events]]\nstep = 70\noptimizer.parameters = { setpoint_cart_pos = 0.7 }\n";
+    let base = crane("crane-nominal.toml", 80) + events;
+    // 0.1 s before and after at 20 ms: 5 steps each side.
+    let rec =
+        "[record]\ndecimate = 10\ncapture = { before_s = 0.1, after_s = 0.1, on = [\"event\"] }\n";
+    let out = ok_run(&dir, "cap", &(base.clone() + rec));
+    let (_, rows) = csv(&out.join("trace.csv"));
+    let steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    let mut want: Vec<u64> = vec![0, 10, 20];
+    want.extend(25..=43); // 30 - 5 to 38 + 5: the two windows merged
+    want.extend([50, 60]);
+    want.extend(65..=75); // 70 - 5 to 70 + 5
+    want.push(79); // the last step
+    assert_eq!(steps, want);
+    let (_, truth) = csv(&out.join("truth.csv"));
+    assert_eq!(truth.len(), want.len());
+    let (h, caps) = csv(&out.join("captures.csv"));
+    assert_eq!(
+        h,
+        [
+            "trigger",
+            "trigger_step",
+            "first_step",
+            "last_step",
+            "ended"
+        ]
+    );
+    assert_eq!(
+        caps,
+        [
+            ["event", "30", "25", "43", "after_s"],
+            ["event", "70", "65", "75", "after_s"],
+        ]
+    );
+    assert_eq!(report(&out)["captures"].as_array().map(Vec::len), Some(2));
+    // A window open at the end ends with the run: 50 steps after step 30 reach past the
+    // last step, and the later events extend it.
+    let rec =
+        "[record]\ndecimate = 10\ncapture = { before_s = 0.0, after_s = 1.0, on = [\"event\"] }\n";
+    let out = ok_run(&dir, "open", &(base.clone() + rec));
+    let (_, caps) = csv(&out.join("captures.csv"));
+    assert_eq!(caps, [["event", "30", "30", "79", "run_end"]]);
+    let (_, rows) = csv(&out.join("trace.csv"));
+    assert_eq!(rows.len(), 3 + 50);
+    // A band exit of a signal without a tracked band is named.
+    let text = base + "[record]\ncapture = { on = [\"band_exit:cart_vel\"] }\n";
+    let line = text.lines().count();
+    let (_, r) = run(&dir, "bad", &text);
+    r.expect_code(2);
+    assert!(
+        r.one_line_error().contains(&format!(
+            "bad.toml:{line}: record.capture.on[0]: band_exit:cart_vel: no [[kpi.track]] of 'cart_vel' with a band"
+        )),
+        "{}",
+        r.one_line_error()
+    );
+}

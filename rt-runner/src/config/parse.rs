@@ -66,7 +66,11 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     let cycle = cycle(&cx, &raw.cycle, ov)?;
     let rt = realtime(&cx, &raw.realtime, ov)?;
     let mut out = output(&cx, &raw.output, ov)?;
-    let record = raw.record.as_ref().map(|r| record(&cx, r)).transpose()?;
+    let record = raw
+        .record
+        .as_ref()
+        .map(|r| record(&cx, r, cycle.sample_time_s))
+        .transpose()?;
     if let Some(r) = &record {
         out.timing &= r.timing_all && r.writes_files();
         if !r.writes_files() {

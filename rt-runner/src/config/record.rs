@@ -15,6 +15,51 @@ pub(super) struct RawRecord {
     details_every: Option<Spanned<i64>>,
     timing: Option<Spanned<String>>,
     level: Option<Spanned<String>>,
+    capture: Option<Spanned<RawCapture>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCapture {
+    before_s: Option<Spanned<f64>>,
+    after_s: Option<Spanned<f64>>,
+    on: Vec<Spanned<String>>,
+}
+
+/// What opens a capture window.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Trigger {
+    /// `deadline_miss`: a cycle that missed its deadline.
+    DeadlineMiss,
+    /// `event`: a cycle before whose calls scenario events were applied.
+    Event,
+    /// `nan`: a cycle in which a NaN was seen.
+    Nan,
+    /// `band_exit:<signal>`: a tracked signal (`[[kpi.track]]` with a band) leaving its band.
+    BandExit(String),
+}
+
+impl Trigger {
+    /// Its name in the run file.
+    pub fn name(&self) -> String {
+        match self {
+            Trigger::DeadlineMiss => "deadline_miss".into(),
+            Trigger::Event => "event".into(),
+            Trigger::Nan => "nan".into(),
+            Trigger::BandExit(s) => format!("band_exit:{s}"),
+        }
+    }
+}
+
+/// `[record] capture`: every step in a window around each trigger, in steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Capture {
+    /// `round(before_s / sample_time_s)`.
+    pub before_steps: u64,
+    /// `round(after_s / sample_time_s)`.
+    pub after_steps: u64,
+    /// `on`, each with its line.
+    pub on: Vec<(Trigger, usize)>,
 }
 
 /// What `[record] level` keeps.
@@ -44,6 +89,8 @@ pub struct Record {
     pub timing_all: bool,
     /// `level`.
     pub level: Level,
+    /// `capture` (`None`: no window).
+    pub capture: Option<Capture>,
 }
 
 impl Record {
@@ -71,8 +118,70 @@ fn every(cx: &Ctx<'_>, v: &Option<Spanned<i64>>, key: &str) -> Result<Option<u64
     }
 }
 
-/// `[record]`, checked: positive counts, known words, non-empty patterns.
-pub(super) fn record(cx: &Ctx<'_>, raw: &RawRecord) -> Result<Record, ConfigError> {
+fn capture(
+    cx: &Ctx<'_>,
+    raw: &Spanned<RawCapture>,
+    sample_time_s: Option<f64>,
+) -> Result<Capture, ConfigError> {
+    let Some(dt) = sample_time_s else {
+        return cx.err(
+            raw.span(),
+            "record.capture",
+            "needs [cycle] sample_time_s (its windows are in simulated time)",
+        );
+    };
+    let c = raw.get_ref();
+    let steps = |v: &Option<Spanned<f64>>, key: &str| match v {
+        None => Ok(0),
+        Some(s) if s.get_ref().is_finite() && *s.get_ref() >= 0.0 => {
+            Ok((s.get_ref() / dt).round() as u64)
+        }
+        Some(s) => cx.err(
+            s.span(),
+            key,
+            format!("must be a number of seconds >= 0, got {}", s.get_ref()),
+        ),
+    };
+    let before_steps = steps(&c.before_s, "record.capture.before_s")?;
+    let after_steps = steps(&c.after_s, "record.capture.after_s")?;
+    let mut on = Vec::new();
+    for (i, t) in c.on.iter().enumerate() {
+        let trigger = match t.get_ref().as_str() {
+            "deadline_miss" => Trigger::DeadlineMiss,
+            "event" => Trigger::Event,
+            "nan" => Trigger::Nan,
+            other => match other.strip_prefix("band_exit:") {
+                Some(s) if !s.is_empty() => Trigger::BandExit(s.to_string()),
+                _ => {
+                    return cx.err(
+                        t.span(),
+                        &format!("record.capture.on[{i}]"),
+                        format!(
+                            "'{other}' is not one of \"deadline_miss\", \"event\", \"nan\", \"band_exit:<signal>\""
+                        ),
+                    )
+                }
+            },
+        };
+        on.push((trigger, cx.line(t.span())));
+    }
+    if on.is_empty() {
+        return cx.err(raw.span(), "record.capture.on", "names no trigger");
+    }
+    Ok(Capture {
+        before_steps,
+        after_steps,
+        on,
+    })
+}
+
+/// `[record]`, checked: positive counts, known words, non-empty patterns, capture windows
+/// in steps of `sample_time_s`.
+pub(super) fn record(
+    cx: &Ctx<'_>,
+    raw: &RawRecord,
+    sample_time_s: Option<f64>,
+) -> Result<Record, ConfigError> {
     let signals = match &raw.signals {
         None => None,
         Some(list) => {
@@ -100,12 +209,18 @@ pub(super) fn record(cx: &Ctx<'_>, raw: &RawRecord) -> Result<Record, ConfigErro
         &[("files", Level::Files), ("report", Level::Report)],
         Level::Files,
     )?;
+    let capture = raw
+        .capture
+        .as_ref()
+        .map(|c| capture(cx, c, sample_time_s))
+        .transpose()?;
     Ok(Record {
         signals,
         decimate,
         details_every,
         timing_all,
         level,
+        capture,
     })
 }
 
@@ -161,7 +276,7 @@ mod tests {
             path: Path::new("run.toml"),
             text,
         };
-        record(&cx, &f.record)
+        record(&cx, &f.record, Some(0.02))
     }
 
     #[test]
@@ -175,6 +290,7 @@ mod tests {
                 details_every: 1,
                 timing_all: true,
                 level: Level::Files,
+                capture: None,
             }
         );
         let r = parse("[record]\ndecimate = 10\n").unwrap();
@@ -207,6 +323,54 @@ mod tests {
         assert_eq!(
             parse("[record]\nlevel = \"report\"\n").unwrap().level,
             Level::Report
+        );
+    }
+
+    #[test]
+    fn capture_windows_are_in_steps_of_the_sample_time() {
+        let r = parse(
+            "[record]\ncapture = { before_s = 1.0, after_s = 0.05, on = [\"deadline_miss\", \"band_exit:cart_pos\"] }\n",
+        )
+        .unwrap();
+        assert_eq!(
+            r.capture,
+            Some(Capture {
+                before_steps: 50,
+                after_steps: 3,
+                on: vec![
+                    (Trigger::DeadlineMiss, 2),
+                    (Trigger::BandExit("cart_pos".into()), 2)
+                ],
+            })
+        );
+        let e = parse("[record]\ncapture = { on = [\"often\"] }\n")
+            .unwrap_err()
+            .0;
+        assert!(
+            e.starts_with("run.toml:2: record.capture.on[0]: 'often' is not one of"),
+            "{e}"
+        );
+        let e = parse("[record]\ncapture = { after_s = -1.0, on = [\"nan\"] }\n")
+            .unwrap_err()
+            .0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.capture.after_s: must be a number of seconds >= 0, got -1"
+        );
+        let text = "[record]\ncapture = { on = [\"nan\"] }\n";
+        #[derive(Deserialize)]
+        struct File {
+            record: RawRecord,
+        }
+        let f: File = toml::from_str(text).unwrap();
+        let cx = Ctx {
+            path: Path::new("run.toml"),
+            text,
+        };
+        let e = record(&cx, &f.record, None).unwrap_err().0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.capture: needs [cycle] sample_time_s (its windows are in simulated time)"
         );
     }
 

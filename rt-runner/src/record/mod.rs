@@ -55,6 +55,101 @@ pub struct Recorder {
     picked: Vec<f64>,
     blank: Vec<bool>,
     pending: Pending,
+    /// The last step whose trace and truth rows, and whose details, were written.
+    trace_written: Option<u64>,
+    details_written: Option<u64>,
+    capture: Option<Box<Windows>>,
+}
+
+/// One capture window: every step from `first_step` to `last_step` is in the files.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Window {
+    /// The trigger that opened it (`deadline_miss`, `event`, `nan`, `band_exit:<signal>`).
+    pub trigger: String,
+    /// The step that fired it.
+    pub trigger_step: u64,
+    /// Its first step.
+    pub first_step: u64,
+    /// Its last step.
+    pub last_step: u64,
+    /// Why it ended: `after_s` (its steps after the last trigger ran out) or `run_end`.
+    pub ended: String,
+}
+
+/// A tracked signal whose band exit opens a window.
+#[derive(Debug)]
+struct BandWatch {
+    name: String,
+    column: usize,
+    reference: f64,
+    changes: Vec<(u64, f64)>,
+    next_change: usize,
+    band: f64,
+    inside: bool,
+}
+
+/// The capture windows' state: the records of the last `before` steps not fully written,
+/// in a ring allocated at setup, and the windows so far.
+#[derive(Debug)]
+struct Windows {
+    before: u64,
+    after: u64,
+    deadline_miss: bool,
+    event: bool,
+    nan: bool,
+    bands: Vec<BandWatch>,
+    ring: Vec<Pending>,
+    head: usize,
+    len: usize,
+    open_until: Option<u64>,
+    windows: Vec<Window>,
+}
+
+impl Windows {
+    /// The trigger that record `r` with values `values` fires, if any.
+    fn fired(&mut self, r: &CycleRecord, values: &[f64]) -> Option<String> {
+        let mut hit = None;
+        for b in &mut self.bands {
+            while let Some(&(s, v)) = b.changes.get(b.next_change) {
+                if s > r.step {
+                    break;
+                }
+                b.reference = v;
+                b.next_change += 1;
+            }
+            let inside = (values[b.column] - b.reference).abs() <= b.band;
+            if b.inside && !inside && hit.is_none() {
+                hit = Some(format!("band_exit:{}", b.name));
+            }
+            b.inside = inside;
+        }
+        if self.deadline_miss && r.flags & flags::MISSED != 0 {
+            return Some("deadline_miss".into());
+        }
+        if self.event && r.flags & flags::EVENT != 0 {
+            return Some("event".into());
+        }
+        if self.nan && r.flags & flags::NAN != 0 {
+            return Some("nan".into());
+        }
+        hit
+    }
+
+    /// Keeps a copy of a record whose rows were not all written.
+    fn keep(&mut self, r: &CycleRecord, data: &[f64], trace: bool, details: bool) {
+        if self.ring.is_empty() {
+            return;
+        }
+        let cap = self.ring.len();
+        let slot = &mut self.ring[self.head];
+        slot.record = *r;
+        slot.data.clear();
+        slot.data.extend_from_slice(data);
+        slot.trace = trace;
+        slot.details = details;
+        self.head = (self.head + 1) % cap;
+        self.len = (self.len + 1).min(cap);
+    }
 }
 
 /// The `trace.csv` columns the patterns select, in column order. A pattern that selects
@@ -173,6 +268,16 @@ pub fn attach(
         bounds: kpi_spec.input_bounds.clone(),
         sample_time_s: cfg.sample_time_s,
     };
+    let capture = match &rec.capture {
+        Some(c) => Some(Box::new(windows(
+            cfg,
+            c,
+            kpi_spec,
+            &columns,
+            logger.layout,
+        )?)),
+        None => None,
+    };
     let width = trace.as_ref().map_or(0, |t| t.pick.len());
     out.record = Some(Box::new(Recorder {
         decimate: rec.decimate,
@@ -191,8 +296,75 @@ pub fn attach(
             data: Vec::with_capacity(logger.layout.stride()),
             ..Pending::default()
         },
+        trace_written: None,
+        details_written: None,
+        capture,
     }));
     Ok(())
+}
+
+/// The capture windows of `[record] capture`: its `band_exit` triggers resolved against the
+/// tracked signals, its ring of `before` records allocated.
+fn windows(
+    cfg: &RunConfig,
+    c: &crate::config::Capture,
+    kpi_spec: &crate::report::kpi::KpiSection,
+    columns: &[String],
+    layout: SlotLayout,
+) -> Result<Windows, String> {
+    use crate::config::Trigger;
+    let mut w = Windows {
+        before: c.before_steps,
+        after: c.after_steps,
+        deadline_miss: false,
+        event: false,
+        nan: false,
+        bands: Vec::new(),
+        ring: Vec::new(),
+        head: 0,
+        len: 0,
+        open_until: None,
+        windows: Vec::new(),
+    };
+    for (i, (t, line)) in c.on.iter().enumerate() {
+        match t {
+            Trigger::DeadlineMiss => w.deadline_miss = true,
+            Trigger::Event => w.event = true,
+            Trigger::Nan => w.nan = true,
+            Trigger::BandExit(name) => {
+                let track = kpi_spec.tracks.iter().find(|k| {
+                    k.band.is_some()
+                        && (k.column == *name
+                            || k.column.split_once('.').map(|x| x.1) == Some(name))
+                });
+                let Some(k) = track else {
+                    return Err(format!(
+                        "{}:{line}: record.capture.on[{i}]: band_exit:{name}: no [[kpi.track]] of '{name}' with a band",
+                        cfg.path.display()
+                    ));
+                };
+                let column = columns.iter().position(|c| *c == k.column).ok_or_else(|| {
+                    format!("{}: no trace.csv column {}", cfg.path.display(), k.column)
+                })?;
+                w.bands.push(BandWatch {
+                    name: name.clone(),
+                    column,
+                    reference: k.reference,
+                    changes: k.changes.clone(),
+                    next_change: 0,
+                    band: k.band.unwrap_or(0.0),
+                    inside: true,
+                });
+            }
+        }
+    }
+    w.ring = (0..c.before_steps)
+        .map(|_| Pending {
+            data: Vec::with_capacity(layout.stride()),
+            ..Pending::default()
+        })
+        .collect();
+    Ok(w)
 }
 
 impl Recorder {
@@ -216,9 +388,17 @@ impl Recorder {
             self.truth_values.resize(v.x.len(), f64::NAN);
         }
         self.kpis.push(r.step, &self.values, &self.truth_values);
-        let trace = r.step.is_multiple_of(self.decimate);
-        let details = r.step.is_multiple_of(self.details_every);
+        let mut trace = r.step.is_multiple_of(self.decimate);
+        let mut details = r.step.is_multiple_of(self.details_every);
+        if self.in_window(r) {
+            (trace, details) = (true, true);
+        }
         self.write(r, &v, trace, details);
+        if let Some(w) = self.capture.as_mut() {
+            if !(trace && details) {
+                w.keep(r, data, !trace, !details);
+            }
+        }
         // Kept for the end of the run, in case this is the last step.
         let p = &mut self.pending;
         p.active = !(trace && details);
@@ -232,12 +412,109 @@ impl Recorder {
         self.end_step(r.step);
     }
 
+    /// Whether record `r` is in a capture window: fires its triggers, opens a window (after
+    /// writing the records of the `before` steps it covers) or extends the open one (windows
+    /// that overlap merge), closes the window that ended.
+    fn in_window(&mut self, r: &CycleRecord) -> bool {
+        let Some(w) = self.capture.as_mut() else {
+            return false;
+        };
+        let fired = w.fired(r, &self.values);
+        if let Some(u) = w.open_until {
+            if r.step > u {
+                w.open_until = None;
+                if let Some(last) = w.windows.last_mut() {
+                    last.ended = "after_s".into();
+                }
+            }
+        }
+        if let Some(trigger) = fired {
+            let first = r.step.saturating_sub(w.before);
+            let until = r.step + w.after;
+            let merge = w
+                .windows
+                .last()
+                .is_some_and(|last| w.open_until.is_some() || last.last_step + 1 >= first);
+            if merge {
+                let last = w.windows.last_mut().expect("a window to merge with");
+                last.ended = "open".into();
+                w.open_until = Some(w.open_until.map_or(until, |u| u.max(until)));
+            } else {
+                w.windows.push(Window {
+                    trigger,
+                    trigger_step: r.step,
+                    first_step: first,
+                    last_step: r.step,
+                    ended: "open".into(),
+                });
+                w.open_until = Some(until);
+            }
+            self.flush_before(first, r.step);
+        }
+        let w = self.capture.as_mut().expect("capture windows");
+        match w.open_until {
+            Some(u) if r.step <= u => {
+                if let Some(last) = w.windows.last_mut() {
+                    last.last_step = r.step;
+                }
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Writes what the ring holds of the steps from `first` to before `step`, each file's
+    /// rows only after the last it has, so that every file stays in step order.
+    fn flush_before(&mut self, first: u64, step: u64) {
+        let Some(mut w) = self.capture.take() else {
+            return;
+        };
+        let cap = w.ring.len();
+        let start = (w.head + cap - w.len) % cap.max(1);
+        for k in 0..w.len {
+            let slot = &w.ring[(start + k) % cap];
+            let s = slot.record.step;
+            if s < first || s >= step {
+                continue;
+            }
+            let trace = slot.trace && self.trace_written.is_none_or(|t| s > t);
+            let details = slot.details && self.details_written.is_none_or(|t| s > t);
+            if !(trace || details) {
+                continue;
+            }
+            let layout = self.layout;
+            let v = layout.split(&slot.data);
+            self.values.clear();
+            self.values
+                .extend(v.x.iter().chain(v.y).chain(v.u).chain(v.p).copied());
+            self.write(&slot.record, &v, trace, details);
+            self.end_step(s);
+        }
+        w.len = 0;
+        self.capture = Some(w);
+    }
+
+    /// The capture windows so far; the open one ends with the run.
+    pub fn windows(&self) -> Vec<Window> {
+        let mut v = self
+            .capture
+            .as_ref()
+            .map_or_else(Vec::new, |w| w.windows.clone());
+        if let Some(last) = v.last_mut().filter(|l| l.ended == "open") {
+            last.ended = "run_end".into();
+        }
+        v
+    }
+
     /// After the last record: writes the rows of the last step drained that its decimation
     /// left out, so that every file ends with the run's last step.
     pub fn end_of_run(&mut self) {
         if !std::mem::take(&mut self.pending.active) {
             return;
         }
+        let s = self.pending.record.step;
+        self.pending.trace &= self.trace_written.is_none_or(|t| s > t);
+        self.pending.details &= self.details_written.is_none_or(|t| s > t);
         let data = std::mem::take(&mut self.pending.data);
         let r = self.pending.record;
         let layout = self.layout;
@@ -290,6 +567,12 @@ impl Recorder {
     /// Writes the rows of `r`, whose values are in `self.values`: trace and truth when
     /// `trace`, the optimizer's details when `details` and the record has them.
     fn write(&mut self, r: &CycleRecord, v: &SlotView<'_>, trace: bool, details: bool) {
+        if trace {
+            self.trace_written = Some(r.step);
+        }
+        if details {
+            self.details_written = Some(r.step);
+        }
         if trace {
             if let Some(t) = self.trace.as_mut() {
                 self.picked.clear();
@@ -349,6 +632,32 @@ impl Recorder {
                 }
             }
         }
+    }
+}
+
+/// The header of `captures.csv`.
+pub const CAPTURES_HEADER: &str = "trigger,trigger_step,first_step,last_step,ended\n";
+
+/// Writes `captures.csv` into the run folder `dir` when the run file asks for capture
+/// windows and files; a failure is a warning (the windows are in `report.json` too).
+pub fn write_captures(cfg: &RunConfig, dir: &Path, windows: &[Window]) {
+    let wanted = cfg.record.as_ref();
+    if !wanted.is_some_and(|r| r.capture.is_some() && r.writes_files()) {
+        return;
+    }
+    let mut text = String::from(CAPTURES_HEADER);
+    for w in windows {
+        text.push_str(&crate::logs::csvfmt::line([
+            w.trigger.clone(),
+            w.trigger_step.to_string(),
+            w.first_step.to_string(),
+            w.last_step.to_string(),
+            w.ended.clone(),
+        ]));
+    }
+    let path = dir.join("captures.csv");
+    if let Err(e) = std::fs::write(&path, text) {
+        crate::cli::console::warning(&format!("cannot write {}: {e}", path.display()));
     }
 }
 

@@ -673,6 +673,7 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         scenario,
         sample_time_s,
         kpi_spec,
+        captures,
         rate_mode,
         rates
     );

@@ -222,6 +222,10 @@ pub struct Report {
     /// `rt-runner report` keeps them rather than compute them from the files.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub kpi_from_records: bool,
+    /// `[record] capture`: each window, its trigger, its first and last step and why it
+    /// ended (`captures.csv` too).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub captures: Vec<crate::record::Window>,
     /// The plugin names that setup had to change (control characters, invalid UTF-8), with
     /// the plugin's bytes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

@@ -1072,6 +1072,10 @@ fn final_report(
         (kpi, plots)
     });
     rep.kpi_from_records = cfg.record.as_ref().is_some_and(|r| r.kpis_need_records());
+    if let Some(r) = logger.outputs.record.as_ref() {
+        rep.captures = r.windows();
+        crate::record::write_captures(cfg, dir, &rep.captures);
+    }
     match kpi {
         Some(Ok(k)) => rep.kpi = k,
         Some(Err(e)) => console::warning(&format!("no KPIs: {e}")),
