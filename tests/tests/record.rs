@@ -311,3 +311,48 @@ fn capture_windows_keep_every_step_around_each_trigger_and_merge_when_they_overl
         r.one_line_error()
     );
 }
+
+/// The bytes of the files in `dir` other than `report.json`.
+fn recorded_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .filter(|e| e.file_name() != "report.json")
+        .map(|e| e.metadata().unwrap().len())
+        .sum()
+}
+
+#[test]
+fn a_size_budget_stops_the_recording_or_the_run() {
+    let dir = TempDir::new("record-budget");
+    let base = crane("crane.toml", 200);
+    let full = ok_run(&dir, "full", &base);
+    // About 6.7 kB a step: 0.3 MB is reached near step 45.
+    let out = ok_run(&dir, "rec", &(base.clone() + "[record]\nmax_mb = 0.3\n"));
+    let rep = report(&out);
+    let b = &rep["record_budget"];
+    assert_eq!(b["action"], "stop-recording", "{rep}");
+    assert_eq!(b["max_bytes"], 300_000);
+    let step = b["step"].as_u64().unwrap();
+    assert!((20..150).contains(&step), "{b}");
+    // The run went on; the files end at that step, within the budget and one step's rows.
+    assert_eq!(rep["cycles"], 200);
+    let bytes = recorded_bytes(&out);
+    assert!(bytes > 300_000 && bytes < 300_000 + 8_000, "{bytes}");
+    assert_eq!(b["bytes"].as_u64(), Some(bytes));
+    let (_, rows) = csv(&out.join("trace.csv"));
+    assert_eq!(rows.last().unwrap()[0], step.to_string());
+    assert_eq!(rep["last_step"], step);
+    // The KPIs are those of every step.
+    assert_kpis_close(&kpis(&full), &kpis(&out));
+    // stop-run: the run stops (exit 1, as for a full disk) well before its 10,000 steps
+    // (the RT thread is at most the ring's 4096 records ahead of the logger).
+    let text = crane("crane.toml", 10_000) + "[record]\nmax_mb = 0.3\non_full = \"stop-run\"\n";
+    let (out, r) = run(&dir, "stop", &text);
+    r.expect_code(1);
+    let rep = report(&out);
+    assert_eq!(rep["stop_reason"], "record-budget", "{rep}");
+    assert!(rep["cycles"].as_u64().unwrap() < 5_000, "{rep}");
+    let detail = rep["stop_detail"].as_str().unwrap();
+    assert!(detail.contains("reached [record] max_mb"), "{detail}");
+}

@@ -16,6 +16,8 @@ pub(super) struct RawRecord {
     timing: Option<Spanned<String>>,
     level: Option<Spanned<String>>,
     capture: Option<Spanned<RawCapture>>,
+    max_mb: Option<Spanned<f64>>,
+    on_full: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -91,6 +93,10 @@ pub struct Record {
     pub level: Level,
     /// `capture` (`None`: no window).
     pub capture: Option<Capture>,
+    /// `max_mb`, in bytes (`None`: no budget).
+    pub max_bytes: Option<u64>,
+    /// `on_full = "stop-run"` (true) or `"stop-recording"` (false, the default).
+    pub stop_run: bool,
 }
 
 impl Record {
@@ -214,6 +220,25 @@ pub(super) fn record(
         .as_ref()
         .map(|c| capture(cx, c, sample_time_s))
         .transpose()?;
+    let max_bytes = match &raw.max_mb {
+        None => None,
+        Some(m) if m.get_ref().is_finite() && *m.get_ref() > 0.0 => {
+            Some((m.get_ref() * 1e6) as u64)
+        }
+        Some(m) => {
+            return cx.err(
+                m.span(),
+                "record.max_mb",
+                format!("must be a number of megabytes > 0, got {}", m.get_ref()),
+            )
+        }
+    };
+    let stop_run = cx.enum_value(
+        &raw.on_full,
+        "record.on_full",
+        &[("stop-recording", false), ("stop-run", true)],
+        false,
+    )?;
     Ok(Record {
         signals,
         decimate,
@@ -221,6 +246,8 @@ pub(super) fn record(
         timing_all,
         level,
         capture,
+        max_bytes,
+        stop_run,
     })
 }
 
@@ -291,6 +318,8 @@ mod tests {
                 timing_all: true,
                 level: Level::Files,
                 capture: None,
+                max_bytes: None,
+                stop_run: false,
             }
         );
         let r = parse("[record]\ndecimate = 10\n").unwrap();
@@ -323,6 +352,17 @@ mod tests {
         assert_eq!(
             parse("[record]\nlevel = \"report\"\n").unwrap().level,
             Level::Report
+        );
+        let r = parse("[record]\nmax_mb = 1.5\non_full = \"stop-run\"\n").unwrap();
+        assert_eq!((r.max_bytes, r.stop_run), (Some(1_500_000), true));
+        let e = parse("[record]\nmax_mb = 0\n").unwrap_err().0;
+        assert!(e.starts_with("run.toml:2: record.max_mb: "), "{e}");
+        let e = parse("[record]\non_full = \"drop-oldest\"\n")
+            .unwrap_err()
+            .0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.on_full: 'drop-oldest' is not one of \"stop-recording\", \"stop-run\""
         );
     }
 

@@ -157,6 +157,11 @@ impl LogFile {
     pub fn records_lost(&self) -> u64 {
         self.records_lost
     }
+
+    /// Bytes on disk and in the buffer (what the file will hold once flushed).
+    pub fn bytes_recorded(&self) -> u64 {
+        self.good_len + self.buf.len() as u64
+    }
 }
 
 /// The layout of `timing.csv`: which columns, in which order, with which meaning. Raise it
@@ -883,6 +888,7 @@ impl Logger {
             // One commit per base tick, lines or not, like opt_details.csv.
             rf.file.commit_step(r.step);
         }
+        crate::record::after_record(&mut self.outputs, r.step);
         self.last_step = Some(r.step);
     }
 }
@@ -985,12 +991,15 @@ pub fn drain(
                 }
             }
             ring.recycle(e.data);
+            if crate::record::wants_stop(&logger.outputs) {
+                status.stop.store(true, Relaxed);
+            }
             n += 1;
             if n % 4096 == 0 && live.on() && last_status.elapsed() >= Duration::from_millis(250) {
                 break;
             }
         }
-        if logger.outputs.first_error().is_some() {
+        if logger.outputs.first_error().is_some() || crate::record::wants_stop(&logger.outputs) {
             status.stop.store(true, Relaxed);
         }
         drift.poll(status);

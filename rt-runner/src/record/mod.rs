@@ -15,7 +15,7 @@ use rt_core::ring::{flags, CycleRecord, SlotLayout, SlotView};
 use rt_offline::kpi;
 
 use crate::config::{glob_match, RunConfig};
-use crate::logs::logger::{LogFile, Logger};
+use crate::logs::logger::{LogFile, Logger, OutputFile, Outputs, RateFile};
 use crate::logs::trace_csv;
 use writer::{CsvWriter, Row, Schema, Writer};
 
@@ -59,6 +59,33 @@ pub struct Recorder {
     trace_written: Option<u64>,
     details_written: Option<u64>,
     capture: Option<Box<Windows>>,
+    budget: Option<Budget>,
+}
+
+/// `[record] max_mb`: the bytes the recorded files may hold, and what happened when they
+/// were full.
+#[derive(Debug)]
+struct Budget {
+    max_bytes: u64,
+    stop_run: bool,
+    full: Option<BudgetFull>,
+    /// The logger's files, taken out of its hands when recording stopped (still flushed and
+    /// synced at the end).
+    held: Vec<LogFile>,
+    held_rates: Vec<RateFile>,
+}
+
+/// What the size budget did: `report.json`'s `record_budget`.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct BudgetFull {
+    /// `max_mb` in bytes.
+    pub max_bytes: u64,
+    /// `stop-recording` or `stop-run`.
+    pub action: String,
+    /// The step whose rows took the files past the budget (the last step recorded).
+    pub step: u64,
+    /// The bytes the files held then.
+    pub bytes: u64,
 }
 
 /// One capture window: every step from `first_step` to `last_step` is in the files.
@@ -299,6 +326,13 @@ pub fn attach(
         trace_written: None,
         details_written: None,
         capture,
+        budget: rec.max_bytes.map(|max_bytes| Budget {
+            max_bytes,
+            stop_run: rec.stop_run,
+            full: None,
+            held: Vec::new(),
+            held_rates: Vec::new(),
+        }),
     }));
     Ok(())
 }
@@ -388,6 +422,9 @@ impl Recorder {
             self.truth_values.resize(v.x.len(), f64::NAN);
         }
         self.kpis.push(r.step, &self.values, &self.truth_values);
+        if self.recording_stopped() {
+            return;
+        }
         let mut trace = r.step.is_multiple_of(self.decimate);
         let mut details = r.step.is_multiple_of(self.details_every);
         if self.in_window(r) {
@@ -509,7 +546,7 @@ impl Recorder {
     /// After the last record: writes the rows of the last step drained that its decimation
     /// left out, so that every file ends with the run's last step.
     pub fn end_of_run(&mut self) {
-        if !std::mem::take(&mut self.pending.active) {
+        if !std::mem::take(&mut self.pending.active) || self.recording_stopped() {
             return;
         }
         let s = self.pending.record.step;
@@ -532,14 +569,19 @@ impl Recorder {
         self.kpis.finish()
     }
 
-    /// The files written.
+    /// The files written, with those the budget took from the logger.
     pub fn files(&self) -> impl Iterator<Item = &LogFile> {
         let tables = [self.trace.as_ref(), self.truth.as_ref()]
             .into_iter()
             .flatten();
+        let held = self
+            .budget
+            .iter()
+            .flat_map(|b| b.held.iter().chain(b.held_rates.iter().map(|r| &r.file)));
         tables
             .map(|t| t.writer.file())
             .chain(self.details.as_ref().map(|d| d.file()))
+            .chain(held)
     }
 
     /// The files written, writable.
@@ -547,9 +589,27 @@ impl Recorder {
         let tables = [self.trace.as_mut(), self.truth.as_mut()]
             .into_iter()
             .flatten();
+        let held = self.budget.iter_mut().flat_map(|b| {
+            b.held
+                .iter_mut()
+                .chain(b.held_rates.iter_mut().map(|r| &mut r.file))
+        });
         tables
             .map(|t| t.writer.file_mut())
             .chain(self.details.as_mut().map(|d| d.file_mut()))
+            .chain(held)
+    }
+
+    /// Whether the budget stopped the recording.
+    fn recording_stopped(&self) -> bool {
+        self.budget
+            .as_ref()
+            .is_some_and(|b| b.full.is_some() && !b.stop_run)
+    }
+
+    /// What the size budget did, if the files reached it.
+    pub fn budget_full(&self) -> Option<BudgetFull> {
+        self.budget.as_ref().and_then(|b| b.full.clone())
     }
 
     fn end_step(&mut self, step: u64) {
@@ -633,6 +693,64 @@ impl Recorder {
             }
         }
     }
+}
+
+/// After each record: when the recorded files hold more than `[record] max_mb`, stops the
+/// recording (the logger's files are taken from it, flushed and synced at the end as
+/// always) or asks for the run to stop ([`wants_stop`]).
+///
+/// # Real-time
+///
+/// On the logger thread only; sums the sizes of the run's files (a few additions a record).
+pub fn after_record(out: &mut Outputs, step: u64) {
+    let Some(b) = out.record.as_ref().and_then(|r| r.budget.as_ref()) else {
+        return;
+    };
+    if b.full.is_some() {
+        return;
+    }
+    let max = b.max_bytes;
+    let bytes: u64 = out.files().map(LogFile::bytes_recorded).sum();
+    if bytes <= max {
+        return;
+    }
+    let mut held = Vec::new();
+    let mut held_rates = Vec::new();
+    let stop_run = b.stop_run;
+    if !stop_run {
+        for f in OutputFile::ALL {
+            if let Some(file) = out.slot(f).take() {
+                held.push(file);
+            }
+        }
+        held_rates = std::mem::take(&mut out.rates);
+    }
+    let b = out
+        .record
+        .as_mut()
+        .and_then(|r| r.budget.as_mut())
+        .expect("a budget");
+    b.held = held;
+    b.held_rates = held_rates;
+    b.full = Some(BudgetFull {
+        max_bytes: max,
+        action: if stop_run {
+            "stop-run"
+        } else {
+            "stop-recording"
+        }
+        .into(),
+        step,
+        bytes,
+    });
+}
+
+/// Whether `[record] on_full = "stop-run"` asks for the run to stop.
+pub fn wants_stop(out: &Outputs) -> bool {
+    out.record
+        .as_ref()
+        .and_then(|r| r.budget.as_ref())
+        .is_some_and(|b| b.stop_run && b.full.is_some())
 }
 
 /// The header of `captures.csv`.

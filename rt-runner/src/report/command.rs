@@ -674,6 +674,7 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         sample_time_s,
         kpi_spec,
         captures,
+        record_budget,
         rate_mode,
         rates
     );

@@ -226,6 +226,9 @@ pub struct Report {
     /// ended (`captures.csv` too).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub captures: Vec<crate::record::Window>,
+    /// `[record] max_mb`: when and what the size budget did, when the files reached it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record_budget: Option<crate::record::BudgetFull>,
     /// The plugin names that setup had to change (control characters, invalid UTF-8), with
     /// the plugin's bytes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

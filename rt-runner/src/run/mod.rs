@@ -1074,6 +1074,18 @@ fn final_report(
     rep.kpi_from_records = cfg.record.as_ref().is_some_and(|r| r.kpis_need_records());
     if let Some(r) = logger.outputs.record.as_ref() {
         rep.captures = r.windows();
+        rep.record_budget = r.budget_full();
+        if let Some(b) = rep
+            .record_budget
+            .as_ref()
+            .filter(|b| b.action == "stop-run")
+        {
+            rep.stop_reason = "record-budget".into();
+            rep.stop_detail = format!(
+                "the recorded files reached [record] max_mb ({} bytes of {}) at step {}",
+                b.bytes, b.max_bytes, b.step
+            );
+        }
         crate::record::write_captures(cfg, dir, &rep.captures);
     }
     match kpi {
