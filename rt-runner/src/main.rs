@@ -79,6 +79,10 @@ struct RunArgs {
     /// mlockall are not available.
     #[arg(long)]
     require_rt: bool,
+    /// Run even when the estimate of the bytes the run will record exceeds the free space of
+    /// the output folder's file system.
+    #[arg(long)]
+    force: bool,
 }
 
 fn main() {
@@ -171,6 +175,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                         },
                         priority: a.priority,
                         require_rt: a.require_rt,
+                        force: a.force,
                     },
                     argv,
                 ),

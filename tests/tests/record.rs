@@ -356,3 +356,46 @@ fn a_size_budget_stops_the_recording_or_the_run() {
     let detail = rep["stop_detail"].as_str().unwrap();
     assert!(detail.contains("reached [record] max_mb"), "{detail}");
 }
+
+#[test]
+fn a_run_that_would_not_fit_is_refused_unless_a_budget_or_force_says_otherwise() {
+    let dir = TempDir::new("record-space");
+    // A trillion steps of about 7 kB: more than any disk holds.
+    let text = crane("crane.toml", 1_000_000_000_000);
+    let (out, r) = run(&dir, "huge", &text);
+    r.expect_code(2);
+    let e = r.one_line_error().to_string();
+    let number_after = |what: &str| -> f64 {
+        let i = e.find(what).unwrap_or_else(|| panic!("{what:?} in {e}")) + what.len();
+        e[i..].split(' ').next().unwrap().parse().unwrap()
+    };
+    let estimate = number_after("the run would record about ");
+    let per_step = number_after(" bytes (");
+    assert!(
+        (6_000.0..9_000.0).contains(&per_step),
+        "the crane's step is about 7 kB: {e}"
+    );
+    assert_eq!(estimate, per_step * 1e12, "{e}");
+    assert!(e.contains(" bytes free: "), "{e}");
+    assert!(!out.join("trace.csv").exists());
+    // A budget bounds the files: the run goes, and stops at its budget.
+    let budget = text.clone() + "[record]\nmax_mb = 0.2\non_full = \"stop-run\"\n";
+    let (out, r) = run(&dir, "budget", &budget);
+    r.expect_code(1);
+    assert_eq!(report(&out)["stop_reason"], "record-budget");
+    // --force: the run goes (until SIGINT stops it).
+    let file = write_file(dir.path(), "forced.toml", &text);
+    let out = dir.join("forced");
+    let mut c = rt_runner_command();
+    c.current_dir(dir.path()).env_remove("CRANE_SIM_CONFIG");
+    let args = ["run", path_str(&file), "--out", path_str(&out), "--force"];
+    let mut child = common::spawn(c, &args, common::Capture::Pipes);
+    let trace = out.join("trace.csv");
+    child.wait_until(std::time::Duration::from_secs(20), |_| {
+        std::fs::metadata(&trace).is_ok_and(|m| m.len() > 100_000)
+    });
+    child.signal(libc::SIGINT);
+    let r = child.finish(std::time::Duration::from_secs(20));
+    r.expect_code(0);
+    assert_eq!(report(&out)["stop_reason"], "signal");
+}

@@ -124,6 +124,8 @@ pub struct RunConfig {
     pub events: Vec<EventSpec>,
     /// `[record]` (`None`: no section, every step of every file `[output]` asks for).
     pub record: Option<Record>,
+    /// `--force`: no refusal of a run whose files would not fit on the disk.
+    pub force: bool,
 }
 
 impl RunConfig {
@@ -157,4 +159,6 @@ pub struct Overrides {
     pub priority: Option<i32>,
     /// `--require-rt`.
     pub require_rt: bool,
+    /// `--force`: run even when the estimate of the recorded bytes exceeds the free space.
+    pub force: bool,
 }

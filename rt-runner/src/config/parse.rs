@@ -135,6 +135,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         kpi,
         events,
         record,
+        force: ov.force,
     })
 }
 

@@ -256,6 +256,7 @@ fn overrides_win() {
             cpu: Some(0),
             priority: Some(10),
             require_rt: true,
+            force: false,
         },
     )
     .unwrap();

@@ -753,6 +753,70 @@ pub fn wants_stop(out: &Outputs) -> bool {
         .is_some_and(|b| b.stop_run && b.full.is_some())
 }
 
+/// The bytes a step's rows take in the run's files, estimated from the counts of values
+/// (about 21 characters a value in the CSV files, 10 in `GEMSTrace.log`), with `[record]`'s
+/// columns and decimation.
+pub fn bytes_per_step(cfg: &RunConfig, l: SlotLayout) -> f64 {
+    let rec = cfg.record.as_ref();
+    if rec.is_some_and(|r| !r.writes_files()) {
+        return 0.0;
+    }
+    let values = (l.nx + l.ny + l.nu + l.np) as f64;
+    let kept = |every: u64| 1.0 / every as f64;
+    let (decimate, details_every) = rec.map_or((1, 1), |r| (r.decimate, r.details_every));
+    let mut b = 0.0;
+    if cfg.trace_csv {
+        b += (16.0 + 21.0 * values) * kept(decimate);
+    }
+    if cfg.truth {
+        b += (8.0 + 21.0 * (l.nx + l.np) as f64) * kept(decimate);
+    }
+    if cfg.details_horizon > 0 {
+        let row = 8.0 + 21.0 * (l.nu + l.ny + l.nx) as f64;
+        b += row * l.details_horizon as f64 * kept(details_every);
+    }
+    if cfg.timing {
+        b += 140.0;
+    }
+    if cfg.trace {
+        b += 8.0 + 10.0 * values;
+    }
+    if cfg.meas {
+        b += 180.0;
+    }
+    b
+}
+
+/// Before the first step: refuses a run whose files, estimated from [`bytes_per_step`] and
+/// its steps, would not fit in the free space of `dir`'s file system, unless `[record]
+/// max_mb` bounds them or `--force` is given. A run of unknown length is not checked. The
+/// error gives both numbers.
+pub fn check_space(cfg: &RunConfig, layout: SlotLayout, dir: &Path) -> Result<(), String> {
+    if cfg.force || cfg.record.as_ref().is_some_and(|r| r.max_bytes.is_some()) {
+        return Ok(());
+    }
+    let steps = match (cfg.steps, cfg.duration_ns) {
+        (Some(s), _) => s,
+        (None, Some(d)) if cfg.period_ns > 0 => d / cfg.period_ns,
+        _ => return Ok(()),
+    };
+    let per_step = bytes_per_step(cfg, layout);
+    let estimate = per_step * steps as f64;
+    let Ok(fs) = nix::sys::statvfs::statvfs(dir) else {
+        return Ok(());
+    };
+    let free = fs.blocks_available() as f64 * fs.fragment_size() as f64;
+    if estimate <= free {
+        return Ok(());
+    }
+    Err(format!(
+        "{}: the run would record about {:.0} bytes ({per_step:.0} a step for {steps} steps), but {} has {free:.0} bytes free: record less ([record]), set [record] max_mb, or pass --force",
+        cfg.path.display(),
+        estimate,
+        dir.display()
+    ))
+}
+
 /// The header of `captures.csv`.
 pub const CAPTURES_HEADER: &str = "trigger,trigger_step,first_step,last_step,ended\n";
 

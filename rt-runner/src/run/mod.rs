@@ -636,6 +636,8 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
     let mut logger = open_logs(cfg, dir, &mut setup)?;
     crate::record::attach(cfg, &setup.sup.names, &ident.kpi, &mut logger)
         .map_err(|e| Exit::new(ExitCode::Config, e))?;
+    crate::record::check_space(cfg, logger.layout, dir)
+        .map_err(|e| Exit::new(ExitCode::Config, e))?;
     let steal0 = report::steal_ns_now();
     let outcome = run_threads(cfg, dir, argv, &mut setup, &mut logger, &ident)?;
     let steal1 = report::steal_ns_now();
