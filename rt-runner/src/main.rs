@@ -87,6 +87,10 @@ struct RunArgs {
     /// tuning of the run file's `[tune]` parameters, stop.
     #[arg(long, value_name = "PATH")]
     control: Option<PathBuf>,
+    /// Run even when the estimate of the bytes the run will record exceeds the free space of
+    /// the output folder's file system.
+    #[arg(long)]
+    force: bool,
 }
 
 fn main() {
@@ -183,6 +187,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                             },
                             priority: a.priority,
                             require_rt: a.require_rt,
+                            force: a.force,
                         },
                         argv,
                         a.control.as_deref(),

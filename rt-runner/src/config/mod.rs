@@ -5,7 +5,8 @@
 //!
 //! `parse` reads the file as TOML and hands each section to its module: `plugins`, `cycle`
 //! (with the run's length), `realtime`, `rates`, `output`, `params` (`[optimizer]`,
-//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi` and `env`.
+//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi`, `record`
+//! and `env`.
 //! `error` maps a byte span to its line and a TOML error to its line and key.
 
 mod cycle;
@@ -19,6 +20,7 @@ mod parse;
 mod plugins;
 mod rates;
 mod realtime;
+mod record;
 mod safety;
 mod scenario;
 #[cfg(test)]
@@ -29,6 +31,7 @@ pub use events::{EventChange, EventSpec};
 pub use kpi::{InputBound, Kpi, Reference, Track};
 pub use params::{resolve_named, unset, EstimatorParams, ModelParams, NamedValue};
 pub use parse::{load, parse};
+pub use record::{glob_match, Capture, Level, Record, Trigger};
 pub use scenario::Scenario;
 
 use std::path::PathBuf;
@@ -119,6 +122,10 @@ pub struct RunConfig {
     pub kpi: Kpi,
     /// `[[events]]`, in file order.
     pub events: Vec<EventSpec>,
+    /// `[record]` (`None`: no section, every step of every file `[output]` asks for).
+    pub record: Option<Record>,
+    /// `--force`: no refusal of a run whose files would not fit on the disk.
+    pub force: bool,
 }
 
 impl RunConfig {
@@ -152,4 +159,6 @@ pub struct Overrides {
     pub priority: Option<i32>,
     /// `--require-rt`.
     pub require_rt: bool,
+    /// `--force`: run even when the estimate of the recorded bytes exceeds the free space.
+    pub force: bool,
 }

@@ -256,6 +256,7 @@ fn overrides_win() {
             cpu: Some(0),
             priority: Some(10),
             require_rt: true,
+            force: false,
         },
     )
     .unwrap();
@@ -523,7 +524,7 @@ proptest::proptest! {
 }
 
 /// The sources of the sections' parsers.
-const PARSER_SOURCES: [&str; 12] = [
+const PARSER_SOURCES: [&str; 13] = [
     include_str!("parse.rs"),
     include_str!("plugins.rs"),
     include_str!("cycle.rs"),
@@ -536,6 +537,7 @@ const PARSER_SOURCES: [&str; 12] = [
     include_str!("kpi.rs"),
     include_str!("events.rs"),
     include_str!("../run/tune.rs"),
+    include_str!("record.rs"),
 ];
 
 /// The field names of `struct NAME` in the parser's sources: the parser's keys.
@@ -609,6 +611,7 @@ fn the_double_integrator_example_shows_every_key_with_a_comment() {
         ("kpi.track", "RawTrack"),
         ("events", "RawEvent"),
         ("tune", "RawTune"),
+        ("record", "RawRecord"),
     ];
     // Every top-level table of the parser is here (env holds free keys).
     let mut top: Vec<String> = tables

@@ -67,6 +67,9 @@ pub fn drain(
                 }
             }
             ring.recycle(e.data);
+            if crate::record::wants_stop(&logger.outputs) {
+                status.stop.store(true, Relaxed);
+            }
             n += 1;
             if n % 4096 == 0 && live.on() && last_status.elapsed() >= Duration::from_millis(250) {
                 break;
@@ -82,7 +85,7 @@ pub fn drain(
                 break;
             }
         }
-        if logger.outputs.first_error().is_some() {
+        if logger.outputs.first_error().is_some() || crate::record::wants_stop(&logger.outputs) {
             status.stop.store(true, Relaxed);
         }
         if let Some(t) = logger.outputs.live.as_mut() {

@@ -143,6 +143,11 @@ impl LogFile {
     pub fn records_lost(&self) -> u64 {
         self.records_lost
     }
+
+    /// Bytes on disk and in the buffer (what the file will hold once flushed).
+    pub fn bytes_recorded(&self) -> u64 {
+        self.good_len + self.buf.len() as u64
+    }
 }
 
 /// `fsync` of a folder, for its directory entries; best effort (some file systems refuse).

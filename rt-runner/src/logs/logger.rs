@@ -58,8 +58,12 @@ impl Logger {
 
     /// After the last record: writes the `events.csv` rows of the first `applied` events
     /// (`Status::events_applied`) that no record brought, because the records of their
-    /// cycles were dropped or the run stopped before those cycles were logged.
+    /// cycles were dropped or the run stopped before those cycles were logged; and, with
+    /// `[record]`, the rows of the last step that its decimation left out.
     pub fn write_unlogged_events(&mut self, applied: u64) {
+        if let Some(r) = self.outputs.record.as_mut() {
+            r.end_of_run();
+        }
         self.outputs.append_event_rows(applied as usize);
         if let Some(f) = self.outputs.events.as_mut() {
             if let Some(h) = self.outputs.host_rows.as_mut() {
@@ -79,6 +83,9 @@ impl Logger {
         }
         if let Some(t) = self.figures.as_mut() {
             t.add(r);
+        }
+        if let Some(rec) = self.outputs.record.as_mut() {
+            rec.handle(r, &e.data);
         }
         if let Some(f) = self.outputs.trace.as_mut() {
             trace::format_row(f.buf(), r.step, &v, &mut self.outputs.trace_cache);
@@ -139,6 +146,7 @@ impl Logger {
             // One commit per base tick, lines or not, like opt_details.csv.
             rf.file.commit_step(r.step);
         }
+        crate::record::after_record(&mut self.outputs, r.step);
         self.last_step = Some(r.step);
     }
 }

@@ -106,6 +106,9 @@ pub struct Outputs {
     pub rates: Vec<RateFile>,
     /// The texts of `GEMSTrace.log`'s last row.
     pub trace_cache: trace::RowCache,
+    /// `[record]`: the trace, truth and details files it selects and decimates, and the
+    /// KPIs computed as the run goes.
+    pub record: Option<Box<crate::record::Recorder>>,
     /// The live tap of the control socket (`rt-runner run --control`), if any.
     pub live: Option<Box<crate::logs::live::LiveTap>>,
     /// The rows of the host's parameter changes (`--control` with `[tune]`), for
@@ -168,6 +171,7 @@ impl Outputs {
         .into_iter()
         .flatten()
         .chain(self.rates.iter_mut().map(|r| &mut r.file))
+        .chain(self.record.iter_mut().flat_map(|r| r.files_mut()))
     }
 
     /// The files that are written.
@@ -184,6 +188,7 @@ impl Outputs {
         .into_iter()
         .flatten()
         .chain(self.rates.iter().map(|r| &r.file))
+        .chain(self.record.iter().flat_map(|r| r.files()))
     }
 
     /// The first write error of any file.

@@ -423,12 +423,12 @@ const OUTPUT_FILES: [OutputSpec; 7] = [
     },
     OutputSpec {
         file: OutputFile::Details,
-        wanted: |c| c.details_horizon > 0,
+        wanted: |c| c.details_horizon > 0 && c.record.as_ref().is_none_or(|r| r.writes_files()),
         header: |h| logger::details_header(h.names).into_bytes(),
     },
     OutputSpec {
         file: OutputFile::Events,
-        wanted: |c| !c.events.is_empty(),
+        wanted: |c| !c.events.is_empty() && c.record.as_ref().is_none_or(|r| r.writes_files()),
         header: |_| crate::logs::events_csv::HEADER.as_bytes().to_vec(),
     },
 ];
@@ -713,7 +713,12 @@ fn run_in(
     // `[tune]` is checked against the plugins with or without a control socket.
     let prepared = tune::prepare(tune_spec, &setup.sup, cfg)?.filter(|_| controlled.is_some());
     let ident = Identity::of(cfg, &setup, started)?;
+    let steal0 = report::steal_ns_now();
     let mut logger = open_logs(cfg, dir, &mut setup, prepared.is_some())?;
+    crate::record::attach(cfg, &setup.sup.names, &ident.kpi, &mut logger)
+        .map_err(|e| Exit::new(ExitCode::Config, e))?;
+    crate::record::check_space(cfg, logger.layout, dir)
+        .map_err(|e| Exit::new(ExitCode::Config, e))?;
     let (handle, host) = match prepared {
         Some(p) => {
             logger.outputs.host_rows = Some(p.rows);
@@ -736,7 +741,6 @@ fn run_in(
         );
         c.stop_request.clone()
     });
-    let steal0 = report::steal_ns_now();
     let outcome = run_threads(
         cfg,
         dir,
@@ -1206,8 +1210,13 @@ fn final_report(
                 .name("plots".into())
                 .spawn_scoped(scope, move || write_plots(dir, rep, stats, series))
         });
-        let kpi = (cfg.trace_csv && rep.records_lost_reason.is_none())
-            .then(|| crate::report::kpi::control_kpis(dir, rep));
+        // With [record], those the logger computed from every record.
+        let streamed = logger.outputs.record.as_ref().map(|r| Ok(r.kpis()));
+        let kpi = match streamed {
+            Some(k) => rep.records_lost_reason.is_none().then_some(k),
+            None => (cfg.trace_csv && rep.records_lost_reason.is_none())
+                .then(|| crate::report::kpi::control_kpis(dir, rep)),
+        };
         let plots = plots.map(|spawned| match spawned {
             Ok(handle) => handle
                 .join()
@@ -1217,6 +1226,23 @@ fn final_report(
         });
         (kpi, plots)
     });
+    rep.kpi_from_records = cfg.record.as_ref().is_some_and(|r| r.kpis_need_records());
+    if let Some(r) = logger.outputs.record.as_ref() {
+        rep.captures = r.windows();
+        rep.record_budget = r.budget_full();
+        if let Some(b) = rep
+            .record_budget
+            .as_ref()
+            .filter(|b| b.action == "stop-run")
+        {
+            rep.stop_reason = "record-budget".into();
+            rep.stop_detail = format!(
+                "the recorded files reached [record] max_mb ({} bytes of {}) at step {}",
+                b.bytes, b.max_bytes, b.step
+            );
+        }
+        crate::record::write_captures(cfg, dir, &rep.captures);
+    }
     match kpi {
         Some(Ok(k)) => rep.kpi = k,
         Some(Err(e)) => console::warning(&format!("no KPIs: {e}")),

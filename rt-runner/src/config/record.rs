@@ -1,0 +1,428 @@
+//! `[record]`: what a run keeps of its steps: which `trace.csv` columns, every how many
+//! steps, whether every cycle's timing, or nothing but the report. Without the section a run
+//! writes what `[output]` says, every step.
+
+use serde::Deserialize;
+use toml::Spanned;
+
+use super::error::{ConfigError, Ctx};
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawRecord {
+    signals: Option<Vec<Spanned<String>>>,
+    decimate: Option<Spanned<i64>>,
+    details_every: Option<Spanned<i64>>,
+    timing: Option<Spanned<String>>,
+    level: Option<Spanned<String>>,
+    capture: Option<Spanned<RawCapture>>,
+    max_mb: Option<Spanned<f64>>,
+    on_full: Option<Spanned<String>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawCapture {
+    before_s: Option<Spanned<f64>>,
+    after_s: Option<Spanned<f64>>,
+    on: Vec<Spanned<String>>,
+}
+
+/// What opens a capture window.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Trigger {
+    /// `deadline_miss`: a cycle that missed its deadline.
+    DeadlineMiss,
+    /// `event`: a cycle before whose calls scenario events were applied.
+    Event,
+    /// `nan`: a cycle in which a NaN was seen.
+    Nan,
+    /// `band_exit:<signal>`: a tracked signal (`[[kpi.track]]` with a band) leaving its band.
+    BandExit(String),
+}
+
+impl Trigger {
+    /// Its name in the run file.
+    pub fn name(&self) -> String {
+        match self {
+            Trigger::DeadlineMiss => "deadline_miss".into(),
+            Trigger::Event => "event".into(),
+            Trigger::Nan => "nan".into(),
+            Trigger::BandExit(s) => format!("band_exit:{s}"),
+        }
+    }
+}
+
+/// `[record] capture`: every step in a window around each trigger, in steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Capture {
+    /// `round(before_s / sample_time_s)`.
+    pub before_steps: u64,
+    /// `round(after_s / sample_time_s)`.
+    pub after_steps: u64,
+    /// `on`, each with its line.
+    pub on: Vec<(Trigger, usize)>,
+}
+
+/// What `[record] level` keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    /// The files `[output]` asks for (the default).
+    Files,
+    /// `report.json` alone: no log file, no plot; the control KPIs are computed as the run
+    /// goes.
+    Report,
+}
+
+/// `[record]`, validated. The signal patterns are checked against the plugins' names at
+/// setup ([`crate::record`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    /// `signals`: globs over `trace.csv` column names (`*` any text, `?` one character),
+    /// each with its line in the run file; `None`: every column.
+    pub signals: Option<Vec<(String, usize)>>,
+    /// `decimate`: every N-th step is kept in `trace.csv`, `truth.csv` and
+    /// `opt_details.csv`, and step 0 and the last step (default 1: every step).
+    pub decimate: u64,
+    /// `details_every`: the same for `opt_details.csv` alone (default: `decimate`).
+    pub details_every: u64,
+    /// `timing = "all"`: `timing.csv` has every cycle (the default); `"stats"`: only the
+    /// report's histograms and counts, no `timing.csv`.
+    pub timing_all: bool,
+    /// `level`.
+    pub level: Level,
+    /// `capture` (`None`: no window).
+    pub capture: Option<Capture>,
+    /// `max_mb`, in bytes (`None`: no budget).
+    pub max_bytes: Option<u64>,
+    /// `on_full = "stop-run"` (true) or `"stop-recording"` (false, the default).
+    pub stop_run: bool,
+}
+
+impl Record {
+    /// Whether the run writes any log file.
+    pub fn writes_files(&self) -> bool {
+        self.level == Level::Files
+    }
+
+    /// Whether the files keep less than the control KPIs need (every step of every
+    /// column): then only the KPIs computed as the run goes are right.
+    pub fn kpis_need_records(&self) -> bool {
+        !self.writes_files() || self.signals.is_some() || self.decimate > 1
+    }
+}
+
+fn every(cx: &Ctx<'_>, v: &Option<Spanned<i64>>, key: &str) -> Result<Option<u64>, ConfigError> {
+    match v {
+        None => Ok(None),
+        Some(n) if *n.get_ref() >= 1 => Ok(Some(*n.get_ref() as u64)),
+        Some(n) => cx.err(
+            n.span(),
+            key,
+            format!("must be at least 1, got {}", n.get_ref()),
+        ),
+    }
+}
+
+fn capture(
+    cx: &Ctx<'_>,
+    raw: &Spanned<RawCapture>,
+    sample_time_s: Option<f64>,
+) -> Result<Capture, ConfigError> {
+    let Some(dt) = sample_time_s else {
+        return cx.err(
+            raw.span(),
+            "record.capture",
+            "needs [cycle] sample_time_s (its windows are in simulated time)",
+        );
+    };
+    let c = raw.get_ref();
+    let steps = |v: &Option<Spanned<f64>>, key: &str| match v {
+        None => Ok(0),
+        Some(s) if s.get_ref().is_finite() && *s.get_ref() >= 0.0 => {
+            Ok((s.get_ref() / dt).round() as u64)
+        }
+        Some(s) => cx.err(
+            s.span(),
+            key,
+            format!("must be a number of seconds >= 0, got {}", s.get_ref()),
+        ),
+    };
+    let before_steps = steps(&c.before_s, "record.capture.before_s")?;
+    let after_steps = steps(&c.after_s, "record.capture.after_s")?;
+    let mut on = Vec::new();
+    for (i, t) in c.on.iter().enumerate() {
+        let trigger = match t.get_ref().as_str() {
+            "deadline_miss" => Trigger::DeadlineMiss,
+            "event" => Trigger::Event,
+            "nan" => Trigger::Nan,
+            other => match other.strip_prefix("band_exit:") {
+                Some(s) if !s.is_empty() => Trigger::BandExit(s.to_string()),
+                _ => {
+                    return cx.err(
+                        t.span(),
+                        &format!("record.capture.on[{i}]"),
+                        format!(
+                            "'{other}' is not one of \"deadline_miss\", \"event\", \"nan\", \"band_exit:<signal>\""
+                        ),
+                    )
+                }
+            },
+        };
+        on.push((trigger, cx.line(t.span())));
+    }
+    if on.is_empty() {
+        return cx.err(raw.span(), "record.capture.on", "names no trigger");
+    }
+    Ok(Capture {
+        before_steps,
+        after_steps,
+        on,
+    })
+}
+
+/// `[record]`, checked: positive counts, known words, non-empty patterns, capture windows
+/// in steps of `sample_time_s`.
+pub(super) fn record(
+    cx: &Ctx<'_>,
+    raw: &RawRecord,
+    sample_time_s: Option<f64>,
+) -> Result<Record, ConfigError> {
+    let signals = match &raw.signals {
+        None => None,
+        Some(list) => {
+            let mut out = Vec::new();
+            for (i, p) in list.iter().enumerate() {
+                if p.get_ref().is_empty() {
+                    return cx.err(p.span(), &format!("record.signals[{i}]"), "is empty");
+                }
+                out.push((p.get_ref().clone(), cx.line(p.span())));
+            }
+            Some(out)
+        }
+    };
+    let decimate = every(cx, &raw.decimate, "record.decimate")?.unwrap_or(1);
+    let details_every = every(cx, &raw.details_every, "record.details_every")?.unwrap_or(decimate);
+    let timing_all = cx.enum_value(
+        &raw.timing,
+        "record.timing",
+        &[("all", true), ("stats", false)],
+        true,
+    )?;
+    let level = cx.enum_value(
+        &raw.level,
+        "record.level",
+        &[("files", Level::Files), ("report", Level::Report)],
+        Level::Files,
+    )?;
+    let capture = raw
+        .capture
+        .as_ref()
+        .map(|c| capture(cx, c, sample_time_s))
+        .transpose()?;
+    let max_bytes = match &raw.max_mb {
+        None => None,
+        Some(m) if m.get_ref().is_finite() && *m.get_ref() > 0.0 => {
+            Some((m.get_ref() * 1e6) as u64)
+        }
+        Some(m) => {
+            return cx.err(
+                m.span(),
+                "record.max_mb",
+                format!("must be a number of megabytes > 0, got {}", m.get_ref()),
+            )
+        }
+    };
+    let stop_run = cx.enum_value(
+        &raw.on_full,
+        "record.on_full",
+        &[("stop-recording", false), ("stop-run", true)],
+        false,
+    )?;
+    Ok(Record {
+        signals,
+        decimate,
+        details_every,
+        timing_all,
+        level,
+        capture,
+        max_bytes,
+        stop_run,
+    })
+}
+
+/// Whether `name` matches the glob `pattern`: `*` stands for any text (also none), `?` for
+/// one character, anything else for itself.
+///
+/// ```
+/// use rt_runner::config::glob_match;
+/// assert!(glob_match("x.*", "x.cart_pos"));
+/// assert!(glob_match("?.cart_*", "y.cart_pos_meas"));
+/// assert!(!glob_match("x.*", "y.cart_pos"));
+/// assert!(!glob_match("u.f", "u.force"));
+/// ```
+pub fn glob_match(pattern: &str, name: &str) -> bool {
+    let p: Vec<char> = pattern.chars().collect();
+    let n: Vec<char> = name.chars().collect();
+    // The classic backtracking match: on a mismatch, let the last `*` take one more character.
+    let (mut i, mut j) = (0, 0);
+    let mut star: Option<(usize, usize)> = None;
+    while j < n.len() {
+        if i < p.len() && (p[i] == '?' || p[i] == n[j]) {
+            i += 1;
+            j += 1;
+        } else if i < p.len() && p[i] == '*' {
+            star = Some((i, j));
+            i += 1;
+        } else if let Some((si, sj)) = star {
+            i = si + 1;
+            j = sj + 1;
+            star = Some((si, sj + 1));
+        } else {
+            return false;
+        }
+    }
+    while i < p.len() && p[i] == '*' {
+        i += 1;
+    }
+    i == p.len()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn parse(text: &str) -> Result<Record, ConfigError> {
+        #[derive(Deserialize)]
+        struct File {
+            record: RawRecord,
+        }
+        let f: File = toml::from_str(text).expect("valid TOML");
+        let cx = Ctx {
+            path: Path::new("run.toml"),
+            text,
+        };
+        record(&cx, &f.record, Some(0.02))
+    }
+
+    #[test]
+    fn defaults_keep_everything() {
+        let r = parse("[record]\n").unwrap();
+        assert_eq!(
+            r,
+            Record {
+                signals: None,
+                decimate: 1,
+                details_every: 1,
+                timing_all: true,
+                level: Level::Files,
+                capture: None,
+                max_bytes: None,
+                stop_run: false,
+            }
+        );
+        let r = parse("[record]\ndecimate = 10\n").unwrap();
+        assert_eq!((r.decimate, r.details_every), (10, 10));
+        let r = parse("[record]\ndecimate = 10\ndetails_every = 3\n").unwrap();
+        assert_eq!((r.decimate, r.details_every), (10, 3));
+    }
+
+    #[test]
+    fn patterns_keep_their_lines_and_bad_values_name_key_and_line() {
+        let r = parse("[record]\nsignals = [\n  \"x.*\",\n  \"u.*\",\n]\n").unwrap();
+        assert_eq!(
+            r.signals,
+            Some(vec![("x.*".to_string(), 3), ("u.*".to_string(), 4)])
+        );
+        let e = parse("[record]\n\ndecimate = 0\n").unwrap_err().0;
+        assert_eq!(e, "run.toml:3: record.decimate: must be at least 1, got 0");
+        let e = parse("[record]\ndetails_every = -2\n").unwrap_err().0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.details_every: must be at least 1, got -2"
+        );
+        let e = parse("[record]\ntiming = \"some\"\n").unwrap_err().0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.timing: 'some' is not one of \"all\", \"stats\""
+        );
+        let e = parse("[record]\nsignals = [\"\"]\n").unwrap_err().0;
+        assert_eq!(e, "run.toml:2: record.signals[0]: is empty");
+        assert_eq!(
+            parse("[record]\nlevel = \"report\"\n").unwrap().level,
+            Level::Report
+        );
+        let r = parse("[record]\nmax_mb = 1.5\non_full = \"stop-run\"\n").unwrap();
+        assert_eq!((r.max_bytes, r.stop_run), (Some(1_500_000), true));
+        let e = parse("[record]\nmax_mb = 0\n").unwrap_err().0;
+        assert!(e.starts_with("run.toml:2: record.max_mb: "), "{e}");
+        let e = parse("[record]\non_full = \"drop-oldest\"\n")
+            .unwrap_err()
+            .0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.on_full: 'drop-oldest' is not one of \"stop-recording\", \"stop-run\""
+        );
+    }
+
+    #[test]
+    fn capture_windows_are_in_steps_of_the_sample_time() {
+        let r = parse(
+            "[record]\ncapture = { before_s = 1.0, after_s = 0.05, on = [\"deadline_miss\", \"band_exit:cart_pos\"] }\n",
+        )
+        .unwrap();
+        assert_eq!(
+            r.capture,
+            Some(Capture {
+                before_steps: 50,
+                after_steps: 3,
+                on: vec![
+                    (Trigger::DeadlineMiss, 2),
+                    (Trigger::BandExit("cart_pos".into()), 2)
+                ],
+            })
+        );
+        let e = parse("[record]\ncapture = { on = [\"often\"] }\n")
+            .unwrap_err()
+            .0;
+        assert!(
+            e.starts_with("run.toml:2: record.capture.on[0]: 'often' is not one of"),
+            "{e}"
+        );
+        let e = parse("[record]\ncapture = { after_s = -1.0, on = [\"nan\"] }\n")
+            .unwrap_err()
+            .0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.capture.after_s: must be a number of seconds >= 0, got -1"
+        );
+        let text = "[record]\ncapture = { on = [\"nan\"] }\n";
+        #[derive(Deserialize)]
+        struct File {
+            record: RawRecord,
+        }
+        let f: File = toml::from_str(text).unwrap();
+        let cx = Ctx {
+            path: Path::new("run.toml"),
+            text,
+        };
+        let e = record(&cx, &f.record, None).unwrap_err().0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.capture: needs [cycle] sample_time_s (its windows are in simulated time)"
+        );
+    }
+
+    #[test]
+    fn globs_match_whole_names() {
+        assert!(glob_match("*", ""));
+        assert!(glob_match("x.*", "x."));
+        assert!(glob_match("*pos*", "y.cart_pos_meas"));
+        assert!(glob_match("a*b*c", "a_b_b_c"));
+        assert!(!glob_match("a*b*c", "a_b_b_c_"));
+        assert!(!glob_match("x.cart", "x.cart_pos"));
+        assert!(!glob_match("x.cart_pos?", "x.cart_pos"));
+        assert!(glob_match("x.A[1,2]", "x.A[1,2]"));
+    }
+}
