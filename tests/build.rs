@@ -279,6 +279,13 @@ const FMUS: &[Fmu] = &[
         defines: &[],
     },
     Fmu {
+        name: "vanderpol",
+        dir: "vdp2",
+        platform: Some("linux64"),
+        edits: &[],
+        defines: &[],
+    },
+    Fmu {
         name: "lin3",
         dir: "lin3",
         platform: Some("x86_64-linux"),

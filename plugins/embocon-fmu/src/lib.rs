@@ -38,4 +38,5 @@ pub use model::FmuModel;
 pub use plant::FmuPlant;
 
 embocon_sdk::export_model!(model::FmuModel);
+embocon_sdk::export_outputs!(model::FmuModel);
 embocon_sdk::export_simulation!(plant::FmuPlant);

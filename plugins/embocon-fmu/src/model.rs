@@ -2,7 +2,7 @@
 
 use std::cell::RefCell;
 
-use embocon_sdk::{Dims, ErrorCode, ExportModel, Model};
+use embocon_sdk::{Dims, ErrorCode, ExportModel, Model, ModelOutputs};
 
 use crate::api::Fail;
 use crate::fmu::{event_iteration, fail_text, kept_fail_text, line, Fmu, Role};
@@ -150,6 +150,26 @@ impl Model for FmuModel {
     }
     fn output_name(&self, index: usize) -> &str {
         self.name(3, index)
+    }
+}
+
+/// The measurement model for observers that work on any model (`getOutputs`,
+/// `EMBOCON_Extensions.h`): the FMU's outputs at the state `x` and the inputs `u`.
+impl ModelOutputs for FmuModel {
+    /// # Real-time
+    /// `fmi*SetTime`, `fmi*SetReal`/`SetFloat64` of the inputs, `SetContinuousStates`,
+    /// `GetReal`/`GetFloat64` of the outputs: no allocation of the adapter's own.
+    fn outputs(&self, x: &[f64], u: &[f64], y: &mut [f64]) -> Result<(), ErrorCode> {
+        let r = {
+            let mut c = self.core.borrow_mut();
+            let c = &mut *c;
+            let api = &mut *c.fmu.api;
+            api.set_time(self.t0)
+                .and_then(|()| api.set_f64(&c.fmu.inputs.vrs, u))
+                .and_then(|()| api.set_states(x))
+                .and_then(|()| api.get_f64(&c.fmu.outputs.vrs, y))
+        };
+        r.map_err(|f| self.fail(f))
     }
 }
 
