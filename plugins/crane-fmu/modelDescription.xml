@@ -2,6 +2,7 @@
 <fmiModelDescription fmiVersion="2.0" modelName="crane" guid="{8c4f1e2a-crane-physics-0.1.0}"
   description="Overhead crane: cart, winch and swinging payload (crane-physics of rt-runner)"
   generationTool="rt-runner crane-fmu" variableNamingConvention="flat" numberOfEventIndicators="0">
+  <ModelExchange modelIdentifier="crane"/>
   <CoSimulation modelIdentifier="crane" canHandleVariableCommunicationStepSize="true"/>
   <DefaultExperiment startTime="0" stopTime="10" stepSize="0.02"/>
   <ModelVariables>
@@ -62,6 +63,24 @@
     <ScalarVariable name="winch_gain" valueReference="18" causality="parameter" variability="fixed" initial="exact">
       <Real start="20.0"/>
     </ScalarVariable>
+    <ScalarVariable name="der(cart_pos)" valueReference="19" causality="local" variability="continuous" initial="calculated">
+      <Real derivative="1"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(cart_vel)" valueReference="20" causality="local" variability="continuous" initial="calculated">
+      <Real derivative="2"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(cable_len)" valueReference="21" causality="local" variability="continuous" initial="calculated">
+      <Real derivative="3"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(cable_rate)" valueReference="22" causality="local" variability="continuous" initial="calculated">
+      <Real derivative="4"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(swing)" valueReference="23" causality="local" variability="continuous" initial="calculated">
+      <Real derivative="5"/>
+    </ScalarVariable>
+    <ScalarVariable name="der(swing_rate)" valueReference="24" causality="local" variability="continuous" initial="calculated">
+      <Real derivative="6"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -69,10 +88,24 @@
       <Unknown index="10"/>
       <Unknown index="11"/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="20"/>
+      <Unknown index="21"/>
+      <Unknown index="22"/>
+      <Unknown index="23"/>
+      <Unknown index="24"/>
+      <Unknown index="25"/>
+    </Derivatives>
     <InitialUnknowns>
       <Unknown index="9"/>
       <Unknown index="10"/>
       <Unknown index="11"/>
+      <Unknown index="20"/>
+      <Unknown index="21"/>
+      <Unknown index="22"/>
+      <Unknown index="23"/>
+      <Unknown index="24"/>
+      <Unknown index="25"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,6 +1,7 @@
-//! The FMI 2.0 C functions of the crane FMU, declared from the standard (FMI 2.0.4,
-//! `fmi2Functions.h`). Every function an importer may look up is exported; what the FMU
-//! does not support (FMU state, directional derivatives, input derivatives, asynchronous
+//! The FMI 2.0 C functions of the crane FMU, co-simulation and model exchange, declared from
+//! the standard (FMI 2.0.4, `fmi2Functions.h`). Every function an importer may look up is
+//! exported; the model-exchange functions have no events to report. What the FMU does not
+//! support (FMU state, directional derivatives, input derivatives, asynchronous
 //! steps, Integer/Boolean/String variables) returns `fmi2Error` with a log message.
 // The functions are the standard's, documented there; their safety contract is the C caller's.
 #![allow(unsafe_code, non_snake_case, missing_docs, clippy::missing_safety_doc)]
@@ -108,8 +109,8 @@ pub unsafe extern "C" fn fmi2Instantiate(
         name,
         crane: Crane::default(),
     };
-    if fmu_type != 1 {
-        i.log(ERROR, "the crane FMU supports co-simulation only");
+    if fmu_type != 0 && fmu_type != 1 {
+        i.log(ERROR, &format!("unknown fmi2Type {fmu_type}"));
         return ptr::null_mut();
     }
     let g = (!guid.is_null()).then(|| {
@@ -240,6 +241,161 @@ pub unsafe extern "C" fn fmi2DoStep(c: Component, _t: f64, h: f64, _no_set_prior
     };
     let r = i.crane.step(h).map_err(str::to_string);
     status(r, i)
+}
+
+/// `fmi2EventInfo`.
+#[repr(C)]
+pub struct EventInfo {
+    new_discrete_states_needed: c_int,
+    terminate_simulation: c_int,
+    nominals_of_continuous_states_changed: c_int,
+    values_of_continuous_states_changed: c_int,
+    next_event_time_defined: c_int,
+    next_event_time: f64,
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2EnterEventMode(_c: Component) -> Status {
+    OK
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2EnterContinuousTimeMode(_c: Component) -> Status {
+    OK
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2NewDiscreteStates(c: Component, info: *mut EventInfo) -> Status {
+    // SAFETY: the importer's component, and its event info (or NULL).
+    let (Some(_), Some(info)) = (unsafe { inst(c) }, unsafe { info.as_mut() }) else {
+        return ERROR;
+    };
+    *info = EventInfo {
+        new_discrete_states_needed: 0,
+        terminate_simulation: 0,
+        nominals_of_continuous_states_changed: 0,
+        values_of_continuous_states_changed: 0,
+        next_event_time_defined: 0,
+        next_event_time: 0.0,
+    };
+    OK
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
+    _c: Component,
+    _no_set_prior: c_int,
+    enter_event_mode: *mut c_int,
+    terminate: *mut c_int,
+) -> Status {
+    // SAFETY: the importer's out-arguments (or NULL).
+    unsafe {
+        if let Some(e) = enter_event_mode.as_mut() {
+            *e = 0;
+        }
+        if let Some(t) = terminate.as_mut() {
+            *t = 0;
+        }
+    }
+    OK
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetTime(_c: Component, _t: f64) -> Status {
+    OK
+}
+
+/// The slice of `n` values at `p`, or `None` for NULL with `n > 0`.
+///
+/// # Safety
+/// `p` must be NULL or point to `n` values.
+unsafe fn values<'a>(p: *const f64, n: usize) -> Option<&'a [f64]> {
+    if n == 0 {
+        return Some(&[]);
+    }
+    // SAFETY: per the caller, `n` readable values, or NULL.
+    (!p.is_null()).then(|| unsafe { std::slice::from_raw_parts(p, n) })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetContinuousStates(c: Component, x: *const f64, n: usize) -> Status {
+    // SAFETY: the importer's component and `n` states.
+    let (Some(i), Some(x)) = (unsafe { inst(c) }, unsafe { values(x, n) }) else {
+        return ERROR;
+    };
+    let r = i.crane.set_states(x).map_err(str::to_string);
+    status(r, i)
+}
+
+/// Copies `from` to the importer's `n` values at `to`.
+///
+/// # Safety
+/// `to` must be NULL or point to `n` writable values.
+unsafe fn copy_out(i: &Instance, from: &[f64], to: *mut f64, n: usize) -> Status {
+    if n != from.len() || (n > 0 && to.is_null()) {
+        return status(
+            Err(format!(
+                "{n} values asked for, the crane has {}",
+                from.len()
+            )),
+            i,
+        );
+    }
+    // SAFETY: per the caller, `n` writable values, `n == from.len()`.
+    unsafe { ptr::copy_nonoverlapping(from.as_ptr(), to, n) };
+    OK
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetContinuousStates(c: Component, x: *mut f64, n: usize) -> Status {
+    // SAFETY: the importer's component.
+    let Some(i) = (unsafe { inst(c) }) else {
+        return ERROR;
+    };
+    // SAFETY: `n` writable values per the standard.
+    unsafe { copy_out(i, i.crane.states(), x, n) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetDerivatives(c: Component, dx: *mut f64, n: usize) -> Status {
+    // SAFETY: the importer's component.
+    let Some(i) = (unsafe { inst(c) }) else {
+        return ERROR;
+    };
+    // SAFETY: `n` writable values per the standard.
+    unsafe { copy_out(i, i.crane.derivatives(), dx, n) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
+    c: Component,
+    x: *mut f64,
+    n: usize,
+) -> Status {
+    // SAFETY: the importer's component.
+    let Some(i) = (unsafe { inst(c) }) else {
+        return ERROR;
+    };
+    // SAFETY: `n` writable values per the standard.
+    unsafe { copy_out(i, &[1.0; crane_physics::NX], x, n) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetEventIndicators(c: Component, _z: *mut f64, n: usize) -> Status {
+    // SAFETY: the importer's component.
+    let Some(i) = (unsafe { inst(c) }) else {
+        return ERROR;
+    };
+    if n == 0 {
+        OK
+    } else {
+        status(
+            Err(format!(
+                "{n} event indicators asked for, the crane has none"
+            )),
+            i,
+        )
+    }
 }
 
 /// Functions the crane FMU does not support: they log why and return `fmi2Error`.
