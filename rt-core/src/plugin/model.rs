@@ -190,6 +190,19 @@ impl Model {
         })
     }
 
+    /// `getOutputs` (the measurement extension of `EMBOCON_Extensions.h`); `x` holds nx
+    /// values, `u` nu, `y` ny.
+    pub fn outputs(&self, x: &Guarded, u: &Guarded, y: &mut Guarded) -> Result<c_int, CallError> {
+        let f = self
+            .api
+            .library()
+            .symbol::<super::ext::OutputsFn>(super::ext::GET_OUTPUTS)
+            .ok_or(CallError::Unsupported(super::ext::GET_OUTPUTS))?;
+        // SAFETY: `f` has the signature the extension header gives; the vectors are sized
+        // from the model's counts by the caller, each with a guard zone behind it.
+        Ok(unsafe { f(self.handle, x.as_ptr(), u.as_ptr(), y.as_mut_ptr()) })
+    }
+
     /// Whether the model was handed to an optimizer or observer, which frees it
     /// (specification 5.3, 5.4); the executive then never calls `freeModel` on it.
     pub fn owned_by_plugin(&self) -> bool {

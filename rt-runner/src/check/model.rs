@@ -136,6 +136,25 @@ pub(super) fn test_model(w: &mut Worker, role: Role, path: &Path) {
             }
         },
     );
+    // The measurement extension (EMBOCON_Extensions.h): optional, tested when exported.
+    if rt_core::plugin::ext::has_outputs(&api) {
+        w.rule("getOutputs (extension)", |w| match need(&[nx, nu, ny]) {
+            Err(reason) => Skip(reason),
+            Ok(n) => {
+                let x = In::new(&x0.clone().unwrap_or_else(|| vec![0.0; n[0]]));
+                let u = In::new(&u0.clone().unwrap_or_else(|| vec![0.0; n[1]]));
+                let mut y = Out::new(n[2]);
+                let ins = [(Arg::new("x", "nx"), &x), (Arg::new("u", "nu"), &u)];
+                w.call("getOutputs");
+                match model.outputs(&x.v, &u.v, y.all()) {
+                    Ok(rc) => output_verdict(rc, &ins, &[(Arg::new("y", "ny"), &y)]),
+                    Err(CallError::Unsupported(s)) => Skip(format!("{s} is absent")),
+                }
+            }
+        });
+    } else {
+        w.info("getOutputs (extension, optional) is not exported");
+    }
     for (sym, kind, n) in [
         ("getParameterName", NameKind::Parameter, np),
         ("getStateName", NameKind::State, nx),
