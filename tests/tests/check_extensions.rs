@@ -54,3 +54,42 @@ fn a_model_without_get_outputs_is_told_it_is_optional() {
     assert!(!out.contains("** getOutputs (extension)  "), "{out}");
     assert!(out.contains("connection test passed"), "{out}");
 }
+
+/// GEMS's `-r` form sets no parameter: its trace names the defaults in force when the
+/// plugin tells them (`get*ParameterDefaults`), and `default` when it does not.
+#[test]
+fn gems_r_traces_the_defaults_in_force() {
+    let dir = TempDir::new("gems-defaults");
+    let libs = [
+        plugin("libdi_model.so"),
+        artifact("libembocon_nmpc.so"),
+        plugin("libdi_obs.so"),
+        plugin("libdi_sim.so"),
+    ];
+    run_in(dir.path(), &common::gems_args(&libs, "3"), &[]).expect_code(0);
+    let trace = std::fs::read_to_string(dir.join("GEMSTrace.log")).unwrap();
+    let comments: Vec<&str> = trace.lines().filter(|l| l.starts_with("# ")).collect();
+    for want in [
+        "# optimizer parameter horizon=20",
+        "# optimizer parameter sample_time_s=0.02",
+        "# optimizer parameter r.force=1",
+    ] {
+        assert!(comments.contains(&want), "no {want:?} in {comments:#?}");
+    }
+    // the C double integrator's optimizer has no defaults extension
+    let libs = [
+        plugin("libdi_model.so"),
+        plugin("libdi_opt.so"),
+        plugin("libdi_obs.so"),
+        plugin("libdi_sim.so"),
+    ];
+    let dir = TempDir::new("gems-no-defaults");
+    run_in(dir.path(), &common::gems_args(&libs, "3"), &[]).expect_code(0);
+    let trace = std::fs::read_to_string(dir.join("GEMSTrace.log")).unwrap();
+    for want in [
+        "# optimizer parameter kp=default",
+        "# optimizer parameter kd=default",
+    ] {
+        assert!(trace.lines().any(|l| l == want), "no {want:?} in\n{trace}");
+    }
+}

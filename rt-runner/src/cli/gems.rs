@@ -200,17 +200,26 @@ pub fn run(paths: &PluginPaths, steps: u64, argv: &[String], dir: &Path) -> Resu
     let mut trace_file = file("GEMSTrace.log")?;
     let mut meas_file = file("MEAS.log")?;
     let date = trace::gems_date_today();
-    let params = |names: &[String]| -> Vec<ParamLine> {
+    // GEMS sets no parameter: the values in force are the plugin's defaults when it tells
+    // them (the defaults extension), else unknown ("default").
+    let params = |names: &[String], defaults: Option<Vec<f64>>| -> Vec<ParamLine> {
         names
             .iter()
-            .map(|n| ParamLine {
+            .enumerate()
+            .map(|(i, n)| ParamLine {
                 name: n.clone(),
-                value: None,
+                value: defaults.as_ref().and_then(|d| d.get(i).copied()),
             })
             .collect()
     };
-    let opt_params = params(&sup.names.optimizer_parameters);
-    let obs_params = params(&sup.names.observer_parameters);
+    let opt_params = params(
+        &sup.names.optimizer_parameters,
+        crate::run::defaults::of(&sup, rt_core::events::Setter::OptimizerParameters)?,
+    );
+    let obs_params = params(
+        &sup.names.observer_parameters,
+        crate::run::defaults::of(&sup, rt_core::events::Setter::ObserverParameters)?,
+    );
     trace::write_trace_header(
         trace_file.buf(),
         &TraceHeader {
