@@ -11,6 +11,7 @@ use crate::os;
 use crate::rates::MultiRate;
 use crate::ring::{flags, Call, CycleRecord, PluginFn, RtEnd, SlotLayout};
 use crate::supervisor::{args, Buffers, Parts, Supervisor};
+use crate::udp::IoStep;
 
 pub use crate::noise::Noise;
 pub use crate::settings::{Backpressure, LoopConfig, NanPolicy, Order, Overrun};
@@ -257,6 +258,8 @@ fn cycle(
     if let Some(r) = scratch.rates.as_mut() {
         r.collect(rec);
     }
+    // A plant over UDP: no reply in time, the last measurement held, or the run stops.
+    let (mut held, mut io_stop) = (false, None);
     for call in cfg.order.calls() {
         if let Some(r) = scratch.rates.as_mut() {
             // A slower rate: its results due at this tick, its launch at its tick.
@@ -277,7 +280,17 @@ fn cycle(
         ) {
             (Call::Obs, _, Some(obs)) => obs.step(&b.u, &b.y, &b.x_prev, &mut b.x),
             (Call::Opt, Some(opt), _) => opt.step(&b.x, &b.u_prev, &mut b.u),
-            (Call::Sim, _, _) => sup.simulation.step(&b.u, &mut b.y, &mut b.p),
+            (Call::Sim, _, _) => match sup.simulation.step(rec.step, &b.u, &mut b.y, &mut b.p) {
+                IoStep::Reply(code) => code,
+                IoStep::Held => {
+                    held = true;
+                    0
+                }
+                IoStep::Stop(timeouts) => {
+                    io_stop = Some(timeouts);
+                    0
+                }
+            },
             // On a thread of its own: handled by the rates above.
             _ => {
                 status.leave();
@@ -287,6 +300,16 @@ fn cycle(
         let cpu1 = if cfg.cpu_time { os::thread_cpu_ns() } else { 0 };
         let end = os::monotonic_ns();
         status.leave();
+        if call == Call::Sim {
+            rec.io_rtt_ns = sup.simulation.last_rtt_ns();
+        }
+        if let Some(timeouts) = io_stop {
+            // The step's outputs are the held ones: not logged, like any failing cycle.
+            return Err(StopReason::Io {
+                step: rec.step,
+                timeouts,
+            });
+        }
         let i = call as usize;
         rec.call_start_ns[i] = t;
         rec.call_ns[i] = end - t;
@@ -298,7 +321,7 @@ fn cycle(
             step: rec.step,
             violation,
         })?;
-        if call == Call::Sim && code == 0 {
+        if call == Call::Sim && code == 0 && !held {
             // The plant accepted these controls: the default safe input from now on, unless
             // one is NaN or infinite (nan = "continue"): a safe input never is.
             if first_non_finite(&b.u).is_none() {

@@ -15,6 +15,8 @@
 //! - [`noise`]: seeded measurement noise.
 //! - [`guard`]: guard zones behind every vector handed to a plugin, and their checks.
 //! - [`ring`]: the lock-free record ring from the RT thread to the logger.
+//! - [`plant`]: the plant of a run: a library in this process or [`udp`], a plant over UDP.
+//! - [`udp`]: the executive's side of the UDP plant protocol (the `embocon-udp` crate).
 //! - [`os`]: clocks, sleeps, scheduling, affinity, memory locking, signal masks.
 //!
 //! The modules import one way, each only from those below it (`A → B`: A uses B):
@@ -22,7 +24,9 @@
 //!   `noise`
 //! - `rates` → `events`, `supervisor`, `plugin`, `os`, `status`, `settings`, `ring`, `guard`
 //! - `events` → `supervisor`, `plugin`, `os`, `status`, `setter`, `ring`, `guard`
-//! - `supervisor` → `plugin`, `ring`, `guard`, `noise`
+//! - `supervisor` → `plant`, `udp`, `plugin`, `ring`, `guard`, `noise`
+//! - `plant` → `udp`, `plugin`, `guard`
+//! - `udp` → `os`, `ring`
 //! - `plugin` → `os`, `guard`
 //! - `os` → `status`
 //! - `status` → `ring`, `setter`, `guard`
@@ -57,6 +61,7 @@ pub mod events;
 pub mod guard;
 pub mod noise;
 pub mod os;
+pub mod plant;
 pub mod plugin;
 pub mod rates;
 pub mod ring;
@@ -64,3 +69,4 @@ pub mod setter;
 pub mod settings;
 pub mod status;
 pub mod supervisor;
+pub mod udp;

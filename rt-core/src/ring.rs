@@ -298,7 +298,13 @@ pub struct CycleRecord {
     pub event_count: u16,
     /// [`flags`] bits.
     pub flags: u8,
+    /// The round trip of the step request to a plant over UDP, in ns (saturated): 0 for a
+    /// plant in this process, [`IO_TIMEOUT`] when no valid reply came in time.
+    pub io_rtt_ns: u32,
 }
+
+/// [`CycleRecord::io_rtt_ns`] of a cycle whose step request had no valid reply in time.
+pub const IO_TIMEOUT: u32 = u32::MAX;
 
 impl CycleRecord {
     /// `wake_ns - release_ns`.

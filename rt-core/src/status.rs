@@ -56,6 +56,14 @@ pub enum StopReason {
         /// The return code.
         code: i32,
     },
+    /// The plant over the network did not answer: `max_consecutive_timeouts` step requests
+    /// in a row (or one, with `on_timeout = "stop"`) had no valid reply in time.
+    Io {
+        /// The step of the last timeout.
+        step: u64,
+        /// Timeouts in a row.
+        timeouts: u32,
+    },
     /// `stop-after` misses in a row.
     Overrun {
         /// The step of the last miss.
@@ -69,7 +77,7 @@ pub enum StopReason {
 
 impl StopReason {
     /// The `report.json` name: `steps`, `duration`, `signal`, `error`, `nan`, `overwrite`,
-    /// `event`, `overrun`.
+    /// `event`, `overrun`, `io`.
     pub fn key(self) -> &'static str {
         match self {
             StopReason::Steps => "steps",
@@ -80,6 +88,7 @@ impl StopReason {
             StopReason::Overwrite { .. } => "overwrite",
             StopReason::Event { .. } => "event",
             StopReason::Overrun { .. } => "overrun",
+            StopReason::Io { .. } => "io",
         }
     }
 
@@ -143,6 +152,10 @@ impl std::fmt::Display for StopReason {
                 setter.role(),
                 setter.function(),
                 setter.key()
+            ),
+            StopReason::Io { step, timeouts } => write!(
+                f,
+                "simulation over UDP: {timeouts} step request(s) in a row without a reply in time, the last at step {step}"
             ),
             StopReason::Overrun { step, call, misses } => write!(
                 f,

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use crate::guard::{self, Arg, Guarded, Violation};
+pub use crate::plant::Plant;
 pub use crate::plugin::{name_or_default, sanitize_name};
+use crate::udp::{self, IoSettings, IoSetupError, IoStep, UdpPlant};
 
 use crate::plugin::{
     ChangedName, LoadError, Model, ModelApi, ModelCounts, NameKind, Names, Observer, ObserverApi,
@@ -63,8 +65,8 @@ pub struct Libraries {
     pub optimizer: Arc<OptimizerApi>,
     /// The observer library.
     pub observer: Arc<ObserverApi>,
-    /// The simulation library.
-    pub simulation: Arc<SimulationApi>,
+    /// The simulation library; `None` for a plant over UDP (`udp://HOST:PORT`).
+    pub simulation: Option<Arc<SimulationApi>>,
 }
 
 impl Libraries {
@@ -86,7 +88,10 @@ impl Libraries {
             observer_model,
             optimizer: OptimizerApi::load(Role::Optimizer, &paths.optimizer)?,
             observer: ObserverApi::load(Role::Observer, &paths.observer)?,
-            simulation: SimulationApi::load(Role::Simulation, &paths.simulation)?,
+            simulation: match udp::udp_target(&paths.simulation.to_string_lossy()) {
+                Some(_) => None,
+                None => Some(SimulationApi::load(Role::Simulation, &paths.simulation)?),
+            },
         })
     }
 
@@ -101,7 +106,9 @@ impl Libraries {
         }
         v.push((Role::Optimizer, self.optimizer.missing()));
         v.push((Role::Observer, self.observer.missing()));
-        v.push((Role::Simulation, self.simulation.missing()));
+        if let Some(s) = &self.simulation {
+            v.push((Role::Simulation, s.missing()));
+        }
         v
     }
 }
@@ -157,6 +164,13 @@ pub enum SetupError {
         /// What it did.
         violation: Violation,
     },
+    /// The plant over UDP could not be set up.
+    Io {
+        /// `udp://HOST:PORT`.
+        target: PathBuf,
+        /// Why.
+        error: IoSetupError,
+    },
     /// A setup function gave a NaN or an infinity (u0, the first sample, x0).
     NonFinite {
         /// The plugin.
@@ -207,6 +221,9 @@ impl fmt::Display for SetupError {
                 "setup: {role} {}: {function} returned {code}",
                 path.display()
             ),
+            SetupError::Io { target, error } => {
+                write!(f, "setup: simulation {}: {error}", target.display())
+            }
             SetupError::NoInputs { path } => write!(
                 f,
                 "model {}: getInputCount returned 0; a run needs at least one input",
@@ -343,7 +360,7 @@ pub struct Parts<'a> {
     /// The observer, `None` when it runs on its own thread.
     pub observer: Option<&'a mut Observer>,
     /// The simulation or application.
-    pub simulation: &'a mut Simulation,
+    pub simulation: &'a mut Plant,
     /// The cycle's vectors.
     pub buffers: &'a mut Buffers,
 }
@@ -359,7 +376,7 @@ pub struct Supervisor {
     /// The observer.
     pub observer: Observer,
     /// The simulation or application.
-    pub simulation: Simulation,
+    pub simulation: Plant,
     /// The optimizer's model; owned by the optimizer, never freed here.
     pub optimizer_model: Model,
     /// The observer's model; owned by the observer, never freed here.
@@ -435,6 +452,13 @@ impl Supervisor {
     /// the buffers. Nothing is stepped yet; call [`Supervisor::initialize`] after setting
     /// parameters.
     pub fn new(libraries: Libraries) -> Result<Self, SetupError> {
+        Self::with_io(libraries, IoSettings::default())
+    }
+
+    /// [`Supervisor::new`] with the settings of a plant over UDP: with a simulation of the
+    /// form `udp://HOST:PORT`, the hello exchange runs here and the plant's counts are checked
+    /// like a library's.
+    pub fn with_io(libraries: Libraries, io: IoSettings) -> Result<Self, SetupError> {
         let p = libraries.paths.clone();
         let model_role = |opt: bool| match (p.single_model(), opt) {
             (true, _) => Role::Model,
@@ -476,8 +500,11 @@ impl Supervisor {
 
         let optimizer = Optimizer::create(&libraries.optimizer, &mut optimizer_model);
         let observer = Observer::create(&libraries.observer, &mut observer_model);
-        let mut simulation = Simulation::create(&libraries.simulation);
-        simulation.init();
+        let mut simulation = libraries.simulation.as_ref().map(|api| {
+            let mut s = Simulation::create(api);
+            s.init();
+            s
+        });
 
         let oc = optimizer.model_counts();
         check_model_absurd(
@@ -515,8 +542,48 @@ impl Supervisor {
             (Role::Optimizer, &p.optimizer, oc),
             (Role::Observer, &p.observer, bc),
         )?;
-        let ns = simulation.state_count();
-        let np = simulation.parameter_count();
+        let (simulation, ns, np) = match simulation.take() {
+            Some(s) => {
+                let (ns, np) = (s.state_count(), s.parameter_count());
+                (Plant::Library(s), ns, np)
+            }
+            None => {
+                let target = udp::udp_target(&p.simulation.to_string_lossy())
+                    .unwrap_or_default()
+                    .to_string();
+                let io_err = |error| SetupError::Io {
+                    target: p.simulation.clone(),
+                    error,
+                };
+                let ours = embocon_udp::Counts {
+                    nu: oc.inputs as u32,
+                    ny: oc.outputs as u32,
+                    nx: oc.states as u32,
+                    np: oc.parameters as u32,
+                };
+                let (plant, reply) =
+                    UdpPlant::connect(&target, ours, (&names.inputs, &names.outputs), io)
+                        .map_err(io_err)?;
+                let theirs = reply.counts;
+                for (what, a, b) in [
+                    ("inputs", oc.inputs, theirs.nu as usize),
+                    ("outputs", oc.outputs, theirs.ny as usize),
+                ] {
+                    if a != b {
+                        return Err(SetupError::CountMismatch {
+                            what,
+                            a: (Role::Optimizer, p.optimizer.clone(), a),
+                            b: (Role::Simulation, p.simulation.clone(), b),
+                        });
+                    }
+                }
+                (
+                    Plant::Udp(Box::new(plant)),
+                    theirs.nx as usize,
+                    theirs.np as usize,
+                )
+            }
+        };
         check_absurd(Role::Simulation, &p.simulation, "getSimStateCount", ns)?;
         check_absurd(Role::Simulation, &p.simulation, "getSimParameterCount", np)?;
         if ns != oc.states {
@@ -659,9 +726,21 @@ impl Supervisor {
             InitialMeasurement::SimStep => {
                 let mut shadow = guard::InputShadow::new(b.u.len());
                 shadow.save(&[&b.u]);
-                let call = libs.simulation.library().calling("makeSimStep");
-                let rc = self.simulation.step(&b.u, &mut b.y, &mut b.p);
-                drop(call);
+                let rc = match (&mut self.simulation, libs.simulation.as_ref()) {
+                    (Plant::Library(s), Some(api)) => {
+                        let _call = api.library().calling("makeSimStep");
+                        s.step(&b.u, &mut b.y, &mut b.p)
+                    }
+                    (Plant::Udp(n), _) => {
+                        n.initial_step(&b.u, &mut b.y, &mut b.p).map_err(|error| {
+                            SetupError::Io {
+                                target: sim.1.clone(),
+                                error,
+                            }
+                        })?
+                    }
+                    (Plant::Library(s), None) => s.step(&b.u, &mut b.y, &mut b.p),
+                };
                 let written = shadow.compare(&[args::SIM_U], &[&b.u]);
                 let out = [
                     (args::SIM_U, &b.u),
@@ -701,7 +780,14 @@ impl Supervisor {
         let b = &mut self.buffers;
         let n = u.len().min(b.safe_u.len());
         b.safe_u[..n].copy_from_slice(&u[..n]);
-        self.simulation.step(&b.safe_u, &mut b.y, &mut b.p)
+        match self
+            .simulation
+            .step(embocon_udp::SETUP_STEP - 1, &b.safe_u, &mut b.y, &mut b.p)
+        {
+            IoStep::Reply(code) => code,
+            // No reply: the plant may not have applied it.
+            IoStep::Held | IoStep::Stop(_) => -1,
+        }
     }
 }
 

@@ -50,6 +50,18 @@ struct RawFile {
     kpi: RawKpi,
     #[serde(default)]
     events: Vec<Spanned<RawEvent>>,
+    #[serde(default)]
+    io: RawIo,
+}
+
+/// `[io]`: the plant over UDP (`[plugins] simulation = "udp://HOST:PORT"`).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawIo {
+    timeout_us: Option<Spanned<i64>>,
+    on_timeout: Option<Spanned<String>>,
+    max_consecutive_timeouts: Option<Spanned<i64>>,
+    setup_timeout_ms: Option<Spanned<i64>>,
 }
 
 /// One `[[events]]` table.
@@ -406,6 +418,8 @@ pub struct RunConfig {
     pub kpi: Kpi,
     /// `[[events]]`, in file order.
     pub events: Vec<EventSpec>,
+    /// `[io]`: the settings of a plant over UDP.
+    pub io: rt_core::udp::IoSettings,
 }
 
 impl RunConfig {
@@ -669,6 +683,43 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         safe_input_line,
         kpi,
         events,
+        io: io(&cx, &raw.io)?,
+    })
+}
+
+/// `[io]`: the timeout of a step's reply, what a timeout does, and how many in a row stop
+/// the run.
+fn io(cx: &Ctx<'_>, r: &RawIo) -> Result<rt_core::udp::IoSettings, ConfigError> {
+    use rt_core::udp::{IoSettings, OnTimeout};
+    let d = IoSettings::default();
+    let positive = |v: &Option<Spanned<i64>>, key: &str, default: u64| match v {
+        None => Ok(default),
+        Some(v) if *v.get_ref() <= 0 => cx.err(
+            v.span(),
+            key,
+            format!("must be at least 1, got {}", v.get_ref()),
+        ),
+        Some(v) => Ok(*v.get_ref() as u64),
+    };
+    Ok(IoSettings {
+        timeout_us: positive(&r.timeout_us, "io.timeout_us", d.timeout_us)?,
+        on_timeout: cx.enum_value(
+            &r.on_timeout,
+            "io.on_timeout",
+            &[("hold", OnTimeout::Hold), ("stop", OnTimeout::Stop)],
+            d.on_timeout,
+        )?,
+        max_consecutive_timeouts: positive(
+            &r.max_consecutive_timeouts,
+            "io.max_consecutive_timeouts",
+            d.max_consecutive_timeouts as u64,
+        )?
+        .min(u32::MAX as u64) as u32,
+        setup_timeout_ms: positive(
+            &r.setup_timeout_ms,
+            "io.setup_timeout_ms",
+            d.setup_timeout_ms,
+        )?,
     })
 }
 
@@ -686,7 +737,8 @@ fn plugins(
     let base = base_dir(cx.path);
     let resolve = |s: &Spanned<String>| -> PathBuf {
         let p = PathBuf::from(s.get_ref());
-        if p.is_absolute() {
+        // A plant over the network (`udp://HOST:PORT`) is an address, not a path.
+        if p.is_absolute() || rt_core::udp::udp_target(s.get_ref()).is_some() {
             p
         } else {
             base.join(p)

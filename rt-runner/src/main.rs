@@ -50,6 +50,8 @@ enum Command {
     Compare(rt_runner::commands::compare::Args),
     /// Is this machine ready for a control cycle? One line per check, the fix, a verdict.
     Doctor(rt_runner::commands::doctor::DoctorArgs),
+    /// Serve a SimulationApplication library or an FMU over UDP (`plant serve`).
+    Plant(rt_runner::commands::plant::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -181,6 +183,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Db(a) => rt_runner::commands::db::main(&a),
                 Command::Compare(a) => rt_runner::commands::compare::main(&a),
                 Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
+                Command::Plant(a) => rt_runner::commands::plant::main(&a),
             }
         }
     }

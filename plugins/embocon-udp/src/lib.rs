@@ -631,7 +631,13 @@ pub struct HelloReply {
 impl HelloReply {
     /// Bytes of the encoded reply.
     pub fn len(&self) -> usize {
-        HEADER_LEN + 28 + self.names.iter().map(|n| 1 + n.len().min(MAX_NAME_LEN)).sum::<usize>()
+        HEADER_LEN
+            + 28
+            + self
+                .names
+                .iter()
+                .map(|n| 1 + n.len().min(MAX_NAME_LEN))
+                .sum::<usize>()
             + CRC_LEN
     }
 

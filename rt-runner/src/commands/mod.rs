@@ -6,3 +6,4 @@ pub mod campaign;
 pub mod compare;
 pub mod db;
 pub mod doctor;
+pub mod plant;

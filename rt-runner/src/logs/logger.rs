@@ -252,6 +252,7 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         event_ns: v[17],
         event_first: 0,
         event_count: v[18].min(u64::from(u16::MAX)) as u16,
+        io_rtt_ns: 0,
     })
 }
 
@@ -1132,6 +1133,7 @@ mod tests {
             event_ns: 2500,
             event_first: 0,
             event_count: 1,
+            io_rtt_ns: 0,
         };
         let mut buf = Vec::new();
         format_timing(&mut buf, &r);

@@ -674,7 +674,7 @@ fn set_up(cfg: &RunConfig) -> Result<Setup, Exit> {
     }
     let libs = Libraries::load(&cfg.plugins)
         .map_err(|e| Exit::new(ExitCode::Config, cfg.load_error(&e)))?;
-    let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
+    let mut sup = Supervisor::with_io(libs, cfg.io).map_err(Exit::from)?;
     let opt_params = apply_params(&mut sup, cfg, true)?;
     let obs_params = apply_params(&mut sup, cfg, false)?;
     let events = events::build(&sup, cfg)?;
