@@ -9,6 +9,7 @@ pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod logs;
+pub mod netio;
 pub mod report;
 pub mod run;
 pub mod untrusted;

@@ -52,6 +52,8 @@ enum Command {
     Doctor(rt_runner::commands::doctor::DoctorArgs),
     /// Serve a SimulationApplication library or an FMU over UDP (`plant serve`).
     Plant(rt_runner::commands::plant::Args),
+    /// A seeded UDP fault proxy: loss, delay, jitter, duplicates, reordering, corruption.
+    Netfault(rt_runner::commands::netfault::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -184,6 +186,7 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Compare(a) => rt_runner::commands::compare::main(&a),
                 Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
                 Command::Plant(a) => rt_runner::commands::plant::main(&a),
+                Command::Netfault(a) => rt_runner::commands::netfault::main(&a),
             }
         }
     }

@@ -6,4 +6,5 @@ pub mod campaign;
 pub mod compare;
 pub mod db;
 pub mod doctor;
+pub mod netfault;
 pub mod plant;

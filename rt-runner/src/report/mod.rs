@@ -228,6 +228,9 @@ pub struct Report {
     /// `deadline_misses` and `skipped_periods` are the base rate's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rates: Vec<RateEntry>,
+    /// A plant over UDP: what was sent, received and dropped, and the round trips.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub io: Option<crate::netio::IoReport>,
 }
 
 /// One rate of a multi-rate run, in `report.json`'s `rates`.

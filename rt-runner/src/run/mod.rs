@@ -1033,6 +1033,11 @@ fn final_report(
     }
     rep.last_step = logger.last_step_on_disk();
     rep.safe_input = safe_input;
+    rep.io = setup
+        .sup
+        .simulation
+        .io_stats()
+        .map(|s| crate::netio::IoReport::new(cfg.plugins.simulation.display().to_string(), s));
     set_rates(&mut rep, cfg, &outcome.rates, logger, outcome.rt.rt_tid);
     rep.steal_ns = match (steal0, steal1) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
@@ -1108,6 +1113,9 @@ fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
         dir.join("report.html").display()
     ));
     text.push_str(&report::summary_body(rep));
+    if let Some(io) = &rep.io {
+        text.push_str(&io.summary());
+    }
     let printed = console::out(&text);
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail.clone()));

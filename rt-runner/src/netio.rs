@@ -1,0 +1,148 @@
+//! The network plant's figures in a run's outputs: `report.json`'s `io` section and the
+//! summary's `io` lines, from the counters of [`rt_core::udp::IoStats`].
+
+use serde::{Deserialize, Serialize};
+
+use rt_core::udp::{DurationHistogram, IoStats};
+
+/// Durations of the replies used, in ns.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Spread {
+    /// Smallest.
+    pub min_ns: u64,
+    /// Median.
+    pub p50_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Largest.
+    pub max_ns: u64,
+}
+
+impl Spread {
+    fn of(h: &DurationHistogram) -> Self {
+        Spread {
+            min_ns: h.min(),
+            p50_ns: h.quantile(0.5),
+            p99_ns: h.quantile(0.99),
+            p999_ns: h.quantile(0.999),
+            max_ns: h.max(),
+        }
+    }
+}
+
+/// `report.json`'s `io`: what the executive sent to and received from a plant over UDP.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct IoReport {
+    /// The plant's address (`udp://HOST:PORT`).
+    pub peer: String,
+    /// Step requests sent (the initial measurement included).
+    pub sent: u64,
+    /// Valid replies used.
+    pub received: u64,
+    /// Steps without a valid reply in time.
+    pub timeouts: u64,
+    /// The longest run of timeouts in a row.
+    pub max_consecutive_timeouts: u64,
+    /// Every dropped datagram (the sum of the kinds below).
+    pub dropped: u64,
+    /// Replies to an earlier, timed-out request.
+    pub late: u64,
+    /// Copies of a reply already used.
+    pub duplicate: u64,
+    /// Replies older than one already used.
+    pub reordered: u64,
+    /// Of the wrong length.
+    pub wrong_size: u64,
+    /// Of another protocol version.
+    pub wrong_version: u64,
+    /// Of another run.
+    pub wrong_run_id: u64,
+    /// From another address than the peer.
+    pub wrong_source: u64,
+    /// With a checksum that does not match.
+    pub corrupt: u64,
+    /// Without the magic, of an unexpected kind, or for a request not sent.
+    pub malformed: u64,
+    /// Round trip minus the plant's own time, per reply used in a cycle.
+    pub rtt: Spread,
+    /// The plant's own time (receive to send, on its clock), per reply used in a cycle.
+    pub plant: Spread,
+    /// Round trip as measured, the plant's time included.
+    pub rtt_raw: Spread,
+}
+
+impl IoReport {
+    /// The section from the plant's counters.
+    pub fn new(peer: String, s: &IoStats) -> Self {
+        let c = s.counters;
+        IoReport {
+            peer,
+            sent: c.sent,
+            received: c.received,
+            timeouts: c.timeouts,
+            max_consecutive_timeouts: c.max_consecutive_timeouts,
+            dropped: c.dropped(),
+            late: c.late,
+            duplicate: c.duplicate,
+            reordered: c.reordered,
+            wrong_size: c.wrong_size,
+            wrong_version: c.wrong_version,
+            wrong_run_id: c.wrong_run_id,
+            wrong_source: c.wrong_source,
+            corrupt: c.corrupt,
+            malformed: c.malformed,
+            rtt: Spread::of(&s.rtt_net),
+            plant: Spread::of(&s.plant),
+            rtt_raw: Spread::of(&s.rtt),
+        }
+    }
+
+    /// The summary's lines.
+    pub fn summary(&self) -> String {
+        let us = |ns: u64| ns as f64 / 1000.0;
+        let row = |name: &str, s: &Spread| {
+            format!(
+                "{name:<22}{:>10.1}{:>10.1}{:>10.1}{:>10.1}{:>10.1}\n",
+                us(s.min_ns),
+                us(s.p50_ns),
+                us(s.p99_ns),
+                us(s.p999_ns),
+                us(s.max_ns)
+            )
+        };
+        let mut t = format!(
+            "io {}: sent {} received {} timeouts {} (at most {} in a row) dropped {}",
+            self.peer,
+            self.sent,
+            self.received,
+            self.timeouts,
+            self.max_consecutive_timeouts,
+            self.dropped
+        );
+        if self.dropped > 0 {
+            let kinds = [
+                ("late", self.late),
+                ("duplicate", self.duplicate),
+                ("reordered", self.reordered),
+                ("wrong_size", self.wrong_size),
+                ("wrong_version", self.wrong_version),
+                ("wrong_run_id", self.wrong_run_id),
+                ("wrong_source", self.wrong_source),
+                ("corrupt", self.corrupt),
+                ("malformed", self.malformed),
+            ];
+            let named: Vec<String> = kinds
+                .iter()
+                .filter(|(_, n)| *n > 0)
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect();
+            t.push_str(&format!(" ({})", named.join(", ")));
+        }
+        t.push('\n');
+        t.push_str(&row("io round trip - plant", &self.rtt));
+        t.push_str(&row("io plant time", &self.plant));
+        t
+    }
+}
