@@ -578,7 +578,9 @@ impl UdpPlant {
                 c.duplicate += 1;
                 continue;
             }
-            if age > 0 {
+            // Read after the deadline (the thread woke late, or the reply was late): late,
+            // whatever its sequence number; the step has timed out.
+            if age > 0 || got > deadline_ns {
                 if head.seq < self.highest_used {
                     c.reordered += 1;
                 } else {
