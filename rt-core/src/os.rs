@@ -996,6 +996,30 @@ pub mod crash {
     }
 }
 
+/// Waits until `fd` is readable or `timeout_ns` has passed (`ppoll` with one descriptor and
+/// a nanosecond timeout); returns whether it is readable. An interrupted wait (`EINTR`)
+/// returns `false`: the caller reads the clock and decides whether time is left.
+///
+/// # Real-time
+/// One `ppoll` system call, blocking at most `timeout_ns`; no allocation or lock.
+#[inline]
+pub fn wait_readable_ns(fd: std::os::fd::BorrowedFd<'_>, timeout_ns: u64) -> bool {
+    use std::os::fd::AsRawFd;
+    let mut pfd = libc::pollfd {
+        fd: fd.as_raw_fd(),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: `pfd` is one valid pollfd for an open descriptor borrowed for this call, `ts`
+    // a valid timespec; a NULL signal mask leaves the thread's mask unchanged.
+    let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    n > 0 && pfd.revents & libc::POLLIN != 0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1056,28 +1080,4 @@ mod tests {
         assert!(!allowed.is_empty());
         assert!(allowed.iter().all(|&c| c < n), "{allowed:?} vs {n} CPUs");
     }
-}
-
-/// Waits until `fd` is readable or `timeout_ns` has passed (`ppoll` with one descriptor and
-/// a nanosecond timeout); returns whether it is readable. An interrupted wait (`EINTR`)
-/// returns `false`: the caller reads the clock and decides whether time is left.
-///
-/// # Real-time
-/// One `ppoll` system call, blocking at most `timeout_ns`; no allocation or lock.
-#[inline]
-pub fn wait_readable_ns(fd: std::os::fd::BorrowedFd<'_>, timeout_ns: u64) -> bool {
-    use std::os::fd::AsRawFd;
-    let mut pfd = libc::pollfd {
-        fd: fd.as_raw_fd(),
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    let ts = libc::timespec {
-        tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: `pfd` is one valid pollfd for an open descriptor borrowed for this call, `ts`
-    // a valid timespec; a NULL signal mask leaves the thread's mask unchanged.
-    let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-    n > 0 && pfd.revents & libc::POLLIN != 0
 }

@@ -5,6 +5,7 @@
 //! `--seed`, one draw sequence per datagram in arrival order: the same traffic meets the same
 //! faults. At SIGINT or SIGTERM it prints its counts and exits 0.
 
+use std::collections::hash_map::Entry;
 use std::collections::{BinaryHeap, HashMap};
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::Ordering;
@@ -218,6 +219,80 @@ fn check_probability(name: &str, p: f64) -> Result<(), Exit> {
     }
 }
 
+/// One client of the proxy: its upstream socket's delay line and its faults.
+struct Client {
+    faults: Faults,
+    tx: mpsc::Sender<Due>,
+}
+
+/// The upstream socket of a new client `from` (the `n`th), with the thread that carries the
+/// server's replies back to it.
+#[allow(clippy::too_many_arguments)]
+fn new_client(
+    a: &Args,
+    n: u64,
+    from: SocketAddr,
+    to: SocketAddr,
+    (up_on, down_on): (bool, bool),
+    up_counts: &Arc<Mutex<Counts>>,
+    down_counts: &Arc<Mutex<Counts>>,
+    down_tx: &mpsc::Sender<Due>,
+) -> Result<Client, Exit> {
+    let io = |what: &str, e: std::io::Error| {
+        Exit::new(ExitCode::Config, format!("netfault: {what}: {e}"))
+    };
+    let bind = if to.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+    let up = UdpSocket::bind(bind).map_err(|e| io("upstream socket", e))?;
+    let (tx, rx) = mpsc::channel::<Due>();
+    let s = up.try_clone().map_err(|e| io("socket", e))?;
+    std::thread::spawn(move || delay_line(s, rx));
+    // Replies from the server, back to this client.
+    let mut down = Faults {
+        rng: Rng(seed_for(a.seed, n, true)),
+        a: a.clone(),
+        active: down_on,
+        seen: 0,
+        held: None,
+        counts: down_counts.clone(),
+    };
+    let down_tx = down_tx.clone();
+    std::thread::spawn(move || {
+        let mut buf = vec![0u8; 65_536];
+        let mut order = 0u64;
+        loop {
+            let Ok((len, src)) = up.recv_from(&mut buf) else {
+                return;
+            };
+            if src != to {
+                continue;
+            }
+            for (d, delay) in down.apply(buf[..len].to_vec()) {
+                order += 1;
+                let due = Due {
+                    at: Instant::now() + delay,
+                    order,
+                    bytes: d,
+                    to: from,
+                };
+                if down_tx.send(due).is_err() {
+                    return;
+                }
+            }
+        }
+    });
+    Ok(Client {
+        faults: Faults {
+            rng: Rng(seed_for(a.seed, n, false)),
+            a: a.clone(),
+            active: up_on,
+            seen: 0,
+            held: None,
+            counts: up_counts.clone(),
+        },
+        tx,
+    })
+}
+
 /// `rt-runner netfault`.
 pub fn main(a: &Args) -> Result<String, Exit> {
     for (n, p) in [
@@ -269,10 +344,6 @@ pub fn main(a: &Args) -> Result<String, Exit> {
         let s = listen.try_clone().map_err(|e| io("socket", e))?;
         std::thread::spawn(move || delay_line(s, down_rx));
     }
-    struct Client {
-        faults: Faults,
-        tx: mpsc::Sender<Due>,
-    }
     let mut clients: HashMap<SocketAddr, Client> = HashMap::new();
     let mut order = 0u64;
     let mut buf = vec![0u8; 65_536];
@@ -282,63 +353,19 @@ pub fn main(a: &Args) -> Result<String, Exit> {
             Err(_) => continue,
         };
         let n = clients.len() as u64;
-        if !clients.contains_key(&from) {
-            let bind = if to.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
-            let up = UdpSocket::bind(bind).map_err(|e| io("upstream socket", e))?;
-            let (tx, rx) = mpsc::channel::<Due>();
-            let s = up.try_clone().map_err(|e| io("socket", e))?;
-            std::thread::spawn(move || delay_line(s, rx));
-            // Replies from the server, back to this client.
-            let mut down = Faults {
-                rng: Rng(seed_for(a.seed, n, true)),
-                a: a.clone(),
-                active: down_on,
-                seen: 0,
-                held: None,
-                counts: down_counts.clone(),
-            };
-            let down_tx = down_tx.clone();
-            let client = from;
-            std::thread::spawn(move || {
-                let mut buf = vec![0u8; 65_536];
-                let mut order = 0u64;
-                loop {
-                    let Ok((len, src)) = up.recv_from(&mut buf) else {
-                        return;
-                    };
-                    if src != to {
-                        continue;
-                    }
-                    for (d, delay) in down.apply(buf[..len].to_vec()) {
-                        order += 1;
-                        let due = Due {
-                            at: Instant::now() + delay,
-                            order,
-                            bytes: d,
-                            to: client,
-                        };
-                        if down_tx.send(due).is_err() {
-                            return;
-                        }
-                    }
-                }
-            });
-            clients.insert(
+        let c = match clients.entry(from) {
+            Entry::Occupied(o) => o.into_mut(),
+            Entry::Vacant(v) => v.insert(new_client(
+                a,
+                n,
                 from,
-                Client {
-                    faults: Faults {
-                        rng: Rng(seed_for(a.seed, n, false)),
-                        a: a.clone(),
-                        active: up_on,
-                        seen: 0,
-                        held: None,
-                        counts: up_counts.clone(),
-                    },
-                    tx,
-                },
-            );
-        }
-        let c = clients.get_mut(&from).expect("inserted");
+                to,
+                (up_on, down_on),
+                &up_counts,
+                &down_counts,
+                &down_tx,
+            )?),
+        };
         for (d, delay) in c.faults.apply(buf[..len].to_vec()) {
             order += 1;
             let _ = c.tx.send(Due {
