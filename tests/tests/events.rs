@@ -37,7 +37,7 @@ fn run(dir: &TempDir, name: &str, text: &str) -> (PathBuf, Run) {
 fn timing_events(out: &Path) -> Vec<(u64, u64, u64, u64)> {
     let text = read(&out.join("timing.csv"));
     assert!(
-        text.starts_with("# rt-runner timing.csv layout 2\n"),
+        text.starts_with("# rt-runner timing.csv layout 3\n"),
         "{}",
         &text[..60]
     );

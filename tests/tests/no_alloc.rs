@@ -286,7 +286,12 @@ fn run_counted_inner(
     rates: Rates,
 ) -> Counted {
     let libs = Libraries::load(paths).expect("load the plugins");
-    let mut sup = Supervisor::new(libs).expect("set up the supervisor");
+    // A plant over UDP waits up to 200 ms for each reply: a loaded test machine is slow.
+    let io = rt_core::udp::IoSettings {
+        timeout_us: 200_000,
+        ..Default::default()
+    };
+    let mut sup = Supervisor::with_io(libs, io).expect("set up the supervisor");
     sup.initialize(InitialMeasurement::SimStep)
         .expect("initialise the supervisor");
     let c = sup.counts;
@@ -558,6 +563,38 @@ fn rt_thread_allocates_nothing_with_a_model_library_as_the_plant() {
         true,
     );
     assert_no_allocation("libembocon_model_sim.so", &r);
+}
+
+/// 10,000 cycles with the plant over UDP: `rt-runner plant serve` with the double
+/// integrator's simulation in another process, on 127.0.0.1. The send, the bounded wait and
+/// every receive happen on the counted RT thread.
+#[test]
+fn rt_thread_allocates_nothing_with_a_plant_over_udp() {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(common::rt_runner())
+        .args(["plant", "serve"])
+        .arg(plugin("libdi_sim.so"))
+        .args(["--listen", "127.0.0.1:0"])
+        .stdin(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start rt-runner plant serve");
+    let mut err = std::io::BufReader::new(child.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    err.read_line(&mut line).expect("the plant's first line");
+    let addr = line
+        .split_whitespace()
+        .find(|w| w.starts_with("127.0.0.1:"))
+        .unwrap_or_else(|| panic!("no address in {line:?}"))
+        .to_string();
+    let r = run_counted(
+        &di_paths(Path::new(&format!("udp://{addr}"))),
+        loop_config(0, Backpressure::Wait, 0),
+        true,
+    );
+    let _ = child.kill();
+    let _ = child.wait();
+    assert_no_allocation("a plant over UDP, free-run", &r);
 }
 
 /// 10,000 cycles at 100 µs (ring backpressure Drop, the periodic mode), step details off.

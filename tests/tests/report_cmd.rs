@@ -265,23 +265,31 @@ fn report_checks_the_layout_line_of_timing_csv() {
     let timing = dir.join("timing.csv");
     let text = read(&timing);
     let (first, rest) = text.split_once('\n').expect("two lines");
-    assert_eq!(first, "# rt-runner timing.csv layout 2");
+    assert_eq!(first, "# rt-runner timing.csv layout 3");
 
     // A layout this build does not know is refused, naming both numbers.
-    fs::write(&timing, format!("# rt-runner timing.csv layout 3\n{rest}")).unwrap();
+    fs::write(&timing, format!("# rt-runner timing.csv layout 4\n{rest}")).unwrap();
     let r = report(&tmp, &dir);
     r.expect_code(2);
     let line = r.one_line_error();
     assert!(
-        line.contains("timing.csv:1: timing.csv layout 3; this rt-runner reads layouts 1 to 2"),
+        line.contains("timing.csv:1: timing.csv layout 4; this rt-runner reads layouts 1 to 3"),
         "{line}"
     );
 
+    // Layout 2 (before the plant over UDP: without `io_rtt_ns`) is still read.
+    let v2: String = rest
+        .lines()
+        .map(|l| l.rsplit_once(',').expect("20 fields").0.to_string() + "\n")
+        .collect();
+    assert!(v2.lines().next().unwrap().ends_with(",events"));
+    fs::write(&timing, format!("# rt-runner timing.csv layout 2\n{v2}")).unwrap();
+    report(&tmp, &dir).expect_code(0);
     // Layout 1 (before scenario events: without `event_ns,events`) is still read, with its
-    // layout line and from before there was one; layout 2's columns under layout 1 are not.
+    // layout line and from before there was one; layout 3's columns under layout 1 are not.
     let v1: String = rest
         .lines()
-        .map(|l| l.rsplitn(3, ',').nth(2).expect("19 fields").to_string() + "\n")
+        .map(|l| l.rsplitn(4, ',').nth(3).expect("20 fields").to_string() + "\n")
         .collect();
     assert!(v1.starts_with("step,") && v1.lines().next().unwrap().ends_with(",flags"));
     fs::write(&timing, format!("# rt-runner timing.csv layout 1\n{v1}")).unwrap();

@@ -34,6 +34,29 @@ pub struct Args {
 enum PlantCommand {
     /// Serve a plant over UDP to one executive at a time.
     Serve(ServeArgs),
+    /// The loopback floor: a plain UDP ping-pong of a step's datagram sizes between two
+    /// pinned threads of this process, on 127.0.0.1.
+    Pingpong(PingpongArgs),
+}
+
+/// The arguments of `rt-runner plant pingpong`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PingpongArgs {
+    /// Round trips to time (after 100 not timed).
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub count: u64,
+    /// Bytes of each request (a step request with nu controls: 52 + 8 nu).
+    #[arg(long, default_value_t = 68)]
+    pub request_bytes: usize,
+    /// Bytes of each reply (84 + 8 (ny + np + nx + np) with the true values).
+    #[arg(long, default_value_t = 284)]
+    pub reply_bytes: usize,
+    /// The two CPUs, `A,B`: the pinging thread's and the echoing thread's.
+    #[arg(long, default_value = "1,0")]
+    pub cpus: String,
+    /// Run both threads under SCHED_FIFO at this priority.
+    #[arg(long)]
+    pub priority: Option<i32>,
 }
 
 /// The arguments of `rt-runner plant serve`.
@@ -75,6 +98,7 @@ pub struct ServeArgs {
 pub fn main(a: &Args) -> Result<String, Exit> {
     match &a.command {
         PlantCommand::Serve(s) => serve(s),
+        PlantCommand::Pingpong(p) => pingpong(p),
     }
 }
 
@@ -498,4 +522,76 @@ fn serve(a: &ServeArgs) -> Result<String, Exit> {
         srv.log(&format!("outside any run: {}", idle.line()));
     }
     Ok(String::new())
+}
+
+/// `rt-runner plant pingpong`: min, p50, p99 and max of the round trips, in µs.
+fn pingpong(a: &PingpongArgs) -> Result<String, Exit> {
+    let cpus: Vec<usize> = a
+        .cpus
+        .split(',')
+        .map(|c| c.trim().parse())
+        .collect::<Result<_, _>>()
+        .map_err(|_| {
+            Exit::new(
+                ExitCode::Usage,
+                format!("plant pingpong: --cpus: not A,B: {}", a.cpus),
+            )
+        })?;
+    let [ping_cpu, echo_cpu] = cpus[..] else {
+        return Err(Exit::new(
+            ExitCode::Usage,
+            format!("plant pingpong: --cpus: not A,B: {}", a.cpus),
+        ));
+    };
+    let fail = |e: std::io::Error| Exit::new(ExitCode::Failed, format!("plant pingpong: {e}"));
+    let echo = UdpSocket::bind("127.0.0.1:0").map_err(fail)?;
+    let ping = UdpSocket::bind("127.0.0.1:0").map_err(fail)?;
+    let echo_addr = echo.local_addr().map_err(fail)?;
+    let ping_addr = ping.local_addr().map_err(fail)?;
+    let total = a.count + 100;
+    let (reply_bytes, prio) = (a.reply_bytes, a.priority);
+    let take_rt = move |cpu: usize| {
+        let _ = os::pin_current_thread(cpu);
+        if let Some(p) = prio {
+            let _ = os::set_current_thread_policy(os::Policy::Fifo, p);
+        }
+    };
+    let echo_thread = std::thread::spawn(move || {
+        take_rt(echo_cpu);
+        let mut buf = vec![0u8; 65_536];
+        let reply = vec![0u8; reply_bytes];
+        for _ in 0..total {
+            if echo.recv_from(&mut buf).is_err() {
+                return;
+            }
+            let _ = echo.send_to(&reply, ping_addr);
+        }
+    });
+    take_rt(ping_cpu);
+    let request = vec![0u8; a.request_bytes];
+    let mut buf = vec![0u8; 65_536];
+    let mut rtt = Vec::with_capacity(a.count as usize);
+    ping.set_read_timeout(Some(Duration::from_secs(1)))
+        .map_err(fail)?;
+    for i in 0..total {
+        let t = os::monotonic_ns();
+        ping.send_to(&request, echo_addr).map_err(fail)?;
+        ping.recv_from(&mut buf).map_err(fail)?;
+        if i >= 100 {
+            rtt.push(os::monotonic_ns() - t);
+        }
+    }
+    let _ = echo_thread.join();
+    rtt.sort_unstable();
+    let q = |f: f64| rtt[((f * rtt.len() as f64) as usize).min(rtt.len() - 1)] as f64 / 1000.0;
+    Ok(format!(
+        "pingpong {} round trips of {} and {} bytes on 127.0.0.1 (CPUs {ping_cpu},{echo_cpu}): min {:.1} p50 {:.1} p99 {:.1} max {:.1} us\n",
+        rtt.len(),
+        a.request_bytes,
+        a.reply_bytes,
+        q(0.0),
+        q(0.5),
+        q(0.99),
+        rtt[rtt.len() - 1] as f64 / 1000.0
+    ))
 }

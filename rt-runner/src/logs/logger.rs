@@ -162,9 +162,9 @@ impl LogFile {
 /// The layout of `timing.csv`: which columns, in which order, with which meaning. Raise it
 /// with any change to [`TIMING_HEADER`] or to a column's meaning; `rt-runner report` refuses
 /// a layout it does not know.
-pub const TIMING_LAYOUT: u32 = 2;
+pub const TIMING_LAYOUT: u32 = 3;
 
-/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 2`.
+/// The first line of `timing.csv`, naming its layout: `# rt-runner timing.csv layout 3`.
 pub const TIMING_LAYOUT_PREFIX: &str = "# rt-runner timing.csv layout ";
 
 /// The lines before the first record of `timing.csv`: the layout line and the column names.
@@ -176,16 +176,23 @@ pub fn timing_header() -> String {
 /// follows. All times are CLOCK_MONOTONIC nanoseconds; `*_start_ns` are absolute, durations
 /// relative. Layout 2 added `event_ns` (the time in the setters of the scenario events
 /// applied before the cycle's calls) and `events` (how many), flag 32 marking those cycles.
-pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags,event_ns,events\n";
+/// Layout 3 added `io_rtt_ns`: the round trip of the step request to a plant over UDP (0 for
+/// a plant in the process, 4294967295 for a step whose reply did not come in time).
+pub const TIMING_HEADER: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags,event_ns,events,io_rtt_ns\n";
+
+/// The header line of layout 2 (before the plant over UDP), which `rt-runner report` still
+/// reads.
+pub const TIMING_HEADER_V2: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags,event_ns,events\n";
 
 /// The header line of layout 1 (before scenario events), which `rt-runner report` still
 /// reads.
 pub const TIMING_HEADER_V1: &str = "step,release_ns,wake_ns,end_ns,done_ns,query_ns,obs_start_ns,obs_ns,opt_start_ns,opt_ns,sim_start_ns,sim_ns,obs_cpu_ns,opt_cpu_ns,sim_cpu_ns,skipped_before,flags\n";
 
-/// The header line of timing.csv layout `layout` (1 or 2).
+/// The header line of timing.csv layout `layout` (1 to 3).
 pub fn timing_header_of(layout: u32) -> Option<&'static str> {
     match layout {
         1 => Some(TIMING_HEADER_V1),
+        2 => Some(TIMING_HEADER_V2),
         TIMING_LAYOUT => Some(TIMING_HEADER),
         _ => None,
     }
@@ -214,6 +221,7 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
         u64::from(r.flags),
         r.event_ns,
         u64::from(r.event_count),
+        u64::from(r.io_rtt_ns),
     ];
     for (i, f) in fields.iter().enumerate() {
         if i > 0 {
@@ -224,17 +232,18 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
     buf.push(b'\n');
 }
 
-/// Parses one `timing.csv` line back into a record: 19 fields (layout 2), or 17 (layout 1,
-/// without events). `event_first` is not in the file and reads as 0.
+/// Parses one `timing.csv` line back into a record: 20 fields (layout 3), 19 (layout 2,
+/// without `io_rtt_ns`), or 17 (layout 1, without events). `event_first` is not in the file
+/// and reads as 0.
 pub fn parse_timing(line: &str) -> Option<CycleRecord> {
     // Into an array, not a Vec: a line of a million-step run is read a million times.
-    let mut v = [0u64; 19];
+    let mut v = [0u64; 20];
     let mut len = 0;
     for f in line.split(',') {
         *v.get_mut(len)? = f.trim().parse().ok()?;
         len += 1;
     }
-    if len != 17 && len != 19 {
+    if len != 17 && len != 19 && len != 20 {
         return None;
     }
     Some(CycleRecord {
@@ -252,7 +261,7 @@ pub fn parse_timing(line: &str) -> Option<CycleRecord> {
         event_ns: v[17],
         event_first: 0,
         event_count: v[18].min(u64::from(u16::MAX)) as u16,
-        io_rtt_ns: 0,
+        io_rtt_ns: v[19].min(u64::from(u32::MAX)) as u32,
     })
 }
 
@@ -1133,7 +1142,7 @@ mod tests {
             event_ns: 2500,
             event_first: 0,
             event_count: 1,
-            io_rtt_ns: 0,
+            io_rtt_ns: 123_456,
         };
         let mut buf = Vec::new();
         format_timing(&mut buf, &r);

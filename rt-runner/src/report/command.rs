@@ -641,7 +641,8 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         sample_time_s,
         kpi_spec,
         rate_mode,
-        rates
+        rates,
+        io
     );
     Ok(())
 }
