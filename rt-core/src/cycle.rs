@@ -245,7 +245,9 @@ pub fn run_parts(
 /// # Real-time
 /// Three plugin calls (and one setter call per due event), four vDSO clock reads (one more
 /// per event, more with CPU timing), a few slice copies of the preallocated buffers and the
-/// guard-zone scans; no allocation, lock or I/O.
+/// guard-zone scans; no allocation, lock or I/O. With a plant over UDP the simulation's call
+/// is [`crate::udp::UdpPlant::step`] instead: one `sendto`, then `recvfrom` and `ppoll` on
+/// its socket, bounded by `[io] timeout_us`.
 #[inline]
 fn cycle(
     sup: &mut Parts<'_>,

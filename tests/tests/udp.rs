@@ -147,6 +147,25 @@ fn reference(tmp: &TempDir, steps: u32) -> (String, String) {
     (read(&out.join("trace.csv")), read(&out.join("truth.csv")))
 }
 
+/// `got` equals `want`, byte for byte; else the first line that differs.
+fn assert_same(got: &str, want: &str, what: &str) {
+    if got == want {
+        return;
+    }
+    let (g, w): (Vec<&str>, Vec<&str>) = (got.lines().collect(), want.lines().collect());
+    let i = (0..g.len().max(w.len()))
+        .find(|&i| g.get(i) != w.get(i))
+        .unwrap_or(0);
+    panic!(
+        "{what} differs from the in-process run at line {}: {:?} against {:?} ({} and {} lines)",
+        i + 1,
+        g.get(i),
+        w.get(i),
+        g.len(),
+        w.len()
+    );
+}
+
 fn io_of(rep: &Value) -> &Value {
     rep.get("io")
         .unwrap_or_else(|| panic!("no io section in {rep}"))
@@ -181,8 +200,8 @@ fn over_udp_the_trace_is_bit_identical_to_the_in_process_run() {
     let out = tmp.join("udp");
     let r = run(&f, &out);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
-    assert_eq!(read(&out.join("trace.csv")), trace);
-    assert_eq!(read(&out.join("truth.csv")), truth);
+    assert_same(&read(&out.join("trace.csv")), &trace, "trace.csv");
+    assert_same(&read(&out.join("truth.csv")), &truth, "truth.csv");
     let rep = report(&out);
     let io = io_of(&rep);
     // 200 steps and the initial measurement, every one answered.
@@ -303,7 +322,7 @@ fn duplicates_never_reach_the_observer_and_reordered_replies_are_dropped() {
     let rep = report(&out);
     let io = io_of(&rep);
     // Nothing lost, every copy dropped: the same trace as in this process.
-    assert_eq!(read(&out.join("trace.csv")), trace);
+    assert_same(&read(&out.join("trace.csv")), &trace, "trace.csv");
     assert_eq!(n(io, "timeouts"), 0, "{io}");
     // A duplicated request is answered again from the plant's cache, without a second
     // step: one more copy of the reply. The last copies may arrive after the run.
@@ -435,7 +454,7 @@ fn corrupt_and_stray_datagrams_are_dropped_and_counted() {
     let io = io_of(&rep);
     assert_eq!(n(io, "wrong_source"), 20, "{io}");
     assert_eq!((n(io, "timeouts"), n(io, "received")), (0, 301), "{io}");
-    assert_eq!(read(&out.join("trace.csv")), trace);
+    assert_same(&read(&out.join("trace.csv")), &trace, "trace.csv");
 }
 
 #[test]
