@@ -14,7 +14,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 steps=${1:-10000}
 pairs=${2:-3}
-cargo build --release -p rt-runner -p crane-sim -p crane-model -p crane-mpc -p crane-ekf >/dev/null
+cargo build -q --release -p rt-runner -p crane-sim -p crane-model -p crane-mpc -p crane-ekf >/dev/null
 bin="$PWD/target/release/rt-runner"
 work="$PWD/target/bench-udp"
 rm -rf "$work"
