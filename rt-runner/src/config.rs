@@ -2068,6 +2068,7 @@ simulation = "libs.so"
             ("kpi", "RawKpi"),
             ("kpi.track", "RawTrack"),
             ("events", "RawEvent"),
+            ("io", "RawIo"),
         ];
         // Every top-level table of the parser is here (env holds free keys).
         let mut top: Vec<String> = tables

@@ -1159,14 +1159,17 @@ mod tests {
     }
 
     #[test]
-    fn timing_lines_of_17_or_19_integers_parse_and_others_do_not() {
+    fn timing_lines_of_17_19_or_20_integers_parse_and_others_do_not() {
         let line = |n: u64| (1..=n).map(|i| i.to_string()).collect::<Vec<_>>().join(",");
+        let r = parse_timing(&line(20)).unwrap();
+        assert_eq!((r.step, r.event_count, r.io_rtt_ns), (1, 19, 20));
+        // layout 2: no io_rtt_ns
         let r = parse_timing(&line(19)).unwrap();
-        assert_eq!((r.step, r.event_ns, r.event_count), (1, 18, 19));
+        assert_eq!((r.step, r.event_ns, r.event_count, r.io_rtt_ns), (1, 18, 19, 0));
         // layout 1: no event columns
         let r = parse_timing(&line(17)).unwrap();
         assert_eq!((r.flags, r.event_ns, r.event_count), (17, 0, 0));
-        for n in [16, 18, 20, 40] {
+        for n in [16, 18, 21, 40] {
             assert_eq!(parse_timing(&line(n)), None, "{n} fields");
         }
         assert_eq!(parse_timing(&line(19).replacen("5", "x", 1)), None);
