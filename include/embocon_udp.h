@@ -23,6 +23,8 @@
 #define EMBU_HELLO_REPLY 2u /* plant -> executive, seq 0 */
 #define EMBU_STEP 3u        /* executive -> plant, seq 1, 2, ... */
 #define EMBU_STEP_REPLY 4u  /* plant -> executive */
+#define EMBU_PROBE 5u       /* anyone -> plant: the header alone, answered at once */
+#define EMBU_PROBE_REPLY 6u /* plant -> prober: the probe's header echoed */
 
 /* step reply flags, hello reply flags */
 #define EMBU_HAS_TRUE_STATES 1u

@@ -1,6 +1,10 @@
 //! The network plant's figures in a run's outputs: `report.json`'s `io` section and the
 //! summary's `io` lines, from the counters of [`rt_core::udp::IoStats`].
 
+use std::net::{ToSocketAddrs, UdpSocket};
+use std::time::Duration;
+
+use embocon_udp as wire;
 use serde::{Deserialize, Serialize};
 
 use rt_core::udp::{DurationHistogram, IoStats};
@@ -145,4 +149,64 @@ impl IoReport {
         t.push_str(&row("io plant time", &self.plant));
         t
     }
+}
+
+/// What `rt-runner doctor --peer` measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProbeResult {
+    /// Probes sent.
+    pub sent: u64,
+    /// Replies received in time.
+    pub received: u64,
+    /// Round trips of the replies, in ns.
+    pub rtt: Spread,
+}
+
+/// Sends `count` probes to a plant (`HOST:PORT`) one after the other, each waiting up to
+/// `timeout` for its reply, and measures the round trips.
+pub fn probe(target: &str, count: u64, timeout: Duration) -> Result<ProbeResult, String> {
+    let peer = target
+        .to_socket_addrs()
+        .map_err(|e| format!("cannot resolve {target}: {e}"))?
+        .next()
+        .ok_or_else(|| format!("{target} resolves to no address"))?;
+    let bind = if peer.is_ipv4() {
+        "0.0.0.0:0"
+    } else {
+        "[::]:0"
+    };
+    let sock = UdpSocket::bind(bind).map_err(|e| format!("cannot open a UDP socket: {e}"))?;
+    sock.set_read_timeout(Some(timeout))
+        .map_err(|e| format!("socket: {e}"))?;
+    let mut h = DurationHistogram::default();
+    let (mut out, mut back) = ([0u8; wire::PROBE_LEN], [0u8; 256]);
+    let run_id = rt_core::os::monotonic_ns() | 1;
+    let mut received = 0;
+    for seq in 1..=count {
+        let t = rt_core::os::monotonic_ns();
+        let header = wire::Header::new(wire::Kind::Probe, run_id, 0, seq, t);
+        let n = wire::encode_header_only(&mut out, &header);
+        sock.send_to(&out[..n], peer)
+            .map_err(|e| format!("send to {target}: {e}"))?;
+        let deadline = t + timeout.as_nanos() as u64;
+        while rt_core::os::monotonic_ns() < deadline {
+            let Ok((len, from)) = sock.recv_from(&mut back) else {
+                break;
+            };
+            let ok = from == peer
+                && wire::decode(&back[..len]).is_ok_and(|r| {
+                    r.kind == wire::Kind::ProbeReply && r.run_id == run_id && r.seq == seq
+                });
+            if ok {
+                h.record(rt_core::os::monotonic_ns() - t);
+                received += 1;
+                break;
+            }
+        }
+    }
+    Ok(ProbeResult {
+        sent: count,
+        received,
+        rtt: Spread::of(&h),
+    })
 }

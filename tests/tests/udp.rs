@@ -595,3 +595,53 @@ fn embocon_crc(bytes: &[u8]) -> u32 {
     }
     !c
 }
+
+#[test]
+fn doctor_measures_the_route_to_a_peer_with_probes() {
+    let tmp = TempDir::new("udp-doctor");
+    let p = plant(tmp.path(), &[]);
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/doctor/stock-vm");
+    let doctor = |peer: &str, probes: &str| {
+        common::output_of(
+            rt_runner_command(),
+            &[
+                "doctor",
+                "--root",
+                fixture.to_str().unwrap(),
+                "--sample-ms",
+                "0",
+                "--peer",
+                peer,
+                "--probes",
+                probes,
+            ],
+        )
+    };
+    let r = doctor(&p.addr, "200");
+    let line = r
+        .stdout
+        .lines()
+        .find(|l| l.contains("io peer"))
+        .unwrap_or_else(|| panic!("no io peer line: {}", r.stdout))
+        .to_string();
+    assert!(
+        line.contains(&format!("{}: ", p.addr))
+            && line.contains(" of 200 probes answered, round trip min "),
+        "{line}"
+    );
+    // The probes touch no run: the plant set nothing up.
+    let (_, err) = p.stop();
+    assert!(!err.contains("set up"), "{err}");
+    // Nobody there.
+    let silent = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = silent.local_addr().unwrap().to_string();
+    let r = doctor(&addr, "3");
+    assert_eq!(r.code, Some(1));
+    assert!(
+        r.stdout.contains(&format!(
+            "fail  io peer                {addr}: none of 3 probes answered"
+        )),
+        "{}",
+        r.stdout
+    );
+}

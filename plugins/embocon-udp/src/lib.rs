@@ -20,7 +20,9 @@
 //! | 32 | u64 | the executive's send time (CLOCK_MONOTONIC, ns) |
 //!
 //! A reply echoes the header of its request, except the kind. The body of each kind follows
-//! the header; see [`Hello`], [`HelloReply`], [`encode_step`] and [`StepReplyHead`].
+//! the header; see [`Hello`], [`HelloReply`], [`encode_step`] and [`StepReplyHead`]. A probe
+//! (kind 5) and its reply (kind 6) are the header alone: `rt-runner doctor --peer` measures
+//! the route's round trip with them, without touching a run.
 //!
 //! # Real-time
 //! [`encode_step`], [`encode_step_reply`], [`decode`] and [`StepReply`]'s accessors work on
@@ -62,6 +64,10 @@ pub enum Kind {
     Step = 3,
     /// Plant to executive: the measurement after one step.
     StepReply = 4,
+    /// Anyone to plant: a round-trip probe, the header alone; no run is touched.
+    Probe = 5,
+    /// Plant to prober: the probe's header echoed.
+    ProbeReply = 6,
 }
 
 impl Kind {
@@ -71,6 +77,8 @@ impl Kind {
             2 => Kind::HelloReply,
             3 => Kind::Step,
             4 => Kind::StepReply,
+            5 => Kind::Probe,
+            6 => Kind::ProbeReply,
             _ => return None,
         })
     }
@@ -282,6 +290,17 @@ pub fn decode(datagram: &[u8]) -> Result<Header, DecodeError> {
 pub fn peek_version(datagram: &[u8]) -> Option<u16> {
     let ok = datagram.len() >= HEADER_LEN + CRC_LEN && u32_at(datagram, 0) == MAGIC;
     ok.then(|| u16_at(datagram, 4))
+}
+
+/// Bytes of a probe and of its reply: the header and the checksum.
+pub const PROBE_LEN: usize = HEADER_LEN + CRC_LEN;
+
+/// Writes a probe, or with [`Header::reply`] its reply, into `buf` (at least [`PROBE_LEN`]
+/// bytes); returns its length.
+pub fn encode_header_only(buf: &mut [u8], h: &Header) -> usize {
+    let mut w = W { buf, at: 0 };
+    w.header(h);
+    w.finish()
 }
 
 /// Bytes of a step request with `nu` controls.
@@ -823,6 +842,20 @@ mod tests {
         assert_eq!(n, reply.len());
         assert_eq!(decode(&buf[..n]).unwrap().kind, Kind::HelloReply);
         assert_eq!(HelloReply::parse(&buf[..n]), Ok(reply));
+    }
+
+    #[test]
+    fn a_probe_is_the_header_alone() {
+        let h = Header::new(Kind::Probe, 3, 0, 9, 77);
+        let mut buf = [0u8; PROBE_LEN];
+        let n = encode_header_only(&mut buf, &h);
+        assert_eq!(n, PROBE_LEN);
+        assert_eq!(decode(&buf[..n]), Ok(h));
+        let n = encode_header_only(&mut buf, &h.reply(Kind::ProbeReply));
+        assert_eq!(
+            decode(&buf[..n]).map(|r| (r.kind, r.seq)),
+            Ok((Kind::ProbeReply, 9))
+        );
     }
 
     #[test]

@@ -28,6 +28,44 @@ pub struct DoctorArgs {
     /// of another machine's, or a test's fixture tree).
     #[arg(long, default_value = "/")]
     pub root: PathBuf,
+    /// Also check the route to a plant over UDP, `HOST:PORT` (`rt-runner plant serve`): the
+    /// round trip of `--probes` probes (text output only).
+    #[arg(long, conflicts_with = "json")]
+    pub peer: Option<String>,
+    /// Probes sent to `--peer`.
+    #[arg(long, default_value_t = 1000)]
+    pub probes: u64,
+}
+
+/// The `io peer` line of `--peer`, and whether the peer answered.
+fn peer_line(peer: &str, probes: u64) -> (String, bool) {
+    match crate::netio::probe(peer, probes, Duration::from_millis(100)) {
+        Ok(p) if p.received > 0 => {
+            let us = |ns: u64| ns as f64 / 1000.0;
+            (
+                format!(
+                    "{:<5} {:<22} {peer}: {} of {} probes answered, round trip min {:.1} p50 {:.1} p99 {:.1} max {:.1} us\n",
+                    if p.received == p.sent { "ok" } else { "warn" },
+                    "io peer",
+                    p.received,
+                    p.sent,
+                    us(p.rtt.min_ns),
+                    us(p.rtt.p50_ns),
+                    us(p.rtt.p99_ns),
+                    us(p.rtt.max_ns)
+                ),
+                true,
+            )
+        }
+        Ok(p) => (
+            format!(
+                "{:<5} {:<22} {peer}: none of {} probes answered within 100 ms; fix: start rt-runner plant serve there, and check the address, the port and any firewall\n",
+                "fail", "io peer", p.sent
+            ),
+            false,
+        ),
+        Err(e) => (format!("{:<5} {:<22} {peer}: {e}\n", "fail", "io peer"), false),
+    }
 }
 
 /// Runs the checks; exit status 0 when nothing fails (warnings included), 1 when something
@@ -43,11 +81,22 @@ pub fn main(a: &DoctorArgs) -> Result<String, Exit> {
         },
     )
     .map_err(|e| Exit::new(ExitCode::Usage, e))?;
-    let text = if a.json {
+    let mut text = if a.json {
         serde_json::to_string_pretty(&r).expect("the checks serialise") + "\n"
     } else {
         lines(&r)
     };
+    if let Some(peer) = &a.peer {
+        let (line, answered) = peer_line(peer, a.probes.max(1));
+        text.push_str(&line);
+        if !answered && r.verdict.status != Status::Fail {
+            crate::cli::console::out(&text)?;
+            return Err(Exit::new(
+                ExitCode::Failed,
+                format!("doctor: no answer from the peer {peer}"),
+            ));
+        }
+    }
     if r.verdict.status == Status::Fail {
         // The report is the output; the status says "not ready".
         crate::cli::console::out(&text)?;

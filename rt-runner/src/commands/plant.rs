@@ -489,6 +489,11 @@ fn serve(a: &ServeArgs) -> Result<String, Exit> {
         match wire::decode(d) {
             Ok(h) if h.kind == wire::Kind::Hello => srv.hello(&sock, d, &h, from),
             Ok(h) if h.kind == wire::Kind::Step => srv.step(&sock, d, &h, from, got),
+            Ok(h) if h.kind == wire::Kind::Probe => {
+                let mut b = [0u8; wire::PROBE_LEN];
+                let n = wire::encode_header_only(&mut b, &h.reply(wire::Kind::ProbeReply));
+                let _ = sock.send_to(&b[..n], from);
+            }
             Ok(_) => srv.counts_for(from).malformed += 1,
             Err(wire::DecodeError::WrongVersion(v)) => {
                 srv.counts_for(from).wrong_version += 1;

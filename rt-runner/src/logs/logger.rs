@@ -1165,7 +1165,10 @@ mod tests {
         assert_eq!((r.step, r.event_count, r.io_rtt_ns), (1, 19, 20));
         // layout 2: no io_rtt_ns
         let r = parse_timing(&line(19)).unwrap();
-        assert_eq!((r.step, r.event_ns, r.event_count, r.io_rtt_ns), (1, 18, 19, 0));
+        assert_eq!(
+            (r.step, r.event_ns, r.event_count, r.io_rtt_ns),
+            (1, 18, 19, 0)
+        );
         // layout 1: no event columns
         let r = parse_timing(&line(17)).unwrap();
         assert_eq!((r.flags, r.event_ns, r.event_count), (17, 0, 0));
