@@ -645,3 +645,62 @@ fn doctor_measures_the_route_to_a_peer_with_probes() {
         r.stdout
     );
 }
+
+#[test]
+fn an_fmu_served_over_udp_gives_the_in_process_fmu_trace() {
+    let tmp = TempDir::new("udp-fmu");
+    let fmu = Path::new(env!("EMB_TEST_FMUS")).join("di2.fmu");
+    let adapter = artifact("libembocon_fmu.so");
+    let di = common::di();
+    let file = |name: &str, sim: &str, env: &str| {
+        write_file(
+            tmp.path(),
+            name,
+            &format!(
+                "[env]\n{env}\n[plugins]\nmodel = {}\noptimizer = {}\nobserver = {}\nsimulation = {sim}\n\
+                 [cycle]\nperiod_us = 0\nsample_time_s = 0.01\nsteps = 100\n{}{IO}[output]\nplots = false\n",
+                toml_str(&di[0]),
+                toml_str(&di[1]),
+                toml_str(&di[2]),
+                common::UNPRIVILEGED
+            ),
+        )
+    };
+    let local = file(
+        "local.toml",
+        &toml_str(&adapter),
+        &format!("EMBOCON_FMU_SIM = {}", toml_str(&fmu)),
+    );
+    let r = run(&local, &tmp.join("local"));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let mut p = Server::start(
+        &[
+            "plant",
+            "serve",
+            fmu.to_str().unwrap(),
+            "--listen",
+            "127.0.0.1:0",
+            "--adapter",
+            adapter.to_str().unwrap(),
+        ],
+        &[],
+    );
+    let remote = file("udp.toml", &format!("'udp://{}'", p.addr), "");
+    let r = run(&remote, &tmp.join("udp"));
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    // The FMU adapter logs to stderr too: the plant's own line.
+    let set_up = (0..20)
+        .map(|_| p.line())
+        .find(|l| l.contains("set up with"))
+        .expect("the set-up line");
+    assert!(set_up.contains("di2.fmu through "), "{set_up}");
+    assert_eq!(
+        read(&tmp.join("udp").join("trace.csv")).lines().count(),
+        101
+    );
+    assert_same(
+        &read(&tmp.join("udp").join("trace.csv")),
+        &read(&tmp.join("local").join("trace.csv")),
+        "trace.csv",
+    );
+}
