@@ -215,6 +215,11 @@ pub struct TimingSeries {
     pub skips: Vec<(u64, u32)>,
     /// All skipped periods.
     pub skipped_total: u64,
+    /// The first steps whose plant over UDP did not reply in time: step and cycle duration
+    /// in µs.
+    pub io_timeouts: Vec<(u64, f64)>,
+    /// All such steps.
+    pub io_timeout_count: u64,
 }
 
 /// Missed cycles marked in the timeline at most.
@@ -232,6 +237,8 @@ impl TimingSeries {
             miss_count: 0,
             skips: Vec::new(),
             skipped_total: 0,
+            io_timeouts: Vec::new(),
+            io_timeout_count: 0,
         }
     }
 
@@ -239,6 +246,12 @@ impl TimingSeries {
     pub fn add(&mut self, r: &rt_core::ring::CycleRecord) {
         let us = |ns: u64| ns.max(1) as f64 / 1000.0;
         self.cycle_us.push(r.step, us(r.cycle_exec_ns()));
+        if r.io_rtt_ns == rt_core::ring::IO_TIMEOUT {
+            self.io_timeout_count += 1;
+            if self.io_timeouts.len() < MISS_MARKS {
+                self.io_timeouts.push((r.step, us(r.cycle_exec_ns())));
+            }
+        }
         if self.period_ns > 0 {
             let completion = us(r.done_ns.saturating_sub(r.release_ns));
             self.latency_us.push(r.step, us(r.wake_latency_ns()));
@@ -936,6 +949,19 @@ pub fn timeline_svg(t: &TimingSeries) -> Result<String, PlotError> {
                     Mark::Line(COLORS[1], 2),
                     "cycle duration (done − wake)".to_string(),
                 ));
+                // A plant over UDP: the cycles whose reply did not come in time.
+                if t.io_timeout_count > 0 {
+                    let purple = RGBColor(140, 40, 160);
+                    chart.draw_series(
+                        t.io_timeouts
+                            .iter()
+                            .map(|&(s, v)| Cross::new((s as f64, v), 5, purple.stroke_width(2))),
+                    )?;
+                    entries.push((
+                        Mark::Cross(purple),
+                        format!("io timeouts: {}", t.io_timeout_count),
+                    ));
+                }
                 if periodic {
                     chart.draw_series(DashedLineSeries::new(
                         [(xr.start, period_us), (xr.end, period_us)],
