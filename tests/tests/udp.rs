@@ -239,6 +239,21 @@ fn lossy_run(tmp: &TempDir, loss: &str, reference_trace: &str) {
     assert_eq!(n(io, "timeouts"), dropped + n(io, "late"), "{io} {counts}");
     assert_eq!(n(io, "received") + n(io, "timeouts"), n(io, "sent"), "{io}");
     assert_eq!(rep["cycles"], 300);
+    // timing.csv (layout 3) marks the same steps in io_rtt_ns; the others have a round trip.
+    let timing = read(&out.join("timing.csv"));
+    assert!(timing.starts_with("# rt-runner timing.csv layout 3\n"));
+    assert!(timing.lines().nth(1).unwrap().ends_with(",io_rtt_ns"));
+    let rtts: Vec<&str> = timing
+        .lines()
+        .skip(2)
+        .map(|l| l.rsplit(',').next().unwrap())
+        .collect();
+    let marked = rtts.iter().filter(|v| **v == "4294967295").count() as u64;
+    assert_eq!(marked, n(io, "timeouts"), "{io}");
+    assert!(
+        rtts.iter().all(|v| *v != "0"),
+        "every cycle has a round trip or a timeout"
+    );
     let trace = read(&out.join("trace.csv"));
     assert_eq!(trace.lines().count(), 301);
     assert_ne!(
