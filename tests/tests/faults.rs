@@ -31,7 +31,7 @@ const DI_VALUES: usize = 6;
 const U_COLUMN: usize = 4;
 
 /// Fields per `timing.csv` line.
-const TIMING_FIELDS: usize = 19;
+const TIMING_FIELDS: usize = 20;
 
 /// Fields per `truth.csv` line: step, true pos, true vel, true mass.
 const TRUTH_FIELDS: usize = 4;

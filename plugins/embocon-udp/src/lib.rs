@@ -6,8 +6,8 @@
 //! # Datagrams
 //! Every datagram is little-endian and starts with the same 40-byte [`Header`]; a CRC-32
 //! (IEEE 802.3, the one of zlib and Ethernet) of every byte before it ends it. A datagram
-//! whose length, magic or checksum is wrong is refused by [`decode`] before any field is
-//! trusted.
+//! whose length, checksum or magic is wrong (checked in that order) is refused by [`decode`]
+//! before any field is trusted.
 //!
 //! | offset | type | field |
 //! |---|---|---|
@@ -249,7 +249,7 @@ fn f64_at(b: &[u8], at: usize) -> f64 {
     f64::from_bits(u64_at(b, at))
 }
 
-/// Checks a datagram's length, magic, checksum, version and kind, and reads its header.
+/// Checks a datagram's length, checksum, magic, version and kind, and reads its header.
 /// The body is the caller's to read with the decoder of its kind.
 ///
 /// # Real-time
@@ -262,12 +262,13 @@ pub fn decode(datagram: &[u8]) -> Result<Header, DecodeError> {
             got: datagram.len(),
         });
     }
-    if u32_at(datagram, 0) != MAGIC {
-        return Err(DecodeError::BadMagic);
-    }
+    // The checksum first: a flipped bit of the magic is corruption too.
     let body = datagram.len() - CRC_LEN;
     if crc32(&datagram[..body]) != u32_at(datagram, body) {
         return Err(DecodeError::BadChecksum);
+    }
+    if u32_at(datagram, 0) != MAGIC {
+        return Err(DecodeError::BadMagic);
     }
     let version = u16_at(datagram, 4);
     if version != VERSION {
@@ -762,14 +763,20 @@ mod tests {
     }
 
     #[test]
-    fn every_flipped_byte_is_refused() {
+    fn every_flipped_bit_is_a_checksum_mismatch() {
         let h = Header::new(Kind::Step, 1, 2, 3, 4);
         let mut buf = [0u8; 64];
         let n = encode_step(&mut buf, &h, &[0.25]);
         for i in 0..n {
-            let mut b = buf;
-            b[i] ^= 0x10;
-            assert!(decode(&b[..n]).is_err(), "byte {i}");
+            for bit in 0..8 {
+                let mut b = buf;
+                b[i] ^= 1 << bit;
+                assert_eq!(
+                    decode(&b[..n]),
+                    Err(DecodeError::BadChecksum),
+                    "byte {i} bit {bit}"
+                );
+            }
         }
     }
 
