@@ -719,3 +719,65 @@ fn an_fmu_served_over_udp_gives_the_in_process_fmu_trace() {
         "trace.csv",
     );
 }
+
+/// A plant written in C against `include/embocon_udp.h` (its structs and its CRC) builds a
+/// step reply; the Rust protocol crate reads the same values from it.
+#[test]
+fn the_c_header_and_the_rust_crate_agree_on_the_layout() {
+    use embocon_udp as wire;
+    let tmp = TempDir::new("udp-header");
+    let src = write_file(
+        tmp.path(),
+        "plant.c",
+        r#"#include <stdio.h>
+#include <string.h>
+#include "embocon_udp.h"
+int main(void) {
+    unsigned char d[EMBU_STEP_REPLY_LEN(2, 1, 0, 0)];
+    embu_header h = { EMBU_MAGIC, EMBU_VERSION, EMBU_STEP_REPLY, 42, 7, 8, 123456789 };
+    embu_step_reply r = { 1000, 1250, 0, 0, 2, 1, 0, 0 };
+    double v[3] = { 1.5, -2.25, 3.0 };
+    memcpy(d, &h, sizeof h);
+    memcpy(d + EMBU_HEADER_LEN, &r, sizeof r);
+    memcpy(d + 80, v, sizeof v);
+    uint32_t c = embu_crc32(d, sizeof d - EMBU_CRC_LEN);
+    memcpy(d + sizeof d - EMBU_CRC_LEN, &c, 4);
+    fwrite(d, 1, sizeof d, stdout);
+    return sizeof(embu_header) == 40 && sizeof(embu_step_reply) == 40 ? 0 : 1;
+}
+"#,
+    );
+    let include = Path::new(env!("CARGO_MANIFEST_DIR")).join("../include");
+    let exe = tmp.join("plant");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let built = std::process::Command::new(cc)
+        .args(["-std=c99", "-Wall", "-Werror", "-pedantic", "-I"])
+        .arg(&include)
+        .arg(&src)
+        .arg("-o")
+        .arg(&exe)
+        .output()
+        .expect("run the C compiler");
+    assert!(
+        built.status.success(),
+        "{}",
+        String::from_utf8_lossy(&built.stderr)
+    );
+    let out = std::process::Command::new(&exe)
+        .output()
+        .expect("run the C plant");
+    assert!(out.status.success(), "the C structs are not 40 bytes");
+    let d = out.stdout;
+    assert_eq!(d.len(), wire::step_reply_len(2, 1, 0, 0));
+    let h = wire::decode(&d).expect("a valid datagram");
+    assert_eq!(
+        (h.kind, h.run_id, h.step, h.seq, h.send_ns),
+        (wire::Kind::StepReply, 42, 7, 8, 123_456_789)
+    );
+    let r = wire::StepReply::parse(&d, 2, 1, 6).expect("a step reply of ny 2, np 1");
+    assert_eq!(r.head.plant_ns(), 250);
+    let (mut y, mut p) = ([0.0; 2], [0.0; 1]);
+    r.y_into(&mut y);
+    r.p_into(&mut p);
+    assert_eq!((y, p), ([1.5, -2.25], [3.0]));
+}
