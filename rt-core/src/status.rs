@@ -8,6 +8,10 @@ use crate::guard::Violation;
 use crate::ring::{Call, PluginFn};
 use crate::setter::Setter;
 
+/// The event index of [`StopReason::Event`] for a host's change (`rt-runner run --control`)
+/// rather than a run file's event.
+pub const HOST_CHANGE: u32 = u32::MAX;
+
 /// Why the loop stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
@@ -141,6 +145,18 @@ impl std::fmt::Display for StopReason {
                     violation.extent()
                 ),
             },
+            StopReason::Event {
+                setter,
+                step,
+                index,
+                code,
+            } if index == HOST_CHANGE => write!(
+                f,
+                "{} {} returned {code} for a host change ({}) before step {step}",
+                setter.role(),
+                setter.function(),
+                setter.key()
+            ),
             StopReason::Event {
                 setter,
                 step,

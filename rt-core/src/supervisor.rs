@@ -125,6 +125,16 @@ pub enum SetupError {
         /// The second plugin: role, path, its number.
         b: (Role, PathBuf, usize),
     },
+    /// A create function returned NULL and the instance reports no counts: its create
+    /// failed (a plugin built with the SDK says why on stderr before).
+    CreateFailed {
+        /// The plugin.
+        role: Role,
+        /// Its library.
+        path: PathBuf,
+        /// The C function.
+        function: &'static str,
+    },
     /// A count above [`MAX_COUNT`].
     AbsurdCount {
         /// The plugin.
@@ -200,6 +210,15 @@ impl fmt::Display for SetupError {
                 b.0,
                 b.1.display(),
                 b.2
+            ),
+            SetupError::CreateFailed {
+                role,
+                path,
+                function,
+            } => write!(
+                f,
+                "setup: {role} {}: {function} failed (it returned NULL and reports no counts)",
+                path.display()
             ),
             SetupError::AbsurdCount {
                 role,
@@ -471,11 +490,35 @@ impl Supervisor {
             "getInputCount",
             "getOutputCount",
         ];
+        // A NULL model without counts cannot run (no inputs): its create failed.
+        let created = |m: &Model, c: ModelCounts, role, path: &Path| {
+            if m.handle().is_null() && c == ModelCounts::default() {
+                let (path, function) = (path.into(), "createModel");
+                return Err(SetupError::CreateFailed {
+                    role,
+                    path,
+                    function,
+                });
+            }
+            Ok(())
+        };
         let mut optimizer_model = Model::create(&libraries.optimizer_model);
         let om_counts = optimizer_model.counts();
+        created(
+            &optimizer_model,
+            om_counts,
+            model_role(true),
+            &p.optimizer_model,
+        )?;
         check_model_absurd(model_role(true), &p.optimizer_model, om_counts, MODEL_FNS)?;
         let mut observer_model = Model::create(&libraries.observer_model);
         let bm_counts = observer_model.counts();
+        created(
+            &observer_model,
+            bm_counts,
+            model_role(false),
+            &p.observer_model,
+        )?;
         check_model_absurd(model_role(false), &p.observer_model, bm_counts, MODEL_FNS)?;
 
         let mut names = Names::default();
@@ -500,6 +543,19 @@ impl Supervisor {
 
         let optimizer = Optimizer::create(&libraries.optimizer, &mut optimizer_model);
         let observer = Observer::create(&libraries.observer, &mut observer_model);
+        for (role, path, code) in [
+            (Role::Optimizer, &p.optimizer, optimizer.bind_code()),
+            (Role::Observer, &p.observer, observer.bind_code()),
+        ] {
+            if let Some(code) = code.filter(|&c| c != 0) {
+                return Err(SetupError::Call {
+                    role,
+                    path: path.clone(),
+                    function: crate::plugin::ext::BIND_MODEL,
+                    code,
+                });
+            }
+        }
         let mut simulation = libraries.simulation.as_ref().map(|api| {
             let mut s = Simulation::create(api);
             s.init();
@@ -545,6 +601,14 @@ impl Supervisor {
         let (simulation, ns, np) = match simulation.take() {
             Some(s) => {
                 let (ns, np) = (s.state_count(), s.parameter_count());
+                let null = s.handle().is_null();
+                if (ns, np) != (oc.states, oc.parameters) && null && ns + np == 0 {
+                    return Err(SetupError::CreateFailed {
+                        role: Role::Simulation,
+                        path: p.simulation.clone(),
+                        function: "createSimApp",
+                    });
+                }
                 (Plant::Library(s), ns, np)
             }
             None => {

@@ -1,7 +1,8 @@
 //! Comparing sets: the control KPIs of the completed runs by set × scenario, with the median
 //! and the min–max over the seeds, the best set per KPI (lowest median: lower is better for
-//! every KPI), and, with three or more seeds, a flag where the best set's min–max range
-//! overlaps another set's (the difference is then not significant).
+//! every KPI), and whether that lead is significant: never for a tie, not for min–max ranges
+//! that overlap, and not known (`None`) with fewer than three seeds. The paired test of
+//! the differences seed by seed is [`crate::verdict`]'s.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -69,65 +70,132 @@ pub struct Comparison {
     pub kpi_names: Vec<String>,
     /// `(scenario, kpi)` -> the best set.
     pub best: BTreeMap<(String, String), String>,
-    /// `(scenario, kpi)` where the best set's range overlaps another's (three or more seeds).
-    pub not_significant: BTreeSet<(String, String)>,
+    /// `(scenario, kpi)` -> whether the best set's lead is significant: `Some(false)` for a
+    /// tie with another set's median or a min–max range that overlaps another's, `None` (not
+    /// known) with fewer than three seeds in a set.
+    pub significant: BTreeMap<(String, String), Option<bool>>,
+}
+
+/// A run's KPIs by name (`None`: null, never settled).
+pub type Kpis = BTreeMap<String, Option<f64>>;
+
+/// The completed runs of one set and scenario: their seed (`None` for a run without one) and
+/// their KPIs.
+pub type SeededRuns = Vec<(Option<u64>, Kpis)>;
+
+/// The runs a comparison reads, by `(set, scenario)`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Runs {
+    /// The completed runs: their seed (`None` for a run without one, never paired) and
+    /// their KPIs (`None`: null, never settled).
+    pub completed: BTreeMap<(String, String), SeededRuns>,
+    /// The runs that did not complete: seed -> status (`failed`, `interrupted`).
+    pub not_completed: BTreeMap<(String, String), BTreeMap<u64, String>>,
+    /// The sets in the order of their first run in the database (a campaign's file order).
+    pub sets: Vec<String>,
+}
+
+impl Runs {
+    /// Reads the runs of the database (of one campaign, when given), their set names
+    /// prefixed with `prefix` (`A:` and `B:` across two campaigns, empty otherwise).
+    pub fn load(db: &Db, campaign: Option<&str>, prefix: &str) -> Result<Runs, Error> {
+        let e = |e: rusqlite::Error| Error(format!("{}: {e}", db.path().display()));
+        let mut out = Runs::default();
+        let mut q = db
+            .conn()
+            .prepare(
+                "SELECT r.id, coalesce(r.set_name, '-'), coalesce(r.scenario, '-'), r.seed,
+                        r.status, k.name, k.value
+                 FROM runs r LEFT JOIN kpis k ON k.run_id = r.id
+                 WHERE ?1 IS NULL OR r.campaign = ?1 ORDER BY r.id",
+            )
+            .map_err(e)?;
+        let rows = q
+            .query_map(params![campaign], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, Option<i64>>(3)?,
+                    r.get::<_, String>(4)?,
+                    r.get::<_, Option<String>>(5)?,
+                    r.get::<_, Option<f64>>(6)?,
+                ))
+            })
+            .map_err(e)?;
+        let mut last_id = None;
+        for row in rows {
+            let (id, set, scenario, seed, status, name, value) = row.map_err(e)?;
+            let set = format!("{prefix}{set}");
+            if !out.sets.contains(&set) {
+                out.sets.push(set.clone());
+            }
+            let seed = seed.map(|s| s as u64);
+            let key = (set, scenario);
+            if status != "completed" {
+                if let Some(seed) = seed {
+                    out.not_completed
+                        .entry(key)
+                        .or_default()
+                        .insert(seed, status);
+                }
+                continue;
+            }
+            let runs = out.completed.entry(key).or_default();
+            if last_id != Some(id) {
+                runs.push((seed, BTreeMap::new()));
+                last_id = Some(id);
+            }
+            if let (Some(name), Some(last)) = (name, runs.last_mut()) {
+                last.1.insert(name, value);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Both sides' runs in one (their set names prefixed apart).
+    pub fn merge(mut self, other: Runs) -> Runs {
+        self.completed.extend(other.completed);
+        self.not_completed.extend(other.not_completed);
+        for s in other.sets {
+            if !self.sets.contains(&s) {
+                self.sets.push(s);
+            }
+        }
+        self
+    }
+
+    /// Every KPI name of the completed runs.
+    pub fn kpi_names(&self) -> Vec<String> {
+        let names: BTreeSet<&String> = self
+            .completed
+            .values()
+            .flatten()
+            .flat_map(|(_, k)| k.keys())
+            .collect();
+        names.into_iter().cloned().collect()
+    }
+
+    /// The summary table's comparison of these runs.
+    pub fn summary(&self) -> Comparison {
+        let mut values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
+        let mut runs = BTreeMap::new();
+        for (key, list) in &self.completed {
+            runs.insert(key.clone(), list.len());
+            let m = values.entry(key.clone()).or_default();
+            for (_, kpis) in list {
+                for (k, v) in kpis {
+                    m.entry(k.clone()).or_default().push(v.unwrap_or(f64::NAN));
+                }
+            }
+        }
+        compare(values, runs, self.kpi_names())
+    }
 }
 
 /// Reads the completed runs of the database (of one campaign, when given) and compares.
 pub fn load(db: &Db, campaign: Option<&str>) -> Result<Comparison, Error> {
-    let e = |e: rusqlite::Error| Error(format!("{}: {e}", db.path().display()));
-    let mut values: BTreeMap<(String, String), BTreeMap<String, Vec<f64>>> = BTreeMap::new();
-    let mut runs: BTreeMap<(String, String), usize> = BTreeMap::new();
-    let filter = "status = 'completed' AND (?1 IS NULL OR campaign = ?1)";
-    let mut q = db
-        .conn()
-        .prepare(&format!(
-            "SELECT coalesce(set_name, '-'), coalesce(scenario, '-'), count(*) FROM runs WHERE {filter} GROUP BY 1, 2"
-        ))
-        .map_err(e)?;
-    let rows = q
-        .query_map(params![campaign], |r| {
-            Ok((
-                r.get::<_, String>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, i64>(2)?,
-            ))
-        })
-        .map_err(e)?;
-    for row in rows {
-        let (s, sc, n) = row.map_err(e)?;
-        runs.insert((s.clone(), sc.clone()), n as usize);
-        values.entry((s, sc)).or_default();
-    }
-    let mut q = db
-        .conn()
-        .prepare(&format!(
-            "SELECT coalesce(r.set_name, '-'), coalesce(r.scenario, '-'), k.name, k.value
-             FROM runs r JOIN kpis k ON k.run_id = r.id WHERE {filter}"
-        ))
-        .map_err(e)?;
-    let rows = q
-        .query_map(params![campaign], |r| {
-            Ok((
-                r.get::<_, String>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, String>(2)?,
-                r.get::<_, Option<f64>>(3)?,
-            ))
-        })
-        .map_err(e)?;
-    let mut names = BTreeSet::new();
-    for row in rows {
-        let (s, sc, name, v) = row.map_err(e)?;
-        names.insert(name.clone());
-        values
-            .entry((s, sc))
-            .or_default()
-            .entry(name)
-            .or_default()
-            .push(v.unwrap_or(f64::NAN));
-    }
-    Ok(compare(values, runs, names.into_iter().collect()))
+    Ok(Runs::load(db, campaign, "")?.summary())
 }
 
 fn compare(
@@ -151,7 +219,7 @@ fn compare(
         })
         .collect();
     let mut best = BTreeMap::new();
-    let mut not_significant = BTreeSet::new();
+    let mut significant = BTreeMap::new();
     let scenarios: BTreeSet<&String> = cells.iter().map(|c| &c.scenario).collect();
     for sc in scenarios {
         let here: Vec<&Cell> = cells.iter().filter(|c| &c.scenario == sc).collect();
@@ -169,16 +237,22 @@ fn compare(
                 .min_by(|a, b| a.1.median.total_cmp(&b.1.median))
                 .expect("two or more");
             best.insert((sc.clone(), k.clone()), b.set.clone());
-            if seeded && stats.iter().any(|(c, s)| c.set != b.set && s.overlaps(bs)) {
-                not_significant.insert((sc.clone(), k.clone()));
-            }
+            let others = || stats.iter().filter(|(c, _)| c.set != b.set);
+            let verdict = if others().any(|(_, s)| s.median == bs.median) {
+                Some(false)
+            } else if !seeded {
+                None
+            } else {
+                Some(!others().any(|(_, s)| s.overlaps(bs)))
+            };
+            significant.insert((sc.clone(), k.clone()), verdict);
         }
     }
     Comparison {
         cells,
         kpi_names,
         best,
-        not_significant,
+        significant,
     }
 }
 
@@ -239,10 +313,10 @@ impl Comparison {
                         Some(st) => format!("{} [{}–{}]", num(st.median), num(st.min), num(st.max)),
                     };
                     if self.best.get(&key).is_some_and(|b| b == s) {
-                        text.push_str(if self.not_significant.contains(&key) {
-                            " *~"
-                        } else {
-                            " *"
+                        text.push_str(match self.significant.get(&key).copied().flatten() {
+                            Some(true) => " *",
+                            Some(false) => " *~",
+                            None => " *?",
                         });
                     }
                     row.push(text);
@@ -275,7 +349,7 @@ impl Comparison {
                 out.push('\n');
             }
         }
-        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (min–max ranges overlap, 3+ seeds)\n");
+        out.push_str("median [min–max] over the seeds; * best (lowest median); ~ not significant (a tie, or min–max ranges overlap); ? fewer than 3 seeds (the paired verdicts test the differences)\n");
         out
     }
 
@@ -303,8 +377,8 @@ impl Comparison {
         String::from_utf8(w.into_inner().expect("flushing to memory")).expect("CSV of UTF-8")
     }
 
-    /// JSON: `cells` (set, scenario, runs, kpis by name with median/min/max), `best` and
-    /// `not_significant` by scenario and KPI.
+    /// JSON: `cells` (set, scenario, runs, kpis by name with median/min/max), and `best` by
+    /// scenario and KPI: the set and `significant` (`null` with fewer than three seeds).
     pub fn json(&self) -> serde_json::Value {
         use serde_json::json;
         let cells: Vec<_> = self
@@ -336,7 +410,7 @@ impl Comparison {
                 .expect("an object");
             e.insert(
                 k.clone(),
-                json!({"set": s, "significant": !self.not_significant.contains(&(sc.clone(), k.clone()))}),
+                json!({"set": s, "significant": self.significant.get(&(sc.clone(), k.clone())).copied().flatten()}),
             );
         }
         json!({"cells": cells, "best": best})
@@ -375,15 +449,19 @@ mod tests {
         let c = cmp(&[("a", "n", &[1.0, 2.0, 3.0]), ("b", "n", &[5.0, 6.0, 7.0])]);
         let key = ("n".to_string(), "track.x.iae".to_string());
         assert_eq!(c.best[&key], "a");
-        assert!(!c.not_significant.contains(&key));
+        assert_eq!(c.significant[&key], Some(true));
         // b: [2.5, 6, 7] overlaps a's [1, 3]: not significant.
         let c = cmp(&[("a", "n", &[1.0, 2.0, 3.0]), ("b", "n", &[2.5, 6.0, 7.0])]);
-        assert!(c.not_significant.contains(&key));
+        assert_eq!(c.significant[&key], Some(false));
         // Two seeds: no significance claim either way.
         let c = cmp(&[("a", "n", &[1.0, 3.0]), ("b", "n", &[2.5, 7.0])]);
-        assert!(!c.not_significant.contains(&key));
+        assert_eq!(c.significant[&key], None);
         let t = c.table(false);
-        assert!(t.contains("2.000 [1.000–3.000] *"), "{t}");
+        assert!(t.contains("2.000 [1.000–3.000] *?"), "{t}");
+        // A tie is never significant, whatever the seeds.
+        let c = cmp(&[("a", "n", &[0.0, 0.0, 0.0]), ("b", "n", &[0.0, 0.0, 0.0])]);
+        assert_eq!(c.significant[&key], Some(false));
+        assert!(c.table(false).contains("0 *~"), "{}", c.table(false));
     }
 
     #[test]

@@ -54,6 +54,10 @@ enum Command {
     Plant(rt_runner::commands::plant::Args),
     /// A seeded UDP fault proxy: loss, delay, jitter, duplicates, reordering, corruption.
     Netfault(rt_runner::commands::netfault::Args),
+    /// The target service: HTTP API, live signals and tuning, web console (see --help).
+    Serve(rt_runner::commands::serve::Args),
+    /// Operate a target's service from a host: status, runs, start, watch, set, stop, fetch.
+    Remote(rt_runner::commands::remote::Args),
 }
 
 #[derive(Debug, clap::Args)]
@@ -83,6 +87,10 @@ struct RunArgs {
     /// mlockall are not available.
     #[arg(long)]
     require_rt: bool,
+    /// Serve the run's control socket at this path (a Unix socket): status, live frames,
+    /// tuning of the run file's `[tune]` parameters, stop.
+    #[arg(long, value_name = "PATH")]
+    control: Option<PathBuf>,
 }
 
 fn main() {
@@ -163,21 +171,27 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 }
             };
             match cli.command {
-                Command::Run(a) => rt_runner::run::run(
-                    &a.config,
-                    &Overrides {
-                        steps: non_negative("--steps", a.steps)?,
-                        period_us: non_negative("--period-us", a.period_us)?,
-                        out: a.out,
-                        cpu: match a.cpu_from_affinity {
-                            true => Some(first_allowed_cpu()?),
-                            false => non_negative("--cpu", a.cpu)?.map(|c| c as usize),
+                Command::Run(a) => {
+                    // A campaign's child ends with its campaign.
+                    rt_offline::exec::die_with_campaign()
+                        .map_err(|e| Exit::new(ExitCode::Crash(15), e))?;
+                    rt_runner::run::run_with(
+                        &a.config,
+                        &Overrides {
+                            steps: non_negative("--steps", a.steps)?,
+                            period_us: non_negative("--period-us", a.period_us)?,
+                            out: a.out,
+                            cpu: match a.cpu_from_affinity {
+                                true => Some(first_allowed_cpu()?),
+                                false => non_negative("--cpu", a.cpu)?.map(|c| c as usize),
+                            },
+                            priority: a.priority,
+                            require_rt: a.require_rt,
                         },
-                        priority: a.priority,
-                        require_rt: a.require_rt,
-                    },
-                    argv,
-                ),
+                        argv,
+                        a.control.as_deref(),
+                    )
+                }
                 Command::Report(a) => rt_runner::report::command::main(&a),
                 Command::Check(a) => rt_runner::check::check_main(&a),
                 Command::Bench(a) => rt_runner::bench::run(&a, argv),
@@ -187,6 +201,8 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
                 Command::Doctor(a) => rt_runner::commands::doctor::main(&a),
                 Command::Plant(a) => rt_runner::commands::plant::main(&a),
                 Command::Netfault(a) => rt_runner::commands::netfault::main(&a),
+                Command::Serve(a) => rt_runner::commands::serve::main(&a),
+                Command::Remote(a) => rt_runner::commands::remote::main(&a),
             }
         }
     }

@@ -8,3 +8,5 @@ pub mod db;
 pub mod doctor;
 pub mod netfault;
 pub mod plant;
+pub mod remote;
+pub mod serve;

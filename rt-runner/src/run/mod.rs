@@ -6,16 +6,21 @@
 //! lock memory and start the RT and logger threads. After the run: a safe input on an
 //! abnormal stop, `report.json`, the summary.
 
+pub mod control;
+pub mod defaults;
 pub mod engine;
 pub mod events;
 pub mod host;
+pub mod tune;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+use std::sync::Arc;
 
 use rt_core::cycle::{Backpressure, LoopConfig, RunSummary, Status};
+use rt_core::events::Setter;
 use rt_core::guard::Guarded;
 use rt_core::os::crash;
 use rt_core::plugin::{CallError, Role};
@@ -24,12 +29,12 @@ use rt_core::ring::SlotLayout;
 use rt_core::supervisor::{InitialMeasurement, Libraries, SetupError, Supervisor};
 
 use self::engine::{Abnormal, Emergency, RtSettings};
-use crate::cli::console;
-use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, ConfigError, EstimatorParams, Overrides, RunConfig};
 use crate::logs::logger::{self, LogFile, Logger, OutputFile, Outputs, Stats};
 use crate::logs::trace::{self, ParamLine, TraceHeader};
 use crate::report::{self, Culprit};
+use crate::shell::console;
+use crate::shell::exit::{Exit, ExitCode};
 
 /// Claims the output folder: `dir` if it can be created (or is an existing empty folder),
 /// else the first free `dir.1`, `dir.2`, ... A previous run is never overwritten, and two
@@ -185,7 +190,7 @@ fn complete(
         return Err(Exit::new(
             ExitCode::Config,
             format!(
-                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given)",
+                "{}: {section}: no value for {} (the interfaces have no getter, so every value must be given unless the plugin exports its defaults)",
                 file.display(),
                 missing.join(", ")
             ),
@@ -242,8 +247,17 @@ fn apply_params(
             sup.observer.set_parameter(v)
         }
     };
+    let (setter, model_setter) = if optimizer {
+        (Setter::OptimizerParameters, Setter::OptimizerModel)
+    } else {
+        (Setter::ObserverParameters, Setter::ObserverModel)
+    };
+    let own_defaults = defaults::of(sup, setter)?;
+    for (l, v) in lines.iter_mut().zip(own_defaults.iter().flatten()) {
+        l.value = Some(*v);
+    }
     if !p.parameters.is_empty() {
-        let vals = config::resolve_named(
+        let mut vals = config::resolve_named(
             file,
             &format!("{section}.parameters"),
             &p.parameters,
@@ -251,6 +265,7 @@ fn apply_params(
             prefix,
         )
         .map_err(config_exit)?;
+        defaults::fill(&mut vals, own_defaults.as_deref());
         let full = complete(file, &format!("{section}.parameters"), vals, &names)?;
         let fname = if optimizer {
             "setOptParameter"
@@ -265,8 +280,9 @@ fn apply_params(
     let m = &p.model;
     if !m.values.is_empty() || !m.free.is_empty() {
         let sec = format!("{section}.model.parameters");
-        let vals =
+        let mut vals =
             config::resolve_named(file, &sec, &m.values, &pnames, "p").map_err(config_exit)?;
+        defaults::fill(&mut vals, defaults::of(sup, model_setter)?.as_deref());
         let full = complete(file, &sec, vals, &pnames)?;
         let free = config::resolve_named(
             file,
@@ -425,7 +441,12 @@ fn gems_trace_header(h: &TraceHeader<'_>) -> Vec<u8> {
 
 /// Creates the files the run file asks for, each with its header written at once, so that
 /// even a run that fills the disk at its first record leaves well-formed files.
-fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Outputs, Exit> {
+fn create_outputs(
+    cfg: &RunConfig,
+    dir: &Path,
+    h: &TraceHeader<'_>,
+    host_events: bool,
+) -> Result<Outputs, Exit> {
     let mut outputs = Outputs::default();
     for OutputSpec {
         file,
@@ -433,7 +454,18 @@ fn create_outputs(cfg: &RunConfig, dir: &Path, h: &TraceHeader<'_>) -> Result<Ou
         header,
     } in OUTPUT_FILES
     {
-        if wanted(cfg) {
+        if file == OutputFile::Events && host_events {
+            // Layout 2: the run file's rows and the host's, each with its source.
+            let header = format!(
+                "{}{}",
+                crate::logs::events_csv::LAYOUT_2,
+                crate::logs::events_csv::HEADER_2
+            );
+            *outputs.slot(file) = Some(create_output(
+                &dir.join(file.file_name()),
+                header.as_bytes(),
+            )?);
+        } else if wanted(cfg) {
             *outputs.slot(file) = Some(create_output(&dir.join(file.file_name()), &header(h))?);
         }
     }
@@ -598,7 +630,32 @@ pub fn install_flight_recorder() {
 
 /// Runs a run file with overrides; returns the summary text for stdout.
 pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String, Exit> {
+    run_with(config_path, ov, argv, None)
+}
+
+/// What a run shares with its control socket (`--control`), if it has one.
+struct Controlled<'a> {
+    control: &'a control::Control,
+    tap: Option<Box<crate::logs::live::LiveTap>>,
+    stop_request: Arc<AtomicBool>,
+}
+
+/// [`run`], with a control socket at `control` when given ([`control`]): bound before the
+/// output folder is made, removed when the run ends.
+pub fn run_with(
+    config_path: &Path,
+    ov: &Overrides,
+    argv: &[String],
+    control: Option<&Path>,
+) -> Result<String, Exit> {
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
+    let tune_spec = tune::load(&cfg)?;
+    let status = Arc::new(Status::default());
+    let stop_request = Arc::new(AtomicBool::new(false));
+    let (tap, live) = crate::logs::live::tap(cfg.sample_time_s);
+    let control = control
+        .map(|path| control::Control::start(path, status.clone(), live, stop_request.clone()))
+        .transpose()?;
     let started = trace::iso_utc_now();
     let reserved = report::incomplete(Some(cfg.path.display().to_string()), &started);
     let json = serde_json::to_string_pretty(&reserved).expect("report serialises");
@@ -608,13 +665,27 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
         *r = Some((dir.clone(), reserved));
     }
     crash::set_setup_exit_hook(Some(setup_exit_hook));
-    let result = run_in(&cfg, &dir, argv, &started);
+    let controlled = control.as_ref().map(|control| Controlled {
+        control,
+        tap: Some(Box::new(tap)),
+        stop_request,
+    });
+    let result = run_in(
+        &cfg,
+        &dir,
+        argv,
+        &started,
+        (&status, &tune_spec),
+        controlled,
+    );
     crash::set_setup_exit_hook(None);
     if result.is_err() && !report_written(&dir.join("report.json")) {
         // A run that failed before its first step (no report yet) leaves no half-written
         // folder behind. The folder was new or empty when the run chose it.
         let _ = std::fs::remove_dir_all(&dir);
     }
+    // The control socket's clients get their last frames and the end line; then it goes.
+    drop(control);
     result.map(|text| {
         if renamed {
             format!(
@@ -630,12 +701,51 @@ pub fn run(config_path: &Path, ov: &Overrides, argv: &[String]) -> Result<String
 
 /// A run in its folder, step by step: set up the plugins, open the logs, run the threads,
 /// write the report, print the summary.
-fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result<String, Exit> {
+fn run_in(
+    cfg: &RunConfig,
+    dir: &Path,
+    argv: &[String],
+    started: &str,
+    (status, tune_spec): (&Status, &tune::TuneSpec),
+    mut controlled: Option<Controlled<'_>>,
+) -> Result<String, Exit> {
     let mut setup = set_up(cfg)?;
+    // `[tune]` is checked against the plugins with or without a control socket.
+    let prepared = tune::prepare(tune_spec, &setup.sup, cfg)?.filter(|_| controlled.is_some());
     let ident = Identity::of(cfg, &setup, started)?;
-    let mut logger = open_logs(cfg, dir, &mut setup)?;
+    let mut logger = open_logs(cfg, dir, &mut setup, prepared.is_some())?;
+    let (handle, host) = match prepared {
+        Some(p) => {
+            logger.outputs.host_rows = Some(p.rows);
+            (p.handle, Some(p.rt))
+        }
+        None => (tune::TuneHandle::none(), None),
+    };
+    let stop_request = controlled.as_mut().map(|c| {
+        logger.outputs.live = c.tap.take();
+        c.control.running(
+            control::RunInfo {
+                columns: crate::logs::trace_csv::columns(&setup.sup.names),
+                period_ns: cfg.period_ns,
+                sample_time_s: cfg.sample_time_s,
+                steps: cfg
+                    .steps
+                    .or_else(|| cfg.duration_ns.and_then(|d| d.checked_div(cfg.period_ns))),
+            },
+            handle,
+        );
+        c.stop_request.clone()
+    });
     let steal0 = report::steal_ns_now();
-    let outcome = run_threads(cfg, dir, argv, &mut setup, &mut logger, &ident)?;
+    let outcome = run_threads(
+        cfg,
+        dir,
+        argv,
+        (&mut setup, &mut logger),
+        &ident,
+        status,
+        FromHost { stop_request, host },
+    )?;
     let steal1 = report::steal_ns_now();
     let rep = final_report(
         cfg,
@@ -647,6 +757,11 @@ fn run_in(cfg: &RunConfig, dir: &Path, argv: &[String], started: &str) -> Result
         &outcome,
         (steal0, steal1),
     )?;
+    if let Some(c) = &controlled {
+        c.control.finished(&rep.stop_reason, rep.cycles);
+    }
+    // Without the tap, the subscribers' queues end: they send their end line.
+    logger.outputs.live = None;
     print_summary(dir, &rep)
 }
 
@@ -748,7 +863,14 @@ fn loop_config(cfg: &RunConfig) -> LoopConfig {
 }
 
 /// Creates the log files with their headers, and the logger that writes them.
-fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit> {
+/// With `host_events`, the host may change parameters: `events.csv` is written in layout 2
+/// (with its `source` column) even without `[[events]]`.
+fn open_logs(
+    cfg: &RunConfig,
+    dir: &Path,
+    s: &mut Setup,
+    host_events: bool,
+) -> Result<Logger, Exit> {
     let date = trace::gems_date_today();
     let headers = TraceHeader {
         date: &date,
@@ -757,7 +879,7 @@ fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit>
         optimizer_parameters: &s.opt_params,
         observer_parameters: &s.obs_params,
     };
-    let mut outputs = create_outputs(cfg, dir, &headers)?;
+    let mut outputs = create_outputs(cfg, dir, &headers, host_events)?;
     outputs.sample_time_s = cfg.sample_time_s;
     // The events of a slower plugin go to its rate's table (rates::MultiRate::new): their
     // rows too, in the same order.
@@ -768,6 +890,11 @@ fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit>
         .iter()
         .zip(std::mem::take(&mut s.events.rows))
     {
+        let row = if host_events {
+            crate::logs::events_csv::with_source(&row, crate::logs::events_csv::Source::RunFile)
+        } else {
+            row
+        };
         let call = match e.setter.role() {
             "optimizer" => rt_core::ring::Call::Opt,
             _ => rt_core::ring::Call::Obs,
@@ -796,7 +923,7 @@ fn open_logs(cfg: &RunConfig, dir: &Path, s: &mut Setup) -> Result<Logger, Exit>
         },
         last_step: None,
         figures: figures_in_memory(cfg)
-            .then(|| Box::new(crate::report::plots::TimingSeries::new(cfg.period_ns))),
+            .then(|| Box::new(crate::stats::TimingSeries::new(cfg.period_ns))),
     })
 }
 
@@ -806,6 +933,7 @@ struct Identity<'a> {
     started: &'a str,
     machine: report::Machine,
     plugins: BTreeMap<String, report::PluginEntry>,
+    defaults: BTreeMap<String, BTreeMap<String, Option<f64>>>,
     sanitized: Vec<report::SanitizedName>,
     scenario: BTreeMap<String, serde_json::Value>,
     overrun: String,
@@ -838,6 +966,7 @@ impl<'a> Identity<'a> {
             started,
             machine: report::Machine::this(),
             plugins: report::plugin_entries(&s.sup),
+            defaults: defaults::report(&s.sup)?,
             sanitized: report::sanitized_names(names),
             scenario,
             overrun: match cfg.overrun {
@@ -866,6 +995,7 @@ impl<'a> Identity<'a> {
         rep.order = cfg.order.name().into();
         rep.overrun = self.overrun.clone();
         rep.plugins = self.plugins.clone();
+        rep.parameter_defaults = self.defaults.clone();
         rep.sanitized_names = self.sanitized.clone();
         rep.scenario = self.scenario.clone();
         rep.sample_time_s = cfg.sample_time_s;
@@ -881,15 +1011,23 @@ fn write_trailer(logger: &mut Logger, argv: &[String]) {
     }
 }
 
+/// What the control socket hands to the RT thread: its stop request and the host's
+/// parameter changes.
+struct FromHost {
+    stop_request: Option<Arc<AtomicBool>>,
+    host: Option<rt_core::host_changes::HostChanges>,
+}
+
 /// Runs the RT threads and the logger ([`engine::execute`]) until the run stops; after a
 /// crash, a plugin's `exit()` or the watchdog, the logger thread writes the report itself.
 fn run_threads(
     cfg: &RunConfig,
     dir: &Path,
     argv: &[String],
-    setup: &mut Setup,
-    logger: &mut Logger,
+    (setup, logger): (&mut Setup, &mut Logger),
     ident: &Identity<'_>,
+    status: &Status,
+    from_host: FromHost,
 ) -> Result<engine::Outcome, Exit> {
     let rt = RtSettings {
         policy: cfg.policy,
@@ -900,7 +1038,6 @@ fn run_threads(
         hold_dma_latency: cfg.cpu_dma_latency,
         rates: cfg.rates,
     };
-    let status = Status::default();
     // What the report can say when the RT thread never returns: the settings asked for.
     let requested_rt = engine::RtReport {
         policy: cfg.policy.name().into(),
@@ -954,7 +1091,7 @@ fn run_threads(
         &loop_config(cfg),
         &rt,
         logger,
-        &status,
+        status,
         if logger::live_status_wanted() {
             logger::LiveTo::Stdout
         } else {
@@ -967,6 +1104,8 @@ fn run_threads(
         engine::ScenarioInput {
             noise: setup.noise.take(),
             events: std::mem::take(&mut setup.events.table),
+            stop_request: from_host.stop_request,
+            host: from_host.host,
         },
     )
     .map_err(|e| Exit::new(ExitCode::Config, e.0))
@@ -978,8 +1117,8 @@ fn run_threads(
 fn write_plots(
     dir: &Path,
     rep: &report::Report,
-    stats: &crate::logs::logger::Stats,
-    series: Option<&crate::report::plots::TimingSeries>,
+    stats: &crate::stats::Stats,
+    series: Option<&crate::stats::TimingSeries>,
 ) -> Result<(), String> {
     match series {
         Some(s) => crate::report::command::write_figures_with(dir, rep, Some((stats, s))),
@@ -995,7 +1134,7 @@ fn write_plots(
 /// `TimingSeries::add` calls on the same records, and the slower rates' records, which the
 /// logger's statistics also count, are not in that file.
 ///
-/// [`Stats::add`]: crate::logs::logger::Stats::add
+/// [`Stats::add`]: crate::stats::Stats::add
 fn figures_in_memory(cfg: &RunConfig) -> bool {
     cfg.plots && cfg.timing && !cfg.rates.is_multi()
 }
@@ -1021,6 +1160,20 @@ fn final_report(
     let mut rep = report::build(&outcome.summary, &logger.stats, &outcome.rt);
     report::name_signal_stop(&mut rep, outcome.signal, outcome.self_signal);
     ident.apply(&mut rep);
+    if logger.outputs.host_rows.is_some() {
+        // A host may have changed a tracked reference: the KPIs follow events.csv.
+        if let Some(changes) = optimizer_changes_logged(dir) {
+            if let Ok(k) = report::kpi::resolve(
+                &cfg.path,
+                &cfg.kpi,
+                &setup.sup.names,
+                &setup.opt_params,
+                &changes,
+            ) {
+                rep.kpi_spec = k;
+            }
+        }
+    }
     rep.sync_ns = Some(synced.as_nanos() as u64);
     rep.records_lost = logger.outputs.records_lost() + outcome.summary.dropped;
     rep.records_lost_reason = logger.outputs.first_error();
@@ -1088,6 +1241,25 @@ fn final_report(
     Ok(rep)
 }
 
+/// The changes of optimizer parameters in the run's `events.csv`, the run file's and a
+/// host's, as `(step, name, value)` in the order applied; `None` when it cannot be read.
+fn optimizer_changes_logged(dir: &Path) -> Option<Vec<(u64, String, f64)>> {
+    let text = std::fs::read_to_string(dir.join("events.csv")).ok()?;
+    let rows = crate::logs::events_csv::parse(&text).ok()?;
+    Some(
+        rows.into_iter()
+            .filter(|r| r.target == rt_core::events::Setter::OptimizerParameters.key())
+            .flat_map(|r| {
+                let step = r.step;
+                r.names
+                    .into_iter()
+                    .zip(r.values)
+                    .map(move |(n, v)| (step, n, v))
+            })
+            .collect(),
+    )
+}
+
 /// The rate mode and the `rates` of a multi-rate run, from the slower rates' `outcomes`,
 /// the logger's figures and the base thread's id `base_tid`, on every stop path.
 fn set_rates(
@@ -1107,10 +1279,17 @@ fn set_rates(
 /// the run's exit status.
 fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
     let mut text = report::rt_banner(rep);
+    // Without plots (`[output] plots = false`) there is no report.html to name.
+    let html = dir.join("report.html");
+    let shown = if html.is_file() {
+        html
+    } else {
+        dir.join("report.json")
+    };
     text.push_str(&format!(
         "run folder {}\nreport {}\n",
         dir.display(),
-        dir.join("report.html").display()
+        shown.display()
     ));
     text.push_str(&report::summary_body(rep));
     if let Some(io) = &rep.io {
@@ -1120,7 +1299,7 @@ fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail.clone()));
     }
-    Exit::from_report(rep).and_then(|s| printed.map(|()| s))
+    report::exit_of(rep).and_then(|s| printed.map(|()| s))
 }
 
 /// After an abnormal stop that left the RT thread alive (error code, NaN, overrun policy):
