@@ -784,19 +784,6 @@ pub unsafe fn obs_step<T: BoundObserver>(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_table_has_the_layout_of_the_header() {
-        // two unsigned ints, then 15 function pointers, as EMBOCON_Extensions.h declares
-        assert_eq!(size_of::<EmbModelFns>(), 8 + 15 * 8);
-        assert_eq!(std::mem::offset_of!(EmbModelFns, freeModel), 8);
-        assert_eq!(std::mem::offset_of!(EmbModelFns, getOutputs), 8 + 14 * 8);
-    }
-}
-
 /// The functions a bound optimizer and a bound observer share, under their names.
 #[doc(hidden)]
 #[macro_export]
@@ -1122,4 +1109,17 @@ macro_rules! export_bound_observer {
             unsafe { $crate::ffi::bound::obs_step::<$ty>(obs, context, ucur, ycur, xprev, xcur) }
         }
     };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_has_the_layout_of_the_header() {
+        // two unsigned ints, then 15 function pointers, as EMBOCON_Extensions.h declares
+        assert_eq!(size_of::<EmbModelFns>(), 8 + 15 * 8);
+        assert_eq!(std::mem::offset_of!(EmbModelFns, freeModel), 8);
+        assert_eq!(std::mem::offset_of!(EmbModelFns, getOutputs), 8 + 14 * 8);
+    }
 }
