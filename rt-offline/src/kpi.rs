@@ -52,6 +52,23 @@ pub use crate::Error as KpiError;
 
 /// A tracked signal: a run file's `[[kpi.track]]` resolved to its `trace.csv` column. This
 /// is the one type for it: rt-runner resolves the run file into it at setup and keeps it in
+/// `report.json`'s `kpi_spec`: the run file's `[kpi]`, by `trace.csv` column. Shared by
+/// the report (which resolves it) and the logger (which computes the KPIs as the run goes).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct KpiSection {
+    /// `[[kpi.track]]`, in file order.
+    pub tracks: Vec<Track>,
+    /// `input_bounds`.
+    pub input_bounds: Vec<Bound>,
+}
+
+impl KpiSection {
+    /// Whether the run file declared nothing.
+    pub fn is_empty(&self) -> bool {
+        self.tracks.is_empty() && self.input_bounds.is_empty()
+    }
+}
+
 /// `report.json`'s `kpi_spec` (the fields serialise as they are named; empty options and
 /// lists are left out).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

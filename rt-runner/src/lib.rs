@@ -4,11 +4,14 @@
 //! The rooms and their imports, each one way (a room imports only those below it):
 //!
 //! - [`cli`] (GEMS's command line) imports `run`, `report`, `logs`, `config`, `shell`;
-//! - [`run`] (a run: setup, threads, control socket) imports `report`, `logs`, `config`,
-//!   `stats`, `shell`;
-//! - [`report`] (`report.json`, the summary, the plots) imports `logs`, `config`, `stats`,
-//!   `shell`; the types a run fills in for it are its own ([`report::model`]);
-//! - [`logs`] (the logger thread and the log files) imports `stats`;
+//! - [`run`] (a run: setup, threads, control socket) imports `report`, `netio`, `logs`,
+//!   `config`, `stats`, `shell`;
+//! - [`report`] (`report.json`, the summary, the plots) imports `netio`, `logs`, `config`,
+//!   `stats`, `shell`; the types a run fills in for it are its own ([`report::model`]);
+//! - [`netio`] (the plant over UDP: `rt-runner plant`, `netfault`, the `io` report) imports
+//!   `logs`;
+//! - [`logs`] (the logger thread, the log files, `[record]`) imports `config`, `stats`,
+//!   `shell`;
 //! - [`config`] (run files) imports none of these;
 //! - [`stats`] (the timing statistics) and [`shell`] (exit statuses, the console) import
 //!   nothing of the crate.
@@ -23,7 +26,7 @@ pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod logs;
-pub mod record;
+pub mod netio;
 pub mod report;
 pub mod run;
 pub mod shell;

@@ -6,5 +6,7 @@ pub mod campaign;
 pub mod compare;
 pub mod db;
 pub mod doctor;
+pub mod netfault;
+pub mod plant;
 pub mod remote;
 pub mod serve;

@@ -5,14 +5,15 @@
 //!
 //! `parse` reads the file as TOML and hands each section to its module: `plugins`, `cycle`
 //! (with the run's length), `realtime`, `rates`, `output`, `params` (`[optimizer]`,
-//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi`, `record`
-//! and `env`.
+//! `[observer]` and their model parameters), `scenario`, `safety`, `events`, `kpi`, `record`,
+//! `io` (the plant over UDP) and `env`.
 //! `error` maps a byte span to its line and a TOML error to its line and key.
 
 mod cycle;
 mod env;
 mod error;
 mod events;
+mod io;
 mod kpi;
 mod output;
 mod params;
@@ -126,6 +127,8 @@ pub struct RunConfig {
     pub record: Option<Record>,
     /// `--force`: no refusal of a run whose files would not fit on the disk.
     pub force: bool,
+    /// `[io]`: the settings of a plant over UDP.
+    pub io: rt_core::udp::IoSettings,
 }
 
 impl RunConfig {

@@ -11,6 +11,7 @@ use super::cycle::{cycle, RawCycle};
 use super::env::env;
 use super::error::{parse_error, ConfigError, Ctx};
 use super::events::{events, RawEvent};
+use super::io::{io, RawIo};
 use super::kpi::{kpi, RawKpi};
 use super::output::{output, RawOutput};
 use super::params::{estimator, RawEstimator};
@@ -47,6 +48,8 @@ pub(super) struct RawFile {
     kpi: RawKpi,
     #[serde(default)]
     events: Vec<Spanned<RawEvent>>,
+    #[serde(default)]
+    io: RawIo,
     /// `[tune]`: parsed from the same text by `run::tune`.
     #[serde(default)]
     #[allow(dead_code)]
@@ -87,6 +90,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
     let kpi = kpi(&cx, &raw.kpi)?;
     let (safe_input, safe_input_line) = safety(&cx, &raw.safety)?;
     let events = events(&cx, &raw.events, cycle.sample_time_s, cycle.length)?;
+    let io = io(&cx, &raw.io)?;
     let rates = rates(
         &cx,
         raw.rates.as_ref(),
@@ -140,6 +144,7 @@ pub fn parse(path: &Path, text: &str, ov: &Overrides) -> Result<RunConfig, Confi
         events,
         record,
         force: ov.force,
+        io,
     })
 }
 

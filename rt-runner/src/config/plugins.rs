@@ -29,7 +29,8 @@ pub(super) fn plugins(
     let base = base_dir(cx.path);
     let resolve = |s: &Spanned<String>| -> PathBuf {
         let p = PathBuf::from(s.get_ref());
-        if p.is_absolute() {
+        // A plant over the network (`udp://HOST:PORT`) is an address, not a path.
+        if p.is_absolute() || rt_core::udp::udp_target(s.get_ref()).is_some() {
             p
         } else {
             base.join(p)

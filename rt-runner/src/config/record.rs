@@ -75,7 +75,7 @@ pub enum Level {
 }
 
 /// `[record]`, validated. The signal patterns are checked against the plugins' names at
-/// setup ([`crate::record`]).
+/// setup ([`crate::logs::record`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Record {
     /// `signals`: globs over `trace.csv` column names (`*` any text, `?` one character),

@@ -524,7 +524,7 @@ proptest::proptest! {
 }
 
 /// The sources of the sections' parsers.
-const PARSER_SOURCES: [&str; 13] = [
+const PARSER_SOURCES: [&str; 14] = [
     include_str!("parse.rs"),
     include_str!("plugins.rs"),
     include_str!("cycle.rs"),
@@ -536,6 +536,7 @@ const PARSER_SOURCES: [&str; 13] = [
     include_str!("safety.rs"),
     include_str!("kpi.rs"),
     include_str!("events.rs"),
+    include_str!("io.rs"),
     include_str!("../run/tune.rs"),
     include_str!("record.rs"),
 ];
@@ -610,6 +611,7 @@ fn the_double_integrator_example_shows_every_key_with_a_comment() {
         ("kpi", "RawKpi"),
         ("kpi.track", "RawTrack"),
         ("events", "RawEvent"),
+        ("io", "RawIo"),
         ("tune", "RawTune"),
         ("record", "RawRecord"),
     ];

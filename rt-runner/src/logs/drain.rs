@@ -67,7 +67,7 @@ pub fn drain(
                 }
             }
             ring.recycle(e.data);
-            if crate::record::wants_stop(&logger.outputs) {
+            if crate::logs::record::wants_stop(&logger.outputs) {
                 status.stop.store(true, Relaxed);
             }
             n += 1;
@@ -85,7 +85,9 @@ pub fn drain(
                 break;
             }
         }
-        if logger.outputs.first_error().is_some() || crate::record::wants_stop(&logger.outputs) {
+        if logger.outputs.first_error().is_some()
+            || crate::logs::record::wants_stop(&logger.outputs)
+        {
             status.stop.store(true, Relaxed);
         }
         if let Some(t) = logger.outputs.live.as_mut() {

@@ -19,8 +19,9 @@ pub use crate::logs::file::{sync_dir, LogFile};
 pub use crate::logs::outputs::{details_header, truth_header, OutputFile, Outputs, RateFile};
 pub use crate::logs::timing_csv::{
     format_timing, format_timing_rate, parse_timing, timing_header, timing_header_of,
-    timing_rate_header, timing_rate_name, TIMING_HEADER, TIMING_HEADER_V1, TIMING_LAYOUT,
-    TIMING_LAYOUT_PREFIX, TIMING_RATE_HEADER, TIMING_RATE_LAYOUT, TIMING_RATE_LAYOUT_PREFIX,
+    timing_rate_header, timing_rate_name, TIMING_HEADER, TIMING_HEADER_V1, TIMING_HEADER_V2,
+    TIMING_LAYOUT, TIMING_LAYOUT_PREFIX, TIMING_RATE_HEADER, TIMING_RATE_LAYOUT,
+    TIMING_RATE_LAYOUT_PREFIX,
 };
 
 /// The logger's state.
@@ -146,7 +147,7 @@ impl Logger {
             // One commit per base tick, lines or not, like opt_details.csv.
             rf.file.commit_step(r.step);
         }
-        crate::record::after_record(&mut self.outputs, r.step);
+        crate::logs::record::after_record(&mut self.outputs, r.step);
         self.last_step = Some(r.step);
     }
 }

@@ -3,7 +3,9 @@
 //! ([`outputs`], each a chunked [`file::LogFile`]) and to the control socket's live tap
 //! ([`live`]); GEMS's trace files and their `%g` formatting ([`trace`], [`gfmt`]),
 //! `trace.csv`, `timing.csv` and `events.csv` ([`trace_csv`], [`timing_csv`], [`events_csv`]),
-//! and the logger's look at the RT thread's scheduling during the run ([`rt_drift`]).
+//! the logger's look at the RT thread's scheduling during the run ([`rt_drift`]), and
+//! `[record]`'s selection, decimation, capture windows, budget and streamed KPIs
+//! ([`record`]).
 
 pub mod csvfmt;
 pub mod drain;
@@ -13,6 +15,7 @@ pub mod gfmt;
 pub mod live;
 pub mod logger;
 pub mod outputs;
+pub mod record;
 pub mod rt_drift;
 pub mod timing_csv;
 pub mod trace;

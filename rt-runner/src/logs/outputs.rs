@@ -108,7 +108,7 @@ pub struct Outputs {
     pub trace_cache: trace::RowCache,
     /// `[record]`: the trace, truth and details files it selects and decimates, and the
     /// KPIs computed as the run goes.
-    pub record: Option<Box<crate::record::Recorder>>,
+    pub record: Option<Box<crate::logs::record::Recorder>>,
     /// The live tap of the control socket (`rt-runner run --control`), if any.
     pub live: Option<Box<crate::logs::live::LiveTap>>,
     /// The rows of the host's parameter changes (`--control` with `[tune]`), for

@@ -676,7 +676,8 @@ fn keep_from(old: &Value, rep: &mut Report, path: &Path) -> Result<(), Exit> {
         captures,
         record_budget,
         rate_mode,
-        rates
+        rates,
+        io
     );
     Ok(())
 }

@@ -20,7 +20,6 @@
 use std::path::Path;
 
 use rt_core::plugin::Names;
-use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, Kpi, Reference};
 use crate::logs::trace::ParamLine;
@@ -29,23 +28,7 @@ use crate::logs::trace_csv::{self, GROUPS};
 /// A tracked signal and an input's bounds, resolved: `rt_offline::kpi`'s types, which the
 /// KPIs are computed from. They are plain data; the code of `rt_offline` runs only after the
 /// run ([`control_kpis`]), never on the RT path.
-pub use rt_offline::kpi::{Bound as InputBounds, Track as TrackedSignal};
-
-/// `report.json`'s `kpi_spec`: the run file's `[kpi]`, by `trace.csv` column.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct KpiSection {
-    /// `[[kpi.track]]`, in file order.
-    pub tracks: Vec<TrackedSignal>,
-    /// `input_bounds`.
-    pub input_bounds: Vec<InputBounds>,
-}
-
-impl KpiSection {
-    /// Whether the run file declared nothing.
-    pub fn is_empty(&self) -> bool {
-        self.tracks.is_empty() && self.input_bounds.is_empty()
-    }
-}
+pub use rt_offline::kpi::{Bound as InputBounds, KpiSection, Track as TrackedSignal};
 
 /// The `trace.csv` column that `signal` names among the groups `groups` (indices into
 /// [`GROUPS`]): the column itself (`x.cart_pos`), or a name found in exactly one group.

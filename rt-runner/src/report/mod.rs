@@ -226,10 +226,10 @@ pub struct Report {
     /// `[record] capture`: each window, its trigger, its first and last step and why it
     /// ended (`captures.csv` too).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub captures: Vec<crate::record::Window>,
+    pub captures: Vec<crate::logs::record::Window>,
     /// `[record] max_mb`: when and what the size budget did, when the files reached it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub record_budget: Option<crate::record::BudgetFull>,
+    pub record_budget: Option<crate::logs::record::BudgetFull>,
     /// The plugin names that setup had to change (control characters, invalid UTF-8), with
     /// the plugin's bytes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -241,6 +241,9 @@ pub struct Report {
     /// `deadline_misses` and `skipped_periods` are the base rate's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rates: Vec<RateEntry>,
+    /// A plant over UDP: what was sent, received and dropped, and the round trips.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub io: Option<crate::netio::IoReport>,
     /// The defaults in force, by role (`optimizer`, `observer`) and parameter name, from
     /// the plugins that export the `get*ParameterDefaults` extension (`EMBOCON_Extensions.h`);
     /// a run file's values override them. Non-finite defaults are `null`.

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use rt_core::events::Setter;
 use rt_core::supervisor::{SetupError, Supervisor};
 
-use crate::cli::exit::Exit;
+use crate::shell::exit::Exit;
 
 /// The defaults of the vector `setter` sets; `None` when its library has no defaults
 /// extension. A failing defaults call is a setup error naming the function.

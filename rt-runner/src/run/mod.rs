@@ -715,9 +715,9 @@ fn run_in(
     let ident = Identity::of(cfg, &setup, started)?;
     let steal0 = report::steal_ns_now();
     let mut logger = open_logs(cfg, dir, &mut setup, prepared.is_some())?;
-    crate::record::attach(cfg, &setup.sup.names, &ident.kpi, &mut logger)
+    crate::logs::record::attach(cfg, &setup.sup.names, &ident.kpi, &mut logger)
         .map_err(|e| Exit::new(ExitCode::Config, e))?;
-    crate::record::check_space(cfg, logger.layout, dir)
+    crate::logs::record::check_space(cfg, logger.layout, dir)
         .map_err(|e| Exit::new(ExitCode::Config, e))?;
     let (handle, host) = match prepared {
         Some(p) => {
@@ -793,7 +793,7 @@ fn set_up(cfg: &RunConfig) -> Result<Setup, Exit> {
     }
     let libs = Libraries::load(&cfg.plugins)
         .map_err(|e| Exit::new(ExitCode::Config, cfg.load_error(&e)))?;
-    let mut sup = Supervisor::new(libs).map_err(Exit::from)?;
+    let mut sup = Supervisor::with_io(libs, cfg.io).map_err(Exit::from)?;
     let opt_params = apply_params(&mut sup, cfg, true)?;
     let obs_params = apply_params(&mut sup, cfg, false)?;
     let events = events::build(&sup, cfg)?;
@@ -1190,6 +1190,11 @@ fn final_report(
     }
     rep.last_step = logger.last_step_on_disk();
     rep.safe_input = safe_input;
+    rep.io = setup
+        .sup
+        .simulation
+        .io_stats()
+        .map(|s| crate::netio::IoReport::new(cfg.plugins.simulation.display().to_string(), s));
     set_rates(&mut rep, cfg, &outcome.rates, logger, outcome.rt.rt_tid);
     rep.steal_ns = match (steal0, steal1) {
         (Some(a), Some(b)) => Some(b.saturating_sub(a)),
@@ -1241,7 +1246,7 @@ fn final_report(
                 b.bytes, b.max_bytes, b.step
             );
         }
-        crate::record::write_captures(cfg, dir, &rep.captures);
+        crate::logs::record::write_captures(cfg, dir, &rep.captures);
     }
     match kpi {
         Some(Ok(k)) => rep.kpi = k,
@@ -1313,6 +1318,9 @@ fn print_summary(dir: &Path, rep: &report::Report) -> Result<String, Exit> {
         shown.display()
     ));
     text.push_str(&report::summary_body(rep));
+    if let Some(io) = &rep.io {
+        text.push_str(&io.summary());
+    }
     let printed = console::out(&text);
     if rep.records_lost_reason.is_some() {
         return Err(Exit::new(ExitCode::Failed, rep.stop_detail.clone()));

@@ -21,6 +21,11 @@ pub struct TimingSeries {
     pub skips: Vec<(u64, u32)>,
     /// All skipped periods.
     pub skipped_total: u64,
+    /// The first steps whose plant over UDP did not reply in time: step and cycle duration
+    /// in µs.
+    pub io_timeouts: Vec<(u64, f64)>,
+    /// All such steps.
+    pub io_timeout_count: u64,
 }
 
 /// Missed cycles marked in the timeline at most.
@@ -38,6 +43,8 @@ impl TimingSeries {
             miss_count: 0,
             skips: Vec::new(),
             skipped_total: 0,
+            io_timeouts: Vec::new(),
+            io_timeout_count: 0,
         }
     }
 
@@ -45,6 +52,12 @@ impl TimingSeries {
     pub fn add(&mut self, r: &rt_core::ring::CycleRecord) {
         let us = |ns: u64| ns.max(1) as f64 / 1000.0;
         self.cycle_us.push(r.step, us(r.cycle_exec_ns()));
+        if r.io_rtt_ns == rt_core::ring::IO_TIMEOUT {
+            self.io_timeout_count += 1;
+            if self.io_timeouts.len() < MISS_MARKS {
+                self.io_timeouts.push((r.step, us(r.cycle_exec_ns())));
+            }
+        }
         if self.period_ns > 0 {
             let completion = us(r.done_ns.saturating_sub(r.release_ns));
             self.latency_us.push(r.step, us(r.wake_latency_ns()));

@@ -147,6 +147,19 @@ pub fn timeline_svg(t: &TimingSeries) -> Result<String, PlotError> {
                     Mark::Line(COLORS[1], 2),
                     "cycle duration (done − wake)".to_string(),
                 ));
+                // A plant over UDP: the cycles whose reply did not come in time.
+                if t.io_timeout_count > 0 {
+                    let purple = RGBColor(140, 40, 160);
+                    chart.draw_series(
+                        t.io_timeouts
+                            .iter()
+                            .map(|&(s, v)| Cross::new((s as f64, v), 5, purple.stroke_width(2))),
+                    )?;
+                    entries.push((
+                        Mark::Cross(purple),
+                        format!("io timeouts: {}", t.io_timeout_count),
+                    ));
+                }
                 if periodic {
                     chart.draw_series(DashedLineSeries::new(
                         [(xr.start, period_us), (xr.end, period_us)],

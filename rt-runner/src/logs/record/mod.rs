@@ -213,7 +213,7 @@ pub fn select(
 pub fn attach(
     cfg: &RunConfig,
     names: &Names,
-    kpi_spec: &crate::report::kpi::KpiSection,
+    kpi_spec: &rt_offline::kpi::KpiSection,
     logger: &mut Logger,
 ) -> Result<(), String> {
     let Some(rec) = &cfg.record else {
@@ -342,7 +342,7 @@ pub fn attach(
 fn windows(
     cfg: &RunConfig,
     c: &crate::config::Capture,
-    kpi_spec: &crate::report::kpi::KpiSection,
+    kpi_spec: &rt_offline::kpi::KpiSection,
     columns: &[String],
     layout: SlotLayout,
 ) -> Result<Windows, String> {
@@ -839,7 +839,7 @@ pub fn write_captures(cfg: &RunConfig, dir: &Path, windows: &[Window]) {
     }
     let path = dir.join("captures.csv");
     if let Err(e) = std::fs::write(&path, text) {
-        crate::cli::console::warning(&format!("cannot write {}: {e}", path.display()));
+        crate::shell::console::warning(&format!("cannot write {}: {e}", path.display()));
     }
 }
 
