@@ -682,7 +682,14 @@ fn disk_full_mid_run_stops_cleanly_with_valid_logs_and_counts_lost_records() {
         ..RunFile::default()
     }
     .write(dir.path(), &out);
-    let run = run_file(dir.path(), &file);
+    // --force: the free-space estimate would refuse this run before its first step (exit 2,
+    // tested in record.rs); what is tested here is a disk that fills anyway.
+    let run = spawn(
+        command(dir.path()),
+        &[Path::new("run"), &file, Path::new("--force")],
+        Capture::Pipes,
+    )
+    .finish(TIMEOUT);
     run.expect_code(1)
         .expect_no_panic()
         .expect_stderr("No space left");
