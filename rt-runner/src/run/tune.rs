@@ -328,11 +328,13 @@ pub fn prepare(
                 config::resolve_named(&cfg.path, key, v, &names, prefix)
                     .map_err(|e| Exit::new(ExitCode::Config, e.0))
             };
-            let values = resolve(setter.key(), &given)?;
+            let mut values = resolve(setter.key(), &given)?;
+            // A plugin that exports its defaults (`get*ParameterDefaults`) fills the rest.
+            super::defaults::fill(&mut values, super::defaults::of(sup, setter)?.as_deref());
             let missing = config::unset(&values, &names);
             if !missing.is_empty() {
                 return Err(at(format!(
-                    "the run file's {} does not set {}: a change hands {} the whole vector, and the interfaces have no getter",
+                    "the run file's {} does not set {}: a change hands {} the whole vector, the interfaces have no getter, and the plugin exports no defaults",
                     setter.key(),
                     missing.join(", "),
                     setter.function()
