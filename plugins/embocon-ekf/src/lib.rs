@@ -92,6 +92,38 @@ impl Context {
     }
 }
 
+/// `out = a b` for row-major `a` (m × k) and `b` (k × n).
+///
+/// # Real-time
+/// Arithmetic on the slices given; no allocation, lock or I/O.
+fn mul(a: &[f64], b: &[f64], out: &mut [f64], m: usize, k: usize, n: usize) {
+    for i in 0..m {
+        for j in 0..n {
+            let mut v = 0.0;
+            for l in 0..k {
+                v += a[i * k + l] * b[l * n + j];
+            }
+            out[i * n + j] = v;
+        }
+    }
+}
+
+/// `out = a bᵀ` for row-major `a` (m × k) and `b` (n × k).
+///
+/// # Real-time
+/// Arithmetic on the slices given; no allocation, lock or I/O.
+fn mul_bt(a: &[f64], b: &[f64], out: &mut [f64], m: usize, k: usize, n: usize) {
+    for i in 0..m {
+        for j in 0..n {
+            let mut v = 0.0;
+            for l in 0..k {
+                v += a[i * k + l] * b[j * k + l];
+            }
+            out[i * n + j] = v;
+        }
+    }
+}
+
 /// `S = L Lᵀ` in place (lower triangle); `false` at a non-positive pivot.
 ///
 /// # Real-time
@@ -218,45 +250,17 @@ impl Ekf {
                 .map_err(ErrorCode::from)?;
         }
         // P⁻ = A P Aᵀ + Q
+        mul(&ctx.a, &ctx.cov, &mut ctx.tmp, nx, nx, nx);
+        mul_bt(&ctx.tmp, &ctx.a, &mut ctx.pp, nx, nx, nx);
         for i in 0..nx {
-            for j in 0..nx {
-                let mut v = 0.0;
-                for k in 0..nx {
-                    v += ctx.a[i * nx + k] * ctx.cov[k * nx + j];
-                }
-                ctx.tmp[i * nx + j] = v;
-            }
-        }
-        for i in 0..nx {
-            for j in 0..nx {
-                let mut v = 0.0;
-                for k in 0..nx {
-                    v += ctx.tmp[i * nx + k] * ctx.a[j * nx + k];
-                }
-                ctx.pp[i * nx + j] = v;
-            }
             let q = ctx.p[self.layout_q() + i];
             ctx.pp[i * nx + i] += q * q;
         }
         self.output_jacobian(ctx)?;
         // HP = H P⁻ (ny × nx); S = HP Hᵀ + R
-        for j in 0..ny {
-            for c in 0..nx {
-                let mut v = 0.0;
-                for k in 0..nx {
-                    v += ctx.hm[j * nx + k] * ctx.pp[k * nx + c];
-                }
-                ctx.hp[j * nx + c] = v;
-            }
-        }
+        mul(&ctx.hm, &ctx.pp, &mut ctx.hp, ny, nx, nx);
+        mul_bt(&ctx.hp, &ctx.hm, &mut ctx.s, ny, nx, ny);
         for i in 0..ny {
-            for j in 0..ny {
-                let mut v = 0.0;
-                for k in 0..nx {
-                    v += ctx.hp[i * nx + k] * ctx.hm[j * nx + k];
-                }
-                ctx.s[i * ny + j] = v;
-            }
             let r = ctx.p[self.layout_r() + i];
             ctx.s[i * ny + i] += r * r;
         }
@@ -299,15 +303,7 @@ impl Ekf {
                 ctx.ikh[i * nx + j] = v;
             }
         }
-        for i in 0..nx {
-            for j in 0..nx {
-                let mut v = 0.0;
-                for k in 0..nx {
-                    v += ctx.ikh[i * nx + k] * ctx.pp[k * nx + j];
-                }
-                ctx.tmp[i * nx + j] = v;
-            }
-        }
+        mul(&ctx.ikh, &ctx.pp, &mut ctx.tmp, nx, nx, nx);
         for i in 0..nx {
             for j in 0..=i {
                 let mut v = 0.0;
