@@ -97,7 +97,7 @@ for f in EMBOCON_DataTypes.c EMBOCON_ModelInterface.c EMBOCON_ObserverInterface.
 done
 compile "$out/libObserver_CraneExample.so" gcc -shared -o "$out/libObserver_CraneExample.so" "${obs_objs[@]}"
 
-compile scripts/acado/public_crane_model.c gcc -std=c99 -Wall -Wextra -Werror -O2 -shared -fPIC -Iinclude \
+compile scripts/acado/public_crane_model.c gcc -std=c99 -Wall -Wextra -Werror -O2 -shared -fPIC -Iinclude -Iplugins/c-double-integrator \
     -o "$out/libpublic_crane_model.so" scripts/acado/public_crane_model.c -lm
 
 if [ $# -eq 0 ]; then

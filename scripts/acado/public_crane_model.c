@@ -27,19 +27,17 @@
  */
 #include <math.h>
 #include <stddef.h>
-#include <string.h>
 
 #include "EMBOCON_DataTypes.h"
 #include "EMBOCON_ModelInterface.h"
+
+/* di_write_name and the return codes DI_OK, DI_ERR_*: the C example's helpers, all inline. */
+#include "di_common.h"
 
 #define PC_NX 8
 #define PC_NU 2
 #define PC_NY 8
 
-#define PC_OK 0
-#define PC_ERR_NULL 2
-#define PC_ERR_INDEX 3
-#define PC_ERR_VALUE 4
 
 static const double pc_g = 9.81;
 static const double pc_a_c = 0.047418203070092;
@@ -53,28 +51,6 @@ static const char *const pc_input_names[PC_NU] = {"u_CR", "u_LR"};
 static const char *const pc_output_names[PC_NY] = {"x_C_meas", "x_L_meas", "v_C_meas",
                                                    "v_L_meas", "theta_meas", "omega_meas",
                                                    "u_C_meas", "u_L_meas"};
-
-/* names[idx] into buf as specification 5.2 says: *reqlen = strlen + 1, at most maxlen bytes. */
-static int pc_write_name(const char *const names[], size_t count, int idx, char buf[],
-                         size_t maxlen, size_t *reqlen)
-{
-    size_t len;
-    size_t n;
-
-    if (idx < 0 || (size_t)idx >= count)
-        return PC_ERR_INDEX;
-    len = strlen(names[idx]);
-    if (reqlen != NULL)
-        *reqlen = len + 1;
-    if (maxlen == 0)
-        return PC_OK;
-    if (buf == NULL)
-        return PC_ERR_NULL;
-    n = len < maxlen - 1 ? len : maxlen - 1;
-    memcpy(buf, names[idx], n);
-    buf[n] = '\0';
-    return PC_OK;
-}
 
 emb_model createModel(void)
 {
@@ -114,27 +90,27 @@ int getStateType(emb_model model, int is_algebraic[])
 {
     (void)model;
     if (is_algebraic == NULL)
-        return PC_ERR_NULL;
+        return DI_ERR_NULL;
     for (int i = 0; i < PC_NX; i++)
         is_algebraic[i] = 0;
-    return PC_OK;
+    return DI_OK;
 }
 
 int setParameter(emb_model model, const double p[])
 {
     (void)model;
     (void)p; /* no parameters */
-    return PC_OK;
+    return DI_OK;
 }
 
 int getInitialInputs(emb_model model, double u0[])
 {
     (void)model;
     if (u0 == NULL)
-        return PC_ERR_NULL;
+        return DI_ERR_NULL;
     u0[0] = 0.0;
     u0[1] = 0.0;
-    return PC_OK;
+    return DI_OK;
 }
 
 int getInitialState(emb_model model, const double u[], const double y[], double x0[])
@@ -143,12 +119,12 @@ int getInitialState(emb_model model, const double u[], const double y[], double 
     (void)u;
     (void)y;
     if (x0 == NULL)
-        return PC_ERR_NULL;
+        return DI_ERR_NULL;
     for (int i = 0; i < PC_NX; i++)
         x0[i] = 0.0;
     x0[1] = 0.75;                 /* x_L */
     x0[5] = 3.14159265359 / 4.0; /* omega */
-    return PC_OK;
+    return DI_OK;
 }
 
 int getDerivatives(emb_model model, const double x[], const double u[], double deriv_resid[],
@@ -156,9 +132,9 @@ int getDerivatives(emb_model model, const double x[], const double u[], double d
 {
     (void)model;
     if (x == NULL || u == NULL || deriv_resid == NULL)
-        return PC_ERR_NULL;
+        return DI_ERR_NULL;
     if (!(x[1] > 0.0))
-        return PC_ERR_VALUE; /* the cable length divides */
+        return DI_ERR_VALUE; /* the cable length divides */
     double cart_acc = -x[2] / pc_tau_c + pc_a_c / pc_tau_c * x[6];
     deriv_resid[0] = x[2];
     deriv_resid[1] = x[3];
@@ -170,30 +146,30 @@ int getDerivatives(emb_model model, const double x[], const double u[], double d
     deriv_resid[7] = u[1];
     if (objective != NULL)
         *objective = 0.0;
-    return PC_OK;
+    return DI_OK;
 }
 
 int getParameterName(emb_model model, int name_idx, char par_name[], size_t maxlen,
                      size_t *reqlen)
 {
     (void)model;
-    return pc_write_name(NULL, 0, name_idx, par_name, maxlen, reqlen);
+    return di_write_name(NULL, 0, name_idx, par_name, maxlen, reqlen);
 }
 
 int getStateName(emb_model model, int name_idx, char x_name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return pc_write_name(pc_state_names, PC_NX, name_idx, x_name, maxlen, reqlen);
+    return di_write_name(pc_state_names, PC_NX, name_idx, x_name, maxlen, reqlen);
 }
 
 int getInputName(emb_model model, int name_idx, char u_name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return pc_write_name(pc_input_names, PC_NU, name_idx, u_name, maxlen, reqlen);
+    return di_write_name(pc_input_names, PC_NU, name_idx, u_name, maxlen, reqlen);
 }
 
 int getOutputName(emb_model model, int name_idx, char y_name[], size_t maxlen, size_t *reqlen)
 {
     (void)model;
-    return pc_write_name(pc_output_names, PC_NY, name_idx, y_name, maxlen, reqlen);
+    return di_write_name(pc_output_names, PC_NY, name_idx, y_name, maxlen, reqlen);
 }
