@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the public ACADO crane optimizer of the EMBOCON interfaces repository
 # (EMBOCONcs/EMBOCON_Interfaces, Examples/GEMS/Optimizer_CraneExample_Acado: ACADO-generated
-# C and qpOASES 1.3, N = 25) for scripts/bench-baselines.sh, with gcc/g++ alone (the
+# C and qpOASES 1.3embedded, N = 25) for scripts/bench-baselines.sh, with gcc/g++ alone (the
 # repository's Eclipse makefile, at -O2 instead of -O0 -g3), into target/acado/:
 #   libOptimizer_CraneExample_Acado_O2.so  Optimizer (the ACADO RTI solver)
 #   libObserver_CraneExample.so            Observer (the public example's: x = y)
@@ -11,15 +11,17 @@
 #   scripts/build-acado-crane.sh [DIR]
 #
 # DIR is a checkout of that repository (or its Examples/GEMS folder). Without DIR the
-# script uses target/acado-src, cloning it at the pinned commit below when it is missing
-# (that needs the network). Optional: nothing in CI or the tests needs it. The public code
-# is compiled where it lies and never copied into this repository. Prints one line.
+# script uses target/acado-src, cloning Examples/GEMS at the pinned commit below into it
+# when it is missing; that needs the network (ACADO_CRANE_REPO names another URL, or a
+# local mirror). Optional: nothing in CI or the tests needs it. The public code is compiled
+# where it lies and never copied into this repository. Prints one line; exit status 2 for a
+# bad DIR, 1 when the clone or the build fails (the compiler's output is in build.log).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 
-url=https://github.com/EMBOCONcs/EMBOCON_Interfaces
+url=${ACADO_CRANE_REPO:-https://github.com/EMBOCONcs/EMBOCON_Interfaces}
 pin=ae6ff3247f8f8ed7398e2bfaa7a9c30d1191c8fa # "Update makefile", 2016-03-23
 out=target/acado
 log=$out/build.log
@@ -41,9 +43,13 @@ else
     if [ ! -d "$src/Examples/GEMS" ]; then
         rm -rf "$src"
         mkdir -p "$src"
+        # Only Examples/GEMS: the pinned commit without blobs, then the sparse checkout
+        # fetches that folder's files (the repository's FPGA example is large).
         if ! err=$(git -C "$src" init -q 2>&1 &&
-            git -C "$src" fetch -q --depth 1 "$url" "$pin" 2>&1 &&
-            git -C "$src" checkout -q FETCH_HEAD -- Examples/GEMS 2>&1); then
+            git -C "$src" remote add origin "$url" 2>&1 &&
+            git -C "$src" sparse-checkout set Examples/GEMS 2>&1 &&
+            git -C "$src" fetch -q --depth 1 --filter=blob:none origin "$pin" 2>&1 &&
+            git -C "$src" checkout -q --detach FETCH_HEAD 2>&1); then
             rm -rf "$src"
             fail 1 "cannot clone $url at ${pin:0:12}: $(printf '%s\n' "$err" | grep -v '^$' | tail -n 1); pass a checkout: scripts/build-acado-crane.sh DIR"
         fi
@@ -100,9 +106,5 @@ compile "$out/libObserver_CraneExample.so" gcc -shared -o "$out/libObserver_Cran
 compile scripts/acado/public_crane_model.c gcc -std=c99 -Wall -Wextra -Werror -O2 -shared -fPIC -Iinclude -Iplugins/c-double-integrator \
     -o "$out/libpublic_crane_model.so" scripts/acado/public_crane_model.c -lm
 
-if [ $# -eq 0 ]; then
-    commit=${pin:0:12}
-else
-    commit=$(git -C "$src" rev-parse --short=12 HEAD 2>/dev/null || echo "not a git checkout")
-fi
+commit=$(git -C "$src" rev-parse --short=12 HEAD 2>/dev/null || echo "not a git checkout")
 echo "built $out/libOptimizer_CraneExample_Acado_O2.so, libObserver_CraneExample.so and libpublic_crane_model.so from $src ($commit) with g++ -O2"
