@@ -105,7 +105,7 @@ pub struct BoxQp {
 ///
 /// # Real-time
 /// No allocation; `m^3 / 6` multiply-adds.
-fn cholesky_in_place(a: &mut [f64], m: usize) -> Result<(), usize> {
+pub fn cholesky_in_place(a: &mut [f64], m: usize) -> Result<(), usize> {
     for j in 0..m {
         let mut d = a[j * m + j];
         for k in 0..j {
@@ -132,7 +132,7 @@ fn cholesky_in_place(a: &mut [f64], m: usize) -> Result<(), usize> {
 ///
 /// # Real-time
 /// No allocation; `m^2` multiply-adds.
-fn cholesky_solve(l: &[f64], m: usize, b: &mut [f64]) {
+pub fn cholesky_solve(l: &[f64], m: usize, b: &mut [f64]) {
     for i in 0..m {
         let mut s = b[i];
         for k in 0..i {

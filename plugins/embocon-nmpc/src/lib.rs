@@ -17,12 +17,16 @@
 //! each sample, with `x_0` the estimate and `u_{-1}` the previous input:
 //!
 //! ```text
-//! min  Σ_{k=0}^{N-1} [ Σ_i q.i (x_k,i − xref.i)² + Σ_j r.j (u_k,j − uref.j)² + Σ_j rd.j (u_k,j − u_{k−1},j)² ]
-//!      + Σ_i qf.i (x_N,i − xref.i)² + w_objective · Σ_{k=0}^{N-1} l(x_k, u_k)
-//! s.t. x_{k+1} = F(x_k, u_k),  umin.j ≤ u_k,j ≤ umax.j
+//! min  Σ_{k=0}^{N-1} [ Σ_i q.i (x_k,i − xref.i)² + Σ_j r.j (u_k,j + d_j − uref.j)² + Σ_j rd.j (u_k,j − u_{k−1},j)² ]
+//!      + Σ_i qf.i (x_N,i − xref.i)² + w_objective · Σ_{k=0}^{N-1} l(x_k, u_k + d)
+//!      + w_soft · Σ_{k=1}^{N} Σ_i (s⁻_k,i + s⁺_k,i)
+//! s.t. x_{k+1} = F(x_k, u_k + d),  umin.j ≤ u_k,j ≤ umax.j,
+//!      xmin.i − s⁻_k,i ≤ x_k,i ≤ xmax.i + s⁺_k,i,  s ≥ 0
 //! ```
 //!
-//! `qf.<state>` is NaN by default, which means "equal to `q.<state>`".
+//! `qf.<state>` is NaN by default, which means "equal to `q.<state>`". A state bound that
+//! is not finite (the defaults ±inf, or NaN) is absent. `d` is the input-disturbance
+//! estimate of [`disturbance`], zero unless `dist_gain > 0`.
 //!
 //! # Solver
 //!
@@ -30,7 +34,8 @@
 //! dynamics are linearised along the current trajectory, `A_k = ∂F/∂x`, `B_k = ∂F/∂u` by
 //! finite differences of `F` (forward, or central with `fd = 1`), the QP in the input
 //! increments is condensed (`δx_k = S_k δU + e_k`), and solved by the allocation-free
-//! box-QP solver of the crane MPC. The least-squares terms enter with their Gauss–Newton
+//! box-QP solver of the crane MPC; with a finite state bound, the soft bounds are linear
+//! in `δU` and the QP is solved by the interior-point method of [`softqp`]. The least-squares terms enter with their Gauss–Newton
 //! Hessian; the model's objective enters with its gradient only. The trajectory is updated
 //! by the full step and shifted by one interval for the next sample (the last input is
 //! repeated, the last state extended by `F`). `max_sqp_iter > 1` repeats the SQP step.
@@ -38,26 +43,29 @@
 //! # Parameters
 //!
 //! By name, derived from the model's names at binding (the intrinsic parameter count is
-//! `6 + 3 nx + 5 nu`): `horizon`, `sample_time_s`, `substeps`, `max_sqp_iter`,
-//! `w_objective`, `fd`, then `q.<state>`, `qf.<state>`, `xref.<state>`, `r.<input>`,
+//! `8 + 5 nx + 5 nu`): `horizon`, `sample_time_s`, `substeps`, `max_sqp_iter`,
+//! `w_objective`, `fd`, `w_soft`, `dist_gain`, then `q.<state>`, `qf.<state>`,
+//! `xref.<state>`, `xmin.<state>`, `xmax.<state>`, `r.<input>`,
 //! `rd.<input>`, `uref.<input>`, `umin.<input>`, `umax.<input>`. The library exports
 //! `getOptParameterDefaults`, so a run file sets only what it changes. A bad value is
 //! refused with one line naming the parameter and its value, and the code
 //! `-(100 + index)`. A change of weights, references or bounds applies in place and
 //! allocates nothing; a change of `horizon` rebuilds the buffers before the first step and
 //! is refused (code `-100`) after it.
-//!
-//! State bounds (`xmin.<state>`, `xmax.<state>` with an exact L1 penalty) are not
-//! implemented: the condensed QP has input bounds only.
 #![deny(missing_docs)]
 #![deny(unsafe_code)]
 // Numerical kernels read best with explicit indices.
 #![allow(clippy::needless_range_loop)]
 
+pub mod disturbance;
+pub mod softqp;
+
+use disturbance::Disturbance;
 use embocon_baselines::boxqp::{BoxQp, Status};
 use embocon_baselines::measurement::Measurement;
 use embocon_baselines::Discretizer;
 use embocon_sdk::{BoundModel, BoundOptimizer, BoundPlugin, ErrorCode, StepDetails};
+use softqp::SoftQp;
 
 /// The largest `horizon`.
 pub const MAX_HORIZON: usize = 200;
@@ -68,15 +76,25 @@ pub const MAX_SQP_ITER: usize = 20;
 /// Active-set iterations of one QP solve, at most.
 const QP_MAX_ITER: u32 = 500;
 
-const FIXED: [&str; 6] = [
+/// Interior-point iterations of one soft-constrained QP solve, at most.
+const SOFT_QP_MAX_ITER: u32 = 60;
+/// The default of `w_soft`.
+pub const DEFAULT_W_SOFT: f64 = 1e4;
+
+const FIXED: [&str; 8] = [
     "horizon",
     "sample_time_s",
     "substeps",
     "max_sqp_iter",
     "w_objective",
     "fd",
+    "w_soft",
+    "dist_gain",
 ];
-const FIXED_DEFAULTS: [f64; 6] = [20.0, 0.02, 2.0, 1.0, 0.0, 0.0];
+const FIXED_DEFAULTS: [f64; 8] = [20.0, 0.02, 2.0, 1.0, 0.0, 0.0, DEFAULT_W_SOFT, 0.0];
+/// Where `w_soft` and `dist_gain` are in the parameter vector.
+const W_SOFT: usize = 6;
+const DIST_GAIN: usize = 7;
 
 /// Where each group of parameters starts in the intrinsic parameter vector.
 #[derive(Clone, Copy, Debug)]
@@ -95,8 +113,14 @@ impl Layout {
     fn xref(self) -> usize {
         self.qf() + self.nx
     }
-    fn r(self) -> usize {
+    fn xmin(self) -> usize {
         self.xref() + self.nx
+    }
+    fn xmax(self) -> usize {
+        self.xmin() + self.nx
+    }
+    fn r(self) -> usize {
+        self.xmax() + self.nx
     }
     fn rd(self) -> usize {
         self.r() + self.nu
@@ -151,6 +175,13 @@ struct Workspace {
     hi: Vec<f64>,
     z: Vec<f64>,
     qp: BoxQp,
+    /// The soft state bounds of stages `1..=N`, relative to the trajectory: `N nx` each.
+    cl: Vec<f64>,
+    cu: Vec<f64>,
+    soft: SoftQp,
+    /// The model's input `u_k + d` and its upper bound `umax + d`.
+    v: Vec<f64>,
+    vmax: Vec<f64>,
     disc: Discretizer,
 }
 
@@ -180,6 +211,11 @@ impl Workspace {
             hi: vec![0.0; nz],
             z: vec![0.0; nz],
             qp: BoxQp::new(&eye, nz).expect("the identity is positive definite"),
+            cl: vec![0.0; n * nx],
+            cu: vec![0.0; n * nx],
+            soft: SoftQp::new(nz, n * nx),
+            v: vec![0.0; nu],
+            vmax: vec![0.0; nu],
             disc: Discretizer::new(nx, nu),
         }
     }
@@ -192,6 +228,7 @@ pub struct Context {
     /// Model parameters as last set (the model itself holds them).
     steps: u64,
     ws: Workspace,
+    dist: Disturbance,
 }
 
 /// The first element of `v` that is not an integer in `lo..=hi`.
@@ -222,13 +259,19 @@ impl Nmpc {
         if p[5] != 0.0 && p[5] != 1.0 {
             return bad(5, "must be 0 (forward differences) or 1 (central)");
         }
+        if !(p[W_SOFT] > 0.0 && p[W_SOFT].is_finite()) {
+            return bad(W_SOFT, "must be a positive finite weight");
+        }
+        if !(0.0..=1.0).contains(&p[DIST_GAIN]) {
+            return bad(DIST_GAIN, "must be in [0, 1]");
+        }
         for i in l.q()..l.xref() {
             let ok = (i >= l.qf() && p[i].is_nan()) || (p[i] >= 0.0 && p[i].is_finite());
             if !ok {
                 return bad(i, "must be a non-negative weight");
             }
         }
-        for i in (l.xref()..l.r()).chain(l.uref()..l.umin()) {
+        for i in (l.xref()..l.xmin()).chain(l.uref()..l.umin()) {
             if !p[i].is_finite() {
                 return bad(i, "must be finite");
             }
@@ -236,6 +279,16 @@ impl Nmpc {
         for i in l.r()..l.uref() {
             if !(p[i] >= 0.0 && p[i].is_finite()) {
                 return bad(i, "must be a non-negative weight");
+            }
+        }
+        for i in 0..l.nx {
+            // not finite: no bound
+            let (lo, hi) = (p[l.xmin() + i], p[l.xmax() + i]);
+            if lo.is_finite() && hi.is_finite() && lo > hi {
+                return bad(
+                    l.xmin() + i,
+                    &format!("is above {} = {hi}", self.names[l.xmax() + i]),
+                );
             }
         }
         for j in 0..l.nu {
@@ -280,55 +333,68 @@ impl Nmpc {
         Ok(())
     }
 
-    /// Forward simulation of the inputs in `ws.us` from `x0` into `ws.xs`.
+    /// Forward simulation of the inputs in `ws.us` (plus the disturbance `d`) from `x0`
+    /// into `ws.xs`.
     ///
     /// # Real-time
     /// No allocation; `N` RK4 integrations (the first step only).
-    fn simulate(&self, p: &[f64], ws: &mut Workspace, x0: &[f64]) -> Result<(), ErrorCode> {
+    fn simulate(
+        &self,
+        p: &[f64],
+        ws: &mut Workspace,
+        x0: &[f64],
+        d: &[f64],
+    ) -> Result<(), ErrorCode> {
         let (nx, nu, n) = (self.layout.nx, self.layout.nu, ws.n);
         let (dt, m) = (p[1], p[2] as usize);
         ws.xs[..nx].copy_from_slice(x0);
         for k in 0..n {
             let (done, rest) = ws.xs.split_at_mut((k + 1) * nx);
-            ws.disc.step(
-                &self.model,
-                &done[k * nx..],
-                &ws.us[k * nu..(k + 1) * nu],
-                dt,
-                m,
-                &mut rest[..nx],
-            )?;
+            for j in 0..nu {
+                ws.v[j] = ws.us[k * nu + j] + d[j];
+            }
+            ws.disc
+                .step(&self.model, &done[k * nx..], &ws.v, dt, m, &mut rest[..nx])?;
         }
         Ok(())
     }
 
-    /// One Gauss–Newton SQP step on `ws` for the estimate `x0` and the previous input.
+    /// One Gauss–Newton SQP step on `ws` for the estimate `x0`, the previous input and
+    /// the input disturbance `d`.
     ///
     /// # Real-time
     /// No allocation: `N (nx + nu + 1)` (forward) or `N (2 (nx + nu) + 1)` (central)
-    /// RK4 integrations, the condensing (`O(N² nx² nu)`), one box-QP solve.
+    /// RK4 integrations, the condensing (`O(N² nx² nu)`), one box-QP solve, or, with a
+    /// finite state bound, one interior-point solve ([`softqp`]).
     fn sqp_step(
         &self,
         p: &[f64],
         ws: &mut Workspace,
         x0: &[f64],
         uprev: &[f64],
+        d: &[f64],
     ) -> Result<(), ErrorCode> {
         let l = self.layout;
         let (nx, nu, n) = (l.nx, l.nu, ws.n);
         let nz = n * nu;
         let (dt, m, central, w_obj) = (p[1], p[2] as usize, p[5] == 1.0, p[4]);
-        // 1. linearise along the trajectory
+        for j in 0..nu {
+            ws.vmax[j] = p[l.umax() + j] + d[j];
+        }
+        // 1. linearise along the trajectory (the model's input is u + d)
         for k in 0..n {
-            let (xk, uk) = (&ws.xs[k * nx..(k + 1) * nx], &ws.us[k * nu..(k + 1) * nu]);
+            for j in 0..nu {
+                ws.v[j] = ws.us[k * nu + j] + d[j];
+            }
+            let xk = &ws.xs[k * nx..(k + 1) * nx];
             ws.disc.linearize(
                 &self.model,
                 xk,
-                uk,
+                &ws.v,
                 dt,
                 m,
                 central,
-                &p[l.umax()..l.umax() + nu],
+                &ws.vmax,
                 &mut ws.fk,
                 &mut ws.a[k * nx * nx..(k + 1) * nx * nx],
                 &mut ws.b[k * nx * nu..(k + 1) * nx * nu],
@@ -406,7 +472,7 @@ impl Nmpc {
                 let idx = k * nu + j;
                 let (r, rd) = (p[l.r() + j], p[l.rd() + j]);
                 ws.h[idx * nz + idx] += r + rd;
-                ws.g[idx] += r * (ws.us[idx] - p[l.uref() + j]);
+                ws.g[idx] += r * (ws.us[idx] + d[j] - p[l.uref() + j]);
                 let prev = if k == 0 { uprev[j] } else { ws.us[idx - nu] };
                 let diff = ws.us[idx] - prev;
                 ws.g[idx] += rd * diff;
@@ -437,23 +503,32 @@ impl Nmpc {
                 }
             }
         }
-        let big = 1e30;
         for k in 0..n {
             for j in 0..nu {
                 let idx = k * nu + j;
-                ws.lo[idx] = (p[l.umin() + j] - ws.us[idx]).max(-big);
-                ws.hi[idx] = (p[l.umax() + j] - ws.us[idx]).min(big);
+                ws.lo[idx] = p[l.umin() + j] - ws.us[idx];
+                ws.hi[idx] = p[l.umax() + j] - ws.us[idx];
             }
         }
-        if ws.qp.set_hessian(&ws.h).is_err() {
-            return Err(ErrorCode::NUMERICAL);
-        }
         ws.z.fill(0.0);
-        let out = ws
-            .qp
-            .solve(&ws.g, &ws.lo, &ws.hi, &mut ws.z, QP_MAX_ITER, 1e-10);
-        if out.status == Status::BadData {
-            return Err(ErrorCode::NUMERICAL);
+        let bounded = p[l.xmin()..l.r()].iter().any(|v| v.is_finite());
+        if bounded {
+            soft_solve(p, l, ws)?;
+        } else {
+            let big = 1e30;
+            for i in 0..nz {
+                ws.lo[i] = ws.lo[i].max(-big);
+                ws.hi[i] = ws.hi[i].min(big);
+            }
+            if ws.qp.set_hessian(&ws.h).is_err() {
+                return Err(ErrorCode::NUMERICAL);
+            }
+            let out = ws
+                .qp
+                .solve(&ws.g, &ws.lo, &ws.hi, &mut ws.z, QP_MAX_ITER, 1e-10);
+            if out.status == Status::BadData {
+                return Err(ErrorCode::NUMERICAL);
+            }
         }
         // 4. the full step
         for i in 0..nz {
@@ -471,6 +546,45 @@ impl Nmpc {
         }
         Ok(())
     }
+}
+
+/// The QP with the soft state bounds of stages `1..=N`: `xmin ≤ x̄_k + S_k δU + e_k ≤ xmax`,
+/// softened with `½ w_soft` per unit (the QP's objective is half the cost), by the
+/// interior-point method of [`softqp`]; `ws.z` gets the solution, clipped into the input
+/// bounds (an interior point is feasible up to the tolerance).
+///
+/// # Real-time
+/// No allocation; one [`SoftQp::solve`].
+fn soft_solve(p: &[f64], l: Layout, ws: &mut Workspace) -> Result<(), ErrorCode> {
+    let (nx, n) = (l.nx, ws.n);
+    let nz = n * l.nu;
+    for k in 1..=n {
+        for i in 0..nx {
+            let r = (k - 1) * nx + i;
+            let at = ws.xs[k * nx + i] + ws.e[k * nx + i];
+            ws.cl[r] = p[l.xmin() + i] - at;
+            ws.cu[r] = p[l.xmax() + i] - at;
+        }
+    }
+    let problem = softqp::Problem {
+        h: &ws.h,
+        g: &ws.g,
+        lo: &ws.lo,
+        hi: &ws.hi,
+        c: &ws.s[nx * nz..],
+        cl: &ws.cl,
+        cu: &ws.cu,
+        w: 0.5 * p[W_SOFT],
+    };
+    let out = ws.soft.solve(&problem, &mut ws.z, SOFT_QP_MAX_ITER, 1e-10);
+    match out.status {
+        softqp::Status::Optimal | softqp::Status::MaxIterations => {}
+        softqp::Status::BadData | softqp::Status::Numerical => return Err(ErrorCode::NUMERICAL),
+    }
+    for i in 0..nz {
+        ws.z[i] = ws.z[i].clamp(ws.lo[i], ws.hi[i]);
+    }
+    Ok(())
 }
 
 impl BoundPlugin for Nmpc {
@@ -523,7 +637,13 @@ impl BoundPlugin for Nmpc {
         };
         let mut names: Vec<String> = FIXED.iter().map(|s| s.to_string()).collect();
         let mut defaults = FIXED_DEFAULTS.to_vec();
-        for (prefix, v) in [("q", 1.0), ("qf", f64::NAN), ("xref", 0.0)] {
+        for (prefix, v) in [
+            ("q", 1.0),
+            ("qf", f64::NAN),
+            ("xref", 0.0),
+            ("xmin", f64::NEG_INFINITY),
+            ("xmax", f64::INFINITY),
+        ] {
             for s in model.state_names() {
                 names.push(format!("{prefix}.{s}"));
                 defaults.push(v);
@@ -570,6 +690,7 @@ impl BoundPlugin for Nmpc {
             p: self.defaults.clone(),
             steps: 0,
             ws: Workspace::new(n, self.layout.nx, self.layout.nu),
+            dist: Disturbance::new(self.layout.nx, self.layout.nu),
         })
     }
 
@@ -627,11 +748,23 @@ impl BoundOptimizer for Nmpc {
     ) -> Result<(), ErrorCode> {
         let l = self.layout;
         let (nx, nu) = (l.nx, l.nu);
-        let Context { p, steps, ws } = ctx;
+        let Context { p, steps, ws, dist } = ctx;
         let n = ws.n;
         if x.iter().chain(uprev).any(|v| !v.is_finite()) {
             return Err(ErrorCode::NUMERICAL);
         }
+        let (dt, m) = (p[1], p[2] as usize);
+        dist.update(
+            &self.model,
+            &mut ws.disc,
+            p[DIST_GAIN],
+            dt,
+            m,
+            &ws.b[..nx * nu],
+            x,
+            uprev,
+        )?;
+        let d = dist.value();
         if *steps == 0 {
             // cold start: the previous input, clipped into the bounds, held over the horizon
             for k in 0..n {
@@ -639,10 +772,10 @@ impl BoundOptimizer for Nmpc {
                     ws.us[k * nu + j] = uprev[j].clamp(p[l.umin() + j], p[l.umax() + j]);
                 }
             }
-            self.simulate(p, ws, x)?;
+            self.simulate(p, ws, x, d)?;
         }
         for _ in 0..p[3] as usize {
-            self.sqp_step(p, ws, x, uprev)?;
+            self.sqp_step(p, ws, x, uprev, d)?;
         }
         u.copy_from_slice(&ws.us[..nu]);
         ws.pred_x.copy_from_slice(&ws.xs);
@@ -650,13 +783,14 @@ impl BoundOptimizer for Nmpc {
         // shift for the next sample
         ws.xs.copy_within(nx.., 0);
         ws.us.copy_within(nu.., 0);
-        let (dt, m) = (p[1], p[2] as usize);
         let (head, last) = ws.xs.split_at_mut(n * nx);
         let xprev = &head[(n - 1) * nx..];
-        let ulast = &ws.us[(n - 1) * nu..];
+        for j in 0..nu {
+            ws.v[j] = ws.us[(n - 1) * nu + j] + d[j];
+        }
         if ws
             .disc
-            .step(&self.model, xprev, ulast, dt, m, last)
+            .step(&self.model, xprev, &ws.v, dt, m, last)
             .is_err()
         {
             last.copy_from_slice(&ws.pred_x[n * nx..]);

@@ -424,3 +424,142 @@ fn a_failing_model_during_a_step_returns_its_code() {
     FAIL.store(false, Ordering::Relaxed);
     assert_eq!(rc, -7);
 }
+
+/// The closed loop on the exact plant from `x` for `steps` samples with the plant's input
+/// offset `offset`; returns the largest velocity and the last state.
+fn closed_loop(opt: &Opt, mut x: [f64; 2], offset: f64, steps: usize) -> (f64, [f64; 2]) {
+    let (dt, mut u, mut vmax) = (0.1, 0.0, f64::MIN);
+    for _ in 0..steps {
+        let (rc, un) = opt.step(&x, u);
+        assert_eq!(rc, 0);
+        u = un;
+        let a = u + offset;
+        x = [x[0] + dt * x[1] + dt * dt / 2.0 * a, x[1] + dt * a];
+        vmax = vmax.max(x[1]);
+    }
+    (vmax, x)
+}
+
+const TO_THE_ORIGIN: [(&str, f64); 6] = [
+    ("horizon", 20.0),
+    ("sample_time_s", 0.1),
+    ("q.pos", 10.0),
+    ("r.u_0", 0.1),
+    ("umin.u_0", -1.0),
+    ("umax.u_0", 1.0),
+];
+
+#[test]
+fn a_soft_velocity_bound_holds_in_closed_loop() {
+    let free = Opt::bind(&fns()).unwrap();
+    assert_eq!(free.set(&TO_THE_ORIGIN), 0);
+    let (v_free, x_free) = closed_loop(&free, [-2.0, 0.0], 0.0, 200);
+    assert!(v_free > 0.8, "the bound would not be active: {v_free}");
+    let bounded = Opt::bind(&fns()).unwrap();
+    let mut set = TO_THE_ORIGIN.to_vec();
+    set.extend([("xmax.vel", 0.5), ("w_soft", 1e6)]);
+    assert_eq!(bounded.set(&set), 0);
+    let (v, x) = closed_loop(&bounded, [-2.0, 0.0], 0.0, 200);
+    assert!(v <= 0.5 + 1e-6, "the velocity reached {v}");
+    assert!(v > 0.5 - 1e-3, "the bound was not reached: {v}");
+    for x in [x, x_free] {
+        assert!(x[0].abs() < 1e-3 && x[1].abs() < 1e-3, "{x:?}");
+    }
+    // a small weight lets the velocity through (the penalty is soft)
+    let soft = Opt::bind(&fns()).unwrap();
+    set.pop();
+    set.push(("w_soft", 1e-2));
+    assert_eq!(soft.set(&set), 0);
+    let (v_soft, _) = closed_loop(&soft, [-2.0, 0.0], 0.0, 200);
+    assert!(v_soft > 0.6, "{v_soft}");
+    // NaN and inf mean no bound: the same loop as without
+    for none in [f64::NAN, f64::INFINITY] {
+        let o = Opt::bind(&fns()).unwrap();
+        let mut set = TO_THE_ORIGIN.to_vec();
+        set.push(("xmax.vel", none));
+        assert_eq!(o.set(&set), 0);
+        assert_eq!(closed_loop(&o, [-2.0, 0.0], 0.0, 50).0, v_free_50());
+    }
+}
+
+fn v_free_50() -> f64 {
+    let free = Opt::bind(&fns()).unwrap();
+    assert_eq!(free.set(&TO_THE_ORIGIN), 0);
+    closed_loop(&free, [-2.0, 0.0], 0.0, 50).0
+}
+
+#[test]
+fn the_disturbance_estimate_removes_the_offset() {
+    let (offset, steps) = (0.2, 300);
+    let plain = Opt::bind(&fns()).unwrap();
+    assert_eq!(plain.set(&TO_THE_ORIGIN), 0);
+    let (_, x) = closed_loop(&plain, [0.5, 0.0], offset, steps);
+    // the steady state of q pos² + r u² with the plant's u = −offset: pos = −r offset / (q dt…)
+    assert!(x[0].abs() > 1e-2, "no offset without the estimate: {x:?}");
+    let free = Opt::bind(&fns()).unwrap();
+    let mut set = TO_THE_ORIGIN.to_vec();
+    set.push(("dist_gain", 0.5));
+    assert_eq!(free.set(&set), 0);
+    let (_, x) = closed_loop(&free, [0.5, 0.0], offset, steps);
+    assert!(x[0].abs() < 1e-6 && x[1].abs() < 1e-6, "offset left: {x:?}");
+}
+
+#[test]
+fn bounded_steps_and_bound_changes_allocate_nothing() {
+    let opt = Opt::bind(&fns()).unwrap();
+    let mut set = TO_THE_ORIGIN.to_vec();
+    set.extend([("xmax.vel", 0.5), ("xmin.vel", -0.5), ("dist_gain", 0.3)]);
+    assert_eq!(opt.set(&set), 0);
+    let names = opt.names();
+    let mut p = vec![0.0; names.len()];
+    // SAFETY: `p` holds the parameter count.
+    let rc = unsafe { nmpc::getOptParameterDefaults(opt.h, p.as_mut_ptr()) };
+    assert_eq!(rc, 0);
+    for (n, v) in &set {
+        p[names.iter().position(|x| x == n).unwrap()] = *v;
+    }
+    let xmax = names.iter().position(|x| x == "xmax.vel").unwrap();
+    opt.step(&[-2.0, 0.0], 0.0);
+    ALLOCS.store(0, Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    let (mut x, mut u) = ([-2.0, 0.0], 0.0);
+    for i in 0..60 {
+        if i % 20 == 10 {
+            // a live change of the bound, in place
+            p[xmax] = if i == 10 { 0.3 } else { f64::INFINITY };
+            // SAFETY: a live handle and context; `p` holds the parameter count.
+            let rc = unsafe { nmpc::setOptParameter(opt.h, opt.c, p.as_ptr()) };
+            assert_eq!(rc, 0);
+        }
+        let (rc, un) = opt.step(&x, u);
+        assert_eq!(rc, 0);
+        u = un;
+        x = [
+            x[0] + 0.1 * x[1] + 0.005 * (u + 0.1),
+            x[1] + 0.1 * (u + 0.1),
+        ];
+    }
+    COUNTING.with(|c| c.set(false));
+    assert_eq!(
+        ALLOCS.load(Ordering::Relaxed),
+        0,
+        "a bounded makeOptStep allocated"
+    );
+}
+
+#[test]
+fn bad_state_bounds_and_gains_are_refused() {
+    let opt = Opt::bind(&fns()).unwrap();
+    let names = opt.names();
+    let idx = |n: &str| names.iter().position(|x| x == n).unwrap() as c_int;
+    assert_eq!(
+        opt.set(&[("xmin.vel", 1.0), ("xmax.vel", 0.5)]),
+        -100 - idx("xmin.vel")
+    );
+    assert_eq!(opt.set(&[("w_soft", 0.0)]), -100 - idx("w_soft"));
+    assert_eq!(opt.set(&[("w_soft", f64::INFINITY)]), -100 - idx("w_soft"));
+    assert_eq!(opt.set(&[("dist_gain", 1.5)]), -100 - idx("dist_gain"));
+    assert_eq!(opt.set(&[("dist_gain", f64::NAN)]), -100 - idx("dist_gain"));
+    // one side finite, the other NaN: a bound on one side
+    assert_eq!(opt.set(&[("xmin.vel", f64::NAN), ("xmax.vel", 0.5)]), 0);
+}
