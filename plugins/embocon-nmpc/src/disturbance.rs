@@ -13,10 +13,29 @@
 //! is then estimated exactly in the limit, and the controller, whose input cost is taken on
 //! the model's input `u + d`, removes the offset it would leave. `dist_gain = 0` keeps
 //! `d = 0`: the prediction model is then the model itself.
+//!
+//! The model's input `u + d` is clipped into `[umin, umax]` ([`model_input`]): a model
+//! that saturates its inputs at the plant's bounds (the crane does, at ±1) would otherwise
+//! see no effect of an input at its bound, and the QP would then leave it there. For the
+//! same reason (the estimate winds up while the input is saturated), `d` is kept within
+//! `±(umax − umin)` where both bounds are finite.
 
 use embocon_baselines::boxqp::{cholesky_in_place, cholesky_solve};
 use embocon_baselines::Discretizer;
 use embocon_sdk::{BoundModel, ErrorCode};
+
+/// The model's input for the plant's input `u` and the estimate `d`: `u + d` clipped into
+/// `[lo, hi]`, or `u` itself when `d = 0`.
+///
+/// # Real-time
+/// Arithmetic only.
+pub fn model_input(u: f64, d: f64, lo: f64, hi: f64) -> f64 {
+    if d == 0.0 {
+        u
+    } else {
+        (u + d).clamp(lo, hi)
+    }
+}
 
 /// The estimate and its buffers, all allocated by [`Disturbance::new`].
 #[derive(Clone, Debug)]
@@ -56,7 +75,8 @@ impl Disturbance {
 
     /// One update with the new estimate `x` and the input `u_prev` applied since the last
     /// update; `b0` is `∂F/∂u` (`nx × nu`, row-major) of the previous step's first
-    /// interval. With `gain = 0` the estimate is reset to zero. A `pinv` that does not
+    /// interval, `(umin, umax)` the input bounds. With `gain = 0` the estimate is reset to
+    /// zero. A `pinv` that does not
     /// exist (`BᵀB` singular) or a prediction that is not finite leaves `d` as it was.
     ///
     /// # Real-time
@@ -73,6 +93,7 @@ impl Disturbance {
         b0: &[f64],
         x: &[f64],
         u_prev: &[f64],
+        (umin, umax): (&[f64], &[f64]),
     ) -> Result<(), ErrorCode> {
         let (nx, nu) = (self.nx, self.nu);
         if gain == 0.0 {
@@ -82,7 +103,7 @@ impl Disturbance {
         }
         if self.have_prev {
             for j in 0..nu {
-                self.v[j] = u_prev[j] + self.d[j];
+                self.v[j] = model_input(u_prev[j], self.d[j], umin[j], umax[j]);
             }
             disc.step(model, &self.x_prev, &self.v, dt, substeps, &mut self.f)?;
             // BᵀB and Bᵀ e
@@ -104,7 +125,11 @@ impl Disturbance {
                 cholesky_solve(&self.btb, nu, &mut self.bte);
                 if self.bte.iter().all(|v| v.is_finite()) {
                     for j in 0..nu {
+                        let span = umax[j] - umin[j];
                         self.d[j] += gain * self.bte[j];
+                        if span.is_finite() {
+                            self.d[j] = self.d[j].clamp(-span, span);
+                        }
                     }
                 }
             }

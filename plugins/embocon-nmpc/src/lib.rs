@@ -59,13 +59,15 @@
 
 pub mod disturbance;
 pub mod softqp;
+pub mod terminal;
 
-use disturbance::Disturbance;
+use disturbance::{model_input, Disturbance};
 use embocon_baselines::boxqp::{BoxQp, Status};
 use embocon_baselines::measurement::Measurement;
 use embocon_baselines::Discretizer;
 use embocon_sdk::{BoundModel, BoundOptimizer, BoundPlugin, ErrorCode, StepDetails};
 use softqp::SoftQp;
+use terminal::Riccati;
 
 /// The largest `horizon`.
 pub const MAX_HORIZON: usize = 200;
@@ -81,7 +83,7 @@ const SOFT_QP_MAX_ITER: u32 = 60;
 /// The default of `w_soft`.
 pub const DEFAULT_W_SOFT: f64 = 1e4;
 
-const FIXED: [&str; 8] = [
+const FIXED: [&str; 9] = [
     "horizon",
     "sample_time_s",
     "substeps",
@@ -90,11 +92,14 @@ const FIXED: [&str; 8] = [
     "fd",
     "w_soft",
     "dist_gain",
+    "terminal",
 ];
-const FIXED_DEFAULTS: [f64; 8] = [20.0, 0.02, 2.0, 1.0, 0.0, 0.0, DEFAULT_W_SOFT, 0.0];
+const FIXED_DEFAULTS: [f64; 9] = [20.0, 0.02, 2.0, 1.0, 0.0, 0.0, DEFAULT_W_SOFT, 0.0, 0.0];
 /// Where `w_soft` and `dist_gain` are in the parameter vector.
 const W_SOFT: usize = 6;
 const DIST_GAIN: usize = 7;
+/// Where `terminal` is: 0 the diagonal `qf`, 1 the Riccati solution ([`terminal`]).
+const TERMINAL: usize = 8;
 
 /// Where each group of parameters starts in the intrinsic parameter vector.
 #[derive(Clone, Copy, Debug)]
@@ -182,6 +187,9 @@ struct Workspace {
     /// The model's input `u_k + d` and its upper bound `umax + d`.
     v: Vec<f64>,
     vmax: Vec<f64>,
+    /// The terminal weight's products `P S_N` (`nx × N nu`) and `P r_N`.
+    ps: Vec<f64>,
+    prn: Vec<f64>,
     disc: Discretizer,
 }
 
@@ -216,6 +224,8 @@ impl Workspace {
             soft: SoftQp::new(nz, n * nx),
             v: vec![0.0; nu],
             vmax: vec![0.0; nu],
+            ps: vec![0.0; nx * nz],
+            prn: vec![0.0; nx],
             disc: Discretizer::new(nx, nu),
         }
     }
@@ -229,6 +239,7 @@ pub struct Context {
     steps: u64,
     ws: Workspace,
     dist: Disturbance,
+    riccati: Riccati,
 }
 
 /// The first element of `v` that is not an integer in `lo..=hi`.
@@ -264,6 +275,12 @@ impl Nmpc {
         }
         if !(0.0..=1.0).contains(&p[DIST_GAIN]) {
             return bad(DIST_GAIN, "must be in [0, 1]");
+        }
+        if p[TERMINAL] != 0.0 && p[TERMINAL] != 1.0 {
+            return bad(
+                TERMINAL,
+                "must be 0 (the weights qf) or 1 (the Riccati solution)",
+            );
         }
         for i in l.q()..l.xref() {
             let ok = (i >= l.qf() && p[i].is_nan()) || (p[i] >= 0.0 && p[i].is_finite());
@@ -330,6 +347,7 @@ impl Nmpc {
             ctx.ws = Workspace::new(n, self.layout.nx, self.layout.nu);
         }
         ctx.p.copy_from_slice(p);
+        ctx.riccati.invalidate();
         Ok(())
     }
 
@@ -345,13 +363,14 @@ impl Nmpc {
         x0: &[f64],
         d: &[f64],
     ) -> Result<(), ErrorCode> {
-        let (nx, nu, n) = (self.layout.nx, self.layout.nu, ws.n);
+        let l = self.layout;
+        let (nx, nu, n) = (l.nx, l.nu, ws.n);
         let (dt, m) = (p[1], p[2] as usize);
         ws.xs[..nx].copy_from_slice(x0);
         for k in 0..n {
             let (done, rest) = ws.xs.split_at_mut((k + 1) * nx);
             for j in 0..nu {
-                ws.v[j] = ws.us[k * nu + j] + d[j];
+                ws.v[j] = model_input(ws.us[k * nu + j], d[j], p[l.umin() + j], p[l.umax() + j]);
             }
             ws.disc
                 .step(&self.model, &done[k * nx..], &ws.v, dt, m, &mut rest[..nx])?;
@@ -360,7 +379,8 @@ impl Nmpc {
     }
 
     /// One Gauss–Newton SQP step on `ws` for the estimate `x0`, the previous input and
-    /// the input disturbance `d`.
+    /// the input disturbance `d`; `terminal` is the full terminal weight `P` (`nx × nx`),
+    /// or `None` for the diagonal `qf`.
     ///
     /// # Real-time
     /// No allocation: `N (nx + nu + 1)` (forward) or `N (2 (nx + nu) + 1)` (central)
@@ -373,18 +393,19 @@ impl Nmpc {
         x0: &[f64],
         uprev: &[f64],
         d: &[f64],
+        terminal: Option<&[f64]>,
     ) -> Result<(), ErrorCode> {
         let l = self.layout;
         let (nx, nu, n) = (l.nx, l.nu, ws.n);
         let nz = n * nu;
         let (dt, m, central, w_obj) = (p[1], p[2] as usize, p[5] == 1.0, p[4]);
         for j in 0..nu {
-            ws.vmax[j] = p[l.umax() + j] + d[j];
+            ws.vmax[j] = p[l.umax() + j];
         }
         // 1. linearise along the trajectory (the model's input is u + d)
         for k in 0..n {
             for j in 0..nu {
-                ws.v[j] = ws.us[k * nu + j] + d[j];
+                ws.v[j] = model_input(ws.us[k * nu + j], d[j], p[l.umin() + j], p[l.umax() + j]);
             }
             let xk = &ws.xs[k * nx..(k + 1) * nx];
             ws.disc.linearize(
@@ -443,6 +464,9 @@ impl Nmpc {
         ws.h.fill(0.0);
         ws.g.fill(0.0);
         for k in 1..=n {
+            if k == n && terminal.is_some() {
+                break;
+            }
             let cols = k * nu;
             let sk_ = &ws.s[k * sk..(k + 1) * sk];
             for i in 0..nx {
@@ -464,6 +488,35 @@ impl Nmpc {
                         ws.h[a * nz + b] += wa * row[b];
                     }
                     ws.g[a] += wa * r0;
+                }
+            }
+        }
+        if let Some(pt) = terminal {
+            // ½ (S_N δU + r_N)ᵀ P (S_N δU + r_N), r_N = x̄_N + e_N − xref
+            let sn = &ws.s[n * sk..(n + 1) * sk];
+            for i in 0..nx {
+                ws.prn[i] = 0.0;
+                for c in 0..nz {
+                    ws.ps[i * nz + c] = 0.0;
+                }
+                for r in 0..nx {
+                    let w = pt[i * nx + r];
+                    ws.prn[i] += w * (ws.xs[n * nx + r] + ws.e[n * nx + r] - p[l.xref() + r]);
+                    for c in 0..nz {
+                        ws.ps[i * nz + c] += w * sn[r * nz + c];
+                    }
+                }
+            }
+            for a in 0..nz {
+                for i in 0..nx {
+                    let sa = sn[i * nz + a];
+                    if sa == 0.0 {
+                        continue;
+                    }
+                    for b in 0..nz {
+                        ws.h[a * nz + b] += sa * ws.ps[i * nz + b];
+                    }
+                    ws.g[a] += sa * ws.prn[i];
                 }
             }
         }
@@ -691,6 +744,7 @@ impl BoundPlugin for Nmpc {
             steps: 0,
             ws: Workspace::new(n, self.layout.nx, self.layout.nu),
             dist: Disturbance::new(self.layout.nx, self.layout.nu),
+            riccati: Riccati::new(self.layout.nx, self.layout.nu),
         })
     }
 
@@ -698,7 +752,8 @@ impl BoundPlugin for Nmpc {
         Ok(source.clone())
     }
 
-    fn set_model_parameters(&mut self, _ctx: &mut Context, p: &[f64]) -> Result<(), ErrorCode> {
+    fn set_model_parameters(&mut self, ctx: &mut Context, p: &[f64]) -> Result<(), ErrorCode> {
+        ctx.riccati.invalidate();
         self.model.set_parameters(p)
     }
 
@@ -748,7 +803,13 @@ impl BoundOptimizer for Nmpc {
     ) -> Result<(), ErrorCode> {
         let l = self.layout;
         let (nx, nu) = (l.nx, l.nu);
-        let Context { p, steps, ws, dist } = ctx;
+        let Context {
+            p,
+            steps,
+            ws,
+            dist,
+            riccati,
+        } = ctx;
         let n = ws.n;
         if x.iter().chain(uprev).any(|v| !v.is_finite()) {
             return Err(ErrorCode::NUMERICAL);
@@ -763,8 +824,25 @@ impl BoundOptimizer for Nmpc {
             &ws.b[..nx * nu],
             x,
             uprev,
+            (&p[l.umin()..l.umax()], &p[l.umax()..l.len()]),
         )?;
         let d = dist.value();
+        let terminal = if p[TERMINAL] == 1.0 {
+            riccati.ensure(
+                &self.model,
+                &mut ws.disc,
+                dt,
+                m,
+                p[5] == 1.0,
+                &p[l.xref()..l.xmin()],
+                &p[l.uref()..l.umin()],
+                &p[l.q()..l.qf()],
+                &p[l.r()..l.rd()],
+            )?;
+            Some(riccati.p())
+        } else {
+            None
+        };
         if *steps == 0 {
             // cold start: the previous input, clipped into the bounds, held over the horizon
             for k in 0..n {
@@ -775,7 +853,7 @@ impl BoundOptimizer for Nmpc {
             self.simulate(p, ws, x, d)?;
         }
         for _ in 0..p[3] as usize {
-            self.sqp_step(p, ws, x, uprev, d)?;
+            self.sqp_step(p, ws, x, uprev, d, terminal)?;
         }
         u.copy_from_slice(&ws.us[..nu]);
         ws.pred_x.copy_from_slice(&ws.xs);
@@ -786,7 +864,12 @@ impl BoundOptimizer for Nmpc {
         let (head, last) = ws.xs.split_at_mut(n * nx);
         let xprev = &head[(n - 1) * nx..];
         for j in 0..nu {
-            ws.v[j] = ws.us[(n - 1) * nu + j] + d[j];
+            ws.v[j] = model_input(
+                ws.us[(n - 1) * nu + j],
+                d[j],
+                p[l.umin() + j],
+                p[l.umax() + j],
+            );
         }
         if ws
             .disc

@@ -508,7 +508,13 @@ fn the_disturbance_estimate_removes_the_offset() {
 fn bounded_steps_and_bound_changes_allocate_nothing() {
     let opt = Opt::bind(&fns()).unwrap();
     let mut set = TO_THE_ORIGIN.to_vec();
-    set.extend([("xmax.vel", 0.5), ("xmin.vel", -0.5), ("dist_gain", 0.3)]);
+    // the Riccati terminal weight too: it is computed again after each change below
+    set.extend([
+        ("xmax.vel", 0.5),
+        ("xmin.vel", -0.5),
+        ("dist_gain", 0.3),
+        ("terminal", 1.0),
+    ]);
     assert_eq!(opt.set(&set), 0);
     let names = opt.names();
     let mut p = vec![0.0; names.len()];
@@ -562,4 +568,39 @@ fn bad_state_bounds_and_gains_are_refused() {
     assert_eq!(opt.set(&[("dist_gain", f64::NAN)]), -100 - idx("dist_gain"));
     // one side finite, the other NaN: a bound on one side
     assert_eq!(opt.set(&[("xmin.vel", f64::NAN), ("xmax.vel", 0.5)]), 0);
+}
+
+/// With `terminal = 1` the cost beyond the horizon is the infinite-horizon LQR's: on a
+/// linear model with no bound active, a short horizon then moves as the infinite-horizon
+/// LQR, here a finite-horizon Riccati recursion of 5000 stages (converged far below 1e-6).
+#[test]
+fn the_riccati_terminal_weight_gives_the_infinite_horizon_lqr() {
+    let (dt, q, r) = (0.1, [1.0, 0.5], 0.1);
+    let set = [
+        ("horizon", 5.0),
+        ("sample_time_s", dt),
+        ("substeps", 1.0),
+        ("q.pos", q[0]),
+        ("q.vel", q[1]),
+        ("r.u_0", r),
+        ("terminal", 1.0),
+    ];
+    let opt = Opt::bind(&fns()).unwrap();
+    assert_eq!(opt.set(&set), 0);
+    let plain = Opt::bind(&fns()).unwrap();
+    assert_eq!(plain.set(&set[..6]), 0);
+    let (mut x, mut u) = ([1.0, 0.0], 0.0);
+    let mut apart: f64 = 0.0;
+    for step in 0..30 {
+        let (rc, un) = opt.step(&x, u);
+        assert_eq!(rc, 0);
+        let lqr = lqr_first_move(dt, 5000, q, q, r, x);
+        assert!((un - lqr).abs() < 1e-6, "step {step}: NMPC {un}, LQR {lqr}");
+        apart = apart.max((plain.step(&x, u).1 - lqr).abs());
+        u = un;
+        x = [x[0] + dt * x[1] + dt * dt / 2.0 * u, x[1] + dt * u];
+    }
+    // the horizon of 5 alone, with qf = q, is far from it
+    assert!(apart > 1e-2, "{apart}");
+    assert_eq!(opt.set(&[("terminal", 2.0)]), -100 - 8);
 }
