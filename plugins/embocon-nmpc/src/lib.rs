@@ -24,7 +24,9 @@
 //!      xmin.i − s⁻_k,i ≤ x_k,i ≤ xmax.i + s⁺_k,i,  s ≥ 0
 //! ```
 //!
-//! `qf.<state>` is NaN by default, which means "equal to `q.<state>`". A state bound that
+//! `qf.<state>` is NaN by default, which means "equal to `q.<state>`"; with `terminal = 1`
+//! the terminal term is `(x_N − xref)ᵀ P (x_N − xref)` instead, `P` the Riccati solution of
+//! [`terminal`]. A state bound that
 //! is not finite (the defaults ±inf, or NaN) is absent. `d` is the input-disturbance
 //! estimate of [`disturbance`], zero unless `dist_gain > 0`.
 //!
@@ -43,8 +45,8 @@
 //! # Parameters
 //!
 //! By name, derived from the model's names at binding (the intrinsic parameter count is
-//! `8 + 5 nx + 5 nu`): `horizon`, `sample_time_s`, `substeps`, `max_sqp_iter`,
-//! `w_objective`, `fd`, `w_soft`, `dist_gain`, then `q.<state>`, `qf.<state>`,
+//! `9 + 5 nx + 5 nu`): `horizon`, `sample_time_s`, `substeps`, `max_sqp_iter`,
+//! `w_objective`, `fd`, `w_soft`, `dist_gain`, `terminal`, then `q.<state>`, `qf.<state>`,
 //! `xref.<state>`, `xmin.<state>`, `xmax.<state>`, `r.<input>`,
 //! `rd.<input>`, `uref.<input>`, `umin.<input>`, `umax.<input>`. The library exports
 //! `getOptParameterDefaults`, so a run file sets only what it changes. A bad value is
