@@ -69,6 +69,9 @@ impl Disturbance {
     }
 
     /// The estimate `d`.
+    ///
+    /// # Real-time
+    /// A slice only.
     pub fn value(&self) -> &[f64] {
         &self.d
     }

@@ -179,6 +179,9 @@ impl SoftQp {
     }
 
     /// The multipliers and slacks of the last solve, for its rows.
+    ///
+    /// # Real-time
+    /// Slices only.
     pub fn multipliers(&self) -> Multipliers<'_> {
         let (n, m, r) = (self.n, self.m, self.rows);
         Multipliers {
@@ -192,11 +195,17 @@ impl SoftQp {
     }
 
     /// Row `r` of `C` up to its last nonzero column.
+    ///
+    /// # Real-time
+    /// Slicing only.
     fn row<'a>(&self, c: &'a [f64], r: usize) -> &'a [f64] {
         &c[r * self.n..r * self.n + self.len[r]]
     }
 
     /// `(side sign, row)` of soft side `j`.
+    ///
+    /// # Real-time
+    /// Arithmetic only.
     fn side(&self, j: usize) -> (f64, usize) {
         if j < self.m {
             (1.0, j)
@@ -206,6 +215,9 @@ impl SoftQp {
     }
 
     /// `G x` for inequality `i`, with `cz = C z` (or `C Δz`) and `(z, s)` (or `(Δz, Δs)`).
+    ///
+    /// # Real-time
+    /// No allocation; `O(1)`.
     fn gx(&self, i: usize, z: &[f64], s: &[f64], cz: &[f64]) -> f64 {
         let (n, m) = (self.n, self.m);
         if i < n {
@@ -222,6 +234,9 @@ impl SoftQp {
     }
 
     /// `out_z += (Gᵀ y)_z`, `out_s += (Gᵀ y)_s`.
+    ///
+    /// # Real-time
+    /// No allocation; `O(n + Σ_r len_r)`.
     fn add_gt(&self, c: &[f64], y: &[f64], out_z: &mut [f64], out_s: &mut [f64]) {
         let (n, m) = (self.n, self.m);
         for i in 0..n {
@@ -248,6 +263,9 @@ impl SoftQp {
     }
 
     /// `cz = C z` over the used rows.
+    ///
+    /// # Real-time
+    /// No allocation; `Σ_r len_r` multiply-adds.
     fn mul_c(&mut self, c: &[f64], z_is_step: bool) {
         for r in 0..self.rows {
             let zz = if z_is_step { &self.dz } else { &self.z };
@@ -258,6 +276,9 @@ impl SoftQp {
 
     /// The Newton step for `v = T⁻¹ (r_c + Λ r_p)`, with `K` factorised: `(dz, ds)`, then
     /// `dt = −r_p − G Δx` and `dlam = v + D G Δx`.
+    ///
+    /// # Real-time
+    /// No allocation; two triangular solves and `O(n + Σ_r len_r)`.
     fn newton(&mut self, c: &[f64]) {
         let (n, m) = (self.n, self.m);
         // rhs = −r_d − Gᵀ v (the vectors are moved out and back: no allocation)
@@ -309,6 +330,9 @@ impl SoftQp {
     }
 
     /// `K = H + D_box + Σ_r (coefficients) c_r c_rᵀ` (lower triangle), factorised.
+    ///
+    /// # Real-time
+    /// No allocation; `n³ / 6 + Σ_r len_r² / 2` multiply-adds.
     fn factor(&mut self, h: &[f64], c: &[f64]) -> Result<(), usize> {
         let (n, m) = (self.n, self.m);
         for i in 0..n {
@@ -343,6 +367,9 @@ impl SoftQp {
     }
 
     /// The largest step in `(0, 1]` that keeps `t` and `λ` non-negative.
+    ///
+    /// # Real-time
+    /// No allocation; `O(n + m)`.
     fn max_step(&self) -> f64 {
         let mut a: f64 = 1.0;
         for i in 0..self.on.len() {

@@ -60,11 +60,17 @@ impl Riccati {
     }
 
     /// Marks `P` out of date (a parameter changed).
+    ///
+    /// # Real-time
+    /// One store.
     pub fn invalidate(&mut self) {
         self.valid = false;
     }
 
     /// `P`, `nx × nx` row-major (valid after [`Riccati::ensure`]).
+    ///
+    /// # Real-time
+    /// A slice only.
     pub fn p(&self) -> &[f64] {
         &self.p
     }
