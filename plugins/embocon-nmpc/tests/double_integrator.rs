@@ -6,22 +6,24 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::ffi::{c_char, c_int, c_uint, c_void};
 use std::ptr;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 
 use embocon_nmpc as nmpc;
 use embocon_sdk::ffi::bound::EmbModelFns;
 
-/// Counts allocations of the thread that sets `COUNTING` (tests run in parallel).
+/// Counts allocations of the thread that sets `COUNTING`, per thread (tests run in
+/// parallel, two of them counting).
 struct Counting;
 thread_local! {
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
 }
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-// SAFETY: forwards to System; the counters are atomics.
+// SAFETY: forwards to System; the counters are thread-local cells with const
+// initialisers, which do not allocate.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         if COUNTING.with(Cell::get) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
+            ALLOCS.with(|a| a.set(a.get() + 1));
         }
         // SAFETY: the caller's layout, forwarded.
         unsafe { System.alloc(l) }
@@ -328,7 +330,7 @@ fn make_opt_step_allocates_nothing() {
         0
     );
     opt.step(&[1.0, 0.0], 0.0);
-    ALLOCS.store(0, Ordering::Relaxed);
+    ALLOCS.with(|a| a.set(0));
     COUNTING.with(|c| c.set(true));
     let mut u = 0.0;
     for i in 0..50 {
@@ -337,7 +339,7 @@ fn make_opt_step_allocates_nothing() {
         u = un;
     }
     COUNTING.with(|c| c.set(false));
-    assert_eq!(ALLOCS.load(Ordering::Relaxed), 0, "makeOptStep allocated");
+    assert_eq!(ALLOCS.with(Cell::get), 0, "makeOptStep allocated");
 }
 
 #[test]
@@ -526,7 +528,7 @@ fn bounded_steps_and_bound_changes_allocate_nothing() {
     }
     let xmax = names.iter().position(|x| x == "xmax.vel").unwrap();
     opt.step(&[-2.0, 0.0], 0.0);
-    ALLOCS.store(0, Ordering::Relaxed);
+    ALLOCS.with(|a| a.set(0));
     COUNTING.with(|c| c.set(true));
     let (mut x, mut u) = ([-2.0, 0.0], 0.0);
     for i in 0..60 {
@@ -546,11 +548,7 @@ fn bounded_steps_and_bound_changes_allocate_nothing() {
         ];
     }
     COUNTING.with(|c| c.set(false));
-    assert_eq!(
-        ALLOCS.load(Ordering::Relaxed),
-        0,
-        "a bounded makeOptStep allocated"
-    );
+    assert_eq!(ALLOCS.with(Cell::get), 0, "a bounded makeOptStep allocated");
 }
 
 #[test]
