@@ -181,8 +181,11 @@ async fn drive(c: &Client, svc: &Service, root: &std::path::Path) {
     }
     // Tune through the page's control.
     let row = "#tuning .param[data-name='optimizer.parameters.q_cart_pos']";
+    // The controls are built from the run's own answer, which may come after the frames.
     let num = c
-        .find(Locator::Css(&format!("{row} input[type=number]")))
+        .wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css(&format!("{row} input[type=number]")))
         .await
         .expect("a control for q_cart_pos");
     assert_eq!(num.attr("max").await.unwrap().as_deref(), Some("500"));
