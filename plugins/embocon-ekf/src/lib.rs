@@ -21,6 +21,23 @@
 //! with `Q = diag(q.<state>²)`, `R = diag(r.<output>²)` and `P` starting as
 //! `diag(p0.<state>²)`: the parameters are standard deviations, per sample for `q`.
 //!
+//! # The input disturbance
+//!
+//! With a `qd.<input>` above 0 the filter state becomes `z = (x, d)`, one `d` per input: the
+//! plant acts as if it received `u + d`, and `d` is a random walk with standard deviation
+//! `qd.<input>` per sample, as `libcrane_ekf.so` estimates it. Then
+//!
+//! ```text
+//! z⁻ = (F(xprev, u + d), d)      Φ = [[A, B], [0, I]]  (A, B = ∂F/∂x, ∂F/∂u at xprev, u + d)
+//! P⁻ = Φ P Φᵀ + diag(q², qd²)    h = h(x⁻, u + d),  H = [∂h/∂x, ∂h/∂u]
+//! ```
+//!
+//! and the correction above on `z`. `d` starts at 0 with the standard deviation
+//! `p0d.<input>` (default NaN: `10 · qd.<input>`, the crane EKF's choice). `d` is internal:
+//! `makeObsStep` returns the `nx` states, and the next step predicts from the executive's
+//! `xprev` and the filter's own `d`. With every `qd` at 0 (the default) the filter is the
+//! plain one above, operation for operation.
+//!
 //! # The measurement model
 //!
 //! `h(x, u)` is the model's `getOutputs` extension when it has one; otherwise each output
@@ -31,10 +48,13 @@
 //! # Parameters
 //!
 //! `sample_time_s` (0.02), `substeps` (2), `fd` (0 forward differences, 1 central), then
-//! `q.<state>` (1e-3), `r.<output>` (1e-2), `p0.<state>` (1): `3 + 2 nx + ny` values, with
-//! defaults through `getObsParameterDefaults`. A bad value is refused with one line naming
+//! `q.<state>` (1e-3), `r.<output>` (1e-2), `p0.<state>` (1), `qd.<input>` (0) and
+//! `p0d.<input>` (NaN): `3 + 2 nx + ny + 2 nu` values, with defaults through
+//! `getObsParameterDefaults`. A bad value is refused with one line naming
 //! it and the code `-(100 + index)`. Setting the parameters before the first step resets
-//! `P`; afterwards the new `Q` and `R` apply from the next step.
+//! `P` (and `d`); afterwards the new `Q` and `R` apply from the next step, and switching the
+//! disturbance on (a `qd` from all 0 to above 0) adds `d = 0` with `P`'s `d` block at
+//! `p0d²`, switching it off drops `d`.
 //!
 //! `getObsStepDetails` gives one row: the estimate, `h` of it and the last input.
 #![deny(missing_docs)]
@@ -62,15 +82,23 @@ pub struct Ekf {
 }
 
 /// The observer context: parameters, estimate, covariance and buffers.
+///
+/// The filter state `z` has `n` values: the `nx` states, then with the input disturbance
+/// the `nu` values of `d`. Every buffer is allocated for `nx + nu` at creation.
 #[derive(Clone, Debug)]
 pub struct Context {
     p: Vec<f64>,
     steps: u64,
+    /// `nx`, or `nx + nu` with the input disturbance.
+    n: usize,
     x: Vec<f64>,
+    d: Vec<f64>,
     u: Vec<f64>,
+    ud: Vec<f64>,
     cov: Vec<f64>,
     a: Vec<f64>,
     b: Vec<f64>,
+    fz: Vec<f64>,
     grad: Vec<f64>,
     pp: Vec<f64>,
     tmp: Vec<f64>,
@@ -86,9 +114,19 @@ pub struct Context {
 }
 
 impl Context {
-    /// The covariance `P` after the last step, `nx × nx` row-major.
+    /// The covariance `P` after the last step, `n × n` row-major (see [`Context::dimension`]).
     pub fn covariance(&self) -> &[f64] {
-        &self.cov
+        &self.cov[..self.n * self.n]
+    }
+
+    /// `n`: the filter's states, `nx`, or `nx + nu` with the input disturbance.
+    pub fn dimension(&self) -> usize {
+        self.n
+    }
+
+    /// The input-disturbance estimate `d` (`nu` values; zeros without the disturbance).
+    pub fn disturbance(&self) -> &[f64] {
+        &self.d
     }
 }
 
@@ -160,6 +198,22 @@ impl Ekf {
     fn layout_p0(&self) -> usize {
         3 + self.nx + self.ny
     }
+    fn layout_qd(&self) -> usize {
+        3 + 2 * self.nx + self.ny
+    }
+    fn layout_p0d(&self) -> usize {
+        self.layout_qd() + self.nu
+    }
+
+    /// The filter dimension the parameters `p` ask for: `nx + nu` when a `qd` is above 0.
+    fn dimension(&self, p: &[f64]) -> usize {
+        let qd = &p[self.layout_qd()..self.layout_p0d()];
+        if qd.iter().any(|&v| v > 0.0) {
+            self.nx + self.nu
+        } else {
+            self.nx
+        }
+    }
 
     fn validate(&self, p: &[f64]) -> Result<(), (usize, &'static str)> {
         if !(p[0] > 0.0 && p[0].is_finite()) {
@@ -176,52 +230,112 @@ impl Ekf {
                 return Err((i, "must be a non-negative standard deviation"));
             }
         }
-        for i in self.layout_r()..p.len() {
+        for i in self.layout_r()..self.layout_qd() {
             if !(p[i] > 0.0 && p[i].is_finite()) {
                 return Err((i, "must be a positive standard deviation"));
+            }
+        }
+        for i in self.layout_qd()..self.layout_p0d() {
+            if !(p[i] >= 0.0 && p[i].is_finite()) {
+                return Err((
+                    i,
+                    "must be a non-negative standard deviation (0: no disturbance)",
+                ));
+            }
+        }
+        for i in self.layout_p0d()..p.len() {
+            if !(p[i].is_nan() || (p[i] >= 0.0 && p[i].is_finite())) {
+                return Err((
+                    i,
+                    "must be a non-negative standard deviation, or NaN for 10 · qd",
+                ));
             }
         }
         Ok(())
     }
 
+    /// The initial variance of `d_j`: `p0d²`, or `(10 qd)²` when `p0d` is NaN.
+    fn disturbance_variance(&self, p: &[f64], j: usize) -> f64 {
+        let sd = p[self.layout_p0d() + j];
+        let sd = if sd.is_nan() {
+            10.0 * p[self.layout_qd() + j]
+        } else {
+            sd
+        };
+        sd * sd
+    }
+
     fn reset_covariance(&self, ctx: &mut Context) {
-        let nx = self.nx;
+        let (nx, n) = (self.nx, ctx.n);
         ctx.cov.fill(0.0);
+        ctx.d.fill(0.0);
         for i in 0..nx {
             let sd = ctx.p[self.layout_p0() + i];
-            ctx.cov[i * nx + i] = sd * sd;
+            ctx.cov[i * n + i] = sd * sd;
+        }
+        for j in 0..n - nx {
+            ctx.cov[(nx + j) * n + nx + j] = self.disturbance_variance(&ctx.p, j);
         }
     }
 
-    /// `H = ∂h/∂x` at `(x, u)` into `ctx.hm`, `h(x, u)` into `ctx.hx`.
+    /// A change of dimension after the first step: the states' block of `P` stays, `d`
+    /// starts at 0 with its initial variance, or is dropped.
+    fn change_dimension(&self, ctx: &mut Context, n: usize) {
+        let (nx, was) = (self.nx, ctx.n);
+        for i in 0..nx {
+            for j in 0..nx {
+                ctx.tmp[i * nx + j] = ctx.cov[i * was + j];
+            }
+        }
+        ctx.n = n;
+        ctx.cov.fill(0.0);
+        ctx.d.fill(0.0);
+        for i in 0..nx {
+            for j in 0..nx {
+                ctx.cov[i * n + j] = ctx.tmp[i * nx + j];
+            }
+        }
+        for j in 0..n - nx {
+            ctx.cov[(nx + j) * n + nx + j] = self.disturbance_variance(&ctx.p, j);
+        }
+    }
+
+    /// `H = ∂h/∂z` (`ny × n`) at `(x⁻, u + d)` into `ctx.hm`, `h(x⁻, u + d)` into `ctx.hx`.
     ///
     /// # Real-time
-    /// No allocation; `nx + 1` calls of `getOutputs`, or none with outputs named after states.
+    /// No allocation; `n + 1` calls of `getOutputs`, or none with outputs named after states.
     fn output_jacobian(&self, ctx: &mut Context) -> Result<(), ErrorCode> {
-        let (nx, ny) = (self.nx, self.ny);
+        let (nx, ny, n) = (self.nx, self.ny, ctx.n);
         let Context {
-            xp, u, hm, hx, xh, ..
+            xp, ud, hm, hx, xh, ..
         } = ctx;
-        self.measurement.eval(&self.model, xp, u, hx)?;
+        let xp = &mut xp[..nx];
+        self.measurement.eval(&self.model, xp, ud, hx)?;
         match &self.measurement {
             Measurement::States(map) => {
-                hm.fill(0.0);
+                hm[..ny * n].fill(0.0);
                 for (j, &i) in map.iter().enumerate() {
-                    hm[j * nx + i] = 1.0;
+                    hm[j * n + i] = 1.0;
                 }
             }
             Measurement::Function => {
-                for c in 0..nx {
-                    let z = xp[c];
+                for c in 0..n {
+                    // the states' columns, then (with d) the inputs'
+                    let v = if c < nx { &mut xp[c] } else { &mut ud[c - nx] };
+                    let z = *v;
                     let h = f64::EPSILON.sqrt() * z.abs().max(1.0);
-                    xp[c] = z + h;
-                    let span = xp[c] - z;
+                    *v = z + h;
+                    let span = *v - z;
                     // xh holds ny values of h at the perturbed point
-                    let r = self.measurement.eval(&self.model, xp, u, &mut xh[..ny]);
-                    xp[c] = z;
+                    let r = self.measurement.eval(&self.model, xp, ud, &mut xh[..ny]);
+                    if c < nx {
+                        xp[c] = z;
+                    } else {
+                        ud[c - nx] = z;
+                    }
                     r?;
                     for j in 0..ny {
-                        hm[j * nx + c] = (xh[j] - hx[j]) / span;
+                        hm[j * n + c] = (xh[j] - hx[j]) / span;
                     }
                 }
             }
@@ -229,37 +343,76 @@ impl Ekf {
         Ok(())
     }
 
-    /// One predict–correct step.
+    /// One predict–correct step on `z = (x, d)` (`d` only with the input disturbance).
     ///
     /// # Real-time
-    /// No allocation: `nx + 1` (or `2 nx + 1`) RK4 integrations and `O(nx³ + nx² ny)`.
+    /// No allocation: `nx + nu + 1` (or `2 (nx + nu) + 1`) RK4 integrations and
+    /// `O(n³ + n² ny)`.
     fn filter(&self, ctx: &mut Context, y: &[f64], xprev: &[f64]) -> Result<(), ErrorCode> {
-        let (nx, ny) = (self.nx, self.ny);
+        let (nx, nu, ny, n) = (self.nx, self.nu, self.ny, ctx.n);
         let (dt, m, central) = (ctx.p[0], ctx.p[1] as usize, ctx.p[2] == 1.0);
+        let with_d = n > nx;
+        for j in 0..nu {
+            ctx.ud[j] = if with_d {
+                ctx.u[j] + ctx.d[j]
+            } else {
+                ctx.u[j]
+            };
+        }
         {
             let Context {
                 disc,
                 xp,
-                u,
+                ud,
                 a,
                 b,
                 grad,
                 ..
             } = ctx;
-            disc.linearize(&self.model, xprev, u, dt, m, central, &[], xp, a, b, grad)
-                .map_err(ErrorCode::from)?;
+            disc.linearize(
+                &self.model,
+                xprev,
+                ud,
+                dt,
+                m,
+                central,
+                &[],
+                &mut xp[..nx],
+                a,
+                b,
+                grad,
+            )
+            .map_err(ErrorCode::from)?;
         }
-        // P⁻ = A P Aᵀ + Q
-        mul(&ctx.a, &ctx.cov, &mut ctx.tmp, nx, nx, nx);
-        mul_bt(&ctx.tmp, &ctx.a, &mut ctx.pp, nx, nx, nx);
+        // z⁻ = (F(xprev, u + d), d); Φ = [[A, B], [0, I]]
+        ctx.xp[nx..n].copy_from_slice(&ctx.d[..n - nx]);
+        if with_d {
+            ctx.fz[..n * n].fill(0.0);
+            for i in 0..nx {
+                ctx.fz[i * n..i * n + nx].copy_from_slice(&ctx.a[i * nx..(i + 1) * nx]);
+                ctx.fz[i * n + nx..(i + 1) * n].copy_from_slice(&ctx.b[i * nu..(i + 1) * nu]);
+            }
+            for j in nx..n {
+                ctx.fz[j * n + j] = 1.0;
+            }
+        } else {
+            ctx.fz[..n * n].copy_from_slice(&ctx.a);
+        }
+        // P⁻ = Φ P Φᵀ + Q
+        mul(&ctx.fz, &ctx.cov, &mut ctx.tmp, n, n, n);
+        mul_bt(&ctx.tmp, &ctx.fz, &mut ctx.pp, n, n, n);
         for i in 0..nx {
             let q = ctx.p[self.layout_q() + i];
-            ctx.pp[i * nx + i] += q * q;
+            ctx.pp[i * n + i] += q * q;
+        }
+        for j in 0..n - nx {
+            let q = ctx.p[self.layout_qd() + j];
+            ctx.pp[(nx + j) * n + nx + j] += q * q;
         }
         self.output_jacobian(ctx)?;
-        // HP = H P⁻ (ny × nx); S = HP Hᵀ + R
-        mul(&ctx.hm, &ctx.pp, &mut ctx.hp, ny, nx, nx);
-        mul_bt(&ctx.hp, &ctx.hm, &mut ctx.s, ny, nx, ny);
+        // HP = H P⁻ (ny × n); S = HP Hᵀ + R
+        mul(&ctx.hm, &ctx.pp, &mut ctx.hp, ny, n, n);
+        mul_bt(&ctx.hp, &ctx.hm, &mut ctx.s, ny, n, ny);
         for i in 0..ny {
             let r = ctx.p[self.layout_r() + i];
             ctx.s[i * ny + i] += r * r;
@@ -268,57 +421,67 @@ impl Ekf {
             return Err(ErrorCode::NUMERICAL);
         }
         // Kᵀ = S⁻¹ H P⁻, column by column of HP
-        ctx.kt.copy_from_slice(&ctx.hp);
-        for c in 0..nx {
+        ctx.kt[..ny * n].copy_from_slice(&ctx.hp[..ny * n]);
+        for c in 0..n {
             for i in 0..ny {
-                let mut v = ctx.kt[i * nx + c];
+                let mut v = ctx.kt[i * n + c];
                 for k in 0..i {
-                    v -= ctx.s[i * ny + k] * ctx.kt[k * nx + c];
+                    v -= ctx.s[i * ny + k] * ctx.kt[k * n + c];
                 }
-                ctx.kt[i * nx + c] = v / ctx.s[i * ny + i];
+                ctx.kt[i * n + c] = v / ctx.s[i * ny + i];
             }
             for i in (0..ny).rev() {
-                let mut v = ctx.kt[i * nx + c];
+                let mut v = ctx.kt[i * n + c];
                 for k in i + 1..ny {
-                    v -= ctx.s[k * ny + i] * ctx.kt[k * nx + c];
+                    v -= ctx.s[k * ny + i] * ctx.kt[k * n + c];
                 }
-                ctx.kt[i * nx + c] = v / ctx.s[i * ny + i];
+                ctx.kt[i * n + c] = v / ctx.s[i * ny + i];
             }
         }
-        // x = x⁻ + K (y − h)
-        for i in 0..nx {
+        // z = z⁻ + K (y − h)
+        for i in 0..n {
             let mut v = ctx.xp[i];
             for j in 0..ny {
-                v += ctx.kt[j * nx + i] * (y[j] - ctx.hx[j]);
+                v += ctx.kt[j * n + i] * (y[j] - ctx.hx[j]);
             }
-            ctx.x[i] = v;
+            if i < nx {
+                ctx.x[i] = v;
+            } else {
+                ctx.d[i - nx] = v;
+            }
         }
         // Joseph form: P = (I − KH) P⁻ (I − KH)ᵀ + K R Kᵀ
-        for i in 0..nx {
-            for j in 0..nx {
+        for i in 0..n {
+            for j in 0..n {
                 let mut v = if i == j { 1.0 } else { 0.0 };
                 for k in 0..ny {
-                    v -= ctx.kt[k * nx + i] * ctx.hm[k * nx + j];
+                    v -= ctx.kt[k * n + i] * ctx.hm[k * n + j];
                 }
-                ctx.ikh[i * nx + j] = v;
+                ctx.ikh[i * n + j] = v;
             }
         }
-        mul(&ctx.ikh, &ctx.pp, &mut ctx.tmp, nx, nx, nx);
-        for i in 0..nx {
+        mul(&ctx.ikh, &ctx.pp, &mut ctx.tmp, n, n, n);
+        for i in 0..n {
             for j in 0..=i {
                 let mut v = 0.0;
-                for k in 0..nx {
-                    v += ctx.tmp[i * nx + k] * ctx.ikh[j * nx + k];
+                for k in 0..n {
+                    v += ctx.tmp[i * n + k] * ctx.ikh[j * n + k];
                 }
                 for k in 0..ny {
                     let r = ctx.p[self.layout_r() + k];
-                    v += ctx.kt[k * nx + i] * r * r * ctx.kt[k * nx + j];
+                    v += ctx.kt[k * n + i] * r * r * ctx.kt[k * n + j];
                 }
-                ctx.cov[i * nx + j] = v;
-                ctx.cov[j * nx + i] = v;
+                ctx.cov[i * n + j] = v;
+                ctx.cov[j * n + i] = v;
             }
         }
-        if ctx.x.iter().chain(&ctx.cov).any(|v| !v.is_finite()) {
+        if ctx
+            .x
+            .iter()
+            .chain(&ctx.d)
+            .chain(&ctx.cov[..n * n])
+            .any(|v| !v.is_finite())
+        {
             return Err(ErrorCode::NUMERICAL);
         }
         Ok(())
@@ -385,6 +548,14 @@ impl BoundPlugin for Ekf {
             names.push(format!("p0.{s}"));
             defaults.push(1.0);
         }
+        for s in model.input_names() {
+            names.push(format!("qd.{s}"));
+            defaults.push(0.0);
+        }
+        for s in model.input_names() {
+            names.push(format!("p0d.{s}"));
+            defaults.push(f64::NAN);
+        }
         Ok(Ekf {
             nx: d.states,
             nu: d.inputs,
@@ -410,25 +581,30 @@ impl BoundPlugin for Ekf {
 
     fn init_context(&mut self) -> Result<Context, ErrorCode> {
         let (nx, nu, ny) = (self.nx, self.nu, self.ny);
+        let nz = nx + nu;
         let mut c = Context {
+            n: self.dimension(&self.defaults),
             p: self.defaults.clone(),
             steps: 0,
             x: vec![0.0; nx],
+            d: vec![0.0; nu],
             u: vec![0.0; nu],
-            cov: vec![0.0; nx * nx],
+            ud: vec![0.0; nu],
+            cov: vec![0.0; nz * nz],
             a: vec![0.0; nx * nx],
             b: vec![0.0; nx * nu],
+            fz: vec![0.0; nz * nz],
             grad: vec![0.0; nx + nu],
-            pp: vec![0.0; nx * nx],
-            tmp: vec![0.0; nx * nx],
-            hm: vec![0.0; ny * nx],
+            pp: vec![0.0; nz * nz],
+            tmp: vec![0.0; nz * nz],
+            hm: vec![0.0; ny * nz],
             hx: vec![0.0; ny],
-            hp: vec![0.0; ny * nx],
+            hp: vec![0.0; ny * nz],
             xh: vec![0.0; ny.max(nx)],
             s: vec![0.0; ny * ny],
-            kt: vec![0.0; ny * nx],
-            ikh: vec![0.0; nx * nx],
-            xp: vec![0.0; nx],
+            kt: vec![0.0; ny * nz],
+            ikh: vec![0.0; nz * nz],
+            xp: vec![0.0; nz],
             disc: Discretizer::new(nx, nu),
         };
         self.reset_covariance(&mut c);
@@ -452,8 +628,12 @@ impl BoundPlugin for Ekf {
             return Err(ErrorCode::invalid_parameter(i));
         }
         ctx.p.copy_from_slice(p);
+        let n = self.dimension(p);
         if ctx.steps == 0 {
+            ctx.n = n;
             self.reset_covariance(ctx);
+        } else if n != ctx.n {
+            self.change_dimension(ctx, n);
         }
         Ok(())
     }

@@ -1,6 +1,8 @@
 //! The EKF on a pendulum `θ' = ω, ω' = −sin θ − 0.1 ω + u` that measures `θ` (output
 //! `theta_meas`, mapped by name): the covariance stays symmetric positive definite over
-//! 10⁵ steps, and the estimate follows the true state.
+//! 10⁵ steps, with and without the input disturbance, and the estimate follows the true
+//! state; a constant offset on the plant's input biases the plain filter, and the one with
+//! the input disturbance finds the offset and the true state.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -155,42 +157,75 @@ impl Noise {
     }
 }
 
+/// One sample (0.05 s) of the plant: RK4 with fine steps.
+fn plant(truth: &mut [f64; 2], u: f64) {
+    for _ in 0..10 {
+        let h = 0.005;
+        let k1 = pendulum(truth, u);
+        let k2 = pendulum(&[truth[0] + h / 2.0 * k1[0], truth[1] + h / 2.0 * k1[1]], u);
+        let k3 = pendulum(&[truth[0] + h / 2.0 * k2[0], truth[1] + h / 2.0 * k2[1]], u);
+        let k4 = pendulum(&[truth[0] + h * k3[0], truth[1] + h * k3[1]], u);
+        for i in 0..2 {
+            truth[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+    }
+}
+
+/// sample_time_s, substeps, fd, q.theta, q.omega, r.theta_meas, p0.theta, p0.omega,
+/// qd.u_0, p0d.u_0: the plain filter (qd = 0).
+const PLAIN: [f64; 10] = [0.05, 2.0, 0.0, 1e-4, 1e-3, 0.02, 1.0, 1.0, 0.0, f64::NAN];
+
+/// [`PLAIN`] with the input disturbance: qd = 1e-3 per sample, p0d = 1.
+fn with_disturbance() -> [f64; 10] {
+    let mut p = PLAIN;
+    p[8] = 1e-3;
+    p[9] = 1.0;
+    p
+}
+
+/// `P` symmetric (bit for bit) and positive definite (a Cholesky factor exists).
+fn check_covariance(k: usize, c: &[f64], n: usize) {
+    for i in 0..n {
+        for j in 0..i {
+            assert_eq!(
+                c[i * n + j],
+                c[j * n + i],
+                "step {k}: P is not symmetric: {c:?}"
+            );
+        }
+    }
+    let mut l = c.to_vec();
+    assert!(
+        cholesky(&mut l, n),
+        "step {k}: P is not positive definite: {c:?}"
+    );
+}
+
 #[test]
 fn covariance_stays_symmetric_positive_definite_over_100000_steps() {
+    for (p, n) in [(PLAIN, 2), (with_disturbance(), 3)] {
+        covariance_run(&p, n);
+    }
+}
+
+fn covariance_run(p: &[f64], n: usize) {
     let mut ekf = Ekf::bind(bound(&fns())).unwrap();
     let mut ctx = ekf.init_context().unwrap();
-    // sample_time_s, substeps, fd, q.theta, q.omega, r.theta_meas, p0.theta, p0.omega
-    let p = [0.05, 2.0, 0.0, 1e-4, 1e-3, 0.02, 1.0, 1.0];
-    ekf.set_parameters(&mut ctx, &p).unwrap();
+    ekf.set_parameters(&mut ctx, p).unwrap();
+    assert_eq!(ctx.dimension(), n);
     let mut noise = Noise(7);
     let (mut truth, mut xhat) = ([1.0f64, 0.0f64], [0.0, 0.0]);
     let mut sq_err = 0.0;
     let mut counted = 0;
     for k in 0..100_000 {
         let u = (k as f64 * 0.01).sin();
-        // the plant: RK4 with fine steps, plus process noise
-        for _ in 0..10 {
-            let h = 0.005;
-            let k1 = pendulum(&truth, u);
-            let k2 = pendulum(&[truth[0] + h / 2.0 * k1[0], truth[1] + h / 2.0 * k1[1]], u);
-            let k3 = pendulum(&[truth[0] + h / 2.0 * k2[0], truth[1] + h / 2.0 * k2[1]], u);
-            let k4 = pendulum(&[truth[0] + h * k3[0], truth[1] + h * k3[1]], u);
-            for i in 0..2 {
-                truth[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
-        }
+        plant(&mut truth, u);
         truth[1] += 1e-3 * noise.normal();
         let y = [truth[0] + 0.02 * noise.normal()];
         let mut x = [0.0; 2];
         ekf.step(&mut ctx, &[u], &y, &xhat, &mut x).unwrap();
         xhat = x;
-        let c = ctx.covariance();
-        assert_eq!(c[1], c[2], "step {k}: P is not symmetric: {c:?}");
-        let mut l = c.to_vec();
-        assert!(
-            cholesky(&mut l, 2),
-            "step {k}: P is not positive definite: {c:?}"
-        );
+        check_covariance(k, ctx.covariance(), n);
         if k >= 1000 {
             sq_err += (xhat[0] - truth[0]).powi(2) + (xhat[1] - truth[1]).powi(2);
             counted += 1;
@@ -198,7 +233,50 @@ fn covariance_stays_symmetric_positive_definite_over_100000_steps() {
     }
     let rms = (sq_err / counted as f64).sqrt();
     // the measurement noise alone is 0.02 rad; the filter must do better than not filtering
-    assert!(rms < 0.02, "estimation RMS {rms}");
+    assert!(rms < 0.02, "n = {n}: estimation RMS {rms}");
+}
+
+/// The RMS of the estimation error of θ and ω over the last 2000 of 6000 samples of the
+/// pendulum whose input is `u + offset`, and the filter's `d` at the end.
+fn offset_run(p: &[f64], offset: f64) -> ([f64; 2], f64) {
+    let mut ekf = Ekf::bind(bound(&fns())).unwrap();
+    let mut ctx = ekf.init_context().unwrap();
+    ekf.set_parameters(&mut ctx, p).unwrap();
+    let mut noise = Noise(11);
+    let (mut truth, mut xhat) = ([0.5f64, 0.0f64], [0.0, 0.0]);
+    let mut sq = [0.0; 2];
+    for k in 0..6000 {
+        let u = 0.5 * (k as f64 * 0.01).sin();
+        plant(&mut truth, u + offset);
+        let y = [truth[0] + 0.02 * noise.normal()];
+        let mut x = [0.0; 2];
+        ekf.step(&mut ctx, &[u], &y, &xhat, &mut x).unwrap();
+        xhat = x;
+        if k >= 4000 {
+            for i in 0..2 {
+                sq[i] += (xhat[i] - truth[i]).powi(2);
+            }
+        }
+    }
+    (sq.map(|s| (s / 2000.0).sqrt()), ctx.disturbance()[0])
+}
+
+#[test]
+fn a_constant_input_offset_biases_the_plain_filter_and_the_disturbance_finds_it() {
+    let offset = 0.3;
+    let (plain, d0) = offset_run(&PLAIN, offset);
+    let (aug, d) = offset_run(&with_disturbance(), offset);
+    assert_eq!(d0, 0.0, "the plain filter has no d");
+    // the plain filter explains the missing 0.3 rad/s² by wrong states: a bias (0.22 and
+    // 0.19 when written)
+    assert!(
+        plain[0] > 0.1 && plain[1] > 0.1,
+        "plain filter's RMS errors {plain:?}"
+    );
+    // with d: the true state within the noise (0.005 and 0.004), and d within 5 % of the
+    // offset (0.293)
+    assert!(aug[0] < 0.01 && aug[1] < 0.01, "RMS errors with d {aug:?}");
+    assert!((d - offset).abs() < 0.015, "d = {d}, offset {offset}");
 }
 
 #[test]
@@ -222,7 +300,7 @@ fn outputs_that_name_no_state_fail_the_binding_naming_them() {
 fn bad_values_are_refused_with_the_parameter_index() {
     let mut ekf = Ekf::bind(bound(&fns())).unwrap();
     let mut ctx = ekf.init_context().unwrap();
-    let good = [0.05, 2.0, 0.0, 1e-4, 1e-3, 0.02, 1.0, 1.0];
+    let good = PLAIN;
     for (i, v) in [
         (0, 0.0),
         (1, 0.5),
@@ -230,6 +308,10 @@ fn bad_values_are_refused_with_the_parameter_index() {
         (3, -1.0),
         (5, 0.0),
         (7, f64::NAN),
+        (8, -1e-3),
+        (8, f64::NAN),
+        (9, -1.0),
+        (9, f64::INFINITY),
     ] {
         let mut p = good;
         p[i] = v;
@@ -253,7 +335,16 @@ fn make_obs_step_allocates_nothing() {
         let mut x = [0.1, 0.0];
         ALLOCS.store(0, Ordering::Relaxed);
         COUNTING.with(|c| c.set(true));
-        for k in 0..100 {
+        for k in 0..200 {
+            if k == 100 {
+                // the input disturbance switched on after the first steps
+                COUNTING.with(|c| c.set(false));
+                assert_eq!(
+                    embocon_ekf::setObsParameter(h, c, with_disturbance().as_ptr()),
+                    0
+                );
+                COUNTING.with(|c| c.set(true));
+            }
             let (u, y) = ([0.1], [0.1 + 0.001 * k as f64]);
             let xprev = x;
             let rc = embocon_ekf::makeObsStep(
