@@ -30,6 +30,8 @@ use toml::Value;
 
 pub use crate::Error as CampaignError;
 
+mod set_events;
+
 /// Where a value was written: a file and a 1-based line.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Origin {
@@ -672,6 +674,7 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
     };
     let sets = overlays(&p, "set")?;
     let scenarios = overlays(&p, "scenario")?;
+    set_events::check(&sets, &scenarios)?;
     let b = parse_file(&base_path)?;
     let base = b.tree(&b.table, &mut Vec::new(), &mut Vec::new());
     Ok(Campaign {
@@ -754,6 +757,7 @@ impl Campaign {
         let mut tree = self.base.clone();
         merge(&mut tree, &set.tree);
         merge(&mut tree, &sc.tree);
+        set_events::select(&mut tree, &set.name);
         set_leaf(
             &mut tree,
             &["scenario", "seed"],

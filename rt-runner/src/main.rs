@@ -152,6 +152,8 @@ fn dispatch(argv: &[String]) -> Result<String, Exit> {
     match args.first().map(String::as_str) {
         // The connection test's child process (not for users).
         Some(rt_runner::check::WORKER_ARG) => rt_runner::check::worker_main(&args[1..]),
+        // A campaign's check of a run file's parameter names (not for users).
+        Some(rt_runner::run::names::NAMES_ARG) => rt_runner::run::names::main(&args[1..]),
         Some("-h") | Some("-?") | Some("-r") | Some("-t") => match gems::parse(args)? {
             GemsCommand::Help => Ok(gems::USAGE.to_string()),
             GemsCommand::Run { paths, steps } => {

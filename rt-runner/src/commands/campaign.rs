@@ -1,7 +1,10 @@
 //! `rt-runner campaign FILE.toml [--jobs N] [--out DIR] [--retry-failed] [--force]`, and on
 //! Slurm `--slurm`, `--submit`, `--collect`: the stages of [`rt_offline::plan`], wired.
 
+use std::cell::RefCell;
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 
 use rt_offline::campaign;
 use rt_offline::exec::Local;
@@ -11,6 +14,7 @@ use rt_offline::slurm::{Action, Report, Slurm};
 use crate::cli::console;
 use crate::cli::exit::{Exit, ExitCode};
 use crate::config::{self, Overrides};
+use crate::run::names::NAMES_ARG;
 
 /// Run a campaign: a base run file × plugin sets × scenarios × seeds.
 #[derive(Debug, clap::Args)]
@@ -49,6 +53,56 @@ pub fn validate(path: &Path, text: &str) -> Result<(), String> {
     config::parse(path, text, &Overrides::default())
         .map(|_| ())
         .map_err(|e| e.0)
+}
+
+/// [`validate`], then the plugins' parameter names, once per set and scenario (the seeds
+/// change only the noise): a child `rt-runner --check-names FILE` ([`crate::run::names`])
+/// loads the run's plugins and resolves every name. Its error is the generated file's
+/// `FILE:LINE: key: message` line with the set and the scenario after the line number, so
+/// that the plan maps it to the campaign file's line.
+fn validate_names(exe: &Path) -> impl Fn(&Path, &str) -> Result<(), String> + '_ {
+    let checked = RefCell::new(HashSet::new());
+    move |path, text| {
+        validate(path, text)?;
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let mut parts = stem.split("__");
+        let (set, scenario) = (parts.next().unwrap_or(""), parts.next().unwrap_or(""));
+        if !checked.borrow_mut().insert(format!("{set}__{scenario}")) {
+            return Ok(());
+        }
+        let out = Command::new(exe)
+            .arg(NAMES_ARG)
+            .arg(path)
+            .stdin(Stdio::null())
+            .output()
+            .map_err(|e| format!("cannot start {} {NAMES_ARG}: {e}", exe.display()))?;
+        if out.status.code() != Some(ExitCode::Config.status()) {
+            // Checked, not checkable, or a check that crashed: the run says what it meets.
+            return Ok(());
+        }
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let line = stderr.lines().rfind(|l| !l.trim().is_empty()).unwrap_or("");
+        let line = line.strip_prefix("rt-runner: ").unwrap_or(line);
+        Err(with_set_and_scenario(line, path, set, scenario))
+    }
+}
+
+/// `FILE:LINE: key: message` as `FILE:LINE: set S, scenario C: key: message`.
+fn with_set_and_scenario(line: &str, file: &Path, set: &str, scenario: &str) -> String {
+    let shown = format!("{}:", file.display());
+    let here = format!("set {set}, scenario {scenario}: ");
+    let Some(at) = line.find(&shown).map(|i| i + shown.len()) else {
+        return format!("{here}{line}");
+    };
+    let digits = line[at..].bytes().take_while(u8::is_ascii_digit).count();
+    let rest = &line[at + digits..];
+    match rest.strip_prefix(": ") {
+        Some(tail) if digits > 0 => format!("{}: {here}{tail}", &line[..at + digits]),
+        _ => format!("{here}{line}"),
+    }
 }
 
 fn config_error(e: impl std::fmt::Display) -> Exit {
@@ -97,7 +151,7 @@ pub fn main(a: &Args, argv: &[String]) -> Result<String, Exit> {
     }
     // Expand, plan.
     let runs = c.expand(&dir).map_err(config_error)?;
-    let plan = Plan::write(c, &dir, runs, &validate).map_err(config_error)?;
+    let plan = Plan::write(c, &dir, runs, &validate_names(&exe)).map_err(config_error)?;
     let mut import = Import::open(&plan).map_err(config_error)?;
     // Execute and import.
     if slurm {
@@ -215,6 +269,24 @@ fn slurm_summary(plan: &Plan, report: &Report, hint: &str) -> Result<String, Exi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_check_error_names_the_set_and_the_scenario_after_the_line() {
+        let f = Path::new("/c/plan/generic__step__seed1.toml");
+        assert_eq!(
+            with_set_and_scenario(
+                "/c/plan/generic__step__seed1.toml:12: events[0].optimizer.parameters.k: no such name",
+                f,
+                "generic",
+                "step"
+            ),
+            "/c/plan/generic__step__seed1.toml:12: set generic, scenario step: events[0].optimizer.parameters.k: no such name"
+        );
+        assert_eq!(
+            with_set_and_scenario("no line here", f, "generic", "step"),
+            "set generic, scenario step: no line here"
+        );
+    }
     use rt_core::events::Setter;
 
     /// `config/campaign-crane.toml`, the README's example: 2 sets × 3 scenarios × 3 seeds,

@@ -11,6 +11,7 @@ pub mod defaults;
 pub mod engine;
 pub mod events;
 pub mod host;
+pub mod names;
 pub mod tune;
 
 use std::collections::BTreeMap;
