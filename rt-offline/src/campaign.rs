@@ -8,6 +8,9 @@
 //! resolve against the file that held the key; expanded run files hold absolute paths and
 //! run from anywhere.
 //!
+//! A scenario's `[[scenario.events]]` may list the sets it applies to (`sets = [...]`, in
+//! `campaign/set_events.rs`), for plugin sets whose parameters have other names.
+//!
 //! ```
 //! # let tmp = tempfile::tempdir().unwrap();
 //! let dir = tmp.path(); // a fresh folder

@@ -99,3 +99,74 @@ fn field(ev: &Node) -> Option<&Node> {
         _ => None,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+    use std::rc::Rc;
+
+    use super::super::Origin;
+    use super::*;
+
+    fn leaf(v: Value) -> Node {
+        Node::Leaf(v, origin())
+    }
+
+    fn origin() -> Origin {
+        Origin {
+            file: Rc::new(PathBuf::from("c.toml")),
+            line: 7,
+        }
+    }
+
+    /// An event at `step`, for `sets` (none: every set).
+    fn event(step: i64, sets: Option<&[&str]>) -> Node {
+        let mut t = Tree::new();
+        t.insert("step".into(), leaf(Value::Integer(step)));
+        if let Some(s) = sets {
+            let names = s.iter().map(|n| Value::String(n.to_string())).collect();
+            t.insert(KEY.into(), leaf(Value::Array(names)));
+        }
+        Node::Table(t, origin())
+    }
+
+    fn steps(tree: &Tree) -> Vec<i64> {
+        events(tree)
+            .iter()
+            .map(|e| match e {
+                Node::Table(t, _) => {
+                    assert!(!t.contains_key(KEY), "the key stays in the run file");
+                    t["step"].to_value().as_integer().unwrap()
+                }
+                _ => panic!("not a table"),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_event_goes_to_the_sets_it_lists_and_loses_the_key() {
+        let mut tree = Tree::new();
+        let list = vec![
+            event(1, None),
+            event(2, Some(&["a"])),
+            event(3, Some(&["b", "a"])),
+            event(4, Some(&["b"])),
+        ];
+        tree.insert("events".into(), Node::Events(list, origin()));
+        let (mut a, mut b, mut c) = (tree.clone(), tree.clone(), tree);
+        select(&mut a, "a");
+        select(&mut b, "b");
+        select(&mut c, "c");
+        assert_eq!(steps(&a), [1, 2, 3]);
+        assert_eq!(steps(&b), [1, 3, 4]);
+        assert_eq!(steps(&c), [1]);
+        // No event left: no [[events]] at all.
+        let mut only = Tree::new();
+        only.insert(
+            "events".into(),
+            Node::Events(vec![event(2, Some(&["a"]))], origin()),
+        );
+        select(&mut only, "b");
+        assert!(!only.contains_key("events"));
+    }
+}
