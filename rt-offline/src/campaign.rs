@@ -8,6 +8,9 @@
 //! resolve against the file that held the key; expanded run files hold absolute paths and
 //! run from anywhere.
 //!
+//! A scenario's `[[scenario.events]]` may list the sets it applies to (`sets = [...]`, in
+//! `campaign/set_events.rs`), for plugin sets whose parameters have other names.
+//!
 //! ```
 //! # let tmp = tempfile::tempdir().unwrap();
 //! let dir = tmp.path(); // a fresh folder
@@ -29,6 +32,8 @@ use sha2::{Digest, Sha256};
 use toml::Value;
 
 pub use crate::Error as CampaignError;
+
+mod set_events;
 
 /// Where a value was written: a file and a 1-based line.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -672,6 +677,7 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
     };
     let sets = overlays(&p, "set")?;
     let scenarios = overlays(&p, "scenario")?;
+    set_events::check(&sets, &scenarios)?;
     let b = parse_file(&base_path)?;
     let base = b.tree(&b.table, &mut Vec::new(), &mut Vec::new());
     Ok(Campaign {
@@ -754,6 +760,7 @@ impl Campaign {
         let mut tree = self.base.clone();
         merge(&mut tree, &set.tree);
         merge(&mut tree, &sc.tree);
+        set_events::select(&mut tree, &set.name);
         set_leaf(
             &mut tree,
             &["scenario", "seed"],

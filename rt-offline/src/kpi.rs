@@ -14,7 +14,7 @@
 //! | `track.<signal>.max_abs_error` | `max |e_k|` |
 //! | `track.<signal>.settling_time_s` | from the last reference change (or the start) to the last entry into the band `|e| ≤ band`; null if the last sample is outside it (or no band) |
 //! | `track.<signal>.overshoot` | beyond the last reference change, as a fraction of that step's size: the largest excursion of `e` past the new reference in the step's direction, divided by `|r_new − r_old|` (the reference in force before the change; with no change after the first row, the signal's first value stands for `r_old`); 0 when the signal never passes the reference; null for a step no larger than the band or zero (a regulated signal) |
-//! | `est_rms.<state>`, `est_max.<state>` | RMS and maximum of estimate − truth, when `truth.csv` has the state |
+//! | `est_rms.<state>`, `est_max.<state>` | RMS and maximum of estimate − the true state it is of, when `truth.csv` has the state: in the specification's order the estimate of row `k` against the true state of row `k − 1` (rows without a previous row of step `k − 1`, such as step 0, do not count), in the `gems` and `io-first` orders against row `k` ([`Spec::estimate_lag`]) |
 //! | `effort.<input>` | `Σ u_k²·T` |
 //! | `bound_violations.<input>` | samples outside the declared bounds |
 //!
@@ -37,6 +37,7 @@
 //!     }],
 //!     bounds: vec![],
 //!     sample_time_s: Some(0.5),
+//!     estimate_lag: 1,
 //! };
 //! let k = compute(&sig, &spec);
 //! assert_eq!(k["track.pos.iae"], Some(0.75)); // (1 + 0.5) · 0.5
@@ -110,6 +111,20 @@ pub struct Spec {
     pub bounds: Vec<Bound>,
     /// `[cycle] sample_time_s`.
     pub sample_time_s: Option<f64>,
+    /// How many rows the true state an estimate is of lies before the estimate's row: 1 in
+    /// the specification's order (the observer of cycle `k` corrects with the measurement
+    /// the plant gave at the end of cycle `k − 1`, the true state of `truth.csv`'s row
+    /// `k − 1`), 0 in the `gems` and `io-first` orders (the observer runs after the plant).
+    /// [`estimate_lag`] gives it for an order's name.
+    pub estimate_lag: u64,
+}
+
+/// [`Spec::estimate_lag`] for a call order's name (`report.json`'s `order`, `[cycle] order`).
+pub fn estimate_lag(order: &str) -> u64 {
+    match order {
+        "gems" | "io-first" => 0,
+        _ => 1,
+    }
 }
 
 /// The KPIs by name; `None` is JSON null.
@@ -446,6 +461,7 @@ struct StateSums {
 ///     }],
 ///     bounds: vec![],
 ///     sample_time_s: Some(0.5),
+///     estimate_lag: 1,
 /// };
 /// let mut s = Stream::new(&spec, &["x.pos".to_string()], false);
 /// for (step, pos) in [0.0, 0.5, 1.0, 1.0].into_iter().enumerate() {
@@ -460,6 +476,11 @@ pub struct Stream {
     dt: f64,
     seconds: bool,
     truth: bool,
+    /// [`Spec::estimate_lag`].
+    lag: u64,
+    /// The true states of the previous row and its step, for `lag = 1`.
+    prev_truth: Vec<f64>,
+    prev_step: Option<u64>,
     tracks: Vec<TrackSums>,
     states: Vec<(String, StateSums)>,
     efforts: Vec<(String, usize, f64)>,
@@ -518,6 +539,9 @@ impl Stream {
             dt: spec.sample_time_s.unwrap_or(1.0),
             seconds: spec.sample_time_s.is_some(),
             truth,
+            lag: spec.estimate_lag.min(1),
+            prev_truth: vec![f64::NAN; if truth { state_cols.len() } else { 0 }],
+            prev_step: None,
             tracks,
             states,
             efforts,
@@ -543,13 +567,31 @@ impl Stream {
             }
         }
         if self.truth {
+            // The true state this row's estimate is of: this row's, or the previous row's
+            // when that row is of the step before (a row without one does not count).
+            let paired = match self.lag {
+                0 => true,
+                _ => self.prev_step.is_some_and(|p| p + 1 == step),
+            };
             for (i, (_, s)) in self.states.iter_mut().enumerate() {
-                let x = true_of(i);
+                if !paired {
+                    break;
+                }
+                let x = match self.lag {
+                    0 => true_of(i),
+                    _ => self.prev_truth[i],
+                };
                 s.all_true &= x.is_finite();
                 let d = values[s.column] - x;
                 s.sum_sq += d * d;
                 s.max_abs = s.max_abs.max(d.abs());
                 s.rows += 1;
+            }
+            if self.lag > 0 {
+                for (i, x) in self.prev_truth.iter_mut().enumerate() {
+                    *x = true_of(i);
+                }
+                self.prev_step = Some(step);
             }
         }
         for (_, i, sum) in &mut self.efforts {
@@ -618,6 +660,7 @@ mod tests {
             }],
             bounds: vec![],
             sample_time_s: Some(0.1),
+            estimate_lag: 0,
         }
     }
 
@@ -739,6 +782,29 @@ mod tests {
         assert!(close(k["est_max.pos"], 0.4));
         assert!(close(k["effort.force"], (1.0 + 4.0 + 0.25 + 9.0) * 0.1));
         assert_eq!(k["bound_violations.force"], Some(2.0));
+    }
+
+    #[test]
+    fn in_the_specification_order_an_estimate_is_paired_with_the_previous_rows_truth() {
+        // Steps 0, 1, 2, then 4 (step 3 missing, so step 4 has no row to pair with).
+        let s = Signals::from_columns(
+            vec![0, 1, 2, 4],
+            vec![("x.pos".into(), vec![5.0, 0.1, 0.7, 9.0])],
+            Some(vec![vec![0.0, 0.5, 1.0, 1.4]]),
+        );
+        let mut spec = track(1.0, None, vec![]);
+        spec.estimate_lag = 1;
+        let k = compute(&s, &spec);
+        // Rows 1 and 2 count: 0.1 - 0.0 and 0.7 - 0.5.
+        assert!(close(k["est_rms.pos"], ((0.01f64 + 0.04) / 2.0).sqrt()));
+        assert!(close(k["est_max.pos"], 0.2));
+        // The same rows paired as they are (gems, io-first) give other figures.
+        spec.estimate_lag = 0;
+        let same = compute(&s, &spec);
+        assert!(close(same["est_max.pos"], 7.6));
+        assert_eq!(estimate_lag("spec"), 1);
+        assert_eq!(estimate_lag("io-first"), 0);
+        assert_eq!(estimate_lag("gems"), 0);
     }
 
     /// A run folder (removed when dropped) with `trace.csv` and `truth.csv`.

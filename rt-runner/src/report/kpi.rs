@@ -164,6 +164,7 @@ pub fn control_kpis(
         tracks: rep.kpi_spec.tracks.clone(),
         bounds: rep.kpi_spec.input_bounds.clone(),
         sample_time_s: rep.sample_time_s,
+        estimate_lag: kpi::estimate_lag(&rep.order),
     };
     Ok(kpi::compute(&kpi::read_run(dir)?, &spec))
 }

@@ -294,6 +294,7 @@ pub fn attach(
         tracks: kpi_spec.tracks.clone(),
         bounds: kpi_spec.input_bounds.clone(),
         sample_time_s: cfg.sample_time_s,
+        estimate_lag: kpi::estimate_lag(cfg.order.name()),
     };
     let capture = match &rec.capture {
         Some(c) => Some(Box::new(windows(
