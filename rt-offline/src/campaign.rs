@@ -881,17 +881,12 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 mod tests {
     use super::*;
 
-    struct Dir(PathBuf);
-    impl Drop for Dir {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
+    /// A scratch folder (its path first) with a `sub` folder in it.
+    struct Dir(PathBuf, #[allow(dead_code)] crate::scratch::Scratch);
     fn tmp(name: &str) -> Dir {
-        let d = std::env::temp_dir().join(format!("rt-offline-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(d.join("sub")).unwrap();
-        Dir(d)
+        let s = crate::scratch::Scratch::new(&format!("offline-{name}")).unwrap();
+        std::fs::create_dir_all(s.join("sub")).unwrap();
+        Dir(s.path().to_path_buf(), s)
     }
 
     const BASE: &str = "[env]\nPLANT = \"${CONFIG_DIR}/plant.conf\"\n[plugins]\nmodel = \"m.so\"\noptimizer = \"/abs/o.so\"\nobserver = \"b.so\"\nsimulation = \"s.so\"\n[cycle]\nperiod_us = 20000\nsteps = 500\n[realtime]\ncpu = 1\n[optimizer]\nparameters = { a = 1.0, b = 2.0, c = 3.0 }\n[[events]]\nstep = 10\noptimizer.parameters = { a = 5.0 }\n";

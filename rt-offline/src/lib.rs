@@ -30,6 +30,7 @@ pub mod exec;
 pub mod gate;
 pub mod kpi;
 pub mod plan;
+pub mod scratch;
 pub mod slurm;
 pub mod stats;
 pub mod verdict;

@@ -647,11 +647,9 @@ mod tests {
 
     #[test]
     fn the_newest_submission_of_a_run_counts() {
-        let d = std::env::temp_dir().join(format!("rt-offline-slurm-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
+        let d = crate::scratch::Scratch::new("offline-slurm").unwrap();
         std::fs::write(d.join("submitted"), "9_0 a\n10_1 a\n9_1 b\n").unwrap();
-        let m = submitted(&d);
+        let m = submitted(d.path());
         assert_eq!((m["a"].as_str(), m["b"].as_str()), ("10_1", "9_1"));
-        let _ = std::fs::remove_dir_all(&d);
     }
 }

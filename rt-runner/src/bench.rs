@@ -14,7 +14,6 @@
 //! CLOCK_MONOTONIC, truncated to whole µs (or ns with `-N`), as cyclictest measures it.
 
 use std::fs::OpenOptions;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
@@ -116,42 +115,21 @@ fn parse_duration(s: &str) -> Result<u64, String> {
     n.checked_mul(unit).ok_or_else(bad)
 }
 
-/// Writes [`NOOP_LIBRARY`] to a new file in [`std::env::temp_dir`], loads it with the normal
-/// loader for all four roles, and deletes the file (the mapping stays).
+/// Writes [`NOOP_LIBRARY`] to a file in a scratch folder of its own under
+/// [`std::env::temp_dir`], loads it with the normal loader for all four roles, and removes
+/// the folder (the mapping stays), also when the write or the load fails.
 pub fn load_noop() -> Result<Libraries, String> {
-    let dir = std::env::temp_dir();
-    let mut created = None;
-    for n in 0..100 {
-        let path = dir.join(format!(
-            "rt-runner-noop-{}-{}-{n}.so",
-            std::process::id(),
-            os::monotonic_ns()
-        ));
-        match OpenOptions::new().write(true).create_new(true).open(&path) {
-            Ok(f) => {
-                created = Some((path, f));
-                break;
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(format!("cannot create {}: {e}", path.display())),
-        }
-    }
-    let (path, mut file) =
-        created.ok_or_else(|| format!("cannot create a unique file in {}", dir.display()))?;
-    let written = file.write_all(NOOP_LIBRARY).and_then(|()| file.sync_all());
-    drop(file);
-    let loaded = written
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
-        .and_then(|()| {
-            Libraries::load(&PluginPaths::single(&path, &path, &path, &path)).map_err(|e| {
-                format!(
-                    "built-in no-op plugins: {e} (is {} mounted noexec? set TMPDIR)",
-                    dir.display()
-                )
-            })
-        });
-    let _ = std::fs::remove_file(&path);
-    loaded
+    let scratch = rt_offline::scratch::Scratch::new("runner-noop")?;
+    let path = scratch.join("noop.so");
+    std::fs::write(&path, NOOP_LIBRARY)
+        .and_then(|()| std::fs::File::open(&path)?.sync_all())
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    Libraries::load(&PluginPaths::single(&path, &path, &path, &path)).map_err(|e| {
+        format!(
+            "built-in no-op plugins: {e} (is {} mounted noexec? set TMPDIR)",
+            std::env::temp_dir().display()
+        )
+    })
 }
 
 /// The plugins of a bench run: the user's (all four flags, or a run file), else `None` for

@@ -160,22 +160,7 @@ pub fn run_folder_file(kind: RunFile, data: &[u8], scratch: &Path) -> bool {
 mod tests {
     use super::*;
 
-    /// A scratch folder of this process, removed when dropped (also when the test fails).
-    struct Scratch(std::path::PathBuf);
-
-    impl Scratch {
-        fn new(tag: &str) -> Scratch {
-            let dir = std::env::temp_dir().join(format!("{tag}-{}", std::process::id()));
-            std::fs::create_dir_all(&dir).unwrap();
-            Scratch(dir)
-        }
-    }
-
-    impl Drop for Scratch {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
+    use crate::logs::record::tests::Scratch;
 
     #[test]
     fn the_base_trace_reads_and_a_matching_truth_file_is_accepted() {

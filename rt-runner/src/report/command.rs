@@ -1044,7 +1044,8 @@ mod tests {
 
     #[test]
     fn lines_are_numbered_from_1_and_lose_lf_or_crlf_only() {
-        let path = std::env::temp_dir().join(format!("rt-runner-lines-{}", std::process::id()));
+        let scratch = rt_offline::scratch::Scratch::new("runner-lines").unwrap();
+        let path = scratch.join("lines.txt");
         std::fs::write(&path, "a\r\nb\n\nc\rd\r\ne").unwrap();
         let mut lines = Lines::open(&path).unwrap();
         let mut got = Vec::new();
@@ -1061,6 +1062,5 @@ mod tests {
         assert_eq!(lines.next_line().unwrap(), Some((1, "ok")));
         let e = lines.next_line().unwrap_err().message;
         assert!(e.contains("cannot read") && e.contains("UTF-8"), "{e}");
-        let _ = std::fs::remove_file(&path);
     }
 }

@@ -261,17 +261,17 @@ mod tests {
 
     #[test]
     fn the_command_line_stops_at_the_init_arguments() {
-        let dir = std::env::temp_dir().join(format!("rt-runner-cmdline-{}", std::process::id()));
+        let scratch = rt_offline::scratch::Scratch::new("runner-cmdline").unwrap();
+        let dir = scratch.path();
         std::fs::create_dir_all(dir.join("proc")).unwrap();
         std::fs::write(
             dir.join("proc/cmdline"),
             "quiet isolcpus=managed_irq,domain,2-3 preempt=none preempt=full -- preempt=none\n",
         )
         .unwrap();
-        let c = Cmdline::read(&Host::new(&dir));
+        let c = Cmdline::read(&Host::new(dir));
         assert_eq!(c.get("preempt"), Some("full"));
         assert_eq!(c.cpus("isolcpus"), Some(vec![2, 3]));
         assert_eq!(c.get("nohz_full"), None);
-        let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -847,26 +847,17 @@ pub fn write_captures(cfg: &RunConfig, dir: &Path, windows: &[Window]) {
 pub(crate) mod tests {
     use super::*;
 
-    /// A fresh folder under the temporary folder, removed when dropped (also when a test
-    /// fails).
-    pub(crate) struct Scratch(pub(crate) std::path::PathBuf);
+    /// A fresh folder under the temporary folder (its path first), removed when dropped
+    /// (also when a test fails).
+    pub(crate) struct Scratch(
+        pub(crate) std::path::PathBuf,
+        #[allow(dead_code)] rt_offline::scratch::Scratch,
+    );
 
     impl Scratch {
         pub(crate) fn new(name: &str) -> Self {
-            let d = std::env::temp_dir().join(format!(
-                "rt-runner-record-{name}-{}-{:?}",
-                std::process::id(),
-                std::thread::current().id()
-            ));
-            let _ = std::fs::remove_dir_all(&d);
-            std::fs::create_dir_all(&d).unwrap();
-            Scratch(d)
-        }
-    }
-
-    impl Drop for Scratch {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
+            let s = rt_offline::scratch::Scratch::new(&format!("runner-record-{name}")).unwrap();
+            Scratch(s.path().to_path_buf(), s)
         }
     }
 
