@@ -1,6 +1,7 @@
 //! The run's control socket (`rt-runner run FILE --control PATH`), from the outside: a client
 //! on the Unix socket asks for the status, subscribes to live frames, tunes `[tune]`
-//! parameters and stops the run, while the run writes its folder as always.
+//! parameters and stops the run, while the run writes its folder as always; a host's change
+//! opens a `[record] capture` window on `host_change`.
 //!
 //! Build the binary and the plugins first with `cargo build --workspace`.
 
@@ -598,4 +599,84 @@ fn a_tune_name_the_plugin_does_not_have_is_an_error_at_load_naming_its_line() {
         "{e}"
     );
     assert!(!dir.join("run").exists(), "no folder is left behind");
+}
+
+/// The steps of a CSV file of the run folder (its first column).
+fn steps_of(out: &Path, file: &str) -> Vec<u64> {
+    read(&out.join(file))
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn a_host_change_opens_a_capture_window_at_the_step_it_took_effect() {
+    let dir = TempDir::new("control-capture");
+    // Every 1000th step, and every step from 5 before to 10 after each host change (0.1 s
+    // and 0.2 s at the plugins' 20 ms).
+    let record = "[record]\ndecimate = 1000\ncapture = { before_s = 0.1, after_s = 0.2, on = [\"host_change\"] }\n";
+    let live = start(&dir, &crane(1000, 600_000, &format!("{TUNE}{record}")));
+    wait_running(&live.socket);
+    let mut c = Client::connect(&live.socket);
+    while c.request(json!({"op": "status"}))["step"].count() < 100 {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let r = c.request(json!({"op": "set", "changes": {"optimizer.parameters.q_cart_pos": 50.0}}));
+    assert_eq!(r["ok"], true, "{r}");
+    let step = r["step"].count();
+    while c.request(json!({"op": "status"}))["step"].count() < step + 100 {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(c.request(json!({"op": "stop"}))["ok"], true);
+    live.run
+        .finish(Duration::from_secs(30))
+        .expect_code(0)
+        .expect_no_panic();
+
+    let steps = steps_of(&live.out, "trace.csv");
+    let last = *steps.last().unwrap();
+    assert!(last > step + 10 && last < 1000, "{steps:?}");
+    let mut want = vec![0];
+    want.extend(step - 5..=step + 10);
+    want.push(last);
+    assert_eq!(steps, want, "the host's change at step {step}");
+    assert_eq!(steps_of(&live.out, "truth.csv"), want);
+    let (s, f, l) = (
+        step.to_string(),
+        (step - 5).to_string(),
+        (step + 10).to_string(),
+    );
+    assert_eq!(
+        read(&live.out.join("captures.csv")),
+        format!(
+            "trigger,trigger_step,first_step,last_step,ended\nhost_change,{s},{f},{l},after_s\n"
+        )
+    );
+    let caps = report(&live.out)["captures"].clone();
+    assert_eq!(
+        caps,
+        json!([{"trigger": "host_change", "trigger_step": step, "first_step": step - 5, "last_step": step + 10, "ended": "after_s"}])
+    );
+    // events.csv has the change at the same step.
+    let rows = events_v2(&live.out);
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    assert_eq!((rows[0].0, rows[0].4.as_str()), (step, "host"));
+
+    // Without [tune] no host can change anything: the trigger is an error naming its line.
+    let text = crane(0, 5, record);
+    let line = text.lines().position(|l| l.starts_with("capture")).unwrap() + 1;
+    let file = write_file(dir.path(), "bad.toml", &text);
+    let mut c = rt_runner_command();
+    c.current_dir(dir.path()).env_remove("CRANE_SIM_CONFIG");
+    let r = common::output_of(
+        c,
+        &["run", path_str(&file), "--out", path_str(&dir.join("bad"))],
+    );
+    r.expect_code(2);
+    let e = r.one_line_error();
+    assert!(
+        e.contains(&format!("bad.toml:{line}: record.capture.on[0]: host_change: the run file has no [tune] allow, so no host can change anything")),
+        "{e}"
+    );
 }

@@ -298,6 +298,27 @@ fn capture_windows_keep_every_step_around_each_trigger_and_merge_when_they_overl
     assert_eq!(caps, [["event", "30", "30", "79", "run_end"]]);
     let (_, rows) = csv(&out.join("trace.csv"));
     assert_eq!(rows.len(), 3 + 50);
+    // `details = false`: the windows keep every step of trace.csv and truth.csv, and
+    // opt_details.csv its every 10th step (config/crane.toml has the MPC's predictions).
+    let rec = "[record]\ndecimate = 10\ncapture = { before_s = 0.1, after_s = 0.1, on = [\"event\"], details = false }\n";
+    let out = ok_run(&dir, "nodetails", &(crane("crane.toml", 80) + events + rec));
+    let (_, rows) = csv(&out.join("trace.csv"));
+    let steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    assert_eq!(steps, want);
+    let (_, rows) = csv(&out.join("opt_details.csv"));
+    let mut steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    steps.dedup();
+    assert_eq!(steps, [0, 10, 20, 30, 40, 50, 60, 70, 79]);
+    // By default the windows keep the details of every step too.
+    let out = ok_run(
+        &dir,
+        "details",
+        &(crane("crane.toml", 80) + events + rec.replace(", details = false", "").as_str()),
+    );
+    let (_, rows) = csv(&out.join("opt_details.csv"));
+    let mut steps: Vec<u64> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+    steps.dedup();
+    assert_eq!(steps, want);
     // A band exit of a signal without a tracked band is named.
     let text = base + "[record]\ncapture = { on = [\"band_exit:cart_vel\"] }\n";
     let line = text.lines().count();

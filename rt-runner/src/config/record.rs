@@ -26,6 +26,7 @@ pub(super) struct RawCapture {
     before_s: Option<Spanned<f64>>,
     after_s: Option<Spanned<f64>>,
     on: Vec<Spanned<String>>,
+    details: Option<bool>,
 }
 
 /// What opens a capture window.
@@ -39,6 +40,9 @@ pub enum Trigger {
     Nan,
     /// `band_exit:<signal>`: a tracked signal (`[[kpi.track]]` with a band) leaving its band.
     BandExit(String),
+    /// `host_change`: a cycle before whose calls a host's change (the control socket's
+    /// `set`) took effect.
+    HostChange,
 }
 
 impl Trigger {
@@ -49,6 +53,7 @@ impl Trigger {
             Trigger::Event => "event".into(),
             Trigger::Nan => "nan".into(),
             Trigger::BandExit(s) => format!("band_exit:{s}"),
+            Trigger::HostChange => "host_change".into(),
         }
     }
 }
@@ -62,6 +67,9 @@ pub struct Capture {
     pub after_steps: u64,
     /// `on`, each with its line.
     pub on: Vec<(Trigger, usize)>,
+    /// `details`: the optimizer's details of every step in a window too (the default);
+    /// `false`: `details_every` applies inside windows as outside.
+    pub details: bool,
 }
 
 /// What `[record] level` keeps.
@@ -156,6 +164,7 @@ fn capture(
             "deadline_miss" => Trigger::DeadlineMiss,
             "event" => Trigger::Event,
             "nan" => Trigger::Nan,
+            "host_change" => Trigger::HostChange,
             other => match other.strip_prefix("band_exit:") {
                 Some(s) if !s.is_empty() => Trigger::BandExit(s.to_string()),
                 _ => {
@@ -163,7 +172,7 @@ fn capture(
                         t.span(),
                         &format!("record.capture.on[{i}]"),
                         format!(
-                            "'{other}' is not one of \"deadline_miss\", \"event\", \"nan\", \"band_exit:<signal>\""
+                            "'{other}' is not one of \"deadline_miss\", \"event\", \"nan\", \"band_exit:<signal>\", \"host_change\""
                         ),
                     )
                 }
@@ -178,6 +187,7 @@ fn capture(
         before_steps,
         after_steps,
         on,
+        details: c.details.unwrap_or(true),
     })
 }
 
@@ -369,7 +379,7 @@ mod tests {
     #[test]
     fn capture_windows_are_in_steps_of_the_sample_time() {
         let r = parse(
-            "[record]\ncapture = { before_s = 1.0, after_s = 0.05, on = [\"deadline_miss\", \"band_exit:cart_pos\"] }\n",
+            "[record]\ncapture = { before_s = 1.0, after_s = 0.05, on = [\"deadline_miss\", \"band_exit:cart_pos\", \"host_change\"] }\n",
         )
         .unwrap();
         assert_eq!(
@@ -379,10 +389,14 @@ mod tests {
                 after_steps: 3,
                 on: vec![
                     (Trigger::DeadlineMiss, 2),
-                    (Trigger::BandExit("cart_pos".into()), 2)
+                    (Trigger::BandExit("cart_pos".into()), 2),
+                    (Trigger::HostChange, 2)
                 ],
+                details: true,
             })
         );
+        let r = parse("[record]\ncapture = { on = [\"event\"], details = false }\n").unwrap();
+        assert!(!r.capture.unwrap().details);
         let e = parse("[record]\ncapture = { on = [\"often\"] }\n")
             .unwrap_err()
             .0;

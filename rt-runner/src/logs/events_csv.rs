@@ -197,6 +197,11 @@ impl HostRows {
         }
     }
 
+    /// The queue whose applied slots these rows are.
+    pub fn queue(&self) -> Arc<HostQueue> {
+        self.queue.clone()
+    }
+
     /// Appends to `buf` the rows of the changes applied up to step `upto` (all that were
     /// applied when `None`), and marks them logged.
     pub fn append(&mut self, buf: &mut Vec<u8>, upto: Option<u64>) {

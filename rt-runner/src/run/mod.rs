@@ -650,6 +650,7 @@ pub fn run_with(
 ) -> Result<String, Exit> {
     let cfg = config::load(config_path, ov).map_err(config_exit)?;
     let tune_spec = tune::load(&cfg)?;
+    tune::check_capture(&cfg, &tune_spec)?;
     let status = Arc::new(Status::default());
     let stop_request = Arc::new(AtomicBool::new(false));
     let (tap, live) = crate::logs::live::tap(cfg.sample_time_s);
@@ -721,6 +722,9 @@ fn run_in(
         .map_err(|e| Exit::new(ExitCode::Config, e))?;
     let (handle, host) = match prepared {
         Some(p) => {
+            if let Some(rec) = logger.outputs.record.as_mut() {
+                rec.watch_host(p.rows.queue());
+            }
             logger.outputs.host_rows = Some(p.rows);
             (p.handle, Some(p.rt))
         }

@@ -174,6 +174,30 @@ pub fn load(cfg: &RunConfig) -> Result<TuneSpec, Exit> {
     parse(&cfg.path, &text)
 }
 
+/// A run file whose `[record] capture` fires on `host_change` must have a `[tune] allow`:
+/// without it no host can change anything. The error names the trigger's line.
+pub fn check_capture(cfg: &RunConfig, spec: &TuneSpec) -> Result<(), Exit> {
+    let on = cfg
+        .record
+        .as_ref()
+        .and_then(|r| r.capture.as_ref())
+        .map_or(&[][..], |c| &c.on[..]);
+    match on
+        .iter()
+        .enumerate()
+        .find(|(_, (t, _))| *t == config::Trigger::HostChange)
+    {
+        Some((i, (_, line))) if spec.allow.is_empty() => Err(Exit::new(
+            ExitCode::Config,
+            format!(
+                "{}:{line}: record.capture.on[{i}]: host_change: the run file has no [tune] allow, so no host can change anything",
+                cfg.path.display()
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
 /// A tunable name, resolved against the plugins.
 #[derive(Debug)]
 struct Tunable {

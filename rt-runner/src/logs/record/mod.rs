@@ -9,7 +9,9 @@
 pub mod writer;
 
 use std::path::Path;
+use std::sync::Arc;
 
+use rt_core::host_changes::{HostQueue, SlotState};
 use rt_core::plugin::Names;
 use rt_core::ring::{flags, CycleRecord, SlotLayout, SlotView};
 use rt_offline::kpi;
@@ -91,7 +93,8 @@ pub struct BudgetFull {
 /// One capture window: every step from `first_step` to `last_step` is in the files.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Window {
-    /// The trigger that opened it (`deadline_miss`, `event`, `nan`, `band_exit:<signal>`).
+    /// The trigger that opened it (`deadline_miss`, `event`, `nan`, `band_exit:<signal>`,
+    /// `host_change`).
     pub trigger: String,
     /// The step that fired it.
     pub trigger_step: u64,
@@ -115,6 +118,45 @@ struct BandWatch {
     inside: bool,
 }
 
+/// The logger's view of the host changes, for the `host_change` trigger: the next change
+/// (by its id in the queue) whose step it has not reached yet.
+///
+/// The recorder looks at a change before the logger writes its `events.csv` rows and marks
+/// it logged, so its slot still holds the step the change was applied before: the host
+/// frees a slot only once it is logged.
+#[derive(Debug)]
+struct HostWatch {
+    queue: Arc<HostQueue>,
+    next: usize,
+}
+
+impl HostWatch {
+    /// Whether a change took effect at or before `step` since the last call.
+    ///
+    /// # Real-time
+    ///
+    /// On the logger thread only: a few atomic loads, no allocation, lock or I/O.
+    fn fired(&mut self, step: u64) -> bool {
+        let mut hit = false;
+        while self.next < self.queue.taken() {
+            let id = self.next;
+            match self.queue.state(id) {
+                SlotState::Applied | SlotState::Logged => {
+                    if self.queue.step(id) > step {
+                        break;
+                    }
+                    hit = true;
+                }
+                // A failed change took no effect (the run stops); the others cannot be
+                // before the RT thread's tail.
+                _ => {}
+            }
+            self.next += 1;
+        }
+        hit
+    }
+}
+
 /// The capture windows' state: the records of the last `before` steps not fully written,
 /// in a ring allocated at setup, and the windows so far.
 #[derive(Debug)]
@@ -124,6 +166,12 @@ struct Windows {
     deadline_miss: bool,
     event: bool,
     nan: bool,
+    /// `host_change` is asked for.
+    host_change: bool,
+    /// Windows keep the optimizer's details of every step (`capture.details`).
+    details: bool,
+    /// The host changes, once the run has a control socket ([`Recorder::watch_host`]).
+    host: Option<HostWatch>,
     bands: Vec<BandWatch>,
     ring: Vec<Pending>,
     head: usize,
@@ -150,6 +198,8 @@ impl Windows {
             }
             b.inside = inside;
         }
+        // Every record moves the watch on, whichever trigger fires.
+        let host = self.host.as_mut().is_some_and(|h| h.fired(r.step));
         if self.deadline_miss && r.flags & flags::MISSED != 0 {
             return Some("deadline_miss".into());
         }
@@ -158,6 +208,9 @@ impl Windows {
         }
         if self.nan && r.flags & flags::NAN != 0 {
             return Some("nan".into());
+        }
+        if host {
+            return Some("host_change".into());
         }
         hit
     }
@@ -353,6 +406,9 @@ fn windows(
         deadline_miss: false,
         event: false,
         nan: false,
+        host_change: false,
+        details: c.details,
+        host: None,
         bands: Vec::new(),
         ring: Vec::new(),
         head: 0,
@@ -365,6 +421,7 @@ fn windows(
             Trigger::DeadlineMiss => w.deadline_miss = true,
             Trigger::Event => w.event = true,
             Trigger::Nan => w.nan = true,
+            Trigger::HostChange => w.host_change = true,
             Trigger::BandExit(name) => {
                 let track = kpi_spec.tracks.iter().find(|k| {
                     k.band.is_some()
@@ -402,6 +459,14 @@ fn windows(
 }
 
 impl Recorder {
+    /// Gives the `host_change` trigger the run's host changes (a run with a control socket
+    /// and `[tune]`); nothing when the run file's capture does not ask for it.
+    pub fn watch_host(&mut self, queue: Arc<HostQueue>) {
+        if let Some(w) = self.capture.as_mut().filter(|w| w.host_change) {
+            w.host = Some(HostWatch { queue, next: 0 });
+        }
+    }
+
     /// Takes one record: its values into the KPIs, its rows into the files when its step is
     /// kept.
     ///
@@ -428,12 +493,15 @@ impl Recorder {
         let mut trace = r.step.is_multiple_of(self.decimate);
         let mut details = r.step.is_multiple_of(self.details_every);
         if self.in_window(r) {
-            (trace, details) = (true, true);
+            trace = true;
+            details |= self.capture.as_ref().is_some_and(|w| w.details);
         }
         self.write(r, &v, trace, details);
         if let Some(w) = self.capture.as_mut() {
-            if !(trace && details) {
-                w.keep(r, data, !trace, !details);
+            // The rows a window opened later would write.
+            let later_details = !details && w.details;
+            if !trace || later_details {
+                w.keep(r, data, !trace, later_details);
             }
         }
         // Kept for the end of the run, in case this is the last step.
