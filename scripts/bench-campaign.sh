@@ -27,6 +27,7 @@ name = "bench"
 base = "$PWD/config/crane.toml"
 seeds = [$seeds]
 mode = "free-run"
+record = "files"    # the in-run time below is read from each run's timing.csv
 [[set]]
 name = "crane"
 cycle = { steps = $steps }

@@ -330,6 +330,31 @@ impl Mode {
     }
 }
 
+/// What a campaign's runs record: `[campaign] record`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recording {
+    /// Not given: a free-run's runs record only their `report.json` (`[record] level =
+    /// "report"`) unless the run (its base or an overlay) has a `[record]` section of its
+    /// own, `plots = true` asks for plots, or it is of the first seed (whose trajectories
+    /// `compare.html` draws); a realtime run records what its run file says.
+    Default,
+    /// `"files"`: every run records what its run file says.
+    Files,
+    /// `"report"`: every run records only its `report.json`.
+    Report,
+}
+
+impl Recording {
+    /// The campaign file's spelling (`None` for the default).
+    pub fn name(self) -> Option<&'static str> {
+        match self {
+            Recording::Default => None,
+            Recording::Files => Some("files"),
+            Recording::Report => Some("report"),
+        }
+    }
+}
+
 /// A named overlay (`[[set]]` or `[[scenario]]`).
 #[derive(Debug, Clone)]
 struct Overlay {
@@ -355,6 +380,8 @@ pub struct Campaign {
     pub jobs: usize,
     /// `[campaign] plots`: per-run plots and report.html (default off).
     pub plots: bool,
+    /// `[campaign] record`.
+    pub record: Recording,
     base: Tree,
     sets: Vec<Overlay>,
     scenarios: Vec<Overlay>,
@@ -362,6 +389,7 @@ pub struct Campaign {
     mode_origin: Origin,
     campaign_origin: Origin,
     plots_origin: Origin,
+    record_origin: Origin,
 }
 
 /// One expanded run.
@@ -579,11 +607,11 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
     for k in c.keys() {
         if !matches!(
             k.as_str(),
-            "name" | "base" | "seeds" | "mode" | "jobs" | "plots"
+            "name" | "base" | "seeds" | "mode" | "jobs" | "plots" | "record"
         ) {
             return p.err(
                 &ck(k),
-                "unknown key (known: name, base, seeds, mode, jobs, plots)",
+                "unknown key (known: name, base, seeds, mode, jobs, plots, record)",
             );
         }
     }
@@ -670,6 +698,23 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
         Some(Value::Boolean(b)) => *b,
         Some(v) => return p.err(&ck("plots"), format!("must be true or false, got {v}")),
     };
+    let record = match str_of(&p, c.get("record"), &ck("record"))? {
+        None => Recording::Default,
+        Some("files") => Recording::Files,
+        Some("report") if plots => {
+            return p.err(
+                &ck("record"),
+                "\"report\" records no files, and plots = true draws them: choose one",
+            )
+        }
+        Some("report") => Recording::Report,
+        Some(r) => {
+            return p.err(
+                &ck("record"),
+                format!("'{r}' is not one of \"files\", \"report\""),
+            )
+        }
+    };
     let sets = overlays(&p, "set")?;
     let scenarios = overlays(&p, "scenario")?;
     let b = parse_file(&base_path)?;
@@ -681,6 +726,7 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
         mode,
         jobs,
         plots,
+        record,
         base,
         sets,
         scenarios,
@@ -688,6 +734,7 @@ pub fn load(path: &Path) -> Result<Campaign, CampaignError> {
         mode_origin: p.origin(&ck("mode")),
         campaign_origin: p.origin(&keys(&["campaign"])),
         plots_origin: p.origin(&ck("plots")),
+        record_origin: p.origin(&ck("record")),
         path,
     })
 }
@@ -746,6 +793,20 @@ impl Campaign {
             }
         }
         Ok(runs)
+    }
+
+    /// Whether the run of `seed` whose merged tree is `tree` records only its report. By
+    /// default the first seed's runs keep their files: `rt-runner compare` draws the
+    /// trajectories of each set's first seed in `compare.html`.
+    fn report_only(&self, tree: &Tree, seed: u64) -> bool {
+        match self.record {
+            Recording::Files => false,
+            Recording::Report => true,
+            Recording::Default => {
+                let first = self.seeds.iter().min() == Some(&seed);
+                self.mode == Mode::FreeRun && !self.plots && !first && !tree.contains_key("record")
+            }
+        }
     }
 
     fn expand_one(&self, out: &Path, set: &Overlay, sc: &Overlay, seed: u64) -> ExpandedRun {
@@ -829,6 +890,14 @@ impl Campaign {
             Value::Boolean(self.plots),
             &self.plots_origin,
         );
+        if self.report_only(&tree, seed) {
+            set_leaf(
+                &mut tree,
+                &["record", "level"],
+                Value::String("report".into()),
+                &self.record_origin,
+            );
+        }
         let body =
             toml::to_string(&Node::Table(tree.clone(), self.campaign_origin.clone()).to_value())
                 .expect("a TOML table serialises");
@@ -981,6 +1050,73 @@ mod tests {
         let v: toml::Table = toml::from_str(&runs[0].text).unwrap();
         assert_eq!(v["cycle"]["period_us"].as_integer(), Some(20000));
         assert_eq!(v["realtime"]["cpu"].as_integer(), Some(1));
+    }
+
+    #[test]
+    fn free_runs_record_only_their_report_unless_the_campaign_or_the_run_asks_for_files() {
+        let d = tmp("record");
+        // The `[record] level` of a run of seed 2, if any, and whether it has `[record]`.
+        let level = |c: &Campaign| {
+            let runs = c.expand(&d.0.join("out")).unwrap();
+            assert_eq!(runs[1].seed, 2);
+            let first: toml::Table = toml::from_str(&runs[0].text).unwrap();
+            if c.record != Recording::Report {
+                assert!(
+                    first.get("record").is_none(),
+                    "the first seed keeps its files"
+                );
+            }
+            let v: toml::Table = toml::from_str(&runs[1].text).unwrap();
+            let rec = v.get("record").map(|r| r.as_table().unwrap().clone());
+            rec.map(|r| r.get("level").and_then(|l| l.as_str()).map(String::from))
+        };
+        let report = Some(Some("report".to_string()));
+        assert_eq!(level(&campaign(&d, CAMPAIGN).unwrap()), report);
+        let rt = CAMPAIGN.replace("free-run", "realtime");
+        assert_eq!(level(&campaign(&d, &rt).unwrap()), None);
+        let with =
+            |key: &str, text: &str| text.replace("jobs = 2\n", &format!("jobs = 2\n{key}\n"));
+        let c = campaign(&d, &with("record = \"files\"", CAMPAIGN)).unwrap();
+        assert_eq!((c.record, level(&c)), (Recording::Files, None));
+        let c = campaign(&d, &with("record = \"report\"", &rt)).unwrap();
+        assert_eq!(level(&c), report, "asked for in realtime too");
+        let c = campaign(&d, &with("plots = true", CAMPAIGN)).unwrap();
+        assert_eq!(level(&c), None, "plots are drawn from the files");
+        // A run with a [record] section of its own (here from an overlay) keeps it.
+        let own = CAMPAIGN.replace(
+            "name = \"h10\"\n",
+            "name = \"h10\"\nrecord = { decimate = 10 }\n",
+        );
+        let c = campaign(&d, &own).unwrap();
+        let runs = c.expand(&d.0.join("out")).unwrap();
+        for r in &runs {
+            let v: toml::Table = toml::from_str(&r.text).unwrap();
+            let rec = v.get("record").map(|t| t.to_string());
+            if r.set == "h10" {
+                assert_eq!(rec.as_deref(), Some("{ decimate = 10 }"), "{}", r.id);
+            } else if r.seed == 1 {
+                assert_eq!(rec, None, "{}", r.id);
+            } else {
+                assert_eq!(rec.as_deref(), Some("{ level = \"report\" }"), "{}", r.id);
+            }
+        }
+        // Bad values name the line.
+        let bad = |text: &str| campaign(&d, text).unwrap_err().0;
+        let file = absolute(&d.0.join("c.toml"));
+        assert_eq!(
+            bad(&with("record = \"all\"", CAMPAIGN)),
+            format!(
+                "{}:7: campaign.record: 'all' is not one of \"files\", \"report\"",
+                file.display()
+            )
+        );
+        assert_eq!(
+            bad(&with("plots = true\nrecord = \"report\"", CAMPAIGN)),
+            format!(
+                "{}:8: campaign.record: \"report\" records no files, and plots = true draws them: choose one",
+                file.display()
+            )
+        );
     }
 
     #[test]

@@ -98,13 +98,24 @@ fn campaign_runs_the_product_into_the_database_and_resumes() {
         "{}",
         again.show()
     );
-    // Seeded runs are deterministic: the repeat's trace equals the campaign's.
-    assert_eq!(
-        read(&one.join("GEMSTrace.log")).lines().nth(12),
-        read(&out.join("runs/stiff__noisy__seed2.1/GEMSTrace.log"))
-            .lines()
-            .nth(12)
-    );
+    // A free-run campaign's runs after the first seed record only their report, the
+    // repeat too.
+    let files = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(files(&one), ["console.log", "report.json", "run.toml"]);
+    let repeat = out.join("runs/stiff__noisy__seed2.1");
+    assert_eq!(files(&repeat), ["report.json"]);
+    // The first seed keeps its files: compare.html draws its trajectories.
+    assert!(out.join("runs/stiff__noisy__seed1/trace.csv").is_file());
+    // Seeded runs are deterministic: the repeat's KPIs equal the campaign's.
+    assert_eq!(report(&one)["kpi"], report(&repeat)["kpi"]);
+    assert!(report(&one)["kpi"]["effort.force"].as_f64().is_some());
     // A second invocation runs nothing.
     let second = campaign(t.path(), &out, &[]);
     second.expect_code(0);
@@ -115,6 +126,52 @@ fn campaign_runs_the_product_into_the_database_and_resumes() {
         "{}",
         second.show()
     );
+}
+
+#[test]
+fn a_campaign_that_asks_for_files_gets_them_with_the_same_kpis() {
+    let t = TempDir::new("campaign-files");
+    let file = write_campaign(t.path(), 100, "");
+    let text = read(&file);
+    let report_only = t.join("report-only");
+    campaign(t.path(), &report_only, &[]).expect_code(0);
+    write_file(
+        t.path(),
+        "campaign.toml",
+        &text.replace("jobs = 2\n", "jobs = 2\nrecord = \"files\"\n"),
+    );
+    let files = t.join("files");
+    campaign(t.path(), &files, &[]).expect_code(0);
+    for id in ["soft__nominal__seed2", "stiff__noisy__seed3"] {
+        let (a, b) = (
+            report_only.join("runs").join(id),
+            files.join("runs").join(id),
+        );
+        assert!(!a.join("trace.csv").exists(), "{id}: report only");
+        for f in ["trace.csv", "timing.csv", "GEMSTrace.log", "MEAS.log"] {
+            assert!(b.join(f).is_file(), "{id}: {f}");
+        }
+        // The KPIs computed as the run goes equal those computed from the files.
+        let (ka, kb) = (&report(&a)["kpi"], &report(&b)["kpi"]);
+        let (ka, kb) = (ka.as_object().unwrap(), kb.as_object().unwrap());
+        assert_eq!(ka.len(), kb.len(), "{id}");
+        for (k, x) in ka {
+            let (x, y) = (x.as_f64(), kb[k].as_f64());
+            match (x, y) {
+                (Some(x), Some(y)) => assert!(
+                    (x - y).abs() <= 1e-12 * x.abs().max(y.abs()),
+                    "{id} {k}: {x} against {y}"
+                ),
+                _ => assert_eq!(x, y, "{id} {k}"),
+            }
+        }
+    }
+    // The database has the same runs and KPIs either way.
+    let kpis = |out: &Path| {
+        let db = db_of(out);
+        count(&db, "SELECT count(*) FROM kpis WHERE value IS NOT NULL")
+    };
+    assert_eq!(kpis(&report_only), kpis(&files));
 }
 
 #[test]
