@@ -178,10 +178,18 @@ fn number(path: &Path, line: u64, s: &str) -> Result<f64, KpiError> {
         .map_err(|_| KpiError(format!("{}:{line}: not a number: {s:?}", path.display())))
 }
 
-/// Reads `trace.csv` and, when present, `truth.csv` of a run folder.
+/// A CSV reader of a table's file or Parquet folder ([`rt_columnar::open_path`]).
+fn table_reader(path: &Path) -> Result<csv::Reader<Box<dyn std::io::Read + Send>>, KpiError> {
+    let f =
+        rt_columnar::open_path(path).map_err(|e| KpiError(format!("{}: {e}", path.display())))?;
+    Ok(csv::Reader::from_reader(f))
+}
+
+/// Reads `trace.csv` (or the Parquet folder `trace/`) and, when present, `truth.csv` (or
+/// `truth/`) of a run folder.
 pub fn read_run(dir: &Path) -> Result<Signals, KpiError> {
-    let trace = dir.join("trace.csv");
-    let mut r = csv::Reader::from_path(&trace).map_err(|e| csv_err(&trace, e))?;
+    let trace = rt_columnar::table_path(dir, "trace").unwrap_or_else(|| dir.join("trace.csv"));
+    let mut r = table_reader(&trace)?;
     let header: Vec<String> = r
         .headers()
         .map_err(|e| csv_err(&trace, e))?
@@ -221,9 +229,9 @@ pub fn read_run(dir: &Path) -> Result<Signals, KpiError> {
         }
     }
     let nx = columns.iter().filter(|(n, _)| n.starts_with("x.")).count();
-    let truth_path = dir.join("truth.csv");
-    let truth = if truth_path.is_file() {
-        let mut r = csv::Reader::from_path(&truth_path).map_err(|e| csv_err(&truth_path, e))?;
+    let truth_path = rt_columnar::table_path(dir, "truth");
+    let truth = if let Some(truth_path) = truth_path {
+        let mut r = table_reader(&truth_path)?;
         // The rows' steps, and nx values a row (NaN past a short row's end), in file order.
         let mut truth_steps: Vec<u64> = Vec::new();
         let mut values: Vec<f64> = Vec::new();

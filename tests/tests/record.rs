@@ -19,45 +19,13 @@ mod common;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use common::{artifact, output_of, read, report, rt_runner_command, write_file, Run, TempDir};
+use common::{
+    crane_free_run as crane, output_of, read, report, rt_runner_command, write_file, Run, TempDir,
+};
 use serde_json::Value;
 
 fn path_str(p: &Path) -> &str {
     p.to_str().expect("test paths are UTF-8")
-}
-
-/// `config/<name>` with this build's crane plugins, free-running without privileges, plots
-/// off, `steps` steps.
-fn crane(name: &str, steps: u64) -> String {
-    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
-    let text = read(&config.join(name));
-    let lib = |name: &str| format!("'{}'", artifact(name).display());
-    let mut out = String::new();
-    let mut table = "";
-    for line in text.lines() {
-        if let Some(t) = line.strip_prefix('[') {
-            table = t.trim_end_matches(']');
-        }
-        let key = line.split('=').next().unwrap_or("").trim();
-        let line = match (table, key) {
-            ("env", "CRANE_SIM_CONFIG") => {
-                let conf = line.split('"').nth(1).expect("a quoted path");
-                let conf = conf.replace("${CONFIG_DIR}", path_str(&config));
-                format!("CRANE_SIM_CONFIG = '{conf}'")
-            }
-            ("plugins", "model") => format!("model = {}", lib("libcrane_model.so")),
-            ("plugins", "optimizer") => format!("optimizer = {}", lib("libcrane_mpc.so")),
-            ("plugins", "observer") => format!("observer = {}", lib("libcrane_ekf.so")),
-            ("plugins", "simulation") => format!("simulation = {}", lib("libcrane_sim.so")),
-            ("cycle", "period_us") => "period_us = 0".into(),
-            ("cycle", "steps") => format!("steps = {steps}"),
-            ("realtime", _) | ("output", _) => continue,
-            _ => line.to_string(),
-        };
-        out.push_str(&line);
-        out.push('\n');
-    }
-    out + common::UNPRIVILEGED + "pin = false\n[output]\nplots = false\n"
 }
 
 /// `rt-runner run` of `text` as `dir/name.toml`, into `dir/name`.

@@ -239,9 +239,11 @@ fn tracked(dir: &Path) -> Tracked {
         columns: Vec::new(),
         sample_time_s,
     };
-    let Ok(mut r) = csv::Reader::from_path(dir.join("trace.csv")) else {
+    let Some(Ok(f)) = rt_columnar::table_path(dir, "trace").map(|p| rt_columnar::open_path(&p))
+    else {
         return out;
     };
+    let mut r = csv::Reader::from_reader(f);
     let Ok(head) = r.headers().cloned() else {
         return out;
     };

@@ -32,7 +32,7 @@ pub use events::{EventChange, EventSpec};
 pub use kpi::{InputBound, Kpi, Reference, Track};
 pub use params::{resolve_named, unset, EstimatorParams, ModelParams, NamedValue};
 pub use parse::{load, parse};
-pub use record::{glob_match, Capture, Level, Record, Trigger};
+pub use record::{glob_match, Capture, Format, Level, Record, Trigger, DEFAULT_PART_STEPS};
 pub use scenario::Scenario;
 
 use std::path::PathBuf;

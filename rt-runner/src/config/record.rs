@@ -18,6 +18,9 @@ pub(super) struct RawRecord {
     capture: Option<Spanned<RawCapture>>,
     max_mb: Option<Spanned<f64>>,
     on_full: Option<Spanned<String>>,
+    format: Option<Spanned<String>>,
+    part_s: Option<Spanned<f64>>,
+    part_steps: Option<Spanned<i64>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -74,6 +77,19 @@ pub enum Level {
     Report,
 }
 
+/// `[record] format`: how the recorded tables are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `trace.csv`, `timing.csv`, `truth.csv`, `opt_details.csv` (the default).
+    Csv,
+    /// Folders of Parquet parts: `trace/part-00000.parquet`, ...
+    Parquet,
+}
+
+/// The steps of a Parquet part in a free-run without `[cycle] sample_time_s` and without
+/// `[record] part_steps`.
+pub const DEFAULT_PART_STEPS: u64 = 10_000;
+
 /// `[record]`, validated. The signal patterns are checked against the plugins' names at
 /// setup ([`crate::logs::record`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -97,6 +113,14 @@ pub struct Record {
     pub max_bytes: Option<u64>,
     /// `on_full = "stop-run"` (true) or `"stop-recording"` (false, the default).
     pub stop_run: bool,
+    /// `on_full = "drop-oldest"`: the oldest closed parts outside every capture window are
+    /// deleted to keep the files within `max_mb` (Parquet only).
+    pub drop_oldest: bool,
+    /// `format`.
+    pub format: Format,
+    /// The steps of a Parquet part: `part_steps`, or `round(part_s / sample_time_s)`
+    /// (`part_s` default 10), or [`DEFAULT_PART_STEPS`] without a sample time.
+    pub part_steps: u64,
 }
 
 impl Record {
@@ -108,7 +132,7 @@ impl Record {
     /// Whether the files keep less than the control KPIs need (every step of every
     /// column): then only the KPIs computed as the run goes are right.
     pub fn kpis_need_records(&self) -> bool {
-        !self.writes_files() || self.signals.is_some() || self.decimate > 1
+        !self.writes_files() || self.signals.is_some() || self.decimate > 1 || self.drop_oldest
     }
 }
 
@@ -233,12 +257,46 @@ pub(super) fn record(
             )
         }
     };
-    let stop_run = cx.enum_value(
+    let format = cx.enum_value(
+        &raw.format,
+        "record.format",
+        &[("csv", Format::Csv), ("parquet", Format::Parquet)],
+        Format::Csv,
+    )?;
+    let (stop_run, drop_oldest) = cx.enum_value(
         &raw.on_full,
         "record.on_full",
-        &[("stop-recording", false), ("stop-run", true)],
-        false,
+        &[
+            ("stop-recording", (false, false)),
+            ("stop-run", (true, false)),
+            ("drop-oldest", (false, true)),
+        ],
+        (false, false),
     )?;
+    if let (true, Some(o)) = (drop_oldest && format == Format::Csv, &raw.on_full) {
+        return cx.err(
+            o.span(),
+            "record.on_full",
+            "\"drop-oldest\" deletes Parquet parts: it needs format = \"parquet\"",
+        );
+    }
+    let part_steps = match (&raw.part_steps, &raw.part_s) {
+        (Some(_), _) => every(cx, &raw.part_steps, "record.part_steps")?.unwrap_or(1),
+        (None, Some(s)) if !(s.get_ref().is_finite() && *s.get_ref() > 0.0) => {
+            return cx.err(
+                s.span(),
+                "record.part_s",
+                format!("must be a number of seconds > 0, got {}", s.get_ref()),
+            )
+        }
+        (None, part_s) => match sample_time_s {
+            Some(dt) => {
+                let s = part_s.as_ref().map_or(10.0, |s| *s.get_ref());
+                ((s / dt).round() as u64).max(1)
+            }
+            None => DEFAULT_PART_STEPS,
+        },
+    };
     Ok(Record {
         signals,
         decimate,
@@ -248,6 +306,9 @@ pub(super) fn record(
         capture,
         max_bytes,
         stop_run,
+        drop_oldest,
+        format,
+        part_steps,
     })
 }
 
@@ -320,6 +381,9 @@ mod tests {
                 capture: None,
                 max_bytes: None,
                 stop_run: false,
+                drop_oldest: false,
+                format: Format::Csv,
+                part_steps: 500,
             }
         );
         let r = parse("[record]\ndecimate = 10\n").unwrap();
@@ -362,7 +426,25 @@ mod tests {
             .0;
         assert_eq!(
             e,
-            "run.toml:2: record.on_full: 'drop-oldest' is not one of \"stop-recording\", \"stop-run\""
+            "run.toml:2: record.on_full: \"drop-oldest\" deletes Parquet parts: it needs format = \"parquet\""
+        );
+        let r = parse("[record]\nformat = \"parquet\"\non_full = \"drop-oldest\"\npart_s = 2\n")
+            .unwrap();
+        assert_eq!(
+            (r.format, r.drop_oldest, r.part_steps),
+            (Format::Parquet, true, 100)
+        );
+        let r = parse("[record]\npart_s = 2\npart_steps = 7\n").unwrap();
+        assert_eq!(r.part_steps, 7);
+        let e = parse("[record]\nformat = \"arrow\"\n").unwrap_err().0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.format: 'arrow' is not one of \"csv\", \"parquet\""
+        );
+        let e = parse("[record]\npart_s = 0\n").unwrap_err().0;
+        assert_eq!(
+            e,
+            "run.toml:2: record.part_s: must be a number of seconds > 0, got 0"
         );
     }
 

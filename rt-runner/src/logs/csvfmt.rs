@@ -15,13 +15,7 @@ where
     I: IntoIterator,
     I::Item: AsRef<[u8]>,
 {
-    let mut w = csv::WriterBuilder::new()
-        .terminator(csv::Terminator::Any(b'\n'))
-        .from_writer(Vec::new());
-    // Writing to memory cannot fail, and the fields are UTF-8 text.
-    w.write_record(fields).expect("writing to memory");
-    let bytes = w.into_inner().expect("writing to memory");
-    String::from_utf8(bytes).expect("UTF-8 fields give a UTF-8 line")
+    rt_columnar::csv_line(fields)
 }
 
 /// The fields of one CSV line (a header read back), quotes removed.

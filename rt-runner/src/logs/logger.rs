@@ -45,7 +45,7 @@ pub struct Logger {
 impl Logger {
     /// The last step on disk in every file, or the last step handled when no file is written.
     pub fn last_step_on_disk(&self) -> Option<u64> {
-        if self.outputs.files().next().is_some() {
+        if self.outputs.states().next().is_some() {
             self.outputs.last_step_on_disk()
         } else {
             self.last_step

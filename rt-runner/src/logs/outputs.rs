@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use rt_core::ring::Call;
 
 use crate::logs::file::{sync_dir, LogFile};
+use crate::logs::record::writer::WriterState;
 use crate::logs::trace;
 
 /// One of the files in [`Outputs`]. `rt-runner run` creates them from a table of these
@@ -171,10 +172,9 @@ impl Outputs {
         .into_iter()
         .flatten()
         .chain(self.rates.iter_mut().map(|r| &mut r.file))
-        .chain(self.record.iter_mut().flat_map(|r| r.files_mut()))
     }
 
-    /// The files that are written.
+    /// The files the logger writes itself (not those of `[record]`'s writers).
     pub fn files(&self) -> impl Iterator<Item = &LogFile> {
         [
             self.trace.as_ref(),
@@ -188,17 +188,23 @@ impl Outputs {
         .into_iter()
         .flatten()
         .chain(self.rates.iter().map(|r| &r.file))
-        .chain(self.record.iter().flat_map(|r| r.files()))
+    }
+
+    /// What every file and every writer of `[record]` has done.
+    pub fn states(&self) -> impl Iterator<Item = WriterState<'_>> {
+        self.files()
+            .map(LogFile::state)
+            .chain(self.record.iter().flat_map(|r| r.states()))
     }
 
     /// The first write error of any file.
     pub fn first_error(&self) -> Option<String> {
-        self.files().find_map(|f| f.error().map(str::to_string))
+        self.states().find_map(|s| s.error.map(str::to_string))
     }
 
     /// The largest number of records any file lost.
     pub fn records_lost(&self) -> u64 {
-        self.files().map(LogFile::records_lost).max().unwrap_or(0)
+        self.states().map(|s| s.records_lost).max().unwrap_or(0)
     }
 
     /// Writes what every file has buffered.
@@ -206,13 +212,16 @@ impl Outputs {
         for f in self.each() {
             f.flush();
         }
+        if let Some(r) = self.record.as_mut() {
+            r.flush();
+        }
     }
 
     /// The last step every file has on disk (the smallest of the files' last steps); `None`
     /// when a file has none or there are no files.
     pub fn last_step_on_disk(&self) -> Option<u64> {
-        self.files()
-            .map(LogFile::last_step_written)
+        self.states()
+            .map(|s| s.last_step)
             .collect::<Option<Vec<u64>>>()
             .and_then(|v| v.into_iter().min())
     }
@@ -224,10 +233,15 @@ impl Outputs {
     pub fn finish(&mut self) -> Duration {
         self.flush();
         let start = Instant::now();
-        let mut dirs: Vec<PathBuf> = Vec::new();
         for f in self.each() {
             f.sync();
-            if let Some(d) = f.path().parent() {
+        }
+        if let Some(r) = self.record.as_mut() {
+            r.finish();
+        }
+        let mut dirs: Vec<PathBuf> = Vec::new();
+        for s in self.states() {
+            if let Some(d) = s.path.parent() {
                 if !dirs.iter().any(|x| x == d) {
                     dirs.push(d.to_path_buf());
                 }

@@ -42,10 +42,9 @@ pub fn timing_header_of(layout: u32) -> Option<&'static str> {
     }
 }
 
-/// Appends one `timing.csv` line.
-pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
-    let mut it = itoa::Buffer::new();
-    let fields = [
+/// The fields of one `timing.csv` line, in [`TIMING_HEADER`]'s order.
+pub fn timing_fields(r: &CycleRecord) -> [u64; 20] {
+    [
         r.step,
         r.release_ns,
         r.wake_ns,
@@ -66,14 +65,34 @@ pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
         r.event_ns,
         u64::from(r.event_count),
         u64::from(r.io_rtt_ns),
-    ];
-    for (i, f) in fields.iter().enumerate() {
+    ]
+}
+
+/// Appends one `timing.csv` line.
+pub fn format_timing(buf: &mut Vec<u8>, r: &CycleRecord) {
+    let mut it = itoa::Buffer::new();
+    for (i, f) in timing_fields(r).iter().enumerate() {
         if i > 0 {
             buf.push(b',');
         }
         buf.extend_from_slice(it.format(*f).as_bytes());
     }
     buf.push(b'\n');
+}
+
+/// The schema of `timing.csv` for a [`crate::logs::record::writer::Writer`]: its layout
+/// line, `step`, and the other columns of [`TIMING_HEADER`] as integers.
+pub fn timing_schema() -> crate::logs::record::writer::Schema {
+    crate::logs::record::writer::Schema {
+        note: Some(format!("{TIMING_LAYOUT_PREFIX}{TIMING_LAYOUT}")),
+        ints: TIMING_HEADER
+            .trim_end()
+            .split(',')
+            .skip(1)
+            .map(String::from)
+            .collect(),
+        ..Default::default()
+    }
 }
 
 /// Parses one `timing.csv` line back into a record: 20 fields (layout 3), 19 (layout 2,

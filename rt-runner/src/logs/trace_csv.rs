@@ -103,15 +103,7 @@ pub fn step_time_s(step: u64, sample_time_s: f64) -> f64 {
 
 /// Appends one value: the shortest round-trip form, or `NaN`, `inf`, `-inf`.
 pub(crate) fn push_value(buf: &mut Vec<u8>, v: f64, r: &mut ryu::Buffer) {
-    if v.is_finite() {
-        buf.extend_from_slice(r.format_finite(v).as_bytes());
-    } else if v.is_nan() {
-        buf.extend_from_slice(b"NaN");
-    } else if v > 0.0 {
-        buf.extend_from_slice(b"inf");
-    } else {
-        buf.extend_from_slice(b"-inf");
-    }
+    rt_columnar::push_value(buf, v, r);
 }
 
 /// Appends one row: `step,t_s,x...,y...,u...,p...`. Numbers never need quoting, so the row

@@ -12,7 +12,6 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::fs::File;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
@@ -50,7 +49,7 @@ fn unreadable(path: &Path, e: std::io::Error) -> Exit {
 /// A file's lines, read into one buffer that each line reuses (`std::io::Lines` allocates a
 /// `String` a line, which was most of the time spent reading a long run's files).
 struct Lines<'p> {
-    reader: BufReader<File>,
+    reader: BufReader<Box<dyn std::io::Read + Send>>,
     buf: String,
     n: usize,
     path: &'p Path,
@@ -58,7 +57,8 @@ struct Lines<'p> {
 
 impl<'p> Lines<'p> {
     fn open(path: &'p Path) -> Result<Self, Exit> {
-        let f = File::open(path).map_err(|e| unreadable(path, e))?;
+        // A file, or a folder of Parquet parts read as the same CSV text.
+        let f = rt_columnar::open_path(path).map_err(|e| unreadable(path, e))?;
         Ok(Lines {
             reader: BufReader::with_capacity(1 << 16, f),
             buf: String::new(),
@@ -560,8 +560,7 @@ fn plot_exit(name: &str, e: plots::PlotError) -> Exit {
 /// Writes the four plots and `report.html` into the run folder of a finished run, from its
 /// files. A missing `timing.csv` or `GEMSTrace.log` gives plots that say so.
 pub fn write_figures(dir: &Path, rep: &Report) -> Result<(), Exit> {
-    let path = dir.join("timing.csv");
-    let timing = if path.is_file() {
+    let timing = if let Some(path) = rt_columnar::table_path(dir, "timing") {
         Some(read_timing(
             &path,
             Some(rep.period_ns),
@@ -607,8 +606,7 @@ pub fn write_figures_with(
         t.sample_time_s = rep.sample_time_s;
         t.lag = plots::observer_lag(&rep.order);
         t.kpi = rep.kpi_spec.clone();
-        let truth_path = dir.join("truth.csv");
-        if truth_path.is_file() {
+        if let Some(truth_path) = rt_columnar::table_path(dir, "truth") {
             read_truth(&truth_path, &mut trace)?;
         }
         plots::trajectories_svg(&trace.trajectories)
@@ -722,16 +720,15 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
         .and_then(Value::as_str)
         .unwrap_or("spec")
         .to_string();
-    let timing_path = dir.join("timing.csv");
-    if !timing_path.is_file() {
+    let Some(timing_path) = rt_columnar::table_path(dir, "timing") else {
         return Err(Exit::new(
             ExitCode::Config,
             format!(
                 "{}: missing (the report is rebuilt from it)",
-                timing_path.display()
+                dir.join("timing.csv").display()
             ),
         ));
-    }
+    };
     let timing = read_timing(&timing_path, period, first_call(&order))?;
     let cycles = timing.last_step.map_or(0, |s| s + 1).max(timing.records);
     let summary = RunSummary {
@@ -759,7 +756,7 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
         // `[record]` kept less than the files would need: the KPIs of every record stay.
         rep.kpi_from_records = true;
         keep_from_kpis(old, &mut rep);
-    } else if dir.join("trace.csv").is_file() {
+    } else if rt_columnar::table_path(dir, "trace").is_some() {
         rep.kpi = crate::report::kpi::control_kpis(dir, &rep)
             .map_err(|e| Exit::new(ExitCode::Config, e.0))?;
     }
@@ -768,11 +765,30 @@ pub fn regenerate(dir: &Path) -> Result<String, Exit> {
     write_figures_with(dir, &rep, Some((&timing.stats, &timing.series)))?;
     let mut text = report::rt_banner(&rep);
     text.push_str(&format!("run folder {}\n", dir.display()));
+    text.push_str(&missing_parts(dir)?);
     text.push_str(&report::summary_body(&rep));
     text.push_str(&format!(
         "rewrote report.json, {} and report.html\n",
         plots::FILES.join(", ")
     ));
+    Ok(text)
+}
+
+/// One line for each table whose Parquet folder a killed run left with an unfinished part:
+/// the steps on disk and how many are missing.
+fn missing_parts(dir: &Path) -> Result<String, Exit> {
+    let mut text = String::new();
+    for name in ["trace", "timing", "truth", "opt_details"] {
+        if let Some(rt_columnar::TableSource::Parquet(parts)) = rt_columnar::open_table(dir, name) {
+            let line = parts
+                .missing(name)
+                .map_err(|e| Exit::new(ExitCode::Config, e))?;
+            if let Some(l) = line {
+                text.push_str(&l);
+                text.push('\n');
+            }
+        }
+    }
     Ok(text)
 }
 

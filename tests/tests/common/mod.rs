@@ -729,6 +729,40 @@ pub fn plugins_table(libs: &[PathBuf; 4]) -> String {
 pub const UNPRIVILEGED: &str =
     "[realtime]\npolicy = \"other\"\nlock_memory = false\ncpu_dma_latency = false\n";
 
+/// `config/<name>` with this build's crane plugins, free-running without privileges, plots
+/// off, `steps` steps.
+pub fn crane_free_run(name: &str, steps: u64) -> String {
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+    let text = read(&config.join(name));
+    let lib = |name: &str| format!("'{}'", artifact(name).display());
+    let mut out = String::new();
+    let mut table = "";
+    for line in text.lines() {
+        if let Some(t) = line.strip_prefix('[') {
+            table = t.trim_end_matches(']');
+        }
+        let key = line.split('=').next().unwrap_or("").trim();
+        let line = match (table, key) {
+            ("env", "CRANE_SIM_CONFIG") => {
+                let conf = line.split('"').nth(1).expect("a quoted path");
+                let conf = conf.replace("${CONFIG_DIR}", config.to_str().expect("UTF-8 paths"));
+                format!("CRANE_SIM_CONFIG = '{conf}'")
+            }
+            ("plugins", "model") => format!("model = {}", lib("libcrane_model.so")),
+            ("plugins", "optimizer") => format!("optimizer = {}", lib("libcrane_mpc.so")),
+            ("plugins", "observer") => format!("observer = {}", lib("libcrane_ekf.so")),
+            ("plugins", "simulation") => format!("simulation = {}", lib("libcrane_sim.so")),
+            ("cycle", "period_us") => "period_us = 0".into(),
+            ("cycle", "steps") => format!("steps = {steps}"),
+            ("realtime", _) | ("output", _) => continue,
+            _ => line.to_string(),
+        };
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out + UNPRIVILEGED + "pin = false\n[output]\nplots = false\n"
+}
+
 /// Writes `dir/name` with `text` and returns its path.
 pub fn write_file(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);

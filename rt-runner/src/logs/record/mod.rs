@@ -17,7 +17,7 @@ use rt_offline::kpi;
 use crate::config::{glob_match, RunConfig};
 use crate::logs::logger::{LogFile, Logger, OutputFile, Outputs, RateFile};
 use crate::logs::trace_csv;
-use writer::{CsvWriter, Row, Schema, Writer};
+use writer::{CsvWriter, DroppedPart, ParquetWriter, Row, Schema, Writer, WriterState};
 
 /// A table the recorder writes and the values it takes from each record.
 #[derive(Debug)]
@@ -49,6 +49,8 @@ pub struct Recorder {
     trace: Option<Table>,
     truth: Option<Table>,
     details: Option<Box<dyn Writer>>,
+    /// `timing.csv`'s rows, every cycle's (not decimated).
+    timing: Option<Box<dyn Writer>>,
     kpis: kpi::Stream,
     values: Vec<f64>,
     truth_values: Vec<f64>,
@@ -68,6 +70,7 @@ pub struct Recorder {
 struct Budget {
     max_bytes: u64,
     stop_run: bool,
+    drop_oldest: bool,
     full: Option<BudgetFull>,
     /// The logger's files, taken out of its hands when recording stopped (still flushed and
     /// synced at the end).
@@ -86,6 +89,10 @@ pub struct BudgetFull {
     pub step: u64,
     /// The bytes the files held then.
     pub bytes: u64,
+    /// With `drop-oldest`: the parts deleted, oldest first (`step` and `bytes` are those of
+    /// the first deletion).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dropped: Vec<DroppedPart>,
 }
 
 /// One capture window: every step from `first_step` to `last_step` is in the files.
@@ -225,23 +232,43 @@ pub fn attach(
         None => (0..columns.len()).collect(),
     };
     let out = &mut logger.outputs;
-    let reopen = |f: LogFile| {
+    let parquet = rec.format == crate::config::Format::Parquet;
+    // The writer of one table, in the file `[output]` created (CSV) or in the folder of
+    // the same name (Parquet).
+    let make = |f: LogFile, schema: Schema| -> Result<Box<dyn Writer>, String> {
         let path = f.path().to_path_buf();
         drop(f);
-        LogFile::create(&path).map_err(|e| format!("cannot create {}: {e}", path.display()))
+        if parquet {
+            std::fs::remove_file(&path)
+                .map_err(|e| format!("cannot remove {}: {e}", path.display()))?;
+            let folder = path.with_extension("");
+            Ok(Box::new(ParquetWriter::create(
+                &folder,
+                schema,
+                rec.part_steps,
+            )?))
+        } else {
+            let f = LogFile::create(&path)
+                .map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+            Ok(Box::new(CsvWriter::new(f, schema)))
+        }
     };
     let trace = match out.trace_csv.take() {
         Some(f) => Some(Table {
-            writer: Box::new(CsvWriter::new(
-                reopen(f)?,
+            writer: make(
+                f,
                 Schema {
-                    row_index: false,
                     time: true,
                     values: chosen.iter().map(|&i| columns[i].clone()).collect(),
+                    ..Schema::default()
                 },
-            )),
+            )?,
             pick: chosen.clone(),
         }),
+        None => None,
+    };
+    let timing = match out.timing.take() {
+        Some(f) => Some(make(f, crate::logs::timing_csv::timing_schema())?),
         None => None,
     };
     let (nx, ny, nu) = (names.states.len(), names.outputs.len(), names.inputs.len());
@@ -261,12 +288,11 @@ pub fn attach(
                 }
             }
             let schema = Schema {
-                row_index: false,
-                time: false,
                 values,
+                ..Schema::default()
             };
             Some(Table {
-                writer: Box::new(CsvWriter::new(reopen(f)?, schema)),
+                writer: make(f, schema)?,
                 pick,
             })
         }
@@ -283,10 +309,10 @@ pub fn attach(
                 .collect();
             let schema = Schema {
                 row_index: true,
-                time: false,
                 values,
+                ..Schema::default()
             };
-            Some(Box::new(CsvWriter::new(reopen(f)?, schema)) as Box<dyn Writer>)
+            Some(make(f, schema)?)
         }
         None => None,
     };
@@ -314,6 +340,7 @@ pub fn attach(
         trace,
         truth,
         details,
+        timing,
         kpis: kpi::Stream::new(&spec, &columns, true),
         values: Vec::with_capacity(columns.len()),
         truth_values: Vec::with_capacity(nx),
@@ -329,6 +356,7 @@ pub fn attach(
         budget: rec.max_bytes.map(|max_bytes| Budget {
             max_bytes,
             stop_run: rec.stop_run,
+            drop_oldest: rec.drop_oldest,
             full: None,
             held: Vec::new(),
             held_rates: Vec::new(),
@@ -424,6 +452,15 @@ impl Recorder {
         self.kpis.push(r.step, &self.values, &self.truth_values);
         if self.recording_stopped() {
             return;
+        }
+        if let Some(t) = self.timing.as_mut() {
+            let fields = crate::logs::timing_csv::timing_fields(r);
+            t.row(&Row {
+                step: r.step,
+                ints: &fields[1..],
+                ..Row::default()
+            });
+            t.end_step(r.step);
         }
         let mut trace = r.step.is_multiple_of(self.decimate);
         let mut details = r.step.is_multiple_of(self.details_every);
@@ -569,42 +606,88 @@ impl Recorder {
         self.kpis.finish()
     }
 
-    /// The files written, with those the budget took from the logger.
-    pub fn files(&self) -> impl Iterator<Item = &LogFile> {
+    /// Its writers.
+    fn writers(&self) -> impl Iterator<Item = &dyn Writer> {
         let tables = [self.trace.as_ref(), self.truth.as_ref()]
             .into_iter()
-            .flatten();
+            .flatten()
+            .map(|t| t.writer.as_ref());
+        tables
+            .chain(self.details.as_deref())
+            .chain(self.timing.as_deref())
+    }
+
+    /// Its writers, writable.
+    fn writers_mut(&mut self) -> impl Iterator<Item = &mut (dyn Writer + 'static)> {
+        let tables = [self.trace.as_mut(), self.truth.as_mut()]
+            .into_iter()
+            .flatten()
+            .map(|t| t.writer.as_mut());
+        tables
+            .chain(self.details.as_deref_mut())
+            .chain(self.timing.as_deref_mut())
+    }
+
+    /// What its writers have done, with the files the budget took from the logger.
+    pub fn states(&self) -> impl Iterator<Item = WriterState<'_>> {
         let held = self
             .budget
             .iter()
             .flat_map(|b| b.held.iter().chain(b.held_rates.iter().map(|r| &r.file)));
-        tables
-            .map(|t| t.writer.file())
-            .chain(self.details.as_ref().map(|d| d.file()))
-            .chain(held)
+        self.writers()
+            .map(|w| w.state())
+            .chain(held.map(LogFile::state))
     }
 
-    /// The files written, writable.
-    pub fn files_mut(&mut self) -> impl Iterator<Item = &mut LogFile> {
-        let tables = [self.trace.as_mut(), self.truth.as_mut()]
-            .into_iter()
-            .flatten();
-        let held = self.budget.iter_mut().flat_map(|b| {
+    /// Hands what its writers and the held files buffer to the kernel.
+    pub fn flush(&mut self) {
+        for w in self.writers_mut() {
+            w.flush();
+        }
+        for f in self.held_mut() {
+            f.flush();
+        }
+    }
+
+    /// Writes, closes and syncs everything ([`Writer::finish`]).
+    pub fn finish(&mut self) {
+        for w in self.writers_mut() {
+            w.finish();
+        }
+        for f in self.held_mut() {
+            f.flush();
+            f.sync();
+        }
+    }
+
+    fn held_mut(&mut self) -> impl Iterator<Item = &mut LogFile> {
+        self.budget.iter_mut().flat_map(|b| {
             b.held
                 .iter_mut()
                 .chain(b.held_rates.iter_mut().map(|r| &mut r.file))
-        });
-        tables
-            .map(|t| t.writer.file_mut())
-            .chain(self.details.as_mut().map(|d| d.file_mut()))
-            .chain(held)
+        })
+    }
+
+    /// With `drop-oldest`: deletes, in every table, its oldest closed part outside every
+    /// capture window (the tables' parts cover the same steps, so they stay aligned).
+    /// Returns what it deleted: nothing when no table has such a part.
+    fn drop_oldest(&mut self) -> Vec<DroppedPart> {
+        let windows = self.windows();
+        let keep = |first: u64, last: u64| {
+            windows
+                .iter()
+                .any(|w| first <= w.last_step && w.first_step <= last)
+        };
+        self.writers_mut()
+            .filter_map(|w| w.drop_oldest(&keep))
+            .collect()
     }
 
     /// Whether the budget stopped the recording.
     fn recording_stopped(&self) -> bool {
         self.budget
             .as_ref()
-            .is_some_and(|b| b.full.is_some() && !b.stop_run)
+            .is_some_and(|b| b.full.is_some() && !b.stop_run && !b.drop_oldest)
     }
 
     /// What the size budget did, if the files reached it.
@@ -644,7 +727,7 @@ impl Recorder {
                         .sample_time_s
                         .map(|dt| trace_csv::step_time_s(r.step, dt)),
                     values: &self.picked,
-                    blank: &[],
+                    ..Row::default()
                 });
             }
             if let Some(t) = self.truth.as_mut() {
@@ -668,6 +751,7 @@ impl Recorder {
                     t_s: None,
                     values: &self.picked,
                     blank: &self.blank,
+                    ..Row::default()
                 });
             }
         }
@@ -687,7 +771,7 @@ impl Recorder {
                         index: row as u64,
                         t_s: None,
                         values: &self.picked,
-                        blank: &[],
+                        ..Row::default()
                     });
                 }
             }
@@ -706,12 +790,16 @@ pub fn after_record(out: &mut Outputs, step: u64) {
     let Some(b) = out.record.as_ref().and_then(|r| r.budget.as_ref()) else {
         return;
     };
-    if b.full.is_some() {
+    if b.full.is_some() && !b.drop_oldest {
         return;
     }
     let max = b.max_bytes;
-    let bytes: u64 = out.files().map(LogFile::bytes_recorded).sum();
+    let bytes: u64 = out.states().map(|s| s.bytes).sum();
     if bytes <= max {
+        return;
+    }
+    if b.drop_oldest {
+        drop_oldest(out, step, bytes);
         return;
     }
     let mut held = Vec::new();
@@ -742,7 +830,44 @@ pub fn after_record(out: &mut Outputs, step: u64) {
         .into(),
         step,
         bytes,
+        dropped: Vec::new(),
     });
+}
+
+/// `drop-oldest`: deletes the oldest parts outside every capture window until the files
+/// hold no more than the budget, or no part can go (the open parts, the parts in windows,
+/// and the files that are not parts stay).
+fn drop_oldest(out: &mut Outputs, step: u64, bytes: u64) {
+    let Some(rec) = out.record.as_mut() else {
+        return;
+    };
+    let max = rec.budget.as_ref().map_or(u64::MAX, |b| b.max_bytes);
+    let mut dropped = Vec::new();
+    let mut now = bytes;
+    while now > max {
+        let d = rec.drop_oldest();
+        if d.is_empty() {
+            break;
+        }
+        now -= d.iter().map(|p| p.bytes).sum::<u64>();
+        dropped.extend(d);
+    }
+    let Some(b) = rec.budget.as_mut() else {
+        return;
+    };
+    match b.full.as_mut() {
+        Some(f) => f.dropped.extend(dropped),
+        None if !dropped.is_empty() => {
+            b.full = Some(BudgetFull {
+                max_bytes: max,
+                action: "drop-oldest".into(),
+                step,
+                bytes,
+                dropped,
+            })
+        }
+        None => {}
+    }
 }
 
 /// Whether `[record] on_full = "stop-run"` asks for the run to stop.
