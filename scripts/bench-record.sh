@@ -38,7 +38,7 @@ for r in $(seq "$runs"); do
         out="$work/$v"
         rm -rf "$out"
         start=$(date +%s.%N)
-        t=$( { /usr/bin/time -f '%U %S' "$bin" run "config/.bench-record-$v.toml" --steps "$steps"
+        t=$( { /usr/bin/time -f '%U %S' "$bin" run "config/.bench-record-$v.toml" --steps "$steps" \
             --period-us 0 --out "$out" >/dev/null; } 2>&1 | tail -1)
         end=$(date +%s.%N)
         w=$(awk "BEGIN {print $end - $start}")
@@ -53,7 +53,7 @@ base=$(printf '%s\n' ${cpu[report]} | median)
 for v in "${variants[@]}"; do
     w=$(printf '%s\n' ${wall[$v]} | median)
     c=$(printf '%s\n' ${cpu[$v]} | median)
-    printf '%-8s median wall %.3f s, cpu %.3f s; files: %.2f us cpu a step\n' "$v" "$w" "$c"
+    printf '%-8s median wall %.3f s, cpu %.3f s; files: %.2f us cpu a step\n' "$v" "$w" "$c" \
         "$(awk "BEGIN {print ($c - $base) / $steps * 1e6}")"
 done
 for v in csv parquet; do

@@ -5,12 +5,12 @@ use std::io::{self, Seek, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use parquet::basic::{Compression, Repetition, Type as Physical, ZstdLevel};
+use parquet::basic::{Compression, Encoding, Repetition, Type as Physical, ZstdLevel};
 use parquet::data_type::{DoubleType, Int64Type};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
-use parquet::schema::types::Type;
+use parquet::schema::types::{ColumnPath, Type};
 
 use crate::{part_name, tmp_name, Kind, Table, NOTE_KEY, PART_STEPS_KEY, PROGRESS_NAME};
 
@@ -126,11 +126,22 @@ impl PartWriter {
             kv.push(KeyValue::new(NOTE_KEY.to_string(), n.clone()));
         }
         let zstd = ZstdLevel::try_new(3).map_err(io::Error::other)?;
-        let props = WriterProperties::builder()
+        // No dictionaries (a run's doubles rarely repeat, and hashing each costs more than
+        // it saves); doubles split by byte (the exponents and high bytes compress well),
+        // integers as deltas (steps and clock readings grow steadily).
+        let mut props = WriterProperties::builder()
             .set_compression(Compression::ZSTD(zstd))
+            .set_dictionary_enabled(false)
             .set_key_value_metadata(Some(kv))
-            .set_created_by("rt-runner".into())
-            .build();
+            .set_created_by("rt-runner".into());
+        for c in &table.columns {
+            let encoding = match c.kind {
+                Kind::Int64 => Encoding::DELTA_BINARY_PACKED,
+                Kind::Double => Encoding::BYTE_STREAM_SPLIT,
+            };
+            props = props.set_column_encoding(ColumnPath::new(vec![c.name.clone()]), encoding);
+        }
+        let props = props.build();
         let bufs = table
             .columns
             .iter()
