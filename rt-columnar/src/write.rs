@@ -80,6 +80,8 @@ pub struct PartWriter {
     open: Option<Open>,
     next_index: u64,
     closed: Vec<Closed>,
+    /// How many of `closed` were synced by [`PartWriter::close`].
+    synced: usize,
     closed_bytes: u64,
     last_step: Option<u64>,
     progress: Option<File>,
@@ -164,6 +166,7 @@ impl PartWriter {
             open: None,
             next_index: 0,
             closed: Vec::new(),
+            synced: 0,
             closed_bytes: 0,
             last_step: None,
             progress: None,
@@ -259,11 +262,20 @@ impl PartWriter {
         }
     }
 
-    /// Closes the open part (its last rows, its footer, `fdatasync`, the rename); the folder
-    /// then holds only closed parts. A later row opens a new part.
+    /// Closes the open part (its last rows, its footer, the rename), then `fdatasync`s every
+    /// part closed since the last call and the folder; the folder then holds only closed
+    /// parts, on disk. A later row opens a new part.
     pub fn close(&mut self) {
         self.close_part();
         self.flush();
+        for c in &self.closed[self.synced.min(self.closed.len())..] {
+            if let Err(e) = File::open(&c.path).and_then(|f| f.sync_data()) {
+                if self.error.is_none() {
+                    self.error = Some(format!("{}: fdatasync: {e}", c.path.display()));
+                }
+            }
+        }
+        self.synced = self.closed.len();
         if let Ok(d) = File::open(&self.dir) {
             let _ = d.sync_all();
         }
@@ -277,6 +289,9 @@ impl PartWriter {
     /// Deletes the closed part at `position` in [`PartWriter::closed`], and returns it.
     pub fn delete_closed(&mut self, position: usize) -> io::Result<Closed> {
         let c = self.closed.remove(position);
+        if position < self.synced {
+            self.synced -= 1;
+        }
         std::fs::remove_file(&c.path)?;
         self.closed_bytes -= c.bytes;
         Ok(c)
@@ -365,8 +380,12 @@ impl PartWriter {
             .writer
             .into_inner()
             .map_err(|e| e.to_string())
-            .and_then(|f| f.sync_data().map_err(|e| e.to_string()))
-            .and_then(|()| std::fs::rename(&tmp, &path).map_err(|e| e.to_string()))
+            .and_then(|f| {
+                // Not synced here: a sync of each part would stall the logger at a high rate;
+                // the kernel writes the part back, and close() syncs it.
+                drop(f);
+                std::fs::rename(&tmp, &path).map_err(|e| e.to_string())
+            })
             .and_then(|()| std::fs::metadata(&path).map_err(|e| e.to_string()));
         match done {
             Ok(meta) => {
