@@ -4,7 +4,10 @@
 # "parquet", [record] format), its RT thread on CPU 1 (SOAK_CPU), with two busy loops
 # pinned to the other CPU (where the logger runs). Prints the ring's dropped records, the
 # deadline misses and the records lost from report.json, the bytes of the run folder, and
-# the load average before and after.
+# the load average before and after. SOAK_DETAILS_EVERY=N keeps the optimizer's details of
+# every N-th step only ([record] details_every, default 1: every step; the crane's
+# predictions are 5.9 kB a step as CSV, 35 GB in 10 minutes at 10 kHz). SOAK_EXTRA_LOAD=N
+# adds N busy loops on any CPU (a machine as loaded as one running builds; default 0).
 #
 #   scripts/soak-record.sh FORMAT MINUTES [OUT_DIR]
 #
@@ -30,12 +33,17 @@ cleanup() {
 }
 trap cleanup EXIT
 # config/crane.toml with a [record] section of the format (in config/, for its relative paths)
-{ cat config/crane.toml; printf '\n[record]\nformat = "%s"\n' "$format"; } >"$run"
+details_every=${SOAK_DETAILS_EVERY:-1}
+{ cat config/crane.toml; printf '\n[record]\nformat = "%s"\ndetails_every = %s\n' "$format" "$details_every"; } >"$run"
 for _ in 1 2; do
     taskset -c "$other" sh -c 'while :; do :; done' &
     busy+=($!)
 done
-echo "soak-record: $format, $minutes min at 10 kHz ($steps steps), RT CPU $cpu, busy loops on CPU $other"
+for _ in $(seq 1 "${SOAK_EXTRA_LOAD:-0}"); do
+    sh -c 'while :; do :; done' &
+    busy+=($!)
+done
+echo "soak-record: $format, $minutes min at 10 kHz ($steps steps), details every $details_every, RT CPU $cpu, busy loops on CPU $other, ${SOAK_EXTRA_LOAD:-0} more on any CPU"
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 "$bin" run "$run" --period-us 100 --steps "$steps" --cpu "$cpu" --out "$dir" >/dev/null || true
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
