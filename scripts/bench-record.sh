@@ -10,14 +10,14 @@
 #
 #   scripts/bench-record.sh [STEPS] [RUNS]      (defaults: 20000 steps, 5 runs)
 #
-# Needs the release build (cargo build --release --workspace). The run folders go under
+# Needs the release build (cargo build --release --workspace --features rt-runner/parquet). The run folders go under
 # target/bench-record/ and are deleted at the end.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 steps=${1:-20000}
 runs=${2:-5}
 bin="$PWD/target/release/rt-runner"
-[ -x "$bin" ] || { echo "bench-record: $bin not found: cargo build --release --workspace" >&2; exit 2; }
+[ -x "$bin" ] || { echo "bench-record: $bin not found: cargo build --release --workspace --features rt-runner/parquet" >&2; exit 2; }
 work="$PWD/target/bench-record"
 rm -rf "$work"
 mkdir -p "$work"

@@ -11,7 +11,7 @@
 #
 #   scripts/soak-record.sh FORMAT MINUTES [OUT_DIR]
 #
-# Needs the release build (cargo build --release --workspace) and, for SCHED_FIFO, root.
+# Needs the release build (cargo build --release --workspace --features rt-runner/parquet) and, for SCHED_FIFO, root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 format=${1:?usage: scripts/soak-record.sh csv|parquet MINUTES [OUT_DIR]}
@@ -21,7 +21,7 @@ cpu=${SOAK_CPU:-1}
 other=$(( cpu == 0 ? 1 : 0 ))
 case "$format" in csv|parquet) ;; *) echo "soak-record: FORMAT is csv or parquet, not '$format'" >&2; exit 2;; esac
 bin=target/release/rt-runner
-[ -x "$bin" ] || { echo "soak-record: $bin not found: cargo build --release --workspace" >&2; exit 2; }
+[ -x "$bin" ] || { echo "soak-record: $bin not found: cargo build --release --workspace --features rt-runner/parquet" >&2; exit 2; }
 steps=$(( minutes * 60 * 10000 ))
 dir="$out-$format-$(date -u +%Y%m%dT%H%M%SZ)"
 mkdir -p "$(dirname "$dir")"

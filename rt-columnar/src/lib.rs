@@ -18,11 +18,43 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+#[cfg(feature = "parquet")]
+#[path = "read_pq.rs"]
+mod pq;
+#[cfg(not(feature = "parquet"))]
+#[path = "read_off.rs"]
+mod pq;
 mod read;
+#[cfg(feature = "parquet")]
+mod write;
+#[cfg(not(feature = "parquet"))]
+#[path = "write_off.rs"]
 mod write;
 
-pub use read::{open_path, open_table, table_path, CsvReader, Parts, TableSource};
+pub use pq::CsvReader;
+pub use read::{open_path, open_table, table_path, Parts, TableSource};
 pub use write::PartWriter;
+
+/// Whether this build writes and reads Parquet (the `parquet` feature).
+pub const PARQUET: bool = cfg!(feature = "parquet");
+
+/// What a build without the `parquet` feature says when it is asked to write or read Parquet.
+pub const NO_PARQUET: &str = "this build has no Parquet support; build it with `cargo build --release --workspace --features rt-runner/parquet`";
+
+/// A closed part: its file, its size and its steps.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Closed {
+    /// Its index (the `NNNNN` of its name): the parts are numbered from 0 in step order.
+    pub index: u64,
+    /// Its path.
+    pub path: std::path::PathBuf,
+    /// Its size in bytes.
+    pub bytes: u64,
+    /// Its first and last step.
+    pub first_step: u64,
+    /// Its last step.
+    pub last_step: u64,
+}
 
 /// The type of a column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -101,5 +133,5 @@ where
     String::from_utf8(bytes).expect("UTF-8 fields give a UTF-8 line")
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "parquet"))]
 mod tests;

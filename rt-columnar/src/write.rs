@@ -12,7 +12,7 @@ use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::types::{ColumnPath, Type};
 
-use crate::{part_name, tmp_name, Kind, Table, NOTE_KEY, PART_STEPS_KEY, PROGRESS_NAME};
+use crate::{part_name, tmp_name, Closed, Kind, Table, NOTE_KEY, PART_STEPS_KEY, PROGRESS_NAME};
 
 /// Rows buffered before they are written as a row group of the open part.
 const ROW_GROUP_ROWS: usize = 64 * 1024;
@@ -44,21 +44,6 @@ impl std::fmt::Debug for Open {
             .field("tmp", &self.tmp)
             .finish()
     }
-}
-
-/// A closed part: its file, its size and its steps.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Closed {
-    /// Its index (the `NNNNN` of its name): the parts are numbered from 0 in step order.
-    pub index: u64,
-    /// Its path.
-    pub path: PathBuf,
-    /// Its size in bytes.
-    pub bytes: u64,
-    /// Its first and last step.
-    pub first_step: u64,
-    /// Its last step.
-    pub last_step: u64,
 }
 
 /// Writes the rows of one table into a folder of Parquet parts, numbered from 0, each

@@ -273,6 +273,9 @@ pub(super) fn record(
         &[("csv", Format::Csv), ("parquet", Format::Parquet)],
         Format::Csv,
     )?;
+    if let (Format::Parquet, Some(f), false) = (format, &raw.format, rt_columnar::PARQUET) {
+        return cx.err(f.span(), "record.format", rt_columnar::NO_PARQUET);
+    }
     let (stop_run, drop_oldest) = cx.enum_value(
         &raw.on_full,
         "record.on_full",
@@ -438,12 +441,21 @@ mod tests {
             e,
             "run.toml:2: record.on_full: \"drop-oldest\" deletes Parquet parts: it needs format = \"parquet\""
         );
-        let r = parse("[record]\nformat = \"parquet\"\non_full = \"drop-oldest\"\npart_s = 2\n")
-            .unwrap();
-        assert_eq!(
-            (r.format, r.drop_oldest, r.part_steps),
-            (Format::Parquet, true, 100)
-        );
+        let r = parse("[record]\nformat = \"parquet\"\non_full = \"drop-oldest\"\npart_s = 2\n");
+        if rt_columnar::PARQUET {
+            let r = r.unwrap();
+            assert_eq!(
+                (r.format, r.drop_oldest, r.part_steps),
+                (Format::Parquet, true, 100)
+            );
+        } else {
+            // A build without the feature names the key and the fix.
+            let e = r.unwrap_err().0;
+            assert_eq!(
+                e,
+                format!("run.toml:2: record.format: {}", rt_columnar::NO_PARQUET)
+            );
+        }
         let r = parse("[record]\npart_s = 2\npart_steps = 7\n").unwrap();
         assert_eq!(r.part_steps, 7);
         let e = parse("[record]\nformat = \"arrow\"\n").unwrap_err().0;

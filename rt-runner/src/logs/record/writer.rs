@@ -369,6 +369,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg(feature = "parquet")]
     fn parquet_rows_read_back_as_the_csv_rows() {
         use std::io::Read;
         let dir = super::super::tests::Scratch::new("writer-parquet");
