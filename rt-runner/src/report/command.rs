@@ -604,7 +604,8 @@ pub fn write_figures_with(
         let mut trace = read_trace(&trace_path)?;
         let t = &mut trace.trajectories;
         t.sample_time_s = rep.sample_time_s;
-        t.lag = plots::observer_lag(&rep.order);
+        // The same pairing as the estimation KPIs.
+        t.lag = rt_offline::kpi::estimate_lag(&rep.order);
         t.kpi = rep.kpi_spec.clone();
         if let Some(truth_path) = rt_columnar::table_path(dir, "truth") {
             read_truth(&truth_path, &mut trace)?;

@@ -78,4 +78,4 @@ pub use quantiles::{quantiles_svg, QUANTILES};
 pub use timeline::timeline_svg;
 // The decimation and the timeline's series are the statistics' (the logger builds them).
 pub use crate::stats::{Envelope, TimingSeries, ENVELOPE_BUCKETS, MISS_MARKS};
-pub use trajectories::{observer_lag, trajectories_svg, unit_of, Named, Trajectories};
+pub use trajectories::{trajectories_svg, unit_of, Named, Trajectories};

@@ -36,14 +36,6 @@ pub struct Trajectories {
     pub kpi: KpiSection,
 }
 
-/// [`Trajectories::lag`] for an order name of `report.json`.
-pub fn observer_lag(order: &str) -> u64 {
-    match order {
-        "gems" | "io-first" => 0,
-        _ => 1,
-    }
-}
-
 /// The unit a signal's name carries: `pos[m]`, `pos (m)`, or a suffix such as `_m`, `_s`,
 /// `_rad`, `_N` (SI symbols and a few common ones).
 ///
